@@ -1,0 +1,34 @@
+# Two commands do all set-up: `make demo` runs the main job, `make test` the tests.
+# Each creates .venv and installs the package (with the ROS 2 wheels from PyPI)
+# when missing or when setup.py changed; otherwise the install step is a no-op.
+
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+
+.PHONY: demo test test-fast bench install clean
+
+$(STAMP): setup.py setup.cfg package.xml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[ros,test]'
+	touch $(STAMP)
+
+install: $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/aeroelastic run config/scenarios/u12p5_open_loop.yaml --in-process
+
+test: $(STAMP)
+	$(PY) -m pytest -q test
+
+# Skips the slow end-to-end tests (real ROS processes); CI runs them all.
+test-fast: $(STAMP)
+	$(PY) -m pytest -q -m "not slow" test
+
+bench: $(STAMP)
+	for b in bench/bench_*.py; do $(PY) $$b || exit 1; done
+
+clean:
+	rm -rf $(VENV) build *.egg-info

@@ -1,0 +1,52 @@
+"""The ``aeroelastic`` command line: one console script with subcommands.
+
+Each subsystem contributes its subcommands through a ``register(subparsers)``
+function in the modules listed in :data:`SUBCOMMAND_MODULES`; a subcommand
+sets ``func(args) -> int``. User mistakes (:class:`ConfigError`, bad files)
+print one line and exit with 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from typing import Sequence
+
+from aeroelastic_control.errors import ConfigError
+
+SUBCOMMAND_MODULES = (
+    "aeroelastic_control.cli_core",
+)
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # argparse already exits with 2; keep its format
+        self.print_usage(sys.stderr)
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="aeroelastic", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+    for name in SUBCOMMAND_MODULES:
+        importlib.import_module(name).register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except ConfigError as exc:
+        print(f"aeroelastic {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"aeroelastic {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,123 @@
+"""Core subcommands of ``aeroelastic``: ``modes`` and ``run``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from typing import Any
+
+from aeroelastic_control.errors import ConfigError
+from aeroelastic_sim.model import AeroelasticPlant, PlantParameters, check_airspeed, flutter_speed
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("modes", help="modal table of the linearised plant and the linear flutter speed")
+    p.add_argument("--airspeed", type=float, required=True, help="free-stream velocity U, m/s")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="override a plant parameter (repeatable), e.g. --param c_alpha=0.18")
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p.set_defaults(func=cmd_modes)
+
+    r = sub.add_parser("run", help="run a scenario file and print its metrics")
+    r.add_argument("scenario", help="scenario YAML file")
+    r.add_argument("--set", action="append", default=[], metavar="DOTTED.KEY=VALUE", dest="overrides",
+                   help="override a scenario key (value parsed as YAML; list items by index), repeatable")
+    r.add_argument("--in-process", action="store_true",
+                   help="run the plant and controller cores in this process (the default)")
+    r.add_argument("--json", action="store_true", help="print the metrics as JSON")
+    r.add_argument("--trajectory", metavar="OUT.csv", help="write the trajectory as CSV")
+    r.set_defaults(func=cmd_run)
+
+
+def parse_param_overrides(items: list[str]) -> dict[str, Any]:
+    import yaml
+
+    out: dict[str, Any] = {}
+    for item in items:
+        if "=" not in item:
+            raise ConfigError(f"--param {item!r}: expected NAME=VALUE")
+        name, value = item.split("=", 1)
+        out[name.strip()] = yaml.safe_load(value)
+    return out
+
+
+def modes_report(airspeed: float, params: PlantParameters) -> dict[str, Any]:
+    plant = AeroelasticPlant(check_airspeed(airspeed, "--airspeed"), params)
+    modes = plant.modes()
+    return {
+        "airspeed": plant.airspeed,
+        "eigenvalues": [[float(e.real), float(e.imag)] for e in plant.eigenvalues()],
+        "modes": [{"frequency_rad_s": m.frequency_rad_s, "damping_ratio": m.damping_ratio,
+                   "settling_or_doubling_time_s": m.settling_or_doubling_time_s, "stable": m.stable,
+                   "eigenvalue": [m.eigenvalue.real, m.eigenvalue.imag]} for m in modes],
+        "flutter_speed": flutter_speed(params),
+    }
+
+
+def cmd_modes(args: argparse.Namespace) -> int:
+    params = PlantParameters.from_overrides(parse_param_overrides(args.param), path="--param")
+    report = modes_report(args.airspeed, params)
+    if args.json:
+        print(json.dumps(report, indent=2))
+        return 0
+    print(f"Linearised plant at U = {report['airspeed']:g} m/s")
+    print(f"{'pole':>24}  {'frequency':>12}  {'damping':>10}  {'settle/double':>14}")
+    for m in report["modes"]:
+        re_, im_ = m["eigenvalue"]
+        kind = "settle" if m["stable"] else "double"
+        print(f"{re_:10.4f} ± {abs(im_):9.4f}i  {m['frequency_rad_s']:8.3f} rad/s  {m['damping_ratio']:10.4g}  "
+              f"{m['settling_or_doubling_time_s']:8.3f} s ({kind})")
+    print(f"linear flutter speed: {report['flutter_speed']:.4f} m/s")
+    return 0
+
+
+def _fmt(value: float | None, digits: int = 4) -> str:
+    return "-" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.{digits}f}"
+
+
+def print_metrics(metrics: dict[str, Any], out=sys.stdout) -> None:
+    """Human-readable form of ``run``/``analyze`` metrics (shared by both)."""
+    print(f"pitch RMSE      {_fmt(metrics['pitch_rmse_deg'])} deg", file=out)
+    print(f"control effort  {_fmt(metrics['control_effort_deg'])} deg", file=out)
+    if "steps" in metrics:
+        print(f"steps           {metrics['steps']}", file=out)
+    st = metrics.get("solve_time_ms")
+    if st:
+        print(f"solve time      median {st['median']:.3f} ms, p99 {st['p99']:.3f} ms, max {st['max']:.3f} ms",
+              file=out)
+    segs = metrics.get("segments") or []
+    if segs:
+        print(f"{'controller':<16} {'t_start':>8} {'t_end':>8} {'RMSE deg':>10} {'CE deg':>10}", file=out)
+        for s in segs:
+            print(f"{s['controller']:<16} {s['t_start']:8.2f} {s['t_end']:8.2f} {_fmt(s['pitch_rmse_deg']):>10} "
+                  f"{_fmt(s['control_effort_deg']):>10}", file=out)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from aeroelastic_control.runner import run_in_process
+    from aeroelastic_control.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario, args.overrides)
+    show = sys.stderr.isatty() and not args.json
+
+    def progress(k: int, n: int) -> None:
+        print(f"\r{100 * k // n:3d} % ({k}/{n} steps)", end="", file=sys.stderr, flush=True)
+
+    result = run_in_process(scenario, progress=progress if show else None)
+    if show:
+        print(file=sys.stderr)
+    if args.trajectory:
+        result.write_trajectory_csv(args.trajectory)
+    metrics = result.to_json()
+    if args.json:
+        print(json.dumps(metrics, indent=2))
+    else:
+        print_metrics(metrics)
+        if args.trajectory:
+            print(f"trajectory      {args.trajectory}")
+    if result.interrupted:
+        print("interrupted: metrics cover the steps run so far", file=sys.stderr)
+        return 130
+    return 0

@@ -1,0 +1,210 @@
+"""The in-process scenario runner: the plant core and the controller cores in one loop.
+
+Each step k (time t_k = k dt): every controller of the scenario computes its
+command from the measured state x_k (hot standby: inactive controllers run
+too, so that a switch to them is bumpless), the active one's command goes
+through the actuator, the plant advances one step with that flap held, and
+every controller is told the flap actually applied. The ROS stack runs the
+same loop across processes; in lockstep timing both give the same
+trajectory.
+
+Metrics follow SPEC.md §2 (``aeroelastic_sim.metrics``). A segment is a
+stretch between switches; segment j owns the state samples and flap values
+of its steps ``[k_start, k_end)``, and the last segment also the final state
+sample, so that one segment over the whole run equals the overall metric.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from aeroelastic_control.scenario import Scenario
+from aeroelastic_sim.integrator import Simulator
+from aeroelastic_sim.metrics import control_effort_deg, pitch_rmse_deg, solve_time_stats_ms
+
+OPEN_LOOP = "open_loop"
+"""Name used for stretches with no active controller (flap 0)."""
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One stretch of a run with one active controller."""
+
+    controller: str
+    k_start: int
+    k_end: int
+    t_start: float
+    t_end: float
+    pitch_rmse_deg: float
+    control_effort_deg: float
+
+    def to_json(self) -> dict[str, Any]:
+        return {"controller": self.controller, "t_start": self.t_start, "t_end": self.t_end,
+                "pitch_rmse_deg": self.pitch_rmse_deg, "control_effort_deg": self.control_effort_deg}
+
+
+def segments_of(t: np.ndarray, pitch: np.ndarray, reference: np.ndarray, flap: np.ndarray,
+                active: list[str]) -> list[Segment]:
+    """Split a run at each change of ``active`` (one name per step) and compute each segment's metrics.
+
+    ``t``, ``pitch`` and ``reference`` have one entry per state sample (n+1),
+    ``flap`` and ``active`` one per step (n). Shared with the bag analysis.
+    """
+    n = len(active)
+    out: list[Segment] = []
+    start = 0
+    for k in range(1, n + 1):
+        if k == n or active[k] != active[start]:
+            stop_state = k + 1 if k == n else k
+            out.append(Segment(active[start], start, k, float(t[start]), float(t[k]),
+                               pitch_rmse_deg(pitch[start:stop_state], reference[start:stop_state]),
+                               control_effort_deg(flap[start:k])))
+            start = k
+    return out
+
+
+@dataclass
+class RunResult:
+    """Trajectory and metrics of one run. Angles in rad, times in s."""
+
+    t: np.ndarray
+    """Sample times, (n+1,)."""
+    states: np.ndarray
+    """States [h, alpha, hdot, alphadot], (n+1, 4)."""
+    flap: np.ndarray
+    """Flap applied over each step, (n,)."""
+    command: np.ndarray
+    """Flap commanded by the active controller over each step, (n,)."""
+    reference: np.ndarray
+    """Pitch reference at each sample, (n+1,)."""
+    active: list[str]
+    """Active controller of each step (``open_loop`` when none), (n,)."""
+    solve_times: dict[str, np.ndarray]
+    """Per controller, its solve time at each step, s."""
+    statuses: dict[str, list[str]]
+    """Per controller, its status at each step."""
+    rejected_inputs: int
+    wall_s: float
+    interrupted: bool = False
+    scenario: Scenario | None = field(default=None, repr=False)
+
+    @property
+    def steps(self) -> int:
+        return len(self.flap)
+
+    @property
+    def pitch_rmse_deg(self) -> float:
+        return pitch_rmse_deg(self.states[:, 1], self.reference)
+
+    @property
+    def control_effort_deg(self) -> float:
+        return control_effort_deg(self.flap)
+
+    @property
+    def segments(self) -> list[Segment]:
+        return segments_of(self.t, self.states[:, 1], self.reference, self.flap, self.active)
+
+    def active_solve_times(self) -> np.ndarray:
+        """Solve time of the controller whose command was applied, per closed-loop step."""
+        return np.array([self.solve_times[name][k] for k, name in enumerate(self.active) if name in self.solve_times])
+
+    def not_ok_steps(self) -> dict[str, int]:
+        """Per controller, the number of steps whose status was not ``ok``."""
+        return {name: sum(1 for s in st if s != "ok") for name, st in self.statuses.items()}
+
+    def to_json(self) -> dict[str, Any]:
+        """The metrics as printed by ``aeroelastic run --json``."""
+        return {
+            "pitch_rmse_deg": self.pitch_rmse_deg,
+            "control_effort_deg": self.control_effort_deg,
+            "steps": self.steps,
+            "wall_s": self.wall_s,
+            "solve_time_ms": solve_time_stats_ms(self.active_solve_times()),
+            "segments": [s.to_json() for s in self.segments],
+            "solve_time_ms_by_controller": {name: solve_time_stats_ms(v) for name, v in self.solve_times.items()},
+            "not_ok_steps": self.not_ok_steps(),
+            "rejected_inputs": self.rejected_inputs,
+            "interrupted": self.interrupted,
+        }
+
+    def write_trajectory_csv(self, path: str) -> None:
+        """One row per state sample: the flap and controller of the step that follows it
+        (empty on the final sample, which no step follows)."""
+        with open(path, "w", newline="", encoding="utf-8") as fh:
+            w = csv.writer(fh)
+            w.writerow(["t", "plunge", "pitch_deg", "plunge_rate", "pitch_rate_deg_s", "flap_deg", "pitch_ref_deg",
+                        "controller"])
+            n = self.steps
+            for k in range(n + 1):
+                x = self.states[k]
+                flap = repr(math.degrees(self.flap[k])) if k < n else ""
+                ctrl = self.active[k] if k < n else ""
+                w.writerow([repr(float(self.t[k])), repr(float(x[0])), repr(math.degrees(x[1])), repr(float(x[2])),
+                            repr(math.degrees(x[3])), flap, repr(math.degrees(self.reference[k])), ctrl])
+
+
+def run_in_process(scenario: Scenario, *, progress: Callable[[int, int], None] | None = None) -> RunResult:
+    """Run ``scenario`` on the plant and controller cores in this process.
+
+    ``progress(k, n)`` is called about every 1 % of the run. Ctrl-C stops the
+    run at the current step and returns what was simulated so far, with
+    ``interrupted`` set.
+    """
+    cfg = scenario.plant
+    sim = Simulator(cfg.plant, dt=cfg.dt, limits=cfg.limits, initial_state=scenario.initial_state)
+    controllers = scenario.build_controllers()
+    x0 = np.array(scenario.initial_state)
+    for c in controllers.values():
+        c.reset(x0, 0.0)
+    n = scenario.steps
+    schedule = scenario.active_schedule()
+    states = np.empty((n + 1, 4))
+    flap = np.empty(n)
+    command = np.empty(n)
+    reference = np.empty(n + 1)
+    solve_times = {name: np.full(n, np.nan) for name in controllers}
+    statuses: dict[str, list[str]] = {name: [] for name in controllers}
+    states[0] = sim.state
+    every = max(1, n // 100)
+    done = n
+    interrupted = False
+    wall0 = time.perf_counter()
+    k = 0
+    try:
+        for k in range(n):
+            t = k * cfg.dt
+            x = sim.state
+            r = scenario.reference_at(t)
+            reference[k] = r
+            commands = {}
+            for name, c in controllers.items():
+                commands[name] = c.update(t, x, r)
+                info = c.last_solve
+                solve_times[name][k] = info.time_s if info.time_s is not None else np.nan
+                statuses[name].append(info.status)
+            active = schedule[k]
+            u = commands[active] if active is not None else 0.0
+            command[k] = u
+            flap[k] = sim.step(u)
+            for c in controllers.values():
+                c.observe_applied(flap[k])
+            states[k + 1] = sim.state
+            if progress is not None and (k + 1) % every == 0:
+                progress(k + 1, n)
+    except KeyboardInterrupt:
+        interrupted = True
+        done = k  # steps 0..k-1 completed; step k was cut short
+    reference[done] = scenario.reference_at(done * cfg.dt)
+    wall = time.perf_counter() - wall0
+    active_names = [name if name is not None else OPEN_LOOP for name in schedule[:done]]
+    return RunResult(t=np.arange(done + 1) * cfg.dt, states=states[: done + 1].copy(), flap=flap[:done].copy(),
+                     command=command[:done].copy(), reference=reference[: done + 1].copy(), active=active_names,
+                     solve_times={k_: v[:done] for k_, v in solve_times.items()},
+                     statuses={k_: v[:done] for k_, v in statuses.items()}, rejected_inputs=sim.rejected,
+                     wall_s=wall, interrupted=interrupted, scenario=scenario)

@@ -1,0 +1,400 @@
+"""Scenario files: one YAML document describes one run.
+
+Keys (a contract other tools rely on: keys may be added, never renamed)::
+
+    plant: {airspeed: 12.5, nonlinear: true, params: {}, dt: 0.01,
+            flap_limit_deg: 15, flap_rate_limit_deg_s: null}
+    initial_state: {plunge: 0.0, pitch_deg: 5.0, plunge_rate: 0.0, pitch_rate_deg_s: 0.0}
+    duration: 10.0
+    reference: [{t: 0.0, pitch_deg: 0.0}]     # piecewise-constant pitch reference
+    controllers: {}                           # name -> {type: open_loop | lqr | volterra_mpc, ...}
+    active: null                              # controller that starts; null = open loop (flap 0)
+    switches: []                              # [{t: 5.0, controller: lqr}]
+    timing: lockstep                          # lockstep | realtime (used by --ros runs)
+    name: ""                                  # optional free text
+    description: ""
+
+Everything is validated when the scenario is built, before a run starts:
+unknown keys, wrong types, out-of-range values and missing files raise
+:class:`ConfigError` whose message starts with the key's dotted path
+(``plant.airspeed``, ``reference.1.t``, ``controllers.mpc.order``).
+Units: seconds, metres, degrees where a key says ``_deg``; internally SI.
+"""
+
+from __future__ import annotations
+
+import copy
+import importlib
+import math
+import os
+import re
+from dataclasses import dataclass, field
+from typing import Any, Mapping, Sequence
+
+import yaml
+
+from aeroelastic_control.controller import Controller, ControllerContext
+from aeroelastic_control.errors import ConfigError
+from aeroelastic_sim.integrator import ActuatorLimits
+from aeroelastic_sim.model import AeroelasticPlant, PlantParameters
+
+#: Controller types: type name -> "module:factory". Factories are imported
+#: lazily so that a scenario only pays for the controllers it uses.
+CONTROLLER_TYPES: dict[str, str] = {
+    "open_loop": "aeroelastic_control.open_loop:from_options",
+    "lqr": "lqr_baseline.controller:from_options",
+    "volterra_mpc": "volterra_mpc.controller:from_options",
+}
+
+TIMING_MODES = ("lockstep", "realtime")
+_NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
+_TOP_KEYS = ("plant", "initial_state", "duration", "reference", "controllers", "active", "switches", "timing",
+             "name", "description")
+_PLANT_KEYS = ("airspeed", "nonlinear", "params", "dt", "flap_limit_deg", "flap_rate_limit_deg_s")
+_STATE_KEYS = ("plunge", "pitch_deg", "plunge_rate", "pitch_rate_deg_s")
+
+
+# --------------------------------------------------------------------------- validation helpers
+def check_keys(value: Any, path: str, allowed: Sequence[str], required: Sequence[str] = ()) -> Mapping[str, Any]:
+    """``value`` as a mapping whose keys are all in ``allowed`` and include ``required``."""
+    if value is None:
+        value = {}
+    if not isinstance(value, Mapping):
+        raise ConfigError(f"{path or 'scenario'}: expected a mapping, got {type(value).__name__} {value!r}")
+    for key in value:
+        if key not in allowed:
+            where = f"{path}.{key}" if path else str(key)
+            raise ConfigError(f"{where}: unknown key (allowed: {', '.join(allowed)})")
+    for key in required:
+        if key not in value:
+            raise ConfigError(f"{path + '.' if path else ''}{key}: missing required key")
+    return value
+
+
+def number(value: Any, path: str, *, minimum: float | None = None, greater: float | None = None,
+           maximum: float | None = None, allow_inf: bool = False) -> float:
+    """A finite real number (not a bool) within the given bounds."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{path}: expected a number, got {type(value).__name__} {value!r}")
+    v = float(value)
+    if math.isnan(v) or (math.isinf(v) and not allow_inf):
+        raise ConfigError(f"{path}: must be finite, got {value!r}")
+    if minimum is not None and v < minimum:
+        raise ConfigError(f"{path}: must be >= {minimum}, got {value!r}")
+    if greater is not None and v <= greater:
+        raise ConfigError(f"{path}: must be > {greater}, got {value!r}")
+    if maximum is not None and v > maximum:
+        raise ConfigError(f"{path}: must be <= {maximum}, got {value!r}")
+    return v
+
+
+def integer(value: Any, path: str, *, minimum: int | None = None, maximum: int | None = None) -> int:
+    """An integer (not a bool) within bounds."""
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ConfigError(f"{path}: expected an integer, got {type(value).__name__} {value!r}")
+    if minimum is not None and value < minimum:
+        raise ConfigError(f"{path}: must be >= {minimum}, got {value!r}")
+    if maximum is not None and value > maximum:
+        raise ConfigError(f"{path}: must be <= {maximum}, got {value!r}")
+    return value
+
+
+def boolean(value: Any, path: str) -> bool:
+    if not isinstance(value, bool):
+        raise ConfigError(f"{path}: expected true or false, got {value!r}")
+    return value
+
+
+def choice(value: Any, path: str, options: Sequence[Any]) -> Any:
+    if value not in options:
+        raise ConfigError(f"{path}: must be one of {', '.join(map(str, options))}, got {value!r}")
+    return value
+
+
+def sequence(value: Any, path: str) -> list[Any]:
+    if value is None:
+        return []
+    if not isinstance(value, (list, tuple)):
+        raise ConfigError(f"{path}: expected a list, got {type(value).__name__} {value!r}")
+    return list(value)
+
+
+def resolve_file(value: Any, path: str, base_dir: str) -> str:
+    """An existing file, relative names resolved against ``base_dir`` then the package share dir."""
+    if not isinstance(value, str) or not value:
+        raise ConfigError(f"{path}: expected a file name, got {value!r}")
+    candidates = [value] if os.path.isabs(value) else [os.path.join(base_dir, value), value,
+                                                        os.path.join(package_root(), value)]
+    for cand in candidates:
+        if os.path.isfile(cand):
+            return os.path.abspath(cand)
+    raise ConfigError(f"{path}: file not found: {value}")
+
+
+def package_root() -> str:
+    """Directory holding ``config/`` (the source tree, or the installed share dir)."""
+    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    if os.path.isdir(os.path.join(here, "config")):
+        return here
+    try:  # installed without the source tree: the ament share directory
+        from ament_index_python.packages import get_package_share_directory
+
+        return get_package_share_directory("aeroelastic_control")
+    except Exception:  # noqa: BLE001 - any failure means "no share dir"
+        return here
+
+
+# --------------------------------------------------------------------------- the scenario
+@dataclass(frozen=True)
+class PlantConfig:
+    """Plant section of a scenario (validated)."""
+
+    airspeed: float
+    """Free-stream velocity, m/s."""
+    nonlinear: bool
+    params: PlantParameters
+    """Full parameter set (already linear when ``nonlinear`` is false)."""
+    dt: float
+    """Simulation output and control step, s."""
+    flap_limit_deg: float
+    flap_rate_limit_deg_s: float | None
+
+    @property
+    def plant(self) -> AeroelasticPlant:
+        return AeroelasticPlant(self.airspeed, self.params)
+
+    @property
+    def limits(self) -> ActuatorLimits:
+        return ActuatorLimits.from_degrees(self.flap_limit_deg, self.flap_rate_limit_deg_s)
+
+
+@dataclass(frozen=True)
+class Switch:
+    t: float
+    """Scenario time of the switch, s; it takes effect at the first step at or after t."""
+    controller: str | None
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One validated run description. Build with :meth:`from_dict` or :func:`load_scenario`."""
+
+    plant: PlantConfig
+    initial_state: tuple[float, float, float, float]
+    """SI state [h, alpha, hdot, alphadot]."""
+    duration: float
+    """s."""
+    reference: tuple[tuple[float, float], ...]
+    """(t in s, pitch in rad), strictly increasing t; the reference is 0 before the first entry."""
+    controllers: Mapping[str, Mapping[str, Any]]
+    """name -> options as given (with ``type``)."""
+    active: str | None
+    switches: tuple[Switch, ...]
+    timing: str = "lockstep"
+    name: str = ""
+    description: str = ""
+    base_dir: str = "."
+    raw: Mapping[str, Any] = field(default_factory=dict, repr=False, compare=False)
+    """The document the scenario was built from (after ``--set`` overrides)."""
+
+    @property
+    def steps(self) -> int:
+        """Number of control steps, ``round(duration / dt)``."""
+        return int(round(self.duration / self.plant.dt))
+
+    def step_of(self, t: float) -> int:
+        """First step index whose time is at or after ``t`` (1e-9 s tolerance against rounding)."""
+        return int(math.ceil(t / self.plant.dt - 1e-6))
+
+    def reference_at(self, t: float) -> float:
+        """Pitch reference (rad) at scenario time ``t``."""
+        value = 0.0
+        for t_i, r_i in self.reference:
+            if t + 1e-9 >= t_i:
+                value = r_i
+            else:
+                break
+        return value
+
+    def active_schedule(self) -> list[str | None]:
+        """Name of the active controller for each step (None = open loop, flap 0)."""
+        out: list[str | None] = []
+        current = self.active
+        pending = list(self.switches)
+        for k in range(self.steps):
+            while pending and self.step_of(pending[0].t) <= k:
+                current = pending.pop(0).controller
+            out.append(current)
+        return out
+
+    def context(self, name: str) -> ControllerContext:
+        """What controller ``name``'s factory gets besides its options."""
+        return ControllerContext(plant=self.plant.plant, dt=self.plant.dt,
+                                 flap_limit=math.radians(self.plant.flap_limit_deg),
+                                 flap_rate_limit=(None if self.plant.flap_rate_limit_deg_s is None
+                                                  else math.radians(self.plant.flap_rate_limit_deg_s)),
+                                 path=f"controllers.{name}", base_dir=self.base_dir)
+
+    def build_controller(self, name: str) -> Controller:
+        """A fresh controller ``name`` built from its options."""
+        options = dict(self.controllers[name])
+        ctype = options.pop("type")
+        return controller_factory(ctype, f"controllers.{name}.type")(options, self.context(name))
+
+    def build_controllers(self) -> dict[str, Controller]:
+        """Fresh instances of every controller of the scenario, in file order."""
+        return {name: self.build_controller(name) for name in self.controllers}
+
+    @classmethod
+    def from_dict(cls, data: Any, base_dir: str = ".") -> "Scenario":
+        """Validate a scenario document (see module docstring) and build it."""
+        doc = check_keys(data, "", _TOP_KEYS)
+        p = check_keys(doc.get("plant"), "plant", _PLANT_KEYS)
+        airspeed = number(p.get("airspeed", 12.5), "plant.airspeed", greater=0.0)
+        nonlinear = boolean(p.get("nonlinear", True), "plant.nonlinear")
+        params = PlantParameters.from_overrides(p.get("params") or {}, path="plant.params")
+        if not nonlinear:
+            params = params.linear()
+        dt = number(p.get("dt", 0.01), "plant.dt", greater=0.0, maximum=1.0)
+        flap_limit = number(p.get("flap_limit_deg", 15.0), "plant.flap_limit_deg", greater=0.0, allow_inf=True)
+        rate = p.get("flap_rate_limit_deg_s")
+        rate = None if rate is None else number(rate, "plant.flap_rate_limit_deg_s", greater=0.0)
+        plant = PlantConfig(airspeed, nonlinear, params, dt, flap_limit, rate)
+
+        s = check_keys(doc.get("initial_state"), "initial_state", _STATE_KEYS)
+        x0 = (number(s.get("plunge", 0.0), "initial_state.plunge"),
+              math.radians(number(s.get("pitch_deg", 0.0), "initial_state.pitch_deg")),
+              number(s.get("plunge_rate", 0.0), "initial_state.plunge_rate"),
+              math.radians(number(s.get("pitch_rate_deg_s", 0.0), "initial_state.pitch_rate_deg_s")))
+
+        duration = number(doc.get("duration", 10.0), "duration", greater=0.0)
+        if abs(duration / dt - round(duration / dt)) > 1e-6:
+            raise ConfigError(f"duration: {duration} s is not a whole number of steps of plant.dt = {dt} s")
+
+        reference: list[tuple[float, float]] = []
+        for i, item in enumerate(sequence(doc.get("reference", [{"t": 0.0, "pitch_deg": 0.0}]), "reference")):
+            entry = check_keys(item, f"reference.{i}", ("t", "pitch_deg"), ("t", "pitch_deg"))
+            t_i = number(entry["t"], f"reference.{i}.t", minimum=0.0)
+            if reference and t_i <= reference[-1][0]:
+                raise ConfigError(f"reference.{i}.t: times must increase strictly, got {t_i} after {reference[-1][0]}")
+            reference.append((t_i, math.radians(number(entry["pitch_deg"], f"reference.{i}.pitch_deg",
+                                                       minimum=-90.0, maximum=90.0))))
+
+        controllers_doc = check_keys(doc.get("controllers"), "controllers", list((doc.get("controllers") or {})))
+        controllers: dict[str, Mapping[str, Any]] = {}
+        for name, options in controllers_doc.items():
+            path = f"controllers.{name}"
+            if not isinstance(name, str) or not _NAME_RE.match(name):
+                raise ConfigError(f"{path}: controller names must match [A-Za-z][A-Za-z0-9_]* (they become ROS "
+                                  "topic names)")
+            if not isinstance(options, Mapping):
+                raise ConfigError(f"{path}: expected a mapping with a 'type' key, got {options!r}")
+            if "type" not in options:
+                raise ConfigError(f"{path}.type: missing required key (one of {', '.join(CONTROLLER_TYPES)})")
+            choice(options["type"], f"{path}.type", tuple(CONTROLLER_TYPES))
+            controllers[name] = dict(options)
+
+        def controller_name(value: Any, path: str) -> str | None:
+            if value is None:
+                return None
+            if value not in controllers:
+                known = ", ".join(controllers) or "none defined"
+                raise ConfigError(f"{path}: unknown controller {value!r} (controllers: {known}; null = open loop)")
+            return value
+
+        active = controller_name(doc.get("active"), "active")
+        switches: list[Switch] = []
+        for i, item in enumerate(sequence(doc.get("switches"), "switches")):
+            entry = check_keys(item, f"switches.{i}", ("t", "controller"), ("t", "controller"))
+            t_i = number(entry["t"], f"switches.{i}.t", minimum=0.0)
+            if t_i >= duration:
+                raise ConfigError(f"switches.{i}.t: {t_i} s is not before the end of the run ({duration} s)")
+            if switches and t_i <= switches[-1].t:
+                raise ConfigError(f"switches.{i}.t: times must increase strictly, got {t_i} after {switches[-1].t}")
+            switches.append(Switch(t_i, controller_name(entry["controller"], f"switches.{i}.controller")))
+        timing = choice(doc.get("timing", "lockstep"), "timing", TIMING_MODES)
+        name = doc.get("name", "") or ""
+        description = doc.get("description", "") or ""
+        for key, value in (("name", name), ("description", description)):
+            if not isinstance(value, str):
+                raise ConfigError(f"{key}: expected text, got {value!r}")
+
+        scenario = cls(plant, x0, duration, tuple(reference), controllers, active, tuple(switches), timing,
+                       name, description, os.path.abspath(base_dir), copy.deepcopy(dict(doc)))
+        # Build every controller once so that its options are refused now, not mid-run.
+        scenario.build_controllers()
+        return scenario
+
+
+def controller_factory(ctype: str, path: str):
+    """The factory registered for controller type ``ctype``."""
+    target = CONTROLLER_TYPES.get(ctype)
+    if target is None:
+        raise ConfigError(f"{path}: unknown controller type {ctype!r} (known: {', '.join(CONTROLLER_TYPES)})")
+    module_name, func = target.split(":")
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as exc:
+        raise ConfigError(f"{path}: controller type {ctype!r} is not available in this installation "
+                          f"({exc.name} missing)") from None
+    return getattr(module, func)
+
+
+# --------------------------------------------------------------------------- files and overrides
+def apply_override(doc: dict, assignment: str) -> None:
+    """Apply ``dotted.key=value`` (value parsed as YAML; list items by index) to ``doc`` in place."""
+    if "=" not in assignment:
+        raise ConfigError(f"--set {assignment!r}: expected dotted.key=value")
+    key, text = assignment.split("=", 1)
+    parts = key.strip().split(".")
+    if not key.strip() or any(not part for part in parts):
+        raise ConfigError(f"--set {assignment!r}: empty key")
+    try:
+        value = yaml.safe_load(text) if text.strip() else None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"--set {key}: value is not valid YAML: {exc}") from None
+    node: Any = doc
+    for depth, part in enumerate(parts):
+        here = ".".join(parts[: depth + 1])
+        last = depth == len(parts) - 1
+        if isinstance(node, list):
+            if not part.isdigit() or int(part) >= len(node):
+                raise ConfigError(f"--set {key}: {here}: no list item {part!r} (list has {len(node)} items)")
+            index = int(part)
+            if last:
+                node[index] = value
+            else:
+                node = node[index]
+        elif isinstance(node, dict):
+            if last:
+                node[part] = value
+            else:
+                if node.get(part) is None:
+                    node[part] = {}
+                node = node[part]
+        else:
+            raise ConfigError(f"--set {key}: {'.'.join(parts[:depth])} is a value, not a mapping or list")
+
+
+def load_document(path: str) -> dict:
+    """The YAML document of a scenario file (a mapping)."""
+    if not os.path.isfile(path):
+        raise ConfigError(f"scenario file not found: {path}")
+    try:
+        with open(path, encoding="utf-8") as fh:
+            doc = yaml.safe_load(fh)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
+    if doc is None:
+        doc = {}
+    if not isinstance(doc, dict):
+        raise ConfigError(f"{path}: a scenario must be a mapping at top level, got {type(doc).__name__}")
+    return doc
+
+
+def load_scenario(path: str, overrides: Sequence[str] = ()) -> Scenario:
+    """Read, override (``dotted.key=value`` strings) and validate a scenario file."""
+    doc = load_document(path)
+    for assignment in overrides:
+        apply_override(doc, assignment)
+    return Scenario.from_dict(doc, base_dir=os.path.dirname(os.path.abspath(path)))

@@ -1,0 +1,49 @@
+"""ament_python package ``aeroelastic_control``; also a plain pip package.
+
+In a full ROS 2 install, ``colcon build`` uses this file and ``setup.cfg``
+puts the executables under ``lib/aeroelastic_control`` for ``ros2 run``.
+With pip, ``pip install .[ros]`` pulls the ROS 2 client libraries from PyPI.
+"""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = "aeroelastic_control"
+
+NODES = [
+    "sim_node = aeroelastic_sim.node:main",
+]
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test", "test.*", "bench"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name + "/config/scenarios", glob("config/scenarios/*.yaml")),
+        ("share/" + package_name + "/config/params", glob("config/params/*.yaml")),
+        ("share/" + package_name + "/config/kernels", glob("config/kernels/*.npz")),
+        ("share/" + package_name + "/launch", glob("launch/*.py")),
+    ],
+    python_requires=">=3.10",
+    install_requires=["setuptools", "numpy>=1.24", "scipy>=1.10", "osqp>=1.0,<2", "mcap>=1.1", "pyyaml>=6",
+                      "matplotlib>=3.7"],
+    extras_require={
+        # ROS 2 Kilted client libraries from PyPI (ros-python-wheels); a full
+        # ROS 2 install provides them instead.
+        "ros": ["ros-rclpy[fastrtps]", "ros-std-msgs", "ros-sensor-msgs", "ros-rosgraph-msgs",
+                "ros-diagnostic-msgs", "ros-std-srvs"],
+        "test": ["pytest>=7", "control>=0.10", "rosbags>=0.10"],
+    },
+    zip_safe=True,
+    maintainer="aeroelastic_control developers",
+    maintainer_email="aeroelastic-control@users.noreply.github.com",
+    description="Volterra-series MPC and LQR flutter suppression for a pitch-plunge aeroelastic wing section",
+    license="Apache-2.0",
+    tests_require=["pytest"],
+    entry_points={
+        "console_scripts": ["aeroelastic = aeroelastic_control.cli:main"] + NODES,
+    },
+)

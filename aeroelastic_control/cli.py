@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from typing import Sequence
 
@@ -17,6 +18,8 @@ from aeroelastic_control.errors import ConfigError
 
 SUBCOMMAND_MODULES = (
     "aeroelastic_control.cli_core",
+    "lqr_baseline.cli",
+    "aeroelastic_control.cli_ros",
 )
 
 
@@ -27,7 +30,8 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="aeroelastic", description=__doc__.splitlines()[0])
+    parser = _Parser(prog="aeroelastic", description="Flutter suppression and pitch control of a pitch-plunge "
+                     "aeroelastic wing section: simulation, LQR and Volterra MPC, ROS 2 runs, bags, reports.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
     for name in SUBCOMMAND_MODULES:
@@ -46,6 +50,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"aeroelastic {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # Output piped into `head` and the like: the reader left, which is not an error of ours.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":

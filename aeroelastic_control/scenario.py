@@ -11,6 +11,8 @@ Keys (a contract other tools rely on: keys may be added, never renamed)::
     active: null                              # controller that starts; null = open loop (flap 0)
     switches: []                              # [{t: 5.0, controller: lqr}]
     timing: lockstep                          # lockstep | realtime (used by --ros runs)
+    fallback: null                            # the mux's watchdog fallback (--ros); null: lqr if defined,
+                                              # else the active controller
     name: ""                                  # optional free text
     description: ""
 
@@ -49,7 +51,7 @@ CONTROLLER_TYPES: dict[str, str] = {
 TIMING_MODES = ("lockstep", "realtime")
 _NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 _TOP_KEYS = ("plant", "initial_state", "duration", "reference", "controllers", "active", "switches", "timing",
-             "name", "description")
+             "fallback", "name", "description")
 _PLANT_KEYS = ("airspeed", "nonlinear", "params", "dt", "flap_limit_deg", "flap_rate_limit_deg_s")
 _STATE_KEYS = ("plunge", "pitch_deg", "plunge_rate", "pitch_rate_deg_s")
 
@@ -191,6 +193,8 @@ class Scenario:
     active: str | None
     switches: tuple[Switch, ...]
     timing: str = "lockstep"
+    fallback: str | None = None
+    """Controller the ROS mux falls back to when the active one fails (None: see :mod:`ros_runner`)."""
     name: str = ""
     description: str = ""
     base_dir: str = "."
@@ -280,7 +284,9 @@ class Scenario:
             reference.append((t_i, math.radians(number(entry["pitch_deg"], f"reference.{i}.pitch_deg",
                                                        minimum=-90.0, maximum=90.0))))
 
-        controllers_doc = check_keys(doc.get("controllers"), "controllers", list((doc.get("controllers") or {})))
+        controllers_doc = doc.get("controllers") or {}
+        if not isinstance(controllers_doc, Mapping):
+            raise ConfigError(f"controllers: expected a mapping of names to options, got {controllers_doc!r}")
         controllers: dict[str, Mapping[str, Any]] = {}
         for name, options in controllers_doc.items():
             path = f"controllers.{name}"
@@ -313,6 +319,7 @@ class Scenario:
                 raise ConfigError(f"switches.{i}.t: times must increase strictly, got {t_i} after {switches[-1].t}")
             switches.append(Switch(t_i, controller_name(entry["controller"], f"switches.{i}.controller")))
         timing = choice(doc.get("timing", "lockstep"), "timing", TIMING_MODES)
+        fallback = controller_name(doc.get("fallback"), "fallback")
         name = doc.get("name", "") or ""
         description = doc.get("description", "") or ""
         for key, value in (("name", name), ("description", description)):
@@ -320,7 +327,7 @@ class Scenario:
                 raise ConfigError(f"{key}: expected text, got {value!r}")
 
         scenario = cls(plant, x0, duration, tuple(reference), controllers, active, tuple(switches), timing,
-                       name, description, os.path.abspath(base_dir), copy.deepcopy(dict(doc)))
+                       fallback, name, description, os.path.abspath(base_dir), copy.deepcopy(dict(doc)))
         # Build every controller once so that its options are refused now, not mid-run.
         scenario.build_controllers()
         return scenario

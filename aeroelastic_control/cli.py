@@ -20,6 +20,8 @@ SUBCOMMAND_MODULES = (
     "aeroelastic_control.cli_core",
     "lqr_baseline.cli",
     "aeroelastic_control.cli_ros",
+    "aeroelastic_control.cli_bag",
+    "volterra_mpc.cli",
 )
 
 

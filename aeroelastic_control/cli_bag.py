@@ -112,7 +112,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
         except OSError as exc:
             raise ConfigError(f"--plot {args.plot}: cannot write the plot: {exc.strerror or exc}") from None
     if args.json:
-        print(json.dumps(_json_safe(metrics), indent=2))
+        print(json.dumps(json_safe(metrics), indent=2))
     else:
         print_analysis(metrics)
         if args.plot:
@@ -120,12 +120,12 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     return 0
 
 
-def _json_safe(value: Any) -> Any:
+def json_safe(value: Any) -> Any:
     """NaN and infinities as null: strict JSON for other tools."""
     if isinstance(value, float) and not math.isfinite(value):
         return None
     if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
+        return {k: json_safe(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_json_safe(v) for v in value]
+        return [json_safe(v) for v in value]
     return value

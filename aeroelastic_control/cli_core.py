@@ -26,6 +26,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="override a scenario key (value parsed as YAML; list items by index), repeatable")
     r.add_argument("--in-process", action="store_true",
                    help="run the plant and controller cores in this process (the default)")
+    r.add_argument("--ros", action="store_true",
+                   help="run every node as its own ROS 2 process over DDS, record a bag and analyse it")
+    r.add_argument("--out", metavar="BAGDIR", help="with --ros: bag directory to create (default runs/<name>_<time>)")
+    r.add_argument("--plot", metavar="OUT.png", help="with --ros: also write the analysis plot")
     r.add_argument("--json", action="store_true", help="print the metrics as JSON")
     r.add_argument("--trajectory", metavar="OUT.csv", help="write the trajectory as CSV")
     r.set_defaults(func=cmd_run)
@@ -95,15 +99,23 @@ def print_metrics(metrics: dict[str, Any], out=sys.stdout) -> None:
                   f"{_fmt(s['control_effort_deg']):>10}", file=out)
 
 
+def _progress(k: int, n: int) -> None:
+    print(f"\r{100 * k // max(n, 1):3d} % ({k}/{n} steps)", end="", file=sys.stderr, flush=True)
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from aeroelastic_control.runner import run_in_process
     from aeroelastic_control.scenario import load_scenario
 
+    if args.ros and args.in_process:
+        raise ConfigError("--ros and --in-process exclude each other")
+    if (args.out or args.plot) and not args.ros:
+        raise ConfigError("--out and --plot need --ros (an in-process run records no bag)")
+    if args.ros:
+        return cmd_run_ros(args)
     scenario = load_scenario(args.scenario, args.overrides)
     show = sys.stderr.isatty() and not args.json
-
-    def progress(k: int, n: int) -> None:
-        print(f"\r{100 * k // n:3d} % ({k}/{n} steps)", end="", file=sys.stderr, flush=True)
+    progress = _progress
 
     result = run_in_process(scenario, progress=progress if show else None)
     if show:
@@ -121,3 +133,42 @@ def cmd_run(args: argparse.Namespace) -> int:
         print("interrupted: metrics cover the steps run so far", file=sys.stderr)
         return 130
     return 0
+
+
+def cmd_run_ros(args: argparse.Namespace) -> int:
+    """``run --ros``: real processes, a bag, and the bag's analysis printed like an in-process run."""
+    from aeroelastic_control.analysis import analyze_bag, plot_run
+    from aeroelastic_control.ros_runner import RunFailed, run_ros
+    from aeroelastic_control.runner import write_trajectory_csv
+
+    show = sys.stderr.isatty() and not args.json
+    try:
+        ros = run_ros(args.scenario, args.overrides, out=args.out, progress=_progress if show else None)
+    except RunFailed as exc:
+        print(f"aeroelastic run: error: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        if show:
+            print(file=sys.stderr)
+    run = analyze_bag(ros.bag)
+    for problem in run.problems:
+        print(f"aeroelastic run: warning: {problem}", file=sys.stderr)
+    metrics = run.to_json()
+    metrics["wall_s"] = ros.wall_s
+    metrics["exit_codes"] = ros.exit_codes
+    metrics["warnings"] = ros.warnings
+    if args.trajectory:
+        write_trajectory_csv(run, args.trajectory)
+    if args.plot:
+        plot_run(run, args.plot)
+    if args.json:
+        from aeroelastic_control.cli_bag import json_safe
+
+        print(json.dumps(json_safe(metrics), indent=2))
+    else:
+        print_metrics(metrics)
+        print(f"fallbacks       {metrics['fallbacks']}")
+        print(f"bag             {ros.bag}")
+        if args.plot:
+            print(f"plot            {args.plot}")
+    return 130 if ros.interrupted else 0

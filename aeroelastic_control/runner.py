@@ -134,19 +134,26 @@ class RunResult:
         }
 
     def write_trajectory_csv(self, path: str) -> None:
-        """One row per state sample: the flap and controller of the step that follows it
-        (empty on the final sample, which no step follows)."""
-        with open(path, "w", newline="", encoding="utf-8") as fh:
-            w = csv.writer(fh)
-            w.writerow(["t", "plunge", "pitch_deg", "plunge_rate", "pitch_rate_deg_s", "flap_deg", "pitch_ref_deg",
-                        "controller"])
-            n = self.steps
-            for k in range(n + 1):
-                x = self.states[k]
-                flap = repr(math.degrees(self.flap[k])) if k < n else ""
-                ctrl = self.active[k] if k < n else ""
-                w.writerow([repr(float(self.t[k])), repr(float(x[0])), repr(math.degrees(x[1])), repr(float(x[2])),
-                            repr(math.degrees(x[3])), flap, repr(math.degrees(self.reference[k])), ctrl])
+        write_trajectory_csv(self, path)
+
+
+def write_trajectory_csv(run: Any, path: str) -> None:
+    """Trajectory CSV of a run (a :class:`RunResult`, or a run rebuilt from a bag).
+
+    One row per state sample: the flap and controller of the step that
+    follows it (empty on the final sample, which no step follows).
+    """
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(["t", "plunge", "pitch_deg", "plunge_rate", "pitch_rate_deg_s", "flap_deg", "pitch_ref_deg",
+                    "controller"])
+        n = len(run.flap)
+        for k in range(n + 1):
+            x = run.states[k]
+            flap = repr(math.degrees(run.flap[k])) if k < n else ""
+            ctrl = run.active[k] if k < n else ""
+            w.writerow([repr(float(run.t[k])), repr(float(x[0])), repr(math.degrees(x[1])), repr(float(x[2])),
+                        repr(math.degrees(x[3])), flap, repr(math.degrees(run.reference[k])), ctrl])
 
 
 def run_in_process(scenario: Scenario, *, progress: Callable[[int, int], None] | None = None) -> RunResult:

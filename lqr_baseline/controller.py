@@ -218,6 +218,27 @@ class LQRController(BaseController):
     # ------------------------------------------------------------------ loop
     def _reset(self, state: np.ndarray, t: float) -> None:
         self._z = 0.0
+        self._last_cmd: float | None = None
+        self._u_free = 0.0
+        self._dz = 0.0
+
+    def observe_applied(self, flap: float) -> None:
+        """Follow the flap actually applied; with LQI, track it (bumpless transfer).
+
+        When the applied flap is not what this controller commanded (it is in
+        hot standby behind another controller, or the actuator limited it
+        differently), the integral state is recomputed so that the last
+        command would have been the applied flap (conditioning, as in
+        bumpless PID transfer), then advanced by the last error. A switch to
+        this controller then starts from the flap in force, not from an
+        integral wound up against someone else's commands.
+        """
+        super().observe_applied(flap)
+        if not self.integral or self._last_cmd is None or not math.isfinite(flap):
+            return
+        k_i = self._k[4]
+        if flap != self._last_cmd and k_i != 0.0:
+            self._z = (self._u_free - flap) / k_i + self._dz
 
     def _steady(self, reference: float) -> tuple[float, float, float, float, float]:
         if reference != self._ss_key:
@@ -241,8 +262,11 @@ class LQRController(BaseController):
             lo, hi = max(lo, self.applied - step), min(hi, self.applied + step)
         beta = min(max(u, lo), hi)
         saturated = beta != u
+        self._last_cmd = beta
         if self.integral:
             dz = self.dt * (al - reference)
+            self._u_free = u + k[4] * self._z  # the command without the integral term
+            self._dz = dz
             # Conditional integration: skip the update when the command is held
             # at a limit and the update would push it further past that limit.
             push = -k[4] * dz

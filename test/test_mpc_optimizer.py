@@ -61,7 +61,7 @@ def test_osqp_version_is_the_pinned_api():
 def test_max_iter_failure_gives_no_point():
     H, g = random_problem(8)
     prob = NodalProblem(8, 15.0, node_step=1.0, hold=False,
-                        settings=SolverSettings(max_iter=1, eps_abs=1e-12, eps_rel=1e-12))
+                        settings=SolverSettings(max_iter=1, eps_abs=1e-12, eps_rel=1e-12, time_limit=10.0))
     sol = prob.solve_qp(H, g, 0.0)
     assert sol.status == "max_iter_reached"
     assert sol.z is None and not sol.usable
@@ -171,7 +171,7 @@ def test_gauss_newton_on_a_polynomial_residual():
 
 def test_gauss_newton_reports_a_failed_first_subproblem():
     n = 5
-    prob = NodalProblem(n, 5.0, settings=SolverSettings(max_iter=1, eps_abs=1e-12, eps_rel=1e-12))
+    prob = NodalProblem(n, 5.0, settings=SolverSettings(max_iter=1, eps_abs=1e-12, eps_rel=1e-12, time_limit=10.0))
     R = np.random.default_rng(0).normal(size=(10, n))
     sol = prob.solve_gauss_newton(lambda z: (R @ z + 10.0, R), 0.0, np.ones(n))
     assert not sol.usable and sol.status == "max_iter_reached"

@@ -593,6 +593,7 @@ class VolterraMPC(BaseController):
         self._idx = 0                           # next step of the plan to apply
         self._retry = False
         self._integral = 0.0                    # reference shift, deg
+        self._last_command: float | None = None  # what the last update returned, rad
         self.last_solution: Solution | None = None
         self.solves = 0
         self.failures = 0
@@ -639,7 +640,29 @@ class VolterraMPC(BaseController):
             u = min(max(u, self.applied - step), self.applied + step)
         return min(max(u, -c.flap_limit), c.flap_limit)
 
+    def observe_applied(self, flap: float) -> None:
+        """Follow the flap actually applied; in hot standby, stay ready to take over.
+
+        When the applied flap is not what this controller commanded, another
+        controller is in charge (or the actuator limited the command): the
+        current plan no longer describes the flap in force, so the next
+        update re-plans from the measured state and the applied flap, and the
+        integral's reference shift, which would otherwise wind up against
+        someone else's commands, restarts from 0. A switch to this controller
+        then starts from a fresh plan instead of a stale one.
+        """
+        super().observe_applied(flap)
+        last = self._last_command
+        if last is not None and math.isfinite(flap) and flap != last:
+            self._idx = self.config.control_steps  # re-plan at the next update
+            self._integral = 0.0
+
     def _compute(self, t: float, state: np.ndarray, reference: float) -> tuple[float, str, int, dict]:
+        beta, status, iterations, detail = self._compute_plan(t, state, reference)
+        self._last_command = beta
+        return beta, status, iterations, detail
+
+    def _compute_plan(self, t: float, state: np.ndarray, reference: float) -> tuple[float, str, int, dict]:
         c = self.config
         ref_deg = reference * DEG
         if c.integral:

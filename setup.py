@@ -13,6 +13,11 @@ package_name = "aeroelastic_control"
 
 NODES = [
     "sim_node = aeroelastic_sim.node:main",
+    "lqr_node = lqr_baseline.node:main",
+    "volterra_mpc_node = volterra_mpc.node:main",
+    "open_loop_node = aeroelastic_control.open_loop_node:main",
+    "flap_mux = aeroelastic_control.mux_node:main",
+    "recorder_node = aeroelastic_control.recorder_node:main",
 ]
 
 setup(

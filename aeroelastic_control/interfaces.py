@@ -52,6 +52,21 @@ CLOCK_TOPIC = "/clock"
 DIAGNOSTICS_TOPIC = "/diagnostics"
 """diagnostic_msgs/DiagnosticArray from every node."""
 
+SIM_NODE = "sim_node"
+"""Default name of the simulator node: its reset service is ``/sim_node/reset`` (std_srvs/Trigger),
+its parameter services ``/sim_node/set_parameters`` etc."""
+
+
+def sim_status_name(node_name: str = SIM_NODE) -> str:
+    """Name of the simulator's DiagnosticStatus on /diagnostics (``"<node name>: simulator"``).
+
+    Its key-values: ``phase`` (waiting, running, holding, finished, diverged), ``timing``,
+    ``t_sim_s``, ``step``, ``steps``, ``total_steps``, ``misses``, ``rejected_inputs``,
+    ``deadline_misses``, ``stale``, ``resets``, ``airspeed_m_s``, ``flap_applied_rad``.
+    """
+    return f"{node_name}: simulator"
+
+
 STATE_JOINTS: tuple[str, str] = ("plunge", "pitch")
 """Joint names of the state message, in the order the simulator publishes them."""
 FLAP_JOINTS: tuple[str] = ("flap",)

@@ -1,0 +1,295 @@
+"""One ROS adapter for every controller core: ``lqr_node``, ``volterra_mpc_node``, ``open_loop_node``.
+
+The node knows nothing about the controller it holds: it builds it through
+the scenario's controller factories (:data:`aeroelastic_control.scenario.CONTROLLER_TYPES`)
+and drives it through the :class:`~aeroelastic_control.controller.Controller`
+interface, exactly as the in-process runner does.
+
+Topics
+    subscribes ``/aeroelastic/state``, ``/aeroelastic/flap_applied`` and
+    ``/aeroelastic/pitch_ref`` (latched; 0 until one arrives); publishes
+    ``/controllers/<controller_name>/flap_cmd`` stamped with the state it
+    answers, and ``/diagnostics`` once per answered state (status name
+    ``controllers/<controller_name>``, keys ``stamp_ns``, ``solve_time_ms``,
+    ``status``, ``pitch_ref_rad`` (the reference this answer used), ``iterations``,
+    ``rejected_inputs``, ``steps``, ``not_ok``, ``command_rad``; the keys
+    :mod:`aeroelastic_control.analysis` reads).
+
+Hot standby
+    Every controller node answers every state, active or not, and before
+    answering state k it is told the flap actually applied over step k-1
+    (``observe_applied``), so an inactive controller follows the plant as if
+    it had been in charge and a switch to it is bumpless. State k is
+    answered only once the applied flap of step k-1 has arrived (or after
+    ``applied_wait_s`` without it, e.g. when replaying a bag that has none):
+    that ordering is what makes a ROS run equal the in-process one.
+
+Parameters
+    ``controller_name`` (topic name; default from the executable),
+    ``scenario`` + optional ``scenario_controller`` and ``scenario_overrides``
+    (``dotted.key=value`` strings, as ``aeroelastic run --set``): take the
+    plant and this controller's options from a scenario file (what
+    ``aeroelastic run --ros`` does); otherwise ``airspeed``, ``nonlinear``, ``dt``, ``flap_limit_deg``,
+    ``flap_rate_limit_deg_s`` (<= 0: none) and ``options.<key>`` (the
+    controller's scenario options, nested keys dotted, e.g.
+    ``options.qmax.pitch_deg``), loadable from a ``config/params/*.yaml`` file.
+    Any parameter change rebuilds and validates the controller in the
+    set-parameters callback; an invalid change is refused with the reason
+    (``airspeed`` alone is applied in place when the controller supports
+    ``set_airspeed``, keeping its state).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from typing import Any, Mapping
+
+import numpy as np
+import rclpy
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+from diagnostic_msgs.msg import DiagnosticArray
+
+from aeroelastic_control import interfaces as ifc
+from aeroelastic_control.controller import Controller
+from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.scenario import Scenario, load_scenario
+
+PLANT_PARAMETERS: dict[str, Any] = {
+    "airspeed": 12.5,
+    "nonlinear": True,
+    "dt": 0.01,
+    "flap_limit_deg": 15.0,
+    "flap_rate_limit_deg_s": 0.0,
+}
+
+
+def flatten_options(options: Mapping[str, Any], prefix: str = "options") -> dict[str, Any]:
+    """Scenario options as dotted ROS parameter names (``{'qmax': {'pitch_deg': 1}}`` -> ``options.qmax.pitch_deg``)."""
+    out: dict[str, Any] = {}
+    for key, value in options.items():
+        name = f"{prefix}.{key}"
+        if isinstance(value, Mapping):
+            out.update(flatten_options(value, name))
+        else:
+            out[name] = value
+    return out
+
+
+def unflatten_options(params: Mapping[str, Any], prefix: str = "options") -> dict[str, Any]:
+    """Inverse of :func:`flatten_options`; parameters not under ``prefix`` are ignored."""
+    out: dict[str, Any] = {}
+    for name, value in params.items():
+        if not name.startswith(prefix + "."):
+            continue
+        parts = name[len(prefix) + 1:].split(".")
+        node = out
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = value
+    return out
+
+
+def scenario_for(ctype: str, name: str, plant: Mapping[str, Any], options: Mapping[str, Any]) -> Scenario:
+    """A one-controller scenario from node parameters (validates everything)."""
+    rate = plant["flap_rate_limit_deg_s"]
+    doc = {
+        "plant": {"airspeed": plant["airspeed"], "nonlinear": plant["nonlinear"], "dt": plant["dt"],
+                  "flap_limit_deg": plant["flap_limit_deg"],
+                  "flap_rate_limit_deg_s": rate if rate and rate > 0 else None},
+        "duration": plant["dt"],
+        "controllers": {name: {"type": ctype, **options}},
+        "active": name,
+    }
+    return Scenario.from_dict(doc)
+
+
+class ControllerNode(Node):
+    """Generic controller node (see module docstring)."""
+
+    def __init__(self, ctype: str, default_name: str) -> None:
+        super().__init__(f"{default_name}_node", allow_undeclared_parameters=True,
+                         automatically_declare_parameters_from_overrides=True)
+        self.ctype = ctype
+        self._declare("controller_name", default_name)
+        self._declare("scenario", "")
+        self._declare("scenario_controller", "")
+        self._declare("scenario_overrides", [""])
+        self._declare("applied_wait_s", 0.05)
+        for key, value in PLANT_PARAMETERS.items():
+            self._declare(key, value)
+        self.controller_name = self.get_parameter("controller_name").value
+        ifc.controller_cmd_topic(self.controller_name)  # validates the name
+        self.controller, self.scenario = self._build(self._current_parameters())
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self.reference = 0.0
+        self.applied: dict[int, float] = {}
+        self.pending: tuple[int, np.ndarray, float] | None = None
+        self.last_step: int | None = None
+        self.steps = 0
+        self.rejected = 0
+        self.not_ok = 0
+        self.clock: ifc.StepClock = ifc.StepClock.from_seconds(self.scenario.plant.dt)
+        self.cmd_pub = self.create_publisher(JointState, ifc.controller_cmd_topic(self.controller_name),
+                                             ifc.COMMAND_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, ifc.DIAGNOSTICS_TOPIC, ifc.DIAGNOSTICS_QOS)
+        # The reference first: when a new reference and a state are ready in the same wake-up,
+        # the executor takes subscriptions in creation order, and the state must see the new reference.
+        self.create_subscription(Float64, ifc.PITCH_REF_TOPIC, self._on_reference, ifc.LATCHED_QOS)
+        self.create_subscription(JointState, ifc.FLAP_APPLIED_TOPIC, self._on_applied, ifc.STATE_QOS)
+        self.create_subscription(JointState, ifc.STATE_TOPIC, self._on_state, ifc.STATE_QOS)
+        self.create_timer(0.01, self._on_timer)
+        self.get_logger().info(f"{ctype} controller '{self.controller_name}' ready, publishing on "
+                               f"{ifc.controller_cmd_topic(self.controller_name)}")
+
+    # ------------------------------------------------------------------ parameters
+    def _declare(self, name: str, default: Any) -> None:
+        if not self.has_parameter(name):
+            self.declare_parameter(name, default)
+
+    def _current_parameters(self) -> dict[str, Any]:
+        return {name: p.value for name, p in self._parameters.items()}
+
+    def _build(self, params: Mapping[str, Any]) -> tuple[Controller, Scenario]:
+        scenario_file = params.get("scenario") or ""
+        if scenario_file:
+            overrides = [o for o in (params.get("scenario_overrides") or []) if o]
+            scenario = load_scenario(scenario_file, overrides)
+            entry = params.get("scenario_controller") or params["controller_name"]
+            if entry not in scenario.controllers:
+                raise ConfigError(f"parameter 'scenario_controller': {entry!r} is not a controller of "
+                                  f"{scenario_file} (has: {', '.join(scenario.controllers)})")
+            if scenario.controllers[entry]["type"] != self.ctype:
+                raise ConfigError(f"parameter 'scenario_controller': {entry!r} in {scenario_file} is of type "
+                                  f"{scenario.controllers[entry]['type']!r}, this node runs {self.ctype!r}")
+            return scenario.build_controller(entry), scenario
+        plant = {key: params[key] for key in PLANT_PARAMETERS}
+        options = unflatten_options(params)
+        name = params["controller_name"]
+        scenario = scenario_for(self.ctype, name, plant, options)
+        return scenario.build_controller(name), scenario
+
+    def _on_set_parameters(self, changes: list[Parameter]) -> SetParametersResult:
+        params = self._current_parameters()
+        for p in changes:
+            params[p.name] = p.value
+        names = {p.name for p in changes}
+        if "controller_name" in names or "dt" in names:
+            return SetParametersResult(successful=False,
+                                       reason="controller_name and dt cannot change while the node runs")
+        try:
+            if names == {"airspeed"} and hasattr(self.controller, "set_airspeed"):
+                self.controller.set_airspeed(float(params["airspeed"]))
+                return SetParametersResult(successful=True)
+            controller, scenario = self._build(params)
+        except (ConfigError, ValueError, TypeError) as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        # A rebuilt controller starts from the last state seen, following the applied flap.
+        if self.pending is None and self.last_step is not None and hasattr(self, "_last_state"):
+            controller.reset(self._last_state, self.clock.time(self.last_step))
+            controller.observe_applied(self.controller.applied if hasattr(self.controller, "applied") else 0.0)
+        self.controller, self.scenario = controller, scenario
+        self.get_logger().info(f"parameters {sorted(names)} changed: controller rebuilt")
+        return SetParametersResult(successful=True)
+
+    # ------------------------------------------------------------------ inputs
+    def _on_reference(self, msg: Float64) -> None:
+        decoded = ifc.pitch_ref_from_msg(msg)
+        if decoded.ok:
+            self.reference = decoded.value
+        else:
+            self.rejected += 1
+            self.get_logger().warn(f"rejected pitch reference: {decoded.reason}")
+
+    def _on_applied(self, msg: JointState) -> None:
+        decoded = ifc.flap_from_msg(msg)
+        if not decoded.ok:
+            self.rejected += 1
+            return
+        step = self.clock.step_of(decoded.stamp_ns)
+        if step is not None:
+            self.applied[step] = decoded.value
+        self._try_answer(force=False)
+
+    def _on_state(self, msg: JointState) -> None:
+        decoded = ifc.state_from_msg(msg)
+        step = self.clock.step_of(decoded.stamp_ns)
+        if not decoded.ok or step is None:
+            self.rejected += 1
+            self.get_logger().warn(f"rejected state: {decoded.reason or 'stamp is not a whole step'}")
+            return
+        if self.pending is not None:
+            self._try_answer(force=True)  # a newer state: answer the old one with what we have
+        self.pending = (step, decoded.value, time.monotonic())
+        self._try_answer(force=False)
+
+    def _on_timer(self) -> None:
+        if self.pending is not None and time.monotonic() - self.pending[2] > self.get_parameter(
+                "applied_wait_s").value:
+            self._try_answer(force=True)
+
+    # ------------------------------------------------------------------ the control step
+    def _try_answer(self, force: bool) -> None:
+        if self.pending is None:
+            return
+        step, x, _ = self.pending
+        fresh = self.last_step is None or step <= self.last_step
+        if fresh:
+            # First state, or the simulator was reset (time went back): restart the controller.
+            self.controller.reset(x, self.clock.time(step))
+        else:
+            previous = step - 1
+            if previous not in self.applied and not force:
+                return  # wait for the flap applied over the previous step (deterministic hot standby)
+            if previous in self.applied:
+                self.controller.observe_applied(self.applied[previous])
+        self.pending = None
+        for s in [s for s in self.applied if s < step]:
+            del self.applied[s]
+        beta = self.controller.update(self.clock.time(step), x, self.reference)
+        info = self.controller.last_solve
+        self.last_step = step
+        self._last_state = x
+        self.steps += 1
+        if not info.ok:
+            self.not_ok += 1
+        stamp = self.clock.ns(step)
+        self.cmd_pub.publish(ifc.flap_to_msg(beta, stamp))
+        level = ifc.OK if info.ok else ifc.WARN
+        solve_ms = info.time_s * 1e3 if info.time_s is not None else math.nan
+        values = {"stamp_ns": stamp, "solve_time_ms": solve_ms, "status": info.status,
+                  "pitch_ref_rad": self.reference,
+                  "iterations": info.iterations, "rejected_inputs": self.rejected, "steps": self.steps,
+                  "not_ok": self.not_ok, "command_rad": beta}
+        status = ifc.diagnostic_status(f"controllers/{self.controller_name}", info.status, values, level=level)
+        self.diag_pub.publish(ifc.diagnostic_array([status], stamp))
+
+
+def run(ctype: str, default_name: str, args: list[str] | None = None) -> int:
+    """Entry point shared by the controller executables."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        try:
+            node = ControllerNode(ctype, default_name)
+        except ConfigError as exc:
+            print(f"{default_name}_node: error: {exc}", file=sys.stderr)
+            return 2
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.try_shutdown()
+    return 0
+
+

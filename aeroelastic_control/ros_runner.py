@@ -1,0 +1,385 @@
+"""``aeroelastic run --ros``: the same scenario file, as real ROS 2 processes over DDS.
+
+Every node runs as its own process: ``sim_node``, one controller node per
+scenario controller (``lqr_node``, ``volterra_mpc_node``, ``open_loop_node``),
+``flap_mux`` and ``recorder_node``. Each node reads the same scenario file
+(and the same ``--set`` overrides) through its ``scenario`` parameter, so
+the configuration cannot differ from an in-process run.
+
+Lockstep determinism
+    The simulator steps only when the answer to the current state arrives,
+    and each controller answers state k only after it has seen the flap
+    applied over step k-1, so the loop is the in-process loop, distributed.
+    Timed events (controller switches, reference changes) must take effect
+    exactly at their step: the runner gives the simulator the event steps as
+    ``hold_at_steps``; the simulator stops before publishing such a state,
+    the runner then switches through the mux's parameter service (exactly as
+    ``ros2 param set /flap_mux active_controller ...`` does) and/or publishes
+    the new reference (waiting until every subscriber acknowledged it), and
+    resumes the simulator with its ``~/resume`` service. In ``realtime``
+    timing the same events are applied when the first state at or after
+    their time arrives (best effort, like a user at a console).
+
+Shutdown
+    When the simulator has run ``duration`` it exits by itself; the runner
+    then stops the recorder with SIGINT (which closes the bag cleanly) and
+    the other nodes likewise, killing any that do not exit within a few
+    seconds. On Ctrl-C or when the simulator, the mux or the recorder dies,
+    everything is stopped the same way and what was recorded is analysed. A
+    controller process that dies is not fatal: the mux's watchdog falls back.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Sequence
+
+from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.scenario import Scenario, load_scenario
+
+#: Module run with ``python -m`` per controller type (the same code as its console script).
+CONTROLLER_MODULES = {
+    "lqr": "lqr_baseline.node",
+    "volterra_mpc": "volterra_mpc.node",
+    "open_loop": "aeroelastic_control.open_loop_node",
+}
+SIM_MODULE = "aeroelastic_sim.node"
+MUX_MODULE = "aeroelastic_control.mux_node"
+RECORDER_MODULE = "aeroelastic_control.recorder_node"
+
+
+class RunFailed(RuntimeError):
+    """A node the run cannot do without died, or the run could not start."""
+
+
+@dataclass
+class NodeProcess:
+    """One child process and its log file."""
+
+    name: str
+    argv: list[str]
+    log_path: str
+    essential: bool
+    proc: subprocess.Popen | None = None
+    _log: Any = None
+
+    def start(self, env: dict[str, str]) -> None:
+        self._log = open(self.log_path, "w", encoding="utf-8")
+        # A new process group: Ctrl-C in the terminal reaches the runner only,
+        # which then stops the children in order (recorder last to lose data).
+        self.proc = subprocess.Popen(self.argv, stdout=self._log, stderr=subprocess.STDOUT, env=env,
+                                     stdin=subprocess.DEVNULL, start_new_session=True)
+
+    def alive(self) -> bool:
+        return self.proc is not None and self.proc.poll() is None
+
+    def stop(self, timeout: float = 5.0) -> int | None:
+        """SIGINT, then SIGKILL after ``timeout`` s; returns the exit code."""
+        if self.proc is None:
+            return None
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5.0)
+        if self._log is not None:
+            self._log.close()
+            self._log = None
+        return self.proc.returncode
+
+    def tail(self, lines: int = 8) -> str:
+        try:
+            with open(self.log_path, encoding="utf-8", errors="replace") as fh:
+                return "".join(fh.readlines()[-lines:])
+        except OSError:
+            return ""
+
+
+def ros_args(params: dict[str, Any]) -> list[str]:
+    """``--ros-args -p name:=value ...`` for plain parameter values (YAML syntax)."""
+    import yaml
+
+    out = ["--ros-args"]
+    for name, value in params.items():
+        text = yaml.safe_dump(value, default_flow_style=True, width=10_000).strip()
+        if text.endswith("\n..."):
+            text = text[: -4].strip()
+        if text.endswith("..."):
+            text = text[:-3].strip()
+        out += ["-p", f"{name}:={text}"]
+    return out
+
+
+def event_steps(scenario: Scenario) -> list[int]:
+    """Steps (> 0) at which a switch or a reference change takes effect."""
+    steps = {scenario.step_of(s.t) for s in scenario.switches}
+    steps |= {scenario.step_of(t) for t, _ in scenario.reference}
+    return sorted(k for k in steps if 0 < k < scenario.steps)
+
+
+def fallback_of(scenario: Scenario) -> str:
+    """The mux's fallback: the scenario's ``fallback``, else ``lqr`` if defined, else the active controller."""
+    if scenario.fallback is not None:
+        return scenario.fallback
+    return "lqr" if "lqr" in scenario.controllers else scenario.active  # type: ignore[return-value]
+
+
+@dataclass
+class RosRun:
+    """Result of a ROS run: the bag and the processes' exit codes."""
+
+    bag: str
+    exit_codes: dict[str, int | None]
+    interrupted: bool
+    wall_s: float
+    log_dir: str
+    warnings: list[str] = field(default_factory=list)
+
+
+def run_ros(scenario_path: str, overrides: Sequence[str] = (), *, out: str | None = None,
+            progress: Callable[[int, int], None] | None = None, start_timeout_s: float = 60.0,
+            log: Callable[[str], None] = lambda s: print(s, file=sys.stderr)) -> RosRun:
+    """Run a scenario file as ROS processes and record it; returns where the bag is.
+
+    Raises :class:`ConfigError` for a bad scenario (before anything starts) and
+    :class:`RunFailed` when an essential node dies or the run cannot start.
+    """
+    scenario = load_scenario(scenario_path, overrides)
+    if scenario.active is None or not scenario.controllers:
+        raise ConfigError("active: a --ros run needs an active controller (the mux forwards a controller's "
+                          "commands); use an open_loop controller for open-loop runs")
+    scenario_path = os.path.abspath(scenario_path)
+    if out is None:
+        stem = scenario.name or os.path.splitext(os.path.basename(scenario_path))[0]
+        out = os.path.abspath(f"runs/{stem}_{time.strftime('%Y%m%d_%H%M%S')}")
+    out = os.path.abspath(out)
+    if os.path.exists(out):
+        raise ConfigError(f"--out: {out} already exists; the recorder never overwrites a bag")
+    os.makedirs(os.path.dirname(out), exist_ok=True)
+    log_dir = tempfile.mkdtemp(prefix="aeroelastic_run_logs_")
+
+    import rclpy
+
+    common = {"scenario": scenario_path, "scenario_overrides": list(overrides) or [""]}
+    holds = event_steps(scenario) if scenario.timing == "lockstep" else []
+    n_controllers = len(scenario.controllers)
+    procs: list[NodeProcess] = []
+    py = sys.executable
+
+    def add(name: str, module: str, params: dict[str, Any], essential: bool) -> None:
+        argv = [py, "-m", module] + ros_args(params) + ["-r", f"__node:={name}"]
+        procs.append(NodeProcess(name, argv, os.path.join(log_dir, f"{name}.log"), essential))
+
+    add("recorder_node", RECORDER_MODULE, {"output": out, "expected_controllers": list(scenario.controllers)}, True)
+    for name, options in scenario.controllers.items():
+        add(f"{name}_controller", CONTROLLER_MODULES[options["type"]], dict(common, controller_name=name), False)
+    add("flap_mux", MUX_MODULE, {"controllers": list(scenario.controllers), "active_controller": scenario.active,
+                                 "fallback_controller": fallback_of(scenario)}, True)
+    # State subscribers to wait for: every controller, the mux, the recorder and this runner.
+    add("sim_node", SIM_MODULE, dict(common, min_state_subscribers=n_controllers + 3, min_command_publishers=1,
+                                     exit_on_finish=True, hold_at_steps=holds or [-1]), True)
+
+    env = dict(os.environ)
+    wall0 = time.monotonic()
+    interrupted = False
+    warnings: list[str] = []
+    rclpy.init(args=[])
+    runner = RunnerNode(scenario)
+    try:
+        runner.publish_reference(scenario.reference_at(0.0))
+        for p in procs[:-1]:
+            p.start(env)
+        runner.wait_until_ready(list(scenario.controllers), start_timeout_s, procs)
+        procs[-1].start(env)
+        sim = procs[-1]
+        n = scenario.steps
+        pending = list(holds)
+        last_reported = -1
+        while True:
+            runner.spin_once(0.01)
+            for p in procs:
+                if p.proc is not None and not p.alive() and p is not sim and p.essential:
+                    raise RunFailed(f"{p.name} died (exit code {p.proc.returncode}):\n{p.tail()}")
+                if p.proc is not None and not p.alive() and not p.essential and p.name not in runner.dead:
+                    runner.dead.add(p.name)
+                    msg = f"{p.name} exited (code {p.proc.returncode}); the mux falls back"
+                    warnings.append(msg)
+                    log(f"warning: {msg}")
+            if pending and runner.applied_through >= pending[0] - 1:
+                runner.apply_events_at(pending.pop(0))
+            if scenario.timing == "realtime":
+                runner.apply_realtime_events()
+            if progress is not None and runner.last_state_step != last_reported:
+                last_reported = runner.last_state_step
+                progress(max(last_reported, 0), n)
+            if not sim.alive():
+                if sim.proc.returncode != 0:
+                    raise RunFailed(f"sim_node died (exit code {sim.proc.returncode}):\n{sim.tail()}")
+                break
+        # Let the recorder take the last samples before it is stopped.
+        runner.wait_for_recorder(n, 3.0)
+    except KeyboardInterrupt:
+        interrupted = True
+        log("interrupted: stopping the nodes and closing the bag")
+    finally:
+        # Stop in an order that loses nothing: the simulator first (no new
+        # samples), then controllers and mux, the recorder last (closes the bag).
+        codes: dict[str, int | None] = {}
+        for p in [procs[-1]] + procs[1:-1] + [procs[0]]:
+            codes[p.name] = p.stop()
+        runner.destroy_node()
+        rclpy.try_shutdown()
+    return RosRun(out, codes, interrupted, time.monotonic() - wall0, log_dir, warnings)
+
+
+# --------------------------------------------------------------------------- the runner's own node
+def _runner_node_class():
+    """The coordinating node, defined lazily so that importing this module needs no ROS."""
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+    from rclpy.duration import Duration
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
+    from std_srvs.srv import Trigger
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from aeroelastic_control import interfaces as ifc
+
+    class RunnerNode(Node):
+        """Publishes the reference, applies timed events and follows the run's progress."""
+
+        def __init__(self, scenario: Scenario) -> None:
+            super().__init__("aeroelastic_run")
+            self.scenario = scenario
+            self.clock = ifc.StepClock.from_seconds(scenario.plant.dt)
+            self.last_state_step = -1
+            self.applied_through = -1
+            self.recorded_states = 0
+            self.dead: set[str] = set()
+            self._done_realtime: set[int] = set()
+            self.ref_pub = self.create_publisher(Float64, ifc.PITCH_REF_TOPIC, ifc.LATCHED_QOS)
+            self.create_subscription(JointState, ifc.STATE_TOPIC, self._on_state, ifc.STATE_QOS)
+            self.create_subscription(JointState, ifc.FLAP_APPLIED_TOPIC, self._on_applied, ifc.STATE_QOS)
+            self.create_subscription(DiagnosticArray, ifc.DIAGNOSTICS_TOPIC, self._on_diagnostics,
+                                     ifc.DIAGNOSTICS_QOS)
+            self.mux_params = AsyncParameterClient(self, "flap_mux")
+            self.resume = self.create_client(Trigger, "/sim_node/resume")
+
+        def spin_once(self, timeout: float) -> None:
+            import rclpy
+
+            rclpy.spin_once(self, timeout_sec=timeout)
+
+        def _wait(self, future, timeout: float, what: str):
+            import rclpy
+
+            rclpy.spin_until_future_complete(self, future, timeout_sec=timeout)
+            if not future.done():
+                raise RunFailed(f"{what}: no answer within {timeout} s")
+            return future.result()
+
+        def _on_state(self, msg) -> None:
+            step = self.clock.step_of(ifc.stamp_to_ns(msg.header.stamp))
+            if step is not None:
+                self.last_state_step = step
+
+        def _on_applied(self, msg) -> None:
+            step = self.clock.step_of(ifc.stamp_to_ns(msg.header.stamp))
+            if step is not None:
+                self.applied_through = max(self.applied_through, step)
+
+        def _on_diagnostics(self, msg) -> None:
+            for status in msg.status:
+                if status.name == "recorder_node":
+                    values = ifc.diagnostic_values(status)
+                    self.recorded_states = int(values.get("state_messages", 0) or 0)
+
+        def publish_reference(self, value: float) -> None:
+            self.ref_pub.publish(ifc.pitch_ref_msg(value))
+
+        def wait_until_ready(self, controllers: list[str], timeout: float, procs: list[NodeProcess]) -> None:
+            """Until every controller's candidates reach the mux and the recorder, and the mux's services are up."""
+            deadline = time.monotonic() + timeout
+            while True:
+                missing = []
+                for name in controllers:
+                    topic = ifc.controller_cmd_topic(name)
+                    if self.count_publishers(topic) < 1 or self.count_subscribers(topic) < 2:
+                        missing.append(f"{name} controller")
+                if self.count_publishers(ifc.FLAP_CMD_TOPIC) < 1:
+                    missing.append("flap_mux")
+                if self.count_subscribers(ifc.FLAP_APPLIED_TOPIC) < len(controllers) + 1:
+                    missing.append("recorder")
+                if not missing and self.mux_params.services_are_ready():
+                    return
+                for p in procs:
+                    if p.proc is not None and not p.alive():
+                        raise RunFailed(f"{p.name} exited during start-up (code {p.proc.returncode}):\n{p.tail()}")
+                if time.monotonic() > deadline:
+                    raise RunFailed(f"nodes not ready after {timeout} s: {', '.join(missing) or 'mux services'}")
+                self.spin_once(0.05)
+
+        def _switch(self, controller: str) -> None:
+            future = self.mux_params.set_parameters([Parameter("active_controller", Parameter.Type.STRING,
+                                                               controller)])
+            result = self._wait(future, 5.0, "flap_mux set_parameters")
+            if not result.results[0].successful:
+                raise RunFailed(f"flap_mux refused the switch to {controller!r}: {result.results[0].reason}")
+
+        def _events_at(self, k: int) -> tuple[list[float], list[str | None]]:
+            refs = [r for t, r in self.scenario.reference if self.scenario.step_of(t) == k]
+            switches = [s.controller for s in self.scenario.switches if self.scenario.step_of(s.t) == k]
+            return refs, switches
+
+        def _apply(self, k: int, wait_acked: bool) -> None:
+            refs, switches = self._events_at(k)
+            for value in refs:
+                self.publish_reference(value)
+                if wait_acked:
+                    self.ref_pub.wait_for_all_acked(Duration(seconds=2.0))
+            for controller in switches:
+                if controller is None:
+                    raise RunFailed("a switch to open loop (null) is not possible through the mux; "
+                                    "use an open_loop controller")
+                self._switch(controller)
+
+        def apply_events_at(self, k: int) -> None:
+            """Lockstep: the simulator holds before state k; apply its events, then resume it."""
+            self._apply(k, wait_acked=True)
+            if not self.resume.wait_for_service(timeout_sec=5.0):
+                raise RunFailed("sim_node's ~/resume service is not available")
+            deadline = time.monotonic() + 10.0
+            while True:
+                result = self._wait(self.resume.call_async(Trigger.Request()), 5.0, "sim_node resume")
+                if result.success:
+                    return
+                if time.monotonic() > deadline:
+                    raise RunFailed(f"sim_node did not hold at step {k}: {result.message}")
+                self.spin_once(0.002)
+
+        def apply_realtime_events(self) -> None:
+            for k in event_steps(self.scenario):
+                if k not in self._done_realtime and self.last_state_step >= k - 1:
+                    self._done_realtime.add(k)
+                    self._apply(k, wait_acked=False)
+
+        def wait_for_recorder(self, n_steps: int, timeout: float) -> None:
+            deadline = time.monotonic() + timeout
+            while self.recorded_states < n_steps + 1 and time.monotonic() < deadline:
+                self.spin_once(0.05)
+
+    return RunnerNode
+
+
+def RunnerNode(scenario: Scenario):  # noqa: N802 - a factory standing in for the lazily defined class
+    return _runner_node_class()(scenario)

@@ -1,0 +1,311 @@
+"""sim_node: the topic contract helpers, its configuration, and end to end over DDS.
+
+The ``slow`` tests start ``sim_node`` as its own process and drive it from a
+second process (``test/ros_driver.py``) over Fast DDS, in the ROS domain the
+session's conftest reserved. The reference for every trajectory is the
+in-process :class:`Simulator` stepped with the same law (``ros_driver.flap_law``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import signal
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from aeroelastic_control import interfaces as ifc
+from aeroelastic_control.errors import ConfigError
+from aeroelastic_sim.node import SimNodeConfig, validate_runtime_change
+from ros_driver import flap_law
+
+TEST_DIR = Path(__file__).resolve().parent
+DRIVER = TEST_DIR / "ros_driver.py"
+DT_NS = 10_000_000
+
+
+# --------------------------------------------------------------------------- helpers
+
+def reference(n_steps: int, *, airspeed: float = 12.5, inject: dict[int, float] | None = None,
+              airspeed_at: dict[int, float] | None = None, **params) -> tuple[np.ndarray, np.ndarray]:
+    """In-process run of the node's simulator with the driver's law.
+
+    Returns states (n+1, 4) and applied flap (n,). ``inject`` maps a step to
+    the bad value the driver sends there (the simulator holds the last valid
+    command, which ``Simulator.step(nan)`` does too); ``airspeed_at`` maps a
+    step to an airspeed set just before it.
+    """
+    sim = SimNodeConfig.from_parameters({"airspeed": airspeed, **params}).make_simulator()
+    states, applied = [sim.state], []
+    for k in range(n_steps):
+        if airspeed_at and k in airspeed_at:
+            sim.set_airspeed(airspeed_at[k])
+        command = inject[k] if inject and k in inject else flap_law(k, sim.state)
+        applied.append(sim.step(command))
+        states.append(sim.state)
+    return np.array(states), np.array(applied)
+
+
+def sim_args(**params) -> list[str]:
+    """``--ros-args -p name:=value ...`` for sim_node (bools lower-case, as YAML wants)."""
+    args = ["--ros-args"]
+    for name, value in params.items():
+        text = str(value).lower() if isinstance(value, bool) else str(value)
+        args += ["-p", f"{name}:={text}"]
+    return args
+
+
+def drive(ros_process, tmp_path: Path, plan: list[dict], name: str = "driver", timeout: float = 30.0) -> dict:
+    """Run the driver with ``plan`` to completion and return its result JSON."""
+    out = tmp_path / f"{name}.json"
+    p = ros_process(DRIVER, "--out", str(out), "--plan", json.dumps(plan), name=name)
+    rc = p.wait(timeout)
+    result = json.loads(out.read_text()) if out.exists() else {"error": "no result file"}
+    assert rc == 0 and result["error"] is None, f"driver failed: {result['error']}\n{p.output}"
+    return result
+
+
+def states_of(result: dict) -> tuple[np.ndarray, np.ndarray]:
+    """Stamps (ns, int) and states (n, 4) the driver received."""
+    rows = result["states"]
+    return np.array([r[0] for r in rows], dtype=np.int64), np.array([r[1:] for r in rows])
+
+
+# --------------------------------------------------------------------------- interfaces (fast)
+
+def test_stamps_are_exact_multiples_of_dt():
+    clock = ifc.StepClock.from_seconds(0.01)
+    assert clock.dt_ns == DT_NS and clock.dt == 0.01
+    for k in (0, 1, 7, 99, 100, 1000, 123_456, 10**7):
+        stamp = clock.stamp(k)
+        assert ifc.stamp_to_ns(stamp) == k * DT_NS
+        assert clock.step_of(stamp) == k
+    assert clock.step_of(DT_NS + 1) is None
+    assert clock.steps_in(10.0) == 1000
+    with pytest.raises(ConfigError, match="whole number of nanoseconds"):
+        ifc.seconds_to_ns(1.5e-10)
+    with pytest.raises(ConfigError, match="whole number of steps"):
+        clock.steps_in(0.015)
+    with pytest.raises(ConfigError, match="dt must be finite"):
+        ifc.seconds_to_ns(math.nan)
+
+
+def test_state_and_flap_round_trip_and_rejections():
+    x = [0.001, -0.05, 0.2, 1.5]
+    d = ifc.state_from_msg(ifc.state_to_msg(x, 30 * DT_NS))
+    assert d.ok and d.stamp_ns == 30 * DT_NS and d.value.tolist() == x
+    swapped = ifc.state_to_msg(x, 0)
+    swapped.name, swapped.position, swapped.velocity = ["pitch", "plunge"], [x[1], x[0]], [x[3], x[2]]
+    assert ifc.state_from_msg(swapped).value.tolist() == x  # names, not order, identify joints
+
+    f = ifc.flap_from_msg(ifc.flap_to_msg(0.1, 5 * DT_NS))
+    assert f.ok and f.value == 0.1 and f.stamp_ns == 5 * DT_NS
+
+    cases = {"names": ("aileron", None), "nan": ("flap", math.nan), "inf": ("flap", -math.inf)}
+    for what, (joint, value) in cases.items():
+        msg = ifc.flap_to_msg(0.0 if value is None else value, 7 * DT_NS)
+        msg.name = [joint]
+        d = ifc.flap_from_msg(msg)
+        assert not d.ok and d.value is None and d.stamp_ns == 7 * DT_NS, what
+    msg = ifc.flap_to_msg(0.0, 0)
+    msg.position = [0.0, 0.1]
+    assert "must have 1 values" in ifc.flap_from_msg(msg).reason
+    bad_state = ifc.state_to_msg(x, 0)
+    bad_state.velocity = [0.0]
+    assert "velocity must have 2 values" in ifc.state_from_msg(bad_state).reason
+    assert "joint names must be" in ifc.flap_from_msg(ifc.state_to_msg(x, 0)).reason
+
+
+def test_diagnostics_helper_keeps_values_exact():
+    status = ifc.diagnostic_status("sim_node: simulator", "running", {"steps": 3, "t": 0.1, "ok": True},
+                                   level=ifc.WARN)
+    array = ifc.diagnostic_array([status], 5)
+    found = ifc.find_status(array, "sim_node: simulator")
+    assert found.level == ifc.WARN
+    assert ifc.diagnostic_values(found) == {"steps": "3", "t": "0.1", "ok": "true"}
+    assert float(ifc.diagnostic_values(found)["t"]) == 0.1
+
+
+def test_controller_topic_names():
+    assert ifc.controller_cmd_topic("lqr") == "/controllers/lqr/flap_cmd"
+    with pytest.raises(ConfigError, match="ROS name token"):
+        ifc.controller_cmd_topic("bad name")
+
+
+@pytest.mark.parametrize("name, value, match", [
+    ("airspeed", 0.0, "airspeed"),
+    ("airspeed", "fast", "airspeed"),
+    ("dt", 0.0, "'dt'"),
+    ("timing", "fast", "'timing'"),
+    ("initial_state", [0.0, 0.1], "'initial_state'"),
+    ("initial_state", [0.0, math.nan, 0.0, 0.0], "'initial_state'"),
+    ("flap_limit_deg", -1.0, "'flap_limit_deg'"),
+    ("duration_s", 0.015, "'duration_s'"),
+    ("substeps", 0, "'substeps'"),
+    ("nonlinear", "yes", "'nonlinear'"),
+    ("lockstep_timeout_s", 0.0, "'lockstep_timeout_s'"),
+])
+def test_config_refuses_bad_values_naming_the_parameter(name, value, match):
+    with pytest.raises(ConfigError, match=match):
+        SimNodeConfig.from_parameters({name: value})
+
+
+def test_config_defaults_and_rate_limit():
+    c = SimNodeConfig.from_parameters({})
+    assert c.initial_state == (0.0, math.radians(5.0), 0.0, 0.0) and c.n_steps is None
+    assert c.limits.flap_rate_limit is None  # flap_rate_limit_deg_s <= 0 means none
+    c = SimNodeConfig.from_parameters({"flap_rate_limit_deg_s": 100, "duration_s": 10, "airspeed": 6})
+    assert c.limits.flap_rate_limit == pytest.approx(math.radians(100)) and c.n_steps == 1000
+
+
+def test_runtime_changes():
+    assert validate_runtime_change("airspeed", 6.0) is None
+    assert "airspeed" in validate_runtime_change("airspeed", -1.0)
+    assert "cannot be changed at runtime" in validate_runtime_change("dt", 0.02)
+    assert "use_sim_time" in validate_runtime_change("use_sim_time", True)
+
+
+# --------------------------------------------------------------------------- end to end (slow)
+
+@pytest.mark.slow
+def test_lockstep_over_dds_matches_in_process(ros_process, tmp_path):
+    """1000 lockstep steps (10 s) through two processes equal the in-process run to 1e-9."""
+    sim = ros_process("sim_node", *sim_args(duration_s=10.0, exit_on_finish=True, lockstep_timeout_s=5.0),
+                      name="sim_node")
+    result = drive(ros_process, tmp_path, [{"drive": 1000}])
+    assert sim.wait(15) == 0, sim.output
+
+    stamps, states = states_of(result)
+    ref_states, ref_applied = reference(1000)
+    assert stamps.tolist() == [k * DT_NS for k in range(1001)]  # every sample, exact stamps
+    assert np.max(np.abs(states[:, 1] - ref_states[:, 1])) <= 1e-9  # pitch
+    assert np.max(np.abs(states - ref_states)) <= 1e-9
+    applied = np.array(result["applied"])
+    assert applied[:, 0].astype(np.int64).tolist() == [k * DT_NS for k in range(1000)]
+    assert np.max(np.abs(applied[:, 1] - ref_applied)) <= 1e-9
+    assert np.max(np.abs(ref_applied)) == pytest.approx(math.radians(15.0))  # the saturation was exercised
+    assert re.search(r"finished: 1000 steps .* misses 0, rejected 0", sim.output), sim.output
+
+
+@pytest.mark.slow
+def test_bad_commands_are_rejected_counted_and_run_goes_on(ros_process, tmp_path):
+    """NaN, inf, wrong joint names and sizes: counted on /diagnostics, last command held, run continues."""
+    sim = ros_process("sim_node", *sim_args(duration_s=5.0, lockstep_timeout_s=5.0), name="sim_node")
+    inject = {50: "nan", 120: "inf", 200: "names", 260: "size"}
+    result = drive(ros_process, tmp_path, [
+        {"drive": 500, "inject": inject},
+        {"wait_diag": {"key": "rejected_inputs", "min": 4}, "timeout": 5.0},
+    ])
+    diag = result["results"][1]
+    assert diag["rejected_inputs"] == "4" and diag["misses"] == "0" and diag["steps"] == "500"
+    assert diag["phase"] == "finished"
+
+    stamps, states = states_of(result)
+    assert len(states) == 501  # it kept running to the end
+    ref_states, _ = reference(500, inject={k: math.nan for k in inject})
+    assert np.max(np.abs(states - ref_states)) <= 1e-9  # the bad values were never integrated
+    assert "rejected flap command" in sim.output and "non-finite" in sim.output
+    # Still alive after finishing (exit_on_finish is false); Ctrl-C shuts it down cleanly.
+    assert sim.poll() is None
+    sim.signal(signal.SIGINT)
+    assert sim.wait(10) == 0
+    assert "Traceback" not in sim.output
+
+
+@pytest.mark.slow
+def test_runtime_parameters_and_reset(ros_process, tmp_path):
+    """Bad runtime sets are refused with a reason and change nothing; airspeed changes; reset restarts."""
+    sim = ros_process("sim_node", *sim_args(lockstep_timeout_s=5.0), name="sim_node")
+    result = drive(ros_process, tmp_path, [
+        {"drive": 100},
+        {"set": {"airspeed": -1.0}},
+        {"set": {"airspeed": "fast"}},
+        {"set": {"dt": 0.02}},
+        {"get": ["airspeed", "dt"]},
+        {"set": {"airspeed": 6.0}},
+        {"get": ["airspeed"]},
+        {"set": {"lockstep_timeout_s": 4.0}},
+        {"drive": 100},
+        {"reset": True},
+        {"drive": 50},
+        {"wait_diag": {"key": "resets", "min": 1}, "timeout": 5.0},
+    ])
+    r = result["results"]
+    refused = [r[1]["airspeed"], r[2]["airspeed"], r[3]["dt"]]
+    for successful, reason in refused:
+        assert not successful and reason
+    assert "airspeed" in refused[0][1] and "> 0" in refused[0][1]
+    assert "number" in refused[1][1]
+    assert "dt" in refused[2][1]
+    assert r[4] == {"airspeed": 12.5, "dt": 0.01}  # unchanged
+    assert r[5]["airspeed"] == [True, ""] and r[6] == {"airspeed": 6.0}
+    assert r[7]["lockstep_timeout_s"] == [True, ""]
+    success, message = r[9]
+    assert success and "initial state" in message
+
+    stamps, states = states_of(result)
+    assert len(states) == 201 + 51
+    ref_states, _ = reference(200, airspeed_at={100: 6.0})
+    assert np.max(np.abs(states[:201] - ref_states)) <= 1e-9  # 6 m/s from step 100 exactly
+    assert stamps[201] == 0 and stamps[-1] == 50 * DT_NS  # restarted at t = 0
+    ref_after_reset, _ = reference(50, airspeed=6.0)  # the airspeed parameter survives the reset
+    assert np.max(np.abs(states[201:] - ref_after_reset)) <= 1e-9
+    diag = r[11]
+    assert diag["resets"] == "1" and diag["misses"] == "0" and float(diag["airspeed_m_s"]) == 6.0
+    sim.signal(signal.SIGTERM)
+    assert sim.wait(10) == 0 and "Traceback" not in sim.output
+
+
+@pytest.mark.slow
+def test_scenario_file_and_hold_resume(ros_process, tmp_path):
+    """The plant comes from a scenario file; the node holds before state 50 until ~/resume (runner events)."""
+    scenario = tmp_path / "scenario.yaml"
+    scenario.write_text("plant: {airspeed: 6.0, nonlinear: false, dt: 0.01, flap_limit_deg: 15}\n"
+                        "initial_state: {pitch_deg: 2.0}\nduration: 2.0\n")
+    sim = ros_process("sim_node", *sim_args(scenario=scenario, hold_at_steps="[50]", exit_on_finish=True,
+                                            lockstep_timeout_s=5.0), name="sim_node")
+    result = drive(ros_process, tmp_path, [
+        {"resume": True},  # not holding yet: refused
+        {"drive": 50, "expect_next": False},
+        {"resume": True},
+        {"drive": 150},
+    ])
+    assert sim.wait(15) == 0, sim.output
+    refused, resumed = result["results"][0], result["results"][2]
+    assert refused[0] is False and "not holding" in refused[1]
+    assert resumed == [True, "resumed at step 50"]
+    stamps, states = states_of(result)
+    assert stamps.tolist() == [k * DT_NS for k in range(201)]
+    ref_states, _ = reference(200, airspeed=6.0, nonlinear=False, initial_pitch_deg=2.0)
+    assert np.max(np.abs(states - ref_states)) <= 1e-9
+    assert re.search(r"finished: 200 steps .* misses 0", sim.output), sim.output
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("override, name", [
+    ("airspeed:=-3.0", "airspeed"),
+    ("timing:=fast", "timing"),
+    ("initial_state:=[0.0,0.1]", "initial_state"),
+    ("dt:=abc", "dt"),
+    ("flap_limit_deg:=0.0", "flap_limit_deg"),
+    ("scenario:=/nonexistent/scenario.yaml", "scenario"),
+])
+def test_bad_startup_parameter_exits_2_naming_it(ros_process, override, name):
+    sim = ros_process("sim_node", "--ros-args", "-p", override, name="sim_node")
+    assert sim.wait(15) == 2
+    assert re.search(rf"sim_node: error: parameter '{name}'", sim.stderr), sim.output
+    assert "Traceback" not in sim.output
+
+
+@pytest.mark.slow
+def test_realtime_paces_by_wall_clock_and_counts_deadline_misses(ros_process):
+    """No controller at all: every tick is a deadline miss, the flap is held, the run takes 1 s of wall time."""
+    sim = ros_process("sim_node", *sim_args(timing="realtime", duration_s=1.0, exit_on_finish=True,
+                                            min_state_subscribers=0, min_command_publishers=0), name="sim_node")
+    assert sim.wait(15) == 0, sim.output
+    m = re.search(r"finished: 100 steps .* in ([0-9.]+) s wall .* deadline misses 100", sim.output)
+    assert m, sim.output
+    assert 0.9 <= float(m.group(1)) <= 5.0

@@ -17,8 +17,12 @@ $(STAMP): setup.py setup.cfg package.xml
 
 install: $(STAMP)
 
+# The demo: the flutter-speed scenario through ROS 2 (sim, Volterra MPC, LQR, mux and recorder, each
+# its own process), switched from MPC to LQR half-way and recorded; then the bag is analysed offline.
+DEMO_BAG := runs/demo_switch_$(shell date +%Y%m%d_%H%M%S)
 demo: $(STAMP)
-	$(VENV)/bin/aeroelastic run config/scenarios/u12p5_open_loop.yaml --in-process
+	$(VENV)/bin/aeroelastic run config/scenarios/demo_switch.yaml --ros --out $(DEMO_BAG)
+	$(VENV)/bin/aeroelastic analyze $(DEMO_BAG) --plot $(DEMO_BAG).png
 
 test: $(STAMP)
 	$(PY) -m pytest -q test

@@ -143,8 +143,10 @@ class ControllerNode(Node):
         # The reference first: when a new reference and a state are ready in the same wake-up,
         # the executor takes subscriptions in creation order, and the state must see the new reference.
         self.create_subscription(Float64, ifc.PITCH_REF_TOPIC, self._on_reference, ifc.LATCHED_QOS)
-        self.create_subscription(JointState, ifc.FLAP_APPLIED_TOPIC, self._on_applied, ifc.STATE_QOS)
-        self.create_subscription(JointState, ifc.STATE_TOPIC, self._on_state, ifc.STATE_QOS)
+        # Deep reader histories: a standby controller that falls behind catches up, it never skips a state.
+        self.create_subscription(JointState, ifc.FLAP_APPLIED_TOPIC, self._on_applied,
+                                 ifc.reader_qos(ifc.STATE_QOS))
+        self.create_subscription(JointState, ifc.STATE_TOPIC, self._on_state, ifc.reader_qos(ifc.STATE_QOS))
         self.create_timer(0.01, self._on_timer)
         self.get_logger().info(f"{ctype} controller '{self.controller_name}' ready, publishing on "
                                f"{ifc.controller_cmd_topic(self.controller_name)}")

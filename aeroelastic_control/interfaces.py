@@ -122,6 +122,23 @@ DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 """/diagnostics: the ROS default profile (reliable, volatile, depth 10), as diagnostic_updater uses."""
 
 
+READER_DEPTH = 100_000
+"""Reader history of the stack's own subscribers to sample streams, samples.
+
+A node's Python executor can fall behind the DDS reader for a while (a
+standby controller on a loaded machine, the recorder during a fast lockstep
+run); with a reader history of the publishers' depth it would then drop the
+oldest samples it has not taken yet, and a standby controller would skip
+states. A deep history lets it catch up instead.
+"""
+
+
+def reader_qos(offered: QoSProfile) -> QoSProfile:
+    """``offered`` with a reader history of :data:`READER_DEPTH` samples (compatible with its publishers)."""
+    return QoSProfile(history=offered.history, depth=max(offered.depth, READER_DEPTH),
+                      reliability=offered.reliability, durability=offered.durability)
+
+
 # --------------------------------------------------------------------------- time
 
 NS_PER_S = 1_000_000_000

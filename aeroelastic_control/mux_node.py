@@ -61,10 +61,10 @@ class FlapMuxNode(Node):
         self.cmd_pub = self.create_publisher(JointState, ifc.FLAP_CMD_TOPIC, ifc.COMMAND_QOS)
         self.active_pub = self.create_publisher(String, ifc.ACTIVE_CONTROLLER_TOPIC, ifc.LATCHED_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, ifc.DIAGNOSTICS_TOPIC, ifc.DIAGNOSTICS_QOS)
-        self.create_subscription(JointState, ifc.STATE_TOPIC, self._on_state, ifc.STATE_QOS)
+        self.create_subscription(JointState, ifc.STATE_TOPIC, self._on_state, ifc.reader_qos(ifc.STATE_QOS))
         for name in names:
             self.create_subscription(JointState, ifc.controller_cmd_topic(name),
-                                     lambda msg, n=name: self._on_candidate(n, msg), ifc.COMMAND_QOS)
+                                     lambda msg, n=name: self._on_candidate(n, msg), ifc.reader_qos(ifc.COMMAND_QOS))
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.create_timer(0.01, self._on_timer)
         self.create_timer(1.0, self._publish_periodic)

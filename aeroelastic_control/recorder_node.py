@@ -31,6 +31,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
@@ -52,9 +53,10 @@ STACK_TOPICS: dict[str, type] = {
 NODE_NAME = "recorder_node"
 
 
-def qos_for(topic: str):
-    """The QoS the stack's publishers offer on ``topic`` (so the subscription matches and latched values arrive)."""
-    return default_qos(topic) or ifc.COMMAND_QOS
+def qos_for(topic: str) -> QoSProfile:
+    """The QoS the stack's publishers offer on ``topic`` (so the subscription matches and latched
+    values arrive), with a reader history deep enough never to drop a sample while catching up."""
+    return ifc.reader_qos(default_qos(topic) or ifc.COMMAND_QOS)
 
 
 class RecorderNode(Node):
@@ -87,7 +89,7 @@ class RecorderNode(Node):
     def _subscribe(self, topic: str, msgtype: type) -> None:
         if topic in self._subs or (self.only is not None and topic not in self.only):
             return
-        self.bag.add_topic(topic, msgtype, qos=qos_for(topic))
+        self.bag.add_topic(topic, msgtype, qos=default_qos(topic) or ifc.COMMAND_QOS)
         self.counts[topic] = 0
         self._subs[topic] = self.create_subscription(msgtype, topic, lambda data, t=topic: self._on_message(t, data),
                                                      qos_for(topic), raw=True)

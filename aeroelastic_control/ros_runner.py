@@ -373,10 +373,19 @@ def _runner_node_class():
                     self._done_realtime.add(k)
                     self._apply(k, wait_acked=False)
 
-        def wait_for_recorder(self, n_steps: int, timeout: float) -> None:
-            deadline = time.monotonic() + timeout
-            while self.recorded_states < n_steps + 1 and time.monotonic() < deadline:
+        def wait_for_recorder(self, n_steps: int, stall_s: float) -> None:
+            """Until the recorder reports every state, or its count has not moved for ``stall_s`` s.
+
+            A recorder behind a fast lockstep run catches up from its reader history; what it has
+            not taken when it is stopped would be lost.
+            """
+            last, since = self.recorded_states, time.monotonic()
+            while self.recorded_states < n_steps + 1:
                 self.spin_once(0.05)
+                if self.recorded_states != last:
+                    last, since = self.recorded_states, time.monotonic()
+                elif time.monotonic() - since > stall_s:
+                    break
 
     return RunnerNode
 

@@ -1,0 +1,233 @@
+"""End to end: the whole stack as real ROS 2 processes over DDS (issue 6 acceptance).
+
+Each test runs ``aeroelastic run SCENARIO --ros`` (sim_node, one process per
+controller, flap_mux, recorder_node), then reads the bag back with this
+project's reader and with the independent ``rosbags`` library.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from aeroelastic_control import interfaces as ifc
+from aeroelastic_control.analysis import analyze_bag, compare_metrics
+from aeroelastic_control.bag import read_bag
+from aeroelastic_control.runner import run_in_process
+from aeroelastic_control.scenario import load_scenario, package_root
+
+pytestmark = pytest.mark.slow
+
+ROOT = Path(__file__).resolve().parent.parent
+DEMO = Path(package_root()) / "config" / "scenarios" / "demo_switch.yaml"
+CLI = [sys.executable, "-m", "aeroelastic_control.cli"]
+
+
+def without_timing(metrics: dict) -> dict:
+    """Metrics without wall-clock solve times (those differ between any two runs)."""
+    return {k: v for k, v in metrics.items() if k != "solve_time_ms"}
+
+
+def run_ros(scenario: Path, bag: Path, *extra: str, timeout: float = 240.0) -> tuple[subprocess.CompletedProcess, dict]:
+    proc = subprocess.run(CLI + ["run", str(scenario), "--ros", "--out", str(bag), "--json", *extra],
+                          capture_output=True, text=True, cwd=ROOT, timeout=timeout)
+    out = json.loads(proc.stdout) if proc.stdout.strip().startswith("{") else {}
+    return proc, out
+
+
+@pytest.fixture(scope="module")
+def demo_run(tmp_path_factory):
+    bag = tmp_path_factory.mktemp("demo") / "bag"
+    proc, out = run_ros(DEMO, bag)
+    assert proc.returncode == 0, proc.stderr
+    return bag, out, proc
+
+
+def test_demo_through_ros_equals_the_in_process_run(demo_run):
+    bag, out, _ = demo_run
+    reference = run_in_process(load_scenario(str(DEMO))).to_json()
+    assert out["steps"] == reference["steps"] == 1000
+    # Lockstep: the distributed loop is the in-process loop; metrics (overall and per segment) to 1e-9.
+    assert compare_metrics(without_timing(out), without_timing(reference), tol=1e-9) == []
+    assert out["solve_time_ms"]["median"] > 0
+    assert abs(out["pitch_rmse_deg"] - reference["pitch_rmse_deg"]) <= 1e-9
+    assert all(code == 0 for code in out["exit_codes"].values()), out["exit_codes"]
+    assert out["fallbacks"] == 0 and out["rejected_inputs"] == 0 and out["bag_problems"] == []
+    # `analyze` on the bag, as a user would run it afterwards, gives the same.
+    proc = subprocess.run(CLI + ["analyze", str(bag), "--json"], capture_output=True, text=True, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr
+    assert compare_metrics(without_timing(json.loads(proc.stdout)), without_timing(reference), tol=1e-9) == []
+
+
+def test_demo_switch_happens_at_the_scheduled_step(demo_run):
+    bag, out, _ = demo_run
+    segments = [(s["controller"], s["t_start"], s["t_end"]) for s in out["segments"]]
+    assert segments == [("volterra_mpc", 0.0, 5.0), ("lqr", 5.0, 10.0)]
+    # The mux's own record of the switch: the first state the LQR answered is t = 5.0 s.
+    changes = []
+    for m in read_bag(bag, topics=[ifc.DIAGNOSTICS_TOPIC]).messages:
+        for status in m.message.status:
+            values = ifc.diagnostic_values(status)
+            if status.name == "flap_mux" and values.get("event") == "switch":
+                changes.append((values["previous"], values["active_controller"], int(values["active_since_ns"])))
+    assert changes == [("volterra_mpc", "lqr", 5_000_000_000)]
+    # Bumpless: the flap at the switch changes no more than over the steps before it.
+    run = analyze_bag(bag)
+    flap = np.degrees(run.flap)
+    assert abs(flap[500] - flap[499]) <= np.abs(np.diff(flap[400:500])).max() + 1e-6
+
+
+def test_bag_holds_every_sample_of_the_run(demo_run):
+    bag, _, _ = demo_run
+    data = read_bag(bag)
+    assert data.problems == []
+    by_topic: dict[str, list] = {}
+    for m in data.messages:
+        by_topic.setdefault(m.topic, []).append(m)
+    clock = ifc.StepClock.from_seconds(0.01)
+    steps = lambda topic: [clock.step_of(m.message.header.stamp) for m in by_topic[topic]]  # noqa: E731
+    assert steps(ifc.STATE_TOPIC) == list(range(1001))
+    # Every state is answered, the final one too (its answer is never applied: the run is over).
+    assert steps(ifc.FLAP_CMD_TOPIC) == list(range(1001))
+    assert steps(ifc.FLAP_APPLIED_TOPIC) == list(range(1000))
+    # Hot standby: both controllers answered every state.
+    for name in ("volterra_mpc", "lqr"):
+        assert steps(ifc.controller_cmd_topic(name)) == list(range(1001)), name
+    assert len(by_topic[ifc.CLOCK_TOPIC]) >= 1001
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["version"] == 9 and meta["storage_identifier"] == "mcap"
+    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
+    assert counts[ifc.STATE_TOPIC] == 1001 and counts[ifc.FLAP_CMD_TOPIC] == 1001
+
+
+def test_bag_opens_with_rosbags_and_decodes_to_the_recorded_values(demo_run):
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+
+    bag, _, _ = demo_run
+    ours = [m for m in read_bag(bag, topics=[ifc.STATE_TOPIC]).messages]
+    store = get_typestore(Stores.EMPTY)
+    with Reader(bag) as reader:
+        # Types only from the schemas stored in the bag: the bag is self-describing.
+        for conn in reader.connections:
+            store.register(get_types_from_msg(conn.msgdef.data, conn.msgtype))
+        conns = [c for c in reader.connections if c.topic == ifc.STATE_TOPIC]
+        theirs = [store.deserialize_cdr(raw, conn.msgtype) for conn, _, raw in reader.messages(connections=conns)]
+        topics = {c.topic for c in reader.connections}
+    assert {ifc.STATE_TOPIC, ifc.FLAP_CMD_TOPIC, ifc.FLAP_APPLIED_TOPIC, ifc.PITCH_REF_TOPIC,
+            ifc.ACTIVE_CONTROLLER_TOPIC, ifc.CLOCK_TOPIC, ifc.DIAGNOSTICS_TOPIC} <= topics
+    assert len(theirs) == len(ours) == 1001
+    run = run_in_process(load_scenario(str(DEMO)))
+    for k, (a, b) in enumerate(zip(ours, theirs)):
+        assert list(b.name) == ["plunge", "pitch"]
+        assert b.header.stamp.sec * 10**9 + b.header.stamp.nanosec == k * 10_000_000
+        assert list(b.position) == list(a.message.position) and list(b.velocity) == list(a.message.velocity)
+        np.testing.assert_allclose([b.position[0], b.position[1], b.velocity[0], b.velocity[1]], run.states[k],
+                                   rtol=0, atol=1e-9)
+
+
+def _pids_of(marker: str, node: str) -> list[int]:
+    """Processes whose command line holds both ``marker`` (this test's scenario path) and ``__node:=node``."""
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            cmd = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            continue
+        if marker in cmd and f"__node:={node}" in cmd:
+            pids.append(int(entry.name))
+    return pids
+
+
+def _start_run(scenario: Path, bag: Path) -> subprocess.Popen:
+    return subprocess.Popen(CLI + ["run", str(scenario), "--ros", "--out", str(bag), "--json"], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+
+
+def _wait_for_step(bag: Path, proc: subprocess.Popen, min_bytes: int, timeout: float = 120.0) -> None:
+    """Until the recorder has written ``min_bytes`` of the run (chunks reach the file as they close)."""
+    mcap = bag / f"{bag.name}_0.mcap"
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if mcap.exists() and mcap.stat().st_size >= min_bytes:
+            return
+        if proc.poll() is not None:
+            pytest.fail(f"run ended early: {proc.communicate()}")
+        time.sleep(0.05)
+    pytest.fail("the run did not start")
+
+
+def test_killing_the_active_controller_falls_back_and_the_run_completes(tmp_path):
+    doc = yaml.safe_load(DEMO.read_text())
+    doc["switches"] = []          # the MPC stays in charge until it dies
+    doc["duration"] = 20.0
+    scenario = tmp_path / "kill_mpc.yaml"
+    scenario.write_text(yaml.safe_dump(doc))
+    bag = tmp_path / "bag"
+    proc = _start_run(scenario, bag)
+    _wait_for_step(bag, proc, 300_000)
+    pids = _pids_of(str(scenario), "volterra_mpc_controller")
+    assert len(pids) == 1
+    os.kill(pids[0], signal.SIGKILL)
+    stdout, stderr = proc.communicate(timeout=240)
+    assert proc.returncode == 0, stderr
+    out = json.loads(stdout)
+    assert out["steps"] == 2000
+    assert out["fallbacks"] == 1
+    assert [e["from"] for e in out["fallback_events"]] == ["volterra_mpc"]
+    assert [e["to"] for e in out["fallback_events"]] == ["lqr"]
+    assert [s["controller"] for s in out["segments"]] == ["volterra_mpc", "lqr"]
+    # Within the watchdog: the LQR answers the first state the dead MPC did not answer.
+    data = read_bag(bag)
+    clock = ifc.StepClock.from_seconds(0.01)
+    mpc_steps = [clock.step_of(m.message.header.stamp) for m in data.messages
+                 if m.topic == ifc.controller_cmd_topic("volterra_mpc")]
+    switch_step = round(out["segments"][1]["t_start"] / 0.01)
+    assert switch_step == mpc_steps[-1] + 1
+    # The run went on: every state was answered, and the plant stayed under control.
+    assert [clock.step_of(m.message.header.stamp) for m in data.messages
+            if m.topic == ifc.FLAP_CMD_TOPIC] == list(range(2001))
+    run = analyze_bag(bag)
+    assert np.abs(np.degrees(run.states[-100:, 1]) - 1.0).max() < 0.05
+    assert out["exit_codes"]["volterra_mpc_controller"] != 0
+    assert "volterra_mpc_controller exited" in " ".join(out["warnings"])
+
+
+def test_recorder_killed_mid_run_leaves_a_bag_readable_to_its_last_chunk(tmp_path):
+    doc = yaml.safe_load(DEMO.read_text())
+    doc["duration"] = 20.0
+    scenario = tmp_path / "kill_recorder.yaml"
+    scenario.write_text(yaml.safe_dump(doc))
+    bag = tmp_path / "bag"
+    proc = _start_run(scenario, bag)
+    _wait_for_step(bag, proc, 300_000)
+    pids = _pids_of(str(bag), "recorder_node")
+    assert len(pids) == 1
+    os.kill(pids[0], signal.SIGKILL)
+    _, stderr = proc.communicate(timeout=120)
+    # The recorder is essential: the runner stops the others and says why.
+    assert proc.returncode == 1 and "recorder_node died" in stderr and "Traceback" not in stderr
+    assert not (bag / "metadata.yaml").exists()
+    data = read_bag(bag)
+    assert any("metadata.yaml is missing" in p for p in data.problems), data.problems
+    assert any("truncated" in p and "kept the" in p for p in data.problems), data.problems
+    states = [m for m in data.messages if m.topic == ifc.STATE_TOPIC]
+    clock = ifc.StepClock.from_seconds(0.01)
+    steps = [clock.step_of(m.message.header.stamp) for m in states]
+    assert len(steps) > 100 and steps == list(range(len(steps)))  # a gap-free prefix of the run
+    # analyze reads what is there and says what is missing, without a traceback.
+    a = subprocess.run(CLI + ["analyze", str(bag), "--json"], capture_output=True, text=True, cwd=ROOT)
+    assert a.returncode == 0 and "Traceback" not in a.stderr
+    assert json.loads(a.stdout)["steps"] >= len(steps) - 1

@@ -22,6 +22,7 @@ SUBCOMMAND_MODULES = (
     "aeroelastic_control.cli_ros",
     "aeroelastic_control.cli_bag",
     "volterra_mpc.cli",
+    "aeroelastic_control.cli_report",
 )
 
 

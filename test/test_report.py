@@ -1,0 +1,138 @@
+"""``aeroelastic report``: the committed report regenerates to the printed digits; CLI errors; structure.
+
+The regression test reruns every case of the report (figures off, two
+processes, about 20 s on the 2-core CI machine) and requires the compared
+part of ``docs/report/README.md`` (everything above the timing marker) to be
+reproduced exactly: every number to its printed digits, and the text with
+it. A change that moves a result fails here; if the move is intended,
+regenerate the report with ``aeroelastic report --jobs 2`` and commit it.
+"""
+
+from __future__ import annotations
+
+import difflib
+import os
+import re
+
+import pytest
+
+from aeroelastic_control.cli import main
+from aeroelastic_control.report import TIMING_MARKER, Plan, build_report, compared_part
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+COMMITTED = os.path.join(ROOT, "docs", "report", "README.md")
+NUMBER = re.compile(r"[-+]?\d+\.\d+(?:e[-+]?\d+)?")
+
+#: Every result table of the thesis's chapters 4 and 5.
+THESIS_TABLES = ([f"4.{i}" for i in range(9, 23)] + [f"5.{i}" for i in range(5, 24)])
+
+
+def _committed() -> str:
+    with open(COMMITTED, encoding="utf-8") as fh:
+        return fh.read()
+
+
+def _mismatches(expected: str, actual: str, limit: int = 25) -> str:
+    """The differing lines, with the numbers that moved, for a readable failure."""
+    out = []
+    for line in difflib.unified_diff(expected.splitlines(), actual.splitlines(), "committed", "regenerated",
+                                     lineterm="", n=0):
+        out.append(line[:400])
+        if len(out) >= limit:
+            out.append("...")
+            break
+    exp_nums, act_nums = NUMBER.findall(expected), NUMBER.findall(actual)
+    moved = [(e, a) for e, a in zip(exp_nums, act_nums) if e != a][:10]
+    return "\n".join(out) + f"\nfirst moved numbers (committed -> regenerated): {moved}"
+
+
+def test_report_regenerates_committed_numbers() -> None:
+    """Every number (and line) above the timing section equals the committed report's."""
+    report = build_report(None, jobs=2, figures=False, progress=None)
+    assert not [r.key for r in report.results.values() if not r.ok]
+    expected = compared_part(_committed())
+    assert report.markdown == expected, ("the report moved; if intended, rerun `aeroelastic report --jobs 2` and "
+                                         "commit docs/report/\n" + _mismatches(expected, report.markdown))
+
+
+def test_committed_report_has_every_table_and_row() -> None:
+    from lqr_baseline.study import THESIS_TABLES as LQR
+    from volterra_mpc import tables
+
+    text = _committed()
+    assert TIMING_MARKER in text
+    for table in THESIS_TABLES:
+        assert re.search(rf"^### Table {re.escape(table)}: ", text, re.M), f"Table {table} missing"
+    sections = {sid: text.split(f"### Table {sid}: ", 1)[1].split("\n### ", 1)[0] for sid in THESIS_TABLES}
+    for table, rows in LQR.items():
+        for r in rows:
+            assert f"| row {r.row} | {r.thesis_rmse_deg:.3f} |" in sections[table], (table, r.row)
+    for r in tables.ROWS:
+        assert f"| {r.label} | {r.thesis_rmse:.3f} |" in sections[r.table], r.key
+        assert f"- **{r.label}**: U = " in sections[r.table], f"configuration of {r.key} missing"
+    for heading in ("## Headline: the final designs (Tables 5.18-5.22)", "## Beyond the thesis",
+                    "### The fair LQR comparison", "### Higher-order kernels at 12.5 m/s", "## Timing"):
+        assert heading in text
+
+
+def test_committed_figures_exist() -> None:
+    text = _committed()
+    figures = re.findall(r"!\[[^\]]*\]\(([^)]+\.png)\)", text)
+    # Table figures (4.9-4.22, 5.5-5.23), open loop, two kernel sets, two of ours, the histogram.
+    assert len(figures) == len(set(figures)) >= 39
+    on_disk = {n for n in os.listdir(os.path.dirname(COMMITTED)) if n.endswith(".png")}
+    assert on_disk == set(figures), "stale or missing PNGs in docs/report"
+    for name in figures:
+        path = os.path.join(os.path.dirname(COMMITTED), name)
+        assert os.path.getsize(path) > 10_000, name
+
+
+def test_only_unknown_table_exits_2_and_lists_known(tmp_path, capsys) -> None:
+    assert main(["report", "--only", "9.99", "--out", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err
+    assert "'9.99'" in err and "known:" in err and "5.18" in err and "beyond" in err
+    assert not (tmp_path / "r").exists()  # refused before anything ran
+
+
+@pytest.mark.parametrize("jobs", ["0", "x"])
+def test_bad_jobs_exits_2(tmp_path, jobs) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["report", "--jobs", jobs, "--out", str(tmp_path)])
+    assert exc.value.code == 2
+
+
+def test_only_one_table_writes_partial_report_with_figures(tmp_path, capsys) -> None:
+    out = tmp_path / "report"
+    assert main(["report", "--only", "5.20", "--out", str(out)]) == 0
+    text = (out / "README.md").read_text(encoding="utf-8")
+    assert "Partial report" in text and "### Table 5.20: " in text and "### Table 5.9: " not in text
+    assert "Headline" not in text  # needs Tables 5.18-5.22
+    for name in ("fig_table_5_20.png", "fig_solve_times.png"):
+        assert (out / name).stat().st_size > 10_000
+    # Progress goes to stderr, one line per case.
+    assert "[  1/" in capsys.readouterr().err
+    # The same section of the full committed report has the same numbers.
+    def section(doc: str) -> str:
+        return compared_part(doc).split("### Table 5.20: ", 1)[1].split("\n### ", 1)[0].rstrip()
+
+    assert section(text) == section(_committed())
+
+
+def test_plan_sections_are_unique_and_cover_the_thesis() -> None:
+    plan = Plan()
+    assert len(plan.ids) == len(set(plan.ids))
+    assert set(THESIS_TABLES) <= set(plan.ids)
+    # Every case key used by a section exists.
+    for case in plan.cases_for(plan.sections):
+        assert case.key in plan.cases
+
+
+def test_a_case_that_cannot_run_says_why() -> None:
+    from aeroelastic_control.report import Case, Row, Section, _table_markdown, run_case
+
+    doc = {"plant": {"airspeed": 6.0}, "duration": 1.0, "controllers": {"mpc": {"type": "volterra_mpc",
+           "kernels": "config/kernels/missing.npz"}}, "active": "mpc"}
+    res = run_case(Case("bad", "doc", doc=doc))
+    assert not res.ok and "missing.npz" in res.error
+    lines = _table_markdown(Section("x", "x", "5", [Row("r", "cfg", 0.5, 1.0, "bad")]), {"bad": res})
+    assert "not computed" in lines[-1] and "cannot be computed: " in lines[-1] and "missing.npz" in lines[-1]

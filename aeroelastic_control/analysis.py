@@ -86,8 +86,7 @@ import numpy as np
 from aeroelastic_control import interfaces as ifc
 from aeroelastic_control.bag import Bag, BagWriter, read_bag
 from aeroelastic_control.errors import ConfigError
-from aeroelastic_control.runner import RunResult, Segment, segments_of
-from aeroelastic_sim.metrics import control_effort_deg, pitch_rmse_deg, solve_time_stats_ms
+from aeroelastic_control.runner import RunResult, TrajectoryMetrics
 
 UNKNOWN = "unknown"
 """Controller name of steps for which the bag says nothing about the active controller."""
@@ -121,7 +120,7 @@ class FallbackEvent:
 
 
 @dataclass
-class BagRun:
+class BagRun(TrajectoryMetrics):
     """A run rebuilt from a bag. Angles in rad, times in s; arrays as in :class:`RunResult`."""
 
     path: Path
@@ -149,40 +148,10 @@ class BagRun:
     problems: list[str] = field(default_factory=list)
     """Damage of the bag and gaps in the run, as sentences."""
 
-    @property
-    def steps(self) -> int:
-        return len(self.flap)
-
-    @property
-    def pitch_rmse_deg(self) -> float:
-        return pitch_rmse_deg(self.states[:, 1], self.reference)
-
-    @property
-    def control_effort_deg(self) -> float:
-        return control_effort_deg(self.flap)
-
-    @property
-    def segments(self) -> list[Segment]:
-        if self.steps == 0:
-            return []
-        return segments_of(self.t, self.states[:, 1], self.reference, self.flap, self.active)
-
-    def active_solve_times(self) -> np.ndarray:
-        """Solve time of the controller whose command was applied, per step (s; NaN if not reported)."""
-        return np.array([self.solve_times[name][k] for k, name in enumerate(self.active) if name in self.solve_times])
-
     def to_json(self) -> dict[str, Any]:
         """Metrics with the keys of ``aeroelastic run --json`` plus fallbacks and the bag's problems."""
         return {
-            "pitch_rmse_deg": self.pitch_rmse_deg,
-            "control_effort_deg": self.control_effort_deg,
-            "steps": self.steps,
-            "wall_s": self.wall_s,
-            "solve_time_ms": solve_time_stats_ms(self.active_solve_times()),
-            "segments": [s.to_json() for s in self.segments],
-            "solve_time_ms_by_controller": {n: solve_time_stats_ms(v) for n, v in self.solve_times.items()},
-            "not_ok_steps": {n: sum(1 for s in st if s not in ("", "ok")) for n, st in self.statuses.items()},
-            "rejected_inputs": self.rejected_inputs,
+            **self.metrics_json(),
             "fallbacks": self.fallbacks,
             "fallback_events": [e.to_json() for e in self.fallback_events],
             "bag": str(self.path),

@@ -42,14 +42,11 @@ Parameters
 from __future__ import annotations
 
 import math
-import sys
 import time
 from typing import Any, Mapping
 
 import numpy as np
-import rclpy
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -59,6 +56,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from aeroelastic_control import interfaces as ifc
 from aeroelastic_control.controller import Controller
 from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.node_main import spin_node
 from aeroelastic_control.scenario import Scenario, load_scenario
 
 PLANT_PARAMETERS: dict[str, Any] = {
@@ -276,22 +274,4 @@ class ControllerNode(Node):
 
 def run(ctype: str, default_name: str, args: list[str] | None = None) -> int:
     """Entry point shared by the controller executables."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        try:
-            node = ControllerNode(ctype, default_name)
-        except ConfigError as exc:
-            print(f"{default_name}_node: error: {exc}", file=sys.stderr)
-            return 2
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.try_shutdown()
-    return 0
-
-
+    return spin_node(lambda: ControllerNode(ctype, default_name), f"{default_name}_node", args)

@@ -25,9 +25,7 @@ from __future__ import annotations
 import sys
 import time
 
-import rclpy
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -35,8 +33,8 @@ from std_msgs.msg import String
 from diagnostic_msgs.msg import DiagnosticArray
 
 from aeroelastic_control import interfaces as ifc
-from aeroelastic_control.errors import ConfigError
 from aeroelastic_control.mux import MuxCore, MuxEvent
+from aeroelastic_control.node_main import spin_node
 
 NODE_NAME = "flap_mux"
 
@@ -146,23 +144,7 @@ class FlapMuxNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    node = None
-    try:
-        try:
-            node = FlapMuxNode()
-        except ConfigError as exc:
-            print(f"flap_mux: error: {exc}", file=sys.stderr)
-            return 2
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.try_shutdown()
-    return 0
+    return spin_node(FlapMuxNode, NODE_NAME, args)
 
 
 if __name__ == "__main__":

@@ -27,9 +27,7 @@ import sys
 import time
 from typing import Any
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
@@ -38,7 +36,7 @@ from std_msgs.msg import Float64, String
 
 from aeroelastic_control import interfaces as ifc
 from aeroelastic_control.bag import BagWriter, default_qos
-from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.node_main import spin_node
 
 #: The stack's fixed topics and their types (controller candidate topics are added by name).
 STACK_TOPICS: dict[str, type] = {
@@ -117,24 +115,12 @@ class RecorderNode(Node):
 
 def record(args: list[str] | None = None, output: str | None = None, topics: list[str] | None = None) -> int:
     """Run the recorder until SIGINT/SIGTERM, then close the bag. Returns the exit code."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        try:
-            node = RecorderNode(output, topics)
-        except ConfigError as exc:
-            print(f"{NODE_NAME}: error: {exc}", file=sys.stderr)
-            return 2
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.close()
-            print(f"{NODE_NAME}: bag closed: {node.bag.path}", file=sys.stderr)
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+
+    def close(node: RecorderNode) -> None:
+        node.close()
+        print(f"{NODE_NAME}: bag closed: {node.bag.path}", file=sys.stderr)
+
+    return spin_node(lambda: RecorderNode(output, topics), NODE_NAME, args, on_exit=close)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -31,7 +31,6 @@ Shutdown
 
 from __future__ import annotations
 
-import math
 import os
 import signal
 import subprocess

@@ -69,8 +69,69 @@ def segments_of(t: np.ndarray, pitch: np.ndarray, reference: np.ndarray, flap: n
     return out
 
 
+class TrajectoryMetrics:
+    """Metrics of a run from its arrays; shared by in-process runs and runs rebuilt from bags.
+
+    Needs ``t``, ``states``, ``flap``, ``reference``, ``active`` and
+    ``solve_times`` (see :class:`RunResult`).
+    """
+
+    t: np.ndarray
+    states: np.ndarray
+    flap: np.ndarray
+    reference: np.ndarray
+    active: list[str]
+    solve_times: dict[str, np.ndarray]
+    statuses: dict[str, list[str]]
+    rejected_inputs: int
+    wall_s: float
+
+    @property
+    def steps(self) -> int:
+        return len(self.flap)
+
+    @property
+    def pitch_rmse_deg(self) -> float:
+        return pitch_rmse_deg(self.states[:, 1], self.reference)
+
+    @property
+    def control_effort_deg(self) -> float:
+        return control_effort_deg(self.flap)
+
+    @property
+    def segments(self) -> list[Segment]:
+        if self.steps == 0:
+            return []
+        return segments_of(self.t, self.states[:, 1], self.reference, self.flap, self.active)
+
+    def active_solve_times(self) -> np.ndarray:
+        """Solve time (s) of the controller whose command was applied, per step (NaN where not reported)."""
+        return np.array([self.solve_times[name][k] for k, name in enumerate(self.active) if name in self.solve_times])
+
+    def not_ok_steps(self) -> dict[str, int]:
+        """Per controller, the number of steps whose status was neither ``ok`` nor unreported."""
+        return {name: sum(1 for s in st if s not in ("", "ok")) for name, st in self.statuses.items()}
+
+    def metrics_json(self) -> dict[str, Any]:
+        """The metrics as printed by ``aeroelastic run --json`` (and ``analyze``)."""
+        return {
+            "pitch_rmse_deg": self.pitch_rmse_deg,
+            "control_effort_deg": self.control_effort_deg,
+            "steps": self.steps,
+            "wall_s": self.wall_s,
+            "solve_time_ms": solve_time_stats_ms(self.active_solve_times()),
+            "segments": [s.to_json() for s in self.segments],
+            "solve_time_ms_by_controller": {name: solve_time_stats_ms(v) for name, v in self.solve_times.items()},
+            "not_ok_steps": self.not_ok_steps(),
+            "rejected_inputs": self.rejected_inputs,
+        }
+
+    def write_trajectory_csv(self, path: str) -> None:
+        write_trajectory_csv(self, path)
+
+
 @dataclass
-class RunResult:
+class RunResult(TrajectoryMetrics):
     """Trajectory and metrics of one run. Angles in rad, times in s."""
 
     t: np.ndarray
@@ -94,47 +155,9 @@ class RunResult:
     interrupted: bool = False
     scenario: Scenario | None = field(default=None, repr=False)
 
-    @property
-    def steps(self) -> int:
-        return len(self.flap)
-
-    @property
-    def pitch_rmse_deg(self) -> float:
-        return pitch_rmse_deg(self.states[:, 1], self.reference)
-
-    @property
-    def control_effort_deg(self) -> float:
-        return control_effort_deg(self.flap)
-
-    @property
-    def segments(self) -> list[Segment]:
-        return segments_of(self.t, self.states[:, 1], self.reference, self.flap, self.active)
-
-    def active_solve_times(self) -> np.ndarray:
-        """Solve time of the controller whose command was applied, per closed-loop step."""
-        return np.array([self.solve_times[name][k] for k, name in enumerate(self.active) if name in self.solve_times])
-
-    def not_ok_steps(self) -> dict[str, int]:
-        """Per controller, the number of steps whose status was not ``ok``."""
-        return {name: sum(1 for s in st if s != "ok") for name, st in self.statuses.items()}
-
     def to_json(self) -> dict[str, Any]:
         """The metrics as printed by ``aeroelastic run --json``."""
-        return {
-            "pitch_rmse_deg": self.pitch_rmse_deg,
-            "control_effort_deg": self.control_effort_deg,
-            "steps": self.steps,
-            "wall_s": self.wall_s,
-            "solve_time_ms": solve_time_stats_ms(self.active_solve_times()),
-            "segments": [s.to_json() for s in self.segments],
-            "solve_time_ms_by_controller": {name: solve_time_stats_ms(v) for name, v in self.solve_times.items()},
-            "not_ok_steps": self.not_ok_steps(),
-            "rejected_inputs": self.rejected_inputs,
-            "interrupted": self.interrupted,
-        }
-
-    def write_trajectory_csv(self, path: str) -> None:
-        write_trajectory_csv(self, path)
+        return {**self.metrics_json(), "interrupted": self.interrupted}
 
 
 def write_trajectory_csv(run: Any, path: str) -> None:

@@ -308,7 +308,7 @@ def test_truncated_bag_keeps_every_complete_chunk(chunked_bag, tmp_path: Path) -
         assert (got.topic, got.log_time_ns) == (topic, log)
         assert got.message == msg
     (problem,) = bag.problems
-    assert f"truncated at byte" in problem and f"of {cut}" in problem
+    assert "truncated at byte" in problem and f"of {cut}" in problem
     assert f"kept the {kept} messages of the complete chunks" in problem
     assert f"{len(msgs) - kept} of {len(msgs)} messages are lost" in problem
 

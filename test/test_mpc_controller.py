@@ -11,7 +11,7 @@ from aeroelastic_control.errors import ConfigError
 from aeroelastic_control.scenario import Scenario
 from aeroelastic_sim.integrator import ActuatorLimits, Simulator
 from aeroelastic_sim.model import AeroelasticPlant, PlantParameters
-from volterra_mpc.controller import (ExactVolterraModel, MPCConfig, VolterraMPC, from_options,
+from volterra_mpc.controller import (ExactVolterraModel, MPCConfig, from_options,
                                      interpolation_matrix)
 from volterra_mpc.optimizer import Solution
 

@@ -8,7 +8,6 @@ project's reader and with the independent ``rosbags`` library.
 from __future__ import annotations
 
 import json
-import math
 import os
 import signal
 import subprocess

@@ -4,7 +4,6 @@ In-process, on the demo scenario (12.5 m/s, 1 deg reference from 5 deg).
 The ROS end-to-end test checks the same through the real mux.
 """
 
-import math
 
 import numpy as np
 import pytest

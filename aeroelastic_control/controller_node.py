@@ -21,11 +21,14 @@ Hot standby
     (``observe_applied``), so an inactive controller follows the plant as if
     it had been in charge and a switch to it is bumpless. State k is
     answered only once the applied flap of step k-1 has arrived (or after
-    ``applied_wait_s`` without it, e.g. when replaying a bag that has none):
+    ``applied_wait_s``, default 0.2 s, without it, e.g. when replaying a bag
+    that has none):
     that ordering is what makes a ROS run equal the in-process one.
 
 Parameters
     ``controller_name`` (topic name; default from the executable),
+    ``min_command_subscribers`` (answer only once this many readers of the
+    candidate topic are matched; default 1),
     ``scenario`` + optional ``scenario_controller`` and ``scenario_overrides``
     (``dotted.key=value`` strings, as ``aeroelastic run --set``): take the
     plant and this controller's options from a scenario file (what
@@ -42,6 +45,7 @@ Parameters
 from __future__ import annotations
 
 import math
+from collections import deque
 import time
 from typing import Any, Mapping
 
@@ -119,7 +123,8 @@ class ControllerNode(Node):
         self._declare("scenario", "")
         self._declare("scenario_controller", "")
         self._declare("scenario_overrides", [""])
-        self._declare("applied_wait_s", 0.05)
+        self._declare("applied_wait_s", 0.2)
+        self._declare("min_command_subscribers", 1)
         for key, value in PLANT_PARAMETERS.items():
             self._declare(key, value)
         self.controller_name = self.get_parameter("controller_name").value
@@ -129,7 +134,7 @@ class ControllerNode(Node):
 
         self.reference = 0.0
         self.applied: dict[int, float] = {}
-        self.pending: tuple[int, np.ndarray, float] | None = None
+        self.pending: deque[tuple[int, np.ndarray, float, float]] = deque()
         self.last_step: int | None = None
         self.steps = 0
         self.rejected = 0
@@ -192,7 +197,7 @@ class ControllerNode(Node):
         except (ConfigError, ValueError, TypeError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         # A rebuilt controller starts from the last state seen, following the applied flap.
-        if self.pending is None and self.last_step is not None and hasattr(self, "_last_state"):
+        if self.last_step is not None and hasattr(self, "_last_state"):
             controller.reset(self._last_state, self.clock.time(self.last_step))
             controller.observe_applied(self.controller.applied if hasattr(self.controller, "applied") else 0.0)
         self.controller, self.scenario = controller, scenario
@@ -225,35 +230,45 @@ class ControllerNode(Node):
             self.rejected += 1
             self.get_logger().warn(f"rejected state: {decoded.reason or 'stamp is not a whole step'}")
             return
-        if self.pending is not None:
-            self._try_answer(force=True)  # a newer state: answer the old one with what we have
-        self.pending = (step, decoded.value, time.monotonic())
+        # The reference in force when the state arrived goes with it: a standby controller that
+        # lags behind must not apply a later reference change to earlier states.
+        self.pending.append((step, decoded.value, time.monotonic(), self.reference))
         self._try_answer(force=False)
 
     def _on_timer(self) -> None:
-        if self.pending is not None and time.monotonic() - self.pending[2] > self.get_parameter(
-                "applied_wait_s").value:
+        if self.pending and time.monotonic() - self.pending[0][2] > self.get_parameter("applied_wait_s").value:
             self._try_answer(force=True)
 
     # ------------------------------------------------------------------ the control step
     def _try_answer(self, force: bool) -> None:
-        if self.pending is None:
+        """Answer the pending states in order, each once the flap applied before it is known.
+
+        ``force`` answers the oldest one without it (it was lost, or a bag is replayed without it).
+        """
+        # An answer published before its readers (the mux, a recorder) are matched is lost on a
+        # volatile topic; hold it until they are (the timer retries).
+        if self.cmd_pub.get_subscription_count() < self.get_parameter("min_command_subscribers").value:
             return
-        step, x, _ = self.pending
-        fresh = self.last_step is None or step <= self.last_step
-        if fresh:
-            # First state, or the simulator was reset (time went back): restart the controller.
-            self.controller.reset(x, self.clock.time(step))
-        else:
-            previous = step - 1
-            if previous not in self.applied and not force:
-                return  # wait for the flap applied over the previous step (deterministic hot standby)
-            if previous in self.applied:
-                self.controller.observe_applied(self.applied[previous])
-        self.pending = None
-        for s in [s for s in self.applied if s < step]:
-            del self.applied[s]
-        beta = self.controller.update(self.clock.time(step), x, self.reference)
+        while self.pending:
+            step, x, _, reference = self.pending[0]
+            fresh = self.last_step is None or step <= self.last_step
+            if fresh:
+                # First state, or the simulator was reset (time went back): restart the controller.
+                self.controller.reset(x, self.clock.time(step))
+            else:
+                previous = step - 1
+                if previous not in self.applied and not force:
+                    return  # wait for the flap applied over the previous step (deterministic hot standby)
+                if previous in self.applied:
+                    self.controller.observe_applied(self.applied[previous])
+            force = False
+            self.pending.popleft()
+            for old in [s for s in self.applied if s < step]:
+                del self.applied[old]
+            self._answer(step, x, reference)
+
+    def _answer(self, step: int, x: np.ndarray, reference: float) -> None:
+        beta = self.controller.update(self.clock.time(step), x, reference)
         info = self.controller.last_solve
         self.last_step = step
         self._last_state = x
@@ -265,7 +280,7 @@ class ControllerNode(Node):
         level = ifc.OK if info.ok else ifc.WARN
         solve_ms = info.time_s * 1e3 if info.time_s is not None else math.nan
         values = {"stamp_ns": stamp, "solve_time_ms": solve_ms, "status": info.status,
-                  "pitch_ref_rad": self.reference,
+                  "pitch_ref_rad": reference,
                   "iterations": info.iterations, "rejected_inputs": self.rejected, "steps": self.steps,
                   "not_ok": self.not_ok, "command_rad": beta}
         status = ifc.diagnostic_status(f"controllers/{self.controller_name}", info.status, values, level=level)

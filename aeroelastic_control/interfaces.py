@@ -88,18 +88,21 @@ def controller_cmd_topic(name: str) -> str:
 
 # --------------------------------------------------------------------------- QoS
 
-# Depth 100 (1 s at dt = 0.01 s): in lockstep only one sample is in flight,
-# but in realtime mode a slow reader (recorder) must not lose samples to a
-# short stall, and reliable keep-last only retransmits what is still queued.
-STREAM_DEPTH = 100
+# Reliable keep-last only retransmits what is still in the writer's history:
+# a reader process starved of CPU (the recorder on a loaded machine) that falls
+# more than `depth` samples behind in acknowledging loses the rest for good.
+# In lockstep a run can race ahead of the recorder at several hundred steps a
+# second, so the writers keep 100 s of samples (a few MB); readers of the
+# stack keep theirs in :func:`reader_qos`.
+STREAM_DEPTH = 10_000
 
 STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM_DEPTH,
                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-"""/aeroelastic/state and /aeroelastic/flap_applied: reliable, volatile, keep last 100."""
+"""/aeroelastic/state and /aeroelastic/flap_applied: reliable, volatile, keep last :data:`STREAM_DEPTH`."""
 
 COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM_DEPTH,
                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-"""/aeroelastic/flap_cmd and /controllers/<name>/flap_cmd: reliable, volatile, keep last 100.
+"""/aeroelastic/flap_cmd and /controllers/<name>/flap_cmd: reliable, volatile, keep last :data:`STREAM_DEPTH`.
 
 Volatile on purpose: a command answers one state, a late-joining reader must
 not receive stale answers from before it existed.
@@ -112,14 +115,15 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 Publishers and subscribers must both use it to get the latched value.
 """
 
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM_DEPTH,
                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 """/clock publisher: reliable, so a recorder gets every tick; rclpy's own best-effort
 ``use_sim_time`` subscription is compatible with it."""
 
-DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM_DEPTH,
                              reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-"""/diagnostics: the ROS default profile (reliable, volatile, depth 10), as diagnostic_updater uses."""
+"""/diagnostics: reliable and volatile like the ROS default profile diagnostic_updater uses (matches it), with a
+deep history so that a recorder never loses the per-step solve reports."""
 
 
 READER_DEPTH = 100_000

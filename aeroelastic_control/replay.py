@@ -21,11 +21,12 @@ from aeroelastic_control.errors import ConfigError
 
 
 def replay(bag_path: str, *, rate: float = 1.0, topics: Sequence[str] | None = None,
-           progress: Callable[[int, int], None] | None = None, settle_s: float = 0.5) -> int:
+           progress: Callable[[int, int], None] | None = None, settle_s: float = 3.0) -> int:
     """Replay ``bag_path``; returns the number of messages published.
 
-    ``settle_s`` of wall time is left after creating the publishers so that
-    subscribers match before the first message (volatile topics would lose it).
+    Up to ``settle_s`` of wall time is left after creating the publishers so
+    that subscribers match before the first message (volatile topics would
+    lose it); the replay starts as soon as every topic has a subscriber.
     """
     if not (isinstance(rate, (int, float)) and math.isfinite(rate) and rate > 0):
         raise ConfigError(f"--rate must be finite and > 0, got {rate!r}")
@@ -45,18 +46,25 @@ def replay(bag_path: str, *, rate: float = 1.0, topics: Sequence[str] | None = N
     messages = sorted(bag.messages, key=lambda m: m.log_time_ns)
     if not messages:
         raise ConfigError(f"{bag_path}: no messages to replay")
-    make_clock = ifc.CLOCK_TOPIC not in bag.topics
+    selected = {name: info for name, info in bag.topics.items() if not topics or name in topics}
+    # /clock as recorded when it is replayed, else generated from the state stamps.
+    make_clock = ifc.CLOCK_TOPIC not in selected
     with rclpy.init(args=[]):
         node = rclpy.create_node("aeroelastic_replay")
         try:
             pubs = {name: node.create_publisher(message_class(info.msgtype), name,
                                                 default_qos(name) or ifc.COMMAND_QOS)
-                    for name, info in bag.topics.items()}
+                    for name, info in selected.items()}
             clock_pub = node.create_publisher(message_class("rosgraph_msgs/msg/Clock"), ifc.CLOCK_TOPIC,
                                               ifc.CLOCK_QOS) if make_clock else None
-            t_end = time.monotonic() + settle_s
-            while time.monotonic() < t_end:
+            # Volatile topics deliver only to readers already matched: wait (up to settle_s) until
+            # every topic has one, and at least a moment for the rest of a reader's endpoints.
+            t0 = time.monotonic()
+            while time.monotonic() - t0 < settle_s:
                 rclpy.spin_once(node, timeout_sec=0.01)
+                matched = all(p.get_subscription_count() > 0 for p in pubs.values())
+                if matched and time.monotonic() - t0 > 0.3:
+                    break
             t0_bag = messages[0].log_time_ns
             t0_wall = time.monotonic()
             for i, m in enumerate(messages):

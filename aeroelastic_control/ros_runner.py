@@ -180,19 +180,32 @@ def run_ros(scenario_path: str, overrides: Sequence[str] = (), *, out: str | Non
 
     add("recorder_node", RECORDER_MODULE, {"output": out, "expected_controllers": list(scenario.controllers)}, True)
     for name, options in scenario.controllers.items():
-        add(f"{name}_controller", CONTROLLER_MODULES[options["type"]], dict(common, controller_name=name), False)
+        # Candidates go to the mux and the recorder: answer only once both are matched.
+        add(f"{name}_controller", CONTROLLER_MODULES[options["type"]],
+            dict(common, controller_name=name, min_command_subscribers=2), False)
     add("flap_mux", MUX_MODULE, {"controllers": list(scenario.controllers), "active_controller": scenario.active,
                                  "fallback_controller": fallback_of(scenario)}, True)
     # State subscribers to wait for: every controller, the mux, the recorder and this runner.
+    # ... and of the applied flap: every controller, the recorder and this runner.
     add("sim_node", SIM_MODULE, dict(common, min_state_subscribers=n_controllers + 3, min_command_publishers=1,
+                                     min_applied_subscribers=n_controllers + 2, min_clock_subscribers=1,
                                      exit_on_finish=True, hold_at_steps=holds or [-1]), True)
 
     env = dict(os.environ)
     wall0 = time.monotonic()
     interrupted = False
     warnings: list[str] = []
-    rclpy.init(args=[])
+    # Ctrl-C and SIGTERM only set a flag, checked between spins: an exception raised by a signal
+    # inside rclpy's C++ code comes out as an unrelated RuntimeError, and the children must still
+    # be stopped in order. rclpy's own handler is left out for the same reason.
+    from rclpy.signals import SignalHandlerOptions
+
+    def on_signal(signum: int, frame: Any) -> None:
+        runner.stop_signal = signum
+
+    rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
     runner = RunnerNode(scenario)
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         runner.publish_reference(scenario.reference_at(0.0))
         for p in procs[:-1]:
@@ -237,6 +250,8 @@ def run_ros(scenario_path: str, overrides: Sequence[str] = (), *, out: str | Non
             codes[p.name] = p.stop()
         runner.destroy_node()
         rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return RosRun(out, codes, interrupted, time.monotonic() - wall0, log_dir, warnings)
 
 
@@ -264,6 +279,7 @@ def _runner_node_class():
             self.last_state_step = -1
             self.applied_through = -1
             self.recorded_states = 0
+            self.stop_signal: int | None = None
             self.dead: set[str] = set()
             self._done_realtime: set[int] = set()
             self.ref_pub = self.create_publisher(Float64, ifc.PITCH_REF_TOPIC, ifc.LATCHED_QOS)
@@ -275,16 +291,19 @@ def _runner_node_class():
             self.resume = self.create_client(Trigger, "/sim_node/resume")
 
         def spin_once(self, timeout: float) -> None:
+            """One spin; a pending Ctrl-C/SIGTERM (see :func:`run_ros`) surfaces here as KeyboardInterrupt."""
             import rclpy
 
             rclpy.spin_once(self, timeout_sec=timeout)
+            if self.stop_signal is not None:
+                raise KeyboardInterrupt
 
         def _wait(self, future, timeout: float, what: str):
-            import rclpy
-
-            rclpy.spin_until_future_complete(self, future, timeout_sec=timeout)
-            if not future.done():
-                raise RunFailed(f"{what}: no answer within {timeout} s")
+            deadline = time.monotonic() + timeout
+            while not future.done():
+                if time.monotonic() > deadline:
+                    raise RunFailed(f"{what}: no answer within {timeout} s")
+                self.spin_once(0.01)
             return future.result()
 
         def _on_state(self, msg) -> None:

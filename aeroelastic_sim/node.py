@@ -122,6 +122,12 @@ PARAMETERS: dict[str, ParameterSpec] = {
     "exit_on_finish": ParameterSpec(False, "Exit the process (code 0) when duration_s has been simulated"),
     "min_state_subscribers": ParameterSpec(1, "Start only when this many /aeroelastic/state subscribers "
                                               "are matched (integer >= 0)"),
+    "min_applied_subscribers": ParameterSpec(0, "Start only when this many /aeroelastic/flap_applied "
+                                                "subscribers are matched (integer >= 0): its publisher matches "
+                                                "on its own, and a lost first sample would stall hot-standby "
+                                                "controllers and leave a hole in a recording"),
+    "min_clock_subscribers": ParameterSpec(0, "Start only when this many /clock subscribers are matched "
+                                              "(integer >= 0; a recorder, to get every tick)"),
     "min_command_publishers": ParameterSpec(1, "Start only when this many /aeroelastic/flap_cmd publishers "
                                                "are matched (integer >= 0)"),
     "start_timeout_s": ParameterSpec(0.0, "Wall time to wait for those peers, s; 0 waits forever, otherwise "
@@ -195,6 +201,8 @@ class SimNodeConfig:
     exit_on_finish: bool
     min_state_subscribers: int
     min_command_publishers: int
+    min_applied_subscribers: int
+    min_clock_subscribers: int
     start_timeout_s: float
     diagnostics_period_s: float
     plant_params: PlantParameters | None = None
@@ -266,6 +274,8 @@ class SimNodeConfig:
                    n_steps=n_steps, exit_on_finish=_boolean(v, "exit_on_finish"),
                    min_state_subscribers=_integer(v, "min_state_subscribers", 0),
                    min_command_publishers=_integer(v, "min_command_publishers", 0),
+                   min_applied_subscribers=_integer(v, "min_applied_subscribers", 0),
+                   min_clock_subscribers=_integer(v, "min_clock_subscribers", 0),
                    start_timeout_s=start_timeout, diagnostics_period_s=period, plant_params=plant_params,
                    hold_at_steps=frozenset(int(k) for k in holds if k >= 0))
 
@@ -408,7 +418,10 @@ class SimNode(Node):
         subs = self._state_pub.get_subscription_count()
         pubs = self._cmd_sub.get_publisher_count()
         c = self.config
-        if subs >= c.min_state_subscribers and pubs >= c.min_command_publishers:
+        applied_subs = self._applied_pub.get_subscription_count()
+        clock_subs = self._clock_pub.get_subscription_count()
+        if subs >= c.min_state_subscribers and pubs >= c.min_command_publishers and \
+                applied_subs >= c.min_applied_subscribers and clock_subs >= c.min_clock_subscribers:
             self._start()
         elif c.start_timeout_s > 0 and time.monotonic() - self._wait_started > c.start_timeout_s:
             self.get_logger().warning(f"starting without all peers after {c.start_timeout_s} s: {subs} state "

@@ -168,3 +168,18 @@ def ros_domain_id() -> int:
     """The ROS_DOMAIN_ID of this test session."""
     return ROS_DOMAIN_ID
 
+
+
+DEMO_SCENARIO = REPO / "config" / "scenarios" / "demo_switch.yaml"
+
+
+@pytest.fixture(scope="session")
+def demo_run(tmp_path_factory):
+    """The demo scenario run once through ROS (``aeroelastic run --ros``): (bag dir, its JSON, the process)."""
+    import json
+
+    bag = tmp_path_factory.mktemp("demo") / "bag"
+    proc = subprocess.run([sys.executable, "-m", "aeroelastic_control.cli", "run", str(DEMO_SCENARIO), "--ros",
+                           "--out", str(bag), "--json"], capture_output=True, text=True, cwd=REPO, timeout=240)
+    assert proc.returncode == 0, proc.stderr
+    return bag, json.loads(proc.stdout), proc

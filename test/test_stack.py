@@ -44,14 +44,6 @@ def run_ros(scenario: Path, bag: Path, *extra: str, timeout: float = 240.0) -> t
     return proc, out
 
 
-@pytest.fixture(scope="module")
-def demo_run(tmp_path_factory):
-    bag = tmp_path_factory.mktemp("demo") / "bag"
-    proc, out = run_ros(DEMO, bag)
-    assert proc.returncode == 0, proc.stderr
-    return bag, out, proc
-
-
 def test_demo_through_ros_equals_the_in_process_run(demo_run):
     bag, out, _ = demo_run
     reference = run_in_process(load_scenario(str(DEMO))).to_json()
@@ -188,16 +180,23 @@ def test_killing_the_active_controller_falls_back_and_the_run_completes(tmp_path
     assert [e["from"] for e in out["fallback_events"]] == ["volterra_mpc"]
     assert [e["to"] for e in out["fallback_events"]] == ["lqr"]
     assert [s["controller"] for s in out["segments"]] == ["volterra_mpc", "lqr"]
-    # Within the watchdog: the LQR answers the first state the dead MPC did not answer.
+    assert "timeout" in out["fallback_events"][0]["reason"] or "missed" in out["fallback_events"][0]["reason"]
     data = read_bag(bag)
     clock = ifc.StepClock.from_seconds(0.01)
-    mpc_steps = [clock.step_of(m.message.header.stamp) for m in data.messages
-                 if m.topic == ifc.controller_cmd_topic("volterra_mpc")]
+
+    def by_step(topic):
+        return {clock.step_of(m.message.header.stamp): m.message.position[0] for m in data.messages
+                if m.topic == topic}
+
+    commands, lqr = by_step(ifc.FLAP_CMD_TOPIC), by_step(ifc.controller_cmd_topic("lqr"))
+    # The run went on: every state was answered, from the fallback on by the LQR.
+    assert sorted(commands) == list(range(2001))
     switch_step = round(out["segments"][1]["t_start"] / 0.01)
-    assert switch_step == mpc_steps[-1] + 1
-    # The run went on: every state was answered, and the plant stayed under control.
-    assert [clock.step_of(m.message.header.stamp) for m in data.messages
-            if m.topic == ifc.FLAP_CMD_TOPIC] == list(range(2001))
+    assert all(commands[k] == lqr[k] for k in range(switch_step, 2001))
+    # Within the mux's watchdog (0.25 s): the simulator's own lockstep timeout (1 s) never fired.
+    sim = [ifc.diagnostic_values(st) for m in data.messages if m.topic == ifc.DIAGNOSTICS_TOPIC
+           for st in m.message.status if st.name == ifc.sim_status_name()]
+    assert sim and sim[-1]["misses"] == "0" and sim[-1]["phase"] == "finished"
     run = analyze_bag(bag)
     assert np.abs(np.degrees(run.states[-100:, 1]) - 1.0).max() < 0.05
     assert out["exit_codes"]["volterra_mpc_controller"] != 0

@@ -1,0 +1,267 @@
+"""The stack's tools against real nodes: parameter files, ``switch``, ``record``, ``replay``, Ctrl-C, launch file."""
+
+from __future__ import annotations
+
+import ast
+import json
+import math
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from aeroelastic_control import interfaces as ifc
+from aeroelastic_control.bag import read_bag
+from aeroelastic_control.controller import ControllerContext
+from aeroelastic_sim.model import AeroelasticPlant
+from lqr_baseline.controller import from_options as lqr_from_options
+
+ROOT = Path(__file__).resolve().parent.parent
+CLI = [sys.executable, "-m", "aeroelastic_control.cli"]
+PARAMS = ROOT / "config" / "params"
+
+
+# --------------------------------------------------------------------------- launch file (no ROS needed)
+def test_launch_file_starts_installed_executables_with_existing_parameter_files():
+    tree = ast.parse((ROOT / "launch" / "stack.launch.py").read_text())
+    nodes = next(ast.literal_eval(n.value) for n in tree.body
+                 if isinstance(n, ast.Assign) and getattr(n.targets[0], "id", "") == "NODES")
+    setup = (ROOT / "setup.py").read_text()
+    scripts = set(re.findall(r'"(\w+) = [\w.]+:main"', setup))
+    assert {exe for exe, _, _ in nodes} == {"sim_node", "lqr_node", "volterra_mpc_node", "flap_mux",
+                                            "recorder_node"}
+    for exe, name, param_file in nodes:
+        assert exe in scripts, exe
+        doc = yaml.safe_load((PARAMS / param_file).read_text())
+        assert list(doc) == [name] and "ros__parameters" in doc[name], param_file
+    # data_files installs config/params and launch/ into the share directory the launch file reads.
+    assert '"share/" + package_name + "/config/params"' in setup and '"share/" + package_name + "/launch"' in setup
+
+
+# --------------------------------------------------------------------------- helpers
+@contextmanager
+def peer(name: str = "test_peer"):
+    """An rclpy node in this test process (the session's isolated ROS domain)."""
+    import rclpy
+
+    context = rclpy.context.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node(name, context=context)
+    executor = rclpy.executors.SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    try:
+        yield node, executor
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+
+
+def spin_until(executor, condition, timeout: float, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            pytest.fail(f"timed out waiting for {what}")
+        executor.spin_once(timeout_sec=0.02)
+
+
+def call(executor, future, timeout: float = 10.0):
+    spin_until(executor, future.done, timeout, "a service answer")
+    return future.result()
+
+
+# --------------------------------------------------------------------------- a node from its parameter file
+@pytest.mark.slow
+def test_lqr_node_from_its_parameter_file_answers_as_the_core_and_validates_changes(ros_process):
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+    from diagnostic_msgs.msg import DiagnosticArray
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
+
+    node_proc = ros_process("lqr_node", "--ros-args", "--params-file", str(PARAMS / "lqr.yaml"), name="lqr_node")
+    options = yaml.safe_load((PARAMS / "lqr.yaml").read_text())["lqr_node"]["ros__parameters"]["options"]
+    context = ControllerContext(plant=AeroelasticPlant(12.5), dt=0.01, flap_limit=math.radians(15.0),
+                                flap_rate_limit=None, path="options")
+    x0 = np.array([0.0, math.radians(1.05), 0.0, 0.0])  # near the 1 deg equilibrium: no saturation
+    x1 = np.array([0.0, math.radians(1.03), 0.001, 0.01])
+    ref = math.radians(1.0)
+    answers: dict[int, float] = {}
+    diags: list[dict] = []
+    with peer() as (node, executor):
+        state_pub = node.create_publisher(JointState, ifc.STATE_TOPIC, ifc.STATE_QOS)
+        applied_pub = node.create_publisher(JointState, ifc.FLAP_APPLIED_TOPIC, ifc.STATE_QOS)
+        ref_pub = node.create_publisher(Float64, ifc.PITCH_REF_TOPIC, ifc.LATCHED_QOS)
+        node.create_subscription(JointState, ifc.controller_cmd_topic("lqr"),
+                                 lambda m: answers.__setitem__(ifc.flap_from_msg(m).stamp_ns, m.position[0]),
+                                 ifc.COMMAND_QOS)
+        node.create_subscription(DiagnosticArray, ifc.DIAGNOSTICS_TOPIC,
+                                 lambda m: diags.extend(ifc.diagnostic_values(s) for s in m.status
+                                                        if s.name == "controllers/lqr"), ifc.DIAGNOSTICS_QOS)
+        ref_pub.publish(ifc.pitch_ref_msg(ref))
+        spin_until(executor, lambda: state_pub.get_subscription_count() >= 1 and
+                   node.count_publishers(ifc.controller_cmd_topic("lqr")) >= 1, 30, "lqr_node")
+        ref_pub.wait_for_all_acked(__import__("rclpy").duration.Duration(seconds=5))
+        time.sleep(0.2)  # the latched reference reaches the node's callback before the state
+        state_pub.publish(ifc.state_to_msg(x0, 0))
+        spin_until(executor, lambda: 0 in answers, 10, "the answer to state 0")
+        core = lqr_from_options(options, context)
+        core.reset(x0, 0.0)
+        assert answers[0] == core.update(0.0, x0, ref)
+        assert abs(answers[0]) < math.radians(14.0)  # not at the limit, so a changed design shows
+        spin_until(executor, lambda: diags, 10, "diagnostics")
+        assert diags[0]["status"] == "ok" and float(diags[0]["solve_time_ms"]) >= 0.0
+        assert float(diags[0]["pitch_ref_rad"]) == ref
+
+        params = AsyncParameterClient(node, "lqr_node")
+        assert params.wait_for_services(timeout_sec=10)
+        bad = call(executor, params.set_parameters([Parameter("options.r_pitch_deg", Parameter.Type.DOUBLE, -1.0)]))
+        assert not bad.results[0].successful and "r_pitch_deg" in bad.results[0].reason
+        good = call(executor, params.set_parameters([Parameter("options.r_pitch_deg", Parameter.Type.DOUBLE, 10.0)]))
+        assert good.results[0].successful, good.results[0].reason
+        applied_pub.publish(ifc.flap_to_msg(answers[0], 0))
+        state_pub.publish(ifc.state_to_msg(x1, 10_000_000))
+        spin_until(executor, lambda: 10_000_000 in answers, 10, "the answer to state 1")
+        core2 = lqr_from_options({**options, "r_pitch_deg": 10.0}, context)
+        core2.reset(x0, 0.0)
+        core2.observe_applied(answers[0])
+        assert answers[10_000_000] == core2.update(0.01, x1, ref)
+        assert answers[10_000_000] != core.update(0.01, x1, ref)
+    assert node_proc.stop() == 0
+
+
+# --------------------------------------------------------------------------- aeroelastic switch
+@pytest.mark.slow
+def test_switch_cli_sets_the_mux_parameter_and_refuses_unknown_names(ros_process):
+    mux = ros_process("flap_mux", "--ros-args", "-p", "controllers:=[volterra_mpc, lqr]",
+                      "-p", "active_controller:=volterra_mpc", name="flap_mux")
+    ok = subprocess.run(CLI + ["switch", "lqr", "--timeout", "30"], capture_output=True, text=True, cwd=ROOT)
+    assert ok.returncode == 0, ok.stderr
+    assert "active controller: lqr" in ok.stdout
+    bad = subprocess.run(CLI + ["switch", "pid", "--timeout", "30"], capture_output=True, text=True, cwd=ROOT)
+    assert bad.returncode == 1 and "unknown controller 'pid'" in bad.stderr and "Traceback" not in bad.stderr
+    none = subprocess.run(CLI + ["switch", "lqr", "--mux", "no_such_mux", "--timeout", "1"], capture_output=True,
+                          text=True, cwd=ROOT)
+    assert none.returncode == 1 and "no parameter service of node 'no_such_mux'" in none.stderr
+    from rclpy.parameter_client import AsyncParameterClient
+
+    with peer() as (node, executor):
+        client = AsyncParameterClient(node, "flap_mux")
+        assert client.wait_for_services(timeout_sec=10)
+        values = call(executor, client.get_parameters(["active_controller"])).values
+        assert values[0].string_value == "lqr"
+    assert mux.stop() == 0
+    assert "switch refused: unknown controller 'pid'" in mux.output
+
+
+# --------------------------------------------------------------------------- aeroelastic record
+@pytest.mark.slow
+def test_record_cli_records_a_live_stack_and_sigint_closes_the_bag(ros_process, tmp_path):
+    bag = tmp_path / "live"
+    recorder = subprocess.Popen(CLI + ["record", "--out", str(bag)], cwd=ROOT, stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        sim = ros_process("sim_node", "--ros-args", "-p", "timing:=realtime", "-p", "duration_s:=1.0",
+                          "-p", "exit_on_finish:=true", "-p", "min_state_subscribers:=1",
+                          "-p", "min_command_publishers:=0", name="sim_node")
+        assert sim.wait(60) == 0, sim.output
+        time.sleep(0.5)
+        recorder.send_signal(signal.SIGINT)
+        _, err = recorder.communicate(timeout=30)
+    finally:
+        if recorder.poll() is None:
+            recorder.kill()
+    assert recorder.returncode == 0, err
+    assert "bag closed" in err
+    assert (bag / "metadata.yaml").exists()
+    data = read_bag(bag)
+    assert data.problems == []
+    clock = ifc.StepClock.from_seconds(0.01)
+    states = [clock.step_of(m.message.header.stamp) for m in data.messages if m.topic == ifc.STATE_TOPIC]
+    assert states == list(range(101))
+    applied = [m for m in data.messages if m.topic == ifc.FLAP_APPLIED_TOPIC]
+    assert len(applied) == 100
+
+
+# --------------------------------------------------------------------------- aeroelastic replay
+@pytest.mark.slow
+def test_replay_runs_a_controller_node_against_a_recorded_state_stream(demo_run, ros_process):
+    """The LQR of the demo ran in hot standby all along; a fresh lqr_node fed the replayed
+    states, applied flaps and reference answers every state exactly as the recorded one did."""
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+
+    bag, _, _ = demo_run
+    scenario = ROOT / "config" / "scenarios" / "demo_switch.yaml"
+    ros_process("lqr_node", "--ros-args", "-p", f"scenario:={scenario}", "-p", "scenario_controller:=lqr",
+                "-p", "controller_name:=lqr_replay", "-r", "__node:=lqr_replay", name="lqr_replay")
+    recorded = {ifc.flap_from_msg(m.message).stamp_ns: m.message.position[0]
+                for m in read_bag(bag, topics=[ifc.controller_cmd_topic("lqr")]).messages}
+    answers: dict[int, float] = {}
+    clocks: list[int] = []
+    with peer() as (node, executor):
+        node.create_subscription(JointState, ifc.controller_cmd_topic("lqr_replay"),
+                                 lambda m: answers.__setitem__(ifc.flap_from_msg(m).stamp_ns, m.position[0]),
+                                 ifc.reader_qos(ifc.COMMAND_QOS))
+        node.create_subscription(Clock, ifc.CLOCK_TOPIC, lambda m: clocks.append(ifc.stamp_to_ns(m.clock)),
+                                 ifc.reader_qos(ifc.CLOCK_QOS))
+        spin_until(executor, lambda: node.count_publishers(ifc.controller_cmd_topic("lqr_replay")) >= 1 and
+                   node.count_subscribers(ifc.STATE_TOPIC) >= 1, 30, "lqr_replay")
+        replay = subprocess.Popen(CLI + ["replay", str(bag), "--rate", "4", "--topics", ifc.STATE_TOPIC,
+                                         ifc.FLAP_APPLIED_TOPIC, ifc.PITCH_REF_TOPIC],
+                                  cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        spin_until(executor, lambda: replay.poll() is not None and len(answers) >= 1001 and len(clocks) >= 1001,
+                   120, "the replay")
+        out, err = replay.communicate()
+    assert replay.returncode == 0, err
+    assert "replayed" in out
+    assert sorted(answers) == sorted(recorded) and len(answers) == 1001
+    assert max(abs(answers[s] - recorded[s]) for s in recorded) == 0.0
+    # /clock is generated from the state stamps when the bag's own /clock is not replayed.
+    assert clocks[:3] == [0, 10_000_000, 20_000_000] and len(clocks) == 1001
+
+
+# --------------------------------------------------------------------------- Ctrl-C of a ROS run
+def _pids_with(marker: str) -> list[int]:
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                if marker in (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace"):
+                    pids.append(int(entry.name))
+            except OSError:
+                pass
+    return pids
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_every_node_closes_the_bag_and_reports_what_ran(tmp_path):
+    doc = yaml.safe_load((ROOT / "config" / "scenarios" / "demo_switch.yaml").read_text())
+    doc["duration"] = 60.0
+    scenario = tmp_path / "long_run.yaml"
+    scenario.write_text(yaml.safe_dump(doc))
+    bag = tmp_path / "bag"
+    proc = subprocess.Popen(CLI + ["run", str(scenario), "--ros", "--out", str(bag), "--json"], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    mcap = bag / "bag_0.mcap"
+    deadline = time.monotonic() + 120
+    while not (mcap.exists() and mcap.stat().st_size > 200_000):
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)  # what Ctrl-C in the terminal does (to the runner)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "interrupted" in err and "Traceback" not in err
+    assert (bag / "metadata.yaml").exists()  # the recorder was stopped with SIGINT: a closed bag
+    metrics = json.loads(out)
+    counts = {name: info.count for name, info in read_bag(bag).topics.items()}
+    assert 0 < metrics["steps"] < 6000 and metrics["bag_problems"] == [], (metrics, counts, err)
+    assert _pids_with(str(scenario)) == []  # no node left behind

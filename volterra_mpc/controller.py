@@ -594,6 +594,7 @@ class VolterraMPC(BaseController):
         self._retry = False
         self._integral = 0.0                    # reference shift, deg
         self._last_command: float | None = None  # what the last update returned, rad
+        self._last_solve_inputs: tuple[np.ndarray, float, float] | None = None  # (state, ref deg, ref rad)
         self.last_solution: Solution | None = None
         self.solves = 0
         self.failures = 0
@@ -646,16 +647,42 @@ class VolterraMPC(BaseController):
         When the applied flap is not what this controller commanded, another
         controller is in charge (or the actuator limited the command): the
         current plan no longer describes the flap in force, so the next
-        update re-plans from the measured state and the applied flap, and the
-        integral's reference shift, which would otherwise wind up against
-        someone else's commands, restarts from 0. A switch to this controller
-        then starts from a fresh plan instead of a stale one.
+        update re-plans from the measured state and the applied flap. With
+        ``integral``, the reference shift is conditioned on the applied flap,
+        as a standby PI controller's integrator is: it is set to the shift at
+        which the last solve would have commanded the flap in force. The
+        first command is affine in the shift while no bound is active, so one
+        more solve at a slightly different shift gives it (a secant step);
+        where a bound is active the shift restarts from 0 instead. A switch
+        to this controller then starts at the flap in force, not from an
+        integral wound up against someone else's commands.
         """
-        super().observe_applied(flap)
         last = self._last_command
-        if last is not None and math.isfinite(flap) and flap != last:
+        standby = last is not None and math.isfinite(flap) and flap != last
+        if standby and self.config.integral:
+            self._integral = self._conditioned_shift(flap, last)
+        super().observe_applied(flap)
+        if standby:
             self._idx = self.config.control_steps  # re-plan at the next update
-            self._integral = 0.0
+
+    def _conditioned_shift(self, flap: float, last: float) -> float:
+        """The reference shift (deg) at which the last solve would have commanded ``flap`` (rad)."""
+        if self._last_solve_inputs is None:
+            return 0.0
+        state, ref_deg, reference = self._last_solve_inputs
+        lim = self.config.flap_limit * (1.0 - 1e-6)
+        if abs(last) >= lim:
+            return 0.0
+        probe = 1e-3  # deg: small enough to keep the same active set
+        sol = self._solve(state, ref_deg + self._integral + probe, reference)
+        if not sol.usable or sol.z is None:
+            return 0.0
+        probed = float((self._P[0] @ sol.z) * RAD)
+        slope = (probed - last) / probe  # rad of flap per deg of shift
+        if abs(probed) >= lim or abs(slope) < 1e-9:
+            return 0.0
+        shift = self._integral + (flap - last) / slope
+        return shift if abs(shift) <= INTEGRAL_LIMIT_DEG else 0.0
 
     def _compute(self, t: float, state: np.ndarray, reference: float) -> tuple[float, str, int, dict]:
         beta, status, iterations, detail = self._compute_plan(t, state, reference)
@@ -671,6 +698,7 @@ class VolterraMPC(BaseController):
         status, iterations = "ok", 0
         detail: dict[str, Any] = {"solved": False}
         if self._plan is None or self._idx >= c.control_steps or self._retry:
+            self._last_solve_inputs = (state, ref_deg, reference)
             sol = self._solve(state, ref_deg + self._integral, reference)
             self.last_solution = sol
             self.solves += 1

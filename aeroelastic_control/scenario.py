@@ -30,6 +30,7 @@ import importlib
 import math
 import os
 import re
+import sys
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
@@ -138,7 +139,12 @@ def package_root() -> str:
     here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     if os.path.isdir(os.path.join(here, "config")):
         return here
-    try:  # installed without the source tree: the ament share directory
+    # Installed without the source tree: the data_files of setup.py, under the prefix of a
+    # plain pip install, or the ament share directory of a colcon workspace.
+    share = os.path.join(sys.prefix, "share", "aeroelastic_control")
+    if os.path.isdir(os.path.join(share, "config")):
+        return share
+    try:
         from ament_index_python.packages import get_package_share_directory
 
         return get_package_share_directory("aeroelastic_control")

@@ -90,16 +90,9 @@ class MuxCore:
         if len(set(self.controllers)) != len(self.controllers):
             raise ConfigError(f"controllers: duplicate names in {list(self.controllers)}")
         self._check_name(active, "active_controller")
-        self._check_name(fallback, "fallback_controller")
-        if isinstance(watchdog_steps, bool) or not isinstance(watchdog_steps, int) or watchdog_steps < 1:
-            raise ConfigError(f"watchdog_steps must be an integer >= 1, got {watchdog_steps!r}")
-        if isinstance(timeout_s, bool) or not isinstance(timeout_s, (int, float)) or not (timeout_s > 0) \
-                or not math.isfinite(timeout_s):
-            raise ConfigError(f"watchdog_timeout_s must be finite and > 0 s, got {timeout_s!r}")
         self.active = active
-        self.fallback = fallback
-        self.watchdog_steps = watchdog_steps
-        self.timeout_s = float(timeout_s)
+        self.set_fallback(fallback)
+        self.set_watchdog(watchdog_steps, timeout_s)
         self.events: list[MuxEvent] = []
         self.fallbacks = 0
         self.forwarded = 0
@@ -115,6 +108,24 @@ class MuxCore:
     def _check_name(self, name: str, what: str) -> None:
         if name not in self.controllers:
             raise ConfigError(f"{what}: unknown controller {name!r} (known: {', '.join(self.controllers)})")
+
+    # ------------------------------------------------------------------ configuration
+    def set_fallback(self, name: str) -> None:
+        """Controller the watchdog falls back to; :class:`ConfigError` if unknown."""
+        self._check_name(name, "fallback_controller")
+        self.fallback = name
+
+    def set_watchdog(self, steps: int | None = None, timeout_s: float | None = None) -> None:
+        """Change the watchdog limits (None keeps a value); :class:`ConfigError` naming a bad one."""
+        if steps is not None:
+            if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
+                raise ConfigError(f"watchdog_steps must be an integer >= 1, got {steps!r}")
+            self.watchdog_steps = steps
+        if timeout_s is not None:
+            if isinstance(timeout_s, bool) or not isinstance(timeout_s, (int, float)) or not (timeout_s > 0) \
+                    or not math.isfinite(timeout_s):
+                raise ConfigError(f"watchdog_timeout_s must be finite and > 0 s, got {timeout_s!r}")
+            self.timeout_s = float(timeout_s)
 
     # ------------------------------------------------------------------ requests
     def set_active(self, name: str) -> tuple[bool, str]:

@@ -33,6 +33,7 @@ from std_msgs.msg import String
 from diagnostic_msgs.msg import DiagnosticArray
 
 from aeroelastic_control import interfaces as ifc
+from aeroelastic_control.errors import ConfigError
 from aeroelastic_control.mux import MuxCore, MuxEvent
 from aeroelastic_control.node_main import spin_node
 
@@ -78,21 +79,18 @@ class FlapMuxNode(Node):
                 if not ok:
                     self.get_logger().warn(f"switch refused: {reason}")
                     return SetParametersResult(successful=False, reason=reason)
-            elif p.name == "watchdog_timeout_s":
-                value = p.value
-                if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
-                    return SetParametersResult(successful=False, reason="watchdog_timeout_s must be > 0 s")
-                self.core.timeout_s = float(value)
-            elif p.name == "watchdog_steps":
-                if isinstance(p.value, bool) or not isinstance(p.value, int) or p.value < 1:
-                    return SetParametersResult(successful=False, reason="watchdog_steps must be an integer >= 1")
-                self.core.watchdog_steps = p.value
-            elif p.name == "fallback_controller":
-                if p.value not in self.core.controllers:
-                    return SetParametersResult(successful=False, reason=f"unknown controller {p.value!r}")
-                self.core.fallback = p.value
             else:
-                return SetParametersResult(successful=False, reason=f"{p.name} cannot change at runtime")
+                try:
+                    if p.name == "watchdog_timeout_s":
+                        self.core.set_watchdog(timeout_s=p.value)
+                    elif p.name == "watchdog_steps":
+                        self.core.set_watchdog(steps=p.value)
+                    elif p.name == "fallback_controller":
+                        self.core.set_fallback(p.value)
+                    else:
+                        return SetParametersResult(successful=False, reason=f"{p.name} cannot change at runtime")
+                except ConfigError as exc:
+                    return SetParametersResult(successful=False, reason=str(exc))
         self._forward(self.core.poll())
         return SetParametersResult(successful=True)
 

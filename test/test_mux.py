@@ -94,3 +94,18 @@ def test_configuration_errors():
         MuxCore(["a"], "a", "a", watchdog_steps=0)
     with pytest.raises(ConfigError, match="watchdog_timeout_s"):
         MuxCore(["a"], "a", "a", timeout_s=0.0)
+
+
+def test_runtime_watchdog_and_fallback_changes_are_validated_by_the_core():
+    m = make()
+    m.set_watchdog(steps=5, timeout_s=0.5)
+    assert (m.watchdog_steps, m.timeout_s) == (5, 0.5)
+    with pytest.raises(ConfigError, match="watchdog_steps must be an integer >= 1"):
+        m.set_watchdog(steps=0)
+    with pytest.raises(ConfigError, match="watchdog_timeout_s must be finite and > 0"):
+        m.set_watchdog(timeout_s=float("inf"))
+    assert (m.watchdog_steps, m.timeout_s) == (5, 0.5)
+    with pytest.raises(ConfigError, match="fallback_controller: unknown controller 'pid'"):
+        m.set_fallback("pid")
+    m.set_fallback("mpc")
+    assert m.fallback == "mpc"

@@ -11,8 +11,6 @@ import json
 import os
 import signal
 import subprocess
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -23,13 +21,12 @@ from aeroelastic_control import interfaces as ifc
 from aeroelastic_control.analysis import analyze_bag, compare_metrics
 from aeroelastic_control.bag import read_bag
 from aeroelastic_control.runner import run_in_process
-from aeroelastic_control.scenario import load_scenario, package_root
+from aeroelastic_control.scenario import load_scenario
+from stack_helpers import CLI, DEMO, demo_variant, pids_with, start_ros_run, wait_for_bag_bytes
 
 pytestmark = pytest.mark.slow
 
 ROOT = Path(__file__).resolve().parent.parent
-DEMO = Path(package_root()) / "config" / "scenarios" / "demo_switch.yaml"
-CLI = [sys.executable, "-m", "aeroelastic_control.cli"]
 
 
 def without_timing(metrics: dict) -> dict:
@@ -127,49 +124,13 @@ def test_bag_opens_with_rosbags_and_decodes_to_the_recorded_values(demo_run):
                                    rtol=0, atol=1e-9)
 
 
-def _pids_of(marker: str, node: str) -> list[int]:
-    """Processes whose command line holds both ``marker`` (this test's scenario path) and ``__node:=node``."""
-    pids = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            cmd = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
-        except OSError:
-            continue
-        if marker in cmd and f"__node:={node}" in cmd:
-            pids.append(int(entry.name))
-    return pids
-
-
-def _start_run(scenario: Path, bag: Path) -> subprocess.Popen:
-    return subprocess.Popen(CLI + ["run", str(scenario), "--ros", "--out", str(bag), "--json"], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
-
-
-def _wait_for_step(bag: Path, proc: subprocess.Popen, min_bytes: int, timeout: float = 120.0) -> None:
-    """Until the recorder has written ``min_bytes`` of the run (chunks reach the file as they close)."""
-    mcap = bag / f"{bag.name}_0.mcap"
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if mcap.exists() and mcap.stat().st_size >= min_bytes:
-            return
-        if proc.poll() is not None:
-            pytest.fail(f"run ended early: {proc.communicate()}")
-        time.sleep(0.05)
-    pytest.fail("the run did not start")
-
-
 def test_killing_the_active_controller_falls_back_and_the_run_completes(tmp_path):
-    doc = yaml.safe_load(DEMO.read_text())
-    doc["switches"] = []          # the MPC stays in charge until it dies
-    doc["duration"] = 20.0
-    scenario = tmp_path / "kill_mpc.yaml"
-    scenario.write_text(yaml.safe_dump(doc))
+    # The MPC stays in charge until it dies.
+    scenario = demo_variant(tmp_path / "kill_mpc.yaml", switches=[], duration=20.0)
     bag = tmp_path / "bag"
-    proc = _start_run(scenario, bag)
-    _wait_for_step(bag, proc, 300_000)
-    pids = _pids_of(str(scenario), "volterra_mpc_controller")
+    proc = start_ros_run(scenario, bag)
+    wait_for_bag_bytes(bag, proc, 300_000)
+    pids = pids_with(str(scenario), "__node:=volterra_mpc_controller")
     assert len(pids) == 1
     os.kill(pids[0], signal.SIGKILL)
     stdout, stderr = proc.communicate(timeout=240)
@@ -204,14 +165,11 @@ def test_killing_the_active_controller_falls_back_and_the_run_completes(tmp_path
 
 
 def test_recorder_killed_mid_run_leaves_a_bag_readable_to_its_last_chunk(tmp_path):
-    doc = yaml.safe_load(DEMO.read_text())
-    doc["duration"] = 20.0
-    scenario = tmp_path / "kill_recorder.yaml"
-    scenario.write_text(yaml.safe_dump(doc))
+    scenario = demo_variant(tmp_path / "kill_recorder.yaml", duration=20.0)
     bag = tmp_path / "bag"
-    proc = _start_run(scenario, bag)
-    _wait_for_step(bag, proc, 300_000)
-    pids = _pids_of(str(bag), "recorder_node")
+    proc = start_ros_run(scenario, bag)
+    wait_for_bag_bytes(bag, proc, 300_000)
+    pids = pids_with(str(bag), "__node:=recorder_node")
     assert len(pids) == 1
     os.kill(pids[0], signal.SIGKILL)
     _, stderr = proc.communicate(timeout=120)

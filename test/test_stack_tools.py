@@ -5,14 +5,11 @@ from __future__ import annotations
 import ast
 import json
 import math
-import os
 import re
 import signal
 import subprocess
-import sys
 import time
 from contextlib import contextmanager
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -24,8 +21,8 @@ from aeroelastic_control.controller import ControllerContext
 from aeroelastic_sim.model import AeroelasticPlant
 from lqr_baseline.controller import from_options as lqr_from_options
 
-ROOT = Path(__file__).resolve().parent.parent
-CLI = [sys.executable, "-m", "aeroelastic_control.cli"]
+from stack_helpers import CLI, DEMO, ROOT, demo_variant, pids_with, start_ros_run, wait_for_bag_bytes
+
 PARAMS = ROOT / "config" / "params"
 
 
@@ -200,8 +197,7 @@ def test_replay_runs_a_controller_node_against_a_recorded_state_stream(demo_run,
     from sensor_msgs.msg import JointState
 
     bag, _, _ = demo_run
-    scenario = ROOT / "config" / "scenarios" / "demo_switch.yaml"
-    ros_process("lqr_node", "--ros-args", "-p", f"scenario:={scenario}", "-p", "scenario_controller:=lqr",
+    ros_process("lqr_node", "--ros-args", "-p", f"scenario:={DEMO}", "-p", "scenario_controller:=lqr",
                 "-p", "controller_name:=lqr_replay", "-r", "__node:=lqr_replay", name="lqr_replay")
     recorded = {ifc.flap_from_msg(m.message).stamp_ns: m.message.position[0]
                 for m in read_bag(bag, topics=[ifc.controller_cmd_topic("lqr")]).messages}
@@ -230,32 +226,12 @@ def test_replay_runs_a_controller_node_against_a_recorded_state_stream(demo_run,
 
 
 # --------------------------------------------------------------------------- Ctrl-C of a ROS run
-def _pids_with(marker: str) -> list[int]:
-    pids = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                if marker in (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace"):
-                    pids.append(int(entry.name))
-            except OSError:
-                pass
-    return pids
-
-
 @pytest.mark.slow
 def test_ctrl_c_stops_every_node_closes_the_bag_and_reports_what_ran(tmp_path):
-    doc = yaml.safe_load((ROOT / "config" / "scenarios" / "demo_switch.yaml").read_text())
-    doc["duration"] = 60.0
-    scenario = tmp_path / "long_run.yaml"
-    scenario.write_text(yaml.safe_dump(doc))
+    scenario = demo_variant(tmp_path / "long_run.yaml", duration=60.0)
     bag = tmp_path / "bag"
-    proc = subprocess.Popen(CLI + ["run", str(scenario), "--ros", "--out", str(bag), "--json"], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
-    mcap = bag / "bag_0.mcap"
-    deadline = time.monotonic() + 120
-    while not (mcap.exists() and mcap.stat().st_size > 200_000):
-        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
-        time.sleep(0.05)
+    proc = start_ros_run(scenario, bag)
+    wait_for_bag_bytes(bag, proc, 200_000)
     proc.send_signal(signal.SIGINT)  # what Ctrl-C in the terminal does (to the runner)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
@@ -264,4 +240,4 @@ def test_ctrl_c_stops_every_node_closes_the_bag_and_reports_what_ran(tmp_path):
     metrics = json.loads(out)
     counts = {name: info.count for name, info in read_bag(bag).topics.items()}
     assert 0 < metrics["steps"] < 6000 and metrics["bag_problems"] == [], (metrics, counts, err)
-    assert _pids_with(str(scenario)) == []  # no node left behind
+    assert pids_with(str(scenario)) == []  # no node left behind

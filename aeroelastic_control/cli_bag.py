@@ -14,6 +14,7 @@ import sys
 from typing import Any, TextIO
 
 from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.run_status import dumps
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -112,7 +113,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
         except OSError as exc:
             raise ConfigError(f"--plot {args.plot}: cannot write the plot: {exc.strerror or exc}") from None
     if args.json:
-        print(json.dumps(json_safe(metrics), indent=2))
+        print(dumps(metrics))
     else:
         print_analysis(metrics)
         if args.plot:
@@ -120,12 +121,3 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     return 0
 
 
-def json_safe(value: Any) -> Any:
-    """NaN and infinities as null: strict JSON for other tools."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_safe(v) for v in value]
-    return value

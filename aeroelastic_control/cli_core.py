@@ -9,6 +9,7 @@ import sys
 from typing import Any
 
 from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.run_status import dumps
 from aeroelastic_sim.model import AeroelasticPlant, PlantParameters, check_airspeed, flutter_speed
 
 
@@ -162,9 +163,7 @@ def cmd_run_ros(args: argparse.Namespace) -> int:
     if args.plot:
         plot_run(run, args.plot)
     if args.json:
-        from aeroelastic_control.cli_bag import json_safe
-
-        print(json.dumps(json_safe(metrics), indent=2))
+        print(dumps(metrics))
     else:
         print_metrics(metrics)
         print(f"fallbacks       {metrics['fallbacks']}")

@@ -16,5 +16,9 @@ class ConfigError(AeroelasticError, ValueError):
     """Invalid parameter, option or scenario key (message names it)."""
 
 
+class DataError(AeroelasticError, ValueError):
+    """Bad or insufficient data (a bag without states, a damaged file); the message says what is missing."""
+
+
 class ControllerError(AeroelasticError, RuntimeError):
     """A controller could not produce a command."""

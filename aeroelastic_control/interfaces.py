@@ -256,6 +256,43 @@ def clock_msg(ns: int) -> Clock:
     return Clock(clock=ns_to_stamp(ns))
 
 
+# --------------------------------------------------------------------------- who sent it
+
+# The simulator is the only legitimate source of states and applied flaps, and the flap mux the only
+# legitimate source of the commands the simulator applies. Both say who they are in the header's
+# frame_id, so that consumers can ignore (and count) messages from anything else: a replayed bag, a
+# second simulator, a test tool. The simulator's frame is "<run_id>/<epoch>": run_id is chosen once per
+# simulator process (or given by the launcher), epoch counts its resets, so a reset is an explicit event
+# (the epoch goes up) and is never inferred from a stamp going back. The mux stamps the commands it
+# forwards "<run_id>/flap_mux", taking the run id from the states it answers.
+
+MUX_FRAME_SUFFIX = "flap_mux"
+"""Last part of the frame_id of the commands the flap mux forwards to the simulator."""
+
+
+def sim_frame_id(run_id: str, epoch: int) -> str:
+    """frame_id of the simulator's states and applied flaps: ``"<run_id>/<epoch>"``."""
+    return f"{run_id}/{int(epoch)}"
+
+
+def parse_sim_frame_id(frame_id: str) -> tuple[str, int] | None:
+    """``(run_id, epoch)`` of a simulator frame_id, or None if it is not one.
+
+    Bags recorded before run ids existed carry an empty frame_id; it reads as ``("", 0)``.
+    """
+    if frame_id == "":
+        return "", 0
+    run_id, sep, epoch = frame_id.rpartition("/")
+    if not sep or not epoch.isdigit():
+        return None
+    return run_id, int(epoch)
+
+
+def mux_frame_id(run_id: str) -> str:
+    """frame_id the flap mux puts on the commands it forwards for run ``run_id``."""
+    return f"{run_id}/{MUX_FRAME_SUFFIX}"
+
+
 # --------------------------------------------------------------------------- JointState <-> numpy
 
 T = TypeVar("T")

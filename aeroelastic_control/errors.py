@@ -22,3 +22,31 @@ class DataError(AeroelasticError, ValueError):
 
 class ControllerError(AeroelasticError, RuntimeError):
     """A controller could not produce a command."""
+
+
+def short_repr(value: object, limit: int = 60) -> str:
+    """``repr(value)`` cut to about ``limit`` characters, for error messages.
+
+    Containers are summarised by type and size before any ``repr`` is built,
+    so that a huge value (a YAML alias bomb, a long list) never costs memory
+    or time just to be reported.
+    """
+    if isinstance(value, (list, tuple, dict, set, frozenset)) and len(value) > 16:
+        return f"<{type(value).__name__} of {len(value)} items>"
+    if isinstance(value, (str, bytes)) and len(value) > limit:
+        return repr(value[:limit]) + f"... ({len(value)} characters)"
+    try:
+        text = _bounded_repr(value, limit)
+    except Exception:  # noqa: BLE001 - a broken __repr__ must not hide the real error
+        return f"<{type(value).__name__}>"
+    return text if len(text) <= limit else text[:limit] + "..."
+
+
+def _bounded_repr(value: object, limit: int) -> str:
+    """``repr`` that refuses to descend into large nested containers."""
+    import reprlib
+
+    r = reprlib.Repr()
+    r.maxlevel, r.maxlist, r.maxtuple, r.maxdict, r.maxset = 3, 8, 8, 6, 8
+    r.maxstring, r.maxother, r.maxlong = limit, limit, limit
+    return r.repr(value)

@@ -187,7 +187,8 @@ def run_in_process(scenario: Scenario, *, progress: Callable[[int, int], None] |
     ``interrupted`` set.
     """
     cfg = scenario.plant
-    sim = Simulator(cfg.plant, dt=cfg.dt, limits=cfg.limits, initial_state=scenario.initial_state)
+    sim = Simulator(cfg.plant, dt=cfg.dt, limits=cfg.limits, initial_state=scenario.initial_state,
+                    pitch_stop_deg=cfg.pitch_stop_deg)
     controllers = scenario.build_controllers()
     x0 = np.array(scenario.initial_state)
     for c in controllers.values():

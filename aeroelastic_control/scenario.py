@@ -3,7 +3,8 @@
 Keys (a contract other tools rely on: keys may be added, never renamed)::
 
     plant: {airspeed: 12.5, nonlinear: true, params: {}, dt: 0.01,
-            flap_limit_deg: 15, flap_rate_limit_deg_s: null}
+            flap_limit_deg: 15, flap_rate_limit_deg_s: null,
+            pitch_stop_deg: 45}                   # |pitch| beyond which a run stops as diverged
     initial_state: {plunge: 0.0, pitch_deg: 5.0, plunge_rate: 0.0, pitch_rate_deg_s: 0.0}
     duration: 10.0
     reference: [{t: 0.0, pitch_deg: 0.0}]     # piecewise-constant pitch reference
@@ -38,6 +39,7 @@ import yaml
 
 from aeroelastic_control.controller import Controller, ControllerContext
 from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.run_status import DEFAULT_PITCH_STOP_DEG
 from aeroelastic_sim.integrator import ActuatorLimits
 from aeroelastic_sim.model import AeroelasticPlant, PlantParameters
 
@@ -53,7 +55,7 @@ TIMING_MODES = ("lockstep", "realtime")
 _NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 _TOP_KEYS = ("plant", "initial_state", "duration", "reference", "controllers", "active", "switches", "timing",
              "fallback", "name", "description")
-_PLANT_KEYS = ("airspeed", "nonlinear", "params", "dt", "flap_limit_deg", "flap_rate_limit_deg_s")
+_PLANT_KEYS = ("airspeed", "nonlinear", "params", "dt", "flap_limit_deg", "flap_rate_limit_deg_s", "pitch_stop_deg")
 _STATE_KEYS = ("plunge", "pitch_deg", "plunge_rate", "pitch_rate_deg_s")
 
 
@@ -166,6 +168,8 @@ class PlantConfig:
     """Simulation output and control step, s."""
     flap_limit_deg: float
     flap_rate_limit_deg_s: float | None
+    pitch_stop_deg: float = DEFAULT_PITCH_STOP_DEG
+    """|pitch| beyond which the simulator stops the run as diverged, deg."""
 
     @property
     def plant(self) -> AeroelasticPlant:
@@ -266,16 +270,21 @@ class Scenario:
         if not nonlinear:
             params = params.linear()
         dt = number(p.get("dt", 0.01), "plant.dt", greater=0.0, maximum=1.0)
-        flap_limit = number(p.get("flap_limit_deg", 15.0), "plant.flap_limit_deg", greater=0.0, allow_inf=True)
+        flap_limit = number(p.get("flap_limit_deg", 15.0), "plant.flap_limit_deg", greater=0.0)
         rate = p.get("flap_rate_limit_deg_s")
         rate = None if rate is None else number(rate, "plant.flap_rate_limit_deg_s", greater=0.0)
-        plant = PlantConfig(airspeed, nonlinear, params, dt, flap_limit, rate)
+        ActuatorLimits.from_degrees(flap_limit, rate, prefix="plant.")  # the rule sim_node applies too
+        pitch_stop = number(p.get("pitch_stop_deg", DEFAULT_PITCH_STOP_DEG), "plant.pitch_stop_deg", greater=0.0)
+        plant = PlantConfig(airspeed, nonlinear, params, dt, flap_limit, rate, pitch_stop)
 
         s = check_keys(doc.get("initial_state"), "initial_state", _STATE_KEYS)
         x0 = (number(s.get("plunge", 0.0), "initial_state.plunge"),
               math.radians(number(s.get("pitch_deg", 0.0), "initial_state.pitch_deg")),
               number(s.get("plunge_rate", 0.0), "initial_state.plunge_rate"),
               math.radians(number(s.get("pitch_rate_deg_s", 0.0), "initial_state.pitch_rate_deg_s")))
+        if abs(math.degrees(x0[1])) > pitch_stop:
+            raise ConfigError(f"initial_state.pitch_deg: {math.degrees(x0[1]):g} deg is beyond plant.pitch_stop_deg "
+                              f"= {pitch_stop:g} deg (the run would stop at once)")
 
         duration = number(doc.get("duration", 10.0), "duration", greater=0.0)
         if abs(duration / dt - round(duration / dt)) > 1e-6:

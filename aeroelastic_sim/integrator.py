@@ -15,18 +15,20 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.errors import ConfigError, short_repr
+from aeroelastic_control.run_status import DEFAULT_PITCH_STOP_DEG
 from aeroelastic_sim.model import AeroelasticPlant
 
 State = tuple[float, float, float, float]
 
 
-def _check_positive(value: float, name: str) -> float:
+def _check_positive(value: float, name: str, unit: str = "") -> float:
+    """``value`` as a float, finite and > 0; otherwise a :class:`ConfigError` naming ``name``."""
     if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise ConfigError(f"{name} must be a number, got {value!r}")
+        raise ConfigError(f"{name} must be a number, got {type(value).__name__} {short_repr(value)}")
     v = float(value)
     if not math.isfinite(v) or v <= 0.0:
-        raise ConfigError(f"{name} must be finite and > 0, got {value!r}")
+        raise ConfigError(f"{name} must be finite and > 0{' ' + unit if unit else ''}, got {short_repr(value)}")
     return v
 
 
@@ -36,7 +38,7 @@ def as_state(x: Sequence[float] | np.ndarray, name: str = "state") -> State:
     if arr.shape != (4,):
         raise ConfigError(f"{name} must have 4 elements [h, alpha, hdot, alphadot], got shape {np.shape(x)}")
     if not np.all(np.isfinite(arr)):
-        raise ConfigError(f"{name} must be finite, got {arr.tolist()}")
+        raise ConfigError(f"{name} must be finite, got {short_repr(arr.tolist())}")
     return (float(arr[0]), float(arr[1]), float(arr[2]), float(arr[3]))
 
 
@@ -75,24 +77,26 @@ class ActuatorLimits:
 
     def __post_init__(self) -> None:
         if isinstance(self.flap_limit, bool) or not isinstance(self.flap_limit, (int, float)):
-            raise ConfigError(f"flap_limit must be a number in rad, got {self.flap_limit!r}")
+            raise ConfigError(f"flap_limit must be a number in rad, got {short_repr(self.flap_limit)}")
         if math.isnan(self.flap_limit) or self.flap_limit <= 0.0:
-            raise ConfigError(f"flap_limit must be > 0 rad, got {self.flap_limit!r}")
+            raise ConfigError(f"flap_limit must be > 0 rad, got {short_repr(self.flap_limit)}")
         if self.flap_rate_limit is not None:
             rate = self.flap_rate_limit
             if isinstance(rate, bool) or not isinstance(rate, (int, float)) or math.isnan(rate) or rate <= 0.0:
-                raise ConfigError(f"flap_rate_limit must be > 0 rad/s or null, got {rate!r}")
+                raise ConfigError(f"flap_rate_limit must be > 0 rad/s or null, got {short_repr(rate)}")
 
     @classmethod
-    def from_degrees(cls, flap_limit_deg: float = 15.0, flap_rate_limit_deg_s: float | None = None) -> "ActuatorLimits":
-        """Limits given in degrees and degrees per second."""
-        if isinstance(flap_limit_deg, bool) or not isinstance(flap_limit_deg, (int, float)) \
-                or math.isnan(flap_limit_deg) or flap_limit_deg <= 0.0:
-            raise ConfigError(f"flap_limit_deg must be > 0, got {flap_limit_deg!r}")
-        lim = float(flap_limit_deg)
+    def from_degrees(cls, flap_limit_deg: float = 15.0, flap_rate_limit_deg_s: float | None = None,
+                     *, prefix: str = "") -> "ActuatorLimits":
+        """Limits given in degrees and degrees per second: the rule every configuration path shares.
+
+        ``flap_limit_deg`` must be finite and > 0; ``flap_rate_limit_deg_s`` finite and > 0, or None for
+        no rate limit. A :class:`ConfigError` names the key, prefixed with ``prefix`` (e.g. ``"plant."``).
+        """
+        lim = _check_positive(flap_limit_deg, f"{prefix}flap_limit_deg", "deg")
         rate = None
         if flap_rate_limit_deg_s is not None:
-            rate = math.radians(_check_positive(flap_rate_limit_deg_s, "flap_rate_limit_deg_s"))
+            rate = math.radians(_check_positive(flap_rate_limit_deg_s, f"{prefix}flap_rate_limit_deg_s", "deg/s"))
         return cls(math.radians(lim), rate)
 
 
@@ -151,6 +155,13 @@ class Simulator:
         RK4 sub-steps per ``dt``.
     limits:
         Actuator limits.
+    initial_state:
+        SI state at t = 0; its pitch must be within ``pitch_stop_deg``.
+    pitch_stop_deg:
+        |pitch| beyond which the run is over (finite, > 0; deg). A step that
+        produces a non-finite state or a pitch beyond it sets :attr:`diverged`;
+        the state it produced is kept as :attr:`state`, and every further
+        :meth:`step` raises ``RuntimeError`` until :meth:`reset`.
     """
 
     plant: AeroelasticPlant
@@ -158,25 +169,46 @@ class Simulator:
     substeps: int = 4
     limits: ActuatorLimits = field(default_factory=ActuatorLimits)
     initial_state: Sequence[float] = (0.0, 0.0, 0.0, 0.0)
+    pitch_stop_deg: float = DEFAULT_PITCH_STOP_DEG
 
     def __post_init__(self) -> None:
         self.dt = _check_positive(self.dt, "dt")
         if isinstance(self.substeps, bool) or not isinstance(self.substeps, int) or self.substeps < 1:
-            raise ConfigError(f"substeps must be an integer >= 1, got {self.substeps!r}")
-        self.initial_state = as_state(self.initial_state, "initial_state")
+            raise ConfigError(f"substeps must be an integer >= 1, got {short_repr(self.substeps)}")
+        self.pitch_stop_deg = _check_positive(self.pitch_stop_deg, "pitch_stop_deg", "deg")
+        self._pitch_stop = math.radians(self.pitch_stop_deg)
+        self.initial_state = self._start_state(self.initial_state, "initial_state")
         self.actuator = Actuator(self.limits)
         self.reset()
 
+    def _start_state(self, x: Sequence[float], name: str) -> State:
+        state = as_state(x, name)
+        if abs(state[1]) > self._pitch_stop:
+            raise ConfigError(f"{name}: pitch {math.degrees(state[1]):g} deg is beyond pitch_stop_deg = "
+                              f"{self.pitch_stop_deg:g} deg")
+        return state
+
     def reset(self, state: Sequence[float] | None = None) -> None:
-        """Restart from ``state`` (default: the initial state) at t = 0, flap 0."""
-        self.state: State = as_state(state, "state") if state is not None else self.initial_state
+        """Restart from ``state`` (default: the initial state) at t = 0, flap 0; clears :attr:`diverged`."""
+        self.state: State = self._start_state(state, "state") if state is not None else self.initial_state
         self.step_index = 0
+        self._diverged_at: float | None = None
         self.actuator.reset(0.0)
 
     @property
     def t(self) -> float:
         """Simulation time of the current state, s (``step_index * dt``)."""
         return self.step_index * self.dt
+
+    @property
+    def diverged(self) -> bool:
+        """True once a step produced a non-finite state or |pitch| > ``pitch_stop_deg`` (until :meth:`reset`)."""
+        return self._diverged_at is not None
+
+    @property
+    def diverged_at_s(self) -> float | None:
+        """Time of the first state beyond the stop (non-finite or |pitch| too large), s; None if not diverged."""
+        return self._diverged_at
 
     @property
     def rejected(self) -> int:
@@ -188,17 +220,27 @@ class Simulator:
         self.plant = self.plant.at_airspeed(airspeed)
 
     def step(self, command: float) -> float:
-        """Apply ``command`` (rad) through the actuator for one step; returns the applied flap."""
+        """Apply ``command`` (rad) through the actuator for one step; returns the applied flap.
+
+        Raises ``RuntimeError`` if the simulator has diverged (see :attr:`diverged`).
+        """
+        if self._diverged_at is not None:
+            raise RuntimeError(f"simulator diverged at t = {self._diverged_at:g} s; reset it to go on")
         beta = self.actuator.apply(command, self.dt)
-        self.state = rk4_step(self.plant.derivative_tuple, self.state, beta, self.dt, self.substeps)
+        x = rk4_step(self.plant.derivative_tuple, self.state, beta, self.dt, self.substeps)
+        self.state = x
         self.step_index += 1
+        # abs(NaN) <= stop is False; x0 + x2 + x3 is non-finite if any of them is.
+        if not (abs(x[1]) <= self._pitch_stop and math.isfinite(x[0] + x[2] + x[3])):
+            self._diverged_at = self.t
         return beta
 
     def simulate(self, flap: Sequence[float] | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Run from the current state over the flap sequence (rad, one per step).
 
         Returns ``(states, applied)``: states of shape (n+1, 4) including the
-        start, applied flap of shape (n,).
+        start, applied flap of shape (n,). Raises ``RuntimeError`` at the step
+        after the one that diverged (see :attr:`diverged`).
         """
         n = len(flap)
         states = np.empty((n + 1, 4))
@@ -212,8 +254,13 @@ class Simulator:
 
 def simulate_open_loop(plant: AeroelasticPlant, x0: Sequence[float], flap: Sequence[float] | np.ndarray,
                        dt: float = 0.01, *, limits: ActuatorLimits | None = None,
-                       substeps: int = 4) -> tuple[np.ndarray, np.ndarray]:
-    """Convenience: states (n+1, 4) and applied flap (n,) for a flap sequence from ``x0``."""
+                       substeps: int = 4, pitch_stop_deg: float = 1e6) -> tuple[np.ndarray, np.ndarray]:
+    """Convenience: states (n+1, 4) and applied flap (n,) for a flap sequence from ``x0``.
+
+    A study of the model, not a run: by default it goes on far beyond the
+    physical range (``pitch_stop_deg`` 1e6 deg: only a non-finite state stops
+    it, with ``RuntimeError``).
+    """
     sim = Simulator(plant, dt=dt, substeps=substeps, limits=limits or ActuatorLimits(math.inf),
-                    initial_state=x0)
+                    initial_state=x0, pitch_stop_deg=pitch_stop_deg)
     return sim.simulate(flap)

@@ -114,3 +114,50 @@ def test_metrics_definitions():
     stats = solve_time_stats_ms([0.001, 0.002, 0.003])
     assert stats["median"] == pytest.approx(2.0) and stats["max"] == pytest.approx(3.0)
     assert solve_time_stats_ms([]) is None
+
+
+def test_divergence_stops_the_simulator_until_reset():
+    # Linear plant above the flutter speed with no flap: pitch grows without bound.
+    sim = Simulator(_plant(20.0, False), initial_state=X0, pitch_stop_deg=30.0)
+    assert not sim.diverged and sim.diverged_at_s is None
+    while not sim.diverged:
+        assert abs(math.degrees(sim.state[1])) <= 30.0
+        sim.step(0.0)
+    assert abs(math.degrees(sim.state[1])) > 30.0  # the state that crossed the stop is kept
+    assert sim.diverged_at_s == pytest.approx(sim.t)
+    with pytest.raises(RuntimeError, match=r"simulator diverged at t = "):
+        sim.step(0.0)
+    sim.reset()
+    assert not sim.diverged and sim.t == 0.0
+    sim.step(0.0)
+
+
+def test_non_finite_state_is_divergence():
+    # dt = 1 s with RK4 on the flutter-speed plant blows up to inf/NaN within a few steps.
+    sim = Simulator(_plant(12.5, True), dt=1.0, initial_state=X0, pitch_stop_deg=1e300)
+    for _ in range(200):
+        if sim.diverged:
+            break
+        sim.step(0.0)
+    assert sim.diverged
+    assert not all(math.isfinite(v) for v in sim.state)
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, math.inf, math.nan, "45", True])
+def test_pitch_stop_validation(bad):
+    with pytest.raises(ConfigError, match="pitch_stop_deg"):
+        Simulator(_plant(6.0, True), pitch_stop_deg=bad)
+
+
+def test_initial_pitch_beyond_the_stop_is_refused():
+    with pytest.raises(ConfigError, match="initial_state: pitch 50 deg is beyond pitch_stop_deg"):
+        Simulator(_plant(6.0, True), initial_state=[0.0, math.radians(50.0), 0.0, 0.0])
+
+
+@pytest.mark.parametrize("limit, rate, key", [
+    (math.inf, None, "flap_limit_deg"), (math.nan, None, "flap_limit_deg"), (0.0, None, "flap_limit_deg"),
+    (15.0, -1.0, "flap_rate_limit_deg_s"), (15.0, math.inf, "flap_rate_limit_deg_s"),
+    (15.0, math.nan, "flap_rate_limit_deg_s")])
+def test_actuator_limits_in_degrees_must_be_finite(limit, rate, key):
+    with pytest.raises(ConfigError, match=key):
+        ActuatorLimits.from_degrees(limit, rate)

@@ -129,6 +129,12 @@ def test_set_overrides_including_list_items():
     ("controllers.up.flap.0.flap_deg=x", r"^controllers.up.flap.0.flap_deg: expected a number"),
     ("controllers.up.csv=missing.csv", r"controllers.up: give exactly one"),
     ("timing=fast", r"^timing: must be one of lockstep, realtime"),
+    ("plant.flap_limit_deg=.inf", r"^plant.flap_limit_deg: must be finite"),
+    ("plant.flap_rate_limit_deg_s=.inf", r"^plant.flap_rate_limit_deg_s: must be finite"),
+    ("plant.pitch_stop_deg=0", r"^plant.pitch_stop_deg: must be > 0"),
+    ("plant.pitch_stop_deg=.inf", r"^plant.pitch_stop_deg: must be finite"),
+    ("initial_state.pitch_deg=1.0e+6", r"^initial_state.pitch_deg: 1e\+06 deg is beyond plant.pitch_stop_deg = 45"),
+    ("initial_state.pitch_deg=50.0", r"^initial_state.pitch_deg: 50 deg is beyond plant.pitch_stop_deg"),
 ])
 def test_bad_scenarios_are_refused_with_the_dotted_path(override, match):
     doc = copy.deepcopy(SWITCHING)

@@ -109,3 +109,114 @@ def test_runtime_watchdog_and_fallback_changes_are_validated_by_the_core():
         m.set_fallback("pid")
     m.set_fallback("mpc")
     assert m.fallback == "mpc"
+
+
+# --------------------------------------------------------------------------- dead controllers, safe state
+def flow(m, steps, *, answer=("mpc", "lqr"), wall0=0.0, dt_wall=0.1, start=0):
+    """States ``start..start+steps-1`` (stamp = step), ``dt_wall`` s of wall time apart, answered by ``answer``."""
+    out = []
+    for k in range(start, start + steps):
+        wall = wall0 + (k - start) * dt_wall
+        out += m.on_state(k, wall)
+        for name in answer:
+            out += m.on_candidate(name, k, 0.01 * k, wall_s=wall)
+    return out
+
+
+def test_a_switch_to_a_controller_that_stopped_answering_is_refused_with_the_reason():
+    m = make(watchdog_steps=3, timeout_s=0.25)
+    assert m.set_active("mpc") == (True, "accepted")  # before the first state: nobody has answered yet
+    flow(m, 1)
+    flow(m, 5, answer=("mpc",), start=1, wall0=0.1)  # lqr died after answering state 0
+    ok, reason = m.set_active("lqr", wall_s=0.6)
+    assert not ok and reason == "lqr has not answered since stamp 0 ns (dead or not started?)"
+    assert m.active == "mpc" and m.refused_switches == 1 and m.events == []
+    e = m.refusals[-1]
+    assert (e.kind, e.active, e.requested, e.stamp_ns) == ("refused", "mpc", "lqr", 5)
+    assert e.describe() == f"mpc (switch to lqr refused: {reason})"
+    assert flow(m, 1, answer=("mpc",), start=6, wall0=0.7) == [(6, 0.06)]  # still the MPC's answers
+
+
+def test_a_standby_that_lags_a_few_states_still_counts_as_answering():
+    m = make(watchdog_steps=3, timeout_s=0.25)
+    flow(m, 10, answer=("mpc",), dt_wall=0.01)
+    m.on_candidate("lqr", 2, 0.0, wall_s=0.095)  # alive, 7 states behind (a loaded machine)
+    assert m.set_active("lqr", wall_s=0.1) == (True, "accepted")
+    never = make(watchdog_steps=3, timeout_s=0.25)
+    flow(never, 4, answer=("mpc",))
+    assert never.set_active("lqr", wall_s=0.4) == (False, "lqr has not answered any state (dead or not started?)")
+
+
+def test_dead_fallback_holds_then_answers_every_state_at_once_with_zero_flap():
+    m = make(watchdog_steps=3, timeout_s=0.1)
+    flow(m, 3, answer=("mpc",))  # lqr (the fallback) never answers; mpc dies after state 2
+    last = 0.02
+    m.on_state(3, 1.0)
+    assert m.on_tick(1.05) == []
+    assert m.on_tick(1.15) == [(3, last)]  # fallback to lqr, silent too: hold
+    for k in (4, 5):
+        assert m.on_state(k, k * 1.0) == []  # a held state waits the timeout (the fallback may come back)
+        assert m.on_tick(k * 1.0 + 0.15) == [(k, last)]
+    assert m.held == 3 and m.active == "lqr"
+    for k in range(6, 60):
+        assert m.on_state(k, 6.0 + k * 1e-3) == [(k, 0.0)]  # no timeout per step any more
+        assert m.on_tick(6.5 + k * 1e-3) == []
+    assert m.active == "zero_flap" and m.zero_flap == 54 and m.held == 3 and m.fallbacks == 1
+    kinds = [(e.kind, e.previous, e.active, e.stamp_ns) for e in m.events]
+    assert kinds == [("fallback", "mpc", "lqr", 3), ("hold", "lqr", "lqr", 3), ("safe", "lqr", "zero_flap", 6)]
+    assert m.events[-1].describe() == "zero_flap (safe state: fallback lqr not answering)"
+
+
+def _in_safe_state():
+    m = make(watchdog_steps=1, timeout_s=0.1)
+    m.on_state(0, 0.0)
+    m.on_tick(0.2)  # fallback (timeout), silent: hold
+    assert m.on_state(1, 1.0) == [(1, 0.0)] and m.active == "zero_flap"
+    return m
+
+
+def test_safe_state_ends_when_the_fallback_answers_again():
+    m = _in_safe_state()
+    m.on_candidate("lqr", 1, 0.3, wall_s=1.01)  # late for state 1 (already answered with 0), but alive
+    assert m.on_state(2, 2.0) == []  # back to the fallback: wait for its answer to this state
+    assert m.on_candidate("lqr", 2, 0.4) == [(2, 0.4)]
+    assert m.active == "lqr" and m.events[-1].kind == "fallback" and m.events[-1].previous == "zero_flap"
+    assert m.events[-1].stamp_ns == 2
+
+
+def test_safe_state_ends_at_a_switch_to_a_controller_that_answers():
+    m = _in_safe_state()
+    ok, reason = m.set_active("mpc", wall_s=1.5)
+    assert not ok and "mpc has not answered any state" in reason and m.active == "zero_flap"
+    m.on_candidate("mpc", 1, 0.2, wall_s=1.6)
+    assert m.set_active("mpc", wall_s=1.7) == (True, "accepted")
+    assert m.on_state(2, 2.0) == [] and m.active == "mpc"
+    assert m.on_candidate("mpc", 2, 0.5) == [(2, 0.5)]
+    assert (m.events[-1].kind, m.events[-1].previous) == ("switch", "zero_flap")
+
+
+def test_states_of_a_new_epoch_are_newer_and_old_candidates_never_answer_them():
+    m = make()
+    m.on_state(50, 0.0, epoch=0)
+    m.on_candidate("mpc", 60, 9.9, epoch=0)  # answer to a state of the old epoch, never published
+    assert m.on_state(60, 0.1, epoch=1) == []  # the same stamp after a reset is another state
+    assert m.on_candidate("mpc", 60, 0.1, epoch=1) == [(60, 0.1)]
+
+
+# --------------------------------------------------------------------------- parameter requests as a whole
+def test_a_refused_request_changes_nothing():
+    m = make()
+    flow(m, 2)
+    ok, reason = m.configure({"active_controller": "lqr", "watchdog_steps": 0})
+    assert not ok and "watchdog_steps must be an integer >= 1" in reason
+    ok, reason = m.configure({"fallback_controller": "mpc", "watchdog_timeout_s": -1.0})
+    assert not ok and "watchdog_timeout_s" in reason
+    ok, reason = m.configure({"watchdog_steps": 5, "controllers": ["x"]})
+    assert not ok and reason == "controllers cannot change at runtime"
+    assert (m.active, m.fallback, m.watchdog_steps, m.timeout_s) == ("mpc", "lqr", 3, 0.25)
+    assert flow(m, 1, start=2) == [(2, 0.02)] and m.active == "mpc" and m.events == []  # no switch pending
+    assert m.configure({"active_controller": "lqr", "watchdog_steps": 4, "fallback_controller": "mpc"}) == \
+        (True, "accepted")
+    assert (m.fallback, m.watchdog_steps) == ("mpc", 4)
+    flow(m, 1, start=3)
+    assert m.active == "lqr"

@@ -4,12 +4,24 @@ Topics (SPEC.md §3, names and QoS from :mod:`aeroelastic_control.interfaces`):
 
 * publishes ``/aeroelastic/state`` (state k, stamp ``k * dt`` exactly, integer
   ns), ``/aeroelastic/flap_applied`` (the flap held over step k, stamp of
-  step k), ``/clock`` (simulation time) and ``/diagnostics`` (status
-  ``"sim_node: simulator"``, about once a second and once more at the end);
-* subscribes ``/aeroelastic/flap_cmd`` (stamp = the state it answers);
+  step k), both with frame_id ``"<run_id>/<epoch>"``, ``/clock`` (simulation
+  time) and ``/diagnostics`` (status ``"sim_node: simulator"``, about once a
+  second and once more at the end);
+* subscribes ``/aeroelastic/flap_cmd`` (stamp = the state it answers) and
+  applies only the flap mux's commands for this run (frame_id
+  ``"<run_id>/flap_mux"``); anything else there is rejected and counted
+  (``rejected_inputs`` and ``foreign_commands``) and never ends a lockstep
+  wait, so a second writer cannot drive the plant;
 * services ``~/reset`` (std_srvs/Trigger): restart from the initial state at
   t = 0 (parameters such as airspeed keep their current values; counters
-  other than ``steps`` keep counting), and ``~/resume`` (see holds below).
+  other than ``steps`` keep counting) in a new epoch (the explicit reset
+  event consumers restart on), and ``~/resume`` (see holds below).
+
+Identity
+    ``run_id`` (parameter; default: 12 random hex digits) names this run in
+    every frame_id; ``epoch`` starts at 0 and counts resets. Consumers
+    (:class:`aeroelastic_control.standby.StateGate`) ignore states of any
+    other run, so a replayed bag or a second simulator cannot corrupt a live loop.
 
 Start-up
     The node publishes no state until at least ``min_state_subscribers``
@@ -34,8 +46,11 @@ Timing ``lockstep``
     controllers answer. With ``hold_at_steps`` the node stops after taking
     step k-1 (flap_applied k-1 is out) and publishes state k only when
     ``~/resume`` is called, so a runner can switch controllers or change the
-    reference exactly at step k; no timeout runs while holding, and
+    reference exactly at step k; no lockstep timeout runs while holding, and
     ``~/resume`` is refused (success false, with the reason) when not holding.
+    A hold that lasts ``hold_timeout_s`` (30 s) without ``~/resume`` (the
+    runner died) ends the run with phase ``failed``, the reason in the final
+    diagnostics (``reason``), and ``main`` returns 1 with ``exit_on_finish``.
 
 Timing ``realtime``
     A wall-clock timer at 1/dt takes one step per tick with the newest valid
@@ -49,10 +64,22 @@ command is held, so the run goes on. With ``duration_s > 0`` the node stops
 after that many seconds of simulated time (the last state published is step
 ``duration_s / dt``, so a 10 s run has 1001 states and 1000 applied flaps)
 and publishes nothing more; with ``exit_on_finish`` ``main`` then returns 0.
-A state that becomes non-finite (a diverging plant) also ends the run
-(phase ``diverged``, diagnostics level ERROR).
+A step whose state is not finite or has ``|pitch| > pitch_stop_deg`` (45
+deg by default, or the scenario's ``plant.pitch_stop_deg``; beyond it the
+model means nothing) also ends the run: phase ``diverged``, diagnostics
+level ERROR with ``diverged_at_s``; neither that state nor the flap that
+led to it is published (no non-finite state ever is), and ``main`` returns 0
+with ``exit_on_finish`` (the run's outcome is in the diagnostics).
 
-Parameters are listed in :data:`PARAMETERS` (with units); a ``scenario``
+Diagnostics keys: ``phase`` (waiting, running, holding, finished, diverged,
+failed), ``timing``, ``t_sim_s``, ``step``, the counters of
+:class:`aeroelastic_sim.stepper.SimCounters` (``steps``, ``total_steps``,
+``misses``, ``rejected_inputs``, ``foreign_commands``, ``deadline_misses``,
+``stale``, ``resets``), ``diverged_at_s`` (empty unless diverged),
+``run_id``, ``epoch``, ``reason`` (why it failed), ``airspeed_m_s``,
+``flap_applied_rad``.
+
+Parameters are listed in :data:`aeroelastic_sim.sim_config.PARAMETERS` (with units); a ``scenario``
 file, when given, supplies the plant, initial state, duration and timing.
 Bad parameter values at start-up print one line naming the parameter and
 exit with code 2 (no traceback); bad runtime sets are refused with a reason
@@ -64,14 +91,13 @@ from __future__ import annotations
 import math
 import sys
 import time
-from dataclasses import dataclass, replace
-from typing import Any, Mapping, Sequence
+from dataclasses import replace
+from typing import Any, Sequence
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.task import Future
@@ -82,277 +108,12 @@ from diagnostic_msgs.msg import DiagnosticArray  # noqa: I001 - grouped with the
 
 from aeroelastic_control import interfaces as ifc
 from aeroelastic_control.errors import ConfigError
-from aeroelastic_sim.integrator import ActuatorLimits, Simulator, as_state
-from aeroelastic_sim.model import AeroelasticPlant, PlantParameters, check_airspeed
+from aeroelastic_sim import stepper
+from aeroelastic_sim.sim_config import (PARAMETERS, SCENARIO_REPLACES, TIMING_MODES, ParameterSpec,  # noqa: F401
+                                        SimNodeConfig, check_timeout, validate_runtime_change)
+from aeroelastic_sim.stepper import SimCounters
 
-RCLError = _rclpy.RCLError
 NODE_NAME = ifc.SIM_NODE
-TIMING_MODES = ("lockstep", "realtime")
-
-
-# --------------------------------------------------------------------------- configuration (no ROS)
-
-@dataclass(frozen=True)
-class ParameterSpec:
-    """One node parameter: default (None = not set) and description (with units)."""
-
-    default: Any
-    description: str
-    runtime: bool = False
-    """True when the parameter may be changed while the node runs."""
-
-
-PARAMETERS: dict[str, ParameterSpec] = {
-    "airspeed": ParameterSpec(12.5, "Free-stream velocity U, m/s (> 0); may be changed at runtime, "
-                                    "effective from the next step", runtime=True),
-    "nonlinear": ParameterSpec(True, "true: the polynomial pitch spring of SPEC.md §1; false: the linear plant"),
-    "initial_state": ParameterSpec(None, "Initial state [h, alpha, hdot, alphadot], SI (m, rad, m/s, rad/s); "
-                                         "when not set, initial_pitch_deg is used with the other states 0"),
-    "initial_pitch_deg": ParameterSpec(5.0, "Initial pitch, deg, used when initial_state is not set"),
-    "dt": ParameterSpec(0.01, "Step, s (> 0, a whole number of ns); the flap is held over each step"),
-    "substeps": ParameterSpec(4, "RK4 sub-steps per step (integer >= 1)"),
-    "flap_limit_deg": ParameterSpec(15.0, "Flap saturation |beta| <= flap_limit_deg, deg (> 0)"),
-    "flap_rate_limit_deg_s": ParameterSpec(0.0, "Flap rate limit, deg/s; <= 0 means no rate limit"),
-    "timing": ParameterSpec("lockstep", "'lockstep' (step when the answer to the current state arrives) "
-                                        "or 'realtime' (wall-clock timer at 1/dt)"),
-    "lockstep_timeout_s": ParameterSpec(1.0, "Lockstep: wall time to wait for the answer before holding the "
-                                             "last command and counting a miss, s (> 0); may be changed at "
-                                             "runtime", runtime=True),
-    "duration_s": ParameterSpec(0.0, "Simulated time to run, s (a multiple of dt); 0 runs forever"),
-    "exit_on_finish": ParameterSpec(False, "Exit the process (code 0) when duration_s has been simulated"),
-    "min_state_subscribers": ParameterSpec(1, "Start only when this many /aeroelastic/state subscribers "
-                                              "are matched (integer >= 0)"),
-    "min_applied_subscribers": ParameterSpec(0, "Start only when this many /aeroelastic/flap_applied "
-                                                "subscribers are matched (integer >= 0): its publisher matches "
-                                                "on its own, and a lost first sample would stall hot-standby "
-                                                "controllers and leave a hole in a recording"),
-    "min_clock_subscribers": ParameterSpec(0, "Start only when this many /clock subscribers are matched "
-                                              "(integer >= 0; a recorder, to get every tick)"),
-    "min_command_publishers": ParameterSpec(1, "Start only when this many /aeroelastic/flap_cmd publishers "
-                                               "are matched (integer >= 0)"),
-    "start_timeout_s": ParameterSpec(0.0, "Wall time to wait for those peers, s; 0 waits forever, otherwise "
-                                          "the node starts anyway after it with a warning"),
-    "diagnostics_period_s": ParameterSpec(1.0, "Wall-time period of /diagnostics, s (> 0)"),
-    "scenario": ParameterSpec("", "Scenario YAML file (aeroelastic run's format); when set, its plant (airspeed, "
-                                  "nonlinear, params, dt, flap limits), initial_state, duration and timing "
-                                  "replace the parameters of the same purpose"),
-    "scenario_overrides": ParameterSpec([""], "dotted.key=value overrides applied to the scenario file "
-                                              "(empty strings are ignored)"),
-    "hold_at_steps": ParameterSpec([-1], "Lockstep: steps k before whose state the node holds (state k is "
-                                         "published only after a ~/resume call), so that a runner can apply "
-                                         "timed events exactly at step k; negative entries are ignored"),
-}
-
-#: Parameters a scenario file replaces when ``scenario`` is set.
-SCENARIO_REPLACES = ("airspeed", "nonlinear", "initial_state", "initial_pitch_deg", "dt", "flap_limit_deg",
-                     "flap_rate_limit_deg_s", "duration_s", "timing")
-
-
-def _number(values: Mapping[str, Any], name: str) -> float:
-    v = values[name]
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ConfigError(f"parameter '{name}' must be a number, got {v!r}")
-    v = float(v)
-    if not math.isfinite(v):
-        raise ConfigError(f"parameter '{name}' must be finite, got {v!r}")
-    return v
-
-
-def _integer(values: Mapping[str, Any], name: str, minimum: int) -> int:
-    v = values[name]
-    if isinstance(v, bool) or not isinstance(v, int) or v < minimum:
-        raise ConfigError(f"parameter '{name}' must be an integer >= {minimum}, got {v!r}")
-    return int(v)
-
-
-def _boolean(values: Mapping[str, Any], name: str) -> bool:
-    v = values[name]
-    if not isinstance(v, bool):
-        raise ConfigError(f"parameter '{name}' must be true or false, got {v!r}")
-    return v
-
-
-def _renamed(exc: ConfigError, name: str) -> ConfigError:
-    """The core's error message, prefixed with the node parameter it came from."""
-    return ConfigError(f"parameter '{name}': {exc}")
-
-
-def check_timeout(value: Any, name: str = "lockstep_timeout_s") -> float:
-    """Validate a wall-clock timeout, s (finite, > 0)."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-        raise ConfigError(f"parameter '{name}' must be a finite number > 0 s, got {value!r}")
-    return float(value)
-
-
-@dataclass(frozen=True)
-class SimNodeConfig:
-    """Validated start-up configuration of ``sim_node`` (see :data:`PARAMETERS` for meanings and units)."""
-
-    airspeed: float
-    nonlinear: bool
-    initial_state: tuple[float, float, float, float]
-    clock: ifc.StepClock
-    substeps: int
-    limits: ActuatorLimits
-    timing: str
-    lockstep_timeout_s: float
-    n_steps: int | None
-    """Steps to run (``duration_s / dt``), None to run forever."""
-    exit_on_finish: bool
-    min_state_subscribers: int
-    min_command_publishers: int
-    min_applied_subscribers: int
-    min_clock_subscribers: int
-    start_timeout_s: float
-    diagnostics_period_s: float
-    plant_params: PlantParameters | None = None
-    """Full plant parameters from a scenario file (None: SPEC defaults, linear if not ``nonlinear``)."""
-    hold_at_steps: frozenset[int] = frozenset()
-    """Lockstep: steps before whose state the node holds until ``~/resume``."""
-
-    @classmethod
-    def from_parameters(cls, values: Mapping[str, Any]) -> "SimNodeConfig":
-        """Validate raw parameter values (defaults filled in for missing names).
-
-        Raises :class:`ConfigError` naming the first bad parameter.
-        """
-        unknown = sorted(set(values) - set(PARAMETERS))
-        if unknown:
-            raise ConfigError(f"unknown parameter '{unknown[0]}'")
-        v = {name: spec.default for name, spec in PARAMETERS.items()}
-        v.update(values)
-        plant_params = None
-        scenario = v["scenario"]
-        if not isinstance(scenario, str):
-            raise ConfigError(f"parameter 'scenario' must be a file path, got {scenario!r}")
-        if scenario:
-            v, plant_params = _from_scenario(v)
-        holds = v["hold_at_steps"]
-        if isinstance(holds, (str, bytes)) or not isinstance(holds, Sequence) or \
-                any(isinstance(k, bool) or not isinstance(k, int) for k in holds):
-            raise ConfigError(f"parameter 'hold_at_steps' must be a list of integers, got {holds!r}")
-
-        try:
-            airspeed = check_airspeed(v["airspeed"], "parameter 'airspeed'")
-        except ConfigError as exc:
-            raise ConfigError(str(exc)) from None
-        nonlinear = _boolean(v, "nonlinear")
-        if v["initial_state"] is None:
-            pitch = _number(v, "initial_pitch_deg")
-            initial = (0.0, math.radians(pitch), 0.0, 0.0)
-        else:
-            raw = v["initial_state"]
-            if isinstance(raw, (str, bytes)) or not isinstance(raw, Sequence) or \
-                    any(isinstance(e, bool) or not isinstance(e, (int, float)) for e in raw):
-                raise ConfigError(f"parameter 'initial_state' must be 4 numbers [h, alpha, hdot, alphadot] "
-                                  f"(m, rad, m/s, rad/s), got {raw!r}")
-            try:
-                initial = as_state(raw, "parameter 'initial_state'")
-            except ConfigError as exc:
-                raise ConfigError(str(exc)) from None
-        clock = ifc.StepClock(ifc.seconds_to_ns(_number(v, "dt"), "parameter 'dt'"))
-        substeps = _integer(v, "substeps", 1)
-        limit = _number(v, "flap_limit_deg")
-        if limit <= 0.0:
-            raise ConfigError(f"parameter 'flap_limit_deg' must be > 0 deg, got {limit!r}")
-        rate = _number(v, "flap_rate_limit_deg_s")
-        limits = ActuatorLimits.from_degrees(limit, rate if rate > 0.0 else None)
-        timing = v["timing"]
-        if timing not in TIMING_MODES:
-            raise ConfigError(f"parameter 'timing' must be one of {list(TIMING_MODES)}, got {timing!r}")
-        timeout = check_timeout(v["lockstep_timeout_s"])
-        duration = _number(v, "duration_s")
-        if duration < 0.0:
-            raise ConfigError(f"parameter 'duration_s' must be >= 0 s (0 = forever), got {duration!r}")
-        n_steps = clock.steps_in(duration, "parameter 'duration_s'") or None
-        start_timeout = _number(v, "start_timeout_s")
-        if start_timeout < 0.0:
-            raise ConfigError(f"parameter 'start_timeout_s' must be >= 0 s (0 = wait forever), got {start_timeout!r}")
-        period = check_timeout(v["diagnostics_period_s"], "diagnostics_period_s")
-        return cls(airspeed=airspeed, nonlinear=nonlinear, initial_state=initial, clock=clock,
-                   substeps=substeps, limits=limits, timing=timing, lockstep_timeout_s=timeout,
-                   n_steps=n_steps, exit_on_finish=_boolean(v, "exit_on_finish"),
-                   min_state_subscribers=_integer(v, "min_state_subscribers", 0),
-                   min_command_publishers=_integer(v, "min_command_publishers", 0),
-                   min_applied_subscribers=_integer(v, "min_applied_subscribers", 0),
-                   min_clock_subscribers=_integer(v, "min_clock_subscribers", 0),
-                   start_timeout_s=start_timeout, diagnostics_period_s=period, plant_params=plant_params,
-                   hold_at_steps=frozenset(int(k) for k in holds if k >= 0))
-
-    def make_simulator(self) -> Simulator:
-        """The in-process simulator this node wraps (same plant, step, limits, initial state)."""
-        params = self.plant_params or PlantParameters()
-        if not self.nonlinear:
-            params = params.linear()
-        return Simulator(AeroelasticPlant(self.airspeed, params), dt=self.clock.dt, substeps=self.substeps,
-                         limits=self.limits, initial_state=self.initial_state)
-
-
-def _from_scenario(values: dict[str, Any]) -> tuple[dict[str, Any], PlantParameters]:
-    """Parameter values with those of :data:`SCENARIO_REPLACES` taken from the scenario file."""
-    # Imported here: the scenario module is only needed when a scenario is given.
-    from aeroelastic_control.scenario import load_scenario
-
-    overrides = values["scenario_overrides"]
-    if isinstance(overrides, str) or not isinstance(overrides, Sequence) or \
-            any(not isinstance(o, str) for o in overrides):
-        raise ConfigError(f"parameter 'scenario_overrides' must be a list of strings, got {overrides!r}")
-    try:
-        sc = load_scenario(values["scenario"], [o for o in overrides if o])
-    except ConfigError as exc:
-        raise ConfigError(f"parameter 'scenario' ({values['scenario']}): {exc}") from None
-    except OSError as exc:
-        raise ConfigError(f"parameter 'scenario': cannot read {values['scenario']!r}: {exc}") from None
-    out = dict(values)
-    out.update(airspeed=sc.plant.airspeed, nonlinear=sc.plant.nonlinear, initial_state=list(sc.initial_state),
-               dt=sc.plant.dt, flap_limit_deg=sc.plant.flap_limit_deg,
-               flap_rate_limit_deg_s=sc.plant.flap_rate_limit_deg_s or 0.0,
-               # The scenario's own step count (round(duration / dt)), so both runners agree.
-               duration_s=sc.steps * sc.plant.dt, timing=sc.timing)
-    return out, sc.plant.params
-
-
-def validate_runtime_change(name: str, value: Any) -> str | None:
-    """Reason why setting parameter ``name`` to ``value`` at runtime is refused, or None if allowed."""
-    if name == "use_sim_time":
-        if value is True:
-            return "use_sim_time must stay false: sim_node is the source of /clock and runs on wall time"
-        return None
-    spec = PARAMETERS.get(name)
-    if spec is None:
-        return None  # not ours (e.g. qos overrides); rclpy applies its own rules
-    if not spec.runtime:
-        return f"parameter '{name}' cannot be changed at runtime; restart sim_node to change it"
-    try:
-        if name == "airspeed":
-            check_airspeed(value, "parameter 'airspeed'")
-        elif name == "lockstep_timeout_s":
-            check_timeout(value)
-    except ConfigError as exc:
-        return str(exc)
-    return None
-
-
-@dataclass
-class SimCounters:
-    """Counters reported on /diagnostics (cumulative over resets, except ``steps``)."""
-
-    steps: int = 0
-    """Steps taken since start or the last reset."""
-    total_steps: int = 0
-    """Steps taken since start."""
-    misses: int = 0
-    """Lockstep timeouts (the last valid command was held for the step)."""
-    rejected_inputs: int = 0
-    """Flap commands rejected (wrong names or sizes, non-finite values)."""
-    deadline_misses: int = 0
-    """Realtime ticks at which the answer to the current state had not arrived."""
-    stale: int = 0
-    """Valid commands ignored because their stamp answered no current state."""
-    resets: int = 0
-
-    def as_dict(self) -> dict[str, int]:
-        return dict(self.__dict__)
 
 
 # --------------------------------------------------------------------------- the node
@@ -375,7 +136,11 @@ class SimNode(Node):
         self.step_clock = self.config.clock
         self.sim = self.config.make_simulator()
         self.counters = SimCounters()
-        self.phase = "waiting"  # waiting -> running (<-> holding) -> finished | diverged; reset: -> running
+        # waiting -> running (<-> holding) -> finished | diverged | failed; reset: -> running
+        self.phase = "waiting"
+        self.epoch = 0  # counts resets: the frame_id of every state and applied flap is "<run_id>/<epoch>"
+        self._mux_frame = ifc.mux_frame_id(self.config.run_id)
+        self._failure = ""  # why the run failed (phase failed)
         self.done = Future()
         """Completed when the run is finished and ``exit_on_finish`` is set."""
         self._command = 0.0  # last valid command, rad (what is held on a miss or rejection)
@@ -399,12 +164,14 @@ class SimNode(Node):
         # against the ~0.5 s a peer process needs to start.
         self._wait_timer = self.create_timer(0.01, self._poll_peers)
         self._diag_timer = self.create_timer(self.config.diagnostics_period_s, self._publish_diagnostics)
+        self._hold_timer = self.create_timer(self.config.hold_timeout_s, self._on_hold_timeout)
+        self._hold_timer.cancel()
         c = self.config
         self.get_logger().info(
             f"{c.timing}, dt = {c.clock.dt} s, U = {c.airspeed} m/s, {'nonlinear' if c.nonlinear else 'linear'}, "
             f"x0 = {list(c.initial_state)}, flap limit {math.degrees(c.limits.flap_limit):g} deg, rate limit "
             f"{'none' if c.limits.flap_rate_limit is None else f'{math.degrees(c.limits.flap_rate_limit):g} deg/s'}"
-            f", duration {'forever' if c.n_steps is None else f'{c.n_steps} steps'}; waiting for "
+            f", duration {'forever' if c.n_steps is None else f'{c.n_steps} steps'}, run id {c.run_id}; waiting for "
             f"{c.min_state_subscribers} state subscriber(s) and {c.min_command_publishers} command publisher(s)")
         if values["scenario"]:
             self.get_logger().info(f"plant, initial state, duration and timing from {values['scenario']} (ignoring "
@@ -442,11 +209,16 @@ class SimNode(Node):
 
     # ------------------------------------------------------------------ stepping
 
+    @property
+    def frame_id(self) -> str:
+        """frame_id of this run's states and applied flaps now: ``"<run_id>/<epoch>"``."""
+        return ifc.sim_frame_id(self.config.run_id, self.epoch)
+
     def _publish_state(self) -> None:
         """Publish /clock and the current state (clock first: sim-time users see the time before the sample)."""
         ns = self.step_clock.ns(self.sim.step_index)
         self._clock_pub.publish(ifc.clock_msg(ns))
-        self._state_pub.publish(ifc.state_to_msg(self.sim.state, ns))
+        self._state_pub.publish(ifc.state_to_msg(self.sim.state, ns, self.frame_id))
         self._answered = False
 
     def _advance(self, command: float) -> None:
@@ -455,19 +227,31 @@ class SimNode(Node):
         applied = self.sim.step(command)
         self.counters.steps += 1
         self.counters.total_steps += 1
-        self._applied_pub.publish(ifc.flap_to_msg(applied, self.step_clock.ns(k)))
-        if not all(math.isfinite(v) for v in self.sim.state):
-            # A diverged plant (e.g. the linear plant above flutter for a long run) cannot be
-            # integrated further; stop rather than publish non-finite states nobody can use.
-            self.get_logger().error(f"state became non-finite at t = {self.sim.t:.6g} s: {list(self.sim.state)}")
+        if self.sim.diverged:
+            # Beyond pitch_stop_deg (or not finite) the model means nothing: stop, and publish neither
+            # that state nor the flap that led to it (a run keeps the samples before the stop).
+            self.get_logger().error(f"diverged: the state at t = {self.sim.t:.6g} s is beyond pitch_stop_deg = "
+                                    f"{self.config.pitch_stop_deg:g} deg or not finite: {list(self.sim.state)}")
             self._finish("diverged")
             return
+        self._applied_pub.publish(ifc.flap_to_msg(applied, self.step_clock.ns(k), self.frame_id))
         if self.config.timing == "lockstep" and self.sim.step_index in self.config.hold_at_steps:
-            # Hold before publishing state k: nobody can answer it yet, so no timeout either.
+            # Hold before publishing state k: nobody can answer it yet, so no lockstep timeout either;
+            # a hold that lasts hold_timeout_s (the runner is gone) ends the run as failed.
             self.phase = "holding"
             self._step_timer.cancel()
+            self._hold_timer.reset()
             return
         self._release()
+
+    def _on_hold_timeout(self) -> None:
+        self._hold_timer.cancel()
+        if self.phase != "holding":
+            return
+        self._failure = (f"held before step {self.sim.step_index} for {self.config.hold_timeout_s:g} s without "
+                         f"~/resume (the runner is gone?)")
+        self.get_logger().error(f"failed: {self._failure}")
+        self._finish("failed")
 
     def _release(self) -> None:
         """Publish the current state and continue (or finish)."""
@@ -482,27 +266,29 @@ class SimNode(Node):
             return
         decoded = ifc.flap_from_msg(msg)
         current = self.step_clock.ns(self.sim.step_index)
-        if not decoded.ok:
-            self.counters.rejected_inputs += 1
+        realtime = self.config.timing == "realtime"
+        verdict = stepper.classify_command(msg.header.frame_id, self._mux_frame, decoded.ok, decoded.stamp_ns,
+                                           current, realtime)
+        self.counters.count(verdict)
+        if verdict == stepper.FOREIGN:
+            # Not this run's mux: never applied, and it does not end the wait for the mux's answer.
+            self._warn("foreign", f"rejected flap command from frame_id {msg.header.frame_id!r} (only "
+                                  f"{self._mux_frame!r} is applied); {self.counters.foreign_commands} so far")
+            return
+        if verdict == stepper.MALFORMED:
             self._warn("rejected", f"rejected flap command (stamp {decoded.stamp_ns} ns): {decoded.reason}; "
                                    f"holding {self._command!r} rad")
-            if decoded.stamp_ns == current:
-                if self.config.timing == "lockstep":
-                    self._advance(self._command)
-                else:
-                    self._answered = True
-            return
-        if decoded.stamp_ns == current:
-            self._command = decoded.value
-            if self.config.timing == "lockstep":
-                self._advance(decoded.value)
-            else:
-                self._answered = True
-        elif self.config.timing == "realtime" and decoded.stamp_ns < current:
-            # A late answer is still the controller's newest word: hold it from the next tick.
-            self._command = decoded.value
+            value = self._command
+        elif verdict in (stepper.CURRENT, stepper.LATE):
+            # A late answer (realtime) is still the controller's newest word: held from the next tick.
+            value = self._command = decoded.value
         else:
-            self.counters.stale += 1
+            return  # stale
+        if decoded.stamp_ns == current:
+            if realtime:
+                self._answered = True
+            else:
+                self._advance(value)
 
     def _on_timeout(self) -> None:
         if self.phase != "running":
@@ -523,6 +309,7 @@ class SimNode(Node):
         self.phase = phase
         if self._step_timer is not None:
             self._step_timer.cancel()
+        self._hold_timer.cancel()
         self._diag_timer.cancel()
         wall = time.monotonic() - self._started_wall
         c = self.counters
@@ -535,7 +322,7 @@ class SimNode(Node):
             # Reliable delivery of the last samples before the process goes away.
             for pub in (self._state_pub, self._applied_pub, self._clock_pub, self._diag_pub):
                 pub.wait_for_all_acked(Duration(seconds=1.0))
-            self.done.set_result(True)
+            self.done.set_result(phase)
 
     # ------------------------------------------------------------------ services, parameters, diagnostics
 
@@ -544,7 +331,10 @@ class SimNode(Node):
         self._command = 0.0
         self.counters.steps = 0
         self.counters.resets += 1
-        if self.phase in ("finished", "diverged", "holding"):
+        self.epoch += 1  # the explicit reset event: consumers restart on the new epoch
+        self._failure = ""
+        self._hold_timer.cancel()
+        if self.phase in ("finished", "diverged", "failed", "holding"):
             self.phase = "running"
             self._diag_timer.reset()
         if self.phase == "running":
@@ -563,6 +353,7 @@ class SimNode(Node):
             response.message = f"not holding ({self.phase} at step {self.sim.step_index})"
             return response
         self.phase = "running"
+        self._hold_timer.cancel()
         response.success = True
         response.message = f"resumed at step {self.sim.step_index}"
         self._release()
@@ -593,6 +384,10 @@ class SimNode(Node):
         values: dict[str, Any] = {"phase": self.phase, "timing": self.config.timing,
                                   "t_sim_s": self.sim.t, "step": self.sim.step_index}
         values.update(self.counters.as_dict())
+        values["diverged_at_s"] = self.sim.diverged_at_s if self.phase == "diverged" else None
+        values["run_id"] = self.config.run_id
+        values["epoch"] = self.epoch
+        values["reason"] = self._failure
         values["airspeed_m_s"] = self.sim.plant.airspeed
         values["flap_applied_rad"] = self.sim.actuator.applied
         return values
@@ -600,8 +395,10 @@ class SimNode(Node):
     def _publish_diagnostics(self) -> None:
         c = self.counters
         trouble = c.misses + c.rejected_inputs + c.deadline_misses
-        level = ifc.ERROR if self.phase == "diverged" else ifc.WARN if trouble else ifc.OK
+        level = ifc.ERROR if self.phase in ("diverged", "failed") else ifc.WARN if trouble else ifc.OK
         message = {"waiting": "waiting for peers"}.get(self.phase, self.phase)
+        if self._failure:
+            message += f": {self._failure}"
         if trouble:
             message += f" ({c.misses} misses, {c.rejected_inputs} rejected, {c.deadline_misses} deadline misses)"
         status = ifc.diagnostic_status(ifc.sim_status_name(self.get_name()), message, self.status_values(),
@@ -619,7 +416,7 @@ class SimNode(Node):
 # --------------------------------------------------------------------------- entry point
 
 def main(args: Sequence[str] | None = None) -> int:
-    """Run ``sim_node``; returns the exit code (0, or 2 for a bad parameter or argument)."""
+    """Run ``sim_node``; returns the exit code (0; 1 if the run failed; 2 for a bad parameter or argument)."""
     argv = list(sys.argv if args is None else args)
     try:
         with rclpy.init(args=argv):
@@ -632,11 +429,14 @@ def main(args: Sequence[str] | None = None) -> int:
                 rclpy.spin_until_future_complete(node, node.done)
             finally:
                 node.destroy_node()
+            if node.done.done() and node.done.result() == "failed":
+                return 1
     except (KeyboardInterrupt, ExternalShutdownException):
         pass  # Ctrl-C or SIGTERM: rclpy's signal handler shut the context down
-    except RCLError as exc:
+    except RuntimeError as exc:
         # rcl refuses malformed arguments (e.g. "-p initial_state:=[0, 0.1]" mixes int and
-        # double) before any node exists: a user error, reported like ours.
+        # double) before any node exists (rclpy raises its RCLError, a RuntimeError): a user
+        # error, reported like ours.
         if "pars" not in str(exc):
             raise
         print(f"{NODE_NAME}: error: {str(exc).splitlines()[0]}", file=sys.stderr)

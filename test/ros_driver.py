@@ -12,11 +12,15 @@ Usage::
 
 Plan actions (a JSON list, run in order):
 
-* ``{"drive": N, "inject": {"k": "nan" | "inf" | "names" | "size"}, "expect_next": true}``:
+* ``{"drive": N, "inject": {"k": "nan" | "inf" | "names" | "size" | "foreign"}, "expect_next": true}``:
   answer N states, then wait for the flap applied for the last answer and
   (unless ``expect_next`` is false, for a simulator that holds) for the next
   state, left unanswered. ``inject`` replaces the answer to the state of
-  step ``k`` by a bad command.
+  step ``k`` by a bad command; ``foreign`` sends, before the real answer, a
+  10 deg and a NaN command that do not carry the mux's frame_id.
+
+Answers carry the frame_id the flap mux would put on them (``"<run_id>/flap_mux"``, the run id
+taken from the states' frame_id): the simulator applies nothing else.
 * ``{"set": {"name": value, ...}}``: one set_parameters call per name; records
   ``[successful, reason]``.
 * ``{"get": ["name", ...]}``: records the values.
@@ -24,10 +28,15 @@ Plan actions (a JSON list, run in order):
 * ``{"resume": true}``: calls ``/sim_node/resume``; records ``[success, message]``;
   on success waits for the released state.
 * ``{"wait_diag": {"key": K, "min": M}, "timeout": s}``: waits for a
-  /diagnostics status of the simulator with integer ``K >= M``; records its values.
+  /diagnostics status of the simulator with integer ``K >= M`` (or, with
+  ``{"phase": P}``, in phase ``P``); records its values.
+
+A drive with ``"expect_applied": false`` does not wait for the flap applied for its last answer
+(a simulator that stops there, e.g. diverged).
 
 The output JSON has ``states`` (``[stamp_ns, h, alpha, hdot, alphadot]`` for
-every state received), ``applied`` (``[stamp_ns, beta]``), ``results`` (one
+every state received), ``frames`` (their frame_ids), ``applied`` (``[stamp_ns, beta]``),
+``applied_frames``, ``results`` (one
 entry per action; drive actions give ``{"answered": n, "wall_s": t}``) and
 ``error`` (null, or why the driver gave up). Exit code 0, or 1 on a timeout.
 """
@@ -94,15 +103,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         node = rclpy.create_node("ros_driver")
         pub = node.create_publisher(JointState, ifc.FLAP_CMD_TOPIC, ifc.COMMAND_QOS)
         run = {"remaining": 0, "pending": None, "inject": {}, "answered": 0, "received": 0, "diag": None,
-               "answer_stamp": None, "applied_stamp": None}
+               "answer_stamp": None, "applied_stamp": None, "mux_frame": ""}
 
         def answer(stamp_ns: int, x: Sequence[float]) -> None:
             step = clock.step_of(stamp_ns)
             bad = run["inject"].get(str(step))
+            frame = run["mux_frame"]
+            if bad == "foreign":
+                for value, rogue in ((math.radians(10.0), ""), (math.nan, "rogue/flap_mux")):
+                    pub.publish(ifc.flap_to_msg(value, stamp_ns, rogue))
+                bad = None
             if bad is None:
-                msg = ifc.flap_to_msg(flap_law(step, x, gain), stamp_ns)
+                msg = ifc.flap_to_msg(flap_law(step, x, gain), stamp_ns, frame)
             else:
-                msg = ifc.flap_to_msg({"nan": math.nan, "inf": math.inf}.get(bad, 0.0), stamp_ns)
+                msg = ifc.flap_to_msg({"nan": math.nan, "inf": math.inf}.get(bad, 0.0), stamp_ns, frame)
                 if bad == "names":
                     msg.name = ["aileron"]
                 elif bad == "size":
@@ -118,6 +132,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                 out["error"] = f"bad state from the simulator: {d.reason}"
                 return
             out["states"].append([d.stamp_ns, *d.value.tolist()])
+            out.setdefault("frames", []).append(msg.header.frame_id)
+            sender = ifc.parse_sim_frame_id(msg.header.frame_id)
+            run["mux_frame"] = ifc.mux_frame_id(sender[0] if sender else "")
             run["received"] += 1
             if run["remaining"] > 0:
                 answer(d.stamp_ns, d.value)
@@ -127,6 +144,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         def on_applied(msg: JointState) -> None:
             d = ifc.flap_from_msg(msg)
             out["applied"].append([d.stamp_ns, d.value])
+            out.setdefault("applied_frames", []).append(msg.header.frame_id)
             run["applied_stamp"] = d.stamp_ns
 
         def on_diag(msg: DiagnosticArray) -> None:
@@ -178,8 +196,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                 # Done when every answer is out and both the state after the last answer and the
                 # flap applied for it have arrived (two topics: no order between them).
                 expect_next = bool(action.get("expect_next", True))
+                expect_applied = bool(action.get("expect_applied", True))
                 ok = spin_until(lambda: run["remaining"] <= 0 and (run["pending"] is not None or not expect_next)
-                                and run["applied_stamp"] == run["answer_stamp"],
+                                and (run["applied_stamp"] == run["answer_stamp"] or not expect_applied),
                                 args.timeout, f"state after {n} answers")
                 wall = time.monotonic() - start
                 out["results"].append({"answered": run["answered"] - before_answered, "wall_s": wall})
@@ -217,9 +236,16 @@ def main(argv: Sequence[str] | None = None) -> int:
                     if r.success:
                         ok = spin_until(lambda: run["pending"] is not None, args.timeout, "the released state")
             elif "wait_diag" in action:
-                key, minimum = action["wait_diag"]["key"], int(action["wait_diag"]["min"])
-                ok = spin_until(lambda: run["diag"] is not None and int(run["diag"].get(key, -1)) >= minimum,
-                                float(action.get("timeout", 5.0)), f"diagnostics {key} >= {minimum}")
+                spec = action["wait_diag"]
+                if "phase" in spec:
+                    key, minimum, phase = "phase", 0, spec["phase"]
+                    what = f"diagnostics phase {phase}"
+                else:
+                    key, minimum, phase = spec["key"], int(spec["min"]), None
+                    what = f"diagnostics {key} >= {minimum}"
+                ok = spin_until(lambda: run["diag"] is not None and (
+                    run["diag"].get("phase") == phase if phase else int(run["diag"].get(key, -1)) >= minimum),
+                    float(action.get("timeout", 5.0)), what)
                 out["results"].append(run["diag"])
             else:
                 out["error"] = f"unknown action {action!r}"

@@ -19,6 +19,7 @@ import pytest
 
 from aeroelastic_control import interfaces as ifc
 from aeroelastic_control.errors import ConfigError
+from aeroelastic_sim import stepper
 from aeroelastic_sim.node import SimNodeConfig, validate_runtime_change
 from ros_driver import flap_law
 
@@ -30,7 +31,7 @@ DT_NS = 10_000_000
 # --------------------------------------------------------------------------- helpers
 
 def reference(n_steps: int, *, airspeed: float = 12.5, inject: dict[int, float] | None = None,
-              airspeed_at: dict[int, float] | None = None, **params) -> tuple[np.ndarray, np.ndarray]:
+              airspeed_at: dict[int, float] | None = None, gain=None, **params) -> tuple[np.ndarray, np.ndarray]:
     """In-process run of the node's simulator with the driver's law.
 
     Returns states (n+1, 4) and applied flap (n,). ``inject`` maps a step to
@@ -43,8 +44,10 @@ def reference(n_steps: int, *, airspeed: float = 12.5, inject: dict[int, float] 
     for k in range(n_steps):
         if airspeed_at and k in airspeed_at:
             sim.set_airspeed(airspeed_at[k])
-        command = inject[k] if inject and k in inject else flap_law(k, sim.state)
+        command = inject[k] if inject and k in inject else flap_law(k, sim.state, *([gain] if gain else []))
         applied.append(sim.step(command))
+        if sim.diverged:
+            break  # the node publishes neither the state beyond the stop nor the flap that led to it
         states.append(sim.state)
     return np.array(states), np.array(applied)
 
@@ -58,10 +61,11 @@ def sim_args(**params) -> list[str]:
     return args
 
 
-def drive(ros_process, tmp_path: Path, plan: list[dict], name: str = "driver", timeout: float = 30.0) -> dict:
+def drive(ros_process, tmp_path: Path, plan: list[dict], name: str = "driver", timeout: float = 30.0,
+          extra: tuple[str, ...] = ()) -> dict:
     """Run the driver with ``plan`` to completion and return its result JSON."""
     out = tmp_path / f"{name}.json"
-    p = ros_process(DRIVER, "--out", str(out), "--plan", json.dumps(plan), name=name)
+    p = ros_process(DRIVER, "--out", str(out), "--plan", json.dumps(plan), *extra, name=name)
     rc = p.wait(timeout)
     result = json.loads(out.read_text()) if out.exists() else {"error": "no result file"}
     assert rc == 0 and result["error"] is None, f"driver failed: {result['error']}\n{p.output}"
@@ -161,6 +165,53 @@ def test_config_defaults_and_rate_limit():
     assert c.limits.flap_rate_limit == pytest.approx(math.radians(100)) and c.n_steps == 1000
 
 
+@pytest.mark.parametrize("name, value", [("flap_limit_deg", math.inf), ("flap_rate_limit_deg_s", math.inf),
+                                         ("flap_limit_deg", math.nan)])
+def test_flap_limits_follow_the_scenario_rule(name, value):
+    # One rule (ActuatorLimits.from_degrees) for the scenario check and the node: finite and > 0.
+    with pytest.raises(ConfigError, match=rf"parameter '{name}': {name} must be finite and > 0 deg"):
+        SimNodeConfig.from_parameters({name: value})
+
+
+def test_scenario_limits_and_pitch_stop_reach_the_node(tmp_path):
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text("plant: {airspeed: 6.0, flap_limit_deg: .inf}\n")
+    with pytest.raises(ConfigError, match=r"plant\.flap_limit_deg: must be finite"):
+        SimNodeConfig.from_parameters({"scenario": str(scenario)})
+    scenario.write_text("plant: {airspeed: 6.0, pitch_stop_deg: 20}\n")
+    c = SimNodeConfig.from_parameters({"scenario": str(scenario)})
+    assert c.pitch_stop_deg == 20.0 and c.make_simulator().pitch_stop_deg == 20.0
+
+
+def test_pitch_stop_hold_timeout_and_run_id_parameters():
+    c = SimNodeConfig.from_parameters({})
+    assert c.pitch_stop_deg == 45.0 and c.hold_timeout_s == 30.0
+    assert re.fullmatch(r"[0-9a-f]{12}", c.run_id) and SimNodeConfig.from_parameters({}).run_id != c.run_id
+    assert SimNodeConfig.from_parameters({"run_id": "run_7"}).run_id == "run_7"
+    for name, value, match in [("pitch_stop_deg", 0.0, "'pitch_stop_deg' must be > 0"),
+                               ("pitch_stop_deg", math.inf, "'pitch_stop_deg' must be finite"),
+                               ("hold_timeout_s", 0.0, "'hold_timeout_s'"),
+                               ("run_id", "a/b", "'run_id'"),
+                               ("initial_pitch_deg", 50.0, "beyond pitch_stop_deg = 45 deg")]:
+        with pytest.raises(ConfigError, match=match):
+            SimNodeConfig.from_parameters({name: value})
+
+
+def test_only_this_runs_mux_commands_are_applied():
+    mux = ifc.mux_frame_id("abc")
+    now = 30 * DT_NS
+    assert stepper.classify_command("abc/flap_mux", mux, True, now, now, False) == stepper.CURRENT
+    for frame in ("", "xyz/flap_mux", "abc/0", "abc"):
+        assert stepper.classify_command(frame, mux, True, now, now, False) == stepper.FOREIGN
+    assert stepper.classify_command(mux, mux, False, now, now, False) == stepper.MALFORMED
+    assert stepper.classify_command(mux, mux, True, now - DT_NS, now, True) == stepper.LATE
+    assert stepper.classify_command(mux, mux, True, now - DT_NS, now, False) == stepper.STALE
+    c = stepper.SimCounters()
+    for verdict in (stepper.FOREIGN, stepper.MALFORMED, stepper.STALE, stepper.CURRENT):
+        c.count(verdict)
+    assert (c.rejected_inputs, c.foreign_commands, c.stale) == (2, 1, 1)
+
+
 def test_runtime_changes():
     assert validate_runtime_change("airspeed", 6.0) is None
     assert "airspeed" in validate_runtime_change("airspeed", -1.0)
@@ -192,22 +243,30 @@ def test_lockstep_over_dds_matches_in_process(ros_process, tmp_path):
 
 @pytest.mark.slow
 def test_bad_commands_are_rejected_counted_and_run_goes_on(ros_process, tmp_path):
-    """NaN, inf, wrong joint names and sizes: counted on /diagnostics, last command held, run continues."""
-    sim = ros_process("sim_node", *sim_args(duration_s=5.0, lockstep_timeout_s=5.0), name="sim_node")
-    inject = {50: "nan", 120: "inf", 200: "names", 260: "size"}
+    """NaN, inf, wrong joint names and sizes: counted on /diagnostics, last command held, run continues.
+
+    Commands without the mux's frame_id (10 deg, and a NaN, before the real answer at two steps) are
+    rejected and counted as foreign, and do not end the wait: the mux's answer is what is applied.
+    """
+    sim = ros_process("sim_node", *sim_args(duration_s=5.0, lockstep_timeout_s=5.0, run_id="bench_42"),
+                      name="sim_node")
+    bad = {50: "nan", 120: "inf", 200: "names", 260: "size"}
     result = drive(ros_process, tmp_path, [
-        {"drive": 500, "inject": inject},
-        {"wait_diag": {"key": "rejected_inputs", "min": 4}, "timeout": 5.0},
+        {"drive": 500, "inject": {**bad, 300: "foreign", 400: "foreign"}},
+        {"wait_diag": {"key": "steps", "min": 500}, "timeout": 5.0},
     ])
     diag = result["results"][1]
-    assert diag["rejected_inputs"] == "4" and diag["misses"] == "0" and diag["steps"] == "500"
-    assert diag["phase"] == "finished"
+    assert diag["rejected_inputs"] == "8" and diag["foreign_commands"] == "4"
+    assert diag["misses"] == "0" and diag["steps"] == "500" and diag["phase"] == "finished"
+    assert diag["run_id"] == "bench_42" and diag["diverged_at_s"] == ""
 
     stamps, states = states_of(result)
     assert len(states) == 501  # it kept running to the end
-    ref_states, _ = reference(500, inject={k: math.nan for k in inject})
+    assert set(result["frames"]) == set(result["applied_frames"]) == {"bench_42/0"}
+    ref_states, _ = reference(500, inject={k: math.nan for k in bad})
     assert np.max(np.abs(states - ref_states)) <= 1e-9  # the bad values were never integrated
     assert "rejected flap command" in sim.output and "non-finite" in sim.output
+    assert "only 'bench_42/flap_mux' is applied" in sim.output
     # Still alive after finishing (exit_on_finish is false); Ctrl-C shuts it down cleanly.
     assert sim.poll() is None
     sim.signal(signal.SIGINT)
@@ -248,6 +307,8 @@ def test_runtime_parameters_and_reset(ros_process, tmp_path):
 
     stamps, states = states_of(result)
     assert len(states) == 201 + 51
+    run_id = result["frames"][0].split("/")[0]
+    assert result["frames"] == [f"{run_id}/0"] * 201 + [f"{run_id}/1"] * 51  # the reset is a new epoch
     ref_states, _ = reference(200, airspeed_at={100: 6.0})
     assert np.max(np.abs(states[:201] - ref_states)) <= 1e-9  # 6 m/s from step 100 exactly
     assert stamps[201] == 0 and stamps[-1] == 50 * DT_NS  # restarted at t = 0
@@ -309,3 +370,45 @@ def test_realtime_paces_by_wall_clock_and_counts_deadline_misses(ros_process):
     m = re.search(r"finished: 100 steps .* in ([0-9.]+) s wall .* deadline misses 100", sim.output)
     assert m, sim.output
     assert 0.9 <= float(m.group(1)) <= 5.0
+
+
+ZERO_GAIN = "0,0,0,0"
+
+
+@pytest.mark.slow
+def test_a_diverging_plant_stops_the_run_as_diverged(ros_process, tmp_path):
+    """Linear plant above flutter, no feedback, pitch_stop_deg 8: the run stops as diverged at 0.77 s,
+    never publishing the state beyond the stop, and says so in its final diagnostics."""
+    params = dict(airspeed=14.0, nonlinear=False, pitch_stop_deg=8.0)
+    ref_states, ref_applied = reference(1000, gain=(0.0, 0.0, 0.0, 0.0), **params)
+    n = len(ref_applied) - 1  # states 0..n are before the stop; step n led beyond it
+    assert n == 76
+    sim = ros_process("sim_node", *sim_args(duration_s=10.0, exit_on_finish=True, lockstep_timeout_s=5.0,
+                                            **params), name="sim_node")
+    result = drive(ros_process, tmp_path, [
+        {"drive": n + 1, "expect_next": False, "expect_applied": False},
+        {"wait_diag": {"phase": "diverged"}, "timeout": 10.0},
+    ], extra=("--gain", ZERO_GAIN))
+    assert sim.wait(15) == 0, sim.output
+    diag = result["results"][1]
+    assert diag["phase"] == "diverged" and float(diag["diverged_at_s"]) == 0.77 and diag["step"] == "77"
+    stamps, states = states_of(result)
+    assert stamps.tolist() == [k * DT_NS for k in range(n + 1)]
+    assert np.all(np.isfinite(states)) and np.max(np.abs(states - ref_states)) <= 1e-9
+    assert [a[0] for a in result["applied"]] == [k * DT_NS for k in range(n)]
+    assert "diverged" in sim.output and "Traceback" not in sim.output
+
+
+@pytest.mark.slow
+def test_a_hold_without_resume_times_out_and_the_run_fails(ros_process, tmp_path):
+    """The runner that should resume a hold is gone: after hold_timeout_s the simulator ends the run as failed."""
+    sim = ros_process("sim_node", *sim_args(duration_s=2.0, exit_on_finish=True, hold_at_steps="[20]",
+                                            hold_timeout_s=1.0, lockstep_timeout_s=5.0), name="sim_node")
+    result = drive(ros_process, tmp_path, [
+        {"drive": 20, "expect_next": False},
+        {"wait_diag": {"phase": "failed"}, "timeout": 15.0},
+    ])
+    assert sim.wait(15) == 1, sim.output
+    diag = result["results"][1]
+    assert diag["step"] == "20" and "without ~/resume" in diag["reason"]
+    assert "failed: held before step 20 for 1 s" in sim.output and "Traceback" not in sim.output

@@ -9,11 +9,22 @@ Topics
     subscribes ``/aeroelastic/state``, ``/aeroelastic/flap_applied`` and
     ``/aeroelastic/pitch_ref`` (latched; 0 until one arrives); publishes
     ``/controllers/<controller_name>/flap_cmd`` stamped with the state it
-    answers, and ``/diagnostics`` once per answered state (status name
+    answers (and that state's frame_id, ``"<run_id>/<epoch>"``, so the mux
+    can tell an answer to a state before a reset from one after it), and
+    ``/diagnostics`` once per answered state (status name
     ``controllers/<controller_name>``, keys ``stamp_ns``, ``solve_time_ms``,
     ``status``, ``pitch_ref_rad`` (the reference this answer used), ``iterations``,
-    ``rejected_inputs``, ``steps``, ``not_ok``, ``command_rad``; the keys
-    :mod:`aeroelastic_control.analysis` reads).
+    ``rejected_inputs``, ``steps``, ``not_ok``, ``command_rad``, ``stray_states``,
+    ``stray_applied``, ``epoch``; the keys :mod:`aeroelastic_control.analysis` reads).
+
+Which states count
+    Only the simulator's, as :class:`aeroelastic_control.standby.StateGate`
+    rules: decoded, on the step grid (and within the scenario's run when a
+    scenario is given), from the run locked on to (parameter ``run_id``, or
+    the first valid state's), not a repeat of a step already taken. A new
+    epoch of the run (the simulator's reset service) restarts the
+    controller. Ignored states are counted (``stray_states``) and logged at
+    most once a second; applied flaps of another run likewise (``stray_applied``).
 
 Hot standby
     Every controller node answers every state, active or not, and before
@@ -23,12 +34,14 @@ Hot standby
     answered only once the applied flap of step k-1 has arrived (or after
     ``applied_wait_s``, default 0.2 s, without it, e.g. when replaying a bag
     that has none):
-    that ordering is what makes a ROS run equal the in-process one.
+    that ordering is what makes a ROS run equal the in-process one. The
+    ordering is :class:`aeroelastic_control.standby.StandbyCore` (no ROS).
 
 Parameters
     ``controller_name`` (topic name; default from the executable),
     ``min_command_subscribers`` (answer only once this many readers of the
-    candidate topic are matched; default 1),
+    candidate topic are matched; default 1), ``run_id`` (the simulator run
+    to follow; default empty: the first valid state's),
     ``scenario`` + optional ``scenario_controller`` and ``scenario_overrides``
     (``dotted.key=value`` strings, as ``aeroelastic run --set``): take the
     plant and this controller's options from a scenario file (what
@@ -45,11 +58,9 @@ Parameters
 from __future__ import annotations
 
 import math
-from collections import deque
 import time
 from typing import Any, Mapping
 
-import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -62,6 +73,7 @@ from aeroelastic_control.controller import Controller
 from aeroelastic_control.errors import ConfigError
 from aeroelastic_control.node_main import spin_node
 from aeroelastic_control.scenario import Scenario, load_scenario
+from aeroelastic_control.standby import Answer, StandbyCore, StateGate
 
 PLANT_PARAMETERS: dict[str, Any] = {
     "airspeed": 12.5,
@@ -125,21 +137,25 @@ class ControllerNode(Node):
         self._declare("scenario_overrides", [""])
         self._declare("applied_wait_s", 0.2)
         self._declare("min_command_subscribers", 1)
+        self._declare("run_id", "")
         for key, value in PLANT_PARAMETERS.items():
             self._declare(key, value)
         self.controller_name = self.get_parameter("controller_name").value
         ifc.controller_cmd_topic(self.controller_name)  # validates the name
-        self.controller, self.scenario = self._build(self._current_parameters())
+        run_id = self.get_parameter("run_id").value
+        if not isinstance(run_id, str):
+            raise ConfigError(f"parameter 'run_id' must be a string, got {run_id!r}")
+        controller, self.scenario = self._build(self._current_parameters())
+        clock = ifc.StepClock.from_seconds(self.scenario.plant.dt)
+        # The run's length is known only from a scenario file (a parameter-built one is a single step).
+        max_step = self.scenario.steps if self.get_parameter("scenario").value else None
+        self.core = StandbyCore(controller, StateGate(clock.dt_ns, run_id=run_id, max_step=max_step))
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self.reference = 0.0
-        self.applied: dict[int, float] = {}
-        self.pending: deque[tuple[int, np.ndarray, float, float]] = deque()
-        self.last_step: int | None = None
-        self.steps = 0
-        self.rejected = 0
+        self.rejected_reference = 0
         self.not_ok = 0
-        self.clock: ifc.StepClock = ifc.StepClock.from_seconds(self.scenario.plant.dt)
+        self._last_warn: dict[str, float] = {}
         self.cmd_pub = self.create_publisher(JointState, ifc.controller_cmd_topic(self.controller_name),
                                              ifc.COMMAND_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, ifc.DIAGNOSTICS_TOPIC, ifc.DIAGNOSTICS_QOS)
@@ -154,13 +170,23 @@ class ControllerNode(Node):
         self.get_logger().info(f"{ctype} controller '{self.controller_name}' ready, publishing on "
                                f"{ifc.controller_cmd_topic(self.controller_name)}")
 
+    @property
+    def controller(self) -> Controller:
+        """The controller core in use."""
+        return self.core.controller
+
+    @property
+    def rejected(self) -> int:
+        """Malformed inputs: states, applied flaps and references that did not decode."""
+        return self.core.rejected + self.rejected_reference
+
     # ------------------------------------------------------------------ parameters
     def _declare(self, name: str, default: Any) -> None:
         if not self.has_parameter(name):
             self.declare_parameter(name, default)
 
     def _current_parameters(self) -> dict[str, Any]:
-        return {name: p.value for name, p in self._parameters.items()}
+        return {name: p.value for name, p in self.get_parameters_by_prefix("").items()}
 
     def _build(self, params: Mapping[str, Any]) -> tuple[Controller, Scenario]:
         scenario_file = params.get("scenario") or ""
@@ -186,9 +212,10 @@ class ControllerNode(Node):
         for p in changes:
             params[p.name] = p.value
         names = {p.name for p in changes}
-        if "controller_name" in names or "dt" in names:
+        fixed = sorted(names & {"controller_name", "dt", "run_id"})
+        if fixed:
             return SetParametersResult(successful=False,
-                                       reason="controller_name and dt cannot change while the node runs")
+                                       reason=f"{', '.join(fixed)} cannot change while the node runs")
         try:
             if names == {"airspeed"} and hasattr(self.controller, "set_airspeed"):
                 self.controller.set_airspeed(float(params["airspeed"]))
@@ -196,11 +223,8 @@ class ControllerNode(Node):
             controller, scenario = self._build(params)
         except (ConfigError, ValueError, TypeError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
-        # A rebuilt controller starts from the last state seen, following the applied flap.
-        if self.last_step is not None and hasattr(self, "_last_state"):
-            controller.reset(self._last_state, self.clock.time(self.last_step))
-            controller.observe_applied(self.controller.applied if hasattr(self.controller, "applied") else 0.0)
-        self.controller, self.scenario = controller, scenario
+        self.core.replace_controller(controller)
+        self.scenario = scenario
         self.get_logger().info(f"parameters {sorted(names)} changed: controller rebuilt")
         return SetParametersResult(successful=True)
 
@@ -210,81 +234,68 @@ class ControllerNode(Node):
         if decoded.ok:
             self.reference = decoded.value
         else:
-            self.rejected += 1
-            self.get_logger().warn(f"rejected pitch reference: {decoded.reason}")
+            self.rejected_reference += 1
+            self._warn("reference", f"rejected pitch reference: {decoded.reason}")
 
     def _on_applied(self, msg: JointState) -> None:
         decoded = ifc.flap_from_msg(msg)
-        if not decoded.ok:
-            self.rejected += 1
+        frame = ifc.parse_sim_frame_id(msg.header.frame_id)
+        if not self.core.offer_applied(frame, decoded.stamp_ns, decoded.value if decoded.ok else None):
+            self._warn("applied", f"ignored applied flap (stamp {decoded.stamp_ns} ns, frame_id "
+                                  f"{msg.header.frame_id!r}): {decoded.reason or 'not from the simulator run'}")
             return
-        step = self.clock.step_of(decoded.stamp_ns)
-        if step is not None:
-            self.applied[step] = decoded.value
         self._try_answer(force=False)
 
     def _on_state(self, msg: JointState) -> None:
         decoded = ifc.state_from_msg(msg)
-        step = self.clock.step_of(decoded.stamp_ns)
-        if not decoded.ok or step is None:
-            self.rejected += 1
-            self.get_logger().warn(f"rejected state: {decoded.reason or 'stamp is not a whole step'}")
-            return
         # The reference in force when the state arrived goes with it: a standby controller that
         # lags behind must not apply a later reference change to earlier states.
-        self.pending.append((step, decoded.value, time.monotonic(), self.reference))
+        verdict = self.core.offer_state(ifc.parse_sim_frame_id(msg.header.frame_id), decoded.stamp_ns,
+                                        decoded.value, decoded.reason, time.monotonic(), self.reference)
+        if not verdict.accepted:
+            self._warn("malformed" if verdict.malformed else "stray",
+                       f"ignored state (frame_id {msg.header.frame_id!r}): {verdict.reason} "
+                       f"({self.core.stray_states} stray so far)")
+            return
         self._try_answer(force=False)
 
     def _on_timer(self) -> None:
-        if self.pending and time.monotonic() - self.pending[0][2] > self.get_parameter("applied_wait_s").value:
+        since = self.core.waiting_since()
+        if since is not None and time.monotonic() - since > self.get_parameter("applied_wait_s").value:
             self._try_answer(force=True)
+
+    def _warn(self, key: str, text: str) -> None:
+        """Log a warning at most once a second per kind (a flood of stray messages must not flood the log)."""
+        now = time.monotonic()
+        if now - self._last_warn.get(key, -math.inf) >= 1.0:
+            self._last_warn[key] = now
+            self.get_logger().warn(text)
 
     # ------------------------------------------------------------------ the control step
     def _try_answer(self, force: bool) -> None:
-        """Answer the pending states in order, each once the flap applied before it is known.
-
-        ``force`` answers the oldest one without it (it was lost, or a bag is replayed without it).
-        """
+        """Answer what the core can answer now (see :meth:`StandbyCore.answers`) and publish it."""
         # An answer published before its readers (the mux, a recorder) are matched is lost on a
         # volatile topic; hold it until they are (the timer retries).
         if self.cmd_pub.get_subscription_count() < self.get_parameter("min_command_subscribers").value:
             return
-        while self.pending:
-            step, x, _, reference = self.pending[0]
-            fresh = self.last_step is None or step <= self.last_step
-            if fresh:
-                # First state, or the simulator was reset (time went back): restart the controller.
-                self.controller.reset(x, self.clock.time(step))
-            else:
-                previous = step - 1
-                if previous not in self.applied and not force:
-                    return  # wait for the flap applied over the previous step (deterministic hot standby)
-                if previous in self.applied:
-                    self.controller.observe_applied(self.applied[previous])
-            force = False
-            self.pending.popleft()
-            for old in [s for s in self.applied if s < step]:
-                del self.applied[old]
-            self._answer(step, x, reference)
+        for answer in self.core.answers(force):
+            self._publish(answer)
 
-    def _answer(self, step: int, x: np.ndarray, reference: float) -> None:
-        beta = self.controller.update(self.clock.time(step), x, reference)
-        info = self.controller.last_solve
-        self.last_step = step
-        self._last_state = x
-        self.steps += 1
+    def _publish(self, answer: Answer) -> None:
+        info = answer.info
         if not info.ok:
             self.not_ok += 1
-        stamp = self.clock.ns(step)
-        self.cmd_pub.publish(ifc.flap_to_msg(beta, stamp))
+        frame = ifc.sim_frame_id(self.core.gate.run_id or "", answer.state.epoch)
+        self.cmd_pub.publish(ifc.flap_to_msg(answer.beta, answer.stamp_ns, frame))
         level = ifc.OK if info.ok else ifc.WARN
         solve_ms = info.time_s * 1e3 if info.time_s is not None else math.nan
-        values = {"stamp_ns": stamp, "solve_time_ms": solve_ms, "status": info.status,
-                  "pitch_ref_rad": reference,
-                  "iterations": info.iterations, "rejected_inputs": self.rejected, "steps": self.steps,
-                  "not_ok": self.not_ok, "command_rad": beta}
+        values = {"stamp_ns": answer.stamp_ns, "solve_time_ms": solve_ms, "status": info.status,
+                  "pitch_ref_rad": answer.state.reference,
+                  "iterations": info.iterations, "rejected_inputs": self.rejected, "steps": self.core.steps,
+                  "not_ok": self.not_ok, "command_rad": answer.beta, "stray_states": self.core.stray_states,
+                  "stray_applied": self.core.stray_applied, "epoch": answer.state.epoch}
         status = ifc.diagnostic_status(f"controllers/{self.controller_name}", info.status, values, level=level)
-        self.diag_pub.publish(ifc.diagnostic_array([status], stamp))
+        self.diag_pub.publish(ifc.diagnostic_array([status], answer.stamp_ns))
 
 
 def run(ctype: str, default_name: str, args: list[str] | None = None) -> int:

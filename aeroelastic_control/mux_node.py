@@ -4,26 +4,48 @@ Parameters
     ``controllers`` (string array: names whose ``/controllers/<name>/flap_cmd``
     it listens to), ``active_controller`` (switch at runtime:
     ``ros2 param set /flap_mux active_controller lqr`` or ``aeroelastic
-    switch lqr``; unknown names are refused with the reason),
-    ``fallback_controller`` (default ``lqr``), ``watchdog_steps`` (default 3),
-    ``watchdog_timeout_s`` (default 0.25 s of wall time).
+    switch lqr``; unknown names, and controllers that have stopped
+    answering, are refused with the reason), ``fallback_controller``
+    (default ``lqr``), ``watchdog_steps`` (default 3), ``watchdog_timeout_s``
+    (default 0.25 s of wall time); fixed at start: ``run_id`` (the simulator
+    run to follow; default empty: the first valid state's), ``dt`` (the
+    step, s; states off its grid are ignored; default 0: not checked) and
+    ``max_steps`` (states beyond it are ignored; default 0: unknown). A
+    parameter request is checked as a whole before anything changes: a
+    refused request changes nothing.
+
+Which states count
+    Those :class:`aeroelastic_control.standby.StateGate` takes: decoded, from
+    the simulator run locked on to (its frame_id ``"<run_id>/<epoch>"``),
+    not a repeat. Others are ignored, counted (``stray_states``; malformed
+    ones in ``rejected_inputs``) and logged at most once a second. Candidates
+    carry the frame_id of the state they answer; those of another run are
+    ignored (``stray_candidates``).
 
 Publishes
-    ``/aeroelastic/flap_cmd`` (stamp = the state it answers),
+    ``/aeroelastic/flap_cmd`` (stamp = the state it answers, frame_id
+    ``"<run_id>/flap_mux"``: the simulator applies nothing else),
     ``/aeroelastic/active_controller`` (latched; the active name first, then
-    ``(fallback from X: reason)`` after a watchdog fallback) and
+    ``(fallback from X: reason)`` after a watchdog fallback, or
+    ``zero_flap (safe state: fallback lqr not answering)``) and
     ``/diagnostics``: one status ``flap_mux`` per change of the active
-    controller, with keys ``event`` (switch | fallback | hold), ``previous``,
-    ``active_controller`` and ``active_since_ns`` (the stamp of the first
-    state the new controller answers: what the bag analysis uses to split
-    segments exactly), ``reason``, ``fallbacks``, ``forwarded``, ``held``,
-    and the same counters about once a second with ``event`` = ``periodic``.
+    controller, hold and refused switch, with keys ``event`` (switch |
+    fallback | hold | safe | refused), ``previous``, ``active_controller``
+    and ``active_since_ns`` (the stamp of the first state the new controller
+    answers: what the bag analysis uses to split segments exactly;
+    ``zero_flap`` in the safe state), ``reason``, ``requested``, and the
+    counters ``fallbacks``, ``forwarded``, ``held``, ``zero_flap``,
+    ``refused_switches``, ``stray_states``, ``stray_candidates``,
+    ``rejected_inputs``; the same with ``event`` = ``periodic`` about once a second
+    and within 0.1 s of a change of a counter (forwarded excepted).
 """
 
 from __future__ import annotations
 
+import math
 import sys
 import time
+from typing import Any
 
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -36,8 +58,21 @@ from aeroelastic_control import interfaces as ifc
 from aeroelastic_control.errors import ConfigError
 from aeroelastic_control.mux import MuxCore, MuxEvent
 from aeroelastic_control.node_main import spin_node
+from aeroelastic_control.standby import StateGate
 
 NODE_NAME = "flap_mux"
+
+
+def _gate_from(dt: Any, max_steps: Any, run_id: Any) -> StateGate:
+    """The state gate for the mux's start-up parameters; :class:`ConfigError` naming a bad one."""
+    if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not math.isfinite(dt) or dt < 0:
+        raise ConfigError(f"parameter 'dt' must be a step in s (> 0), or 0 for unchecked, got {dt!r}")
+    if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 0:
+        raise ConfigError(f"parameter 'max_steps' must be an integer >= 0 (0: unknown), got {max_steps!r}")
+    if not isinstance(run_id, str):
+        raise ConfigError(f"parameter 'run_id' must be a string, got {run_id!r}")
+    dt_ns = ifc.seconds_to_ns(dt, "parameter 'dt'") if dt > 0 else None
+    return StateGate(dt_ns, run_id=run_id, max_step=max_steps or None)
 
 
 class FlapMuxNode(Node):
@@ -48,6 +83,9 @@ class FlapMuxNode(Node):
         self.declare_parameter("fallback_controller", "lqr")
         self.declare_parameter("watchdog_steps", 3)
         self.declare_parameter("watchdog_timeout_s", 0.25)
+        self.declare_parameter("run_id", "")
+        self.declare_parameter("dt", 0.0)
+        self.declare_parameter("max_steps", 0)
         names = list(self.get_parameter("controllers").value)
         for name in names:
             ifc.controller_cmd_topic(name)
@@ -55,8 +93,13 @@ class FlapMuxNode(Node):
                             self.get_parameter("fallback_controller").value,
                             watchdog_steps=self.get_parameter("watchdog_steps").value,
                             timeout_s=float(self.get_parameter("watchdog_timeout_s").value))
+        self.gate = _gate_from(self.get_parameter("dt").value, self.get_parameter("max_steps").value,
+                               self.get_parameter("run_id").value)
+        self.stray_candidates = 0
         self._published_events = 0
+        self._published_refusals = 0
         self._last_stamp = 0
+        self._last_warn: dict[str, float] = {}
         self.cmd_pub = self.create_publisher(JointState, ifc.FLAP_CMD_TOPIC, ifc.COMMAND_QOS)
         self.active_pub = self.create_publisher(String, ifc.ACTIVE_CONTROLLER_TOPIC, ifc.LATCHED_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, ifc.DIAGNOSTICS_TOPIC, ifc.DIAGNOSTICS_QOS)
@@ -66,77 +109,110 @@ class FlapMuxNode(Node):
                                      lambda msg, n=name: self._on_candidate(n, msg), ifc.reader_qos(ifc.COMMAND_QOS))
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.create_timer(0.01, self._on_timer)
-        self.create_timer(1.0, self._publish_periodic)
+        self.create_timer(0.1, self._publish_periodic)
+        self._periodic_sent: tuple = ()
+        self._periodic_wall = 0.0
         self.active_pub.publish(ifc.active_controller_msg(self.core.active))
         self.get_logger().info(f"flap mux: controllers {names}, active {self.core.active}, "
                                f"fallback {self.core.fallback}")
 
     def _on_set_parameters(self, changes: list[Parameter]) -> SetParametersResult:
-        for p in changes:
-            if p.name == "active_controller":
-                ok, reason = self.core.set_active(p.value) if isinstance(p.value, str) else (
-                    False, f"active_controller must be a string, got {p.value!r}")
-                if not ok:
-                    self.get_logger().warn(f"switch refused: {reason}")
-                    return SetParametersResult(successful=False, reason=reason)
-            else:
-                try:
-                    if p.name == "watchdog_timeout_s":
-                        self.core.set_watchdog(timeout_s=p.value)
-                    elif p.name == "watchdog_steps":
-                        self.core.set_watchdog(steps=p.value)
-                    elif p.name == "fallback_controller":
-                        self.core.set_fallback(p.value)
-                    else:
-                        return SetParametersResult(successful=False, reason=f"{p.name} cannot change at runtime")
-                except ConfigError as exc:
-                    return SetParametersResult(successful=False, reason=str(exc))
+        ok, reason = self.core.configure({p.name: p.value for p in changes}, time.monotonic())
+        self._publish_events()
+        if not ok:
+            self.get_logger().warn(f"{'switch ' if 'active_controller' in {p.name for p in changes} else ''}"
+                                   f"refused: {reason}")
+            return SetParametersResult(successful=False, reason=reason)
         self._forward(self.core.poll())
         return SetParametersResult(successful=True)
 
     def _forward(self, commands: list[tuple[int, float]]) -> None:
+        frame = ifc.mux_frame_id(self.gate.run_id or "")
         for stamp, beta in commands:
-            self.cmd_pub.publish(ifc.flap_to_msg(beta, stamp))
+            self.cmd_pub.publish(ifc.flap_to_msg(beta, stamp, frame))
         self._publish_events()
 
     def _on_state(self, msg: JointState) -> None:
         decoded = ifc.state_from_msg(msg)
+        verdict = self.gate.admit(ifc.parse_sim_frame_id(msg.header.frame_id), decoded.stamp_ns, decoded.reason)
+        if not verdict.accepted:
+            self._warn("malformed" if verdict.malformed else "stray",
+                       f"ignored state (frame_id {msg.header.frame_id!r}): {verdict.reason} "
+                       f"({self.gate.stray} stray, {self.gate.malformed} malformed so far)")
+            return
         self._last_stamp = decoded.stamp_ns
-        self._forward(self.core.on_state(decoded.stamp_ns, time.monotonic()))
+        self._forward(self.core.on_state(decoded.stamp_ns, time.monotonic(), verdict.epoch))
 
     def _on_candidate(self, name: str, msg: JointState) -> None:
+        frame = ifc.parse_sim_frame_id(msg.header.frame_id)
+        if msg.header.frame_id == "":
+            epoch = self.gate.epoch or 0  # a tool that does not say: taken as answering the current epoch
+        elif frame is not None and self.gate.accepts_applied(frame):
+            epoch = frame[1]
+        else:
+            self.stray_candidates += 1
+            self._warn("candidate", f"ignored {name} candidate of another run (frame_id {msg.header.frame_id!r})")
+            return
         decoded = ifc.flap_from_msg(msg)
-        self._forward(self.core.on_candidate(name, decoded.stamp_ns, decoded.value if decoded.ok else None))
+        self._forward(self.core.on_candidate(name, decoded.stamp_ns, decoded.value if decoded.ok else None,
+                                             epoch, time.monotonic()))
 
     def _on_timer(self) -> None:
         self._forward(self.core.on_tick(time.monotonic()))
 
+    def _warn(self, key: str, text: str) -> None:
+        """Log a warning at most once a second per kind."""
+        now = time.monotonic()
+        if now - self._last_warn.get(key, -math.inf) >= 1.0:
+            self._last_warn[key] = now
+            self.get_logger().warn(text)
+
     def _values(self, event: MuxEvent | None) -> dict:
         c = self.core
-        last = c.events[-1].stamp_ns if c.events else 0
+        changes = [e for e in c.events if e.changes_active]
+        last = changes[-1].stamp_ns if changes else 0
         values = {"event": event.kind if event else "periodic", "active": c.active,
                   "active_controller": event.active if event else c.active,
-                  "active_since_ns": event.stamp_ns if event else last,
+                  "active_since_ns": event.stamp_ns if event and event.kind != "refused" else last,
                   "previous": event.previous if event else c.active,
                   "stamp_ns": event.stamp_ns if event else self._last_stamp,
-                  "reason": event.reason if event else "", "fallbacks": c.fallbacks, "forwarded": c.forwarded,
-                  "held": c.held}
+                  "reason": event.reason if event else "", "requested": event.requested if event else "",
+                  "fallbacks": c.fallbacks, "forwarded": c.forwarded, "held": c.held, "zero_flap": c.zero_flap,
+                  "refused_switches": c.refused_switches, "stray_states": self.gate.stray,
+                  "stray_candidates": self.stray_candidates, "rejected_inputs": self.gate.malformed,
+                  "run_id": self.gate.run_id or ""}
         return values
+
+    def _publish_event(self, event: MuxEvent) -> None:
+        if event.changes_active:
+            self.active_pub.publish(ifc.active_controller_msg(event.describe()))
+        log = self.get_logger().info if event.kind == "switch" else self.get_logger().warn
+        if event.kind == "refused":
+            log(f"refused: switch to {event.requested} at stamp {event.stamp_ns} ns ({event.reason})")
+        else:
+            log(f"{event.kind}: {event.previous} -> {event.active} at stamp {event.stamp_ns} ns ({event.reason})")
+        level = ifc.ERROR if event.kind == "safe" else ifc.OK if event.kind == "switch" else ifc.WARN
+        status = ifc.diagnostic_status(NODE_NAME, f"{event.kind}: {event.describe()}", self._values(event),
+                                       level=level)
+        self.diag_pub.publish(ifc.diagnostic_array([status], event.stamp_ns))
 
     def _publish_events(self) -> None:
         while self._published_events < len(self.core.events):
-            event = self.core.events[self._published_events]
             self._published_events += 1
-            if event.kind != "hold":
-                self.active_pub.publish(ifc.active_controller_msg(event.describe()))
-            log = self.get_logger().warn if event.kind != "switch" else self.get_logger().info
-            log(f"{event.kind}: {event.previous} -> {event.active} at stamp {event.stamp_ns} ns ({event.reason})")
-            level = ifc.OK if event.kind == "switch" else ifc.WARN
-            status = ifc.diagnostic_status(NODE_NAME, f"{event.kind}: {event.describe()}", self._values(event),
-                                           level=level)
-            self.diag_pub.publish(ifc.diagnostic_array([status], event.stamp_ns))
+            self._publish_event(self.core.events[self._published_events - 1])
+        while self._published_refusals < len(self.core.refusals):
+            self._published_refusals += 1
+            self._publish_event(self.core.refusals[self._published_refusals - 1])
 
     def _publish_periodic(self) -> None:
+        """The counters about once a second, and within 0.1 s of any change (the last ones reach the bag)."""
+        c = self.core
+        counters = (c.active, c.fallbacks, c.held, c.zero_flap, c.refused_switches, self.gate.stray,
+                    self.gate.malformed, self.stray_candidates, self.gate.run_id)
+        now = time.monotonic()
+        if counters == self._periodic_sent and now - self._periodic_wall < 1.0:
+            return
+        self._periodic_sent, self._periodic_wall = counters, now
         status = ifc.diagnostic_status(NODE_NAME, f"active: {self.core.active}", self._values(None))
         self.diag_pub.publish(ifc.diagnostic_array([status], self._last_stamp))
 

@@ -55,3 +55,97 @@ def test_standby_controllers_answer_every_step():
     for name, times in result.solve_times.items():
         assert np.all(np.isfinite(times)), name
         assert len(result.statuses[name]) == result.steps
+
+
+# --------------------------------------------------------------------------- the live loop's cores, in process
+from dataclasses import fields  # noqa: E402
+
+from aeroelastic_control.standby import PendingState, StandbyCore, StateGate  # noqa: E402
+from aeroelastic_sim.integrator import Simulator  # noqa: E402
+
+DT_NS = 10_000_000
+
+
+def test_the_gate_takes_only_this_runs_states_in_order():
+    gate = StateGate(DT_NS, max_step=1000)
+    assert gate.admit(("run_a", 0), 0).new_epoch  # the first valid state locks the run
+    assert gate.admit(("run_a", 0), DT_NS).accepted
+    refused = {
+        "another run": (("run_b", 0), 2 * DT_NS, None),
+        "an old bag (empty frame_id)": (("", 0), 0, None),
+        "not a simulator's frame_id": (None, 2 * DT_NS, None),
+        "off the grid": (("run_a", 0), 2 * DT_NS + 1, None),
+        "beyond the run": (("run_a", 0), 1001 * DT_NS, None),
+        "a repeat": (("run_a", 0), DT_NS, None),
+        "malformed (its stamp is not used)": (("run_a", 0), 10**15, "state: non-finite position"),
+    }
+    for what, (frame, stamp, error) in refused.items():
+        assert not gate.admit(frame, stamp, error).accepted, what
+    assert (gate.stray, gate.malformed, gate.last_step) == (6, 1, 1)
+    assert "from run 'run_b', not 'run_a'" in gate.admit(("run_b", 0), 2 * DT_NS).reason
+    v = gate.admit(("run_a", 0), 2 * DT_NS)
+    assert v.accepted and not v.new_epoch and v.step == 2
+    reset = gate.admit(("run_a", 1), 0)  # the reset service: a new epoch, stamps restart
+    assert reset.accepted and reset.new_epoch and reset.epoch == 1
+    assert "reset since" in gate.admit(("run_a", 0), 3 * DT_NS).reason
+    given = StateGate(DT_NS, run_id="run_x")
+    assert not given.admit(("run_a", 0), 0).accepted and given.admit(("run_x", 0), 0).accepted
+
+
+def _demo_lqr():
+    scenario = load_scenario(DEMO)
+    return scenario, scenario.build_controller("lqr")
+
+
+def test_pending_states_are_named_fields():
+    assert [f.name for f in fields(PendingState)] == ["step", "epoch", "x", "received_s", "reference", "restart"]
+
+
+def test_standby_core_answers_in_order_once_the_applied_flap_is_known_and_ignores_strays():
+    """The core in front of a real LQR gives the answers of the same LQR driven directly (the in-process
+    loop), whatever the arrival order of states and applied flaps, and a stray state (stamp 0 from
+    another publisher at step 30) neither resets it nor is answered."""
+    scenario, controller = _demo_lqr()
+    _, twin = _demo_lqr()
+    sim = Simulator(scenario.plant.plant, dt=scenario.plant.dt, limits=scenario.plant.limits,
+                    initial_state=scenario.initial_state)
+    core = StandbyCore(controller, StateGate(DT_NS, max_step=scenario.steps))
+    frame, ref = ("r1", 0), 0.0174
+    expected, got = [], []
+    for k in range(60):
+        x = sim.state
+        if k == 0:
+            twin.reset(x, 0.0)
+        else:
+            twin.observe_applied(applied)
+        expected.append(twin.update(k * 0.01, x, ref))
+        # State k first: it must wait for the flap applied over step k-1.
+        assert core.offer_state(frame, k * DT_NS, x, None, float(k), ref).accepted
+        if k == 30:
+            stray = core.offer_state(("other", 0), 0, (0.0, 0.3, 0.0, 0.0), None, float(k), ref)
+            assert not stray.accepted and core.stray_states == 1
+        if k > 0:
+            assert core.answers() == []
+            assert not core.offer_applied(("other", 0), (k - 1) * DT_NS, 0.2)  # another run's: ignored
+            core.offer_applied(frame, (k - 1) * DT_NS, applied)
+        got += [a.beta for a in core.answers()]
+        applied = sim.step(expected[-1])
+    assert got == expected
+    assert core.steps == 60 and core.stray_applied == 59
+
+
+def test_standby_core_restarts_on_a_new_epoch_and_can_be_forced():
+    scenario, controller = _demo_lqr()
+    _, twin = _demo_lqr()
+    core = StandbyCore(controller, StateGate(DT_NS))
+    x0, x1 = (0.0, 0.05, 0.0, 0.0), (0.001, 0.04, 0.01, -0.1)
+    core.offer_state(("r", 0), 0, x0, None, 0.0, 0.0)
+    core.answers()
+    core.offer_state(("r", 0), DT_NS, x1, None, 0.1, 0.0)
+    assert core.answers() == [] and core.waiting_since() == 0.1  # no applied flap yet
+    [forced] = core.answers(force=True)  # lost, or a bag without it: answered without it
+    assert forced.state.step == 1 and not forced.state.restart
+    core.offer_state(("r", 1), 0, x1, None, 0.2, 0.0)  # the simulator was reset: epoch 1
+    [restart] = core.answers()
+    twin.reset(x1, 0.0)
+    assert restart.state.restart and restart.state.epoch == 1 and restart.beta == twin.update(0.0, x1, 0.0)

@@ -1,0 +1,227 @@
+"""Faults inside the live control loop, against the real stack (``aeroelastic run --ros``, one process per node).
+
+A dead standby controller: the timed switch to it is refused with the reason
+(the MPC stays in charge, the trajectory is the in-process one without the
+switch), and when the active controller dies too the mux holds, then answers
+with zero flap at once: counted and reported, never a silent open loop nor a
+timeout per step. A rogue peer writing 10 deg commands on the simulator's
+command topic and stray or malformed states on the state topic changes
+nothing: the trajectory is the in-process one, and every rogue message is
+counted where it was refused.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import signal
+import subprocess
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from aeroelastic_control import interfaces as ifc
+from aeroelastic_control.bag import read_bag
+from aeroelastic_control.runner import run_in_process
+from aeroelastic_control.scenario import load_scenario
+from stack_helpers import demo_variant, pids_with, start_ros_run, wait_for_bag_bytes
+
+pytestmark = pytest.mark.slow
+
+STEP = ifc.StepClock.from_seconds(0.01)
+
+
+@contextmanager
+def rogue_peer(name: str):
+    """An rclpy node of this test process, with its executor."""
+    import rclpy
+
+    context = rclpy.context.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node(name, context=context)
+    executor = rclpy.executors.SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    try:
+        yield node, executor
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+
+
+def spin_until(executor, cond, timeout: float, what: str, proc: subprocess.Popen) -> None:
+    deadline = time.monotonic() + timeout
+    while not cond():
+        if time.monotonic() > deadline or proc.poll() is not None:
+            pytest.fail(f"{what}: not seen within {timeout} s (run exit code {proc.poll()})")
+        executor.spin_once(timeout_sec=0.02)
+
+
+def kill_node(scenario: Path, node_name: str) -> None:
+    """SIGKILL of the run's node ``node_name`` (found by this test's scenario path and its node name)."""
+    pids = pids_with(str(scenario), f"__node:={node_name}")
+    assert len(pids) == 1, (node_name, pids)
+    os.kill(pids[0], signal.SIGKILL)
+
+
+def leftovers(scenario: Path) -> None:
+    for pid in pids_with(str(scenario)):
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+
+
+def mux_statuses(bag: Path) -> list[dict[str, str]]:
+    out = []
+    for m in read_bag(bag, topics=[ifc.DIAGNOSTICS_TOPIC]).messages:
+        out += [ifc.diagnostic_values(s) for s in m.message.status if s.name == "flap_mux"]
+    return out
+
+
+def last_status(bag: Path, name: str) -> dict[str, str]:
+    found = {}
+    for m in read_bag(bag, topics=[ifc.DIAGNOSTICS_TOPIC]).messages:
+        for s in m.message.status:
+            if s.name == name:
+                found = ifc.diagnostic_values(s)
+    return found
+
+
+def sim_states(bag: Path, frame_id: str) -> tuple[list[int], np.ndarray]:
+    """Steps and SI states of the bag's states in ``frame_id`` (file order): the first valid one per step.
+
+    (A rogue copying the run's frame_id can only repeat a step already taken, or send garbage.)
+    """
+    steps, xs = [], []
+    for m in read_bag(bag, topics=[ifc.STATE_TOPIC]).messages:
+        d = ifc.state_from_msg(m.message)
+        if m.message.header.frame_id == frame_id and d.ok and STEP.step_of(d.stamp_ns) not in steps:
+            steps.append(STEP.step_of(d.stamp_ns))
+            xs.append(d.value)
+    return steps, np.array(xs)
+
+
+def test_dead_standby_switch_refused_then_dead_active_means_hold_then_zero_flap(tmp_path):
+    scenario = demo_variant(tmp_path / "dead_standby.yaml")  # the demo: MPC, timed switch to the LQR at 5 s
+    bag = tmp_path / "bag"
+    proc = start_ros_run(scenario, bag)
+    try:
+        wait_for_bag_bytes(bag, proc, 20_000)
+        seen: list[tuple[int, str]] = []
+        refused: list[dict[str, str]] = []
+        with rogue_peer("fault_injector") as (node, executor):
+            from diagnostic_msgs.msg import DiagnosticArray
+            from sensor_msgs.msg import JointState
+
+            node.create_subscription(JointState, ifc.STATE_TOPIC,
+                                     lambda m: seen.append((STEP.step_of(m.header.stamp), m.header.frame_id)),
+                                     ifc.reader_qos(ifc.STATE_QOS))
+            node.create_subscription(
+                DiagnosticArray, ifc.DIAGNOSTICS_TOPIC,
+                lambda m: refused.extend(v for v in (ifc.diagnostic_values(s) for s in m.status
+                                                     if s.name == "flap_mux") if v.get("event") == "refused"),
+                ifc.reader_qos(ifc.DIAGNOSTICS_QOS))
+            spin_until(executor, lambda: seen and seen[-1][0] >= 150, 120, "state 150", proc)
+            kill_node(scenario, "lqr_controller")  # the standby dies, long before the switch at 5 s
+            killed_at = seen[-1][0]
+            assert killed_at < 450, "the run went too far before the standby could be killed"
+            spin_until(executor, lambda: refused, 120, "the mux refusing the switch", proc)
+            kill_node(scenario, "volterra_mpc_controller")  # now the active one dies too
+        out, err = proc.communicate(timeout=300)
+    finally:
+        leftovers(scenario)
+    run_id = seen[0][1].split("/")[0]
+
+    # The timed switch to the dead LQR was refused with the reason, and the run said so.
+    r = refused[0]
+    assert r["requested"] == "lqr" and r["active_controller"] == "volterra_mpc"
+    assert re.fullmatch(r"lqr has not answered since stamp \d+ ns \(dead or not started\?\)", r["reason"]), r
+    assert int(r["reason"].split()[6]) <= STEP.ns(killed_at + 50) and r["stamp_ns"] == str(STEP.ns(499))
+    assert "refused" in err and "lqr has not answered" in err
+
+    # Then the dead MPC: fallback to the (dead) LQR, hold for watchdog_steps states, zero flap after.
+    statuses = mux_statuses(bag)
+    kinds = [v["event"] for v in statuses if v["event"] not in ("periodic", "refused")]
+    assert kinds == ["fallback", "hold", "safe"], kinds
+    safe = next(v for v in statuses if v["event"] == "safe")
+    assert safe["active_controller"] == "zero_flap" and safe["previous"] == "lqr"
+    final = statuses[-1]
+    k_safe = STEP.step_of(int(safe["active_since_ns"]))
+    assert final["held"] == "3" and final["refused_switches"] == "1" and final["fallbacks"] == "1"
+    assert final["zero_flap"] == str(1001 - k_safe) and final["active"] == "zero_flap"  # states k_safe..1000
+
+    # Every step was taken (no timeout per step) and every command from the safe state on is 0.
+    steps, states = sim_states(bag, f"{run_id}/0")
+    assert steps == list(range(1001))
+    commands = {STEP.step_of(m.message.header.stamp): m.message.position[0]
+                for m in read_bag(bag, topics=[ifc.FLAP_CMD_TOPIC]).messages
+                if m.message.header.frame_id == ifc.mux_frame_id(run_id)}
+    assert sorted(commands) == list(range(1001))
+    assert all(commands[k] == 0.0 for k in range(k_safe, 1001))
+    assert last_status(bag, ifc.sim_status_name())["phase"] == "finished"
+    # Until the MPC died, the MPC was in charge all along: the in-process run without the switch.
+    reference = run_in_process(load_scenario(str(scenario), ["switches=[]"]))
+    assert np.max(np.abs(states[:501] - reference.states[:501])) <= 1e-9
+
+
+def test_rogue_commands_and_stray_states_change_nothing_and_are_counted(tmp_path):
+    from sensor_msgs.msg import JointState
+
+    scenario = demo_variant(tmp_path / "rogue.yaml")
+    bag = tmp_path / "bag"
+    proc = start_ros_run(scenario, bag)
+    sent = {"commands": 0, "strays": 0}
+    try:
+        wait_for_bag_bytes(bag, proc, 20_000)
+        seen: list[tuple[int, str]] = []
+        with rogue_peer("rogue") as (node, executor):
+            # Joins once the run is going, so that it takes no part in the start-up handshake.
+            cmd_pub = node.create_publisher(JointState, ifc.FLAP_CMD_TOPIC, ifc.COMMAND_QOS)
+            state_pub = node.create_publisher(JointState, ifc.STATE_TOPIC, ifc.STATE_QOS)
+
+            def on_state(msg: JointState) -> None:
+                seen.append((STEP.step_of(msg.header.stamp), msg.header.frame_id))
+                # A second writer answering every state with 10 deg, before the mux can.
+                cmd_pub.publish(ifc.flap_to_msg(math.radians(10.0), ifc.stamp_to_ns(msg.header.stamp)))
+                sent["commands"] += 1
+
+            node.create_subscription(JointState, ifc.STATE_TOPIC, on_state, ifc.reader_qos(ifc.STATE_QOS))
+            # The mux, both controllers, the recorder and the runner read states: wait until they read ours.
+            spin_until(executor, lambda: seen and state_pub.get_subscription_count() >= 6, 60, "state readers",
+                       proc)
+            frame = seen[-1][1]
+            stray = ifc.state_to_msg([0.0, 0.3, 0.0, 0.0], 0)  # well-formed, stamp 0, no run id
+            repeat = ifc.state_to_msg([0.0, 0.3, 0.0, 0.0], 0, frame)  # this run's frame, a step already taken
+            malformed = ifc.state_to_msg([0.0, math.nan, 0.0, 0.0], 10**15, frame)
+            for msg in (stray, repeat, malformed):
+                state_pub.publish(msg)
+                sent["strays"] += 1
+            while proc.poll() is None:
+                executor.spin_once(timeout_sec=0.02)
+        out, err = proc.communicate(timeout=300)
+    finally:
+        leftovers(scenario)
+    assert proc.returncode == 0, err
+    run_id = frame.split("/")[0]
+    assert sent["commands"] > 100
+
+    # The trajectory is the in-process one: the rogue neither drove the plant nor reset a controller.
+    steps, states = sim_states(bag, f"{run_id}/0")
+    assert steps == list(range(1001))
+    reference = run_in_process(load_scenario(str(scenario)))
+    assert np.max(np.abs(states - reference.states)) <= 1e-9
+    # ... and each rogue message was counted where it was refused.
+    sim = last_status(bag, ifc.sim_status_name())
+    assert sim["phase"] == "finished" and sim["misses"] == "0" and sim["run_id"] == run_id
+    assert int(sim["foreign_commands"]) >= sent["commands"] - 5  # the last ones may come after the end
+    assert int(sim["rejected_inputs"]) >= int(sim["foreign_commands"])
+    mux = mux_statuses(bag)[-1]
+    assert (mux["stray_states"], mux["rejected_inputs"], mux["zero_flap"], mux["held"]) == ("2", "1", "0", "0")
+    for name in ("lqr", "volterra_mpc"):
+        c = last_status(bag, f"controllers/{name}")
+        assert (c["stray_states"], c["rejected_inputs"]) == ("2", "1"), (name, c)

@@ -1,6 +1,7 @@
 """The flap mux's selection logic (MuxCore), in process."""
 
 import math
+import time
 
 import pytest
 
@@ -220,3 +221,68 @@ def test_a_refused_request_changes_nothing():
     assert (m.fallback, m.watchdog_steps) == ("mpc", 4)
     flow(m, 1, start=3)
     assert m.active == "lqr"
+
+
+# --------------------------------------------------------------------------- the real parameter service
+@pytest.mark.slow
+def test_a_refused_atomic_request_changes_nothing_in_the_running_mux(ros_process):
+    """SetParametersAtomically with a valid switch and an invalid watchdog_steps: refused, and the mux
+    still forwards the MPC's answers (the core did not switch); a valid request then does switch."""
+    import rclpy
+    from rcl_interfaces.srv import SetParametersAtomically
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import JointState
+
+    from aeroelastic_control import interfaces as ifc
+
+    mux = ros_process("flap_mux", "--ros-args", "-p", "controllers:=[volterra_mpc, lqr]",
+                      "-p", "active_controller:=volterra_mpc", "-p", "run_id:=r1", name="flap_mux")
+    context = rclpy.context.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("mux_test_peer", context=context)
+    executor = rclpy.executors.SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    forwarded: dict[int, tuple[float, str]] = {}
+    try:
+        state_pub = node.create_publisher(JointState, ifc.STATE_TOPIC, ifc.STATE_QOS)
+        cand = {n: node.create_publisher(JointState, ifc.controller_cmd_topic(n), ifc.COMMAND_QOS)
+                for n in ("volterra_mpc", "lqr")}
+        node.create_subscription(JointState, ifc.FLAP_CMD_TOPIC, lambda m: forwarded.__setitem__(
+            ifc.stamp_to_ns(m.header.stamp), (m.position[0], m.header.frame_id)), ifc.COMMAND_QOS)
+        client = node.create_client(SetParametersAtomically, "/flap_mux/set_parameters_atomically")
+
+        def spin_until(cond, what, timeout=30.0):
+            deadline = time.monotonic() + timeout
+            while not cond():
+                assert time.monotonic() < deadline, f"{what}\n{mux.output}"
+                executor.spin_once(timeout_sec=0.02)
+
+        spin_until(lambda: client.service_is_ready() and state_pub.get_subscription_count() >= 1 and
+                   all(p.get_subscription_count() >= 1 for p in cand.values()) and
+                   node.count_publishers(ifc.FLAP_CMD_TOPIC) >= 1, "the mux")
+
+        def step(k: int) -> tuple[float, str]:
+            stamp = k * 10_000_000
+            state_pub.publish(ifc.state_to_msg([0.0, 0.01, 0.0, 0.0], stamp, ifc.sim_frame_id("r1", 0)))
+            for value, name in ((0.1, "volterra_mpc"), (0.2, "lqr")):
+                cand[name].publish(ifc.flap_to_msg(value, stamp, ifc.sim_frame_id("r1", 0)))
+            spin_until(lambda: stamp in forwarded, f"the answer to state {k}")
+            return forwarded[stamp]
+
+        def request(**values):
+            future = client.call_async(SetParametersAtomically.Request(
+                parameters=[Parameter(n, value=v).to_parameter_msg() for n, v in values.items()]))
+            spin_until(future.done, "the parameter service")
+            return future.result().result
+
+        assert step(0) == (0.1, "r1/flap_mux")
+        refused = request(active_controller="lqr", watchdog_steps=0)
+        assert not refused.successful and "watchdog_steps must be an integer >= 1" in refused.reason
+        assert step(1) == (0.1, "r1/flap_mux")  # still the MPC: nothing changed
+        assert request(active_controller="lqr", watchdog_steps=4).successful
+        assert step(2) == (0.2, "r1/flap_mux")
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+    assert mux.stop() == 0

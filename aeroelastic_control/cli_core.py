@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from typing import Any
 
 from aeroelastic_control.errors import ConfigError
-from aeroelastic_control.run_status import dumps
+from aeroelastic_control.run_status import COMPLETED, DIVERGED, HEALTH_KEYS, INTERRUPTED, dumps
 from aeroelastic_sim.model import AeroelasticPlant, PlantParameters, check_airspeed, flutter_speed
 
 
@@ -65,7 +64,7 @@ def cmd_modes(args: argparse.Namespace) -> int:
     params = PlantParameters.from_overrides(parse_param_overrides(args.param), path="--param")
     report = modes_report(args.airspeed, params)
     if args.json:
-        print(json.dumps(report, indent=2))
+        print(dumps(report))
         return 0
     print(f"Linearised plant at U = {report['airspeed']:g} m/s")
     print(f"{'pole':>24}  {'frequency':>12}  {'damping':>10}  {'settle/double':>14}")
@@ -88,6 +87,12 @@ def print_metrics(metrics: dict[str, Any], out=sys.stdout) -> None:
     print(f"control effort  {_fmt(metrics['control_effort_deg'])} deg", file=out)
     if "steps" in metrics:
         print(f"steps           {metrics['steps']}", file=out)
+    if "status" in metrics:
+        at = metrics.get("diverged_at_s")
+        print(f"status          {metrics['status']}{f' at t = {at:g} s' if at is not None else ''}", file=out)
+    for key in HEALTH_KEYS[2:]:
+        if metrics.get(key):
+            print(f"{key.replace('_', ' '):<16}{metrics[key]}", file=out)
     st = metrics.get("solve_time_ms")
     if st:
         print(f"solve time      median {st['median']:.3f} ms, p99 {st['p99']:.3f} ms, max {st['max']:.3f} ms",
@@ -125,15 +130,29 @@ def cmd_run(args: argparse.Namespace) -> int:
         result.write_trajectory_csv(args.trajectory)
     metrics = result.to_json()
     if args.json:
-        print(json.dumps(metrics, indent=2))
+        print(dumps(metrics))
     else:
         print_metrics(metrics)
         if args.trajectory:
             print(f"trajectory      {args.trajectory}")
-    if result.interrupted:
-        print("interrupted: metrics cover the steps run so far", file=sys.stderr)
-        return 130
-    return 0
+    note = status_note(metrics)
+    if note:
+        print(f"aeroelastic run: {note}", file=sys.stderr)
+    return result.exit_code
+
+
+def status_note(metrics: dict[str, Any]) -> str:
+    """One sentence for stderr about a run that did not complete (empty for a completed run)."""
+    status = metrics.get("status", COMPLETED)
+    if status == DIVERGED:
+        at = metrics.get("diverged_at_s")
+        return (f"diverged at t = {at if at is None else format(at, 'g')} s (state not finite or |pitch| "
+                "beyond plant.pitch_stop_deg): metrics cover the samples before")
+    if status == INTERRUPTED:
+        return "interrupted: metrics cover the steps run so far"
+    if status != COMPLETED:
+        return f"{status}: metrics cover what was recorded"
+    return ""
 
 
 def cmd_run_ros(args: argparse.Namespace) -> int:

@@ -12,6 +12,13 @@ Metrics follow SPEC.md §2 (``aeroelastic_sim.metrics``). A segment is a
 stretch between switches; segment j owns the state samples and flap values
 of its steps ``[k_start, k_end)``, and the last segment also the final state
 sample, so that one segment over the whole run equals the overall metric.
+
+How a run ended is decided in one place, :func:`status_of`, and reported by
+:class:`TrajectoryMetrics` for in-process runs and runs rebuilt from bags
+alike (the keys of :data:`aeroelastic_control.run_status.HEALTH_KEYS`). A run
+whose plant diverged (non-finite state, or ``|pitch|`` beyond
+``plant.pitch_stop_deg``) stops there: its arrays and metrics hold only the
+samples before the state that crossed the stop.
 """
 
 from __future__ import annotations
@@ -24,6 +31,8 @@ from typing import Any, Callable
 
 import numpy as np
 
+from aeroelastic_control import run_status
+from aeroelastic_control.run_status import COMPLETED, DIVERGED, FAILED, HEALTH_KEYS, INTERRUPTED
 from aeroelastic_control.scenario import Scenario
 from aeroelastic_sim.integrator import Simulator
 from aeroelastic_sim.metrics import control_effort_deg, pitch_rmse_deg, solve_time_stats_ms
@@ -69,11 +78,29 @@ def segments_of(t: np.ndarray, pitch: np.ndarray, reference: np.ndarray, flap: n
     return out
 
 
+def status_of(*, diverged_at_s: float | None = None, interrupted: bool = False, failed: bool = False) -> str:
+    """How a run ended (one of :data:`run_status.STATUSES`), from what its runner saw.
+
+    Divergence wins over an interruption or failure seen after it (the run
+    was already over); then an interruption, then a failure.
+    """
+    if diverged_at_s is not None:
+        return DIVERGED
+    if interrupted:
+        return INTERRUPTED
+    if failed:
+        return FAILED
+    return COMPLETED
+
+
 class TrajectoryMetrics:
     """Metrics of a run from its arrays; shared by in-process runs and runs rebuilt from bags.
 
     Needs ``t``, ``states``, ``flap``, ``reference``, ``active`` and
-    ``solve_times`` (see :class:`RunResult`).
+    ``solve_times`` (see :class:`RunResult`). The health attributes
+    (``status``, ``diverged_at_s`` and the transport counters) default to a
+    clean, completed run; a subclass sets them from what its run saw
+    (:func:`status_of` for ``status``).
     """
 
     t: np.ndarray
@@ -85,6 +112,23 @@ class TrajectoryMetrics:
     statuses: dict[str, list[str]]
     rejected_inputs: int
     wall_s: float
+    status: str = COMPLETED
+    """One of :data:`run_status.STATUSES`."""
+    diverged_at_s: float | None = None
+    """Time of the first state beyond the stop, s (None unless ``status`` is ``diverged``)."""
+    sim_misses: int = 0
+    deadline_misses: int = 0
+    mux_holds: int = 0
+    stale_answers: int = 0
+
+    @property
+    def exit_code(self) -> int:
+        """Exit code of the command that ran or analysed this run (:data:`run_status.EXIT_CODES`)."""
+        return run_status.exit_code(self.status)
+
+    def health_json(self) -> dict[str, Any]:
+        """The :data:`run_status.HEALTH_KEYS` of this run."""
+        return {key: getattr(self, key) for key in HEALTH_KEYS}
 
     @property
     def steps(self) -> int:
@@ -124,6 +168,7 @@ class TrajectoryMetrics:
             "solve_time_ms_by_controller": {name: solve_time_stats_ms(v) for name, v in self.solve_times.items()},
             "not_ok_steps": self.not_ok_steps(),
             "rejected_inputs": self.rejected_inputs,
+            **self.health_json(),
         }
 
     def write_trajectory_csv(self, path: str) -> None:
@@ -154,6 +199,14 @@ class RunResult(TrajectoryMetrics):
     wall_s: float
     interrupted: bool = False
     scenario: Scenario | None = field(default=None, repr=False)
+    diverged_at_s: float | None = None
+    """Time of the first state beyond ``plant.pitch_stop_deg`` (or not finite), s; None if the plant did not."""
+    status: str = ""
+    """How the run ended; derived from ``interrupted`` and ``diverged_at_s`` (:func:`status_of`) when empty."""
+
+    def __post_init__(self) -> None:
+        if not self.status:
+            self.status = status_of(diverged_at_s=self.diverged_at_s, interrupted=self.interrupted)
 
     def to_json(self) -> dict[str, Any]:
         """The metrics as printed by ``aeroelastic run --json``."""
@@ -184,7 +237,9 @@ def run_in_process(scenario: Scenario, *, progress: Callable[[int, int], None] |
 
     ``progress(k, n)`` is called about every 1 % of the run. Ctrl-C stops the
     run at the current step and returns what was simulated so far, with
-    ``interrupted`` set.
+    ``interrupted`` set. When the plant diverges (``Simulator.diverged``) the
+    run stops there with status ``diverged``: the result holds the steps and
+    samples before the state that crossed the stop, never that state.
     """
     cfg = scenario.plant
     sim = Simulator(cfg.plant, dt=cfg.dt, limits=cfg.limits, initial_state=scenario.initial_state,
@@ -223,6 +278,9 @@ def run_in_process(scenario: Scenario, *, progress: Callable[[int, int], None] |
             u = commands[active] if active is not None else 0.0
             command[k] = u
             flap[k] = sim.step(u)
+            if sim.diverged:
+                done = k  # samples 0..k are before the stop; step k led beyond it
+                break
             for c in controllers.values():
                 c.observe_applied(flap[k])
             states[k + 1] = sim.state
@@ -238,4 +296,4 @@ def run_in_process(scenario: Scenario, *, progress: Callable[[int, int], None] |
                      command=command[:done].copy(), reference=reference[: done + 1].copy(), active=active_names,
                      solve_times={k_: v[:done] for k_, v in solve_times.items()},
                      statuses={k_: v[:done] for k_, v in statuses.items()}, rejected_inputs=sim.rejected,
-                     wall_s=wall, interrupted=interrupted, scenario=scenario)
+                     wall_s=wall, interrupted=interrupted, scenario=scenario, diverged_at_s=sim.diverged_at_s)

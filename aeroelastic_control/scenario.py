@@ -14,7 +14,7 @@ Keys (a contract other tools rely on: keys may be added, never renamed)::
     timing: lockstep                          # lockstep | realtime (used by --ros runs)
     fallback: null                            # the mux's watchdog fallback (--ros); null: lqr if defined,
                                               # else the active controller
-    name: ""                                  # optional free text
+    name: ""                                  # optional plain name [A-Za-z0-9_.-] (names the bag directory)
     description: ""
 
 Everything is validated when the scenario is built, before a run starts:
@@ -35,10 +35,9 @@ import sys
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
-import yaml
-
+from aeroelastic_control import safe_yaml
 from aeroelastic_control.controller import Controller, ControllerContext
-from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.errors import ConfigError, short_repr
 from aeroelastic_control.run_status import DEFAULT_PITCH_STOP_DEG
 from aeroelastic_sim.integrator import ActuatorLimits
 from aeroelastic_sim.model import AeroelasticPlant, PlantParameters
@@ -52,7 +51,12 @@ CONTROLLER_TYPES: dict[str, str] = {
 }
 
 TIMING_MODES = ("lockstep", "realtime")
+MAX_STEPS = 10_000_000
+"""Most steps a run may have (``duration / plant.dt``): an in-process run keeps every sample in memory."""
+MAX_SCENARIO_BYTES = 16 * 1024 * 1024
+"""Largest scenario file read, bytes."""
 _NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
+_RUN_NAME_RE = re.compile(r"^[A-Za-z0-9_.-]{1,100}$")
 _TOP_KEYS = ("plant", "initial_state", "duration", "reference", "controllers", "active", "switches", "timing",
              "fallback", "name", "description")
 _PLANT_KEYS = ("airspeed", "nonlinear", "params", "dt", "flap_limit_deg", "flap_rate_limit_deg_s", "pitch_stop_deg")
@@ -65,10 +69,11 @@ def check_keys(value: Any, path: str, allowed: Sequence[str], required: Sequence
     if value is None:
         value = {}
     if not isinstance(value, Mapping):
-        raise ConfigError(f"{path or 'scenario'}: expected a mapping, got {type(value).__name__} {value!r}")
+        raise ConfigError(f"{path or 'scenario'}: expected a mapping, got {type(value).__name__} {short_repr(value)}")
     for key in value:
         if key not in allowed:
-            where = f"{path}.{key}" if path else str(key)
+            text = str(key) if len(str(key)) <= 60 else short_repr(str(key))
+            where = f"{path}.{text}" if path else text
             raise ConfigError(f"{where}: unknown key (allowed: {', '.join(allowed)})")
     for key in required:
         if key not in value:
@@ -80,39 +85,42 @@ def number(value: Any, path: str, *, minimum: float | None = None, greater: floa
            maximum: float | None = None, allow_inf: bool = False) -> float:
     """A finite real number (not a bool) within the given bounds."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ConfigError(f"{path}: expected a number, got {type(value).__name__} {value!r}")
-    v = float(value)
+        raise ConfigError(f"{path}: expected a number, got {type(value).__name__} {short_repr(value)}")
+    try:
+        v = float(value)
+    except OverflowError:  # an integer beyond the float range
+        v = math.inf if value > 0 else -math.inf
     if math.isnan(v) or (math.isinf(v) and not allow_inf):
-        raise ConfigError(f"{path}: must be finite, got {value!r}")
+        raise ConfigError(f"{path}: must be finite, got {short_repr(value)}")
     if minimum is not None and v < minimum:
-        raise ConfigError(f"{path}: must be >= {minimum}, got {value!r}")
+        raise ConfigError(f"{path}: must be >= {minimum}, got {short_repr(value)}")
     if greater is not None and v <= greater:
-        raise ConfigError(f"{path}: must be > {greater}, got {value!r}")
+        raise ConfigError(f"{path}: must be > {greater}, got {short_repr(value)}")
     if maximum is not None and v > maximum:
-        raise ConfigError(f"{path}: must be <= {maximum}, got {value!r}")
+        raise ConfigError(f"{path}: must be <= {maximum}, got {short_repr(value)}")
     return v
 
 
 def integer(value: Any, path: str, *, minimum: int | None = None, maximum: int | None = None) -> int:
     """An integer (not a bool) within bounds."""
     if isinstance(value, bool) or not isinstance(value, int):
-        raise ConfigError(f"{path}: expected an integer, got {type(value).__name__} {value!r}")
+        raise ConfigError(f"{path}: expected an integer, got {type(value).__name__} {short_repr(value)}")
     if minimum is not None and value < minimum:
-        raise ConfigError(f"{path}: must be >= {minimum}, got {value!r}")
+        raise ConfigError(f"{path}: must be >= {minimum}, got {short_repr(value)}")
     if maximum is not None and value > maximum:
-        raise ConfigError(f"{path}: must be <= {maximum}, got {value!r}")
+        raise ConfigError(f"{path}: must be <= {maximum}, got {short_repr(value)}")
     return value
 
 
 def boolean(value: Any, path: str) -> bool:
     if not isinstance(value, bool):
-        raise ConfigError(f"{path}: expected true or false, got {value!r}")
+        raise ConfigError(f"{path}: expected true or false, got {short_repr(value)}")
     return value
 
 
 def choice(value: Any, path: str, options: Sequence[Any]) -> Any:
     if value not in options:
-        raise ConfigError(f"{path}: must be one of {', '.join(map(str, options))}, got {value!r}")
+        raise ConfigError(f"{path}: must be one of {', '.join(map(str, options))}, got {short_repr(value)}")
     return value
 
 
@@ -120,14 +128,14 @@ def sequence(value: Any, path: str) -> list[Any]:
     if value is None:
         return []
     if not isinstance(value, (list, tuple)):
-        raise ConfigError(f"{path}: expected a list, got {type(value).__name__} {value!r}")
+        raise ConfigError(f"{path}: expected a list, got {type(value).__name__} {short_repr(value)}")
     return list(value)
 
 
 def resolve_file(value: Any, path: str, base_dir: str) -> str:
     """An existing file, relative names resolved against ``base_dir`` then the package share dir."""
     if not isinstance(value, str) or not value:
-        raise ConfigError(f"{path}: expected a file name, got {value!r}")
+        raise ConfigError(f"{path}: expected a file name, got {short_repr(value)}")
     candidates = [value] if os.path.isabs(value) else [os.path.join(base_dir, value), value,
                                                         os.path.join(package_root(), value)]
     for cand in candidates:
@@ -287,6 +295,9 @@ class Scenario:
                               f"= {pitch_stop:g} deg (the run would stop at once)")
 
         duration = number(doc.get("duration", 10.0), "duration", greater=0.0)
+        if duration / dt > MAX_STEPS:
+            raise ConfigError(f"duration: {duration:g} s is {duration / dt:.3g} steps of plant.dt = {dt:g} s; a run "
+                              f"has at most {MAX_STEPS} steps")
         if abs(duration / dt - round(duration / dt)) > 1e-6:
             raise ConfigError(f"duration: {duration} s is not a whole number of steps of plant.dt = {dt} s")
 
@@ -301,7 +312,7 @@ class Scenario:
 
         controllers_doc = doc.get("controllers") or {}
         if not isinstance(controllers_doc, Mapping):
-            raise ConfigError(f"controllers: expected a mapping of names to options, got {controllers_doc!r}")
+            raise ConfigError(f"controllers: expected a mapping of names to options, got {short_repr(controllers_doc)}")
         controllers: dict[str, Mapping[str, Any]] = {}
         for name, options in controllers_doc.items():
             path = f"controllers.{name}"
@@ -309,7 +320,7 @@ class Scenario:
                 raise ConfigError(f"{path}: controller names must match [A-Za-z][A-Za-z0-9_]* (they become ROS "
                                   "topic names)")
             if not isinstance(options, Mapping):
-                raise ConfigError(f"{path}: expected a mapping with a 'type' key, got {options!r}")
+                raise ConfigError(f"{path}: expected a mapping with a 'type' key, got {short_repr(options)}")
             if "type" not in options:
                 raise ConfigError(f"{path}.type: missing required key (one of {', '.join(CONTROLLER_TYPES)})")
             choice(options["type"], f"{path}.type", tuple(CONTROLLER_TYPES))
@@ -320,7 +331,7 @@ class Scenario:
                 return None
             if value not in controllers:
                 known = ", ".join(controllers) or "none defined"
-                raise ConfigError(f"{path}: unknown controller {value!r} (controllers: {known}; null = open loop)")
+                raise ConfigError(f"{path}: unknown controller {short_repr(value)} (controllers: {known}; null = open loop)")
             return value
 
         active = controller_name(doc.get("active"), "active")
@@ -339,7 +350,10 @@ class Scenario:
         description = doc.get("description", "") or ""
         for key, value in (("name", name), ("description", description)):
             if not isinstance(value, str):
-                raise ConfigError(f"{key}: expected text, got {value!r}")
+                raise ConfigError(f"{key}: expected text, got {short_repr(value)}")
+        if name and (not _RUN_NAME_RE.match(name) or name in (".", "..")):
+            raise ConfigError(f"name: {short_repr(name)} is not a plain name (letters, digits, '_', '.', '-'; it "
+                              "names the run's bag directory)")
 
         scenario = cls(plant, x0, duration, tuple(reference), controllers, active, tuple(switches), timing,
                        fallback, name, description, os.path.abspath(base_dir), copy.deepcopy(dict(doc)))
@@ -352,12 +366,12 @@ def controller_factory(ctype: str, path: str):
     """The factory registered for controller type ``ctype``."""
     target = CONTROLLER_TYPES.get(ctype)
     if target is None:
-        raise ConfigError(f"{path}: unknown controller type {ctype!r} (known: {', '.join(CONTROLLER_TYPES)})")
+        raise ConfigError(f"{path}: unknown controller type {short_repr(ctype)} (known: {', '.join(CONTROLLER_TYPES)})")
     module_name, func = target.split(":")
     try:
         module = importlib.import_module(module_name)
     except ModuleNotFoundError as exc:
-        raise ConfigError(f"{path}: controller type {ctype!r} is not available in this installation "
+        raise ConfigError(f"{path}: controller type {short_repr(ctype)} is not available in this installation "
                           f"({exc.name} missing)") from None
     return getattr(module, func)
 
@@ -366,22 +380,19 @@ def controller_factory(ctype: str, path: str):
 def apply_override(doc: dict, assignment: str) -> None:
     """Apply ``dotted.key=value`` (value parsed as YAML; list items by index) to ``doc`` in place."""
     if "=" not in assignment:
-        raise ConfigError(f"--set {assignment!r}: expected dotted.key=value")
+        raise ConfigError(f"--set {short_repr(assignment)}: expected dotted.key=value")
     key, text = assignment.split("=", 1)
     parts = key.strip().split(".")
     if not key.strip() or any(not part for part in parts):
-        raise ConfigError(f"--set {assignment!r}: empty key")
-    try:
-        value = yaml.safe_load(text) if text.strip() else None
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"--set {key}: value is not valid YAML: {exc}") from None
+        raise ConfigError(f"--set {short_repr(assignment)}: empty key")
+    value = safe_yaml.load(text, f"--set {key}: value") if text.strip() else None
     node: Any = doc
     for depth, part in enumerate(parts):
         here = ".".join(parts[: depth + 1])
         last = depth == len(parts) - 1
         if isinstance(node, list):
             if not part.isdigit() or int(part) >= len(node):
-                raise ConfigError(f"--set {key}: {here}: no list item {part!r} (list has {len(node)} items)")
+                raise ConfigError(f"--set {key}: {here}: no list item {short_repr(part)} (list has {len(node)} items)")
             index = int(part)
             if last:
                 node[index] = value
@@ -399,14 +410,23 @@ def apply_override(doc: dict, assignment: str) -> None:
 
 
 def load_document(path: str) -> dict:
-    """The YAML document of a scenario file (a mapping)."""
+    """The YAML document of a scenario file (a mapping); any unreadable file is a one-line ConfigError."""
+    if os.path.isdir(path):
+        raise ConfigError(f"{path}: is a directory, not a scenario file")
     if not os.path.isfile(path):
         raise ConfigError(f"scenario file not found: {path}")
     try:
-        with open(path, encoding="utf-8") as fh:
-            doc = yaml.safe_load(fh)
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
+        with open(path, "rb") as fh:
+            data = fh.read(MAX_SCENARIO_BYTES + 1)
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read the scenario file ({exc.strerror or exc})") from None
+    if len(data) > MAX_SCENARIO_BYTES:
+        raise ConfigError(f"{path}: scenario file larger than {MAX_SCENARIO_BYTES} bytes; refused")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not a text scenario file (byte {exc.start} is not UTF-8)") from None
+    doc = safe_yaml.load(text, path)
     if doc is None:
         doc = {}
     if not isinstance(doc, dict):

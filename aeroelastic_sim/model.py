@@ -26,13 +26,15 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.errors import ConfigError, short_repr
 
 #: Names of the state components, in order, with their SI units.
 STATE_NAMES = ("plunge", "pitch", "plunge_rate", "pitch_rate")
 STATE_UNITS = ("m", "rad", "m/s", "rad/s")
 
 # Parameters that must be strictly positive (physical sizes and stiffnesses).
+MAX_SPRING_TERMS = 32
+"""Most pitch-spring coefficients (k_alpha1 .. k_alpha32) a plant may have."""
 _POSITIVE = ("m", "I_alpha", "rho", "b", "k_h")
 # Parameters that may be zero but not negative (damping).
 _NON_NEGATIVE = ("c_h", "c_alpha")
@@ -81,30 +83,37 @@ class PlantParameters:
             if f.name == "k_alpha":
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ConfigError(f"plant parameter {f.name!r} must be a number, got {value!r}")
+                raise ConfigError(f"plant parameter {f.name!r} must be a number, got {short_repr(value)}")
             if not math.isfinite(value):
-                raise ConfigError(f"plant parameter {f.name!r} must be finite, got {value!r}")
+                raise ConfigError(f"plant parameter {f.name!r} must be finite, got {short_repr(value)}")
             object.__setattr__(self, f.name, float(value))
         for name in _POSITIVE:
             if getattr(self, name) <= 0.0:
-                raise ConfigError(f"plant parameter {name!r} must be > 0, got {getattr(self, name)!r}")
+                raise ConfigError(f"plant parameter {name!r} must be > 0, got {short_repr(getattr(self, name))}")
         for name in _NON_NEGATIVE:
             if getattr(self, name) < 0.0:
-                raise ConfigError(f"plant parameter {name!r} must be >= 0, got {getattr(self, name)!r}")
+                raise ConfigError(f"plant parameter {name!r} must be >= 0, got {short_repr(getattr(self, name))}")
         coeffs = self.k_alpha
         if isinstance(coeffs, (int, float)):
             coeffs = (coeffs,)
+        if isinstance(coeffs, (list, tuple)) and len(coeffs) > MAX_SPRING_TERMS:
+            raise ConfigError(f"plant parameter 'k_alpha' has {len(coeffs)} terms; at most {MAX_SPRING_TERMS} "
+                              f"(k_alpha1 .. k_alpha{MAX_SPRING_TERMS}) are supported")
         try:
             coeffs = tuple(float(c) for c in coeffs)
         except (TypeError, ValueError):
-            raise ConfigError(f"plant parameter 'k_alpha' must be a list of numbers, got {self.k_alpha!r}") from None
+            raise ConfigError("plant parameter 'k_alpha' must be a list of numbers, got "
+                              f"{short_repr(self.k_alpha)}") from None
         if not coeffs:
             raise ConfigError("plant parameter 'k_alpha' needs at least k_alpha1")
+        if len(coeffs) > MAX_SPRING_TERMS:
+            raise ConfigError(f"plant parameter 'k_alpha' has {len(coeffs)} terms; at most {MAX_SPRING_TERMS} "
+                              f"(k_alpha1 .. k_alpha{MAX_SPRING_TERMS}) are supported")
         for i, c in enumerate(coeffs):
             if not math.isfinite(c):
-                raise ConfigError(f"plant parameter 'k_alpha{i + 1}' must be finite, got {c!r}")
+                raise ConfigError(f"plant parameter 'k_alpha{i + 1}' must be finite, got {short_repr(c)}")
         if coeffs[0] <= 0.0:
-            raise ConfigError(f"plant parameter 'k_alpha1' must be > 0, got {coeffs[0]!r}")
+            raise ConfigError(f"plant parameter 'k_alpha1' must be > 0, got {short_repr(coeffs[0])}")
         object.__setattr__(self, "k_alpha", coeffs)
 
     @property
@@ -139,7 +148,8 @@ class PlantParameters:
         if not overrides:
             return base
         if not isinstance(overrides, Mapping):
-            raise ConfigError(f"{path} must be a mapping of parameter names to values, got {overrides!r}")
+            raise ConfigError(f"{path} must be a mapping of parameter names to values, got "
+                              f"{short_repr(overrides)}")
         names = {f.name for f in fields(cls)}
         plain: dict[str, Any] = {}
         spring = list(base.k_alpha)
@@ -150,12 +160,16 @@ class PlantParameters:
                 else:
                     plain[key] = value
                 continue
-            if isinstance(key, str) and key.startswith("k_alpha") and key[7:].isdigit() and int(key[7:]) >= 1:
-                index = int(key[7:]) - 1
+            digits = key[7:] if isinstance(key, str) and key.startswith("k_alpha") else ""
+            if digits.isdigit() and (len(digits) > 6 or int(digits) >= 1):
+                index = int(digits) - 1 if len(digits) <= 6 else MAX_SPRING_TERMS
+                if index >= MAX_SPRING_TERMS:
+                    raise ConfigError(f"{path}.{key[:40]}{'...' if len(key) > 40 else ''}: spring terms up to "
+                                      f"k_alpha{MAX_SPRING_TERMS} are supported")
                 spring.extend([0.0] * (index + 1 - len(spring)))
                 spring[index] = value
                 continue
-            raise ConfigError(f"{path}.{key}: unknown plant parameter (known: {', '.join(sorted(names))}, "
+            raise ConfigError(f"{path}.{str(key)[:40]}: unknown plant parameter (known: {', '.join(sorted(names))}, "
                               "k_alpha1, k_alpha2, ...)")
         # Trailing zero coefficients carry no information; drop them so that
         # k_alpha2 = 0 yields exactly the linear plant.
@@ -170,10 +184,10 @@ class PlantParameters:
 def check_airspeed(airspeed: Any, name: str = "airspeed") -> float:
     """Validate a free-stream velocity in m/s (finite, > 0) and return it as float."""
     if isinstance(airspeed, bool) or not isinstance(airspeed, (int, float, np.floating, np.integer)):
-        raise ConfigError(f"{name} must be a number in m/s, got {airspeed!r}")
+        raise ConfigError(f"{name} must be a number in m/s, got {short_repr(airspeed)}")
     value = float(airspeed)
     if not math.isfinite(value) or value <= 0.0:
-        raise ConfigError(f"{name} must be finite and > 0 m/s, got {airspeed!r}")
+        raise ConfigError(f"{name} must be finite and > 0 m/s, got {short_repr(airspeed)}")
     return value
 
 

@@ -49,6 +49,9 @@ from lqr_baseline.design import (DEFAULT_HORIZON_S, DEG, DESIGN_KINDS, QMAX_KEYS
 TRACKING_MODES: tuple[str, ...] = ("feedforward", "integral")
 OPTION_KEYS: tuple[str, ...] = ("design", "q_method", "qmax", "r_pitch_deg", "horizon", "tracking",
                                 "integral_gain", "Q", "R")
+#: Longest fixed-horizon design, s (the Riccati solution has long converged to the infinite-horizon one by
+#: then; a longer one only costs integration time).
+MAX_HORIZON_S = 100.0
 #: Default weight of the pitch-error integral, 1/(deg s)^2 (see LQRConfig.integral_gain).
 DEFAULT_INTEGRAL_GAIN = 100.0
 
@@ -104,7 +107,7 @@ class LQRConfig:
         if isinstance(self.q_method, bool) or self.q_method not in (1, 2):
             raise ConfigError(f"{p}.q_method: must be 1 or 2, got {self.q_method!r}")
         number(self.r_pitch_deg, f"{p}.r_pitch_deg", greater=0)
-        number(self.horizon, f"{p}.horizon", greater=0)
+        number(self.horizon, f"{p}.horizon", greater=0, maximum=MAX_HORIZON_S)
         number(self.integral_gain, f"{p}.integral_gain", greater=0)
         if self.Q is not None:
             object.__setattr__(self, "Q", as_matrix(self.Q, f"{p}.Q"))

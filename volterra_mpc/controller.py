@@ -75,6 +75,10 @@ FIRST_NODE_MODES = ("hold", "free")
 #: Scenario option keys of a ``volterra_mpc`` controller (issue 5 §4, plus ``w_plunge`` and ``time_limit``).
 OPTION_KEYS = ("kernels", "order", "horizon", "control_horizon", "node_spacing", "w_pitch", "w_flap", "w_plunge",
                "first_node", "pad_to", "integral", "terminal_cost", "time_limit")
+#: Largest horizon (and kernel padding) in steps, and largest number of plan nodes: the prediction
+#: tables grow as steps x nodes (x basis size), so these keep a controller within a few hundred MB.
+MAX_HORIZON_STEPS = 2000
+MAX_NODES = 201
 #: Bound on the integral's reference shift, deg (anti-windup).
 INTEGRAL_LIMIT_DEG = 5.0
 
@@ -166,11 +170,20 @@ class MPCConfig:
         num("flap_limit", greater=0.0)
         num("flap_rate_limit", greater=0.0, optional=True)
         n = _steps(self.horizon, self.dt, "horizon")
+        if n > MAX_HORIZON_STEPS:
+            raise ConfigError(f"horizon: {self.horizon:g} s is {n} steps of dt = {self.dt:g} s; at most "
+                              f"{MAX_HORIZON_STEPS} steps")
+        if self.pad_to is not None and self.pad_to / self.dt > MAX_HORIZON_STEPS:
+            raise ConfigError(f"pad_to: {self.pad_to:g} s is {self.pad_to / self.dt:.3g} steps of dt = {self.dt:g} s; "
+                              f"at most {MAX_HORIZON_STEPS} steps")
         m = _steps(self.node_spacing, self.dt, "node_spacing")
         c = _steps(self.control_horizon, self.dt, "control_horizon")
         if n % m:
             raise ConfigError(f"horizon: {self.horizon} s is not a whole number of node_spacing = "
                               f"{self.node_spacing} s")
+        if n // m + 1 > MAX_NODES:
+            raise ConfigError(f"node_spacing: {self.node_spacing:g} s over the {self.horizon:g} s horizon gives "
+                              f"{n // m + 1} nodes; at most {MAX_NODES}")
         if c > n:
             raise ConfigError(f"control_horizon: {self.control_horizon} s exceeds the horizon ({self.horizon} s)")
         if self.first_node == "hold" and c == 1:

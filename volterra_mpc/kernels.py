@@ -70,6 +70,44 @@ DT_RTOL = 1e-9
 #: Absolute tolerance, m/s, when comparing airspeeds.
 AIRSPEED_ATOL = 1e-6
 _SYM_TOL = 1e-10
+#: Largest total size of a kernel file's arrays once loaded, bytes (the shipped sets hold under 1 MB).
+MAX_LOADED_BYTES = 64 * 1024 * 1024
+#: Most arrays in a kernel file.
+MAX_ARRAYS = 16
+
+
+def check_npz_size(path: str, where: str) -> None:
+    """Refuse an ``.npz`` whose arrays would take more than :data:`MAX_LOADED_BYTES` once loaded.
+
+    Reads only the zip directory and each ``.npy`` member's header (shape and
+    dtype), so that a small compressed file that inflates to gigabytes is
+    refused before anything is allocated.
+    """
+    from numpy.lib import format as npy
+
+    total = 0
+    try:
+        with zipfile.ZipFile(path) as zf:
+            members = [i for i in zf.infolist() if i.filename.endswith(".npy")]
+            if len(members) > MAX_ARRAYS:
+                raise ConfigError(f"{where}: {len(members)} arrays; a kernel file has at most {MAX_ARRAYS}")
+            for info in members:
+                with zf.open(info) as fh:
+                    version = npy.read_magic(fh)
+                    if version == (1, 0):
+                        shape, _, dtype = npy.read_array_header_1_0(fh)
+                    elif version == (2, 0):
+                        shape, _, dtype = npy.read_array_header_2_0(fh)
+                    else:
+                        raise ConfigError(f"{where}: array {info.filename} has unsupported .npy version {version}")
+                total += max(math.prod(shape) * dtype.itemsize, info.file_size)
+                if total > MAX_LOADED_BYTES:
+                    raise ConfigError(f"{where}: its arrays would take more than {MAX_LOADED_BYTES // 2**20} MB "
+                                      f"once loaded ({info.filename}: shape {shape}, {dtype}); refused")
+    except ConfigError:
+        raise
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+        raise ConfigError(f"{where}: not a readable .npz kernel file ({exc})") from None
 
 
 def _symmetry_error(c: np.ndarray) -> float:
@@ -375,6 +413,7 @@ class KernelSet:
         where = f"kernel file {path}"
         if not os.path.isfile(path):
             raise ConfigError(f"{where}: no such file")
+        check_npz_size(path, where)
         try:
             with np.load(path, allow_pickle=False) as data:
                 arrays = {k: np.array(data[k]) for k in data.files}

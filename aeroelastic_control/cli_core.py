@@ -156,37 +156,10 @@ def status_note(metrics: dict[str, Any]) -> str:
 
 
 def cmd_run_ros(args: argparse.Namespace) -> int:
-    """``run --ros``: real processes, a bag, and the bag's analysis printed like an in-process run."""
-    from aeroelastic_control.analysis import analyze_bag, plot_run
-    from aeroelastic_control.ros_runner import RunFailed, run_ros
-    from aeroelastic_control.runner import write_trajectory_csv
+    """``run --ros``: real processes, a bag, and the bag's analysis printed like an in-process run.
 
-    show = sys.stderr.isatty() and not args.json
-    try:
-        ros = run_ros(args.scenario, args.overrides, out=args.out, progress=_progress if show else None)
-    except RunFailed as exc:
-        print(f"aeroelastic run: error: {exc}", file=sys.stderr)
-        return 1
-    finally:
-        if show:
-            print(file=sys.stderr)
-    run = analyze_bag(ros.bag)
-    for problem in run.problems:
-        print(f"aeroelastic run: warning: {problem}", file=sys.stderr)
-    metrics = run.to_json()
-    metrics["wall_s"] = ros.wall_s
-    metrics["exit_codes"] = ros.exit_codes
-    metrics["warnings"] = ros.warnings
-    if args.trajectory:
-        write_trajectory_csv(run, args.trajectory)
-    if args.plot:
-        plot_run(run, args.plot)
-    if args.json:
-        print(dumps(metrics))
-    else:
-        print_metrics(metrics)
-        print(f"fallbacks       {metrics['fallbacks']}")
-        print(f"bag             {ros.bag}")
-        if args.plot:
-            print(f"plot            {args.plot}")
-    return 130 if ros.interrupted else 0
+    See :func:`aeroelastic_control.cli_ros.run_ros_command` (status, exit code, output order).
+    """
+    from aeroelastic_control.cli_ros import run_ros_command
+
+    return run_ros_command(args)

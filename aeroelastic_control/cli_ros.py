@@ -1,9 +1,23 @@
-"""ROS subcommands of ``aeroelastic``: ``switch`` (the runtime controller swap)."""
+"""ROS subcommands of ``aeroelastic``: ``switch`` (the runtime controller swap), and ``run --ros``.
+
+``run --ros`` is registered with ``run`` (:mod:`aeroelastic_control.cli_core`),
+which hands over to :func:`run_ros_command` here.
+"""
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+from typing import Any
+
+from aeroelastic_control.errors import ConfigError, DataError
+from aeroelastic_control.run_status import COMPLETED, DIVERGED, FAILED, INTERRUPTED, dumps, exit_code
+
+EXIT_REFUSED = 2
+"""Exit code of ``switch`` when the mux refuses the request (unknown name, controller not answering)."""
+EXIT_UNREACHABLE = 1
+"""Exit code of ``switch`` when no mux answers (the stack is not running, or too slow)."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -15,22 +29,39 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.set_defaults(func=cmd_switch)
 
 
-def switch(controller: str, mux: str = "flap_mux", timeout: float = 5.0) -> tuple[bool, str]:
-    """Set ``active_controller`` on the mux; returns ``(accepted, reason)``."""
+# --------------------------------------------------------------------------- switch
+def parameter_client(node: Any, mux: str) -> Any:
+    """A parameter client of node ``mux``; :class:`ConfigError` naming ``--mux`` if it is no valid node name."""
+    from rclpy.exceptions import NameValidationException
+    from rclpy.parameter_client import AsyncParameterClient
+
+    if not mux.strip("/"):
+        raise ConfigError(f"--mux {mux!r}: not a node name")
+    try:
+        return AsyncParameterClient(node, mux)
+    except NameValidationException as exc:
+        reason = str(exc).splitlines()[0].split(": ", 1)[-1].rstrip(":")
+        raise ConfigError(f"--mux {mux!r}: not a valid node name ({reason})") from None
+
+
+def switch(controller: str, mux: str = "flap_mux", timeout: float = 5.0) -> tuple[bool | None, str]:
+    """Set ``active_controller`` on the mux; returns ``(accepted, reason)``.
+
+    ``accepted`` is None when no mux answered (none found, or no answer within ``timeout`` s).
+    """
     import rclpy
     from rclpy.parameter import Parameter
-    from rclpy.parameter_client import AsyncParameterClient
 
     with rclpy.init(args=[]):
         node = rclpy.create_node("aeroelastic_switch")
         try:
-            client = AsyncParameterClient(node, mux)
+            client = parameter_client(node, mux)
             if not client.wait_for_services(timeout_sec=timeout):
-                return False, f"no parameter service of node '{mux}' found within {timeout} s (is the stack running?)"
+                return None, f"no parameter service of node '{mux}' found within {timeout} s (is the stack running?)"
             future = client.set_parameters([Parameter("active_controller", Parameter.Type.STRING, controller)])
             rclpy.spin_until_future_complete(node, future, timeout_sec=timeout)
             if not future.done():
-                return False, f"'{mux}' did not answer within {timeout} s"
+                return None, f"'{mux}' did not answer within {timeout} s"
             result = future.result().results[0]
             return bool(result.successful), result.reason or "accepted"
         finally:
@@ -42,5 +73,118 @@ def cmd_switch(args: argparse.Namespace) -> int:
     if ok:
         print(f"active controller: {args.controller}")
         return 0
+    if ok is None:
+        print(f"aeroelastic switch: error: {reason}", file=sys.stderr)
+        return EXIT_UNREACHABLE
     print(f"aeroelastic switch: refused: {reason}", file=sys.stderr)
-    return 1
+    return EXIT_REFUSED
+
+
+# --------------------------------------------------------------------------- run --ros
+def check_output_file(path: str, option: str) -> None:
+    """:class:`ConfigError` naming ``option`` unless a file can be written at ``path`` (nothing is created)."""
+    full = os.path.abspath(path)
+    parent = os.path.dirname(full)
+    if os.path.isdir(full):
+        raise ConfigError(f"{option} {path}: is a directory")
+    if not os.path.isdir(parent):
+        what = "is not a directory" if os.path.exists(parent) else "does not exist"
+        raise ConfigError(f"{option} {path}: {parent} {what}")
+    if not os.access(parent, os.W_OK | os.X_OK) or (os.path.exists(full) and not os.access(full, os.W_OK)):
+        raise ConfigError(f"{option} {path}: permission denied")
+
+
+def _analyse(ros: Any) -> Any:
+    """The bag's analysis; None when a run that was interrupted or failed recorded nothing to analyse."""
+    from aeroelastic_control.analysis import analyze_bag
+
+    try:
+        return analyze_bag(ros.bag)
+    except (ConfigError, DataError):
+        if ros.interrupted or ros.failure:
+            return None
+        raise
+
+
+def ros_status(analysed: str, ros: Any) -> str:
+    """Status of a ROS run: the bag's (completed or diverged), unless the runner was interrupted or failed.
+
+    A divergence seen in the bag wins: the run was over when the interruption or failure came.
+    """
+    if analysed == DIVERGED:
+        return DIVERGED
+    if ros.interrupted:
+        return INTERRUPTED
+    if ros.failure:
+        return FAILED
+    return analysed
+
+
+def _print_summary(metrics: dict[str, Any]) -> None:
+    from aeroelastic_control.cli_core import print_metrics
+
+    print_metrics(metrics)
+    print(f"fallbacks       {metrics['fallbacks']}")
+    print(f"bag             {metrics['bag']}")
+
+
+def _write_outputs(run: Any, args: argparse.Namespace) -> list[str]:
+    """Write ``--trajectory`` and ``--plot`` (each even if the other fails); returns one line per failure."""
+    from aeroelastic_control.analysis import plot_run
+    from aeroelastic_control.runner import write_trajectory_csv
+
+    errors = []
+    for option, path, write in (("--trajectory", args.trajectory, write_trajectory_csv),
+                                ("--plot", args.plot, plot_run)):
+        if not path:
+            continue
+        try:
+            write(run, path)
+        except (OSError, ValueError) as exc:
+            errors.append(f"{option} {path}: cannot write: {getattr(exc, 'strerror', None) or exc}")
+            continue
+        if not args.json:
+            print(f"{option[2:]:<16}{path}")
+    return errors
+
+
+def run_ros_command(args: argparse.Namespace) -> int:
+    """``run --ros``: real processes, a bag, and the bag's analysis printed like an in-process run.
+
+    The metrics (JSON or summary) are printed before ``--trajectory``/``--plot`` are written, so a
+    write that fails loses nothing; both paths are checked before any process starts.
+    """
+    for option, path in (("--trajectory", args.trajectory), ("--plot", args.plot)):
+        if path:
+            check_output_file(path, option)
+    from aeroelastic_control.cli_core import _progress
+    from aeroelastic_control.ros_runner import run_ros
+
+    show = sys.stderr.isatty() and not args.json
+    try:
+        ros = run_ros(args.scenario, args.overrides, out=args.out, progress=_progress if show else None)
+    finally:
+        if show:
+            print(file=sys.stderr)
+    if ros.failure:
+        print(f"aeroelastic run: error: {ros.failure}", file=sys.stderr)
+    run = _analyse(ros)
+    if run is None:
+        status = INTERRUPTED if ros.interrupted else FAILED
+        print(f"aeroelastic run: {status} before any state was recorded; nothing to analyse", file=sys.stderr)
+        return exit_code(status)
+    for problem in run.problems:
+        print(f"aeroelastic run: warning: {problem}", file=sys.stderr)
+    metrics = run.to_json()
+    metrics["status"] = ros_status(metrics.get("status", COMPLETED), ros)
+    metrics.update(wall_s=ros.wall_s, exit_codes=ros.exit_codes, warnings=ros.warnings, run_id=ros.run_id,
+                   failure=ros.failure)
+    if args.json:
+        print(dumps(metrics))
+    else:
+        _print_summary(metrics)
+    sys.stdout.flush()
+    errors = _write_outputs(run, args)
+    for error in errors:
+        print(f"aeroelastic run: error: {error}", file=sys.stderr)
+    return 2 if errors else exit_code(metrics["status"])

@@ -4,7 +4,10 @@ Every node runs as its own process: ``sim_node``, one controller node per
 scenario controller (``lqr_node``, ``volterra_mpc_node``, ``open_loop_node``),
 ``flap_mux`` and ``recorder_node``. Each node reads the same scenario file
 (and the same ``--set`` overrides) through its ``scenario`` parameter, so
-the configuration cannot differ from an in-process run.
+the configuration cannot differ from an in-process run. Every node started
+for one run gets the same ``run_id`` parameter (12 hex digits, new for each
+run); the simulator stamps it on its states, and the runner (like the other
+nodes) ignores states and applied flaps of any other run.
 
 Lockstep determinism
     The simulator steps only when the answer to the current state arrives,
@@ -18,30 +21,55 @@ Lockstep determinism
     the new reference (waiting until every subscriber acknowledged it), and
     resumes the simulator with its ``~/resume`` service. In ``realtime``
     timing the same events are applied when the first state at or after
-    their time arrives (best effort, like a user at a console).
+    their time arrives (best effort, like a user at a console). A switch the
+    mux refuses (for example to a controller that has stopped answering) is
+    a warning, with the mux's reason; the run goes on with the controller in
+    charge.
 
 Shutdown
     When the simulator has run ``duration`` it exits by itself; the runner
     then stops the recorder with SIGINT (which closes the bag cleanly) and
     the other nodes likewise, killing any that do not exit within a few
-    seconds. On Ctrl-C or when the simulator, the mux or the recorder dies,
-    everything is stopped the same way and what was recorded is analysed. A
+    seconds. On Ctrl-C or SIGTERM, or when the simulator, the mux or the
+    recorder dies, everything is stopped the same way and what was recorded
+    is analysed (:attr:`RosRun.interrupted`, :attr:`RosRun.failure`). A
     controller process that dies is not fatal: the mux's watchdog falls back.
+    Each node is started through :mod:`aeroelastic_control.child_process`,
+    which has the kernel send it SIGTERM when the runner dies, so a runner
+    killed with SIGKILL takes its nodes with it (the recorder still closes
+    its bag). The nodes' logs go to a temporary directory, removed after a
+    clean run and kept (and named in a warning) when a node failed.
 """
 
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
 import tempfile
 import time
+import uuid
 from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+from std_srvs.srv import Trigger
+
+from aeroelastic_control import interfaces as ifc
+from aeroelastic_control.child_process import PARENT_PID_ENV
 from aeroelastic_control.errors import ConfigError
 from aeroelastic_control.scenario import Scenario, load_scenario
+from aeroelastic_control.standby import StateGate
 
 #: Module run with ``python -m`` per controller type (the same code as its console script).
 CONTROLLER_MODULES = {
@@ -52,6 +80,9 @@ CONTROLLER_MODULES = {
 SIM_MODULE = "aeroelastic_sim.node"
 MUX_MODULE = "aeroelastic_control.mux_node"
 RECORDER_MODULE = "aeroelastic_control.recorder_node"
+GUARD_MODULE = "aeroelastic_control.child_process"
+LOG_DIR_PREFIX = "aeroelastic_run_logs_"
+"""Prefix of the temporary directory holding the nodes' logs of one run."""
 
 
 class RunFailed(RuntimeError):
@@ -78,6 +109,10 @@ class NodeProcess:
 
     def alive(self) -> bool:
         return self.proc is not None and self.proc.poll() is None
+
+    def died(self) -> bool:
+        """Started, and no longer running."""
+        return self.proc is not None and self.proc.poll() is not None
 
     def stop(self, timeout: float = 5.0) -> int | None:
         """SIGINT, then SIGKILL after ``timeout`` s; returns the exit code."""
@@ -132,281 +167,359 @@ def fallback_of(scenario: Scenario) -> str:
     return "lqr" if "lqr" in scenario.controllers else scenario.active  # type: ignore[return-value]
 
 
+def new_run_id() -> str:
+    """A fresh run id: 12 hex digits."""
+    return uuid.uuid4().hex[:12]
+
+
+def bag_destination(out: str | None, scenario: Scenario, scenario_path: str) -> str:
+    """Absolute bag directory for ``--out`` (default ``runs/<name>_<time>``), its parent created.
+
+    Raises :class:`ConfigError` naming ``--out`` when the directory exists or cannot be created
+    (a regular file on the way, no permission), before any process starts.
+    """
+    if out is None:
+        stem = scenario.name or os.path.splitext(os.path.basename(scenario_path))[0]
+        out = f"runs/{stem}_{time.strftime('%Y%m%d_%H%M%S')}"
+    out = os.path.abspath(out)
+    if os.path.lexists(out):
+        raise ConfigError(f"--out: {out} already exists; the recorder never overwrites a bag")
+    parent = os.path.dirname(out)
+    ancestor = parent
+    while not os.path.lexists(ancestor):
+        ancestor = os.path.dirname(ancestor)
+    if not os.path.isdir(ancestor):
+        raise ConfigError(f"--out: cannot create the bag under {ancestor}: not a directory")
+    try:
+        os.makedirs(parent, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"--out: cannot create the directory {parent} for the bag: {exc.strerror or exc}") \
+            from None
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ConfigError(f"--out: cannot create the bag in {parent}: permission denied")
+    return out
+
+
 @dataclass
 class RosRun:
-    """Result of a ROS run: the bag and the processes' exit codes."""
+    """Result of a ROS run: the bag, the processes' exit codes and what went wrong."""
 
     bag: str
     exit_codes: dict[str, int | None]
     interrupted: bool
+    """Stopped by Ctrl-C or SIGTERM."""
     wall_s: float
-    log_dir: str
+    log_dir: str | None
+    """The nodes' logs; None once removed (after a clean run)."""
     warnings: list[str] = field(default_factory=list)
+    run_id: str = ""
+    failure: str | None = None
+    """Why the run could not go on (a node essential to it died, start-up failed); None if it could."""
 
 
-def run_ros(scenario_path: str, overrides: Sequence[str] = (), *, out: str | None = None,
-            progress: Callable[[int, int], None] | None = None, start_timeout_s: float = 60.0,
-            log: Callable[[str], None] = lambda s: print(s, file=sys.stderr)) -> RosRun:
-    """Run a scenario file as ROS processes and record it; returns where the bag is.
-
-    Raises :class:`ConfigError` for a bad scenario (before anything starts) and
-    :class:`RunFailed` when an essential node dies or the run cannot start.
-    """
-    scenario = load_scenario(scenario_path, overrides)
-    if scenario.active is None or not scenario.controllers:
-        raise ConfigError("active: a --ros run needs an active controller (the mux forwards a controller's "
-                          "commands); use an open_loop controller for open-loop runs")
-    scenario_path = os.path.abspath(scenario_path)
-    if out is None:
-        stem = scenario.name or os.path.splitext(os.path.basename(scenario_path))[0]
-        out = os.path.abspath(f"runs/{stem}_{time.strftime('%Y%m%d_%H%M%S')}")
-    out = os.path.abspath(out)
-    if os.path.exists(out):
-        raise ConfigError(f"--out: {out} already exists; the recorder never overwrites a bag")
-    os.makedirs(os.path.dirname(out), exist_ok=True)
-    log_dir = tempfile.mkdtemp(prefix="aeroelastic_run_logs_")
-
-    import rclpy
-
+def plan_nodes(scenario: Scenario, scenario_path: str, overrides: Sequence[str], out: str, log_dir: str,
+               run_id: str) -> list[NodeProcess]:
+    """The run's processes in start order: recorder, controllers, mux, simulator (the last)."""
     common = {"scenario": scenario_path, "scenario_overrides": list(overrides) or [""]}
     holds = event_steps(scenario) if scenario.timing == "lockstep" else []
     n_controllers = len(scenario.controllers)
     procs: list[NodeProcess] = []
-    py = sys.executable
 
     def add(name: str, module: str, params: dict[str, Any], essential: bool) -> None:
-        argv = [py, "-m", module] + ros_args(params) + ["-r", f"__node:={name}"]
+        argv = [sys.executable, "-m", GUARD_MODULE, module] + ros_args(params) + ["-r", f"__node:={name}"]
         procs.append(NodeProcess(name, argv, os.path.join(log_dir, f"{name}.log"), essential))
 
     add("recorder_node", RECORDER_MODULE, {"output": out, "expected_controllers": list(scenario.controllers)}, True)
     for name, options in scenario.controllers.items():
         # Candidates go to the mux and the recorder: answer only once both are matched.
         add(f"{name}_controller", CONTROLLER_MODULES[options["type"]],
-            dict(common, controller_name=name, min_command_subscribers=2), False)
+            dict(common, controller_name=name, min_command_subscribers=2, run_id=run_id), False)
     add("flap_mux", MUX_MODULE, {"controllers": list(scenario.controllers), "active_controller": scenario.active,
-                                 "fallback_controller": fallback_of(scenario)}, True)
+                                 "fallback_controller": fallback_of(scenario), "run_id": run_id,
+                                 "dt": scenario.plant.dt, "max_steps": scenario.steps}, True)
     # State subscribers to wait for: every controller, the mux, the recorder and this runner.
     # ... and of the applied flap: every controller, the recorder and this runner.
     add("sim_node", SIM_MODULE, dict(common, min_state_subscribers=n_controllers + 3, min_command_publishers=1,
                                      min_applied_subscribers=n_controllers + 2, min_clock_subscribers=1,
-                                     exit_on_finish=True, hold_at_steps=holds or [-1]), True)
+                                     exit_on_finish=True, hold_at_steps=holds or [-1], run_id=run_id), True)
+    return procs
 
-    env = dict(os.environ)
-    wall0 = time.monotonic()
-    interrupted = False
+
+def run_ros(scenario_path: str, overrides: Sequence[str] = (), *, out: str | None = None,
+            progress: Callable[[int, int], None] | None = None, start_timeout_s: float = 60.0,
+            log: Callable[[str], None] = lambda s: print(s, file=sys.stderr)) -> RosRun:
+    """Run a scenario file as ROS processes and record it; returns where the bag is and how it went.
+
+    Raises :class:`ConfigError` for a bad scenario or ``--out`` (before anything starts). A run
+    that could not go on (an essential node died, start-up failed) is returned with
+    :attr:`RosRun.failure` set, after every node has been stopped and the bag closed.
+    """
+    scenario = load_scenario(scenario_path, overrides)
+    if scenario.active is None or not scenario.controllers:
+        raise ConfigError("active: a --ros run needs an active controller (the mux forwards a controller's "
+                          "commands); use an open_loop controller for open-loop runs")
+    scenario_path = os.path.abspath(scenario_path)
+    out = bag_destination(out, scenario, scenario_path)
+    run_id = new_run_id()
+    log_dir = tempfile.mkdtemp(prefix=LOG_DIR_PREFIX)
+    procs = plan_nodes(scenario, scenario_path, overrides, out, log_dir, run_id)
     warnings: list[str] = []
+
+    def warn(message: str) -> None:
+        warnings.append(message)
+        log(f"warning: {message}")
+
     # Ctrl-C and SIGTERM only set a flag, checked between spins: an exception raised by a signal
     # inside rclpy's C++ code comes out as an unrelated RuntimeError, and the children must still
     # be stopped in order. rclpy's own handler is left out for the same reason.
-    from rclpy.signals import SignalHandlerOptions
-
-    def on_signal(signum: int, frame: Any) -> None:
-        runner.stop_signal = signum
-
+    stop = StopFlag()
+    previous = {sig: signal.signal(sig, stop.set) for sig in (signal.SIGINT, signal.SIGTERM)}
+    wall0 = time.monotonic()
+    interrupted, failure = False, None
     rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
-    runner = RunnerNode(scenario)
-    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    runner = RunnerNode(scenario, run_id, stop, warn)
     try:
-        runner.publish_reference(scenario.reference_at(0.0))
-        for p in procs[:-1]:
-            p.start(env)
-        runner.wait_until_ready(list(scenario.controllers), start_timeout_s, procs)
-        procs[-1].start(env)
-        sim = procs[-1]
-        n = scenario.steps
-        pending = list(holds)
-        last_reported = -1
-        while True:
-            runner.spin_once(0.01)
-            for p in procs:
-                if p.proc is not None and not p.alive() and p is not sim and p.essential:
-                    raise RunFailed(f"{p.name} died (exit code {p.proc.returncode}):\n{p.tail()}")
-                if p.proc is not None and not p.alive() and not p.essential and p.name not in runner.dead:
-                    runner.dead.add(p.name)
-                    msg = f"{p.name} exited (code {p.proc.returncode}); the mux falls back"
-                    warnings.append(msg)
-                    log(f"warning: {msg}")
-            if pending and runner.applied_through >= pending[0] - 1:
-                runner.apply_events_at(pending.pop(0))
-            if scenario.timing == "realtime":
-                runner.apply_realtime_events()
-            if progress is not None and runner.last_state_step != last_reported:
-                last_reported = runner.last_state_step
-                progress(max(last_reported, 0), n)
-            if not sim.alive():
-                if sim.proc.returncode != 0:
-                    raise RunFailed(f"sim_node died (exit code {sim.proc.returncode}):\n{sim.tail()}")
-                break
+        start_nodes(runner, procs, start_timeout_s)
+        follow_run(runner, procs, progress, warn)
         # Let the recorder take the last samples before it is stopped.
-        runner.wait_for_recorder(n, 3.0)
+        runner.wait_for_recorder(scenario.steps, 3.0)
     except KeyboardInterrupt:
         interrupted = True
         log("interrupted: stopping the nodes and closing the bag")
+    except RunFailed as exc:
+        failure = str(exc)
     finally:
-        # Stop in an order that loses nothing: the simulator first (no new
-        # samples), then controllers and mux, the recorder last (closes the bag).
-        codes: dict[str, int | None] = {}
-        for p in [procs[-1]] + procs[1:-1] + [procs[0]]:
-            codes[p.name] = p.stop()
+        codes = stop_nodes(procs)
         runner.destroy_node()
         rclpy.try_shutdown()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-    return RosRun(out, codes, interrupted, time.monotonic() - wall0, log_dir, warnings)
+    if runner.stray_messages:
+        warn(f"{runner.stray_messages} state/applied-flap message(s) from another publisher than this run's "
+             f"simulator were ignored")
+    kept = dispose_logs(log_dir, codes, failure, warn)
+    return RosRun(out, codes, interrupted, time.monotonic() - wall0, kept, warnings, run_id, failure)
+
+
+class StopFlag:
+    """Set by the signal handler; :meth:`RunnerNode.spin_once` turns it into KeyboardInterrupt."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+
+    def set(self, signum: int, frame: Any = None) -> None:
+        self.signum = signum
+
+
+def start_nodes(runner: "RunnerNode", procs: list[NodeProcess], timeout: float) -> None:
+    """Start every node, the simulator last, once the others are connected."""
+    env = dict(os.environ, **{PARENT_PID_ENV: str(os.getpid())})
+    runner.publish_reference(runner.scenario.reference_at(0.0))
+    for p in procs[:-1]:
+        p.start(env)
+    runner.wait_until_ready(list(runner.scenario.controllers), timeout, procs)
+    procs[-1].start(env)
+
+
+def follow_run(runner: "RunnerNode", procs: list[NodeProcess], progress: Callable[[int, int], None] | None,
+               warn: Callable[[str], None]) -> None:
+    """Apply the timed events and watch the nodes until the simulator exits; RunFailed if an essential one dies."""
+    scenario = runner.scenario
+    sim = procs[-1]
+    pending = event_steps(scenario) if scenario.timing == "lockstep" else []
+    last_reported = -1
+    while True:
+        runner.spin_once(0.01)
+        for p in procs:
+            if p is sim or not p.died():
+                continue
+            if p.essential:
+                raise RunFailed(f"{p.name} died (exit code {p.proc.returncode}):\n{p.tail()}")
+            if p.name not in runner.dead:
+                runner.dead.add(p.name)
+                warn(f"{p.name} exited (code {p.proc.returncode}); the mux falls back")
+        if pending and runner.applied_through >= pending[0] - 1:
+            runner.apply_events_at(pending.pop(0))
+        if scenario.timing == "realtime":
+            runner.apply_realtime_events()
+        if progress is not None and runner.last_state_step != last_reported:
+            last_reported = runner.last_state_step
+            progress(max(last_reported, 0), scenario.steps)
+        if sim.died():
+            if sim.proc.returncode != 0:
+                raise RunFailed(f"sim_node died (exit code {sim.proc.returncode}):\n{sim.tail()}")
+            return
+
+
+def stop_nodes(procs: list[NodeProcess]) -> dict[str, int | None]:
+    """Stop in an order that loses nothing; returns the exit codes (None: never started).
+
+    The simulator first (no new samples), then controllers and mux, the recorder last (it closes the bag).
+    """
+    codes: dict[str, int | None] = {}
+    for p in [procs[-1]] + procs[1:-1] + [procs[0]]:
+        codes[p.name] = p.stop()
+    return codes
+
+
+def dispose_logs(log_dir: str, codes: dict[str, int | None], failure: str | None,
+                 warn: Callable[[str], None]) -> str | None:
+    """Remove the nodes' logs after a clean run; else keep them and say where. Returns the kept directory."""
+    failed = [name for name, code in codes.items() if code not in (0, None)]
+    if failure is None and not failed:
+        shutil.rmtree(log_dir, ignore_errors=True)
+        return None
+    who = f" ({', '.join(failed)} exited non-zero)" if failed else ""
+    warn(f"node logs kept in {log_dir}{who}")
+    return log_dir
 
 
 # --------------------------------------------------------------------------- the runner's own node
-def _runner_node_class():
-    """The coordinating node, defined lazily so that importing this module needs no ROS."""
-    from rclpy.node import Node
-    from rclpy.parameter import Parameter
-    from rclpy.parameter_client import AsyncParameterClient
-    from rclpy.duration import Duration
-    from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64
-    from std_srvs.srv import Trigger
-    from diagnostic_msgs.msg import DiagnosticArray
+class RunnerNode(Node):
+    """Publishes the reference, applies timed events and follows the run's progress.
 
-    from aeroelastic_control import interfaces as ifc
+    Only states and applied flaps of this run's simulator count (a :class:`StateGate` on the run id);
+    others are ignored and counted in :attr:`stray_messages`.
+    """
 
-    class RunnerNode(Node):
-        """Publishes the reference, applies timed events and follows the run's progress."""
+    def __init__(self, scenario: Scenario, run_id: str, stop: StopFlag | None = None,
+                 warn: Callable[[str], None] = lambda s: None) -> None:
+        super().__init__("aeroelastic_run")
+        self.scenario = scenario
+        self.run_id = run_id
+        self.stop = stop or StopFlag()
+        self.warn = warn
+        self.clock = ifc.StepClock.from_seconds(scenario.plant.dt)
+        self.last_state_step = -1
+        self.applied_through = -1
+        self.recorded_states = 0
+        self.gate = StateGate(self.clock.dt_ns, run_id=run_id, max_step=scenario.steps)
+        self._stray_applied = 0
+        self.dead: set[str] = set()
+        self._done_realtime: set[int] = set()
+        self.ref_pub = self.create_publisher(Float64, ifc.PITCH_REF_TOPIC, ifc.LATCHED_QOS)
+        self.create_subscription(JointState, ifc.STATE_TOPIC, self._on_state, ifc.STATE_QOS)
+        self.create_subscription(JointState, ifc.FLAP_APPLIED_TOPIC, self._on_applied, ifc.STATE_QOS)
+        self.create_subscription(DiagnosticArray, ifc.DIAGNOSTICS_TOPIC, self._on_diagnostics,
+                                 ifc.DIAGNOSTICS_QOS)
+        self.mux_params = AsyncParameterClient(self, "flap_mux")
+        self.resume = self.create_client(Trigger, "/sim_node/resume")
 
-        def __init__(self, scenario: Scenario) -> None:
-            super().__init__("aeroelastic_run")
-            self.scenario = scenario
-            self.clock = ifc.StepClock.from_seconds(scenario.plant.dt)
-            self.last_state_step = -1
-            self.applied_through = -1
-            self.recorded_states = 0
-            self.stop_signal: int | None = None
-            self.dead: set[str] = set()
-            self._done_realtime: set[int] = set()
-            self.ref_pub = self.create_publisher(Float64, ifc.PITCH_REF_TOPIC, ifc.LATCHED_QOS)
-            self.create_subscription(JointState, ifc.STATE_TOPIC, self._on_state, ifc.STATE_QOS)
-            self.create_subscription(JointState, ifc.FLAP_APPLIED_TOPIC, self._on_applied, ifc.STATE_QOS)
-            self.create_subscription(DiagnosticArray, ifc.DIAGNOSTICS_TOPIC, self._on_diagnostics,
-                                     ifc.DIAGNOSTICS_QOS)
-            self.mux_params = AsyncParameterClient(self, "flap_mux")
-            self.resume = self.create_client(Trigger, "/sim_node/resume")
+    def spin_once(self, timeout: float) -> None:
+        """One spin; a pending Ctrl-C/SIGTERM (see :func:`run_ros`) surfaces here as KeyboardInterrupt."""
+        rclpy.spin_once(self, timeout_sec=timeout)
+        if self.stop.signum is not None:
+            raise KeyboardInterrupt
 
-        def spin_once(self, timeout: float) -> None:
-            """One spin; a pending Ctrl-C/SIGTERM (see :func:`run_ros`) surfaces here as KeyboardInterrupt."""
-            import rclpy
+    def _wait(self, future, timeout: float, what: str):
+        deadline = time.monotonic() + timeout
+        while not future.done():
+            if time.monotonic() > deadline:
+                raise RunFailed(f"{what}: no answer within {timeout} s")
+            self.spin_once(0.01)
+        return future.result()
 
-            rclpy.spin_once(self, timeout_sec=timeout)
-            if self.stop_signal is not None:
-                raise KeyboardInterrupt
+    @property
+    def stray_messages(self) -> int:
+        """States and applied flaps ignored: not this run's simulator, off the step grid, beyond the run."""
+        return self.gate.stray + self._stray_applied
 
-        def _wait(self, future, timeout: float, what: str):
-            deadline = time.monotonic() + timeout
-            while not future.done():
-                if time.monotonic() > deadline:
-                    raise RunFailed(f"{what}: no answer within {timeout} s")
-                self.spin_once(0.01)
-            return future.result()
+    def _on_state(self, msg: JointState) -> None:
+        verdict = self.gate.admit(ifc.parse_sim_frame_id(msg.header.frame_id), ifc.stamp_to_ns(msg.header.stamp))
+        if verdict.accepted:
+            self.last_state_step = verdict.step
 
-        def _on_state(self, msg) -> None:
-            step = self.clock.step_of(ifc.stamp_to_ns(msg.header.stamp))
-            if step is not None:
-                self.last_state_step = step
+    def _on_applied(self, msg: JointState) -> None:
+        step = self.clock.step_of(ifc.stamp_to_ns(msg.header.stamp))
+        if step is None or step >= self.scenario.steps or \
+                not self.gate.accepts_applied(ifc.parse_sim_frame_id(msg.header.frame_id)):
+            self._stray_applied += 1
+            return
+        self.applied_through = max(self.applied_through, step)
 
-        def _on_applied(self, msg) -> None:
-            step = self.clock.step_of(ifc.stamp_to_ns(msg.header.stamp))
-            if step is not None:
-                self.applied_through = max(self.applied_through, step)
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name == "recorder_node":
+                values = ifc.diagnostic_values(status)
+                self.recorded_states = int(values.get("state_messages", 0) or 0)
 
-        def _on_diagnostics(self, msg) -> None:
-            for status in msg.status:
-                if status.name == "recorder_node":
-                    values = ifc.diagnostic_values(status)
-                    self.recorded_states = int(values.get("state_messages", 0) or 0)
+    def publish_reference(self, value: float) -> None:
+        self.ref_pub.publish(ifc.pitch_ref_msg(value))
 
-        def publish_reference(self, value: float) -> None:
-            self.ref_pub.publish(ifc.pitch_ref_msg(value))
+    def wait_until_ready(self, controllers: list[str], timeout: float, procs: list[NodeProcess]) -> None:
+        """Until every controller's candidates reach the mux and the recorder, and the mux's services are up."""
+        deadline = time.monotonic() + timeout
+        while True:
+            missing = []
+            for name in controllers:
+                topic = ifc.controller_cmd_topic(name)
+                if self.count_publishers(topic) < 1 or self.count_subscribers(topic) < 2:
+                    missing.append(f"{name} controller")
+            if self.count_publishers(ifc.FLAP_CMD_TOPIC) < 1:
+                missing.append("flap_mux")
+            if self.count_subscribers(ifc.FLAP_APPLIED_TOPIC) < len(controllers) + 1:
+                missing.append("recorder")
+            if not missing and self.mux_params.services_are_ready():
+                return
+            for p in procs:
+                if p.died():
+                    raise RunFailed(f"{p.name} exited during start-up (code {p.proc.returncode}):\n{p.tail()}")
+            if time.monotonic() > deadline:
+                raise RunFailed(f"nodes not ready after {timeout} s: {', '.join(missing) or 'mux services'}")
+            self.spin_once(0.05)
 
-        def wait_until_ready(self, controllers: list[str], timeout: float, procs: list[NodeProcess]) -> None:
-            """Until every controller's candidates reach the mux and the recorder, and the mux's services are up."""
-            deadline = time.monotonic() + timeout
-            while True:
-                missing = []
-                for name in controllers:
-                    topic = ifc.controller_cmd_topic(name)
-                    if self.count_publishers(topic) < 1 or self.count_subscribers(topic) < 2:
-                        missing.append(f"{name} controller")
-                if self.count_publishers(ifc.FLAP_CMD_TOPIC) < 1:
-                    missing.append("flap_mux")
-                if self.count_subscribers(ifc.FLAP_APPLIED_TOPIC) < len(controllers) + 1:
-                    missing.append("recorder")
-                if not missing and self.mux_params.services_are_ready():
-                    return
-                for p in procs:
-                    if p.proc is not None and not p.alive():
-                        raise RunFailed(f"{p.name} exited during start-up (code {p.proc.returncode}):\n{p.tail()}")
-                if time.monotonic() > deadline:
-                    raise RunFailed(f"nodes not ready after {timeout} s: {', '.join(missing) or 'mux services'}")
-                self.spin_once(0.05)
+    def _switch(self, controller: str, k: int) -> None:
+        """Ask the mux to switch; a refusal is a warning with the mux's reason, and the run goes on."""
+        future = self.mux_params.set_parameters([Parameter("active_controller", Parameter.Type.STRING,
+                                                           controller)])
+        result = self._wait(future, 5.0, "flap_mux set_parameters").results[0]
+        if not result.successful:
+            self.warn(f"flap_mux refused the switch to {controller!r} at t = {self.clock.time(k):.2f} s: "
+                      f"{result.reason or 'no reason given'}; the run goes on without it")
 
-        def _switch(self, controller: str) -> None:
-            future = self.mux_params.set_parameters([Parameter("active_controller", Parameter.Type.STRING,
-                                                               controller)])
-            result = self._wait(future, 5.0, "flap_mux set_parameters")
-            if not result.results[0].successful:
-                raise RunFailed(f"flap_mux refused the switch to {controller!r}: {result.results[0].reason}")
+    def _apply(self, k: int, wait_acked: bool) -> None:
+        refs = [r for t, r in self.scenario.reference if self.scenario.step_of(t) == k]
+        switches = [s.controller for s in self.scenario.switches if self.scenario.step_of(s.t) == k]
+        for value in refs:
+            self.publish_reference(value)
+            if wait_acked:
+                self.ref_pub.wait_for_all_acked(Duration(seconds=2.0))
+        for controller in switches:
+            if controller is None:
+                raise RunFailed("a switch to open loop (null) is not possible through the mux; "
+                                "use an open_loop controller")
+            self._switch(controller, k)
 
-        def _events_at(self, k: int) -> tuple[list[float], list[str | None]]:
-            refs = [r for t, r in self.scenario.reference if self.scenario.step_of(t) == k]
-            switches = [s.controller for s in self.scenario.switches if self.scenario.step_of(s.t) == k]
-            return refs, switches
+    def apply_events_at(self, k: int) -> None:
+        """Lockstep: the simulator holds before state k; apply its events, then resume it."""
+        self._apply(k, wait_acked=True)
+        if not self.resume.wait_for_service(timeout_sec=5.0):
+            raise RunFailed("sim_node's ~/resume service is not available")
+        deadline = time.monotonic() + 10.0
+        while True:
+            result = self._wait(self.resume.call_async(Trigger.Request()), 5.0, "sim_node resume")
+            if result.success:
+                return
+            if time.monotonic() > deadline:
+                raise RunFailed(f"sim_node did not hold at step {k}: {result.message}")
+            self.spin_once(0.002)
 
-        def _apply(self, k: int, wait_acked: bool) -> None:
-            refs, switches = self._events_at(k)
-            for value in refs:
-                self.publish_reference(value)
-                if wait_acked:
-                    self.ref_pub.wait_for_all_acked(Duration(seconds=2.0))
-            for controller in switches:
-                if controller is None:
-                    raise RunFailed("a switch to open loop (null) is not possible through the mux; "
-                                    "use an open_loop controller")
-                self._switch(controller)
+    def apply_realtime_events(self) -> None:
+        for k in event_steps(self.scenario):
+            if k not in self._done_realtime and self.last_state_step >= k - 1:
+                self._done_realtime.add(k)
+                self._apply(k, wait_acked=False)
 
-        def apply_events_at(self, k: int) -> None:
-            """Lockstep: the simulator holds before state k; apply its events, then resume it."""
-            self._apply(k, wait_acked=True)
-            if not self.resume.wait_for_service(timeout_sec=5.0):
-                raise RunFailed("sim_node's ~/resume service is not available")
-            deadline = time.monotonic() + 10.0
-            while True:
-                result = self._wait(self.resume.call_async(Trigger.Request()), 5.0, "sim_node resume")
-                if result.success:
-                    return
-                if time.monotonic() > deadline:
-                    raise RunFailed(f"sim_node did not hold at step {k}: {result.message}")
-                self.spin_once(0.002)
+    def wait_for_recorder(self, n_steps: int, stall_s: float) -> None:
+        """Until the recorder reports every state, or its count has not moved for ``stall_s`` s.
 
-        def apply_realtime_events(self) -> None:
-            for k in event_steps(self.scenario):
-                if k not in self._done_realtime and self.last_state_step >= k - 1:
-                    self._done_realtime.add(k)
-                    self._apply(k, wait_acked=False)
-
-        def wait_for_recorder(self, n_steps: int, stall_s: float) -> None:
-            """Until the recorder reports every state, or its count has not moved for ``stall_s`` s.
-
-            A recorder behind a fast lockstep run catches up from its reader history; what it has
-            not taken when it is stopped would be lost.
-            """
-            last, since = self.recorded_states, time.monotonic()
-            while self.recorded_states < n_steps + 1:
-                self.spin_once(0.05)
-                if self.recorded_states != last:
-                    last, since = self.recorded_states, time.monotonic()
-                elif time.monotonic() - since > stall_s:
-                    break
-
-    return RunnerNode
-
-
-def RunnerNode(scenario: Scenario):  # noqa: N802 - a factory standing in for the lazily defined class
-    return _runner_node_class()(scenario)
+        A recorder behind a fast lockstep run catches up from its reader history; what it has
+        not taken when it is stopped would be lost.
+        """
+        last, since = self.recorded_states, time.monotonic()
+        while self.recorded_states < n_steps + 1:
+            self.spin_once(0.05)
+            if self.recorded_states != last:
+                last, since = self.recorded_states, time.monotonic()
+            elif time.monotonic() - since > stall_s:
+                break

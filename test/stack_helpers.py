@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -23,10 +25,15 @@ def demo_variant(path: Path, **changes) -> Path:
     return path
 
 
-def start_ros_run(scenario: Path, bag: Path) -> subprocess.Popen:
-    """``aeroelastic run SCENARIO --ros --out BAG --json`` in the background, in its own session."""
-    return subprocess.Popen(CLI + ["run", str(scenario), "--ros", "--out", str(bag), "--json"], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+def start_ros_run(scenario: Path, bag: Path, *extra: str, tmpdir: Path | None = None) -> subprocess.Popen:
+    """``aeroelastic run SCENARIO --ros --out BAG --json [EXTRA]`` in the background, in its own session.
+
+    ``tmpdir``: the runner's temporary directory (``TMPDIR``), where it puts the nodes' logs.
+    """
+    env = dict(os.environ, **({"TMPDIR": str(tmpdir)} if tmpdir is not None else {}))
+    return subprocess.Popen(CLI + ["run", str(scenario), "--ros", "--out", str(bag), "--json", *extra], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            env=env)
 
 
 def wait_for_bag_bytes(bag: Path, proc: subprocess.Popen, min_bytes: int, timeout: float = 120.0) -> None:
@@ -55,3 +62,51 @@ def pids_with(*markers: str) -> list[int]:
         if all(m in cmd for m in markers):
             pids.append(int(entry.name))
     return pids
+
+
+def _stat(pid: int) -> list[str] | None:
+    """Fields of ``/proc/<pid>/stat`` after the command name (state first), or None if gone."""
+    try:
+        text = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    return text[text.rindex(")") + 2:].split()
+
+
+def child_pids(parent: int) -> list[int]:
+    """Live processes whose parent is ``parent`` (read from ``/proc/<pid>/stat``)."""
+    out = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            fields = _stat(int(entry.name))
+            if fields is not None and fields[0] != "Z" and int(fields[1]) == parent:
+                out.append(int(entry.name))
+    return sorted(out)
+
+
+def live_pids(pids: list[int]) -> list[int]:
+    """Those of ``pids`` that are still running (not gone, not a zombie waiting to be reaped)."""
+    return [pid for pid in pids if (fields := _stat(pid)) is not None and fields[0] != "Z"]
+
+
+def log_dirs(tmpdir: Path) -> list[Path]:
+    """The runner's node-log directories under ``tmpdir``."""
+    return sorted(tmpdir.glob("aeroelastic_run_logs_*"))
+
+
+@contextmanager
+def peer(name: str = "test_peer"):
+    """An rclpy node and its executor in this test process (the session's isolated ROS domain)."""
+    import rclpy
+
+    context = rclpy.context.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node(name, context=context)
+    executor = rclpy.executors.SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    try:
+        yield node, executor
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=context)

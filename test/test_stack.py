@@ -20,6 +20,7 @@ import yaml
 from aeroelastic_control import interfaces as ifc
 from aeroelastic_control.analysis import analyze_bag, compare_metrics
 from aeroelastic_control.bag import read_bag
+from aeroelastic_control.run_status import HEALTH_KEYS
 from aeroelastic_control.runner import run_in_process
 from aeroelastic_control.scenario import load_scenario
 from stack_helpers import CLI, DEMO, demo_variant, pids_with, start_ros_run, wait_for_bag_bytes
@@ -51,6 +52,12 @@ def test_demo_through_ros_equals_the_in_process_run(demo_run):
     assert abs(out["pitch_rmse_deg"] - reference["pitch_rmse_deg"]) <= 1e-9
     assert all(code == 0 for code in out["exit_codes"].values()), out["exit_codes"]
     assert out["fallbacks"] == 0 and out["rejected_inputs"] == 0 and out["bag_problems"] == []
+    # A clean run says so: status completed, every health counter zero, no warning.
+    assert out["status"] == "completed" and out["diverged_at_s"] is None and out["warnings"] == []
+    assert {k: out[k] for k in HEALTH_KEYS[2:]} == dict.fromkeys(HEALTH_KEYS[2:], 0)
+    # One run id for the whole run, the one the runner chose and gave every node.
+    frames = {m.message.header.frame_id for m in read_bag(bag, topics=[ifc.STATE_TOPIC]).messages}
+    assert len(out["run_id"]) == 12 and frames == {ifc.sim_frame_id(out["run_id"], 0)}
     # `analyze` on the bag, as a user would run it afterwards, gives the same.
     proc = subprocess.run(CLI + ["analyze", str(bag), "--json"], capture_output=True, text=True, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr
@@ -162,6 +169,9 @@ def test_killing_the_active_controller_falls_back_and_the_run_completes(tmp_path
     assert np.abs(np.degrees(run.states[-100:, 1]) - 1.0).max() < 0.05
     assert out["exit_codes"]["volterra_mpc_controller"] != 0
     assert "volterra_mpc_controller exited" in " ".join(out["warnings"])
+    # The run completed (the watchdog did its job); the dead node's log is kept and named.
+    assert out["status"] == "completed"
+    assert any(w.startswith("node logs kept in ") and "volterra_mpc_controller" in w for w in out["warnings"])
 
 
 def test_recorder_killed_mid_run_leaves_a_bag_readable_to_its_last_chunk(tmp_path):
@@ -172,9 +182,13 @@ def test_recorder_killed_mid_run_leaves_a_bag_readable_to_its_last_chunk(tmp_pat
     pids = pids_with(str(bag), "__node:=recorder_node")
     assert len(pids) == 1
     os.kill(pids[0], signal.SIGKILL)
-    _, stderr = proc.communicate(timeout=120)
-    # The recorder is essential: the runner stops the others and says why.
+    stdout, stderr = proc.communicate(timeout=120)
+    # The recorder is essential: the runner stops the others and says why, then analyses what was recorded.
     assert proc.returncode == 1 and "recorder_node died" in stderr and "Traceback" not in stderr
+    out = json.loads(stdout)
+    assert out["status"] == "failed" and "recorder_node died" in out["failure"]
+    assert 100 < out["steps"] < 2000
+    assert any(w.startswith("node logs kept in ") for w in out["warnings"]), out["warnings"]
     assert not (bag / "metadata.yaml").exists()
     data = read_bag(bag)
     assert any("metadata.yaml is missing" in p for p in data.problems), data.problems

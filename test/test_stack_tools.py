@@ -144,7 +144,7 @@ def test_switch_cli_sets_the_mux_parameter_and_refuses_unknown_names(ros_process
     assert ok.returncode == 0, ok.stderr
     assert "active controller: lqr" in ok.stdout
     bad = subprocess.run(CLI + ["switch", "pid", "--timeout", "30"], capture_output=True, text=True, cwd=ROOT)
-    assert bad.returncode == 1 and "unknown controller 'pid'" in bad.stderr and "Traceback" not in bad.stderr
+    assert bad.returncode == 2 and "unknown controller 'pid'" in bad.stderr and "Traceback" not in bad.stderr
     none = subprocess.run(CLI + ["switch", "lqr", "--mux", "no_such_mux", "--timeout", "1"], capture_output=True,
                           text=True, cwd=ROOT)
     assert none.returncode == 1 and "no parameter service of node 'no_such_mux'" in none.stderr
@@ -240,4 +240,5 @@ def test_ctrl_c_stops_every_node_closes_the_bag_and_reports_what_ran(tmp_path):
     metrics = json.loads(out)
     counts = {name: info.count for name, info in read_bag(bag).topics.items()}
     assert 0 < metrics["steps"] < 6000 and metrics["bag_problems"] == [], (metrics, counts, err)
+    assert metrics["status"] == "interrupted"
     assert pids_with(str(scenario)) == []  # no node left behind

@@ -1,6 +1,7 @@
 """``aeroelastic report``: regenerate the thesis's tables and figures beside ours.
 
-See :mod:`aeroelastic_control.report`; unknown ``--only`` tables exit with 2 before anything runs.
+See :mod:`aeroelastic_control.report` (the package that builds the report); unknown ``--only`` tables exit
+with 2 before anything runs.
 """
 
 from __future__ import annotations
@@ -36,6 +37,9 @@ def register(subparsers: Any) -> None:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
+    """Build the report; exit 1 when a case could not be computed (the report says why)."""
+    # Imported here, not at the top: `aeroelastic` imports every subcommand module at start, and the report
+    # pulls in the whole stack (scipy alone takes about 1.5 s), which other subcommands do not need.
     from aeroelastic_control.report import Plan, build_report
 
     if args.only:

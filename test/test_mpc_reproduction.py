@@ -28,6 +28,7 @@ import os
 import numpy as np
 import pytest
 
+from aeroelastic_control.report.cases import format_mpc_results, run_mpc_row, run_mpc_rows
 from aeroelastic_control.runner import run_in_process
 from aeroelastic_control.scenario import load_scenario
 from volterra_mpc import tables
@@ -62,7 +63,7 @@ def test_acceptance_rows_are_the_issue_list():
 @pytest.mark.parametrize("kernels", kernel_sources())
 @pytest.mark.parametrize("row", ACCEPTANCE, ids=lambda r: r.key)
 def test_thesis_row_reproduces(row, kernels):
-    res = tables.run_row(row, kernels)
+    res = run_mpc_row(row, kernels)
     assert res.not_ok_steps == 0
     assert abs(res.rmse_error) <= TOL, (f"{row.key} ({kernels}): ours {res.pitch_rmse_deg:.4f} vs thesis "
                                         f"{row.thesis_rmse}")
@@ -72,7 +73,7 @@ def test_thesis_row_reproduces(row, kernels):
 def test_table_5_21_w90_does_not_reproduce_pinned(kernels):
     row = tables.row("5.21:w90_10")
     assert not row.reproduces
-    res = tables.run_row(row, kernels)
+    res = run_mpc_row(row, kernels)
     assert res.pitch_rmse_deg == pytest.approx(PINNED[(row.key, kernels)], abs=0.005)
     assert res.pitch_rmse_deg - row.thesis_rmse > 0.15  # far from the printed 0.407
 
@@ -80,10 +81,10 @@ def test_table_5_21_w90_does_not_reproduce_pinned(kernels):
 def test_rows_have_unique_keys_and_a_report():
     keys = [r.key for r in tables.ROWS]
     assert len(keys) == len(set(keys))
-    res = tables.run_rows([tables.row("5.9:dTD1")])
+    res = run_mpc_rows([tables.row("5.9:dTD1")])
     js = res[0].to_json()
     assert js["thesis_rmse_deg"] == 0.608 and math.isfinite(js["pitch_rmse_deg"])
-    assert "5.9:dTD1" in tables.format_results(res)
+    assert "5.9:dTD1" in format_mpc_results(res)
 
 
 # --------------------------------------------------------------------------- shipped scenario files

@@ -10,6 +10,7 @@ regenerate the report with ``aeroelastic report --jobs 2`` and commit it.
 
 from __future__ import annotations
 
+import ast
 import difflib
 import os
 import re
@@ -17,7 +18,10 @@ import re
 import pytest
 
 from aeroelastic_control.cli import main
-from aeroelastic_control.report import TIMING_MARKER, Plan, build_report, compared_part
+from aeroelastic_control.report import TIMING_MARKER, Case, Plan, Row, Section, build_report, compared_part, run_case
+from aeroelastic_control.report.markdown import table_markdown
+from lqr_baseline.study import THESIS_TABLES as LQR_TABLES
+from volterra_mpc import tables
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 COMMITTED = os.path.join(ROOT, "docs", "report", "README.md")
@@ -56,15 +60,12 @@ def test_report_regenerates_committed_numbers() -> None:
 
 
 def test_committed_report_has_every_table_and_row() -> None:
-    from lqr_baseline.study import THESIS_TABLES as LQR
-    from volterra_mpc import tables
-
     text = _committed()
     assert TIMING_MARKER in text
     for table in THESIS_TABLES:
         assert re.search(rf"^### Table {re.escape(table)}: ", text, re.M), f"Table {table} missing"
     sections = {sid: text.split(f"### Table {sid}: ", 1)[1].split("\n### ", 1)[0] for sid in THESIS_TABLES}
-    for table, rows in LQR.items():
+    for table, rows in LQR_TABLES.items():
         for r in rows:
             assert f"| row {r.row} | {r.thesis_rmse_deg:.3f} |" in sections[table], (table, r.row)
     for r in tables.ROWS:
@@ -128,11 +129,20 @@ def test_plan_sections_are_unique_and_cover_the_thesis() -> None:
 
 
 def test_a_case_that_cannot_run_says_why() -> None:
-    from aeroelastic_control.report import Case, Row, Section, _table_markdown, run_case
-
     doc = {"plant": {"airspeed": 6.0}, "duration": 1.0, "controllers": {"mpc": {"type": "volterra_mpc",
            "kernels": "config/kernels/missing.npz"}}, "active": "mpc"}
     res = run_case(Case("bad", "doc", doc=doc))
     assert not res.ok and "missing.npz" in res.error
-    lines = _table_markdown(Section("x", "x", "5", [Row("r", "cfg", 0.5, 1.0, "bad")]), {"bad": res})
+    lines = table_markdown(Section("x", "x", "5", [Row("r", "cfg", 0.5, 1.0, "bad")]), {"bad": res})
     assert "not computed" in lines[-1] and "cannot be computed: " in lines[-1] and "missing.npz" in lines[-1]
+
+
+def test_thesis_mpc_tables_are_data_only() -> None:
+    """``volterra_mpc/tables.py`` imports nothing of the project: the report runs its rows, not the tables."""
+    tree = ast.parse(open(tables.__file__, encoding="utf-8").read())
+    imported = {alias.name for node in ast.walk(tree) if isinstance(node, ast.Import) for alias in node.names}
+    imported |= {node.module or "" for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
+    project = {"aeroelastic_control", "aeroelastic_sim", "lqr_baseline", "volterra_mpc"}
+    assert not {name for name in imported if name.split(".")[0] in project}
+    doc = tables.row("5.9:dTD1").scenario_dict("files")
+    assert doc["controllers"]["mpc"]["kernels"] == os.path.join("config", "kernels", "u6_order1.npz")

@@ -1,9 +1,10 @@
-"""The thesis's Volterra-MPC tables (4.17-4.22, 5.9-5.23) as data, and a runner that puts ours beside theirs.
+"""The thesis's Volterra-MPC tables (4.17-4.22, 5.9-5.23) as data.
 
 Each :class:`TableRow` holds one row's full configuration, read from the
 table, its caption and the surrounding text (where the table itself leaves
 a parameter out), and the thesis's printed pitch RMSE and control effort
-(deg). Conventions common to all rows (SPEC.md §2): dt = 0.01 s, flap limit
+(deg). Conventions common to all rows (the cases and metrics of
+``docs/metrics.md``): dt = 0.01 s, flap limit
 15 deg, no rate limit; regulator = 5 deg initial pitch, 10 s; tracking = 1
 deg reference from rest, 8 s; ``first_node: hold``. w_alpha = 100, w_beta = 0
 unless the row says otherwise (thesis §5.3.2).
@@ -30,8 +31,10 @@ Readings that are ours, not the thesis's (see each row's ``note``):
   nonlinear predictive model ... is implemented"); 5.18 uses it with the
   kernels padded to 4 s (§5.3.4: "padding is required for all cases").
 
-:func:`run_rows` runs rows with the in-process runner and returns
-:class:`RowResult` (ours beside theirs) for the report.
+:meth:`TableRow.scenario_dict` gives each row's scenario document; this
+module is data only and imports nothing of the project. The report
+(:mod:`aeroelastic_control.report.cases`) runs the rows and puts ours
+beside theirs.
 """
 
 from __future__ import annotations
@@ -39,10 +42,7 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass
-from typing import Any, Iterable, Sequence
-
-from aeroelastic_control.runner import run_in_process
-from aeroelastic_control.scenario import Scenario, package_root
+from typing import Any, Iterable
 
 REGULATOR, TRACKING = "regulator", "tracking"
 
@@ -72,7 +72,8 @@ class TableRow:
     thesis_rmse, thesis_ce:
         Printed pitch RMSE and control effort, deg.
     acceptance:
-        True when issue 5 requires the row to reproduce within 0.03 deg.
+        True for the rows whose reproduction within 0.03 deg of pitch RMSE is
+        required (the acceptance list of the reproduction tests).
     reproduces:
         False for rows known not to reproduce (our value is then pinned in the tests).
     note:
@@ -123,12 +124,17 @@ class TableRow:
         speed = "u6" if math.isclose(self.airspeed, 6.0) else "u12p5"
         return os.path.join("config", "kernels", f"{speed}_order{self.order}.npz")
 
-    def scenario(self, kernels: str = "exact") -> Scenario:
-        """The scenario of this row; ``kernels`` is ``"exact"``, ``"files"`` or a file name."""
+    def scenario_dict(self, kernels: str = "exact") -> dict[str, Any]:
+        """The scenario document of this row.
+
+        ``kernels`` is ``"exact"``, ``"files"`` (the shipped file of
+        :meth:`kernel_file`, relative to the package root: build the scenario
+        with ``base_dir=package_root()``) or a kernel file name.
+        """
         if kernels == "files":
-            kernels = os.path.join(package_root(), self.kernel_file())
+            kernels = self.kernel_file()
         tracking = self.case == TRACKING
-        doc = {
+        return {
             "name": f"thesis_table_{self.table}_{self.label}",
             "plant": {"airspeed": self.airspeed, "nonlinear": self.nonlinear, "dt": 0.01, "flap_limit_deg": 15.0,
                       "flap_rate_limit_deg_s": None},
@@ -138,10 +144,9 @@ class TableRow:
             "controllers": {"mpc": self.options(kernels)},
             "active": "mpc",
         }
-        return Scenario.from_dict(doc, base_dir=package_root())
 
 
-def _rows() -> tuple[TableRow, ...]:
+def _thesis_rows() -> tuple[TableRow, ...]:
     rows: list[TableRow] = []
     add = rows.append
     # ---- chapter 4: linear plant, order 1, T_H 4, T_C 2
@@ -209,7 +214,7 @@ def _rows() -> tuple[TableRow, ...]:
 
 
 #: Every MPC row of the thesis, in table order.
-ROWS: tuple[TableRow, ...] = _rows()
+ROWS: tuple[TableRow, ...] = _thesis_rows()
 
 
 def rows(tables: Iterable[str] | None = None, *, acceptance_only: bool = False) -> list[TableRow]:
@@ -224,60 +229,3 @@ def row(key: str) -> TableRow:
         if r.key == key:
             return r
     raise KeyError(f"no thesis MPC row {key!r} (known: {', '.join(r.key for r in ROWS)})")
-
-
-@dataclass(frozen=True)
-class RowResult:
-    """Our run of a row beside the thesis's numbers (deg)."""
-
-    row: TableRow
-    kernels: str
-    pitch_rmse_deg: float
-    control_effort_deg: float
-    not_ok_steps: int
-    median_solve_ms: float
-
-    @property
-    def rmse_error(self) -> float:
-        """Ours minus the thesis's pitch RMSE, deg."""
-        return self.pitch_rmse_deg - self.row.thesis_rmse
-
-    def to_json(self) -> dict[str, Any]:
-        r = self.row
-        return {"table": r.table, "label": r.label, "kernels": self.kernels,
-                "thesis_rmse_deg": r.thesis_rmse, "thesis_ce_deg": r.thesis_ce,
-                "pitch_rmse_deg": self.pitch_rmse_deg, "control_effort_deg": self.control_effort_deg,
-                "rmse_error_deg": self.rmse_error, "reproduces_expected": r.reproduces,
-                "not_ok_steps": self.not_ok_steps, "median_solve_ms": self.median_solve_ms, "note": r.note}
-
-
-def run_row(r: TableRow, kernels: str = "exact") -> RowResult:
-    """Run one row in process (``kernels``: ``"exact"``, ``"files"`` or a kernel file)."""
-    import numpy as np
-
-    result = run_in_process(r.scenario(kernels))
-    times = result.solve_times["mpc"]
-    return RowResult(r, kernels, result.pitch_rmse_deg, result.control_effort_deg,
-                     sum(result.not_ok_steps().values()), float(np.nanmedian(times)) * 1e3)
-
-
-def run_rows(selection: Sequence[TableRow] | None = None, kernels: str = "exact") -> list[RowResult]:
-    """Run rows (all when None) and return ours beside theirs, in order."""
-    return [run_row(r, kernels) for r in (selection if selection is not None else ROWS)]
-
-
-def format_results(results: Sequence[RowResult]) -> str:
-    """A plain-text table of results for reports."""
-    lines = [f"{'row':24s} {'thesis RMSE':>11s} {'ours':>7s} {'diff':>7s} {'thesis CE':>9s} {'ours':>7s}  note"]
-    for res in results:
-        r = res.row
-        lines.append(f"{r.key:24s} {r.thesis_rmse:11.3f} {res.pitch_rmse_deg:7.3f} {res.rmse_error:+7.3f} "
-                     f"{r.thesis_ce:9.3f} {res.control_effort_deg:7.3f}  {r.note}")
-    return "\n".join(lines)
-
-
-if __name__ == "__main__":  # pragma: no cover - manual report
-    import sys
-
-    mode = sys.argv[1] if len(sys.argv) > 1 else "exact"
-    print(format_results(run_rows(kernels=mode)))

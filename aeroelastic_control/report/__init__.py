@@ -1,0 +1,138 @@
+"""The thesis, regenerated: every closed-loop case of chapters 4-5 beside the thesis's own numbers.
+
+:func:`build_report` runs, in process, every thesis result table of
+chapters 4 and 5 (LQR Tables 4.9-4.16 and 5.5-5.8 from
+:mod:`lqr_baseline.study`, MPC Tables 4.17-4.22 and 5.9-5.23 from
+:mod:`volterra_mpc.tables`, the comparison Tables 4.18, 4.21, 5.19 and
+5.22 that quote rows of the others), the open-loop references (Figures
+2.3-2.6) and our own designs ("Beyond the thesis"), then writes a Markdown
+report with the thesis's rows and ours side by side, and PNG figures.
+
+Conventions of every run (the cases and metrics of ``docs/metrics.md``):
+dt = 0.01 s, flap limit 15 deg, no rate limit; pitch RMSE over every state
+sample (t = 0 included), control effort = RMS of the applied flap, both in
+degrees; regulator = 5 deg initial pitch, tracking = 1 deg reference from
+rest. Every MPC run here is an offline study with a 1 s solve budget (the
+real-time default is 0.8 dt), so that no number depends on the machine's
+load: with that budget no solve of any case is cut short, and the report is
+identical run to run.
+
+The Markdown is split by :data:`TIMING_MARKER`: everything above it is
+deterministic (the regression test ``test/test_report.py`` regenerates it
+and requires it to equal the committed ``docs/report/README.md``);
+everything below it (wall-clock solve times, run times) is not compared.
+
+Cases run in parallel processes (``jobs``); figures are drawn in the same
+pool after the runs. Progress goes to stderr.
+
+Modules, one role each:
+
+* :mod:`~aeroelastic_control.report.conventions`: the constants every run shares.
+* :mod:`~aeroelastic_control.report.cases`: what is run and running it.
+* :mod:`~aeroelastic_control.report.thesis`: the thesis's tables as the report lays them out (data).
+* :mod:`~aeroelastic_control.report.plan`: sections, rows and the cases they need.
+* :mod:`~aeroelastic_control.report.describe`: each run's configuration in words.
+* :mod:`~aeroelastic_control.report.markdown`: the Markdown.
+* :mod:`~aeroelastic_control.report.figures`: the PNGs.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass
+from typing import Sequence
+
+from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.report.cases import (Case, CaseResult, Progress, fair_lqr_grid, run_case, run_cases,
+                                              stderr_progress)
+from aeroelastic_control.report.conventions import (FAIR_LQR_R_PITCH_DEG, FAIR_LQR_TRACKING, FLAP_LIMIT_DEG,
+                                                    MPC_TIME_LIMIT_S, PHYSICAL_LIMIT_DEG, REPRODUCE_TOL_DEG,
+                                                    TIMING_MARKER)
+from aeroelastic_control.report.describe import describe_doc, describe_lqr, describe_mpc
+from aeroelastic_control.report.figures import FigureJob, draw_figure, draw_figures, figure_jobs
+from aeroelastic_control.report.markdown import headline_markdown, report_markdown, timing_markdown
+from aeroelastic_control.report.plan import Plan, Row, Section
+
+
+@dataclass
+class Report:
+    """A built report: the compared Markdown, the full Markdown, results and timings."""
+
+    markdown: str
+    """Compared part (everything above :data:`TIMING_MARKER`)."""
+    full_markdown: str
+    results: dict[str, CaseResult]
+    wall_s: float
+    path: str | None
+
+
+def known_tables() -> list[str]:
+    """Section ids accepted by ``--only``."""
+    return Plan().ids
+
+
+def _check_jobs(jobs: int) -> None:
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise ConfigError(f"--jobs: must be a positive integer, got {jobs!r}")
+
+
+def _make_out_dir(out_dir: str) -> None:
+    try:
+        os.makedirs(out_dir, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"--out {out_dir}: cannot create directory ({exc})") from None
+
+
+def build_report(out_dir: str | None = "docs/report", *, jobs: int = 1, only: Sequence[str] | None = None,
+                 figures: bool = True, progress: Progress | None = stderr_progress) -> Report:
+    """Run the cases of the selected sections and write ``out_dir/README.md`` (and PNGs when ``figures``).
+
+    Parameters
+    ----------
+    out_dir:
+        Output directory (created if missing); None writes nothing (tests).
+    jobs:
+        Parallel processes (1 runs everything in this process).
+    only:
+        Section ids (thesis table numbers, ``open-loop``, ``kernels``, ``beyond``); all when None or empty.
+    figures:
+        Draw the PNGs; the Markdown (with its image links) is the same either way.
+    progress:
+        Called with one line per finished case and figure (stderr by default); None for quiet.
+    """
+    _check_jobs(jobs)
+    start = time.perf_counter()
+    plan = Plan()
+    sections = plan.select(only)
+    cases = plan.cases_for(sections)
+    if out_dir is not None:
+        _make_out_dir(out_dir)
+    if progress:
+        progress(f"running {len(cases)} cases with {jobs} process{'es' if jobs > 1 else ''}")
+    results = run_cases(cases, jobs, progress)
+    markdown = report_markdown(plan, sections, results, only=only)
+    if figures and out_dir is not None:
+        draw_figures(figure_jobs(sections, results, cases, out_dir), jobs, progress)
+    wall = time.perf_counter() - start
+    full = markdown + "\n" + "\n".join(timing_markdown(results, cases, wall, jobs, figures)).rstrip() + "\n"
+    path = None
+    if out_dir is not None:
+        path = os.path.join(out_dir, "README.md")
+        with open(path, "w", encoding="utf-8") as fh:
+            fh.write(full)
+        if progress:
+            progress(f"wrote {path} in {wall:.1f} s")
+    return Report(markdown, full, results, wall, path)
+
+
+def compared_part(text: str) -> str:
+    """The part of a report's Markdown that the regression test compares (above :data:`TIMING_MARKER`)."""
+    head, _, _ = text.partition(TIMING_MARKER)
+    return head.rstrip() + "\n"
+
+
+__all__ = ["Case", "CaseResult", "FAIR_LQR_R_PITCH_DEG", "FAIR_LQR_TRACKING", "FLAP_LIMIT_DEG", "FigureJob",
+           "MPC_TIME_LIMIT_S", "PHYSICAL_LIMIT_DEG", "Plan", "REPRODUCE_TOL_DEG", "Report", "Row", "Section",
+           "TIMING_MARKER", "build_report", "compared_part", "describe_doc", "describe_lqr", "describe_mpc",
+           "draw_figure", "fair_lqr_grid", "headline_markdown", "known_tables", "run_case", "run_cases"]

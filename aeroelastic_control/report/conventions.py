@@ -1,0 +1,29 @@
+"""The conventions every run of the report shares, and the line that splits its Markdown.
+
+The cases and metrics are those of ``docs/metrics.md`` (dt 0.01 s, pitch
+RMSE over every state sample, control effort = RMS of the applied flap, both
+in degrees); these constants fix what that page leaves to each study.
+"""
+
+from __future__ import annotations
+
+#: Line that separates the compared (deterministic) part of the report from the timing part.
+TIMING_MARKER = "<!-- timing: everything below this line is wall-clock and not compared by test/test_report.py -->"
+
+#: Flap saturation of every run, deg (the default of docs/metrics.md; the thesis prints none).
+FLAP_LIMIT_DEG = 15.0
+
+#: Solve budget of every MPC run in the report, s (offline: never reached, so the numbers do not depend on load).
+MPC_TIME_LIMIT_S = 1.0
+
+#: Tolerance on pitch RMSE, deg, within which a thesis row counts as reproduced.
+REPRODUCE_TOL_DEG = 0.03
+
+#: Physical limits (docs/metrics.md): whole-run optimal control on the exact plant, |beta| <= 15 deg, deg.
+PHYSICAL_LIMIT_DEG = {"u6_regulator": 0.526, "u6_tracking": 0.135, "u12p5_regulator": 0.529,
+                      "u12p5_tracking": 0.117}
+
+#: LQR grid of the fair comparison: pitch-only Bryson (method 2), alpha_max 1 deg, R_pitch (deg) on a
+#: 1-2-5 grid (only the ratio R_pitch/alpha_max matters with one weight), plain DLQR and LQI.
+FAIR_LQR_R_PITCH_DEG = (1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, 2000)
+FAIR_LQR_TRACKING = ("feedforward", "integral")

@@ -1,10 +1,11 @@
 """Offline analysis of a recorded run: rebuild the trajectory from a bag and compute SPEC §2 metrics.
 
-:func:`analyze_bag` reads a bag (:mod:`aeroelastic_control.bag`; a damaged
-bag is analysed as far as it can be read, the damage is listed in
-``problems``), rebuilds the run step by step and computes the same metrics,
-with the same functions, as the in-process runner (``aeroelastic_sim.metrics``
-and :func:`aeroelastic_control.runner.segments_of`), so that ``aeroelastic
+:func:`analyze_bag` reads a bag (:mod:`aeroelastic_control.bag_reader`; a
+damaged bag is analysed as far as it can be read, the damage is listed in
+``problems``), rebuilds the run step by step (:mod:`aeroelastic_control.run_rebuild`,
+:mod:`aeroelastic_control.run_labels`) and computes the same metrics, with
+the same functions, as the in-process runner (``aeroelastic_sim.metrics`` and
+:func:`aeroelastic_control.runner.segments_of`), so that ``aeroelastic
 analyze`` on the bag of a run prints what ``aeroelastic run`` printed.
 :func:`write_run_to_bag` does the reverse for an in-process
 :class:`~aeroelastic_control.runner.RunResult`: it writes the messages the
@@ -14,23 +15,37 @@ Conventions the publishers follow (the recorder, simulator, controller
 nodes and flap mux) — this is the contract the analysis reads
 -----------------------------------------------------------------------------
 
+Which states
+    The simulator stamps its states and applied flaps ``"<run_id>/<epoch>"``
+    in ``header.frame_id``. The run analysed is the run id most states carry
+    (``""`` in bags recorded before run ids); states of any other sender are
+    counted (``stray_states``) and ignored. A reset starts a new epoch of the
+    same run id: the last epoch is analysed (``resets`` counts the others),
+    and unstamped or epoch-less records received before the last state of
+    the earlier epochs are left out.
+
 Steps and stamps
     Step ``k`` is identified by the header stamp of its state sample on
     ``/aeroelastic/state`` (``k * dt`` in integer ns from the first stamp);
     ``dt`` is the most common stamp difference. The flap of step ``k`` is the
     ``/aeroelastic/flap_applied`` message stamped like state ``k`` (the flap
-    held from state k to state k+1); the command of step k is the
-    ``/aeroelastic/flap_cmd`` with that stamp. A run of ``n`` steps has
-    states ``0..n`` and flaps ``0..n-1``; a gap ends the analysed stretch
-    (reported). If the stamps start again from a lower value (simulator
-    reset), the last run in the bag is analysed (reported).
+    held from state k to state k+1); the command of step k is the mux's
+    ``/aeroelastic/flap_cmd`` with that stamp. Samples are matched to steps by
+    stamp only, never by the order or time of reception. A run of ``n`` steps
+    has states ``0..n`` and flaps ``0..n-1``; samples missing inside the run
+    (a damaged chunk of the bag) are holes: the metrics cover the recorded
+    samples, the status is ``failed`` (data incomplete) and the holes are
+    reported; a bag that ends early is a shorter run.
 
-Log time
+Receive time
     Messages without a stamp (``pitch_ref``, ``active_controller``) are
-    placed by their log time (receive time): a value applies from the first
-    state sample whose log time is at or after its own. Both topics are
-    latched, so the first value received also holds for the samples before
-    it (a late-matched recorder; reported).
+    placed by their receive time where no stamped record covers a step: a
+    value applies from the first state sample received at or after it; both
+    topics are latched, so the first value received also holds for the
+    samples before it (a late-matched recorder; reported). The pitch
+    reference has no other source; a change of ``active_controller`` is then
+    moved to the step where the forwarded commands equal the new
+    controller's candidates (``/controllers/<name>/flap_cmd``, stamped).
 
 Pitch reference
     Per state sample, in this order of preference: (1) a ``/diagnostics``
@@ -42,23 +57,32 @@ Pitch reference
 Active controller
     Per step, in this order of preference: (1) ``/diagnostics`` statuses
     carrying ``active_controller`` and ``active_since_ns`` (the mux, at each
-    change and whenever it likes: "from the state stamped
-    ``active_since_ns`` on, the forwarded commands come from
-    ``active_controller``" — exact); (2) ``/aeroelastic/active_controller``
-    (std_msgs/String) by log time: its first word is the controller name.
+    change: "from the state stamped ``active_since_ns`` on, the forwarded
+    commands come from ``active_controller``" — exact; ``zero_flap`` is the
+    mux's safe state); (2) ``/aeroelastic/active_controller`` (std_msgs/String)
+    by receive time, refined by the candidates: its first word is the name.
     Segments are split at each change of name (``runner.segments_of``).
 
 Fallbacks
-    A watchdog fallback is an ``/aeroelastic/active_controller`` message of
-    the form ``"<to> (fallback from <from>: <reason>)"`` (what
-    ``mux.MuxEvent.describe`` writes); ``fallbacks`` is the number of those,
-    or the largest cumulative ``fallbacks`` value in any ``/diagnostics``
-    status if that is larger (e.g. a latched message lost before recording).
+    A watchdog fallback is a mux status with ``event`` = ``fallback`` in
+    ``/diagnostics``, dated by its ``active_since_ns`` stamp; in a bag without
+    mux events, an ``/aeroelastic/active_controller`` text of the form
+    ``"<to> (fallback from <from>: <reason>)"`` dated by receive time.
+    ``fallbacks`` is the number of those, or the largest cumulative
+    ``fallbacks`` value in any ``/diagnostics`` status if that is larger.
 
-Rejected inputs
-    Each node reports its own cumulative count under ``rejected_inputs``
-    (``rejected`` is accepted too) in its ``/diagnostics`` status; the
-    analysis takes the largest value seen per status name and sums over names.
+Health
+    ``status`` comes from the simulator's last status: phase ``finished`` ->
+    ``completed``, ``diverged`` -> ``diverged`` (``diverged_at_s``; the
+    metrics cover the samples before, as in process), anything else, or no
+    final status -> ``failed``; ``failed`` too when the bag lacks steps the
+    simulator took (damage). A bag without any simulator status is judged by
+    its steps alone. The counters are the last values in the bag:
+    ``sim_misses`` (sim ``misses``), ``deadline_misses``, ``stale_answers``
+    (sim ``stale``), ``mux_holds`` (mux ``held``), ``zero_flap_steps`` (mux
+    ``zero_flap``). ``rejected_inputs``: each node reports its own cumulative
+    count (``rejected`` is accepted too); the largest value per status name,
+    summed over names.
 
 Solve times and statuses
     A status with ``solve_time_ms`` (and ``status``; ``nan`` or an empty
@@ -74,9 +98,7 @@ from __future__ import annotations
 
 import math
 import os
-import re
 import time
-from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -84,44 +106,26 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from aeroelastic_control import interfaces as ifc
-from aeroelastic_control.bag import Bag, BagWriter, read_bag
-from aeroelastic_control.errors import ConfigError
-from aeroelastic_control.runner import RunResult, TrajectoryMetrics
-
-UNKNOWN = "unknown"
-"""Controller name of steps for which the bag says nothing about the active controller."""
-
-FALLBACK_RE = re.compile(r"^\s*(?P<to>\S+)\s+\(fallback from (?P<from>[^:)]+?)(?::\s*(?P<reason>.*))?\)\s*$")
-"""An ``/aeroelastic/active_controller`` text announcing a watchdog fallback."""
-
-KEY_STAMP = "stamp_ns"
-KEY_REFERENCE = "pitch_ref_rad"
-KEY_ACTIVE = "active_controller"
-KEY_ACTIVE_SINCE = "active_since_ns"
-KEY_FALLBACKS = "fallbacks"
-KEY_REJECTED = "rejected_inputs"
-KEY_REJECTED_ALIAS = "rejected"
-KEY_SOLVE_TIME = "solve_time_ms"
-KEY_STATUS = "status"
-KEY_CONTROLLER = "controller"
-
-
-@dataclass(frozen=True)
-class FallbackEvent:
-    """One watchdog fallback seen in the bag: at scenario time ``t`` (s; NaN if after the last state)."""
-
-    t: float
-    previous: str
-    active: str
-    reason: str
-
-    def to_json(self) -> dict[str, Any]:
-        return {"t": self.t, "from": self.previous, "to": self.active, "reason": self.reason}
+from aeroelastic_control import run_labels as labels
+from aeroelastic_control import run_rebuild as rebuild
+from aeroelastic_control.bag import BagWriter
+from aeroelastic_control.bag_reader import Bag, read_bag
+from aeroelastic_control.errors import DataError
+from aeroelastic_control.run_labels import (  # noqa: F401  (part of this module's interface)
+    FALLBACK_RE, KEY_ACTIVE, KEY_ACTIVE_SINCE, KEY_FALLBACKS, KEY_REFERENCE, KEY_REJECTED, KEY_SOLVE_TIME,
+    KEY_STAMP, KEY_STATUS, UNKNOWN, FallbackEvent)
+from aeroelastic_control.run_status import COMPLETED, DIVERGED, FAILED, HEALTH_KEYS, exit_code
+from aeroelastic_control.runner import OPEN_LOOP, RunResult, Segment, TrajectoryMetrics, segments_of
+from aeroelastic_sim.metrics import control_effort_deg, pitch_rmse_deg
 
 
 @dataclass
 class BagRun(TrajectoryMetrics):
-    """A run rebuilt from a bag. Angles in rad, times in s; arrays as in :class:`RunResult`."""
+    """A run rebuilt from a bag. Angles in rad, times in s; arrays as in :class:`RunResult`.
+
+    Samples missing inside the run (bag damage) are NaN in ``states`` and
+    ``flap``; the metrics then cover the recorded samples only.
+    """
 
     path: Path
     t: np.ndarray
@@ -144,69 +148,77 @@ class BagRun(TrajectoryMetrics):
     fallbacks: int
     fallback_events: list[FallbackEvent]
     wall_s: float
-    """Log-time span of the analysed state samples, s."""
+    """Receive-time span of the analysed state samples, s."""
     problems: list[str] = field(default_factory=list)
     """Damage of the bag and gaps in the run, as sentences."""
+    status: str = COMPLETED
+    """How the run ended (:mod:`aeroelastic_control.run_status`; see the module docstring)."""
+    diverged_at_s: float | None = None
+    sim_misses: int = 0
+    deadline_misses: int = 0
+    mux_holds: int = 0
+    stale_answers: int = 0
+    zero_flap_steps: int = 0
+    stray_states: int = 0
+    """State messages of the bag that are not the analysed run's."""
+    resets: int = 0
+    malformed_messages: int = 0
+    """Messages of the analysed topics that did not decode (counted, never used)."""
+    lost_messages: int | None = 0
+    """Messages the bag lost to damage (None: an unknown number)."""
+    missing_samples: int = 0
+    """State samples and applied flaps missing inside the run."""
+    dt_s: float = 0.0
+    airspeeds: list[float] = field(default_factory=list)
+    """Airspeeds the simulator reported (m/s, distinct, in order; empty if it reported none)."""
+
+    @property
+    def exit_code(self) -> int:
+        """Exit code of ``aeroelastic analyze`` for this run (:data:`run_status.EXIT_CODES`)."""
+        return exit_code(self.status)
+
+    @property
+    def pitch_rmse_deg(self) -> float:
+        ok = np.isfinite(self.states[:, 1])
+        return pitch_rmse_deg(self.states[ok, 1], self.reference[ok])
+
+    @property
+    def control_effort_deg(self) -> float:
+        return control_effort_deg(self.flap[np.isfinite(self.flap)])
+
+    @property
+    def segments(self) -> list[Segment]:
+        if self.steps == 0:
+            return []
+        segments = segments_of(self.t, self.states[:, 1], self.reference, self.flap, self.active)
+        if not self.missing_samples:
+            return segments
+        out = []
+        for s in segments:  # the same stretches, each over its recorded samples
+            stop = s.k_end + 1 if s.k_end == self.steps else s.k_end
+            pitch, ref, flap = self.states[s.k_start:stop, 1], self.reference[s.k_start:stop], self.flap[s.k_start:s.k_end]
+            out.append(Segment(s.controller, s.k_start, s.k_end, s.t_start, s.t_end,
+                               pitch_rmse_deg(pitch[np.isfinite(pitch)], ref[np.isfinite(pitch)]),
+                               control_effort_deg(flap[np.isfinite(flap)])))
+        return out
 
     def to_json(self) -> dict[str, Any]:
-        """Metrics with the keys of ``aeroelastic run --json`` plus fallbacks and the bag's problems."""
+        """Metrics with the keys of ``aeroelastic run --json``, the run's health and the bag's problems."""
         return {
             **self.metrics_json(),
+            **{key: getattr(self, key) for key in HEALTH_KEYS},
+            "zero_flap_steps": self.zero_flap_steps,
+            "stray_states": self.stray_states,
+            "rejected_inputs": self.rejected_inputs,
+            "resets": self.resets,
+            "malformed_messages": self.malformed_messages,
+            "lost_messages": self.lost_messages,
+            "missing_samples": self.missing_samples,
             "fallbacks": self.fallbacks,
             "fallback_events": [e.to_json() for e in self.fallback_events],
             "bag": str(self.path),
             "bag_problems": list(self.problems),
         }
-
-
-# --------------------------------------------------------------------------- helpers
-
-def _number(text: str) -> float:
-    try:
-        return float(text)
-    except (TypeError, ValueError):
-        return math.nan
-
-
-def _integer(text: str) -> int | None:
-    try:
-        return int(text)
-    except (TypeError, ValueError):
-        v = _number(text)
-        return int(v) if math.isfinite(v) else None
-
-
-def _controller_of(status_name: str, values: Mapping[str, str]) -> str:
-    if values.get(KEY_CONTROLLER):
-        return values[KEY_CONTROLLER]
-    name = status_name.strip()
-    if name.startswith("controllers/"):
-        name = name[len("controllers/"):]
-    name = name.split(":")[0].strip().split("/")[-1]
-    return name[: -len("_node")] if name.endswith("_node") else name
-
-
-def _latest_at_or_before(times: np.ndarray, event_times: np.ndarray) -> np.ndarray:
-    """For each of ``times``, the index of the last event with time <= it (-1 if none). Stable for ties."""
-    return np.searchsorted(event_times, times, side="right") - 1
-
-
-@dataclass
-class _State:
-    log: int
-    stamp: int
-    x: np.ndarray
-
-
-def _diag_statuses(bag: Bag) -> list[tuple[int, int, Any]]:
-    """(log time, header stamp, DiagnosticStatus) of every decoded /diagnostics status, in file order."""
-    out: list[tuple[int, int, Any]] = []
-    for m in bag.messages:
-        if m.topic == ifc.DIAGNOSTICS_TOPIC and m.message is not None:
-            stamp = ifc.stamp_to_ns(m.message.header.stamp)
-            for status in m.message.status:
-                out.append((m.log_time_ns, stamp, status))
-    return out
 
 
 # --------------------------------------------------------------------------- analysis
@@ -222,200 +234,86 @@ def analyze_bag(source: str | os.PathLike[str] | Bag) -> BagRun:
     Raises
     ------
     BagError
-        If the bag cannot be opened.
-    ConfigError
+        If the bag cannot be read at all.
+    DataError
         If it holds no readable state sample.
     """
     bag = source if isinstance(source, Bag) else read_bag(source)
     problems = list(bag.problems)
-
-    # ---- states (the step grid)
-    raw_states: list[_State] = []
-    bad = 0
-    for m in bag.messages:
-        if m.topic != ifc.STATE_TOPIC or m.message is None:
-            continue
-        d = ifc.state_from_msg(m.message)
-        if not d.ok:
-            bad += 1
-            continue
-        raw_states.append(_State(m.log_time_ns, d.stamp_ns, d.value))  # type: ignore[arg-type]
-    if bad:
-        problems.append(f"{bad} state messages were malformed and ignored")
-    if not raw_states:
-        raise ConfigError(f"bag {str(bag.path)!r} holds no readable {ifc.STATE_TOPIC} message: nothing to analyse")
-    # A simulator reset restarts the stamps: analyse the last run.
-    restarts = [i for i in range(1, len(raw_states)) if raw_states[i].stamp < raw_states[i - 1].stamp]
-    start = restarts[-1] if restarts else 0
-    if restarts:
-        problems.append(f"the state stamps restart {len(restarts)} time(s) (simulator reset); the last run "
-                        f"({len(raw_states) - start} samples) is analysed")
-    run_states = raw_states[start:]
-    first_log_of_run = run_states[0].log
-    by_stamp: dict[int, _State] = {}
-    for s in run_states:
-        by_stamp.setdefault(s.stamp, s)  # keep the first sample of a stamp
-    stamps = sorted(by_stamp)
-    stamp0 = stamps[0]
-    if len(stamps) >= 2:
-        dt_ns = Counter(np.diff(stamps).tolist()).most_common(1)[0][0]
-    else:
-        dt_ns = 0
-    n_states = 1
-    if dt_ns > 0:
-        while stamp0 + n_states * dt_ns in by_stamp:
-            n_states += 1
-        if n_states < len(stamps):
-            problems.append(f"state samples missing after t = {(stamp0 + (n_states - 1) * dt_ns) / 1e9:.6g} s; "
-                            f"analysed up to there ({len(stamps) - n_states} later samples ignored)")
-
-    def step_of(stamp: int) -> int | None:
-        if dt_ns <= 0:
-            return 0 if stamp == stamp0 else None
-        q, r = divmod(stamp - stamp0, dt_ns)
-        return q if r == 0 and q >= 0 else None
-
-    # ---- flaps (only messages logged during the analysed run)
-    def flaps_on(topic: str) -> dict[int, float]:
-        out: dict[int, float] = {}
-        for m in bag.messages:
-            if m.topic != topic or m.message is None or m.log_time_ns < first_log_of_run:
-                continue
-            d = ifc.flap_from_msg(m.message)
-            if d.ok:
-                k = step_of(d.stamp_ns)
-                if k is not None:
-                    out[k] = float(d.value)  # type: ignore[arg-type]
-        return out
-
-    applied = flaps_on(ifc.FLAP_APPLIED_TOPIC)
-    commands = flaps_on(ifc.FLAP_CMD_TOPIC)
-    if not applied and commands:
+    msgs = bag.messages
+    try:
+        run = rebuild.select_states(msgs, problems)
+    except DataError as exc:
+        raise DataError(f"bag {str(bag.path)!r} {exc}") from None
+    grid = rebuild.step_grid(run, problems)
+    diags, bad_diags = labels.diagnostics(msgs, run)
+    health = labels.health(diags)
+    accept_applied, accept_command = rebuild.sender_filters(msgs, run)
+    applied = rebuild.flaps_by_step(msgs, ifc.FLAP_APPLIED_TOPIC, grid, accept_applied, run.belongs)
+    commands = rebuild.flaps_by_step(msgs, ifc.FLAP_CMD_TOPIC, grid, accept_command, run.belongs)
+    if not applied.values and commands.values:
         problems.append(f"no {ifc.FLAP_APPLIED_TOPIC} in the bag: the commands of {ifc.FLAP_CMD_TOPIC} are used as "
                         "the applied flap (saturation and rate limit not accounted for)")
-        applied = dict(commands)
-    n = 0
-    while n < n_states - 1 and n in applied:
-        n += 1
-    if n < n_states - 1:
-        problems.append(f"applied flap missing for step {n} (t = {(stamp0 + n * dt_ns) / 1e9:.6g} s); "
-                        f"analysed {n} steps of the {n_states - 1} recorded")
-    grid = [by_stamp[stamp0 + k * dt_ns] for k in range(n + 1)]
-    state_logs = np.array([s.log for s in grid], dtype=np.int64)
-    t = np.array([(stamp0 + k * dt_ns) / 1e9 for k in range(n + 1)])
-    states = np.array([s.x for s in grid])
-    flap = np.array([applied[k] for k in range(n)])
-    command = np.array([commands.get(k, math.nan) for k in range(n)])
+        applied.values = dict(commands.values)
+    stop = None
+    if health.diverged_at_s is not None and grid.dt_ns > 0:
+        stop = round((health.diverged_at_s * 1e9 - grid.stamp0) / grid.dt_ns)
+    n, missing_states, missing_flaps = rebuild.run_length(grid, applied.values, stop)
+    if n < grid.last and (stop is None or n < stop - 1):
+        problems.append(f"the last {grid.last - n} state samples (from t = {grid.time(n + 1):.6g} s) have no "
+                        f"applied flap before them and were ignored (the bag ends early?)")
+    missing = len(missing_states) + len(missing_flaps)
+    if missing:
+        problems.append(rebuild.describe_holes(grid, n, missing_states, missing_flaps))
+    foreign = applied.foreign + commands.foreign
+    if foreign:
+        problems.append(f"{foreign} flap messages from another sender than the run's simulator and mux were ignored")
+    logs = rebuild.log_times(grid, n)
+    nan4 = np.full(4, math.nan)
+    present = [grid.states[k] for k in range(n + 1) if k in grid.states]
+    status, diverged_at = _status(health, n, missing, bag.lost_messages, problems)
+    malformed = run.malformed + applied.malformed + commands.malformed + bad_diags
+    return BagRun(
+        path=bag.path, t=np.array([grid.time(k) for k in range(n + 1)]),
+        states=np.array([grid.states[k].x if k in grid.states else nan4 for k in range(n + 1)]),
+        flap=rebuild.finite_or_nan(applied.values, n), command=rebuild.finite_or_nan(commands.values, n),
+        reference=labels.reference(msgs, diags, grid, n, logs, run, problems),
+        active=labels.active_controller(msgs, diags, grid, n, logs, commands.values, run, problems),
+        solve_times=(solves := labels.solve_reports(diags, grid, n))[0], statuses=solves[1],
+        rejected_inputs=health.rejected_inputs, fallback_events=(events := labels.fallback_events(
+            msgs, diags, grid, n, logs, run)), fallbacks=max(len(events), health.fallbacks),
+        wall_s=(present[-1].log - present[0].log) / 1e9, problems=problems, status=status,
+        diverged_at_s=diverged_at, sim_misses=health.sim_misses, deadline_misses=health.deadline_misses,
+        mux_holds=health.mux_holds, stale_answers=health.stale_answers, zero_flap_steps=health.zero_flap_steps,
+        stray_states=run.stray, resets=run.resets, malformed_messages=malformed, lost_messages=bag.lost_messages,
+        missing_samples=missing, dt_s=grid.dt_ns / 1e9, airspeeds=list(health.airspeeds))
 
-    diags = _diag_statuses(bag)
 
-    # ---- reference
-    reference = np.zeros(n + 1)
-    ref_msgs = [(m.log_time_ns, float(m.message.data)) for m in bag.messages
-                if m.topic == ifc.PITCH_REF_TOPIC and m.message is not None and math.isfinite(float(m.message.data))]
-    covered = np.zeros(n + 1, dtype=bool)
-    exact_ref = np.zeros(n + 1, dtype=bool)
-    late_ref = 0
-    if ref_msgs:
-        ref_msgs.sort(key=lambda r: r[0])  # stable: equal log times keep file order
-        idx = _latest_at_or_before(state_logs, np.array([r[0] for r in ref_msgs], dtype=np.int64))
-        # A latched value received after the first samples (late discovery) held before it too.
-        late_ref = int((idx < 0).sum())
-        for k, i in enumerate(idx):
-            reference[k] = ref_msgs[max(int(i), 0)][1]
-            covered[k] = True
-    for _, header_stamp, status in diags:
-        values = ifc.diagnostic_values(status)
-        if KEY_REFERENCE in values and KEY_STAMP in values:
-            stamp = _integer(values[KEY_STAMP])
-            value = _number(values[KEY_REFERENCE])
-            k = step_of(stamp) if stamp is not None else None
-            if k is not None and k <= n and math.isfinite(value):
-                reference[k] = value
-                covered[k] = True
-                exact_ref[k] = True
-    if late_ref and not exact_ref[:late_ref].all():
-        problems.append(f"the first {ifc.PITCH_REF_TOPIC} was received after {late_ref} state samples; its value "
-                        "is assumed before it too (latched value received late)")
-    if not covered.all():
-        missing = int((~covered).sum())
-        problems.append(f"no pitch reference recorded for {missing} of {n + 1} state samples (first at "
-                        f"t = {t[int(np.argmin(covered))]:.6g} s): 0 rad assumed there")
-
-    # ---- active controller
-    active: list[str] = [UNKNOWN] * n
-    act_msgs = [(m.log_time_ns, str(m.message.data)) for m in bag.messages
-                if m.topic == ifc.ACTIVE_CONTROLLER_TOPIC and m.message is not None]
-    act_msgs.sort(key=lambda r: r[0])
-    fallback_events: list[FallbackEvent] = []
-    late_act = 0
-    if act_msgs:
-        idx = _latest_at_or_before(state_logs[:n], np.array([r[0] for r in act_msgs], dtype=np.int64))
-        late_act = int((idx < 0).sum())  # held before the first message too, as for the reference
-        for k, i in enumerate(idx):
-            words = act_msgs[max(int(i), 0)][1].split()
-            active[k] = words[0] if words else UNKNOWN
-        for log, text in act_msgs:
-            fm = FALLBACK_RE.match(text)
-            if fm:
-                j = int(np.searchsorted(state_logs, log, side="left"))
-                t_event = float(t[j]) if j <= n else math.nan
-                fallback_events.append(FallbackEvent(t_event, fm.group("from").strip(), fm.group("to"),
-                                                     (fm.group("reason") or "").strip()))
-    mux_records: list[tuple[int, str]] = []
-    for _, _, status in diags:
-        values = ifc.diagnostic_values(status)
-        if KEY_ACTIVE in values and KEY_ACTIVE_SINCE in values:
-            since = _integer(values[KEY_ACTIVE_SINCE])
-            if since is not None and values[KEY_ACTIVE]:
-                mux_records.append((since, values[KEY_ACTIVE].split()[0]))
-    exact_act = np.zeros(n, dtype=bool)
-    if mux_records:
-        mux_records.sort(key=lambda r: r[0])
-        step_stamps = np.array([stamp0 + k * dt_ns for k in range(n)], dtype=np.int64)
-        idx = _latest_at_or_before(step_stamps, np.array([r[0] for r in mux_records], dtype=np.int64))
-        for k, i in enumerate(idx):
-            if i >= 0:
-                active[k] = mux_records[i][1]
-                exact_act[k] = True
-    if late_act and not exact_act[:late_act].all():
-        problems.append(f"the first {ifc.ACTIVE_CONTROLLER_TOPIC} was received after {late_act} steps; its "
-                        "controller is assumed before it too (latched value received late)")
-    if n and UNKNOWN in active:
-        problems.append(f"the active controller is unknown for {active.count(UNKNOWN)} of {n} steps (no "
-                        f"{ifc.ACTIVE_CONTROLLER_TOPIC} message and no mux record in /diagnostics)")
-
-    # ---- counters from /diagnostics
-    rejected_by_name: dict[str, int] = {}
-    fallbacks_diag = 0
-    solve: dict[str, dict[int, tuple[float, str]]] = {}
-    for _, header_stamp, status in diags:
-        values = ifc.diagnostic_values(status)
-        key = KEY_REJECTED if KEY_REJECTED in values else KEY_REJECTED_ALIAS if KEY_REJECTED_ALIAS in values else None
-        if key is not None:
-            v = _integer(values[key])
-            if v is not None:
-                rejected_by_name[status.name] = max(rejected_by_name.get(status.name, 0), v)
-        if KEY_FALLBACKS in values:
-            v = _integer(values[KEY_FALLBACKS])
-            if v is not None:
-                fallbacks_diag = max(fallbacks_diag, v)
-        if KEY_SOLVE_TIME in values:
-            stamp = _integer(values[KEY_STAMP]) if KEY_STAMP in values else header_stamp
-            k = step_of(stamp) if stamp is not None else None
-            if k is None or k >= n:
-                continue
-            ms = _number(values[KEY_SOLVE_TIME])
-            solve.setdefault(_controller_of(status.name, values), {})[k] = (ms / 1e3, values.get(KEY_STATUS, ""))
-    solve_times = {name: np.array([per.get(k, (math.nan, ""))[0] for k in range(n)]) for name, per in solve.items()}
-    statuses = {name: [per.get(k, (math.nan, ""))[1] for k in range(n)] for name, per in solve.items()}
-
-    wall = (int(state_logs[-1]) - int(state_logs[0])) / 1e9
-    return BagRun(path=bag.path, t=t, states=states, flap=flap, command=command, reference=reference,
-                  active=active, solve_times=solve_times, statuses=statuses,
-                  rejected_inputs=sum(rejected_by_name.values()),
-                  fallbacks=max(len(fallback_events), fallbacks_diag), fallback_events=fallback_events,
-                  wall_s=wall, problems=problems)
+def _status(health: labels.Health, n: int, missing: int, lost: int | None,
+            problems: list[str]) -> tuple[str, float | None]:
+    """``status`` and ``diverged_at_s`` of the run (see "Health" in the module docstring)."""
+    if health.phase == "diverged":
+        return DIVERGED, health.diverged_at_s
+    if health.phase is None:
+        if not missing and lost == 0:
+            return COMPLETED, None
+        problems.append("no simulator status in /diagnostics, and the bag is damaged: status failed (data "
+                        "incomplete)")
+        return FAILED, None
+    if health.phase == "finished":
+        if missing or (health.sim_steps is not None and n < health.sim_steps):
+            took = f"{health.sim_steps} steps" if health.sim_steps is not None else "the run"
+            problems.append(f"the simulator finished {took} but the bag holds {n} steps with {missing} samples "
+                            "missing: status failed (data incomplete)")
+            return FAILED, None
+        return COMPLETED, None
+    at = f" at t = {health.t_sim_s:g} s" if math.isfinite(health.t_sim_s) else ""
+    if health.phase == "failed":
+        problems.append(f"the simulator stopped the run as failed{at}: {health.reason or 'no reason given'}")
+    else:
+        problems.append(f"the simulator never reported the end of the run (its last phase: "
+                        f"{health.phase or 'not given'}{at}): status failed")
+    return FAILED, None
 
 
 # --------------------------------------------------------------------------- plot
@@ -467,7 +365,8 @@ _US = 1_000
 
 
 def write_run_to_bag(result: RunResult, path: str | os.PathLike[str], *, start_ns: int | None = None,
-                     diagnostics: bool = True, chunk_size: int = 32 * 1024) -> Path:
+                     diagnostics: bool = True, chunk_size: int = 32 * 1024, run_id: str = "", epoch: int = 0,
+                     candidates: bool = True) -> Path:
     """Write an in-process run as the messages the ROS stack would have published and recorded.
 
     Per step ``k`` (log times ``start_ns + k * dt`` plus a few µs, in the
@@ -475,8 +374,10 @@ def write_run_to_bag(result: RunResult, path: str | os.PathLike[str], *, start_n
     ``/clock``, the state, each controller's ``/diagnostics`` solve report
     (``stamp_ns``, ``solve_time_ms``, ``status``, ``rejected_inputs``,
     ``pitch_ref_rad``), the mux's change record (``active_controller``,
-    ``active_since_ns``, ``fallbacks``), ``flap_cmd`` and ``flap_applied``;
-    then the final state and a simulator status with ``rejected_inputs``.
+    ``active_since_ns``, ``fallbacks``), the active controller's candidate
+    command, ``flap_cmd`` and ``flap_applied``; then the final state and the
+    simulator's final status (``phase`` finished, diverged or, for an
+    interrupted run, running; its counters; ``airspeed_m_s``).
 
     Parameters
     ----------
@@ -489,6 +390,13 @@ def write_run_to_bag(result: RunResult, path: str | os.PathLike[str], *, start_n
     diagnostics:
         Write the ``/diagnostics`` messages (without them the analysis has to
         fall back on log-time placement and has no solve times).
+    run_id, epoch:
+        The simulator's run id and reset epoch: states and applied flaps are
+        stamped ``"<run_id>/<epoch>"`` and commands ``"<run_id>/flap_mux"``
+        (``run_id=""`` writes the empty frame_id of bags recorded before run ids).
+    candidates:
+        Write ``/controllers/<active>/flap_cmd`` (the active controller's
+        candidate, which the mux forwards), as the recorder does.
 
     Returns
     -------
@@ -504,7 +412,8 @@ def write_run_to_bag(result: RunResult, path: str | os.PathLike[str], *, start_n
         dt = 0.01
     dt_ns = ifc.seconds_to_ns(dt)
     base0 = time.time_ns() if start_ns is None else int(start_ns)
-    fallbacks = 0
+    sim_frame = ifc.sim_frame_id(run_id, epoch) if run_id else ""
+    mux_frame = ifc.mux_frame_id(run_id) if run_id else ""
     with BagWriter(path, chunk_size=chunk_size) as bag:
         for k in range(n + 1):
             stamp = k * dt_ns
@@ -516,33 +425,52 @@ def write_run_to_bag(result: RunResult, path: str | os.PathLike[str], *, start_n
                 bag.write(ifc.PITCH_REF_TOPIC, ifc.pitch_ref_msg(float(result.reference[k])),
                           log_time_ns=base + 2 * _US)
             bag.write(ifc.CLOCK_TOPIC, ifc.clock_msg(stamp), log_time_ns=base + 5 * _US)
-            bag.write(ifc.STATE_TOPIC, ifc.state_to_msg(result.states[k], stamp), log_time_ns=base + 10 * _US)
+            bag.write(ifc.STATE_TOPIC, ifc.state_to_msg(result.states[k], stamp, sim_frame), log_time_ns=base + 10 * _US)
             if k == n:
                 break
             if diagnostics:
-                reports = []
-                for name, times in result.solve_times.items():
-                    t_s = float(times[k])
-                    reports.append(ifc.diagnostic_status(
-                        f"controllers/{name}", result.statuses[name][k],
-                        {KEY_STAMP: stamp, KEY_SOLVE_TIME: t_s * 1e3, KEY_STATUS: result.statuses[name][k],
-                         KEY_REJECTED: 0, KEY_REFERENCE: float(result.reference[k])}))
-                for status in reports:  # one array per controller node, as each node publishes its own
-                    bag.write(ifc.DIAGNOSTICS_TOPIC, ifc.diagnostic_array([status], stamp), log_time_ns=base + 20 * _US)
-                if k == 0 or result.active[k] != result.active[k - 1]:
-                    mux = ifc.diagnostic_status("flap_mux", result.active[k],
-                                                {KEY_ACTIVE: result.active[k], KEY_ACTIVE_SINCE: stamp,
-                                                 KEY_FALLBACKS: fallbacks, "event": "switch" if k else "start"})
-                    bag.write(ifc.DIAGNOSTICS_TOPIC, ifc.diagnostic_array([mux], stamp), log_time_ns=base + 25 * _US)
-            bag.write(ifc.FLAP_CMD_TOPIC, ifc.flap_to_msg(float(result.command[k]), stamp), log_time_ns=base + 30 * _US)
-            bag.write(ifc.FLAP_APPLIED_TOPIC, ifc.flap_to_msg(float(result.flap[k]), stamp),
+                _write_step_diagnostics(bag, result, k, stamp, base)
+            if candidates and result.active[k] != OPEN_LOOP:
+                bag.write(ifc.controller_cmd_topic(result.active[k]), ifc.flap_to_msg(float(result.command[k]), stamp),
+                          log_time_ns=base + 28 * _US)
+            bag.write(ifc.FLAP_CMD_TOPIC, ifc.flap_to_msg(float(result.command[k]), stamp, mux_frame),
+                      log_time_ns=base + 30 * _US)
+            bag.write(ifc.FLAP_APPLIED_TOPIC, ifc.flap_to_msg(float(result.flap[k]), stamp, sim_frame),
                       log_time_ns=base + 40 * _US)
         if diagnostics:
-            sim = ifc.diagnostic_status("sim_node: simulator", "finished",
-                                        {"steps": n, KEY_REJECTED: result.rejected_inputs})
-            bag.write(ifc.DIAGNOSTICS_TOPIC, ifc.diagnostic_array([sim], n * dt_ns),
+            bag.write(ifc.DIAGNOSTICS_TOPIC, ifc.diagnostic_array([_final_sim_status(result, n, dt, run_id)],
+                                                                  n * dt_ns),
                       log_time_ns=base0 + n * dt_ns + 50 * _US)
     return Path(path)
+
+
+def _write_step_diagnostics(bag: BagWriter, result: RunResult, k: int, stamp: int, base: int) -> None:
+    """The controllers' solve reports of step ``k`` and, at a change, the mux's record."""
+    for name, times in result.solve_times.items():  # one array per controller node, as each node publishes its own
+        status = ifc.diagnostic_status(
+            f"controllers/{name}", result.statuses[name][k],
+            {KEY_STAMP: stamp, KEY_SOLVE_TIME: float(times[k]) * 1e3, KEY_STATUS: result.statuses[name][k],
+             KEY_REJECTED: 0, KEY_REFERENCE: float(result.reference[k])})
+        bag.write(ifc.DIAGNOSTICS_TOPIC, ifc.diagnostic_array([status], stamp), log_time_ns=base + 20 * _US)
+    if k == 0 or result.active[k] != result.active[k - 1]:
+        mux = ifc.diagnostic_status("flap_mux", result.active[k],
+                                    {KEY_ACTIVE: result.active[k], KEY_ACTIVE_SINCE: stamp, KEY_FALLBACKS: 0,
+                                     "event": "switch" if k else "start", "held": 0, "zero_flap": 0})
+        bag.write(ifc.DIAGNOSTICS_TOPIC, ifc.diagnostic_array([mux], stamp), log_time_ns=base + 25 * _US)
+
+
+def _final_sim_status(result: RunResult, n: int, dt: float, run_id: str) -> Any:
+    """The simulator's last status for an in-process run (what sim_node publishes when it stops)."""
+    diverged_at = getattr(result, "diverged_at_s", None)
+    phase = "diverged" if diverged_at is not None else "running" if result.interrupted else "finished"
+    values: dict[str, Any] = {"phase": phase, "t_sim_s": n * dt if diverged_at is None else diverged_at,
+                              "step": n, "steps": n, "total_steps": n, "misses": 0, "deadline_misses": 0,
+                              "stale": 0, KEY_REJECTED: result.rejected_inputs, "resets": 0, "run_id": run_id}
+    if diverged_at is not None:
+        values["diverged_at_s"] = diverged_at
+    if result.scenario is not None:
+        values["airspeed_m_s"] = result.scenario.plant.airspeed
+    return ifc.diagnostic_status(ifc.sim_status_name(), phase, values)
 
 
 def compare_metrics(a: Mapping[str, Any], b: Mapping[str, Any], *, tol: float = 1e-9,

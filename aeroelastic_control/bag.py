@@ -29,13 +29,13 @@ Crash tolerance
     :class:`BagReader` reads up to the last complete chunk.
 
 Damage tolerance
-    :class:`BagReader` reads each file front to back with MCAP's non-seeking
-    stream reader (it needs neither the summary nor the footer), checks the
-    chunk CRCs, and on a truncated or corrupt file keeps every message of
-    every complete chunk before the damage and reports what was lost in
-    :attr:`BagReader.problems` (human-readable sentences) instead of raising.
-    Only a bag that cannot be read at all (missing, not MCAP) raises
-    :class:`BagError`.
+    :class:`BagReader` (:mod:`aeroelastic_control.bag_reader`, importable
+    from here) reads each file front to back (it needs neither the summary
+    nor the footer), checks the chunk CRCs, skips a damaged chunk or stretch
+    of garbage and goes on with the next intact record, keeps every message
+    it can trust and reports what was lost in :attr:`BagReader.problems`
+    (human-readable sentences) instead of raising. Only a bag that cannot be
+    read at all (missing, not MCAP, unreadable) raises :class:`BagError`.
 """
 
 from __future__ import annotations
@@ -48,13 +48,13 @@ import struct
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Iterator, Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import yaml
 from rclpy.qos import QoSProfile
-from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.serialization import serialize_message
 
 from aeroelastic_control.errors import ConfigError
 
@@ -647,321 +647,13 @@ class BagWriter:
 
 # --------------------------------------------------------------------------- reader
 
-@dataclass(frozen=True)
-class BagMessage:
-    """One recorded message.
-
-    Attributes
-    ----------
-    topic, msgtype:
-        Topic name and ``pkg/msg/Type``.
-    log_time_ns:
-        Receive time, ns.
-    publish_time_ns:
-        Header stamp (or receive time for types without a header), ns.
-    sequence:
-        Per-topic sequence number given by the writer.
-    data:
-        The CDR bytes.
-    message:
-        The decoded message (rclpy class), or None if it could not be decoded.
-    """
-
-    topic: str
-    msgtype: str
-    log_time_ns: int
-    publish_time_ns: int
-    sequence: int
-    data: bytes
-    message: Any = None
+_READER_NAMES = frozenset({"Bag", "BagMessage", "BagReader", "TopicInfo", "read_bag"})
 
 
-@dataclass(frozen=True)
-class TopicInfo:
-    """A topic of the bag: name, type, QoS offered and number of messages read."""
+def __getattr__(name: str) -> Any:
+    """The reader lives in :mod:`aeroelastic_control.bag_reader`; its names are importable from here too."""
+    if name in _READER_NAMES:
+        from aeroelastic_control import bag_reader
 
-    name: str
-    msgtype: str
-    offered_qos_profiles: str
-    count: int
-
-
-class _Damaged(Exception):
-    """Raised inside the reader when the file ends inside a record."""
-
-
-class _StrictFile:
-    """Read-only view of a file that raises on a short read and knows its position."""
-
-    def __init__(self, path: Path) -> None:
-        self._fh = open(path, "rb")
-        self.pos = 0
-
-    def read(self, n: int = -1) -> bytes:
-        data = self._fh.read(n)
-        if n is not None and n >= 0 and len(data) < n:
-            self.pos += len(data)
-            raise _Damaged(f"the file ends inside a record ({n} bytes wanted at offset {self.pos - len(data)}, "
-                           f"{len(data)} left)")
-        self.pos += len(data)
-        return data
-
-    def close(self) -> None:
-        self._fh.close()
-
-
-class BagReader:
-    """Read a bag directory or a bare ``.mcap`` file, tolerating damage.
-
-    Parameters
-    ----------
-    path:
-        A bag directory (with or without ``metadata.yaml``: a recorder that
-        was killed leaves none) or an ``.mcap`` file.
-    decode:
-        Deserialise each message with :func:`rclpy.serialization.deserialize_message`
-        (default); messages whose type is not installed or whose bytes do not
-        decode keep ``message = None`` and are reported in :attr:`problems`.
-
-    Raises
-    ------
-    BagError
-        If the path does not exist or holds no MCAP file.
-
-    Attributes
-    ----------
-    problems:
-        Human-readable sentences about damage and loss, filled while reading
-        (empty for an intact bag).
-    """
-
-    def __init__(self, path: str | os.PathLike[str], *, decode: bool = True) -> None:
-        self.path = Path(path)
-        self.decode = decode
-        self.problems: list[str] = []
-        self.metadata: dict[str, Any] | None = None
-        if not self.path.exists():
-            raise BagError(f"bag not found: {str(self.path)!r}")
-        if self.path.is_dir():
-            self.files = self._files_of_directory()
-        else:
-            self.files = [self.path]
-        for f in self.files:
-            if not f.is_file():
-                raise BagError(f"bag file not found: {str(f)!r}")
-            with open(f, "rb") as fh:
-                magic = fh.read(len(_MCAP_MAGIC))
-            if magic != _MCAP_MAGIC:
-                what = "an empty file" if not magic else "not an MCAP file"
-                raise BagError(f"{str(f)!r} is {what} (this reader reads rosbag2 MCAP bags only)")
-        self._open_problems = list(self.problems)
-        self._counts: dict[str, int] = {}
-        self._types: dict[str, str] = {}
-        self._qos: dict[str, str] = {}
-        self._classes: dict[str, type | None] = {}
-
-    def _files_of_directory(self) -> list[Path]:
-        meta = self.path / "metadata.yaml"
-        if meta.is_file():
-            try:
-                doc = yaml.safe_load(meta.read_text(encoding="utf-8"))
-                info = doc["rosbag2_bagfile_information"]
-                storage = info.get("storage_identifier", "mcap")
-                if storage != "mcap":
-                    raise BagError(f"bag {str(self.path)!r} uses storage {storage!r}; only mcap bags are supported")
-                self.metadata = info
-                files = [self.path / p for p in info.get("relative_file_paths", [])]
-                if files:
-                    return files
-            except BagError:
-                raise
-            except Exception as exc:  # unreadable metadata: fall back to the files themselves
-                self.problems.append(f"{meta}: unreadable metadata ({exc}); reading the .mcap files directly")
-        else:
-            self.problems.append(f"{meta} is missing: the bag was not closed (recorder killed?); "
-                                 "reading the .mcap files directly")
-        files = sorted(self.path.glob("*.mcap"), key=_split_index)
-        if not files:
-            raise BagError(f"bag directory {str(self.path)!r} holds no .mcap file")
-        return files
-
-    # ------------------------------------------------------------------ reading
-    def messages(self, topics: Iterable[str] | None = None) -> Iterator[BagMessage]:
-        """Messages in file order (the order they were written), optionally only those of ``topics``.
-
-        Reading stops at the first damage of each file; what was lost is
-        appended to :attr:`problems`.
-        """
-        wanted = set(topics) if topics is not None else None
-        self.problems = list(self._open_problems)  # a second pass must not report the damage twice
-        self._counts = {}
-        for f in self.files:
-            yield from self._read_file(f, wanted)
-
-    def _read_file(self, path: Path, wanted: set[str] | None) -> Iterator[BagMessage]:
-        from mcap.records import Channel, Footer, Header, Message, Schema
-        from mcap.stream_reader import StreamReader
-
-        size = path.stat().st_size
-        fh = _StrictFile(path)
-        schemas: dict[int, Any] = {}
-        channels: dict[int, Any] = {}
-        n_read = 0
-        last_log: int | None = None
-        good_pos = 0
-        footer = False
-        orphans = 0
-        undecodable: dict[str, int] = {}
-        try:
-            # record_size_limit: no record can be larger than the file; a corrupt length field
-            # then fails at once instead of making the reader allocate gigabytes.
-            reader = StreamReader(fh, validate_crcs=True, record_size_limit=size)  # type: ignore[arg-type]
-            for record in reader.records:
-                if isinstance(record, Header):
-                    if record.profile != PROFILE:
-                        self.problems.append(f"{path}: MCAP profile is {record.profile!r}, not 'ros2'")
-                elif isinstance(record, Schema):
-                    schemas[record.id] = record
-                elif isinstance(record, Channel):
-                    channels[record.id] = record
-                    self._register_channel(record, schemas.get(record.schema_id))
-                elif isinstance(record, Message):
-                    ch = channels.get(record.channel_id)
-                    if ch is None:
-                        orphans += 1
-                        continue
-                    n_read += 1
-                    last_log = record.log_time
-                    if wanted is not None and ch.topic not in wanted:
-                        continue
-                    yield self._message(ch.topic, record, undecodable)
-                elif isinstance(record, Footer):
-                    footer = True
-                good_pos = fh.pos
-            if footer and fh.pos < size:
-                self.problems.append(f"{path}: {size - fh.pos} bytes of garbage after the end of the MCAP file "
-                                     "were ignored")
-        except Exception as exc:  # any damage: truncation, bad CRC, bad lengths, undecompressable chunk
-            if isinstance(exc, _Damaged):
-                what = f"truncated at byte {good_pos} of {size}: {exc}"
-            else:
-                what = f"corrupt at byte {good_pos} of {size} ({type(exc).__name__}: {str(exc) or 'no detail'})"
-            upto = f" (the last logged at {_iso(last_log)})" if last_log is not None else ""
-            self.problems.append(f"{path}: {what}; kept the {n_read} messages of the complete chunks before "
-                                 f"it{upto}; {self._lost_sentence(path, n_read)}")
-        finally:
-            fh.close()
-        if orphans:
-            self.problems.append(f"{path}: {orphans} messages on channels never defined were skipped")
-        for topic, n in undecodable.items():
-            self.problems.append(f"{path}: {n} messages on {topic} could not be decoded (kept as raw bytes)")
-
-    def _lost_sentence(self, path: Path, n_read: int) -> str:
-        """How many messages the damage cost, when a count of the intact file is known."""
-        total: int | None = None
-        if self.metadata is not None:
-            for entry in self.metadata.get("files", []):
-                if Path(str(entry.get("path", ""))).name == path.name:
-                    total = int(entry.get("message_count", 0))
-        if total is None:
-            try:  # the summary at the end survives when the damage is in the middle
-                from mcap.reader import make_reader
-
-                with open(path, "rb") as f:
-                    summary = make_reader(f).get_summary()
-                if summary is not None and summary.statistics is not None:
-                    total = int(summary.statistics.message_count)
-            except Exception:
-                total = None
-        if total is None:
-            return "everything after it is lost (the total count is unknown: no summary or metadata survives)"
-        return f"{max(0, total - n_read)} of {total} messages are lost"
-
-    def _register_channel(self, ch: Any, schema: Any) -> None:
-        msgtype = schema.name if schema is not None else ""
-        self._types.setdefault(ch.topic, msgtype)
-        self._qos.setdefault(ch.topic, ch.metadata.get("offered_qos_profiles", ""))
-        if ch.message_encoding != MESSAGE_ENCODING:
-            self.problems.append(f"channel {ch.topic}: message encoding {ch.message_encoding!r} is not cdr")
-            self._classes[ch.topic] = None
-        elif self.decode and ch.topic not in self._classes:
-            try:
-                self._classes[ch.topic] = message_class(msgtype) if msgtype else None
-            except BagError as exc:
-                self.problems.append(f"channel {ch.topic}: {exc}; its messages are kept undecoded")
-                self._classes[ch.topic] = None
-
-    def _message(self, topic: str, rec: Any, undecodable: dict[str, int]) -> BagMessage:
-        self._counts[topic] = self._counts.get(topic, 0) + 1
-        decoded = None
-        if self.decode:
-            cls = self._classes.get(topic)
-            if cls is not None:
-                try:
-                    decoded = deserialize_message(rec.data, cls)
-                except Exception:
-                    undecodable[topic] = undecodable.get(topic, 0) + 1
-        return BagMessage(topic, self._types.get(topic, ""), int(rec.log_time), int(rec.publish_time),
-                          int(rec.sequence), bytes(rec.data), decoded)
-
-    @property
-    def topics(self) -> dict[str, TopicInfo]:
-        """Topics seen so far while reading (complete after :meth:`messages` has been exhausted)."""
-        return {t: TopicInfo(t, self._types[t], self._qos.get(t, ""), self._counts.get(t, 0)) for t in self._types}
-
-
-def _iso(ns: int) -> str:
-    """A log time (ns since the epoch) as UTC ISO 8601 with ms, for messages to people."""
-    import datetime
-
-    return datetime.datetime.fromtimestamp(ns / 1e9, datetime.timezone.utc).isoformat(timespec="milliseconds")
-
-
-def _split_index(path: Path) -> tuple[int, str]:
-    """Sort key of split bag files ``name_0.mcap``, ``name_1.mcap``, ... by their index."""
-    m = re.search(r"_(\d+)\.mcap$", path.name)
-    return (int(m.group(1)) if m else 0, path.name)
-
-
-@dataclass
-class Bag:
-    """A bag read into memory (see :func:`read_bag`).
-
-    Attributes
-    ----------
-    path:
-        What was opened.
-    messages:
-        Every message read, in file order.
-    topics:
-        Topic name -> :class:`TopicInfo`.
-    problems:
-        Damage and loss, as sentences; empty for an intact bag.
-    """
-
-    path: Path
-    messages: list[BagMessage]
-    topics: dict[str, TopicInfo]
-    problems: list[str] = field(default_factory=list)
-
-    @property
-    def complete(self) -> bool:
-        """True when the bag was read without any problem."""
-        return not self.problems
-
-    def on(self, topic: str) -> list[BagMessage]:
-        """Messages of one topic, in file order."""
-        return [m for m in self.messages if m.topic == topic]
-
-
-def read_bag(path: str | os.PathLike[str], *, topics: Iterable[str] | None = None, decode: bool = True) -> Bag:
-    """Read a whole bag (directory or ``.mcap``) into memory; damage is reported in ``Bag.problems``.
-
-    Raises
-    ------
-    BagError
-        If the bag cannot be opened at all.
-    """
-    reader = BagReader(path, decode=decode)
-    messages = list(reader.messages(topics))
-    return Bag(Path(path), messages, reader.topics, list(reader.problems))
+        return getattr(bag_reader, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,19 +1,23 @@
-"""Bag subcommands of ``aeroelastic``: ``analyze`` (and, later, ``record`` and ``replay``).
+"""Bag subcommands of ``aeroelastic``: ``analyze``, ``record`` and ``replay``.
 
 Each subcommand has a ``_register_<name>(sub)`` function and a
-``cmd_<name>(args) -> int``; :func:`register` lists them, so adding
-``record``/``replay`` is one register function and one command each.
+``cmd_<name>(args) -> int``; :func:`register` lists them. A bag that cannot
+be read, or holds nothing to analyse, is a one-line error with exit code 2;
+``analyze`` otherwise exits with the run's status code
+(:data:`aeroelastic_control.run_status.EXIT_CODES`: 0 completed, 3 diverged,
+1 failed, which includes a bag that lost samples of the run to damage).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import math
+import os
 import sys
+from pathlib import Path
 from typing import Any, TextIO
 
-from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.errors import ConfigError, DataError
 from aeroelastic_control.run_status import dumps
 
 
@@ -37,27 +41,52 @@ def _register_record(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_record)
 
 
+def check_new_directory(path: str, option: str) -> None:
+    """ConfigError naming ``option`` unless ``path`` can be created as a new directory (before any work)."""
+    target = Path(path)
+    if target.exists() or target.is_symlink():
+        raise ConfigError(f"{option} {path}: already exists (give a new directory name)")
+    parent = target.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise ConfigError(f"{option} {path}: {parent} is a file, not a directory")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ConfigError(f"{option} {path}: cannot create it in {parent} (permission denied)")
+
+
 def cmd_record(args: argparse.Namespace) -> int:
     from aeroelastic_control.recorder_node import record
 
+    if args.out is not None:
+        check_new_directory(args.out, "--out")
     return record([], output=args.out, topics=args.topics)
 
 
 # --------------------------------------------------------------------------- replay
 
 def _register_replay(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("replay", help="republish a bag with its recorded timing (and /clock)",
-                       description="Republish the messages of a bag on their topics at their recorded times "
-                                   "(scaled by --rate), with /clock, e.g. to run a controller node against a "
-                                   "recorded state stream.")
+    p = sub.add_parser("replay", help="republish a bag with its recorded timing (and /clock), by default under "
+                                      "/replay",
+                       description="Republish the messages of a bag at their recorded times (scaled by --rate), "
+                                   "in step order, with /clock, e.g. to run a controller node against a recorded "
+                                   "state stream. Topics go under --prefix (default /replay: /aeroelastic/state -> "
+                                   "/replay/aeroelastic/state) unless remapped; publishing onto the stack's own "
+                                   "topics while a simulator runs in the domain is refused without --force.")
     p.add_argument("bag", help="bag directory or .mcap file")
     p.add_argument("--rate", type=float, default=1.0, help="speed factor (2 = twice as fast; default 1)")
-    p.add_argument("--topics", nargs="+", metavar="TOPIC", help="replay only these topics")
+    p.add_argument("--topics", nargs="+", metavar="TOPIC", help="replay only these topics (names in the bag)")
+    p.add_argument("--prefix", default="/replay", help="prefix of the published topic names (default /replay; "
+                                                       "'' publishes on the recorded names)")
+    p.add_argument("--remap", action="append", default=[], metavar="FROM:=TO",
+                   help="publish topic FROM of the bag on TO (repeatable; overrides --prefix for FROM)")
+    p.add_argument("--force", action="store_true",
+                   help="publish onto the stack's topics even while a simulator is running in the domain")
     p.set_defaults(func=cmd_replay)
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
-    from aeroelastic_control.replay import replay
+    from aeroelastic_control.replay import parse_remaps, replay
 
     show = sys.stderr.isatty()
 
@@ -65,7 +94,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
         if i == n or i % 200 == 0:
             print(f"\r{i}/{n} messages", end="", file=sys.stderr, flush=True)
 
-    n = replay(args.bag, rate=args.rate, topics=args.topics, progress=progress if show else None)
+    n = replay(args.bag, rate=args.rate, topics=args.topics, progress=progress if show else None,
+               prefix=args.prefix, remap=parse_remaps(args.remap), force=args.force)
     if show:
         print(file=sys.stderr)
     print(f"replayed {n} messages from {args.bag}")
@@ -77,18 +107,21 @@ def cmd_replay(args: argparse.Namespace) -> int:
 def _register_analyze(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("analyze", help="metrics of a recorded run (per controller segment and overall) from a bag",
                        description="Rebuild a run from a rosbag2 MCAP bag and print the pitch RMSE and control "
-                                   "effort (SPEC.md §2) per controller segment and overall, fallbacks, rejected "
-                                   "inputs and solve times. A damaged bag is analysed as far as it can be read.")
+                                   "effort per controller segment and overall, the run's status and health "
+                                   "counters, fallbacks, rejected inputs and solve times. A damaged bag is analysed "
+                                   "as far as it can be read. Exit code: the run's status (0 completed, 3 "
+                                   "diverged, 1 failed or data incomplete); 2 when the bag cannot be read.")
     p.add_argument("bag", help="bag directory (with metadata.yaml or not) or .mcap file")
     p.add_argument("--json", action="store_true", help="print the metrics as JSON (keys as 'aeroelastic run --json')")
     p.add_argument("--plot", metavar="OUT.png", help="write a PNG of pitch, reference and flap, segments shaded")
     p.set_defaults(func=cmd_analyze)
 
 
-def print_analysis(metrics: dict[str, Any], out: TextIO = sys.stdout) -> None:
+def print_analysis(metrics: dict[str, Any], out: TextIO | None = None) -> None:
     """Human-readable report of ``analyze``: the shared metrics table, then fallbacks and rejections."""
     from aeroelastic_control.cli_core import print_metrics
 
+    out = sys.stdout if out is None else out
     print(f"bag             {metrics['bag']}", file=out)
     print_metrics(metrics, out=out)
     print(f"fallbacks       {metrics['fallbacks']}", file=out)
@@ -97,12 +130,21 @@ def print_analysis(metrics: dict[str, Any], out: TextIO = sys.stdout) -> None:
             else f"t = {e['t']:.2f} s"
         print(f"  {at}: {e['from']} -> {e['to']} ({e['reason'] or 'no reason given'})", file=out)
     print(f"rejected inputs {metrics['rejected_inputs']}", file=out)
+    for key in ("zero_flap_steps", "stray_states", "resets", "malformed_messages", "missing_samples"):
+        if metrics.get(key):
+            print(f"{key.replace('_', ' '):<16}{metrics[key]}", file=out)
+    if metrics.get("lost_messages") != 0:
+        lost = metrics.get("lost_messages")
+        print(f"lost messages   {'unknown' if lost is None else lost} (bag damaged)", file=out)
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:
     from aeroelastic_control.analysis import analyze_bag, plot_run
 
-    run = analyze_bag(args.bag)
+    try:
+        run = analyze_bag(args.bag)
+    except DataError as exc:
+        raise ConfigError(str(exc)) from None
     # Damage is a warning, not a failure: the metrics of what could be read are still printed.
     for problem in run.problems:
         print(f"aeroelastic analyze: warning: {problem}", file=sys.stderr)
@@ -118,6 +160,8 @@ def cmd_analyze(args: argparse.Namespace) -> int:
         print_analysis(metrics)
         if args.plot:
             print(f"plot            {args.plot}")
-    return 0
+    if run.status != "completed":
+        print(f"aeroelastic analyze: status {run.status}: metrics cover what the bag holds", file=sys.stderr)
+    return run.exit_code
 
 

@@ -13,7 +13,7 @@ from aeroelastic_control import interfaces as ifc
 from aeroelastic_control.analysis import analyze_bag, compare_metrics, plot_run, write_run_to_bag
 from aeroelastic_control.bag import BagWriter
 from aeroelastic_control.cli import main
-from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.errors import ConfigError, DataError
 from aeroelastic_control.runner import RunResult, run_in_process, segments_of
 from aeroelastic_control.scenario import Scenario
 from aeroelastic_sim.metrics import control_effort_deg, pitch_rmse_deg
@@ -113,14 +113,14 @@ def test_fallbacks_rejections_and_switch_alignment(tmp_path: Path) -> None:
                 bag.write(ifc.PITCH_REF_TOPIC, ifc.pitch_ref_msg(0.02), log_time_ns=base + DT)
             bag.write(ifc.FLAP_APPLIED_TOPIC, ifc.flap_to_msg(0.01 * k, k * DT), log_time_ns=base + 5)
         sim = ifc.diagnostic_status("sim_node: simulator", "running", {"rejected_inputs": 1})
-        sim2 = ifc.diagnostic_status("sim_node: simulator", "running", {"rejected_inputs": 3})
+        sim2 = ifc.diagnostic_status("sim_node: simulator", "finished", {"phase": "finished", "rejected_inputs": 3})
         ctrl = ifc.diagnostic_status("controllers/lqr", "ok", {"rejected_inputs": 2, "stamp_ns": 0})
         mux = ifc.diagnostic_status("flap_mux", "lqr", {"fallbacks": 1})
         for i, s in enumerate((sim, ctrl, sim2, mux)):
             bag.write(ifc.DIAGNOSTICS_TOPIC, ifc.diagnostic_array([s], 0), log_time_ns=T0 + 10 * n * DT + i)
     r = analyze_bag(tmp_path / "fb")
     assert r.problems == []
-    assert r.steps == n
+    assert r.steps == n and r.status == "completed"
     assert r.active == ["volterra_mpc"] * 5 + ["lqr"] * 5
     assert [(s.controller, s.t_start, s.t_end) for s in r.segments] == [("volterra_mpc", 0.0, 0.05),
                                                                       ("lqr", 0.05, 0.1)]
@@ -170,10 +170,10 @@ def test_truncated_bag_is_analysed_up_to_the_damage(run: RunResult, tmp_path: Pa
                            {"segments": [s.to_json() for s in r.segments]}, keys=()) == []
 
 
-def test_no_state_is_a_config_error(tmp_path: Path) -> None:
+def test_no_state_is_a_data_error(tmp_path: Path) -> None:
     with BagWriter(tmp_path / "e") as bag:
         bag.write(ifc.PITCH_REF_TOPIC, ifc.pitch_ref_msg(0.0), log_time_ns=T0)
-    with pytest.raises(ConfigError, match="holds no readable /aeroelastic/state message"):
+    with pytest.raises(DataError, match="holds no readable /aeroelastic/state message"):
         analyze_bag(tmp_path / "e")
 
 
@@ -208,11 +208,12 @@ def test_cli_damaged_bag_warns_and_analyses(run: RunResult, tmp_path: Path,
     write_run_to_bag(run, tmp_path / "run", start_ns=T0, chunk_size=4096)
     data = (tmp_path / "run" / "run_0.mcap").read_bytes()
     (tmp_path / "run" / "run_0.mcap").write_bytes(data[: len(data) // 2])
-    assert main(["analyze", str(tmp_path / "run"), "--json"]) == 0
+    # the simulator's final status is in the lost half: the run's end is unknown, status failed (exit 1)
+    assert main(["analyze", str(tmp_path / "run"), "--json"]) == 1
     captured = capsys.readouterr()
     assert "aeroelastic analyze: warning:" in captured.err and "truncated at byte" in captured.err
     out = json.loads(captured.out)
-    assert 0 < out["steps"] < run.steps
+    assert 0 < out["steps"] < run.steps and out["status"] == "failed"
     assert out["bag_problems"] and math.isfinite(out["pitch_rmse_deg"])
 
 

@@ -338,19 +338,52 @@ def test_garbage_appended(chunked_bag, tmp_path: Path) -> None:  # type: ignore[
 
 
 @pytest.mark.parametrize("where", ["inside_chunk", "between_chunks"])
-def test_garbage_inserted(chunked_bag, tmp_path: Path, where: str) -> None:  # type: ignore[no-untyped-def]
+def test_garbage_inserted_is_skipped_and_reading_goes_on(chunked_bag, tmp_path: Path, where: str) -> None:  # type: ignore[no-untyped-def]
     src, msgs = chunked_bag
     data = (src / "good_0.mcap").read_bytes()
     ends = _chunk_ends(src / "good_0.mcap")
-    # inside chunk 4 (its CRC fails), or right before chunk 5 (after chunk 4's message indexes)
+    # inside chunk 4 (its CRC fails: its messages are lost), or right before chunk 5 (nothing is lost)
     at = ends[4][1] - 100 if where == "inside_chunk" else ends[5][0]
     bad = _damaged_copy(src, tmp_path / "ins", data[:at] + b"garbage!" * 40 + data[at:], metadata=True)
     bag = read_bag(bad)
-    kept = _kept_before(ends, at)
-    assert len(bag.messages) == kept
-    assert [m.data for m in bag.messages] == [m.data for m in read_bag(src).messages[:kept]]
-    (problem,) = bag.problems
-    assert "corrupt" in problem and f"{len(msgs) - kept} of {len(msgs)} messages are lost" in problem
+    intact = read_bag(src).messages
+    if where == "inside_chunk":
+        expected = intact[:ends[3][2]] + intact[ends[4][2]:]
+        start, lost = ends[4][0], ends[4][2] - ends[3][2]
+    else:
+        expected, start, lost = intact, ends[5][0], 0
+    assert [m.data for m in bag.messages] == [m.data for m in expected]
+    assert bag.lost_messages == lost
+    damage, total = bag.problems
+    assert f"corrupt data at byte {start}" in damage
+    if where == "inside_chunk":
+        assert "chunk unreadable (CRC mismatch)" in damage and f"~{lost} messages lost" in damage
+    assert total.endswith(f"{lost} of {len(msgs)} messages are lost")
+
+
+def test_one_flipped_bit_loses_one_chunk_only(chunked_bag, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """A bit flipped at 12 % of the file: the chunk holding it is skipped, every other chunk is read."""
+    src, msgs = chunked_bag
+    data = bytearray((src / "good_0.mcap").read_bytes())
+    ends = _chunk_ends(src / "good_0.mcap")
+    at = len(data) * 12 // 100
+    (i,) = [i for i, (s, e, _) in enumerate(ends) if s + 40 < at < e]  # inside a chunk's data
+    data[at] ^= 0x10
+    bag = read_bag(_damaged_copy(src, tmp_path / "flip", bytes(data), metadata=False))
+    intact = read_bag(src).messages
+    before = ends[i - 1][2] if i else 0
+    expected = intact[:before] + intact[ends[i][2]:]
+    assert [m.data for m in bag.messages] == [m.data for m in expected]
+    lost = ends[i][2] - before
+    assert bag.lost_messages == lost  # from the summary's statistics (no metadata.yaml here)
+    assert any(f"corrupt data at byte {ends[i][0]}: chunk unreadable (CRC mismatch); ~{lost} messages lost" in p
+               for p in bag.problems), bag.problems
+    # the same flip in a chunk's length field: the reader resynchronises on the next intact chunk
+    data = bytearray((src / "good_0.mcap").read_bytes())
+    data[ends[i][0] + 8] ^= 0x01  # the top byte of the record length
+    bag = read_bag(_damaged_copy(src, tmp_path / "len", bytes(data), metadata=True))
+    assert [m.data for m in bag.messages] == [m.data for m in expected]
+    assert bag.lost_messages == lost
 
 
 def test_unreadable_bags_raise_clear_errors(tmp_path: Path) -> None:

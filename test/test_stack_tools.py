@@ -211,8 +211,8 @@ def test_replay_runs_a_controller_node_against_a_recorded_state_stream(demo_run,
                                  ifc.reader_qos(ifc.CLOCK_QOS))
         spin_until(executor, lambda: node.count_publishers(ifc.controller_cmd_topic("lqr_replay")) >= 1 and
                    node.count_subscribers(ifc.STATE_TOPIC) >= 1, 30, "lqr_replay")
-        replay = subprocess.Popen(CLI + ["replay", str(bag), "--rate", "4", "--topics", ifc.STATE_TOPIC,
-                                         ifc.FLAP_APPLIED_TOPIC, ifc.PITCH_REF_TOPIC],
+        replay = subprocess.Popen(CLI + ["replay", str(bag), "--rate", "4", "--prefix", "", "--topics",
+                                         ifc.STATE_TOPIC, ifc.FLAP_APPLIED_TOPIC, ifc.PITCH_REF_TOPIC],
                                   cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         spin_until(executor, lambda: replay.poll() is not None and len(answers) >= 1001 and len(clocks) >= 1001,
                    120, "the replay")

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import math
 import os
 import time
@@ -18,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.run_status import dumps
 
 
 def _progress(message: str) -> None:
@@ -49,7 +49,8 @@ def register(subparsers: Any) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the training draws")
     p.add_argument("--from-bag", default=None, nargs="+", metavar="BAG",
                    help="fit to recorded runs instead (one record per bag: flap applied and state, e.g. bags of "
-                        "`aeroelastic run --ros` or `aeroelastic record` on a testbed); needs --airspeed")
+                        "`aeroelastic run --ros` or `aeroelastic record` on a testbed), at the bags' airspeed and "
+                        "dt (--airspeed, if given, must match; needed for bags that do not record it)")
     p.add_argument("--v0-from", default=None, metavar="KERNELS.npz",
                    help="with --from-bag: take V0 from this kernel set instead of fitting it from the bags "
                         "(a bag of one run rarely spans the four initial-state directions V0 needs)")
@@ -80,20 +81,39 @@ def register(subparsers: Any) -> None:
     ki.set_defaults(func=cmd_kernels_info)
 
 
+def _check_out_file(path: str) -> None:
+    """ConfigError naming ``--out`` unless ``path`` can be written as a file (checked before any work)."""
+    if os.path.isdir(path):
+        raise ConfigError(f"--out {path}: is a directory (give the kernel file's name, e.g. "
+                          f"{os.path.join(path, 'kernels.npz')})")
+    parent = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(parent):
+        what = "is not a directory" if os.path.exists(parent) else "does not exist"
+        raise ConfigError(f"--out {path}: directory {parent} {what}")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ConfigError(f"--out {path}: cannot write in {parent} (permission denied)")
+
+
 def cmd_identify(args: argparse.Namespace) -> int:
     from volterra_mpc.identification import default_config, identify
 
-    if args.airspeed is None:
-        raise ConfigError("--airspeed is required (m/s)")
-    if args.out is not None and os.path.exists(args.out) and not args.force:
-        raise ConfigError(f"--out {args.out}: file exists (add --force to replace it)")
+    if args.out is not None:
+        _check_out_file(args.out)
+        if os.path.exists(args.out) and not args.force:
+            raise ConfigError(f"--out {args.out}: file exists (add --force to replace it)")
     if args.memory is not None and len(args.memory) != args.order + 1:
         raise ConfigError(f"--memory needs {args.order + 1} values (V0..V{args.order}, s), got {len(args.memory)}")
-    config = default_config(args.airspeed, args.order, memory_s=args.memory, quick=args.quick, seed=args.seed)
-    if args.from_bag is not None:
-        result = _identify_from_bags(args, config)
-    elif args.v0_from is not None:
+    if args.v0_from is not None and args.from_bag is None:
         raise ConfigError("--v0-from needs --from-bag")
+    runs = _read_bags(args.from_bag) if args.from_bag is not None else None
+    airspeed, dt = _flight_condition(args, runs)
+    config = default_config(airspeed, args.order, memory_s=args.memory, quick=args.quick, seed=args.seed)
+    if dt is not None and dt != config.dt:
+        from dataclasses import replace
+
+        config = replace(config, dt=dt)
+    if runs is not None:
+        result = _identify_from_bags(args, config, runs)
     else:
         result = identify(config, progress=_progress)
     if args.out is not None:
@@ -103,7 +123,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
     report["out"] = args.out
     report["kernels"] = result.kernels.summary()
     if args.json:
-        print(json.dumps(report, indent=1))
+        print(dumps(report))
     else:
         print(f"held-out pitch NMSE at U = {config.airspeed:g} m/s "
               f"(peak {report['held_out'][next(iter(report['held_out']))]['amplitude_deg']:.3g} deg inputs):")
@@ -115,24 +135,70 @@ def cmd_identify(args: argparse.Namespace) -> int:
     return 0
 
 
-def _identify_from_bags(args: argparse.Namespace, config: Any) -> Any:
-    """Kernels fitted to the (flap applied, state) records of bags, validated on the simulator."""
+def _read_bags(paths: list[str]) -> list[tuple[str, Any]]:
+    """(path, rebuilt run) of each ``--from-bag`` bag, checked to hold a complete record of flap and states."""
     from aeroelastic_control.analysis import analyze_bag
+    from aeroelastic_control.errors import DataError
+
+    out = []
+    for path in paths:
+        try:
+            run = analyze_bag(path)
+        except DataError as exc:
+            raise ConfigError(f"--from-bag {path}: {exc}") from None
+        for problem in run.problems:
+            _progress(f"warning: {path}: {problem}")
+        if run.steps < 1:
+            raise ConfigError(f"--from-bag {path}: no complete step (state + flap applied) in the bag")
+        if not (np.all(np.isfinite(run.flap)) and np.all(np.isfinite(run.states))):
+            raise ConfigError(f"--from-bag {path}: the bag has steps without /aeroelastic/flap_applied or states "
+                              "(damaged bag); identification needs a complete record")
+        if len(run.airspeeds) > 1:
+            raise ConfigError(f"--from-bag {path}: the airspeed changed during the run "
+                              f"({', '.join(f'{u:g}' for u in run.airspeeds)} m/s); one flight condition per bag")
+        out.append((path, run))
+    return out
+
+
+def _flight_condition(args: argparse.Namespace, runs: list[tuple[str, Any]] | None) -> tuple[float, float | None]:
+    """Airspeed (m/s) and, with bags, dt (s): the bags' own, which ``--airspeed`` must match when given."""
+    if runs is None:
+        if args.airspeed is None:
+            raise ConfigError("--airspeed is required (m/s)")
+        return args.airspeed, None
+    recorded = [(path, run.airspeeds[0]) for path, run in runs if run.airspeeds]
+    for path, u in recorded:
+        first_path, first = recorded[0]
+        if not math.isclose(u, first, rel_tol=1e-9, abs_tol=1e-12):
+            raise ConfigError(f"--from-bag: {first_path} was recorded at {first:g} m/s and {path} at {u:g} m/s; "
+                              "kernels are identified at one airspeed")
+        if args.airspeed is not None and not math.isclose(u, args.airspeed, rel_tol=1e-9, abs_tol=1e-12):
+            raise ConfigError(f"--airspeed {args.airspeed:g} m/s does not match the bag {path}, recorded at "
+                              f"{u:g} m/s (kernels fitted at the wrong airspeed do not predict the plant)")
+    if args.airspeed is None and not recorded:
+        raise ConfigError("--airspeed is required (m/s): the bags do not record the simulator's airspeed")
+    airspeed = recorded[0][1] if recorded else args.airspeed
+    if len(recorded) < len(runs):
+        _progress(f"warning: {len(runs) - len(recorded)} bag(s) do not record their airspeed: {airspeed:g} m/s assumed")
+    steps = {path: run.dt_s for path, run in runs}
+    first_path, dt = next(iter(steps.items()))
+    for path, d in steps.items():
+        if not math.isclose(d, dt, rel_tol=1e-9):
+            raise ConfigError(f"--from-bag: {first_path} steps by {dt:g} s and {path} by {d:g} s; one dt for all bags")
+    return airspeed, dt
+
+
+def _identify_from_bags(args: argparse.Namespace, config: Any, runs: list[tuple[str, Any]]) -> Any:
+    """Kernels fitted to the (flap applied, state) records of bags, validated on the simulator."""
     from aeroelastic_sim.model import AeroelasticPlant
     from volterra_mpc.identification import IdentificationResult, identify_from_records, validate_by_order
     from volterra_mpc.kernels import KernelSet
 
     t_start = time.perf_counter()
     records = []
-    for path in args.from_bag:
-        run = analyze_bag(path)
-        for problem in run.problems:
-            _progress(f"warning: {path}: {problem}")
-        if run.steps < 1:
-            raise ConfigError(f"--from-bag {path}: no complete step (state + flap applied) in the bag")
-        if not np.all(np.isfinite(run.flap)):
-            raise ConfigError(f"--from-bag {path}: the bag has steps without /aeroelastic/flap_applied")
-        _progress(f"{path}: {run.steps} steps from t = {run.t[0]:g} s")
+    for path, run in runs:
+        _progress(f"{path}: {run.steps} steps from t = {run.t[0]:g} s, U = {config.airspeed:g} m/s, "
+                  f"dt = {config.dt:g} s")
         records.append((np.asarray(run.flap), np.asarray(run.states)))
     v0 = KernelSet.load(args.v0_from, airspeed=config.airspeed, dt=config.dt) if args.v0_from else None
     kernels = identify_from_records(records, config, v0=v0, progress=_progress)
@@ -140,9 +206,10 @@ def _identify_from_bags(args: argparse.Namespace, config: Any) -> Any:
     amplitude = config.validation_amplitude or config.excitation.amplitude
     by_order = validate_by_order(kernels, plant, amplitude=amplitude, steps=config.validation_steps or 1000,
                                  n_records=config.validation_records, seed=10_000, excitation=config.excitation)
-    report = {"source": list(args.from_bag), "held_out": by_order[kernels.order],
-              "held_out_by_order": {str(r): t for r, t in by_order.items()},
-              "chosen_sizes": [spec.size for spec in kernels.basis_specs], "timings": {"total_s": time.perf_counter() - t_start}}
+    report = {"source": [path for path, _ in runs], "airspeed_m_s": config.airspeed, "dt_s": config.dt,
+              "held_out": by_order[kernels.order], "held_out_by_order": {str(r): t for r, t in by_order.items()},
+              "chosen_sizes": [spec.size for spec in kernels.basis_specs],
+              "timings": {"total_s": time.perf_counter() - t_start}}
     return IdentificationResult(kernels, report)
 
 
@@ -206,7 +273,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
         "simulated_pitch_deg": np.degrees(true).tolist(),
     }
     if args.json:
-        print(json.dumps(result))
+        print(dumps(result))
     else:
         print(f"pitch NMSE {err:.3e}, max error {result['max_error_deg']:.4g} deg over {true.size} samples "
               f"(U = {kernels.airspeed:g} m/s, order {result['order']})")
@@ -216,7 +283,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
 def cmd_kernels_info(args: argparse.Namespace) -> int:
     from volterra_mpc.kernels import KernelSet
 
-    print(json.dumps(KernelSet.load(args.kernels).metadata(), indent=1))
+    print(dumps(KernelSet.load(args.kernels).metadata()))
     return 0
 
 

@@ -37,7 +37,7 @@ from scipy import linalg, signal
 
 from aeroelastic_control.errors import ConfigError
 from aeroelastic_sim.integrator import ActuatorLimits, Simulator
-from aeroelastic_sim.model import AeroelasticPlant, PlantParameters, check_airspeed
+from aeroelastic_sim.model import AeroelasticPlant, PlantParameters, check_airspeed, flutter_speed
 from volterra_mpc.basis import BASIS_KINDS, BasisSpec, filter_bank
 from volterra_mpc.kernels import KernelSet
 from volterra_mpc.predictor import predict_sequence
@@ -360,14 +360,40 @@ def validation_inputs(kind: str, *, amplitude: float, steps: int, dt: float, n_r
 
 def simulate_records(plant: AeroelasticPlant, flaps: Iterable[np.ndarray], dt: float,
                      x0: Sequence[float] = (0.0, 0.0, 0.0, 0.0)) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Run the simulator (no flap limit) on each flap record from ``x0``: list of (applied flap, states)."""
+    """Run the simulator (no flap limit) on each flap record from ``x0``: list of (applied flap, states).
+
+    Raises
+    ------
+    ConfigError
+        If the open-loop plant diverges on a record (see :func:`divergence_message`).
+    """
     sim = Simulator(plant, dt=dt, limits=ActuatorLimits(math.inf), initial_state=x0)
     out = []
     for u in flaps:
         sim.reset()
-        states, applied = sim.simulate(np.asarray(u, dtype=float))
+        try:
+            states, applied = sim.simulate(np.asarray(u, dtype=float))
+        except RuntimeError:
+            if not sim.diverged:
+                raise
+            raise ConfigError(divergence_message(plant, sim.diverged_at_s, sim.pitch_stop_deg)) from None
         out.append((applied, states))
     return out
+
+
+def divergence_message(plant: AeroelasticPlant, at_s: float | None, pitch_stop_deg: float) -> str:
+    """Why open-loop identification cannot go on when a training or validation record diverged."""
+    at = f" at t = {at_s:g} s" if at_s is not None else ""
+    what = (f"airspeed {plant.airspeed:g} m/s: the open-loop plant diverges (|pitch| beyond {pitch_stop_deg:g} deg "
+            f"or not finite{at} of a record from rest)")
+    try:
+        u_f = flutter_speed(plant.params)
+    except Exception:  # noqa: BLE001 - the message must not fail for want of a flutter speed
+        u_f = math.nan
+    if math.isfinite(u_f) and plant.airspeed > u_f:
+        return (f"{what}; above the flutter speed ({u_f:.2f} m/s for these parameters) open-loop identification "
+                "cannot work: closed-loop identification (--closed-loop, not available yet) is needed")
+    return f"{what}; lower the excitation amplitude"
 
 
 def nmse(predicted: np.ndarray, true: np.ndarray) -> float:

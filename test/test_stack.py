@@ -198,6 +198,7 @@ def test_recorder_killed_mid_run_leaves_a_bag_readable_to_its_last_chunk(tmp_pat
     steps = [clock.step_of(m.message.header.stamp) for m in states]
     assert len(steps) > 100 and steps == list(range(len(steps)))  # a gap-free prefix of the run
     # analyze reads what is there and says what is missing, without a traceback.
+    # The simulator never reported the end of the run in the bag: status failed, exit 1.
     a = subprocess.run(CLI + ["analyze", str(bag), "--json"], capture_output=True, text=True, cwd=ROOT)
-    assert a.returncode == 0 and "Traceback" not in a.stderr
-    assert json.loads(a.stdout)["steps"] >= len(steps) - 1
+    assert a.returncode == 1 and "Traceback" not in a.stderr
+    assert json.loads(a.stdout)["steps"] >= len(steps) - 1 and json.loads(a.stdout)["status"] == "failed"

@@ -386,6 +386,28 @@ def test_one_flipped_bit_loses_one_chunk_only(chunked_bag, tmp_path: Path) -> No
     assert bag.lost_messages == lost
 
 
+def test_any_single_flipped_bit_costs_at_most_one_chunk(chunked_bag, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """100 random one-bit flips (past the magic): the reader never raises, never yields a message that was not
+    written, and loses at most the messages of one chunk (channels of a lost chunk come from the summary)."""
+    import random
+
+    src, msgs = chunked_bag
+    data = (src / "good_0.mcap").read_bytes()
+    written = {(m.topic, m.log_time_ns, m.data) for m in read_bag(src, decode=False).messages}
+    ends = _chunk_ends(src / "good_0.mcap")
+    largest = max(b[2] - a[2] for a, b in zip([(0, 0, 0)] + ends, ends))
+    rng = random.Random(11)
+    for i in range(100):
+        damaged = bytearray(data)
+        at = rng.randrange(8, len(damaged))
+        damaged[at] ^= 1 << rng.randrange(8)
+        bag = read_bag(_damaged_copy(src, tmp_path / f"f{i}", bytes(damaged), metadata=False), decode=False)
+        got = [(m.topic, m.log_time_ns, m.data) for m in bag.messages]
+        assert set(got) <= written, (at, bag.problems)
+        assert len(msgs) - len(got) <= largest, (at, bag.problems)
+        shutil.rmtree(tmp_path / f"f{i}")
+
+
 def test_unreadable_bags_raise_clear_errors(tmp_path: Path) -> None:
     with pytest.raises(BagError, match="bag not found"):
         BagReader(tmp_path / "missing")
@@ -395,6 +417,10 @@ def test_unreadable_bags_raise_clear_errors(tmp_path: Path) -> None:
     (tmp_path / "x.mcap").write_bytes(b"SQLite format 3\x00 not mcap")
     with pytest.raises(BagError, match="not an MCAP file"):
         BagReader(tmp_path / "x.mcap")
+    (tmp_path / "io").mkdir()
+    os.symlink("/proc/self/mem", tmp_path / "io" / "io_0.mcap")  # a read fails with EIO, even for root
+    with pytest.raises(BagError, match="cannot read bag .*Input/output error"):
+        BagReader(tmp_path / "io")
 
 
 # --------------------------------------------------------------------------- crash

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from collections import Counter
 from typing import Any
 
 from aeroelastic_control.errors import ConfigError
@@ -93,6 +94,9 @@ def print_metrics(metrics: dict[str, Any], out=sys.stdout) -> None:
     for key in HEALTH_KEYS[2:]:
         if metrics.get(key):
             print(f"{key.replace('_', ' '):<16}{metrics[key]}", file=out)
+    not_ok = {name: n for name, n in (metrics.get("not_ok_steps") or {}).items() if n}
+    if not_ok:
+        print("not ok steps    " + ", ".join(f"{name} {n}" for name, n in not_ok.items()), file=out)
     st = metrics.get("solve_time_ms")
     if st:
         print(f"solve time      median {st['median']:.3f} ms, p99 {st['p99']:.3f} ms, max {st['max']:.3f} ms",
@@ -120,6 +124,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.ros:
         return cmd_run_ros(args)
     scenario = load_scenario(args.scenario, args.overrides)
+    for warning in scenario.warnings:
+        print(f"aeroelastic run: warning: {warning}", file=sys.stderr)
     show = sys.stderr.isatty() and not args.json
     progress = _progress
 
@@ -135,6 +141,12 @@ def cmd_run(args: argparse.Namespace) -> int:
         print_metrics(metrics)
         if args.trajectory:
             print(f"trajectory      {args.trajectory}")
+    for name, statuses in result.statuses.items():
+        bad = Counter(st for st in statuses if st not in ("", "ok"))
+        if bad:
+            kinds = ", ".join(f"{kind} {n}" for kind, n in bad.most_common())
+            print(f"aeroelastic run: warning: controller {name}: {sum(bad.values())} of {len(statuses)} steps not ok "
+                  f"({kinds}): a substitute command, not a regular solve", file=sys.stderr)
     note = status_note(metrics)
     if note:
         print(f"aeroelastic run: {note}", file=sys.stderr)

@@ -218,6 +218,9 @@ class Scenario:
     base_dir: str = "."
     raw: Mapping[str, Any] = field(default_factory=dict, repr=False, compare=False)
     """The document the scenario was built from (after ``--set`` overrides)."""
+    warnings: tuple[str, ...] = field(default=(), compare=False)
+    """One line each: what the check found suspicious but not wrong (e.g. an ill-conditioned MPC
+    prediction); ``aeroelastic run`` prints them to stderr."""
 
     @property
     def steps(self) -> int:
@@ -357,8 +360,11 @@ class Scenario:
 
         scenario = cls(plant, x0, duration, tuple(reference), controllers, active, tuple(switches), timing,
                        fallback, name, description, os.path.abspath(base_dir), copy.deepcopy(dict(doc)))
-        # Build every controller once so that its options are refused now, not mid-run.
-        scenario.build_controllers()
+        # Build every controller once so that its options are refused now, not mid-run, and collect
+        # what they can already tell will go wrong.
+        notes = [f"controllers.{name}: {w}" for name, c in scenario.build_controllers().items()
+                 for w in (c.config_warnings() if hasattr(c, "config_warnings") else ())]
+        object.__setattr__(scenario, "warnings", tuple(notes))
         return scenario
 
 

@@ -101,7 +101,7 @@ class ThesisRow:
                       flap_limit_deg: float = 15.0, dt: float = 0.01) -> dict[str, Any]:
         """The regulator scenario of this row (SPEC.md §2) as a scenario document."""
         return {
-            "name": self.label,
+            "name": self.label.replace(" ", "_"),  # a plain name: it may name a bag directory
             "plant": {"airspeed": self.airspeed, "nonlinear": self.nonlinear, "dt": dt,
                       "flap_limit_deg": flap_limit_deg},
             "initial_state": {"pitch_deg": initial_pitch_deg},

@@ -247,3 +247,55 @@ def test_yaml_1_2_exponent_floats_are_numbers(tmp_path, text, value):
     path.write_text(f"plant: {{airspeed: 6, pitch_stop_deg: 1e6}}\nduration: 1e0\n")
     sc = load_scenario(str(path))
     assert (sc.plant.pitch_stop_deg, sc.duration) == (1e6, 1.0)
+
+
+# --------------------------------------------------------------------------- a solver that cannot solve says so
+BEST_12P5 = os.path.join(SCENARIOS, "u12p5_regulator_best.yaml")
+AT_30 = ["plant.airspeed=30", "controllers.mpc.kernels=exact"]
+
+
+def test_mpc_at_30_m_s_reports_every_failed_solve_and_the_check_warns():
+    sc = load_scenario(BEST_12P5, AT_30)
+    assert len(sc.warnings) == 1 and sc.warnings[0].startswith("controllers.mpc: the prediction over the 4 s "
+                                                               "horizon is ill-conditioned")
+    # Why the flap is 0: the Hessian 2 R'R spans ~1e30 and round-off makes it indefinite for OSQP.
+    mpc = sc.build_controller("mpc")
+    mpc.reset(np.array(sc.initial_state), 0.0)
+    assert mpc.update(0.0, sc.initial_state, 0.0) == 0.0
+    assert mpc.last_solve.status == "fallback_hold" and mpc.last_solve.detail["solver_status"] == "non_convex"
+    res = run_in_process(sc)
+    assert res.not_ok_steps() == {"mpc": res.steps} and res.steps > 0
+    assert set(res.statuses["mpc"]) == {"fallback_hold"}
+
+
+def test_mpc_failures_are_visible_in_the_cli_output():
+    proc = cli("run", BEST_12P5, *[a for o in AT_30 for a in ("--set", o)], "--set", "duration=0.2")
+    assert proc.returncode == 0, proc.stderr
+    assert "not ok steps    mpc 20" in proc.stdout
+    err = proc.stderr.splitlines()
+    assert any("warning: controllers.mpc: the prediction over the 4 s horizon is ill-conditioned" in e for e in err)
+    assert any("warning: controller mpc: 20 of 20 steps not ok (fallback_hold 20)" in e for e in err)
+    js = strict_json(cli("run", BEST_12P5, *[a for o in AT_30 for a in ("--set", o)], "--set", "duration=0.2",
+                         "--json").stdout)
+    assert js["not_ok_steps"] == {"mpc": 20}
+
+
+def test_kernels_with_absurd_gains_fail_every_solve_and_are_warned_about(tmp_path):
+    import dataclasses
+
+    from volterra_mpc.kernels import KernelSet
+
+    kernels = KernelSet.load(os.path.join(ROOT, "config", "kernels", "u12p5_order1.npz"))
+    scaled = dataclasses.replace(kernels, coefficients=tuple(c * 1e300 for c in kernels.coefficients))
+    path = tmp_path / "scaled.npz"
+    scaled.save(path)
+    proc = cli("run", BEST_12P5, "--set", f"controllers.mpc.kernels={path}", "--set", "duration=0.2", "--json")
+    assert proc.returncode == 0, proc.stderr
+    assert strict_json(proc.stdout)["not_ok_steps"] == {"mpc": 20}
+    assert "RuntimeWarning" not in proc.stderr
+    assert "warning: controllers.mpc: the prediction is ill-conditioned" in proc.stderr
+
+
+def test_shipped_scenarios_raise_no_warning():
+    for name in sorted(os.listdir(SCENARIOS)):
+        assert load_scenario(os.path.join(SCENARIOS, name)).warnings == (), name

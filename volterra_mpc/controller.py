@@ -523,8 +523,21 @@ class VolterraMPC(BaseController):
         self._flap_rows = self._sf * self._P if config.w_flap > 0 else np.zeros((0, config.n_nodes))
         self._linear = model.order == 1
         if self._linear:
-            self._setup_linear()
+            with np.errstate(over="ignore", invalid="ignore"):  # absurd kernels: reported by config_warnings
+                self._setup_linear()
         self._reset(np.zeros(4), 0.0)
+
+    def config_warnings(self) -> list[str]:
+        """Why this controller's solves may fail whatever the state (see :mod:`volterra_mpc.conditioning`)."""
+        from volterra_mpc.conditioning import prediction_warnings
+
+        with np.errstate(all="ignore"):
+            if self._linear:
+                jac = self._lin_Jp
+            else:
+                zero = np.zeros(self.config.n_nodes)
+                jac = self._outputs(self.model.prepare(np.zeros(4)), zero)[2]
+        return prediction_warnings(self.plant, self.config.horizon, jac)
 
     # ------------------------------------------------------------------ set-up
     def _terminal_factor(self) -> np.ndarray:

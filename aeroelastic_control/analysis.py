@@ -250,7 +250,8 @@ def analyze_bag(source: str | os.PathLike[str] | Bag) -> BagRun:
     health = labels.health(diags)
     accept_applied, accept_command = rebuild.sender_filters(msgs, run)
     applied = rebuild.flaps_by_step(msgs, ifc.FLAP_APPLIED_TOPIC, grid, accept_applied, run.belongs)
-    commands = rebuild.flaps_by_step(msgs, ifc.FLAP_CMD_TOPIC, grid, accept_command, run.belongs)
+    commands = rebuild.flaps_by_step(msgs, ifc.FLAP_CMD_TOPIC, grid, accept_command, run.belongs,
+                                     last_wins=run.resets > 0)
     if not applied.values and commands.values:
         problems.append(f"no {ifc.FLAP_APPLIED_TOPIC} in the bag: the commands of {ifc.FLAP_CMD_TOPIC} are used as "
                         "the applied flap (saturation and rate limit not accounted for)")

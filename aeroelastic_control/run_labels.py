@@ -154,8 +154,8 @@ def _candidates(messages: list[Any], grid: Grid, run: RunStates) -> dict[str, di
             continue
         d = ifc.flap_from_msg(m.message)
         k = grid.step_of(d.stamp_ns) if d.ok else None
-        if k is not None:
-            out.setdefault(parts[2], {}).setdefault(k, float(d.value))  # type: ignore[arg-type]
+        if k is not None:  # the last answer of a stamp: after a reset, the new epoch's comes last
+            out.setdefault(parts[2], {})[k] = float(d.value)  # type: ignore[arg-type]
     return out
 
 

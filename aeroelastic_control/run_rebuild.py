@@ -183,12 +183,14 @@ def step_grid(run: RunStates, problems: list[str]) -> Grid:
 
 
 def flaps_by_step(messages: list[Any], topic: str, grid: Grid, accept: Callable[[str], bool],
-                  belongs: Callable[[int], bool]) -> Flaps:
+                  belongs: Callable[[int], bool], *, last_wins: bool = False) -> Flaps:
     """Step 3: the flap of each step on ``topic`` (by header stamp; the first message of a stamp counts).
 
     ``accept(frame_id)`` says whether a message comes from the expected
     sender; ``belongs(log_time_ns)`` whether it was received during the
-    analysed epoch (see :meth:`RunStates.belongs`).
+    analysed epoch (see :meth:`RunStates.belongs`). ``last_wins``: the last
+    message of a stamp counts instead (commands carry no epoch: after a
+    reset, the answer to the earlier epoch's final state comes first).
     """
     out = Flaps()
     for m in messages:
@@ -205,8 +207,8 @@ def flaps_by_step(messages: list[Any], topic: str, grid: Grid, accept: Callable[
             out.malformed += 1
             continue
         k = grid.step_of(d.stamp_ns)
-        if k is not None:
-            out.values.setdefault(k, float(d.value))  # type: ignore[arg-type]
+        if k is not None and (last_wins or k not in out.values):
+            out.values[k] = float(d.value)  # type: ignore[arg-type]
     return out
 
 

@@ -91,6 +91,7 @@ def _assert_same_run(expected: RunResult, path: Path) -> None:
     assert got.steps == expected.steps == 1000
     assert compare_metrics(expected.to_json(), got.to_json(), tol=1e-12) == []
     assert np.array_equal(got.states, expected.states) and np.array_equal(got.flap, expected.flap)
+    assert np.array_equal(got.command, expected.command)
     assert got.active == expected.active and np.array_equal(got.reference, expected.reference)
 
 
@@ -242,7 +243,10 @@ def test_a_reset_is_a_new_epoch_and_the_last_one_is_analysed(demo: RunResult, tm
     e1 = read_bag(tmp_path / "e1", decode=False).messages
 
     def edit(msgs: list[BagMessage]) -> list[tuple[BagMessage, int]]:
-        return [(m, m.log_time_ns) for m in msgs + e1]
+        # the mux answered epoch 0's last state (step 300) before the reset
+        end = msgs[-1].log_time_ns
+        answer = _raw(ifc.FLAP_CMD_TOPIC, ifc.flap_to_msg(0.1, 300 * DT, ifc.mux_frame_id(RUN_ID)), end)
+        return [(m, m.log_time_ns) for m in msgs] + [(answer, end + 1)] + [(m, m.log_time_ns) for m in e1]
 
     path = _rewrite(tmp_path / "e0", tmp_path / "both", edit)
     _assert_same_run(demo, path)

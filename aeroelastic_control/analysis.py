@@ -272,22 +272,24 @@ def analyze_bag(source: str | os.PathLike[str] | Bag) -> BagRun:
     logs = rebuild.log_times(grid, n)
     nan4 = np.full(4, math.nan)
     present = [grid.states[k] for k in range(n + 1) if k in grid.states]
+    reference = labels.reference(msgs, diags, grid, n, logs, run, problems)
+    active = labels.active_controller(msgs, diags, grid, n, logs, commands.values, run, problems)
+    events = labels.fallback_events(msgs, diags, grid, n, logs, run)
+    solve_times, statuses = labels.solve_reports(diags, grid, n)
     status, diverged_at = _status(health, n, missing, bag.lost_messages, problems)
-    malformed = run.malformed + applied.malformed + commands.malformed + bad_diags
     return BagRun(
         path=bag.path, t=np.array([grid.time(k) for k in range(n + 1)]),
         states=np.array([grid.states[k].x if k in grid.states else nan4 for k in range(n + 1)]),
         flap=rebuild.finite_or_nan(applied.values, n), command=rebuild.finite_or_nan(commands.values, n),
-        reference=labels.reference(msgs, diags, grid, n, logs, run, problems),
-        active=labels.active_controller(msgs, diags, grid, n, logs, commands.values, run, problems),
-        solve_times=(solves := labels.solve_reports(diags, grid, n))[0], statuses=solves[1],
-        rejected_inputs=health.rejected_inputs, fallback_events=(events := labels.fallback_events(
-            msgs, diags, grid, n, logs, run)), fallbacks=max(len(events), health.fallbacks),
+        reference=reference, active=active, solve_times=solve_times, statuses=statuses,
+        rejected_inputs=health.rejected_inputs, fallback_events=events, fallbacks=max(len(events), health.fallbacks),
         wall_s=(present[-1].log - present[0].log) / 1e9, problems=problems, status=status,
         diverged_at_s=diverged_at, sim_misses=health.sim_misses, deadline_misses=health.deadline_misses,
         mux_holds=health.mux_holds, stale_answers=health.stale_answers, zero_flap_steps=health.zero_flap_steps,
-        stray_states=run.stray, resets=run.resets, malformed_messages=malformed, lost_messages=bag.lost_messages,
-        missing_samples=missing, dt_s=grid.dt_ns / 1e9, airspeeds=list(health.airspeeds))
+        stray_states=run.stray, resets=run.resets,
+        malformed_messages=run.malformed + applied.malformed + commands.malformed + bad_diags,
+        lost_messages=bag.lost_messages, missing_samples=missing, dt_s=grid.dt_ns / 1e9,
+        airspeeds=list(health.airspeeds))
 
 
 def _status(health: labels.Health, n: int, missing: int, lost: int | None,

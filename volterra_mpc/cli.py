@@ -108,10 +108,11 @@ def cmd_identify(args: argparse.Namespace) -> int:
     runs = _read_bags(args.from_bag) if args.from_bag is not None else None
     airspeed, dt = _flight_condition(args, runs)
     config = default_config(airspeed, args.order, memory_s=args.memory, quick=args.quick, seed=args.seed)
-    if dt is not None and dt != config.dt:
+    if dt is not None and dt != config.dt:  # the bags' step: the same memories in s, records of as many s
         from dataclasses import replace
 
-        config = replace(config, dt=dt)
+        steps = max(int(round(config.excitation.record_steps * config.dt / dt)), 1)
+        config = replace(config, dt=dt, excitation=replace(config.excitation, record_steps=steps))
     if runs is not None:
         result = _identify_from_bags(args, config, runs)
     else:

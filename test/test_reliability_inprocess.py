@@ -299,3 +299,45 @@ def test_kernels_with_absurd_gains_fail_every_solve_and_are_warned_about(tmp_pat
 def test_shipped_scenarios_raise_no_warning():
     for name in sorted(os.listdir(SCENARIOS)):
         assert load_scenario(os.path.join(SCENARIOS, name)).warnings == (), name
+
+
+# --------------------------------------------------------------------------- probes that were already clean
+@pytest.mark.parametrize("tag", ["!!python/object/apply:os.system ['touch {marker}']",
+                                 "!!python/name:os.system", "!!python/object:builtins.dict {{}}"])
+def test_python_tags_in_a_scenario_are_refused_and_never_run(tmp_path, tag):
+    marker = tmp_path / "ran"
+    path = tmp_path / "s.yaml"
+    path.write_text("duration: " + tag.format(marker=marker) + "\n")
+    assert_one_line_error(cli("run", path), str(path), "not valid YAML", "constructor for the tag")
+    proc = cli("run", DEMO, "--set", "duration=" + tag.format(marker=marker))
+    assert_one_line_error(proc, "--set duration", "not valid YAML")
+    assert not marker.exists()
+
+
+def test_pickled_npz_kernel_file_is_refused(tmp_path):
+    marker = tmp_path / "ran"
+
+    class Payload:
+        def __reduce__(self):
+            return (open, (str(marker), "w"))
+
+    path = tmp_path / "k.npz"
+    np.savez(path, metadata=np.array([Payload()], dtype=object), v0=np.zeros((2, 3, 4)))
+    proc = cli("run", BEST_12P5, "--set", f"controllers.mpc.kernels={path}")
+    assert_one_line_error(proc, "controllers.mpc.kernels", "Object arrays cannot be loaded when allow_pickle=False")
+    assert not marker.exists()
+    with np.load(path, allow_pickle=True) as data:  # the payload is live: loading it with pickles runs it
+        data["metadata"]
+    assert marker.exists()
+
+
+@pytest.mark.parametrize("override, needle", [
+    ("plant.airspeedd=3", "plant.airspeedd: unknown key"),
+    ("controllers.lqr.q_methd=1", "controllers.lqr.q_methd: unknown key"),
+    ("plant.airspeed=fast", "plant.airspeed: expected a number, got str 'fast'"),
+    ("duration=[1, 2]", "duration: expected a number, got list"),
+    ("plant.nonlinear=1", "plant.nonlinear: expected true or false"),
+    ("controllers.volterra_mpc.order=two", "controllers.volterra_mpc.order: expected an integer"),
+])
+def test_unknown_keys_and_wrong_types_are_one_line_errors(override, needle):
+    assert_one_line_error(cli("run", DEMO, "--set", override), needle)

@@ -37,14 +37,15 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def parse_param_overrides(items: list[str]) -> dict[str, Any]:
-    import yaml
+    from aeroelastic_control import safe_yaml
+    from aeroelastic_control.errors import short_repr
 
     out: dict[str, Any] = {}
     for item in items:
         if "=" not in item:
-            raise ConfigError(f"--param {item!r}: expected NAME=VALUE")
+            raise ConfigError(f"--param {short_repr(item)}: expected NAME=VALUE")
         name, value = item.split("=", 1)
-        out[name.strip()] = yaml.safe_load(value)
+        out[name.strip()] = safe_yaml.load(value, f"--param {short_repr(name.strip())}")
     return out
 
 

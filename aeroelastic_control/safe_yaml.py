@@ -1,8 +1,9 @@
 """YAML for user input (scenario files, ``--set`` values): safe, bounded, and with YAML 1.2 numbers.
 
 * Safe: only plain data (PyYAML's ``SafeLoader``); ``!!python/...`` tags are refused.
-* Numbers: YAML 1.1 reads ``1e6`` (an exponent without a dot) as text; YAML 1.2
-  and every user read it as a number. :class:`UserLoader` does too.
+* Numbers: YAML 1.1 reads ``1e6`` and ``2.5e3`` (an exponent without a dot or
+  without a sign) as text; YAML 1.2 and every user read them as numbers.
+  :class:`UserLoader` does too.
 * Bounded: a document whose nodes, once aliases are expanded, number more than
   :data:`MAX_NODES` (an "alias bomb": a few lines that expand to billions of
   values) is refused before it is built, as are a recursive alias and
@@ -26,11 +27,15 @@ MAX_DEPTH = 64
 
 
 class UserLoader(yaml.SafeLoader):
-    """``SafeLoader`` that also reads YAML 1.2 floats without a dot (``1e6``, ``-2E-3``) as numbers."""
+    """``SafeLoader`` that also reads YAML 1.2 exponent floats (``1e6``, ``2.5e3``, ``-2E-3``) as numbers.
+
+    YAML 1.1 (PyYAML's default) needs a dot and a signed exponent (``1.0e+6``).
+    """
 
 
 UserLoader.add_implicit_resolver(
-    "tag:yaml.org,2002:float", re.compile(r"^[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+$"), list("-+0123456789"))
+    "tag:yaml.org,2002:float", re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+    list("-+.0123456789"))
 
 
 def expanded_size(root: yaml.Node, limit: int = MAX_NODES) -> int:

@@ -18,10 +18,10 @@ the zero-order-hold model at the 0.01 s control step of SPEC.md §2; its
 from __future__ import annotations
 
 import argparse
-import json
 from typing import Any
 
 from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.run_status import dumps
 from aeroelastic_sim.model import AeroelasticPlant, PlantParameters, check_airspeed
 from lqr_baseline.design import QMax, bryson_weights, design_gain, positive
 
@@ -100,7 +100,7 @@ def lqr_report(args: argparse.Namespace) -> dict[str, Any]:
 def cmd_lqr(args: argparse.Namespace) -> int:
     report = lqr_report(args)
     if args.json:
-        print(json.dumps(report, indent=2))
+        print(dumps(report))
         return 0
     print(f"LQR ({report['design']}{', dt = %g s' % CONTROL_DT if args.discrete else ''}) at U = "
           f"{report['airspeed']:g} m/s, q_method {report['q_method']}, R_pitch = {report['r_pitch_deg']:g} deg")

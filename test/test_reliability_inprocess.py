@@ -236,7 +236,8 @@ def test_plain_scenario_names_are_accepted():
     assert sc.name == "my_run-2.v1"
 
 
-@pytest.mark.parametrize("text, value", [("1e6", 1e6), ("-2E-3", -2e-3), ("+3e2", 300.0), ("1_0e1", 100.0)])
+@pytest.mark.parametrize("text, value", [("1e6", 1e6), ("-2E-3", -2e-3), ("+3e2", 300.0), ("1_0e1", 100.0),
+                                         ("2.5e3", 2500.0), (".5e1", 5.0)])
 def test_yaml_1_2_exponent_floats_are_numbers(tmp_path, text, value):
     sc = load_scenario(DEMO, [f"plant.pitch_stop_deg={text}"] if value > 0 else [f"reference.0.pitch_deg={text}"])
     if value > 0:
@@ -247,6 +248,12 @@ def test_yaml_1_2_exponent_floats_are_numbers(tmp_path, text, value):
     path.write_text(f"plant: {{airspeed: 6, pitch_stop_deg: 1e6}}\nduration: 1e0\n")
     sc = load_scenario(str(path))
     assert (sc.plant.pitch_stop_deg, sc.duration) == (1e6, 1.0)
+
+
+def test_yaml_1_2_floats_in_modes_param():
+    proc = cli("modes", "--airspeed", "6", "--param", "k_h=2.8444e3", "--json")
+    assert proc.returncode == 0, proc.stderr
+    assert strict_json(proc.stdout)["flutter_speed"] == pytest.approx(12.37, abs=0.005)
 
 
 # --------------------------------------------------------------------------- a solver that cannot solve says so

@@ -348,3 +348,30 @@ def test_pickled_npz_kernel_file_is_refused(tmp_path):
 ])
 def test_unknown_keys_and_wrong_types_are_one_line_errors(override, needle):
     assert_one_line_error(cli("run", DEMO, "--set", override), needle)
+
+
+def test_ctrl_c_stops_an_in_process_run_with_status_interrupted():
+    import pty
+    import select
+    import signal
+    import time
+
+    master, slave = pty.openpty()  # stderr on a terminal: the run reports progress, so we know it is running
+    proc = subprocess.Popen(AEROELASTIC + ["run", DEMO, "--set", "duration=2000"], stdout=subprocess.PIPE,
+                            stderr=slave, text=True, cwd=ROOT)
+    os.close(slave)
+    seen, deadline = b"", time.monotonic() + 120
+    try:
+        while b"% (" not in seen and time.monotonic() < deadline:
+            if select.select([master], [], [], 1.0)[0]:
+                seen += os.read(master, 1024)
+        assert b"% (" in seen, seen
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+        os.close(master)
+    assert proc.returncode == run_status.exit_code("interrupted") == 130
+    assert "status          interrupted" in out
+    steps = int(out.split("steps")[1].split()[0])
+    assert 0 < steps < 200_000

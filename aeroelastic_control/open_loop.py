@@ -14,13 +14,14 @@ from __future__ import annotations
 
 import bisect
 import csv
+import io
 import math
 from typing import Any, Mapping
 
 import numpy as np
 
 from aeroelastic_control.controller import BaseController, ControllerContext
-from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.errors import ConfigError, short_repr
 from aeroelastic_control.scenario import check_keys, number, resolve_file, sequence
 
 
@@ -40,26 +41,49 @@ class OpenLoopController(BaseController):
         return (self.flap[i] if i >= 0 else 0.0), "ok", 0, {}
 
 
+MAX_CSV_BYTES = 64 * 1024 * 1024
+"""Largest flap schedule CSV read, bytes."""
+
+
+def _read_text(path: str, where: str) -> str:
+    """The text of a CSV file (UTF-8, at most :data:`MAX_CSV_BYTES`); one-line errors naming it."""
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read(MAX_CSV_BYTES + 1)
+    except OSError as exc:
+        raise ConfigError(f"{where}: {path}: cannot read the file ({exc.strerror or exc})") from None
+    if len(data) > MAX_CSV_BYTES:
+        raise ConfigError(f"{where}: {path}: larger than {MAX_CSV_BYTES} bytes; refused")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{where}: {path}: not a text file (byte {exc.start} is not UTF-8)") from None
+
+
 def read_flap_csv(path: str, where: str = "csv") -> tuple[np.ndarray, np.ndarray]:
     """Read a ``t,flap_deg`` CSV; returns (t in s, flap in rad). Errors name the file and line."""
     times: list[float] = []
     flap: list[float] = []
-    with open(path, newline="", encoding="utf-8") as fh:
-        reader = csv.DictReader(fh)
+    reader = csv.DictReader(io.StringIO(_read_text(path, where), newline=""))
+    try:
         if reader.fieldnames is None or not {"t", "flap_deg"} <= {f.strip() for f in reader.fieldnames}:
-            raise ConfigError(f"{where}: {path}: needs a header with columns t,flap_deg, got {reader.fieldnames}")
+            raise ConfigError(f"{where}: {path}: needs a header with columns t,flap_deg, got "
+                              f"{short_repr(reader.fieldnames)}")
         for line, row in enumerate(reader, start=2):
             row = {k.strip(): v for k, v in row.items() if k is not None}
             try:
                 t, f = float(row["t"]), float(row["flap_deg"])
             except (TypeError, ValueError):
-                raise ConfigError(f"{where}: {path}:{line}: t and flap_deg must be numbers, got {row}") from None
+                raise ConfigError(f"{where}: {path}:{line}: t and flap_deg must be numbers, got "
+                                  f"{short_repr(row)}") from None
             if not (math.isfinite(t) and math.isfinite(f)):
                 raise ConfigError(f"{where}: {path}:{line}: values must be finite")
             if times and t <= times[-1]:
                 raise ConfigError(f"{where}: {path}:{line}: t must increase strictly")
             times.append(t)
             flap.append(math.radians(f))
+    except csv.Error as exc:
+        raise ConfigError(f"{where}: {path}:{reader.line_num}: not a valid CSV ({exc})") from None
     if not times:
         raise ConfigError(f"{where}: {path}: no rows")
     return np.array(times), np.array(flap)

@@ -375,3 +375,14 @@ def test_ctrl_c_stops_an_in_process_run_with_status_interrupted():
     assert "status          interrupted" in out
     steps = int(out.split("steps")[1].split()[0])
     assert 0 < steps < 200_000
+
+
+@pytest.mark.parametrize("content, needle", [
+    (bytes(range(128, 256)), "not a text file"),
+    (b't,flap_deg\n0,"' + b"x" * 200_000 + b'"\n', "not a valid CSV"),
+])
+def test_unreadable_open_loop_csv_is_a_one_line_error(tmp_path, content, needle):
+    (tmp_path / "flap.csv").write_bytes(content)
+    path = tmp_path / "s.yaml"
+    path.write_text("plant: {airspeed: 6}\nduration: 1\ncontrollers: {ol: {type: open_loop, csv: flap.csv}}\n")
+    assert_one_line_error(cli("run", path), "controllers.ol.csv", "flap.csv", needle)

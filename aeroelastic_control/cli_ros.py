@@ -157,7 +157,7 @@ def run_ros_command(args: argparse.Namespace) -> int:
     for option, path in (("--trajectory", args.trajectory), ("--plot", args.plot)):
         if path:
             check_output_file(path, option)
-    from aeroelastic_control.cli_core import _progress
+    from aeroelastic_control.cli_core import _progress, status_note
     from aeroelastic_control.ros_runner import run_ros
 
     show = sys.stderr.isatty() and not args.json
@@ -184,6 +184,9 @@ def run_ros_command(args: argparse.Namespace) -> int:
     else:
         _print_summary(metrics)
     sys.stdout.flush()
+    note = status_note(metrics)
+    if note:
+        print(f"aeroelastic run: {note}", file=sys.stderr)
     errors = _write_outputs(run, args)
     for error in errors:
         print(f"aeroelastic run: error: {error}", file=sys.stderr)

@@ -19,7 +19,10 @@ Lockstep determinism
     the runner then switches through the mux's parameter service (exactly as
     ``ros2 param set /flap_mux active_controller ...`` does) and/or publishes
     the new reference (waiting until every subscriber acknowledged it), and
-    resumes the simulator with its ``~/resume`` service. In ``realtime``
+    resumes the simulator with its ``~/resume`` service. Before a switch it
+    waits until the new controller (a hot standby, which may lag behind on
+    a loaded machine) has answered the state before the hold, so that it
+    answers the first state after the switch at once. In ``realtime``
     timing the same events are applied when the first state at or after
     their time arrives (best effort, like a user at a console). A switch the
     mux refuses (for example to a controller that has stopped answering) is
@@ -231,9 +234,10 @@ def plan_nodes(scenario: Scenario, scenario_path: str, overrides: Sequence[str],
 
     add("recorder_node", RECORDER_MODULE, {"output": out, "expected_controllers": list(scenario.controllers)}, True)
     for name, options in scenario.controllers.items():
-        # Candidates go to the mux and the recorder: answer only once both are matched.
+        # Candidates go to the mux, the recorder and this runner (which waits for a standby to catch
+        # up before switching to it): answer only once all three are matched.
         add(f"{name}_controller", CONTROLLER_MODULES[options["type"]],
-            dict(common, controller_name=name, min_command_subscribers=2, run_id=run_id), False)
+            dict(common, controller_name=name, min_command_subscribers=3, run_id=run_id), False)
     add("flap_mux", MUX_MODULE, {"controllers": list(scenario.controllers), "active_controller": scenario.active,
                                  "fallback_controller": fallback_of(scenario), "run_id": run_id,
                                  "dt": scenario.plant.dt, "max_steps": scenario.steps}, True)
@@ -314,6 +318,7 @@ class StopFlag:
 def start_nodes(runner: "RunnerNode", procs: list[NodeProcess], timeout: float) -> None:
     """Start every node, the simulator last, once the others are connected."""
     env = dict(os.environ, **{PARENT_PID_ENV: str(os.getpid())})
+    runner.procs = procs
     runner.publish_reference(runner.scenario.reference_at(0.0))
     for p in procs[:-1]:
         p.start(env)
@@ -396,12 +401,19 @@ class RunnerNode(Node):
         self.gate = StateGate(self.clock.dt_ns, run_id=run_id, max_step=scenario.steps)
         self._stray_applied = 0
         self.dead: set[str] = set()
+        self.procs: list[NodeProcess] = []
+        self.answered: dict[str, int] = {name: -1 for name in scenario.controllers}
+        """Per controller, the last step it answered (its candidates of this run)."""
         self._done_realtime: set[int] = set()
         self.ref_pub = self.create_publisher(Float64, ifc.PITCH_REF_TOPIC, ifc.LATCHED_QOS)
         self.create_subscription(JointState, ifc.STATE_TOPIC, self._on_state, ifc.STATE_QOS)
         self.create_subscription(JointState, ifc.FLAP_APPLIED_TOPIC, self._on_applied, ifc.STATE_QOS)
         self.create_subscription(DiagnosticArray, ifc.DIAGNOSTICS_TOPIC, self._on_diagnostics,
                                  ifc.DIAGNOSTICS_QOS)
+        for name in scenario.controllers:
+            self.create_subscription(JointState, ifc.controller_cmd_topic(name),
+                                     lambda msg, name=name: self._on_candidate(name, msg),
+                                     ifc.reader_qos(ifc.COMMAND_QOS))
         self.mux_params = AsyncParameterClient(self, "flap_mux")
         self.resume = self.create_client(Trigger, "/sim_node/resume")
 
@@ -437,6 +449,11 @@ class RunnerNode(Node):
             return
         self.applied_through = max(self.applied_through, step)
 
+    def _on_candidate(self, name: str, msg: JointState) -> None:
+        step = self.clock.step_of(ifc.stamp_to_ns(msg.header.stamp))
+        if step is not None and self.gate.accepts_applied(ifc.parse_sim_frame_id(msg.header.frame_id)):
+            self.answered[name] = max(self.answered[name], step)
+
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
             if status.name == "recorder_node":
@@ -447,13 +464,14 @@ class RunnerNode(Node):
         self.ref_pub.publish(ifc.pitch_ref_msg(value))
 
     def wait_until_ready(self, controllers: list[str], timeout: float, procs: list[NodeProcess]) -> None:
-        """Until every controller's candidates reach the mux and the recorder, and the mux's services are up."""
+        """Until every controller's candidates reach the mux, the recorder and this node, and the mux's services
+        are up."""
         deadline = time.monotonic() + timeout
         while True:
             missing = []
             for name in controllers:
                 topic = ifc.controller_cmd_topic(name)
-                if self.count_publishers(topic) < 1 or self.count_subscribers(topic) < 2:
+                if self.count_publishers(topic) < 1 or self.count_subscribers(topic) < 3:
                     missing.append(f"{name} controller")
             if self.count_publishers(ifc.FLAP_CMD_TOPIC) < 1:
                 missing.append("flap_mux")
@@ -490,8 +508,25 @@ class RunnerNode(Node):
                                 "use an open_loop controller")
             self._switch(controller, k)
 
+    def _wait_caught_up(self, controller: str, k: int, timeout: float = 10.0) -> None:
+        """Until ``controller`` (a hot standby, which may lag on a loaded machine) has answered state ``k - 1``.
+
+        So that after a switch at state k the new controller answers k at once, as in process, and the
+        mux's wall-clock watchdog never sees it late. Not for a controller whose process is gone (the
+        mux refuses that switch), nor for longer than ``timeout`` s.
+        """
+        deadline = time.monotonic() + timeout
+        proc = next((p for p in self.procs if p.name == f"{controller}_controller"), None)
+        while self.answered.get(controller, k) < k - 1 and time.monotonic() < deadline:
+            if proc is not None and proc.died():
+                return
+            self.spin_once(0.005)
+
     def apply_events_at(self, k: int) -> None:
         """Lockstep: the simulator holds before state k; apply its events, then resume it."""
+        for s in self.scenario.switches:
+            if self.scenario.step_of(s.t) == k and s.controller is not None:
+                self._wait_caught_up(s.controller, k)
         self._apply(k, wait_acked=True)
         if not self.resume.wait_for_service(timeout_sec=5.0):
             raise RunFailed("sim_node's ~/resume service is not available")

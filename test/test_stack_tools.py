@@ -238,7 +238,9 @@ def test_ctrl_c_stops_every_node_closes_the_bag_and_reports_what_ran(tmp_path):
     assert "interrupted" in err and "Traceback" not in err
     assert (bag / "metadata.yaml").exists()  # the recorder was stopped with SIGINT: a closed bag
     metrics = json.loads(out)
-    counts = {name: info.count for name, info in read_bag(bag).topics.items()}
-    assert 0 < metrics["steps"] < 6000 and metrics["bag_problems"] == [], (metrics, counts, err)
+    data = read_bag(bag)
+    counts = {name: info.count for name, info in data.topics.items()}
+    # An undamaged bag (the analysis may still note that the run did not reach its end).
+    assert 0 < metrics["steps"] < 6000 and data.problems == [], (metrics, counts, err)
     assert metrics["status"] == "interrupted"
     assert pids_with(str(scenario)) == []  # no node left behind

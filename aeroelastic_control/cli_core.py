@@ -125,6 +125,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.ros:
         return cmd_run_ros(args)
     scenario = load_scenario(args.scenario, args.overrides)
+    if args.trajectory:
+        from aeroelastic_control.cli_ros import check_output_file
+
+        check_output_file(args.trajectory, "--trajectory")
     for warning in scenario.warnings:
         print(f"aeroelastic run: warning: {warning}", file=sys.stderr)
     show = sys.stderr.isatty() and not args.json
@@ -133,15 +137,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     result = run_in_process(scenario, progress=progress if show else None)
     if show:
         print(file=sys.stderr)
-    if args.trajectory:
-        result.write_trajectory_csv(args.trajectory)
     metrics = result.to_json()
     if args.json:
         print(dumps(metrics))
     else:
         print_metrics(metrics)
-        if args.trajectory:
-            print(f"trajectory      {args.trajectory}")
+    sys.stdout.flush()
     for name, statuses in result.statuses.items():
         bad = Counter(st for st in statuses if st not in ("", "ok"))
         if bad:
@@ -151,6 +152,15 @@ def cmd_run(args: argparse.Namespace) -> int:
     note = status_note(metrics)
     if note:
         print(f"aeroelastic run: {note}", file=sys.stderr)
+    if args.trajectory:  # after the metrics, so that a failed write loses nothing
+        try:
+            result.write_trajectory_csv(args.trajectory)
+        except OSError as exc:
+            print(f"aeroelastic run: error: --trajectory {args.trajectory}: cannot write: {exc.strerror or exc}",
+                  file=sys.stderr)
+            return 2
+        if not args.json:
+            print(f"trajectory      {args.trajectory}")
     return result.exit_code
 
 

@@ -386,3 +386,10 @@ def test_unreadable_open_loop_csv_is_a_one_line_error(tmp_path, content, needle)
     path = tmp_path / "s.yaml"
     path.write_text("plant: {airspeed: 6}\nduration: 1\ncontrollers: {ol: {type: open_loop, csv: flap.csv}}\n")
     assert_one_line_error(cli("run", path), "controllers.ol.csv", "flap.csv", needle)
+
+
+@pytest.mark.parametrize("where, needle", [("missing/t.csv", "does not exist"), (".", "is a directory")])
+def test_trajectory_to_a_bad_path_is_refused_before_the_run(tmp_path, where, needle):
+    proc = cli("run", os.path.join(SCENARIOS, "u6_open_loop.yaml"), "--trajectory", tmp_path / where)
+    assert_one_line_error(proc, "--trajectory", needle)
+    assert proc.stdout == ""

@@ -158,11 +158,15 @@ def run_ros_command(args: argparse.Namespace) -> int:
         if path:
             check_output_file(path, option)
     from aeroelastic_control.cli_core import _progress, status_note
-    from aeroelastic_control.ros_runner import run_ros
+    from aeroelastic_control.ros_runner import RunFailed, run_ros
 
     show = sys.stderr.isatty() and not args.json
     try:
         ros = run_ros(args.scenario, args.overrides, out=args.out, progress=_progress if show else None)
+    except RunFailed as exc:
+        if exc.run is None:
+            raise
+        ros = exc.run  # what was recorded is still analysed and printed
     finally:
         if show:
             print(file=sys.stderr)

@@ -89,7 +89,15 @@ LOG_DIR_PREFIX = "aeroelastic_run_logs_"
 
 
 class RunFailed(RuntimeError):
-    """A node the run cannot do without died, or the run could not start."""
+    """A node the run cannot do without died, or the run could not start.
+
+    Raised by :func:`run_ros` once every node is stopped, with the run so far in :attr:`run`
+    (its bag may hold what was recorded).
+    """
+
+    def __init__(self, message: str, run: "RosRun | None" = None) -> None:
+        super().__init__(message)
+        self.run = run
 
 
 @dataclass
@@ -254,9 +262,10 @@ def run_ros(scenario_path: str, overrides: Sequence[str] = (), *, out: str | Non
             log: Callable[[str], None] = lambda s: print(s, file=sys.stderr)) -> RosRun:
     """Run a scenario file as ROS processes and record it; returns where the bag is and how it went.
 
-    Raises :class:`ConfigError` for a bad scenario or ``--out`` (before anything starts). A run
-    that could not go on (an essential node died, start-up failed) is returned with
-    :attr:`RosRun.failure` set, after every node has been stopped and the bag closed.
+    Raises :class:`ConfigError` for a bad scenario or ``--out`` (before anything starts), and
+    :class:`RunFailed` when the run could not go on (an essential node died, start-up failed), after
+    every node has been stopped and the bag closed; its ``run`` is the :class:`RosRun` so far, with
+    :attr:`RosRun.failure` set.
     """
     scenario = load_scenario(scenario_path, overrides)
     if scenario.active is None or not scenario.controllers:
@@ -302,7 +311,10 @@ def run_ros(scenario_path: str, overrides: Sequence[str] = (), *, out: str | Non
         warn(f"{runner.stray_messages} state/applied-flap message(s) from another publisher than this run's "
              f"simulator were ignored")
     kept = dispose_logs(log_dir, codes, failure, warn)
-    return RosRun(out, codes, interrupted, time.monotonic() - wall0, kept, warnings, run_id, failure)
+    result = RosRun(out, codes, interrupted, time.monotonic() - wall0, kept, warnings, run_id, failure)
+    if failure is not None:
+        raise RunFailed(failure, result)
+    return result
 
 
 class StopFlag:

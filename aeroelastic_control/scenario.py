@@ -274,35 +274,10 @@ class Scenario:
     def from_dict(cls, data: Any, base_dir: str = ".") -> "Scenario":
         """Validate a scenario document (see module docstring) and build it."""
         doc = check_keys(data, "", _TOP_KEYS)
-        p = check_keys(doc.get("plant"), "plant", _PLANT_KEYS)
-        airspeed = number(p.get("airspeed", 12.5), "plant.airspeed", greater=0.0)
-        nonlinear = boolean(p.get("nonlinear", True), "plant.nonlinear")
-        params = PlantParameters.from_overrides(p.get("params") or {}, path="plant.params")
-        if not nonlinear:
-            params = params.linear()
-        dt = number(p.get("dt", 0.01), "plant.dt", greater=0.0, maximum=1.0)
-        flap_limit = number(p.get("flap_limit_deg", 15.0), "plant.flap_limit_deg", greater=0.0)
-        rate = p.get("flap_rate_limit_deg_s")
-        rate = None if rate is None else number(rate, "plant.flap_rate_limit_deg_s", greater=0.0)
-        ActuatorLimits.from_degrees(flap_limit, rate, prefix="plant.")  # the rule sim_node applies too
-        pitch_stop = number(p.get("pitch_stop_deg", DEFAULT_PITCH_STOP_DEG), "plant.pitch_stop_deg", greater=0.0)
-        plant = PlantConfig(airspeed, nonlinear, params, dt, flap_limit, rate, pitch_stop)
-
-        s = check_keys(doc.get("initial_state"), "initial_state", _STATE_KEYS)
-        x0 = (number(s.get("plunge", 0.0), "initial_state.plunge"),
-              math.radians(number(s.get("pitch_deg", 0.0), "initial_state.pitch_deg")),
-              number(s.get("plunge_rate", 0.0), "initial_state.plunge_rate"),
-              math.radians(number(s.get("pitch_rate_deg_s", 0.0), "initial_state.pitch_rate_deg_s")))
-        if abs(math.degrees(x0[1])) > pitch_stop:
-            raise ConfigError(f"initial_state.pitch_deg: {math.degrees(x0[1]):g} deg is beyond plant.pitch_stop_deg "
-                              f"= {pitch_stop:g} deg (the run would stop at once)")
-
-        duration = number(doc.get("duration", 10.0), "duration", greater=0.0)
-        if duration / dt > MAX_STEPS:
-            raise ConfigError(f"duration: {duration:g} s is {duration / dt:.3g} steps of plant.dt = {dt:g} s; a run "
-                              f"has at most {MAX_STEPS} steps")
-        if abs(duration / dt - round(duration / dt)) > 1e-6:
-            raise ConfigError(f"duration: {duration} s is not a whole number of steps of plant.dt = {dt} s")
+        plant = _plant_config(doc.get("plant"))
+        dt = plant.dt
+        x0 = _initial_state(doc.get("initial_state"), plant.pitch_stop_deg)
+        duration = _duration(doc.get("duration", 10.0), dt)
 
         reference: list[tuple[float, float]] = []
         for i, item in enumerate(sequence(doc.get("reference", [{"t": 0.0, "pitch_deg": 0.0}]), "reference")):
@@ -366,6 +341,46 @@ class Scenario:
                  for w in (c.config_warnings() if hasattr(c, "config_warnings") else ())]
         object.__setattr__(scenario, "warnings", tuple(notes))
         return scenario
+
+
+def _plant_config(section: Any) -> PlantConfig:
+    """The ``plant`` section, validated."""
+    p = check_keys(section, "plant", _PLANT_KEYS)
+    airspeed = number(p.get("airspeed", 12.5), "plant.airspeed", greater=0.0)
+    nonlinear = boolean(p.get("nonlinear", True), "plant.nonlinear")
+    params = PlantParameters.from_overrides(p.get("params") or {}, path="plant.params")
+    if not nonlinear:
+        params = params.linear()
+    dt = number(p.get("dt", 0.01), "plant.dt", greater=0.0, maximum=1.0)
+    flap_limit = number(p.get("flap_limit_deg", 15.0), "plant.flap_limit_deg", greater=0.0)
+    rate = p.get("flap_rate_limit_deg_s")
+    rate = None if rate is None else number(rate, "plant.flap_rate_limit_deg_s", greater=0.0)
+    ActuatorLimits.from_degrees(flap_limit, rate, prefix="plant.")  # the rule sim_node applies too
+    pitch_stop = number(p.get("pitch_stop_deg", DEFAULT_PITCH_STOP_DEG), "plant.pitch_stop_deg", greater=0.0)
+    return PlantConfig(airspeed, nonlinear, params, dt, flap_limit, rate, pitch_stop)
+
+
+def _initial_state(section: Any, pitch_stop_deg: float) -> tuple[float, float, float, float]:
+    """The ``initial_state`` section as an SI state; a pitch beyond the stop is refused (the run would end at once)."""
+    s = check_keys(section, "initial_state", _STATE_KEYS)
+    pitch_deg = number(s.get("pitch_deg", 0.0), "initial_state.pitch_deg")
+    if abs(pitch_deg) > pitch_stop_deg:
+        raise ConfigError(f"initial_state.pitch_deg: {pitch_deg:g} deg is beyond plant.pitch_stop_deg "
+                          f"= {pitch_stop_deg:g} deg (the run would stop at once)")
+    return (number(s.get("plunge", 0.0), "initial_state.plunge"), math.radians(pitch_deg),
+            number(s.get("plunge_rate", 0.0), "initial_state.plunge_rate"),
+            math.radians(number(s.get("pitch_rate_deg_s", 0.0), "initial_state.pitch_rate_deg_s")))
+
+
+def _duration(value: Any, dt: float) -> float:
+    """``duration``, s: a whole number of steps, at most :data:`MAX_STEPS` of them."""
+    duration = number(value, "duration", greater=0.0)
+    if duration / dt > MAX_STEPS:
+        raise ConfigError(f"duration: {duration:g} s is {duration / dt:.3g} steps of plant.dt = {dt:g} s; a run "
+                          f"has at most {MAX_STEPS} steps")
+    if abs(duration / dt - round(duration / dt)) > 1e-6:
+        raise ConfigError(f"duration: {duration} s is not a whole number of steps of plant.dt = {dt} s")
+    return duration
 
 
 def controller_factory(ctype: str, path: str):

@@ -308,8 +308,8 @@ def run_ros(scenario_path: str, overrides: Sequence[str] = (), *, out: str | Non
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     if runner.stray_messages:
-        warn(f"{runner.stray_messages} state/applied-flap message(s) from another publisher than this run's "
-             f"simulator were ignored")
+        warn(f"ignored {runner.stray_messages} state/applied-flap message(s) not from this run's simulator "
+             f"(another publisher, malformed, or off the run's step grid)")
     kept = dispose_logs(log_dir, codes, failure, warn)
     result = RosRun(out, codes, interrupted, time.monotonic() - wall0, kept, warnings, run_id, failure)
     if failure is not None:
@@ -445,17 +445,19 @@ class RunnerNode(Node):
 
     @property
     def stray_messages(self) -> int:
-        """States and applied flaps ignored: not this run's simulator, off the step grid, beyond the run."""
-        return self.gate.stray + self._stray_applied
+        """States and applied flaps ignored: malformed, not this run's simulator, off the grid, beyond the run."""
+        return self.gate.stray + self.gate.malformed + self._stray_applied
 
     def _on_state(self, msg: JointState) -> None:
-        verdict = self.gate.admit(ifc.parse_sim_frame_id(msg.header.frame_id), ifc.stamp_to_ns(msg.header.stamp))
+        decoded = ifc.state_from_msg(msg)
+        verdict = self.gate.admit(ifc.parse_sim_frame_id(msg.header.frame_id), decoded.stamp_ns, decoded.reason)
         if verdict.accepted:
             self.last_state_step = verdict.step
 
     def _on_applied(self, msg: JointState) -> None:
-        step = self.clock.step_of(ifc.stamp_to_ns(msg.header.stamp))
-        if step is None or step >= self.scenario.steps or \
+        decoded = ifc.flap_from_msg(msg)
+        step = self.clock.step_of(decoded.stamp_ns)
+        if not decoded.ok or step is None or step >= self.scenario.steps or \
                 not self.gate.accepts_applied(ifc.parse_sim_frame_id(msg.header.frame_id)):
             self._stray_applied += 1
             return

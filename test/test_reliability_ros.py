@@ -138,7 +138,8 @@ def test_states_and_applied_flaps_of_another_run_change_nothing(tmp_path):
         out, err = proc.communicate(timeout=240)
     assert proc.returncode == 0, err
     metrics = json.loads(out)
-    assert any("from another publisher" in w and "ignored" in w for w in metrics["warnings"]), metrics["warnings"]
+    assert any(w.startswith("ignored 2 state/applied-flap message(s)") for w in metrics["warnings"]), \
+        metrics["warnings"]
     # The switch still came at its step, and the run is the in-process run to the last digit.
     assert [(s["controller"], s["t_start"]) for s in metrics["segments"]] == [("volterra_mpc", 0.0), ("lqr", 5.0)]
     reference = run_in_process(load_scenario(str(scenario))).to_json()

@@ -25,7 +25,8 @@ Status handling (osqp >= 1.0, where ``info.status_val`` is compared with
 constants): :func:`classify_status` maps every OSQP status to ``"ok"``,
 ``"inaccurate"`` (a usable point: OSQP's ``solved inaccurate``, projected
 onto the constraints) or a failure reason; a failure is never turned into a
-command here, the controller falls back to its shifted previous plan.
+command here, the controller falls back to its shifted previous plan. OSQP's
+own SIGINT status (Ctrl-C during a solve) is raised as ``KeyboardInterrupt``.
 """
 
 from __future__ import annotations
@@ -320,6 +321,10 @@ class NodalProblem:
                 self._solver.warm_start(x=w)
         res = self._solver.solve(raise_error=False)
         status = classify_status(res.info.status_val)
+        if status == "interrupted":
+            # OSQP catches SIGINT itself while it solves; hand the user's Ctrl-C on instead of
+            # swallowing it as one failed solve (the run would go on as if nothing happened).
+            raise KeyboardInterrupt
         iters = int(res.info.iter)
         elapsed = time.perf_counter() - start
         if status not in ("ok", "inaccurate"):

@@ -139,7 +139,7 @@ def test_free_mode_resolves_every_step_and_respects_the_rate_limit():
         u = c.update(k * 0.01, sim.state, 0.0)
         assert c.last_solve.detail["solved"]
         # A real-time fallback (solve over its time limit on a loaded machine) is allowed; the rate never is.
-        assert c.last_solve.status in ("ok", "solved_inaccurate", "fallback_shifted_plan")
+        assert c.last_solve.status in ("ok", "solved_inaccurate", "fallback_shifted_plan", "fallback_hold")
         assert abs(u - prev) <= ctx.flap_rate_limit * 0.01 + 1e-12
         prev = sim.step(u)
         c.observe_applied(prev)

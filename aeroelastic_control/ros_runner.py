@@ -295,7 +295,7 @@ def run_ros(scenario_path: str, overrides: Sequence[str] = (), *, out: str | Non
         start_nodes(runner, procs, start_timeout_s)
         follow_run(runner, procs, progress, warn)
         # Let the recorder take the last samples before it is stopped.
-        runner.wait_for_recorder(scenario.steps, 3.0)
+        runner.wait_for_recorder(3.0)
     except KeyboardInterrupt:
         interrupted = True
         log("interrupted: stopping the nodes and closing the bag")
@@ -410,6 +410,11 @@ class RunnerNode(Node):
         self.last_state_step = -1
         self.applied_through = -1
         self.recorded_states = 0
+        self.recorded_diagnostics = 0
+        self.states_seen = 0
+        """States of this run received here."""
+        self.diagnostics_seen = 0
+        """/diagnostics messages received here (the recorder's reports included)."""
         self.gate = StateGate(self.clock.dt_ns, run_id=run_id, max_step=scenario.steps)
         self._stray_applied = 0
         self.dead: set[str] = set()
@@ -453,6 +458,7 @@ class RunnerNode(Node):
         verdict = self.gate.admit(ifc.parse_sim_frame_id(msg.header.frame_id), decoded.stamp_ns, decoded.reason)
         if verdict.accepted:
             self.last_state_step = verdict.step
+            self.states_seen += 1
 
     def _on_applied(self, msg: JointState) -> None:
         decoded = ifc.flap_from_msg(msg)
@@ -469,10 +475,12 @@ class RunnerNode(Node):
             self.answered[name] = max(self.answered[name], step)
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        self.diagnostics_seen += 1
         for status in msg.status:
             if status.name == "recorder_node":
                 values = ifc.diagnostic_values(status)
                 self.recorded_states = int(values.get("state_messages", 0) or 0)
+                self.recorded_diagnostics = int(values.get(f"messages {ifc.DIAGNOSTICS_TOPIC}", 0) or 0)
 
     def publish_reference(self, value: float) -> None:
         self.ref_pub.publish(ifc.pitch_ref_msg(value))
@@ -559,16 +567,21 @@ class RunnerNode(Node):
                 self._done_realtime.add(k)
                 self._apply(k, wait_acked=False)
 
-    def wait_for_recorder(self, n_steps: int, stall_s: float) -> None:
-        """Until the recorder reports every state, or its count has not moved for ``stall_s`` s.
+    def wait_for_recorder(self, stall_s: float) -> None:
+        """Until the recorder has every state and every /diagnostics message this node has received
+        (the simulator's final report among them), or its counts have not moved for ``stall_s`` s.
 
         A recorder behind a fast lockstep run catches up from its reader history; what it has
         not taken when it is stopped would be lost.
         """
-        last, since = self.recorded_states, time.monotonic()
-        while self.recorded_states < n_steps + 1:
+        for _ in range(5):  # take what is still queued here first
+            self.spin_once(0.02)
+        states, diagnostics = self.states_seen, self.diagnostics_seen
+        last, since = None, time.monotonic()
+        while self.recorded_states < states or self.recorded_diagnostics < diagnostics:
             self.spin_once(0.05)
-            if self.recorded_states != last:
-                last, since = self.recorded_states, time.monotonic()
+            counts = (self.recorded_states, self.recorded_diagnostics)
+            if counts != last:
+                last, since = counts, time.monotonic()
             elif time.monotonic() - since > stall_s:
                 break

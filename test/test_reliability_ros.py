@@ -222,7 +222,7 @@ def test_metrics_are_printed_before_outputs_and_a_failed_write_is_one_line_exit_
     errors = [line for line in err.splitlines() if "error" in line]
     assert len(errors) == 1 and "--trajectory" in errors[0] and str(outputs / "run.csv") in errors[0], err
     metrics = json.loads(out)  # the run's JSON came first, whole
-    assert metrics["status"] == "completed" and metrics["steps"] == 600
+    assert metrics["status"] == "completed" and metrics["steps"] == 600, (metrics["bag_problems"], err)
     assert (tmp_path / "run.png").stat().st_size > 0  # the other output was still written
     assert log_dirs(tmpdir) == []  # every node exited cleanly: their logs are removed
 

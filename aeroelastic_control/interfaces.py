@@ -1,4 +1,4 @@
-"""The ROS 2 topic contract of SPEC.md §3 in one place: names, QoS, stamps, conversions.
+"""The ROS 2 topic contract of docs/ros_interface.md in one place: names, QoS, stamps, conversions.
 
 Every node of the stack (simulator, controller nodes, flap mux, recorder,
 replay, scenario runner) takes its topic names, QoS profiles and message

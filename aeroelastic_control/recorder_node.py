@@ -1,7 +1,7 @@
 """``recorder_node`` (and ``aeroelastic record``): the stack's topics into a rosbag2-style MCAP bag.
 
 Subscribes, with raw (serialised) callbacks so nothing is decoded and
-re-encoded, to every topic of SPEC.md §3 (``/aeroelastic/*``, ``/clock``,
+re-encoded, to every topic of docs/ros_interface.md (``/aeroelastic/*``, ``/clock``,
 ``/diagnostics``) and to ``/controllers/<name>/flap_cmd`` for the names in
 ``expected_controllers`` and for any such topic that appears later (the
 graph is polled every 0.5 s). Each topic is registered with the QoS profile

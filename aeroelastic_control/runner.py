@@ -8,7 +8,7 @@ every controller is told the flap actually applied. The ROS stack runs the
 same loop across processes; in lockstep timing both give the same
 trajectory.
 
-Metrics follow SPEC.md §2 (``aeroelastic_sim.metrics``). A segment is a
+Metrics follow docs/metrics.md (``aeroelastic_sim.metrics``). A segment is a
 stretch between switches; segment j owns the state samples and flap values
 of its steps ``[k_start, k_end)``, and the last segment also the final state
 sample, so that one segment over the whole run equals the overall metric.

@@ -1,6 +1,6 @@
 """Fixed-step simulation of the plant with a zero-order-hold flap, and the actuator.
 
-The flap is held constant over each control step ``dt`` (SPEC.md §2) and the
+The flap is held constant over each control step ``dt`` (docs/metrics.md) and the
 state is advanced with classical RK4 on ``substeps`` equal sub-steps. With
 the defaults (dt = 0.01 s, 4 sub-steps) the trajectory stays within 1e-6 deg
 of a tight-tolerance adaptive solution over 10 s at 6 and 12.5 m/s (see

@@ -13,7 +13,7 @@ thesis uses ``k_alpha1 + k_alpha2 * alpha`` and ``k_alpha2 = 0`` is the
 linear plant.
 
 Table 2.1 of the thesis prints ``c_alpha = 0.180``; Appendix A and Table 2.2
-were computed with 0.36, which is the default here (see SPEC.md §1). The
+were computed with 0.36, which is the default here (see docs/plant.md). The
 state matrix is built from the equations of motion, not from the thesis's
 Eq. 2.7, which swaps F1 and F2.
 """
@@ -44,7 +44,7 @@ _NON_NEGATIVE = ("c_h", "c_alpha")
 class PlantParameters:
     """Physical parameters of the pitch-plunge section (thesis Table 2.1).
 
-    Defaults are SPEC.md §1's, with ``c_alpha = 0.36``.
+    Defaults are docs/plant.md's, with ``c_alpha = 0.36``.
     """
 
     m: float = 12.387

@@ -1,6 +1,6 @@
 """``sim_node``: the plant simulator as a ROS 2 node (a thin adapter around :class:`Simulator`).
 
-Topics (SPEC.md §3, names and QoS from :mod:`aeroelastic_control.interfaces`):
+Topics (docs/ros_interface.md, names and QoS from :mod:`aeroelastic_control.interfaces`):
 
 * publishes ``/aeroelastic/state`` (state k, stamp ``k * dt`` exactly, integer
   ns), ``/aeroelastic/flap_applied`` (the flap held over step k, stamp of

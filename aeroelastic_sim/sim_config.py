@@ -42,7 +42,7 @@ class ParameterSpec:
 PARAMETERS: dict[str, ParameterSpec] = {
     "airspeed": ParameterSpec(12.5, "Free-stream velocity U, m/s (> 0); may be changed at runtime, "
                                     "effective from the next step", runtime=True),
-    "nonlinear": ParameterSpec(True, "true: the polynomial pitch spring of SPEC.md §1; false: the linear plant"),
+    "nonlinear": ParameterSpec(True, "true: the polynomial pitch spring of docs/plant.md; false: the linear plant"),
     "initial_state": ParameterSpec(None, "Initial state [h, alpha, hdot, alphadot], SI (m, rad, m/s, rad/s); "
                                          "when not set, initial_pitch_deg is used with the other states 0"),
     "initial_pitch_deg": ParameterSpec(5.0, "Initial pitch, deg, used when initial_state is not set"),

@@ -1,4 +1,4 @@
-"""Solve-time benchmark of the Volterra MPC (issue 5): median and p99 per order.
+"""Solve-time benchmark of the Volterra MPC: median and p99 per order.
 
 T_H = 4 s, dT_D = 0.25 s (17 nodes), re-solve every step (T_C = dt, first
 node free), 6 m/s regulator on the nonlinear plant, 10 s (1000 solves per

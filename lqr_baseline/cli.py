@@ -8,7 +8,7 @@
 Prints the gain K (flap in rad = -K x for the SI state [h, alpha, hdot,
 alphadot]) and the closed-loop eigenvalues. Weights follow Bryson's rule in
 degrees (see :mod:`lqr_baseline.design`). ``--discrete`` designs the DLQR of
-the zero-order-hold model at the 0.01 s control step of SPEC.md §2; its
+the zero-order-hold model at the 0.01 s control step of docs/metrics.md; its
 ``closed_loop_eigenvalues`` are then those of the discrete closed loop
 (z-plane, stable inside the unit circle), and
 ``closed_loop_eigenvalues_continuous`` gives their s-plane equivalents
@@ -25,7 +25,7 @@ from aeroelastic_control.run_status import dumps
 from aeroelastic_sim.model import AeroelasticPlant, PlantParameters, check_airspeed
 from lqr_baseline.design import QMax, bryson_weights, design_gain, positive
 
-#: Control step of the discrete design, s (SPEC.md §2).
+#: Control step of the discrete design, s (docs/metrics.md).
 CONTROL_DT = 0.01
 
 _QMAX_FLAGS = (("qmax_plunge", "--qmax-plunge", "plunge"), ("qmax_pitch_deg", "--qmax-pitch-deg", "pitch_deg"),

@@ -14,7 +14,7 @@ state ``x = [h, alpha, hdot, alphadot]`` (m, rad, m/s, rad/s) and the flap
   receding-horizon gain is the gain at the start of the horizon.
 
 Weights: the thesis never states units. The documented convention (see
-issue 3) is Bryson's rule in degrees:
+docs/reproduction.md) is Bryson's rule in degrees:
 
 * method 1 (Eq. 2.14): ``Q = diag(1/h_max^2, 1/alpha_max^2, 1/hdot_max^2,
   1/alphadot_max^2)`` with plunge in m, plunge rate in m/s, pitch in deg and

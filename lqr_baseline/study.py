@@ -17,14 +17,14 @@ Transcription notes:
   :mod:`lqr_baseline.design`).
 
 Every row is run as a scenario through the in-process runner with the
-metric of SPEC.md §2: 10 s regulator case, 5 deg initial pitch, 0.01 s
+metric of docs/metrics.md: 10 s regulator case, 5 deg initial pitch, 0.01 s
 steps, RMSE over all 1001 state samples and control effort over all 1000
 applied flap values, flap limit 15 deg. The thesis designs are continuous
 (CARE) in §4.1.1-4.1.2 and discrete (DLQR at dt = 0.01 s) in §4.1.3-4.1.4
 and chapter 5.
 
 The thesis's numbers do not reproduce under that metric with any reading of
-the units (issue 3): rows that barely move the flap print an RMSE of 1.63,
+the units (docs/reproduction.md): rows that barely move the flap print an RMSE of 1.63,
 while the open-loop RMSE over 10 s is 0.61-0.63, and several rows
 contradict each other. :func:`run_study` therefore returns our values next
 to theirs; nothing here is fitted to the thesis.
@@ -99,7 +99,7 @@ class ThesisRow:
 
     def scenario_dict(self, *, duration: float = 10.0, initial_pitch_deg: float = 5.0,
                       flap_limit_deg: float = 15.0, dt: float = 0.01) -> dict[str, Any]:
-        """The regulator scenario of this row (SPEC.md §2) as a scenario document."""
+        """The regulator scenario of this row (docs/metrics.md) as a scenario document."""
         return {
             "name": self.label.replace(" ", "_"),  # a plain name: it may name a bag directory
             "plant": {"airspeed": self.airspeed, "nonlinear": self.nonlinear, "dt": dt,
@@ -231,7 +231,7 @@ class StudyResult:
     row:
         The thesis row (configuration and printed values).
     pitch_rmse_deg, control_effort_deg:
-        Ours, SPEC.md §2 metric, deg.
+        Ours, docs/metrics.md metric, deg.
     max_flap_deg:
         Largest applied |flap|, deg (the thesis's text quotes peak deflections).
     flap_limit_deg:
@@ -267,7 +267,7 @@ def run_study(tables: Sequence[str] | None = None, *, flap_limit_deg: float = 15
     """Run every row of the named thesis LQR tables (default: all twelve).
 
     Returns one :class:`StudyResult` per row: our pitch RMSE and control
-    effort (SPEC.md §2 metric) beside the thesis's printed values.
+    effort (docs/metrics.md metric) beside the thesis's printed values.
     """
     return [run_row(row, flap_limit_deg=flap_limit_deg) for row in all_rows(tables)]
 

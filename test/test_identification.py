@@ -158,7 +158,7 @@ def test_v0_is_the_linear_free_response():
 
 # ---------------------------------------------------------------------------- held-out accuracy
 # Pitch NMSE bounds per (set, kind). "draws" are the acceptance thresholds of
-# issue 4; the other kinds are about twice what the shipped sets measure
+# the identification; the other kinds are about twice what the shipped sets measure
 # (docs: see the report of scripts/make_kernels.py), so a regression shows.
 BOUNDS = {
     "u6_order1": {"draws": 8.5e-3, "chirp": 1.5e-2, "step": 2.0e-2, "ramp": 1.5e-2},

@@ -1,4 +1,4 @@
-"""Fixed-step integrator, actuator and metrics against SPEC.md §1-2."""
+"""Fixed-step integrator, actuator and metrics against docs/plant.md and docs/metrics.md."""
 
 import math
 
@@ -42,7 +42,7 @@ def test_matches_tight_solve_ivp_with_held_flap(airspeed, nonlinear):
 @pytest.mark.parametrize("airspeed, nonlinear, expected", [
     (12.5, False, 4.418), (12.5, True, 3.272), (6.0, False, 0.626), (6.0, True, 0.609)])
 def test_open_loop_rmse_table(airspeed, nonlinear, expected):
-    # SPEC.md §1: 1001 samples from 0 to 10 s, reference 0.
+    # docs/plant.md: 1001 samples from 0 to 10 s, reference 0.
     states, _ = simulate_open_loop(_plant(airspeed, nonlinear), X0, np.zeros(1000))
     assert len(states) == 1001
     assert round(pitch_rmse_deg(states[:, 1]), 3) == expected

@@ -77,7 +77,7 @@ TRACKING = {
 
 @pytest.mark.parametrize("airspeed", [6.0, 12.5])
 def test_lqi_tracks_one_degree_on_the_nonlinear_plant(airspeed):
-    # Tracking case of SPEC.md §2: at rest, 1 deg reference from t = 0, 8 s.
+    # Tracking case of docs/metrics.md: at rest, 1 deg reference from t = 0, 8 s.
     result = run_in_process(scenario(airspeed, {**TRACKING[airspeed], "tracking": "integral"}, duration=8.0,
                                      ref_deg=1.0))
     last = result.t > 7.0 + 1e-9

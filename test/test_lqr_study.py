@@ -1,7 +1,7 @@
-"""The thesis LQR tables as data, and our values for them under the SPEC.md §2 metric.
+"""The thesis LQR tables as data, and our values for them under the docs/metrics.md metric.
 
 The thesis's values do not reproduce under its own metric with any reading
-of the units (issue 3: rows that barely move the flap print an RMSE of 1.63
+of the units (docs/reproduction.md: rows that barely move the flap print an RMSE of 1.63
 while the 10 s open-loop RMSE is 0.61-0.63). So the regression values
 below are *ours*, computed by ``lqr_baseline.study.run_study`` and printed to
 3 decimals; the tolerance 6e-4 is the 5e-4 rounding of the print plus margin
@@ -96,8 +96,8 @@ def test_our_values_are_pinned(study, key):
 
 
 def test_rows_that_barely_move_the_flap_are_at_the_open_loop_rmse(study):
-    # The point of issue 3: with CE < 0.3 deg the closed loop is nearly the open
-    # loop, whose 10 s RMSE at 6 m/s (linear) is 0.626 (SPEC.md §1); the thesis
+    # The point of the LQR finding (docs/reproduction.md): with CE < 0.3 deg the closed loop is nearly the open
+    # loop, whose 10 s RMSE at 6 m/s (linear) is 0.626 (docs/plant.md); the thesis
     # prints 1.63-1.64 for these rows, so its metric was not this one.
     quiet = [r for r in study.values() if r.control_effort_deg < 0.05 and r.row.airspeed == 6.0]
     assert {(r.row.table, r.row.row) for r in quiet} == {("4.9", 3), ("4.9", 4), ("4.10", 4), ("4.14", 1)}

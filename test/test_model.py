@@ -1,4 +1,4 @@
-"""Plant model against SPEC.md §1 (thesis Table 2.1, 2.2, Appendix A)."""
+"""Plant model against docs/plant.md (thesis Table 2.1, 2.2, Appendix A)."""
 
 import math
 
@@ -35,7 +35,7 @@ def test_appendix_a_matrices(airspeed):
 
 
 def test_table_2_2_eigenvalues():
-    # SPEC.md §1 reference values, to the printed three decimals.
+    # docs/plant.md reference values, to the printed three decimals.
     expected = {6.0: [(-2.062, 16.367), (-2.965, 6.777)], 12.5: [(0.088, 13.898), (-5.237, 9.421)]}
     for airspeed, pairs in expected.items():
         modes = AeroelasticPlant(airspeed).modes()
@@ -55,7 +55,7 @@ def test_table_2_2_modal_columns():
     assert m12[0].damping_ratio == pytest.approx(-6.30e-3, abs=0.05e-3)
     assert m12[1].damping_ratio == pytest.approx(0.486, abs=5e-4)
     assert m12[1].settling_or_doubling_time_s == pytest.approx(0.573, abs=5e-4)
-    # SPEC.md §1: the linear plant doubles in about 8 s (ln 2 / Re lambda).
+    # docs/plant.md: the linear plant doubles in about 8 s (ln 2 / Re lambda).
     assert m12[0].settling_or_doubling_time_s == pytest.approx(math.log(2) / m12[0].eigenvalue.real)
     assert 7.5 < m12[0].settling_or_doubling_time_s < 8.5
 
@@ -101,7 +101,7 @@ def test_k_alpha2_zero_is_linear_plant():
 
 
 def test_steady_state_flap_for_one_degree():
-    # SPEC.md §5: about -7.0 deg at 6 m/s and -2.4 deg at 12.5 m/s.
+    # docs/reproduction.md: about -7.0 deg at 6 m/s and -2.4 deg at 12.5 m/s.
     for airspeed, beta_deg in ((6.0, -7.0), (12.5, -2.4)):
         plant = AeroelasticPlant(airspeed)
         x_ss, beta = plant.steady_state(math.radians(1.0))

@@ -1,11 +1,11 @@
-"""Reproduction of the thesis's MPC tables, and our designs that beat them (issue 5 acceptance).
+"""Reproduction of the thesis's MPC tables, and our designs that beat them.
 
 Every row runs the in-process runner on the plant of the table (nonlinear
 for chapter 5, linear for chapter 4), flap limit 15 deg, first node held,
 with the row's own parameters (``volterra_mpc.tables``), twice: with the
 shipped identified kernels (``config/kernels``) and with the exact
 Volterra expansion of the plant, an independent model. Tolerance 0.03 deg
-pitch RMSE (issue 5).
+pitch RMSE.
 
 Rows that do not reproduce are pinned to our value instead, with the
 reason:
@@ -15,7 +15,7 @@ reason:
   row of the same table, and the weight rows of Tables 5.16-5.17, do
   reproduce with the same weight convention, and 0.407 is below the
   physical limit of the case (0.529 deg), so the printed value cannot have
-  come from this plant and metric (SPEC.md §5).
+  come from this plant and metric (docs/reproduction.md).
 
 Readings of the thesis that the rows rely on (see ``volterra_mpc.tables``):
 the chapter-4 6 m/s tables are over 6 s, Table 4.20's numbers are the

@@ -1,4 +1,4 @@
-"""End to end: the whole stack as real ROS 2 processes over DDS (issue 6 acceptance).
+"""End to end: the whole stack as real ROS 2 processes over DDS.
 
 Each test runs ``aeroelastic run SCENARIO --ros`` (sim_node, one process per
 controller, flap_mux, recorder_node), then reads the bag back with this

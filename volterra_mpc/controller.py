@@ -72,7 +72,7 @@ DEG = 180.0 / math.pi
 RAD = math.pi / 180.0
 MM = 1000.0
 FIRST_NODE_MODES = ("hold", "free")
-#: Scenario option keys of a ``volterra_mpc`` controller (issue 5 §4, plus ``w_plunge`` and ``time_limit``).
+#: Scenario option keys of a ``volterra_mpc`` controller (the scenario schema in README.md).
 OPTION_KEYS = ("kernels", "order", "horizon", "control_horizon", "node_spacing", "w_pitch", "w_flap", "w_plunge",
                "first_node", "pad_to", "integral", "terminal_cost", "time_limit")
 #: Largest horizon (and kernel padding) in steps, and largest number of plan nodes: the prediction
@@ -752,7 +752,7 @@ class VolterraMPC(BaseController):
 
 # =========================================================================== scenario factory
 def from_options(options: Mapping[str, Any], context: ControllerContext) -> VolterraMPC:
-    """Build a :class:`VolterraMPC` from scenario options (issue 5 §4); errors name ``context.path``.
+    """Build a :class:`VolterraMPC` from scenario options; errors name ``context.path``.
 
     Keys: ``kernels`` (file, or ``exact`` for the plant's own expansion;
     required), ``order`` (1-3, default 1), ``horizon`` (T_H s, 4),

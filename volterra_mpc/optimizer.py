@@ -18,7 +18,7 @@ is exact whatever OSQP's tolerance.
 
 The constraint matrix has the same sparsity pattern for every solve and the
 Hessian is stored as a full upper triangle, so one OSQP workspace is set up
-once per problem and only ``update()``-d afterwards (DESIGN.md: MPC solves).
+once per problem and only ``update()``-d afterwards (docs/architecture.md).
 
 Status handling (osqp >= 1.0, where ``info.status_val`` is compared with
 ``osqp.SolverStatus`` members; osqp 0.6 used module-level integer

@@ -110,11 +110,12 @@ from aeroelastic_control import run_labels as labels
 from aeroelastic_control import run_rebuild as rebuild
 from aeroelastic_control.bag import BagWriter
 from aeroelastic_control.bag_reader import Bag, read_bag
-from aeroelastic_control.errors import DataError
+from aeroelastic_control.core.errors import DataError
+from aeroelastic_control.core.run_status import COMPLETED, DIVERGED, FAILED, HEALTH_KEYS, exit_code
+from aeroelastic_control.core.timebase import seconds_to_ns
 from aeroelastic_control.run_labels import (  # noqa: F401  (part of this module's interface)
     FALLBACK_RE, KEY_ACTIVE, KEY_ACTIVE_SINCE, KEY_FALLBACKS, KEY_REFERENCE, KEY_REJECTED, KEY_SOLVE_TIME,
     KEY_STAMP, KEY_STATUS, UNKNOWN, FallbackEvent)
-from aeroelastic_control.run_status import COMPLETED, DIVERGED, FAILED, HEALTH_KEYS, exit_code
 from aeroelastic_control.runner import OPEN_LOOP, RunResult, Segment, TrajectoryMetrics, segments_of
 from aeroelastic_sim.metrics import control_effort_deg, pitch_rmse_deg
 
@@ -152,7 +153,7 @@ class BagRun(TrajectoryMetrics):
     problems: list[str] = field(default_factory=list)
     """Damage of the bag and gaps in the run, as sentences."""
     status: str = COMPLETED
-    """How the run ended (:mod:`aeroelastic_control.run_status`; see the module docstring)."""
+    """How the run ended (:mod:`aeroelastic_control.core.run_status`; see the module docstring)."""
     diverged_at_s: float | None = None
     sim_misses: int = 0
     deadline_misses: int = 0
@@ -413,7 +414,7 @@ def write_run_to_bag(result: RunResult, path: str | os.PathLike[str], *, start_n
         dt = float(result.t[1] - result.t[0])
     else:
         dt = 0.01
-    dt_ns = ifc.seconds_to_ns(dt)
+    dt_ns = seconds_to_ns(dt)
     base0 = time.time_ns() if start_ns is None else int(start_ns)
     sim_frame = ifc.sim_frame_id(run_id, epoch) if run_id else ""
     mux_frame = ifc.mux_frame_id(run_id) if run_id else ""

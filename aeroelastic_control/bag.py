@@ -56,7 +56,7 @@ import yaml
 from rclpy.qos import QoSProfile
 from rclpy.serialization import serialize_message
 
-from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.core.errors import ConfigError
 
 __all__ = [
     "BagError",

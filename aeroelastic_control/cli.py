@@ -14,7 +14,7 @@ import os
 import sys
 from typing import Sequence
 
-from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.core.errors import ConfigError
 
 SUBCOMMAND_MODULES = (
     "aeroelastic_control.cli_core",

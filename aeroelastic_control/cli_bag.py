@@ -4,7 +4,7 @@ Each subcommand has a ``_register_<name>(sub)`` function and a
 ``cmd_<name>(args) -> int``; :func:`register` lists them. A bag that cannot
 be read, or holds nothing to analyse, is a one-line error with exit code 2;
 ``analyze`` otherwise exits with the run's status code
-(:data:`aeroelastic_control.run_status.EXIT_CODES`: 0 completed, 3 diverged,
+(:data:`aeroelastic_control.core.run_status.EXIT_CODES`: 0 completed, 3 diverged,
 1 failed, which includes a bag that lost samples of the run to damage).
 """
 
@@ -17,8 +17,8 @@ import sys
 from pathlib import Path
 from typing import Any, TextIO
 
-from aeroelastic_control.errors import ConfigError, DataError
-from aeroelastic_control.run_status import dumps
+from aeroelastic_control.core.errors import ConfigError, DataError
+from aeroelastic_control.core.run_status import dumps
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -8,8 +8,8 @@ import sys
 from collections import Counter
 from typing import Any
 
-from aeroelastic_control.errors import ConfigError
-from aeroelastic_control.run_status import COMPLETED, DIVERGED, HEALTH_KEYS, INTERRUPTED, dumps
+from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_control.core.run_status import COMPLETED, DIVERGED, HEALTH_KEYS, INTERRUPTED, dumps
 from aeroelastic_sim.model import AeroelasticPlant, PlantParameters, check_airspeed, flutter_speed
 
 
@@ -37,8 +37,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def parse_param_overrides(items: list[str]) -> dict[str, Any]:
-    from aeroelastic_control import safe_yaml
-    from aeroelastic_control.errors import short_repr
+    from aeroelastic_control.core import safe_yaml
+    from aeroelastic_control.core.errors import short_repr
 
     out: dict[str, Any] = {}
     for item in items:

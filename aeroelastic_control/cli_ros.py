@@ -11,8 +11,8 @@ import os
 import sys
 from typing import Any
 
-from aeroelastic_control.errors import ConfigError, DataError
-from aeroelastic_control.run_status import COMPLETED, DIVERGED, FAILED, INTERRUPTED, dumps, exit_code
+from aeroelastic_control.core.errors import ConfigError, DataError
+from aeroelastic_control.core.run_status import COMPLETED, DIVERGED, FAILED, INTERRUPTED, dumps, exit_code
 
 EXIT_REFUSED = 2
 """Exit code of ``switch`` when the mux refuses the request (unknown name, controller not answering)."""

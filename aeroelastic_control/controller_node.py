@@ -2,7 +2,7 @@
 
 The node knows nothing about the controller it holds: it builds it through
 the scenario's controller factories (:data:`aeroelastic_control.scenario.CONTROLLER_TYPES`)
-and drives it through the :class:`~aeroelastic_control.controller.Controller`
+and drives it through the :class:`~aeroelastic_control.core.controller.Controller`
 interface, exactly as the in-process runner does.
 
 Topics
@@ -69,8 +69,9 @@ from std_msgs.msg import Float64
 from diagnostic_msgs.msg import DiagnosticArray
 
 from aeroelastic_control import interfaces as ifc
-from aeroelastic_control.controller import Controller
-from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.core.controller import Controller
+from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_control.core.timebase import StepClock
 from aeroelastic_control.node_main import spin_node
 from aeroelastic_control.scenario import Scenario, load_scenario
 from aeroelastic_control.standby import Answer, StandbyCore, StateGate
@@ -146,7 +147,7 @@ class ControllerNode(Node):
         if not isinstance(run_id, str):
             raise ConfigError(f"parameter 'run_id' must be a string, got {run_id!r}")
         controller, self.scenario = self._build(self._current_parameters())
-        clock = ifc.StepClock.from_seconds(self.scenario.plant.dt)
+        clock = StepClock.from_seconds(self.scenario.plant.dt)
         # The run's length is known only from a scenario file (a parameter-built one is a single step).
         max_step = self.scenario.steps if self.get_parameter("scenario").value else None
         self.core = StandbyCore(controller, StateGate(clock.dt_ns, run_id=run_id, max_step=max_step))

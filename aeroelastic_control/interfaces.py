@@ -9,7 +9,8 @@ Conventions
 * All values on topics are SI (m, rad, m/s, rad/s), REP 103.
 * Simulation time is kept in **integer nanoseconds**. Step ``k`` of a run
   with step ``dt_ns`` has the stamp ``k * dt_ns`` exactly, so a stamp
-  identifies a step without floating-point comparison (see :class:`StepClock`).
+  identifies a step without floating-point comparison (see
+  :class:`aeroelastic_control.core.timebase.StepClock`).
 * A flap command is stamped with the stamp of the state it answers; that is
   how the simulator in lockstep knows that the answer for the current state
   has arrived.
@@ -33,7 +34,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 
-from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_control.core.timebase import NS_PER_S
 
 # --------------------------------------------------------------------------- topics
 
@@ -145,46 +147,6 @@ def reader_qos(offered: QoSProfile) -> QoSProfile:
 
 # --------------------------------------------------------------------------- time
 
-NS_PER_S = 1_000_000_000
-
-
-def seconds_to_ns(seconds: Any, name: str = "dt", *, allow_zero: bool = False) -> int:
-    """Convert a duration in s to integer nanoseconds, refusing values that are not whole ns.
-
-    Parameters
-    ----------
-    seconds:
-        Duration, s (finite, > 0, or >= 0 with ``allow_zero``).
-    name:
-        Parameter name used in the error message.
-
-    Raises
-    ------
-    ConfigError
-        If the value is not a number, not finite, out of range, or not a
-        whole number of nanoseconds (e.g. 1e-10 s), because stamps must be
-        exact multiples of it.
-    """
-    if isinstance(seconds, bool) or not isinstance(seconds, (int, float, np.integer, np.floating)):
-        raise ConfigError(f"{name} must be a number in s, got {seconds!r}")
-    value = float(seconds)
-    if not math.isfinite(value) or value < 0.0 or (value == 0.0 and not allow_zero):
-        bound = ">= 0" if allow_zero else "> 0"
-        raise ConfigError(f"{name} must be finite and {bound} s, got {seconds!r}")
-    exact = value * NS_PER_S
-    ns = round(exact)
-    # The product carries a rounding error of about 1e-16 relative; anything
-    # larger means the duration really is not a whole number of nanoseconds.
-    if abs(exact - ns) > max(1e-3, 1e-12 * abs(exact)):
-        raise ConfigError(f"{name} must be a whole number of nanoseconds, got {seconds!r} s")
-    return int(ns)
-
-
-def ns_to_seconds(ns: int) -> float:
-    """Integer nanoseconds to s (correctly rounded: ``10_000_000`` gives exactly ``0.01``)."""
-    return ns / NS_PER_S
-
-
 def ns_to_stamp(ns: int) -> Time:
     """builtin_interfaces/Time for a non-negative time in integer nanoseconds."""
     if ns < 0:
@@ -196,59 +158,6 @@ def ns_to_stamp(ns: int) -> Time:
 def stamp_to_ns(stamp: Time) -> int:
     """Integer nanoseconds of a builtin_interfaces/Time (exact)."""
     return int(stamp.sec) * NS_PER_S + int(stamp.nanosec)
-
-
-@dataclass(frozen=True)
-class StepClock:
-    """Exact mapping between step index and stamp for a fixed step.
-
-    Attributes
-    ----------
-    dt_ns:
-        Step length, integer ns (> 0).
-    """
-
-    dt_ns: int
-
-    def __post_init__(self) -> None:
-        if isinstance(self.dt_ns, bool) or not isinstance(self.dt_ns, int) or self.dt_ns <= 0:
-            raise ConfigError(f"dt_ns must be an integer > 0, got {self.dt_ns!r}")
-
-    @classmethod
-    def from_seconds(cls, dt: float, name: str = "dt") -> "StepClock":
-        """Clock for a step of ``dt`` s (must be a whole number of ns)."""
-        return cls(seconds_to_ns(dt, name))
-
-    @property
-    def dt(self) -> float:
-        """Step length, s, as the float closest to ``dt_ns`` ns (what the integrator uses)."""
-        return ns_to_seconds(self.dt_ns)
-
-    def ns(self, step: int) -> int:
-        """Stamp of step ``step`` in ns: ``step * dt_ns`` exactly."""
-        return step * self.dt_ns
-
-    def stamp(self, step: int) -> Time:
-        """builtin_interfaces/Time of step ``step``."""
-        return ns_to_stamp(step * self.dt_ns)
-
-    def time(self, step: int) -> float:
-        """Simulation time of step ``step``, s (float, for reports only)."""
-        return ns_to_seconds(step * self.dt_ns)
-
-    def step_of(self, stamp: Time | int) -> int | None:
-        """Step index of a stamp (Time or ns), or None if it is not an exact multiple of ``dt_ns``."""
-        ns = stamp if isinstance(stamp, int) else stamp_to_ns(stamp)
-        if ns < 0 or ns % self.dt_ns:
-            return None
-        return ns // self.dt_ns
-
-    def steps_in(self, duration: float, name: str = "duration_s") -> int:
-        """Number of whole steps in ``duration`` s (must be a multiple of dt)."""
-        d_ns = seconds_to_ns(duration, name, allow_zero=True)
-        if d_ns % self.dt_ns:
-            raise ConfigError(f"{name} must be a whole number of steps of {self.dt} s, got {duration!r}")
-        return d_ns // self.dt_ns
 
 
 def clock_msg(ns: int) -> Clock:

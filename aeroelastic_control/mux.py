@@ -40,7 +40,7 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
-from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.core.errors import ConfigError
 
 ZERO_FLAP = "zero_flap"
 """Name of the safe state in :attr:`MuxCore.active` and in the mux's reports (zero flap, no controller)."""

@@ -55,7 +55,8 @@ from std_msgs.msg import String
 from diagnostic_msgs.msg import DiagnosticArray
 
 from aeroelastic_control import interfaces as ifc
-from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_control.core.timebase import seconds_to_ns
 from aeroelastic_control.mux import MuxCore, MuxEvent
 from aeroelastic_control.node_main import spin_node
 from aeroelastic_control.standby import StateGate
@@ -71,7 +72,7 @@ def _gate_from(dt: Any, max_steps: Any, run_id: Any) -> StateGate:
         raise ConfigError(f"parameter 'max_steps' must be an integer >= 0 (0: unknown), got {max_steps!r}")
     if not isinstance(run_id, str):
         raise ConfigError(f"parameter 'run_id' must be a string, got {run_id!r}")
-    dt_ns = ifc.seconds_to_ns(dt, "parameter 'dt'") if dt > 0 else None
+    dt_ns = seconds_to_ns(dt, "parameter 'dt'") if dt > 0 else None
     return StateGate(dt_ns, run_id=run_id, max_step=max_steps or None)
 
 

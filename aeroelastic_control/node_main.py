@@ -15,7 +15,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
-from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.core.errors import ConfigError
 
 N = TypeVar("N", bound=Node)
 

@@ -20,9 +20,9 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from aeroelastic_control.controller import BaseController, ControllerContext
-from aeroelastic_control.errors import ConfigError, short_repr
-from aeroelastic_control.scenario import check_keys, number, resolve_file, sequence
+from aeroelastic_control.core.controller import BaseController, ControllerContext
+from aeroelastic_control.core.errors import ConfigError, short_repr
+from aeroelastic_control.core.validation import check_keys, number, resolve_file, sequence
 
 
 class OpenLoopController(BaseController):

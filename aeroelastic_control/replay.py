@@ -33,7 +33,7 @@ import sys
 import time
 from typing import Any, Callable, Mapping, Sequence
 
-from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.core.errors import ConfigError
 
 _STEP_RANK = {"/clock": 0, "/aeroelastic/state": 1, "/aeroelastic/flap_cmd": 3, "/aeroelastic/flap_applied": 4}
 """Order within one step of the stack's step-bearing topics; candidate commands rank 2."""

@@ -70,7 +70,8 @@ from std_srvs.srv import Trigger
 
 from aeroelastic_control import interfaces as ifc
 from aeroelastic_control.child_process import PARENT_PID_ENV
-from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_control.core.timebase import StepClock
 from aeroelastic_control.scenario import Scenario, load_scenario
 from aeroelastic_control.standby import StateGate
 
@@ -406,7 +407,7 @@ class RunnerNode(Node):
         self.run_id = run_id
         self.stop = stop or StopFlag()
         self.warn = warn
-        self.clock = ifc.StepClock.from_seconds(scenario.plant.dt)
+        self.clock = StepClock.from_seconds(scenario.plant.dt)
         self.last_state_step = -1
         self.applied_through = -1
         self.recorded_states = 0

@@ -28,7 +28,7 @@ from typing import Any, Callable, Iterable
 import numpy as np
 
 from aeroelastic_control import interfaces as ifc
-from aeroelastic_control.errors import DataError
+from aeroelastic_control.core.errors import DataError
 
 MAX_GAP_STEPS = 1000
 """A state sample more than ``max(MAX_GAP_STEPS, 2 * samples so far)`` steps after the previous one is not

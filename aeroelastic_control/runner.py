@@ -15,7 +15,7 @@ sample, so that one segment over the whole run equals the overall metric.
 
 How a run ended is decided in one place, :func:`status_of`, and reported by
 :class:`TrajectoryMetrics` for in-process runs and runs rebuilt from bags
-alike (the keys of :data:`aeroelastic_control.run_status.HEALTH_KEYS`). A run
+alike (the keys of :data:`aeroelastic_control.core.run_status.HEALTH_KEYS`). A run
 whose plant diverged (non-finite state, or ``|pitch|`` beyond
 ``plant.pitch_stop_deg``) stops there: its arrays and metrics hold only the
 samples before the state that crossed the stop.
@@ -31,8 +31,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from aeroelastic_control import run_status
-from aeroelastic_control.run_status import COMPLETED, DIVERGED, FAILED, HEALTH_KEYS, INTERRUPTED
+from aeroelastic_control.core import run_status
+from aeroelastic_control.core.run_status import COMPLETED, DIVERGED, FAILED, HEALTH_KEYS, INTERRUPTED
 from aeroelastic_control.scenario import Scenario
 from aeroelastic_sim.integrator import Simulator
 from aeroelastic_sim.metrics import control_effort_deg, pitch_rmse_deg, solve_time_stats_ms

@@ -31,15 +31,15 @@ import importlib
 import math
 import os
 import re
-import sys
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
-from aeroelastic_control import safe_yaml
-from aeroelastic_control.controller import Controller, ControllerContext
-from aeroelastic_control.errors import ConfigError, short_repr
-from aeroelastic_control.run_status import DEFAULT_PITCH_STOP_DEG
-from aeroelastic_sim.integrator import ActuatorLimits
+from aeroelastic_control.core import safe_yaml
+from aeroelastic_control.core.actuator import ActuatorLimits
+from aeroelastic_control.core.controller import Controller, ControllerContext
+from aeroelastic_control.core.errors import ConfigError, short_repr
+from aeroelastic_control.core.run_status import DEFAULT_PITCH_STOP_DEG
+from aeroelastic_control.core.validation import boolean, check_keys, choice, number, sequence
 from aeroelastic_sim.model import AeroelasticPlant, PlantParameters
 
 #: Controller types: type name -> "module:factory". Factories are imported
@@ -61,105 +61,6 @@ _TOP_KEYS = ("plant", "initial_state", "duration", "reference", "controllers", "
              "fallback", "name", "description")
 _PLANT_KEYS = ("airspeed", "nonlinear", "params", "dt", "flap_limit_deg", "flap_rate_limit_deg_s", "pitch_stop_deg")
 _STATE_KEYS = ("plunge", "pitch_deg", "plunge_rate", "pitch_rate_deg_s")
-
-
-# --------------------------------------------------------------------------- validation helpers
-def check_keys(value: Any, path: str, allowed: Sequence[str], required: Sequence[str] = ()) -> Mapping[str, Any]:
-    """``value`` as a mapping whose keys are all in ``allowed`` and include ``required``."""
-    if value is None:
-        value = {}
-    if not isinstance(value, Mapping):
-        raise ConfigError(f"{path or 'scenario'}: expected a mapping, got {type(value).__name__} {short_repr(value)}")
-    for key in value:
-        if key not in allowed:
-            text = str(key) if len(str(key)) <= 60 else short_repr(str(key))
-            where = f"{path}.{text}" if path else text
-            raise ConfigError(f"{where}: unknown key (allowed: {', '.join(allowed)})")
-    for key in required:
-        if key not in value:
-            raise ConfigError(f"{path + '.' if path else ''}{key}: missing required key")
-    return value
-
-
-def number(value: Any, path: str, *, minimum: float | None = None, greater: float | None = None,
-           maximum: float | None = None, allow_inf: bool = False) -> float:
-    """A finite real number (not a bool) within the given bounds."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ConfigError(f"{path}: expected a number, got {type(value).__name__} {short_repr(value)}")
-    try:
-        v = float(value)
-    except OverflowError:  # an integer beyond the float range
-        v = math.inf if value > 0 else -math.inf
-    if math.isnan(v) or (math.isinf(v) and not allow_inf):
-        raise ConfigError(f"{path}: must be finite, got {short_repr(value)}")
-    if minimum is not None and v < minimum:
-        raise ConfigError(f"{path}: must be >= {minimum}, got {short_repr(value)}")
-    if greater is not None and v <= greater:
-        raise ConfigError(f"{path}: must be > {greater}, got {short_repr(value)}")
-    if maximum is not None and v > maximum:
-        raise ConfigError(f"{path}: must be <= {maximum}, got {short_repr(value)}")
-    return v
-
-
-def integer(value: Any, path: str, *, minimum: int | None = None, maximum: int | None = None) -> int:
-    """An integer (not a bool) within bounds."""
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise ConfigError(f"{path}: expected an integer, got {type(value).__name__} {short_repr(value)}")
-    if minimum is not None and value < minimum:
-        raise ConfigError(f"{path}: must be >= {minimum}, got {short_repr(value)}")
-    if maximum is not None and value > maximum:
-        raise ConfigError(f"{path}: must be <= {maximum}, got {short_repr(value)}")
-    return value
-
-
-def boolean(value: Any, path: str) -> bool:
-    if not isinstance(value, bool):
-        raise ConfigError(f"{path}: expected true or false, got {short_repr(value)}")
-    return value
-
-
-def choice(value: Any, path: str, options: Sequence[Any]) -> Any:
-    if value not in options:
-        raise ConfigError(f"{path}: must be one of {', '.join(map(str, options))}, got {short_repr(value)}")
-    return value
-
-
-def sequence(value: Any, path: str) -> list[Any]:
-    if value is None:
-        return []
-    if not isinstance(value, (list, tuple)):
-        raise ConfigError(f"{path}: expected a list, got {type(value).__name__} {short_repr(value)}")
-    return list(value)
-
-
-def resolve_file(value: Any, path: str, base_dir: str) -> str:
-    """An existing file, relative names resolved against ``base_dir`` then the package share dir."""
-    if not isinstance(value, str) or not value:
-        raise ConfigError(f"{path}: expected a file name, got {short_repr(value)}")
-    candidates = [value] if os.path.isabs(value) else [os.path.join(base_dir, value), value,
-                                                        os.path.join(package_root(), value)]
-    for cand in candidates:
-        if os.path.isfile(cand):
-            return os.path.abspath(cand)
-    raise ConfigError(f"{path}: file not found: {value}")
-
-
-def package_root() -> str:
-    """Directory holding ``config/`` (the source tree, or the installed share dir)."""
-    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    if os.path.isdir(os.path.join(here, "config")):
-        return here
-    # Installed without the source tree: the data_files of setup.py, under the prefix of a
-    # plain pip install, or the ament share directory of a colcon workspace.
-    share = os.path.join(sys.prefix, "share", "aeroelastic_control")
-    if os.path.isdir(os.path.join(share, "config")):
-        return share
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        return get_package_share_directory("aeroelastic_control")
-    except Exception:  # noqa: BLE001 - any failure means "no share dir"
-        return here
 
 
 # --------------------------------------------------------------------------- the scenario

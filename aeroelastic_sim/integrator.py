@@ -1,4 +1,4 @@
-"""Fixed-step simulation of the plant with a zero-order-hold flap, and the actuator.
+"""Fixed-step simulation of the plant with a zero-order-hold flap through the actuator.
 
 The flap is held constant over each control step ``dt`` (docs/metrics.md) and the
 state is advanced with classical RK4 on ``substeps`` equal sub-steps. With
@@ -15,21 +15,13 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from aeroelastic_control.errors import ConfigError, short_repr
-from aeroelastic_control.run_status import DEFAULT_PITCH_STOP_DEG
+from aeroelastic_control.core.actuator import Actuator, ActuatorLimits
+from aeroelastic_control.core.errors import ConfigError, short_repr
+from aeroelastic_control.core.run_status import DEFAULT_PITCH_STOP_DEG
+from aeroelastic_control.core.validation import positive
 from aeroelastic_sim.model import AeroelasticPlant
 
 State = tuple[float, float, float, float]
-
-
-def _check_positive(value: float, name: str, unit: str = "") -> float:
-    """``value`` as a float, finite and > 0; otherwise a :class:`ConfigError` naming ``name``."""
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise ConfigError(f"{name} must be a number, got {type(value).__name__} {short_repr(value)}")
-    v = float(value)
-    if not math.isfinite(v) or v <= 0.0:
-        raise ConfigError(f"{name} must be finite and > 0{' ' + unit if unit else ''}, got {short_repr(value)}")
-    return v
 
 
 def as_state(x: Sequence[float] | np.ndarray, name: str = "state") -> State:
@@ -58,86 +50,6 @@ def rk4_step(f: Callable[[State, float], State], x: State, beta: float, dt: floa
         x2 += h6 * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
         x3 += h6 * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])
     return (x0, x1, x2, x3)
-
-
-@dataclass(frozen=True)
-class ActuatorLimits:
-    """Flap actuator limits.
-
-    Attributes
-    ----------
-    flap_limit:
-        Saturation |beta| <= flap_limit, rad (> 0; ``math.inf`` for none).
-    flap_rate_limit:
-        |d beta/dt| <= flap_rate_limit, rad/s, or None for no rate limit.
-    """
-
-    flap_limit: float = math.radians(15.0)
-    flap_rate_limit: float | None = None
-
-    def __post_init__(self) -> None:
-        if isinstance(self.flap_limit, bool) or not isinstance(self.flap_limit, (int, float)):
-            raise ConfigError(f"flap_limit must be a number in rad, got {short_repr(self.flap_limit)}")
-        if math.isnan(self.flap_limit) or self.flap_limit <= 0.0:
-            raise ConfigError(f"flap_limit must be > 0 rad, got {short_repr(self.flap_limit)}")
-        if self.flap_rate_limit is not None:
-            rate = self.flap_rate_limit
-            if isinstance(rate, bool) or not isinstance(rate, (int, float)) or math.isnan(rate) or rate <= 0.0:
-                raise ConfigError(f"flap_rate_limit must be > 0 rad/s or null, got {short_repr(rate)}")
-
-    @classmethod
-    def from_degrees(cls, flap_limit_deg: float = 15.0, flap_rate_limit_deg_s: float | None = None,
-                     *, prefix: str = "") -> "ActuatorLimits":
-        """Limits given in degrees and degrees per second: the rule every configuration path shares.
-
-        ``flap_limit_deg`` must be finite and > 0; ``flap_rate_limit_deg_s`` finite and > 0, or None for
-        no rate limit. A :class:`ConfigError` names the key, prefixed with ``prefix`` (e.g. ``"plant."``).
-        """
-        lim = _check_positive(flap_limit_deg, f"{prefix}flap_limit_deg", "deg")
-        rate = None
-        if flap_rate_limit_deg_s is not None:
-            rate = math.radians(_check_positive(flap_rate_limit_deg_s, f"{prefix}flap_rate_limit_deg_s", "deg/s"))
-        return cls(math.radians(lim), rate)
-
-
-class Actuator:
-    """Saturation and optional rate limit on the flap; rejects non-finite commands.
-
-    A non-finite command is never passed on: the last valid command is held
-    and :attr:`rejected` counts it.
-    """
-
-    def __init__(self, limits: ActuatorLimits | None = None, initial: float = 0.0) -> None:
-        self.limits = limits or ActuatorLimits()
-        self.rejected = 0
-        self.reset(initial)
-
-    def reset(self, initial: float = 0.0) -> None:
-        """Restart with the flap at ``initial`` rad (clipped); counters are kept."""
-        self.command = 0.0
-        self.applied = self._saturate(float(initial)) if math.isfinite(initial) else 0.0
-
-    def _saturate(self, beta: float) -> float:
-        lim = self.limits.flap_limit
-        return min(max(beta, -lim), lim)
-
-    def apply(self, command: float, dt: float) -> float:
-        """Flap actually applied over the next ``dt`` seconds for a commanded ``command`` rad."""
-        try:
-            value = float(command)
-        except (TypeError, ValueError):
-            value = math.nan
-        if math.isfinite(value):
-            self.command = value
-        else:
-            self.rejected += 1
-        beta = self._saturate(self.command)
-        rate = self.limits.flap_rate_limit
-        if rate is not None:
-            step = rate * dt
-            beta = min(max(beta, self.applied - step), self.applied + step)
-        self.applied = beta
-        return beta
 
 
 @dataclass
@@ -172,10 +84,10 @@ class Simulator:
     pitch_stop_deg: float = DEFAULT_PITCH_STOP_DEG
 
     def __post_init__(self) -> None:
-        self.dt = _check_positive(self.dt, "dt")
+        self.dt = positive(self.dt, "dt")
         if isinstance(self.substeps, bool) or not isinstance(self.substeps, int) or self.substeps < 1:
             raise ConfigError(f"substeps must be an integer >= 1, got {short_repr(self.substeps)}")
-        self.pitch_stop_deg = _check_positive(self.pitch_stop_deg, "pitch_stop_deg", "deg")
+        self.pitch_stop_deg = positive(self.pitch_stop_deg, "pitch_stop_deg", "deg")
         self._pitch_stop = math.radians(self.pitch_stop_deg)
         self.initial_state = self._start_state(self.initial_state, "initial_state")
         self.actuator = Actuator(self.limits)

@@ -26,7 +26,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from aeroelastic_control.errors import ConfigError, short_repr
+from aeroelastic_control.core.errors import ConfigError, short_repr
 
 #: Names of the state components, in order, with their SI units.
 STATE_NAMES = ("plunge", "pitch", "plunge_rate", "pitch_rate")

@@ -107,7 +107,8 @@ from std_srvs.srv import Trigger
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: I001 - grouped with the other message types
 
 from aeroelastic_control import interfaces as ifc
-from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_control.core.timebase import NS_PER_S
 from aeroelastic_sim import stepper
 from aeroelastic_sim.sim_config import (PARAMETERS, SCENARIO_REPLACES, TIMING_MODES, ParameterSpec,  # noqa: F401
                                         SimNodeConfig, check_timeout, validate_runtime_change)
@@ -375,7 +376,7 @@ class SimNode(Node):
             elif p.name == "lockstep_timeout_s" and self.config.timing == "lockstep":
                 self.config = replace(self.config, lockstep_timeout_s=float(p.value))
                 if self._step_timer is not None:
-                    self._step_timer.timer_period_ns = int(float(p.value) * ifc.NS_PER_S)
+                    self._step_timer.timer_period_ns = int(float(p.value) * NS_PER_S)
                     if self.phase == "running":
                         self._step_timer.reset()
 

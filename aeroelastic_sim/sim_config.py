@@ -14,10 +14,11 @@ import uuid
 from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
-from aeroelastic_control import interfaces as ifc
-from aeroelastic_control.errors import ConfigError
-from aeroelastic_control.run_status import DEFAULT_PITCH_STOP_DEG
-from aeroelastic_sim.integrator import ActuatorLimits, Simulator, as_state
+from aeroelastic_control.core.actuator import ActuatorLimits
+from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_control.core.run_status import DEFAULT_PITCH_STOP_DEG
+from aeroelastic_control.core.timebase import seconds_to_ns, StepClock
+from aeroelastic_sim.integrator import Simulator, as_state
 from aeroelastic_sim.model import AeroelasticPlant, PlantParameters, check_airspeed
 
 TIMING_MODES = ("lockstep", "realtime")
@@ -136,7 +137,7 @@ class SimNodeConfig:
     airspeed: float
     nonlinear: bool
     initial_state: tuple[float, float, float, float]
-    clock: ifc.StepClock
+    clock: StepClock
     substeps: int
     limits: ActuatorLimits
     timing: str
@@ -257,7 +258,7 @@ def _plant_values(v: Mapping[str, Any]) -> dict[str, Any]:
         raise ConfigError(str(exc)) from None
     nonlinear = _boolean(v, "nonlinear")
     initial = _initial_state(v)
-    clock = ifc.StepClock(ifc.seconds_to_ns(_number(v, "dt"), "parameter 'dt'"))
+    clock = StepClock(seconds_to_ns(_number(v, "dt"), "parameter 'dt'"))
     substeps = _integer(v, "substeps", 1)
     limits = _limits(v)
     stop = _number(v, "pitch_stop_deg")

@@ -20,8 +20,8 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from aeroelastic_control.errors import ConfigError
-from aeroelastic_control.run_status import dumps
+from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_control.core.run_status import dumps
 from aeroelastic_sim.model import AeroelasticPlant, PlantParameters, check_airspeed
 from lqr_baseline.design import QMax, bryson_weights, design_gain, positive
 

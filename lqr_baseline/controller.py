@@ -39,9 +39,9 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from aeroelastic_control.controller import BaseController, ControllerContext
-from aeroelastic_control.errors import ConfigError
-from aeroelastic_control.scenario import check_keys, choice, number
+from aeroelastic_control.core.controller import BaseController, ControllerContext
+from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_control.core.validation import check_keys, choice, number
 from aeroelastic_sim.model import AeroelasticPlant
 from lqr_baseline.design import (DEFAULT_HORIZON_S, DEG, DESIGN_KINDS, QMAX_KEYS, LQRDesign, QMax, augment_integral,
                                  as_matrix, bryson_weights, check_weights, design_gain, dlqr, zoh)

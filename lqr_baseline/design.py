@@ -42,7 +42,7 @@ import numpy as np
 import scipy.linalg
 from scipy.integrate import solve_ivp
 
-from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.core.errors import ConfigError
 
 #: Degrees per radian; the factor between the documented (deg) and SI weights.
 DEG = 180.0 / math.pi

@@ -36,7 +36,7 @@ import math
 from dataclasses import dataclass
 from typing import Any, Iterable, Sequence
 
-from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.core.errors import ConfigError
 
 
 @dataclass(frozen=True)

@@ -95,8 +95,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     from std_srvs.srv import Trigger
 
     from aeroelastic_control import interfaces as ifc
+    from aeroelastic_control.core.timebase import StepClock
 
-    clock = ifc.StepClock.from_seconds(args.dt)
+    clock = StepClock.from_seconds(args.dt)
     out: dict[str, Any] = {"states": [], "applied": [], "results": [], "error": None}
 
     with rclpy.init():

@@ -13,7 +13,7 @@ import pytest
 from scipy.linalg import expm
 
 from aeroelastic_control.cli import main as cli_main
-from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_sim.model import AeroelasticPlant
 from volterra_mpc.identification import (ExcitationConfig, IdentificationConfig, default_config, design_excitation,
                                          identify, identify_from_records, simulate_records, v0_central_differences,

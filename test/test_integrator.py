@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from aeroelastic_control.errors import ConfigError
-from aeroelastic_sim.integrator import Actuator, ActuatorLimits, Simulator, simulate_open_loop
+from aeroelastic_control.core.actuator import Actuator, ActuatorLimits
+from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_sim.integrator import Simulator, simulate_open_loop
 from aeroelastic_sim.metrics import control_effort_deg, pitch_rmse_deg, solve_time_stats_ms
 from aeroelastic_sim.model import AeroelasticPlant, PlantParameters
 

@@ -9,7 +9,7 @@ import zipfile
 import numpy as np
 import pytest
 
-from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.core.errors import ConfigError
 from volterra_mpc.basis import BasisSpec, bspline_matrix, filter_bank, laguerre_matrix
 from volterra_mpc.kernels import FORMAT_VERSION, KernelSet
 from volterra_mpc.predictor import Predictor, nodal_interpolation, predict_sequence

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from aeroelastic_control.controller import Controller, ControllerContext
-from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.core.controller import Controller, ControllerContext
+from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.runner import run_in_process
 from aeroelastic_control.scenario import Scenario
 from aeroelastic_sim.integrator import Simulator

@@ -17,12 +17,12 @@ import math
 import numpy as np
 import pytest
 
-from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_control.scenario import Scenario
 from aeroelastic_sim.integrator import Simulator
 from aeroelastic_sim.metrics import control_effort_deg, pitch_rmse_deg
 from lqr_baseline.controller import config_from_options, LQRController
 from lqr_baseline.study import THESIS_TABLES, all_rows, format_table, run_row, run_study
-from aeroelastic_control.scenario import Scenario
 
 # (table, row): (our pitch RMSE deg, our control effort deg, thesis RMSE, thesis CE)
 PINNED = {

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_sim.model import AeroelasticPlant, PlantParameters, check_airspeed, flutter_speed
 
 # Appendix A as printed (two decimals).

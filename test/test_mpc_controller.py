@@ -6,10 +6,11 @@ import os
 import numpy as np
 import pytest
 
-from aeroelastic_control.controller import ControllerContext
-from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.core.actuator import ActuatorLimits
+from aeroelastic_control.core.controller import ControllerContext
+from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.scenario import Scenario
-from aeroelastic_sim.integrator import ActuatorLimits, Simulator
+from aeroelastic_sim.integrator import Simulator
 from aeroelastic_sim.model import AeroelasticPlant, PlantParameters
 from volterra_mpc.controller import (ExactVolterraModel, MPCConfig, from_options,
                                      interpolation_matrix)

@@ -7,7 +7,7 @@ import osqp
 import pytest
 from scipy.optimize import minimize
 
-from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.core.errors import ConfigError
 from volterra_mpc.optimizer import NodalProblem, SolverSettings, classify_status
 
 

@@ -5,7 +5,7 @@ import time
 
 import pytest
 
-from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.mux import MuxCore
 
 

@@ -8,7 +8,7 @@ import os
 import numpy as np
 import pytest
 
-from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_sim.integrator import simulate_open_loop
 from aeroelastic_sim.model import AeroelasticPlant
 from volterra_mpc.basis import BasisSpec

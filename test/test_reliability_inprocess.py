@@ -15,7 +15,7 @@ import sys
 import numpy as np
 import pytest
 
-from aeroelastic_control import run_status
+from aeroelastic_control.core import run_status
 from aeroelastic_control.runner import run_in_process
 from aeroelastic_control.scenario import load_scenario
 

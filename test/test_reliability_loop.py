@@ -26,13 +26,14 @@ import pytest
 
 from aeroelastic_control import interfaces as ifc
 from aeroelastic_control.bag import read_bag
+from aeroelastic_control.core.timebase import StepClock
 from aeroelastic_control.runner import run_in_process
 from aeroelastic_control.scenario import load_scenario
 from stack_helpers import demo_variant, pids_with, start_ros_run, wait_for_bag_bytes
 
 pytestmark = pytest.mark.slow
 
-STEP = ifc.StepClock.from_seconds(0.01)
+STEP = StepClock.from_seconds(0.01)
 
 
 @contextmanager

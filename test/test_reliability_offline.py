@@ -21,11 +21,11 @@ from aeroelastic_control.analysis import analyze_bag, compare_metrics, write_run
 from aeroelastic_control.bag import BagError, BagWriter
 from aeroelastic_control.bag_reader import BagMessage, read_bag
 from aeroelastic_control.cli import main
+from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_control.core.run_status import HEALTH_KEYS
 from aeroelastic_control.replay import is_stack_topic, parse_remaps, step_order, target_topics
-from aeroelastic_control.run_status import HEALTH_KEYS
 from aeroelastic_control.runner import RunResult, run_in_process
 from aeroelastic_control.scenario import Scenario, load_scenario
-from aeroelastic_control.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parent.parent
 CLI = [sys.executable, "-m", "aeroelastic_control.cli"]

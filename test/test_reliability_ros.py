@@ -20,10 +20,11 @@ import pytest
 
 from aeroelastic_control import interfaces as ifc
 from aeroelastic_control.bag import read_bag
+from aeroelastic_control.core.timebase import StepClock
 from stack_helpers import (CLI, DEMO, ROOT, child_pids, demo_variant, live_pids, log_dirs, peer, pids_with,
                            start_ros_run, wait_for_bag_bytes)
 
-STEP = ifc.StepClock.from_seconds(0.01)
+STEP = StepClock.from_seconds(0.01)
 
 
 def state_steps(bag: Path) -> list[int]:

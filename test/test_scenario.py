@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import yaml
 
-from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.runner import run_in_process
 from aeroelastic_control.scenario import Scenario, apply_override, load_scenario
 from aeroelastic_sim.integrator import Simulator

@@ -18,7 +18,8 @@ import numpy as np
 import pytest
 
 from aeroelastic_control import interfaces as ifc
-from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_control.core.timebase import seconds_to_ns, StepClock
 from aeroelastic_sim import stepper
 from aeroelastic_sim.node import SimNodeConfig, validate_runtime_change
 from ros_driver import flap_law
@@ -81,20 +82,20 @@ def states_of(result: dict) -> tuple[np.ndarray, np.ndarray]:
 # --------------------------------------------------------------------------- interfaces (fast)
 
 def test_stamps_are_exact_multiples_of_dt():
-    clock = ifc.StepClock.from_seconds(0.01)
+    clock = StepClock.from_seconds(0.01)
     assert clock.dt_ns == DT_NS and clock.dt == 0.01
     for k in (0, 1, 7, 99, 100, 1000, 123_456, 10**7):
-        stamp = clock.stamp(k)
+        stamp = ifc.ns_to_stamp(clock.ns(k))
         assert ifc.stamp_to_ns(stamp) == k * DT_NS
         assert clock.step_of(stamp) == k
     assert clock.step_of(DT_NS + 1) is None
     assert clock.steps_in(10.0) == 1000
     with pytest.raises(ConfigError, match="whole number of nanoseconds"):
-        ifc.seconds_to_ns(1.5e-10)
+        seconds_to_ns(1.5e-10)
     with pytest.raises(ConfigError, match="whole number of steps"):
         clock.steps_in(0.015)
     with pytest.raises(ConfigError, match="dt must be finite"):
-        ifc.seconds_to_ns(math.nan)
+        seconds_to_ns(math.nan)
 
 
 def test_state_and_flap_round_trip_and_rejections():

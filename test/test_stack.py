@@ -20,7 +20,8 @@ import yaml
 from aeroelastic_control import interfaces as ifc
 from aeroelastic_control.analysis import analyze_bag, compare_metrics
 from aeroelastic_control.bag import read_bag
-from aeroelastic_control.run_status import HEALTH_KEYS
+from aeroelastic_control.core.run_status import HEALTH_KEYS
+from aeroelastic_control.core.timebase import StepClock
 from aeroelastic_control.runner import run_in_process
 from aeroelastic_control.scenario import load_scenario
 from stack_helpers import CLI, DEMO, demo_variant, pids_with, start_ros_run, wait_for_bag_bytes
@@ -89,7 +90,7 @@ def test_bag_holds_every_sample_of_the_run(demo_run):
     by_topic: dict[str, list] = {}
     for m in data.messages:
         by_topic.setdefault(m.topic, []).append(m)
-    clock = ifc.StepClock.from_seconds(0.01)
+    clock = StepClock.from_seconds(0.01)
     steps = lambda topic: [clock.step_of(m.message.header.stamp) for m in by_topic[topic]]  # noqa: E731
     assert steps(ifc.STATE_TOPIC) == list(range(1001))
     # Every state is answered, the final one too (its answer is never applied: the run is over).
@@ -150,7 +151,7 @@ def test_killing_the_active_controller_falls_back_and_the_run_completes(tmp_path
     assert [s["controller"] for s in out["segments"]] == ["volterra_mpc", "lqr"]
     assert "timeout" in out["fallback_events"][0]["reason"] or "missed" in out["fallback_events"][0]["reason"]
     data = read_bag(bag)
-    clock = ifc.StepClock.from_seconds(0.01)
+    clock = StepClock.from_seconds(0.01)
 
     def by_step(topic):
         return {clock.step_of(m.message.header.stamp): m.message.position[0] for m in data.messages
@@ -194,7 +195,7 @@ def test_recorder_killed_mid_run_leaves_a_bag_readable_to_its_last_chunk(tmp_pat
     assert any("metadata.yaml is missing" in p for p in data.problems), data.problems
     assert any("truncated" in p and "kept the" in p for p in data.problems), data.problems
     states = [m for m in data.messages if m.topic == ifc.STATE_TOPIC]
-    clock = ifc.StepClock.from_seconds(0.01)
+    clock = StepClock.from_seconds(0.01)
     steps = [clock.step_of(m.message.header.stamp) for m in states]
     assert len(steps) > 100 and steps == list(range(len(steps)))  # a gap-free prefix of the run
     # analyze reads what is there and says what is missing, without a traceback.

@@ -17,7 +17,8 @@ import yaml
 
 from aeroelastic_control import interfaces as ifc
 from aeroelastic_control.bag import read_bag
-from aeroelastic_control.controller import ControllerContext
+from aeroelastic_control.core.controller import ControllerContext
+from aeroelastic_control.core.timebase import StepClock
 from aeroelastic_sim.model import AeroelasticPlant
 from lqr_baseline.controller import from_options as lqr_from_options
 
@@ -181,7 +182,7 @@ def test_record_cli_records_a_live_stack_and_sigint_closes_the_bag(ros_process, 
     assert (bag / "metadata.yaml").exists()
     data = read_bag(bag)
     assert data.problems == []
-    clock = ifc.StepClock.from_seconds(0.01)
+    clock = StepClock.from_seconds(0.01)
     states = [clock.step_of(m.message.header.stamp) for m in data.messages if m.topic == ifc.STATE_TOPIC]
     assert states == list(range(101))
     applied = [m for m in data.messages if m.topic == ifc.FLAP_APPLIED_TOPIC]

@@ -8,8 +8,9 @@ The ROS end-to-end test checks the same through the real mux.
 import numpy as np
 import pytest
 
+from aeroelastic_control.core.paths import package_root
 from aeroelastic_control.runner import run_in_process
-from aeroelastic_control.scenario import load_scenario, package_root
+from aeroelastic_control.scenario import load_scenario
 
 DEMO = f"{package_root()}/config/scenarios/demo_switch.yaml"
 

@@ -23,7 +23,7 @@ import numpy as np
 from scipy import signal
 from scipy.interpolate import BSpline
 
-from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.core.errors import ConfigError
 
 #: Basis families understood by :class:`BasisSpec`.
 BASIS_KINDS = ("laguerre", "bspline")

@@ -16,8 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from aeroelastic_control.errors import ConfigError
-from aeroelastic_control.run_status import dumps
+from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_control.core.run_status import dumps
 
 
 def _progress(message: str) -> None:
@@ -139,7 +139,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
 def _read_bags(paths: list[str]) -> list[tuple[str, Any]]:
     """(path, rebuilt run) of each ``--from-bag`` bag, checked to hold a complete record of flap and states."""
     from aeroelastic_control.analysis import analyze_bag
-    from aeroelastic_control.errors import DataError
+    from aeroelastic_control.core.errors import DataError
 
     out = []
     for path in paths:
@@ -242,7 +242,8 @@ def _read_flap_csv(path: str) -> tuple[np.ndarray, np.ndarray]:
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
-    from aeroelastic_sim.integrator import ActuatorLimits, Simulator
+    from aeroelastic_control.core.actuator import ActuatorLimits
+    from aeroelastic_sim.integrator import Simulator
     from aeroelastic_sim.model import AeroelasticPlant
     from volterra_mpc.identification import nmse
     from volterra_mpc.kernels import KernelSet

@@ -64,8 +64,8 @@ from typing import Any, Mapping, Protocol
 import numpy as np
 import scipy.linalg
 
-from aeroelastic_control.controller import BaseController, ControllerContext
-from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.core.controller import BaseController, ControllerContext
+from aeroelastic_control.core.errors import ConfigError
 from volterra_mpc.optimizer import NodalProblem, Solution, SolverSettings
 
 DEG = 180.0 / math.pi
@@ -764,7 +764,7 @@ def from_options(options: Mapping[str, Any], context: ControllerContext) -> Volt
     real-time setting; offline studies such as the thesis tables give a
     longer one so that their numbers do not depend on the machine's load).
     """
-    from aeroelastic_control.scenario import check_keys, choice, integer, number, resolve_file
+    from aeroelastic_control.core.validation import check_keys, choice, integer, number, resolve_file
 
     path = context.path
     opts = check_keys(options, path, OPTION_KEYS, required=("kernels",))

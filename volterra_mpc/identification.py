@@ -35,8 +35,9 @@ from typing import Any, Callable, Iterable, Sequence
 import numpy as np
 from scipy import linalg, signal
 
-from aeroelastic_control.errors import ConfigError
-from aeroelastic_sim.integrator import ActuatorLimits, Simulator
+from aeroelastic_control.core.actuator import ActuatorLimits
+from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_sim.integrator import Simulator
 from aeroelastic_sim.model import AeroelasticPlant, PlantParameters, check_airspeed, flutter_speed
 from volterra_mpc.basis import BASIS_KINDS, BasisSpec, filter_bank
 from volterra_mpc.kernels import KernelSet

@@ -55,7 +55,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.core.errors import ConfigError
 from volterra_mpc.basis import BasisSpec, pad_matrix
 
 FORMAT_NAME = "aeroelastic_control.volterra_kernels"

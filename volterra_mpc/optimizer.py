@@ -40,7 +40,7 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.core.errors import ConfigError
 
 #: Statuses whose primal point may be used.
 _USABLE = {osqp.SolverStatus.OSQP_SOLVED: "ok", osqp.SolverStatus.OSQP_SOLVED_INACCURATE: "inaccurate"}

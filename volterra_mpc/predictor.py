@@ -37,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.core.errors import ConfigError
 from volterra_mpc.basis import filter_bank
 from volterra_mpc.kernels import KernelSet
 

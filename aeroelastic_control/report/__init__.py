@@ -43,7 +43,7 @@ import time
 from dataclasses import dataclass
 from typing import Sequence
 
-from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.report.cases import (Case, CaseResult, Progress, fair_lqr_grid, run_case, run_cases,
                                               stderr_progress)
 from aeroelastic_control.report.conventions import (FAIR_LQR_R_PITCH_DEG, FAIR_LQR_TRACKING, FLAP_LIMIT_DEG,

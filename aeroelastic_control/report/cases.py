@@ -20,9 +20,10 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from aeroelastic_control.core.paths import package_root
 from aeroelastic_control.report.conventions import FAIR_LQR_R_PITCH_DEG, FAIR_LQR_TRACKING, FLAP_LIMIT_DEG
 from aeroelastic_control.runner import RunResult, run_in_process
-from aeroelastic_control.scenario import Scenario, package_root
+from aeroelastic_control.scenario import Scenario
 from lqr_baseline.study import THESIS_TABLES
 from volterra_mpc import tables
 

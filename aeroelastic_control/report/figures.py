@@ -20,12 +20,12 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from aeroelastic_control.core.paths import package_root
 from aeroelastic_control.plotting import (finish_trajectory_axes, plot_flap, plot_pitch, plot_reference, pyplot,
                                           save_figure, trajectory_figure)
 from aeroelastic_control.report import thesis
 from aeroelastic_control.report.cases import Case, CaseResult, Progress, solve_time_groups, stderr_progress
 from aeroelastic_control.report.plan import Section
-from aeroelastic_control.scenario import package_root
 from volterra_mpc.cli import cmd_kernels_plot
 
 #: Kernel sets drawn in chapter 3 (``config/kernels/<name>.npz``).

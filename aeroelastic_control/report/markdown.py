@@ -16,13 +16,13 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from aeroelastic_control.core.paths import package_root
 from aeroelastic_control.report import thesis
 from aeroelastic_control.report.cases import Case, CaseResult, solve_time_groups
 from aeroelastic_control.report.conventions import (FAIR_LQR_R_PITCH_DEG, PHYSICAL_LIMIT_DEG, REPRODUCE_TOL_DEG,
                                                     TIMING_MARKER)
 from aeroelastic_control.report.describe import describe_doc, short_number
 from aeroelastic_control.report.plan import Plan, Row, Section
-from aeroelastic_control.scenario import package_root
 from volterra_mpc.kernels import KernelSet
 
 Results = dict[str, CaseResult]

@@ -13,13 +13,14 @@ import os
 from dataclasses import dataclass, field
 from typing import Any, Sequence
 
-from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_control.core.paths import package_root
 from aeroelastic_control.report import thesis
 from aeroelastic_control.report.cases import Case
 from aeroelastic_control.report.conventions import FLAP_LIMIT_DEG, MPC_TIME_LIMIT_S
 from aeroelastic_control.report.describe import (describe_lqr, describe_mpc, describe_open_loop, describe_plant,
                                                  describe_run, short_number)
-from aeroelastic_control.scenario import load_document, package_root
+from aeroelastic_control.scenario import load_document
 from lqr_baseline.study import THESIS_TABLES, ThesisRow
 from volterra_mpc import tables
 

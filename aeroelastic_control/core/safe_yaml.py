@@ -18,7 +18,7 @@ from typing import IO, Any
 
 import yaml
 
-from aeroelastic_control.errors import ConfigError
+from aeroelastic_control.core.errors import ConfigError
 
 MAX_NODES = 1_000_000
 """Largest number of YAML nodes a document may expand to (aliases counted as often as they are used)."""

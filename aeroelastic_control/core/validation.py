@@ -1,0 +1,108 @@
+"""Checks of user options (scenario keys, controller options, node parameters): one rule per kind of value.
+
+Each check returns the value in its checked form or raises a :class:`ConfigError` whose message starts
+with ``path``, the dotted name of the key (``plant.airspeed``, ``controllers.mpc.order``), so that the
+command line can print it as one line and exit with 2.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from aeroelastic_control.core.errors import ConfigError, short_repr
+from aeroelastic_control.core.paths import package_root
+
+
+def check_keys(value: Any, path: str, allowed: Sequence[str], required: Sequence[str] = ()) -> Mapping[str, Any]:
+    """``value`` as a mapping whose keys are all in ``allowed`` and include ``required``."""
+    if value is None:
+        value = {}
+    if not isinstance(value, Mapping):
+        raise ConfigError(f"{path or 'scenario'}: expected a mapping, got {type(value).__name__} {short_repr(value)}")
+    for key in value:
+        if key not in allowed:
+            text = str(key) if len(str(key)) <= 60 else short_repr(str(key))
+            where = f"{path}.{text}" if path else text
+            raise ConfigError(f"{where}: unknown key (allowed: {', '.join(allowed)})")
+    for key in required:
+        if key not in value:
+            raise ConfigError(f"{path + '.' if path else ''}{key}: missing required key")
+    return value
+
+
+def number(value: Any, path: str, *, minimum: float | None = None, greater: float | None = None,
+           maximum: float | None = None, allow_inf: bool = False) -> float:
+    """A finite real number (not a bool) within the given bounds."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{path}: expected a number, got {type(value).__name__} {short_repr(value)}")
+    try:
+        v = float(value)
+    except OverflowError:  # an integer beyond the float range
+        v = math.inf if value > 0 else -math.inf
+    if math.isnan(v) or (math.isinf(v) and not allow_inf):
+        raise ConfigError(f"{path}: must be finite, got {short_repr(value)}")
+    if minimum is not None and v < minimum:
+        raise ConfigError(f"{path}: must be >= {minimum}, got {short_repr(value)}")
+    if greater is not None and v <= greater:
+        raise ConfigError(f"{path}: must be > {greater}, got {short_repr(value)}")
+    if maximum is not None and v > maximum:
+        raise ConfigError(f"{path}: must be <= {maximum}, got {short_repr(value)}")
+    return v
+
+
+def integer(value: Any, path: str, *, minimum: int | None = None, maximum: int | None = None) -> int:
+    """An integer (not a bool) within bounds."""
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ConfigError(f"{path}: expected an integer, got {type(value).__name__} {short_repr(value)}")
+    if minimum is not None and value < minimum:
+        raise ConfigError(f"{path}: must be >= {minimum}, got {short_repr(value)}")
+    if maximum is not None and value > maximum:
+        raise ConfigError(f"{path}: must be <= {maximum}, got {short_repr(value)}")
+    return value
+
+
+def boolean(value: Any, path: str) -> bool:
+    if not isinstance(value, bool):
+        raise ConfigError(f"{path}: expected true or false, got {short_repr(value)}")
+    return value
+
+
+def choice(value: Any, path: str, options: Sequence[Any]) -> Any:
+    if value not in options:
+        raise ConfigError(f"{path}: must be one of {', '.join(map(str, options))}, got {short_repr(value)}")
+    return value
+
+
+def sequence(value: Any, path: str) -> list[Any]:
+    if value is None:
+        return []
+    if not isinstance(value, (list, tuple)):
+        raise ConfigError(f"{path}: expected a list, got {type(value).__name__} {short_repr(value)}")
+    return list(value)
+
+
+def resolve_file(value: Any, path: str, base_dir: str) -> str:
+    """An existing file, relative names resolved against ``base_dir`` then the package share dir."""
+    if not isinstance(value, str) or not value:
+        raise ConfigError(f"{path}: expected a file name, got {short_repr(value)}")
+    candidates = [value] if os.path.isabs(value) else [os.path.join(base_dir, value), value,
+                                                        os.path.join(package_root(), value)]
+    for cand in candidates:
+        if os.path.isfile(cand):
+            return os.path.abspath(cand)
+    raise ConfigError(f"{path}: file not found: {value}")
+
+
+def positive(value: Any, name: str, unit: str = "") -> float:
+    """``value`` as a float, finite and > 0 (numpy scalars accepted); otherwise a :class:`ConfigError` naming
+    ``name`` (and the ``unit`` the value is in)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise ConfigError(f"{name} must be a number, got {type(value).__name__} {short_repr(value)}")
+    v = float(value)
+    if not math.isfinite(v) or v <= 0.0:
+        raise ConfigError(f"{name} must be finite and > 0{' ' + unit if unit else ''}, got {short_repr(value)}")
+    return v

@@ -27,7 +27,7 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Any, Sequence
 
-NS_PER_S = 1_000_000_000
+from aeroelastic_control.core.timebase import NS_PER_S
 
 
 @dataclass(frozen=True)

@@ -110,6 +110,7 @@ from aeroelastic_control import run_labels as labels
 from aeroelastic_control import run_rebuild as rebuild
 from aeroelastic_control.bag import BagWriter
 from aeroelastic_control.bag_reader import Bag, read_bag
+from aeroelastic_control.core import contract
 from aeroelastic_control.core.errors import DataError
 from aeroelastic_control.core.run_status import COMPLETED, DIVERGED, FAILED, HEALTH_KEYS, exit_code
 from aeroelastic_control.core.timebase import seconds_to_ns
@@ -250,11 +251,11 @@ def analyze_bag(source: str | os.PathLike[str] | Bag) -> BagRun:
     diags, bad_diags = labels.diagnostics(msgs, run)
     health = labels.health(diags)
     accept_applied, accept_command = rebuild.sender_filters(msgs, run)
-    applied = rebuild.flaps_by_step(msgs, ifc.FLAP_APPLIED_TOPIC, grid, accept_applied, run.belongs)
-    commands = rebuild.flaps_by_step(msgs, ifc.FLAP_CMD_TOPIC, grid, accept_command, run.belongs,
+    applied = rebuild.flaps_by_step(msgs, contract.FLAP_APPLIED_TOPIC, grid, accept_applied, run.belongs)
+    commands = rebuild.flaps_by_step(msgs, contract.FLAP_CMD_TOPIC, grid, accept_command, run.belongs,
                                      last_wins=run.resets > 0)
     if not applied.values and commands.values:
-        problems.append(f"no {ifc.FLAP_APPLIED_TOPIC} in the bag: the commands of {ifc.FLAP_CMD_TOPIC} are used as "
+        problems.append(f"no {contract.FLAP_APPLIED_TOPIC} in the bag: the commands of {contract.FLAP_CMD_TOPIC} are used as "
                         "the applied flap (saturation and rate limit not accounted for)")
         applied.values = dict(commands.values)
     stop = None
@@ -416,33 +417,33 @@ def write_run_to_bag(result: RunResult, path: str | os.PathLike[str], *, start_n
         dt = 0.01
     dt_ns = seconds_to_ns(dt)
     base0 = time.time_ns() if start_ns is None else int(start_ns)
-    sim_frame = ifc.sim_frame_id(run_id, epoch) if run_id else ""
-    mux_frame = ifc.mux_frame_id(run_id) if run_id else ""
+    sim_frame = contract.sim_frame_id(run_id, epoch) if run_id else ""
+    mux_frame = contract.mux_frame_id(run_id) if run_id else ""
     with BagWriter(path, chunk_size=chunk_size) as bag:
         for k in range(n + 1):
             stamp = k * dt_ns
             base = base0 + stamp
             if k < n and (k == 0 or result.active[k] != result.active[k - 1]):
-                bag.write(ifc.ACTIVE_CONTROLLER_TOPIC, ifc.active_controller_msg(result.active[k]),
+                bag.write(contract.ACTIVE_CONTROLLER_TOPIC, ifc.active_controller_msg(result.active[k]),
                           log_time_ns=base + 1 * _US)
             if k == 0 or result.reference[k] != result.reference[k - 1]:
-                bag.write(ifc.PITCH_REF_TOPIC, ifc.pitch_ref_msg(float(result.reference[k])),
+                bag.write(contract.PITCH_REF_TOPIC, ifc.pitch_ref_msg(float(result.reference[k])),
                           log_time_ns=base + 2 * _US)
-            bag.write(ifc.CLOCK_TOPIC, ifc.clock_msg(stamp), log_time_ns=base + 5 * _US)
-            bag.write(ifc.STATE_TOPIC, ifc.state_to_msg(result.states[k], stamp, sim_frame), log_time_ns=base + 10 * _US)
+            bag.write(contract.CLOCK_TOPIC, ifc.clock_msg(stamp), log_time_ns=base + 5 * _US)
+            bag.write(contract.STATE_TOPIC, ifc.state_to_msg(result.states[k], stamp, sim_frame), log_time_ns=base + 10 * _US)
             if k == n:
                 break
             if diagnostics:
                 _write_step_diagnostics(bag, result, k, stamp, base)
             if candidates and result.active[k] != OPEN_LOOP:
-                bag.write(ifc.controller_cmd_topic(result.active[k]), ifc.flap_to_msg(float(result.command[k]), stamp),
+                bag.write(contract.controller_cmd_topic(result.active[k]), ifc.flap_to_msg(float(result.command[k]), stamp),
                           log_time_ns=base + 28 * _US)
-            bag.write(ifc.FLAP_CMD_TOPIC, ifc.flap_to_msg(float(result.command[k]), stamp, mux_frame),
+            bag.write(contract.FLAP_CMD_TOPIC, ifc.flap_to_msg(float(result.command[k]), stamp, mux_frame),
                       log_time_ns=base + 30 * _US)
-            bag.write(ifc.FLAP_APPLIED_TOPIC, ifc.flap_to_msg(float(result.flap[k]), stamp, sim_frame),
+            bag.write(contract.FLAP_APPLIED_TOPIC, ifc.flap_to_msg(float(result.flap[k]), stamp, sim_frame),
                       log_time_ns=base + 40 * _US)
         if diagnostics:
-            bag.write(ifc.DIAGNOSTICS_TOPIC, ifc.diagnostic_array([_final_sim_status(result, n, dt, run_id)],
+            bag.write(contract.DIAGNOSTICS_TOPIC, ifc.diagnostic_array([_final_sim_status(result, n, dt, run_id)],
                                                                   n * dt_ns),
                       log_time_ns=base0 + n * dt_ns + 50 * _US)
     return Path(path)
@@ -455,12 +456,12 @@ def _write_step_diagnostics(bag: BagWriter, result: RunResult, k: int, stamp: in
             f"controllers/{name}", result.statuses[name][k],
             {KEY_STAMP: stamp, KEY_SOLVE_TIME: float(times[k]) * 1e3, KEY_STATUS: result.statuses[name][k],
              KEY_REJECTED: 0, KEY_REFERENCE: float(result.reference[k])})
-        bag.write(ifc.DIAGNOSTICS_TOPIC, ifc.diagnostic_array([status], stamp), log_time_ns=base + 20 * _US)
+        bag.write(contract.DIAGNOSTICS_TOPIC, ifc.diagnostic_array([status], stamp), log_time_ns=base + 20 * _US)
     if k == 0 or result.active[k] != result.active[k - 1]:
         mux = ifc.diagnostic_status("flap_mux", result.active[k],
                                     {KEY_ACTIVE: result.active[k], KEY_ACTIVE_SINCE: stamp, KEY_FALLBACKS: 0,
                                      "event": "switch" if k else "start", "held": 0, "zero_flap": 0})
-        bag.write(ifc.DIAGNOSTICS_TOPIC, ifc.diagnostic_array([mux], stamp), log_time_ns=base + 25 * _US)
+        bag.write(contract.DIAGNOSTICS_TOPIC, ifc.diagnostic_array([mux], stamp), log_time_ns=base + 25 * _US)
 
 
 def _final_sim_status(result: RunResult, n: int, dt: float, run_id: str) -> Any:
@@ -474,7 +475,7 @@ def _final_sim_status(result: RunResult, n: int, dt: float, run_id: str) -> Any:
         values["diverged_at_s"] = diverged_at
     if result.scenario is not None:
         values["airspeed_m_s"] = result.scenario.plant.airspeed
-    return ifc.diagnostic_status(ifc.sim_status_name(), phase, values)
+    return ifc.diagnostic_status(contract.sim_status_name(), phase, values)
 
 
 def compare_metrics(a: Mapping[str, Any], b: Mapping[str, Any], *, tol: float = 1e-9,

@@ -347,16 +347,17 @@ def qos_to_dicts(qos: QoSProfile | Mapping[str, Any] | Sequence[QoSProfile | Map
 def default_qos(topic: str) -> QoSProfile | None:
     """The QoS the stack's publishers offer on ``topic`` (SPEC §3, from :mod:`interfaces`), or None if not ours."""
     from aeroelastic_control import interfaces as ifc
+    from aeroelastic_control.core import contract
 
-    if topic in (ifc.STATE_TOPIC, ifc.FLAP_APPLIED_TOPIC):
+    if topic in (contract.STATE_TOPIC, contract.FLAP_APPLIED_TOPIC):
         return ifc.STATE_QOS
-    if topic == ifc.FLAP_CMD_TOPIC or (topic.startswith("/controllers/") and topic.endswith("/flap_cmd")):
+    if topic == contract.FLAP_CMD_TOPIC or (topic.startswith("/controllers/") and topic.endswith("/flap_cmd")):
         return ifc.COMMAND_QOS
-    if topic in (ifc.PITCH_REF_TOPIC, ifc.ACTIVE_CONTROLLER_TOPIC):
+    if topic in (contract.PITCH_REF_TOPIC, contract.ACTIVE_CONTROLLER_TOPIC):
         return ifc.LATCHED_QOS
-    if topic == ifc.CLOCK_TOPIC:
+    if topic == contract.CLOCK_TOPIC:
         return ifc.CLOCK_QOS
-    if topic == ifc.DIAGNOSTICS_TOPIC:
+    if topic == contract.DIAGNOSTICS_TOPIC:
         return ifc.DIAGNOSTICS_QOS
     return None
 

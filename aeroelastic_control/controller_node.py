@@ -69,6 +69,7 @@ from std_msgs.msg import Float64
 from diagnostic_msgs.msg import DiagnosticArray
 
 from aeroelastic_control import interfaces as ifc
+from aeroelastic_control.core import contract
 from aeroelastic_control.core.controller import Controller
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.timebase import StepClock
@@ -142,7 +143,7 @@ class ControllerNode(Node):
         for key, value in PLANT_PARAMETERS.items():
             self._declare(key, value)
         self.controller_name = self.get_parameter("controller_name").value
-        ifc.controller_cmd_topic(self.controller_name)  # validates the name
+        contract.controller_cmd_topic(self.controller_name)  # validates the name
         run_id = self.get_parameter("run_id").value
         if not isinstance(run_id, str):
             raise ConfigError(f"parameter 'run_id' must be a string, got {run_id!r}")
@@ -157,19 +158,19 @@ class ControllerNode(Node):
         self.rejected_reference = 0
         self.not_ok = 0
         self._last_warn: dict[str, float] = {}
-        self.cmd_pub = self.create_publisher(JointState, ifc.controller_cmd_topic(self.controller_name),
+        self.cmd_pub = self.create_publisher(JointState, contract.controller_cmd_topic(self.controller_name),
                                              ifc.COMMAND_QOS)
-        self.diag_pub = self.create_publisher(DiagnosticArray, ifc.DIAGNOSTICS_TOPIC, ifc.DIAGNOSTICS_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS_TOPIC, ifc.DIAGNOSTICS_QOS)
         # The reference first: when a new reference and a state are ready in the same wake-up,
         # the executor takes subscriptions in creation order, and the state must see the new reference.
-        self.create_subscription(Float64, ifc.PITCH_REF_TOPIC, self._on_reference, ifc.LATCHED_QOS)
+        self.create_subscription(Float64, contract.PITCH_REF_TOPIC, self._on_reference, ifc.LATCHED_QOS)
         # Deep reader histories: a standby controller that falls behind catches up, it never skips a state.
-        self.create_subscription(JointState, ifc.FLAP_APPLIED_TOPIC, self._on_applied,
+        self.create_subscription(JointState, contract.FLAP_APPLIED_TOPIC, self._on_applied,
                                  ifc.reader_qos(ifc.STATE_QOS))
-        self.create_subscription(JointState, ifc.STATE_TOPIC, self._on_state, ifc.reader_qos(ifc.STATE_QOS))
+        self.create_subscription(JointState, contract.STATE_TOPIC, self._on_state, ifc.reader_qos(ifc.STATE_QOS))
         self.create_timer(0.01, self._on_timer)
         self.get_logger().info(f"{ctype} controller '{self.controller_name}' ready, publishing on "
-                               f"{ifc.controller_cmd_topic(self.controller_name)}")
+                               f"{contract.controller_cmd_topic(self.controller_name)}")
 
     @property
     def controller(self) -> Controller:
@@ -231,7 +232,7 @@ class ControllerNode(Node):
 
     # ------------------------------------------------------------------ inputs
     def _on_reference(self, msg: Float64) -> None:
-        decoded = ifc.pitch_ref_from_msg(msg)
+        decoded = contract.pitch_ref_from_msg(msg)
         if decoded.ok:
             self.reference = decoded.value
         else:
@@ -239,8 +240,8 @@ class ControllerNode(Node):
             self._warn("reference", f"rejected pitch reference: {decoded.reason}")
 
     def _on_applied(self, msg: JointState) -> None:
-        decoded = ifc.flap_from_msg(msg)
-        frame = ifc.parse_sim_frame_id(msg.header.frame_id)
+        decoded = contract.flap_from_msg(msg)
+        frame = contract.parse_sim_frame_id(msg.header.frame_id)
         if not self.core.offer_applied(frame, decoded.stamp_ns, decoded.value if decoded.ok else None):
             self._warn("applied", f"ignored applied flap (stamp {decoded.stamp_ns} ns, frame_id "
                                   f"{msg.header.frame_id!r}): {decoded.reason or 'not from the simulator run'}")
@@ -248,10 +249,10 @@ class ControllerNode(Node):
         self._try_answer(force=False)
 
     def _on_state(self, msg: JointState) -> None:
-        decoded = ifc.state_from_msg(msg)
+        decoded = contract.state_from_msg(msg)
         # The reference in force when the state arrived goes with it: a standby controller that
         # lags behind must not apply a later reference change to earlier states.
-        verdict = self.core.offer_state(ifc.parse_sim_frame_id(msg.header.frame_id), decoded.stamp_ns,
+        verdict = self.core.offer_state(contract.parse_sim_frame_id(msg.header.frame_id), decoded.stamp_ns,
                                         decoded.value, decoded.reason, time.monotonic(), self.reference)
         if not verdict.accepted:
             self._warn("malformed" if verdict.malformed else "stray",
@@ -286,9 +287,9 @@ class ControllerNode(Node):
         info = answer.info
         if not info.ok:
             self.not_ok += 1
-        frame = ifc.sim_frame_id(self.core.gate.run_id or "", answer.state.epoch)
+        frame = contract.sim_frame_id(self.core.gate.run_id or "", answer.state.epoch)
         self.cmd_pub.publish(ifc.flap_to_msg(answer.beta, answer.stamp_ns, frame))
-        level = ifc.OK if info.ok else ifc.WARN
+        level = contract.OK if info.ok else contract.WARN
         solve_ms = info.time_s * 1e3 if info.time_s is not None else math.nan
         values = {"stamp_ns": answer.stamp_ns, "solve_time_ms": solve_ms, "status": info.status,
                   "pitch_ref_rad": answer.state.reference,

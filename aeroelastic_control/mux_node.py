@@ -55,6 +55,7 @@ from std_msgs.msg import String
 from diagnostic_msgs.msg import DiagnosticArray
 
 from aeroelastic_control import interfaces as ifc
+from aeroelastic_control.core import contract
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.timebase import seconds_to_ns
 from aeroelastic_control.mux import MuxCore, MuxEvent
@@ -89,7 +90,7 @@ class FlapMuxNode(Node):
         self.declare_parameter("max_steps", 0)
         names = list(self.get_parameter("controllers").value)
         for name in names:
-            ifc.controller_cmd_topic(name)
+            contract.controller_cmd_topic(name)
         self.core = MuxCore(names, self.get_parameter("active_controller").value,
                             self.get_parameter("fallback_controller").value,
                             watchdog_steps=self.get_parameter("watchdog_steps").value,
@@ -101,12 +102,12 @@ class FlapMuxNode(Node):
         self._published_refusals = 0
         self._last_stamp = 0
         self._last_warn: dict[str, float] = {}
-        self.cmd_pub = self.create_publisher(JointState, ifc.FLAP_CMD_TOPIC, ifc.COMMAND_QOS)
-        self.active_pub = self.create_publisher(String, ifc.ACTIVE_CONTROLLER_TOPIC, ifc.LATCHED_QOS)
-        self.diag_pub = self.create_publisher(DiagnosticArray, ifc.DIAGNOSTICS_TOPIC, ifc.DIAGNOSTICS_QOS)
-        self.create_subscription(JointState, ifc.STATE_TOPIC, self._on_state, ifc.reader_qos(ifc.STATE_QOS))
+        self.cmd_pub = self.create_publisher(JointState, contract.FLAP_CMD_TOPIC, ifc.COMMAND_QOS)
+        self.active_pub = self.create_publisher(String, contract.ACTIVE_CONTROLLER_TOPIC, ifc.LATCHED_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS_TOPIC, ifc.DIAGNOSTICS_QOS)
+        self.create_subscription(JointState, contract.STATE_TOPIC, self._on_state, ifc.reader_qos(ifc.STATE_QOS))
         for name in names:
-            self.create_subscription(JointState, ifc.controller_cmd_topic(name),
+            self.create_subscription(JointState, contract.controller_cmd_topic(name),
                                      lambda msg, n=name: self._on_candidate(n, msg), ifc.reader_qos(ifc.COMMAND_QOS))
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.create_timer(0.01, self._on_timer)
@@ -128,14 +129,14 @@ class FlapMuxNode(Node):
         return SetParametersResult(successful=True)
 
     def _forward(self, commands: list[tuple[int, float]]) -> None:
-        frame = ifc.mux_frame_id(self.gate.run_id or "")
+        frame = contract.mux_frame_id(self.gate.run_id or "")
         for stamp, beta in commands:
             self.cmd_pub.publish(ifc.flap_to_msg(beta, stamp, frame))
         self._publish_events()
 
     def _on_state(self, msg: JointState) -> None:
-        decoded = ifc.state_from_msg(msg)
-        verdict = self.gate.admit(ifc.parse_sim_frame_id(msg.header.frame_id), decoded.stamp_ns, decoded.reason)
+        decoded = contract.state_from_msg(msg)
+        verdict = self.gate.admit(contract.parse_sim_frame_id(msg.header.frame_id), decoded.stamp_ns, decoded.reason)
         if not verdict.accepted:
             self._warn("malformed" if verdict.malformed else "stray",
                        f"ignored state (frame_id {msg.header.frame_id!r}): {verdict.reason} "
@@ -145,7 +146,7 @@ class FlapMuxNode(Node):
         self._forward(self.core.on_state(decoded.stamp_ns, time.monotonic(), verdict.epoch))
 
     def _on_candidate(self, name: str, msg: JointState) -> None:
-        frame = ifc.parse_sim_frame_id(msg.header.frame_id)
+        frame = contract.parse_sim_frame_id(msg.header.frame_id)
         if msg.header.frame_id == "":
             epoch = self.gate.epoch or 0  # a tool that does not say: taken as answering the current epoch
         elif frame is not None and self.gate.accepts_applied(frame):
@@ -154,7 +155,7 @@ class FlapMuxNode(Node):
             self.stray_candidates += 1
             self._warn("candidate", f"ignored {name} candidate of another run (frame_id {msg.header.frame_id!r})")
             return
-        decoded = ifc.flap_from_msg(msg)
+        decoded = contract.flap_from_msg(msg)
         self._forward(self.core.on_candidate(name, decoded.stamp_ns, decoded.value if decoded.ok else None,
                                              epoch, time.monotonic()))
 
@@ -192,7 +193,7 @@ class FlapMuxNode(Node):
             log(f"refused: switch to {event.requested} at stamp {event.stamp_ns} ns ({event.reason})")
         else:
             log(f"{event.kind}: {event.previous} -> {event.active} at stamp {event.stamp_ns} ns ({event.reason})")
-        level = ifc.ERROR if event.kind == "safe" else ifc.OK if event.kind == "switch" else ifc.WARN
+        level = contract.ERROR if event.kind == "safe" else contract.OK if event.kind == "switch" else contract.WARN
         status = ifc.diagnostic_status(NODE_NAME, f"{event.kind}: {event.describe()}", self._values(event),
                                        level=level)
         self.diag_pub.publish(ifc.diagnostic_array([status], event.stamp_ns))

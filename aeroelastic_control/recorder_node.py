@@ -36,17 +36,18 @@ from std_msgs.msg import Float64, String
 
 from aeroelastic_control import interfaces as ifc
 from aeroelastic_control.bag import BagWriter, default_qos
+from aeroelastic_control.core import contract
 from aeroelastic_control.node_main import spin_node
 
 #: The stack's fixed topics and their types (controller candidate topics are added by name).
 STACK_TOPICS: dict[str, type] = {
-    ifc.STATE_TOPIC: JointState,
-    ifc.FLAP_CMD_TOPIC: JointState,
-    ifc.FLAP_APPLIED_TOPIC: JointState,
-    ifc.PITCH_REF_TOPIC: Float64,
-    ifc.ACTIVE_CONTROLLER_TOPIC: String,
-    ifc.CLOCK_TOPIC: Clock,
-    ifc.DIAGNOSTICS_TOPIC: DiagnosticArray,
+    contract.STATE_TOPIC: JointState,
+    contract.FLAP_CMD_TOPIC: JointState,
+    contract.FLAP_APPLIED_TOPIC: JointState,
+    contract.PITCH_REF_TOPIC: Float64,
+    contract.ACTIVE_CONTROLLER_TOPIC: String,
+    contract.CLOCK_TOPIC: Clock,
+    contract.DIAGNOSTICS_TOPIC: DiagnosticArray,
 }
 NODE_NAME = "recorder_node"
 
@@ -77,8 +78,8 @@ class RecorderNode(Node):
             self._subscribe(topic, msgtype)
         for name in self.get_parameter("expected_controllers").value:
             if name:
-                self._subscribe(ifc.controller_cmd_topic(name), JointState)
-        self.diag_pub = self.create_publisher(DiagnosticArray, ifc.DIAGNOSTICS_TOPIC, ifc.DIAGNOSTICS_QOS)
+                self._subscribe(contract.controller_cmd_topic(name), JointState)
+        self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS_TOPIC, ifc.DIAGNOSTICS_QOS)
         self.create_timer(0.5, self._discover)
         self.create_timer(0.1, self.bag.flush)
         self.create_timer(0.2, self._publish_diagnostics)
@@ -103,7 +104,7 @@ class RecorderNode(Node):
                 self._subscribe(topic, JointState)
 
     def _publish_diagnostics(self) -> None:
-        values: dict[str, Any] = {"state_messages": self.counts.get(ifc.STATE_TOPIC, 0),
+        values: dict[str, Any] = {"state_messages": self.counts.get(contract.STATE_TOPIC, 0),
                                   "bag": str(self.bag.path)}
         values.update({f"messages {t}": n for t, n in self.counts.items()})
         status = ifc.diagnostic_status(NODE_NAME, f"recording to {self.bag.path}", values)

@@ -33,6 +33,7 @@ import sys
 import time
 from typing import Any, Callable, Mapping, Sequence
 
+from aeroelastic_control.core import contract
 from aeroelastic_control.core.errors import ConfigError
 
 _STEP_RANK = {"/clock": 0, "/aeroelastic/state": 1, "/aeroelastic/flap_cmd": 3, "/aeroelastic/flap_applied": 4}
@@ -98,8 +99,6 @@ def step_order(messages: Sequence[Any]) -> list[tuple[int, Any]]:
     them. Due times are the running maximum of the receive times in the new
     order, so the pacing follows the recording and never goes back.
     """
-    from aeroelastic_control import interfaces as ifc
-
     by_log = sorted(messages, key=lambda m: m.log_time_ns)
     eras: dict[Any, int] = {}
     era = 0
@@ -109,9 +108,9 @@ def step_order(messages: Sequence[Any]) -> list[tuple[int, Any]]:
         if not _stamped(m):
             pending.append((i, m))
             continue
-        if m.topic in (ifc.STATE_TOPIC, ifc.FLAP_APPLIED_TOPIC):
-            ident = ifc.parse_sim_frame_id(_frame_id(m))
-            era = eras.setdefault(ident, len(eras)) if m.topic == ifc.STATE_TOPIC or ident in eras else era
+        if m.topic in (contract.STATE_TOPIC, contract.FLAP_APPLIED_TOPIC):
+            ident = contract.parse_sim_frame_id(_frame_id(m))
+            era = eras.setdefault(ident, len(eras)) if m.topic == contract.STATE_TOPIC or ident in eras else era
         rank = _STEP_RANK.get(m.topic, 2)
         key = (era, m.publish_time_ns, rank, i)
         keyed.extend(((*key[:3], -1, j), p) for j, p in pending)
@@ -142,11 +141,9 @@ def simulator_running(node: Any, settle_s: float = DISCOVERY_S) -> bool:
     """True when the domain has a publisher on /aeroelastic/state or a node named sim_node (after discovery)."""
     import rclpy
 
-    from aeroelastic_control import interfaces as ifc
-
     t0 = time.monotonic()
     while True:
-        if node.count_publishers(ifc.STATE_TOPIC) > 0 or ifc.SIM_NODE in node.get_node_names():
+        if node.count_publishers(contract.STATE_TOPIC) > 0 or contract.SIM_NODE in node.get_node_names():
             return True
         if time.monotonic() - t0 >= settle_s:
             return False
@@ -186,8 +183,8 @@ def replay(bag_path: str, *, rate: float = 1.0, topics: Sequence[str] | None = N
     if not bag.messages:
         raise ConfigError(f"{bag_path}: no messages to replay")
     selected = {name: info for name, info in bag.topics.items() if not topics or name in topics}
-    make_clock = ifc.CLOCK_TOPIC not in selected  # /clock as recorded when replayed, else from the state stamps
-    targets = target_topics([*selected, *([ifc.CLOCK_TOPIC] if make_clock else [])], prefix=prefix, remap=remap)
+    make_clock = contract.CLOCK_TOPIC not in selected  # /clock as recorded when replayed, else from the state stamps
+    targets = target_topics([*selected, *([contract.CLOCK_TOPIC] if make_clock else [])], prefix=prefix, remap=remap)
     protected = sorted(dst for dst in targets.values() if is_stack_topic(dst))
     messages = step_order(bag.messages)
     with rclpy.init(args=[]):
@@ -199,7 +196,7 @@ def replay(bag_path: str, *, rate: float = 1.0, topics: Sequence[str] | None = N
             pubs = {name: node.create_publisher(message_class(info.msgtype), targets[name],
                                                 default_qos(name) or ifc.COMMAND_QOS)
                     for name, info in selected.items()}
-            clock_pub = node.create_publisher(message_class("rosgraph_msgs/msg/Clock"), targets[ifc.CLOCK_TOPIC],
+            clock_pub = node.create_publisher(message_class("rosgraph_msgs/msg/Clock"), targets[contract.CLOCK_TOPIC],
                                               ifc.CLOCK_QOS) if make_clock else None
             _wait_for_subscribers(node, list(pubs.values()), settle_s)
             t0_bag, t0_wall = messages[0][0], time.monotonic()
@@ -207,7 +204,7 @@ def replay(bag_path: str, *, rate: float = 1.0, topics: Sequence[str] | None = N
                 due = t0_wall + (due_ns - t0_bag) / 1e9 / rate
                 while (wait := due - time.monotonic()) > 0:
                     rclpy.spin_once(node, timeout_sec=min(wait, 0.01))
-                if clock_pub is not None and m.topic == ifc.STATE_TOPIC:
+                if clock_pub is not None and m.topic == contract.STATE_TOPIC:
                     clock_pub.publish(ifc.clock_msg(m.publish_time_ns))
                 pubs[m.topic].publish(m.data)
                 if progress is not None:

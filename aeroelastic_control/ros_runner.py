@@ -70,6 +70,7 @@ from std_srvs.srv import Trigger
 
 from aeroelastic_control import interfaces as ifc
 from aeroelastic_control.child_process import PARENT_PID_ENV
+from aeroelastic_control.core import contract
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.timebase import StepClock
 from aeroelastic_control.scenario import Scenario, load_scenario
@@ -423,13 +424,13 @@ class RunnerNode(Node):
         self.answered: dict[str, int] = {name: -1 for name in scenario.controllers}
         """Per controller, the last step it answered (its candidates of this run)."""
         self._done_realtime: set[int] = set()
-        self.ref_pub = self.create_publisher(Float64, ifc.PITCH_REF_TOPIC, ifc.LATCHED_QOS)
-        self.create_subscription(JointState, ifc.STATE_TOPIC, self._on_state, ifc.STATE_QOS)
-        self.create_subscription(JointState, ifc.FLAP_APPLIED_TOPIC, self._on_applied, ifc.STATE_QOS)
-        self.create_subscription(DiagnosticArray, ifc.DIAGNOSTICS_TOPIC, self._on_diagnostics,
+        self.ref_pub = self.create_publisher(Float64, contract.PITCH_REF_TOPIC, ifc.LATCHED_QOS)
+        self.create_subscription(JointState, contract.STATE_TOPIC, self._on_state, ifc.STATE_QOS)
+        self.create_subscription(JointState, contract.FLAP_APPLIED_TOPIC, self._on_applied, ifc.STATE_QOS)
+        self.create_subscription(DiagnosticArray, contract.DIAGNOSTICS_TOPIC, self._on_diagnostics,
                                  ifc.DIAGNOSTICS_QOS)
         for name in scenario.controllers:
-            self.create_subscription(JointState, ifc.controller_cmd_topic(name),
+            self.create_subscription(JointState, contract.controller_cmd_topic(name),
                                      lambda msg, name=name: self._on_candidate(name, msg),
                                      ifc.reader_qos(ifc.COMMAND_QOS))
         self.mux_params = AsyncParameterClient(self, "flap_mux")
@@ -455,33 +456,33 @@ class RunnerNode(Node):
         return self.gate.stray + self.gate.malformed + self._stray_applied
 
     def _on_state(self, msg: JointState) -> None:
-        decoded = ifc.state_from_msg(msg)
-        verdict = self.gate.admit(ifc.parse_sim_frame_id(msg.header.frame_id), decoded.stamp_ns, decoded.reason)
+        decoded = contract.state_from_msg(msg)
+        verdict = self.gate.admit(contract.parse_sim_frame_id(msg.header.frame_id), decoded.stamp_ns, decoded.reason)
         if verdict.accepted:
             self.last_state_step = verdict.step
             self.states_seen += 1
 
     def _on_applied(self, msg: JointState) -> None:
-        decoded = ifc.flap_from_msg(msg)
+        decoded = contract.flap_from_msg(msg)
         step = self.clock.step_of(decoded.stamp_ns)
         if not decoded.ok or step is None or step >= self.scenario.steps or \
-                not self.gate.accepts_applied(ifc.parse_sim_frame_id(msg.header.frame_id)):
+                not self.gate.accepts_applied(contract.parse_sim_frame_id(msg.header.frame_id)):
             self._stray_applied += 1
             return
         self.applied_through = max(self.applied_through, step)
 
     def _on_candidate(self, name: str, msg: JointState) -> None:
-        step = self.clock.step_of(ifc.stamp_to_ns(msg.header.stamp))
-        if step is not None and self.gate.accepts_applied(ifc.parse_sim_frame_id(msg.header.frame_id)):
+        step = self.clock.step_of(contract.stamp_to_ns(msg.header.stamp))
+        if step is not None and self.gate.accepts_applied(contract.parse_sim_frame_id(msg.header.frame_id)):
             self.answered[name] = max(self.answered[name], step)
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         self.diagnostics_seen += 1
         for status in msg.status:
             if status.name == "recorder_node":
-                values = ifc.diagnostic_values(status)
+                values = contract.diagnostic_values(status)
                 self.recorded_states = int(values.get("state_messages", 0) or 0)
-                self.recorded_diagnostics = int(values.get(f"messages {ifc.DIAGNOSTICS_TOPIC}", 0) or 0)
+                self.recorded_diagnostics = int(values.get(f"messages {contract.DIAGNOSTICS_TOPIC}", 0) or 0)
 
     def publish_reference(self, value: float) -> None:
         self.ref_pub.publish(ifc.pitch_ref_msg(value))
@@ -493,12 +494,12 @@ class RunnerNode(Node):
         while True:
             missing = []
             for name in controllers:
-                topic = ifc.controller_cmd_topic(name)
+                topic = contract.controller_cmd_topic(name)
                 if self.count_publishers(topic) < 1 or self.count_subscribers(topic) < 3:
                     missing.append(f"{name} controller")
-            if self.count_publishers(ifc.FLAP_CMD_TOPIC) < 1:
+            if self.count_publishers(contract.FLAP_CMD_TOPIC) < 1:
                 missing.append("flap_mux")
-            if self.count_subscribers(ifc.FLAP_APPLIED_TOPIC) < len(controllers) + 1:
+            if self.count_subscribers(contract.FLAP_APPLIED_TOPIC) < len(controllers) + 1:
                 missing.append("recorder")
             if not missing and self.mux_params.services_are_ready():
                 return

@@ -29,7 +29,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from aeroelastic_control import interfaces as ifc
+from aeroelastic_control.core import contract
 from aeroelastic_control.run_rebuild import Grid, RunStates
 
 UNKNOWN = "unknown"
@@ -98,14 +98,14 @@ def diagnostics(messages: list[Any], run: RunStates) -> tuple[list[Diag], int]:
     out: list[Diag] = []
     bad = 0
     for m in messages:
-        if m.topic != ifc.DIAGNOSTICS_TOPIC or not run.belongs(m.log_time_ns):
+        if m.topic != contract.DIAGNOSTICS_TOPIC or not run.belongs(m.log_time_ns):
             continue
         if m.message is None:
             bad += 1
             continue
-        stamp = ifc.stamp_to_ns(m.message.header.stamp)
+        stamp = contract.stamp_to_ns(m.message.header.stamp)
         for status in m.message.status:
-            out.append(Diag(m.log_time_ns, stamp, status.name, status.message, ifc.diagnostic_values(status)))
+            out.append(Diag(m.log_time_ns, stamp, status.name, status.message, contract.diagnostic_values(status)))
     return out, bad
 
 
@@ -118,7 +118,7 @@ def reference(messages: list[Any], diags: list[Diag], grid: Grid, n: int, logs: 
     covered = np.zeros(n + 1, dtype=bool)
     exact = np.zeros(n + 1, dtype=bool)
     msgs = [(m.log_time_ns, float(m.message.data)) for m in messages
-            if m.topic == ifc.PITCH_REF_TOPIC and m.message is not None and run.belongs(m.log_time_ns)
+            if m.topic == contract.PITCH_REF_TOPIC and m.message is not None and run.belongs(m.log_time_ns)
             and math.isfinite(float(m.message.data))]
     late = 0
     if msgs:
@@ -134,7 +134,7 @@ def reference(messages: list[Any], diags: list[Diag], grid: Grid, n: int, logs: 
             if k is not None and k <= n and math.isfinite(value):
                 ref[k], covered[k], exact[k] = value, True, True
     if late and not exact[:late].all():
-        problems.append(f"the first {ifc.PITCH_REF_TOPIC} was received after {late} state samples; its value "
+        problems.append(f"the first {contract.PITCH_REF_TOPIC} was received after {late} state samples; its value "
                         "is assumed before it too (latched value received late)")
     if not covered.all():
         problems.append(f"no pitch reference recorded for {int((~covered).sum())} of {n + 1} state samples (first "
@@ -152,7 +152,7 @@ def _candidates(messages: list[Any], grid: Grid, run: RunStates) -> dict[str, di
         if len(parts) != 4 or parts[1] != "controllers" or parts[3] != "flap_cmd" or m.message is None \
                 or not run.belongs(m.log_time_ns):
             continue
-        d = ifc.flap_from_msg(m.message)
+        d = contract.flap_from_msg(m.message)
         k = grid.step_of(d.stamp_ns) if d.ok else None
         if k is not None:  # the last answer of a stamp: after a reset, the new epoch's comes last
             out.setdefault(parts[2], {})[k] = float(d.value)  # type: ignore[arg-type]
@@ -197,7 +197,7 @@ def active_controller(messages: list[Any], diags: list[Diag], grid: Grid, n: int
     """Active controller per step: the mux's records by stamp, else the String by receive time, refined."""
     active = [UNKNOWN] * n
     msgs = [(m.log_time_ns, str(m.message.data)) for m in messages
-            if m.topic == ifc.ACTIVE_CONTROLLER_TOPIC and m.message is not None and run.belongs(m.log_time_ns)]
+            if m.topic == contract.ACTIVE_CONTROLLER_TOPIC and m.message is not None and run.belongs(m.log_time_ns)]
     msgs.sort(key=lambda r: r[0])
     late = 0
     if msgs and n:
@@ -227,11 +227,11 @@ def active_controller(messages: list[Any], diags: list[Diag], grid: Grid, n: int
             problems.append(f"{moved} controller change(s) received out of step with the states were placed by "
                             "the forwarded commands (the candidate the mux forwarded)")
     if late and not exact[:late].all():
-        problems.append(f"the first {ifc.ACTIVE_CONTROLLER_TOPIC} was received after {late} steps; its "
+        problems.append(f"the first {contract.ACTIVE_CONTROLLER_TOPIC} was received after {late} steps; its "
                         "controller is assumed before it too (latched value received late)")
     if n and UNKNOWN in active:
         problems.append(f"the active controller is unknown for {active.count(UNKNOWN)} of {n} steps (no "
-                        f"{ifc.ACTIVE_CONTROLLER_TOPIC} message and no mux record in /diagnostics)")
+                        f"{contract.ACTIVE_CONTROLLER_TOPIC} message and no mux record in /diagnostics)")
     return active
 
 
@@ -265,7 +265,7 @@ def fallback_events(messages: list[Any], diags: list[Diag], grid: Grid, n: int, 
                                      d.values.get("reason", "")))
         return out
     for m in messages:
-        if m.topic != ifc.ACTIVE_CONTROLLER_TOPIC or m.message is None or not run.belongs(m.log_time_ns):
+        if m.topic != contract.ACTIVE_CONTROLLER_TOPIC or m.message is None or not run.belongs(m.log_time_ns):
             continue
         fm = FALLBACK_RE.match(str(m.message.data))
         if fm:

@@ -27,7 +27,7 @@ from typing import Any, Callable, Iterable
 
 import numpy as np
 
-from aeroelastic_control import interfaces as ifc
+from aeroelastic_control.core import contract
 from aeroelastic_control.core.errors import DataError
 
 MAX_GAP_STEPS = 1000
@@ -115,18 +115,18 @@ def select_states(messages: list[Any], problems: list[str]) -> RunStates:
     valid: list[tuple[tuple[str, int] | None, Sample]] = []
     malformed = 0
     for m in messages:
-        if m.topic != ifc.STATE_TOPIC:
+        if m.topic != contract.STATE_TOPIC:
             continue
-        d = ifc.state_from_msg(m.message) if m.message is not None else None
+        d = contract.state_from_msg(m.message) if m.message is not None else None
         if d is None or not d.ok:
             malformed += 1
             continue
-        valid.append((ifc.parse_sim_frame_id(m.message.header.frame_id), Sample(m.log_time_ns, d.stamp_ns, d.value)))
+        valid.append((contract.parse_sim_frame_id(m.message.header.frame_id), Sample(m.log_time_ns, d.stamp_ns, d.value)))
     if not valid:
-        raise DataError(f"holds no readable {ifc.STATE_TOPIC} message: nothing to analyse")
+        raise DataError(f"holds no readable {contract.STATE_TOPIC} message: nothing to analyse")
     run_id = _majority(ident[0] for ident, _ in valid if ident is not None)
     if run_id is None:  # no simulator frame ids at all: take every state as the run's
-        problems.append(f"no {ifc.STATE_TOPIC} message carries a simulator frame_id (run/epoch): all are taken as "
+        problems.append(f"no {contract.STATE_TOPIC} message carries a simulator frame_id (run/epoch): all are taken as "
                         "one run")
         valid = [(("", 0), s) for _, s in valid]
         run_id = ""
@@ -143,10 +143,10 @@ def select_states(messages: list[Any], problems: list[str]) -> RunStates:
         else:
             run.by_stamp[s.stamp] = s
     if malformed:
-        problems.append(f"{malformed} {ifc.STATE_TOPIC} messages were malformed and ignored")
+        problems.append(f"{malformed} {contract.STATE_TOPIC} messages were malformed and ignored")
     if run.stray:
         who = f"run {run_id!r}" if run_id else "the run"
-        problems.append(f"{run.stray} {ifc.STATE_TOPIC} messages are not {who}'s (another publisher, or a second "
+        problems.append(f"{run.stray} {contract.STATE_TOPIC} messages are not {who}'s (another publisher, or a second "
                         "sample of a step) and were ignored")
     if run.resets:
         problems.append(f"the simulator was reset {run.resets} time(s); the last epoch ({epoch}, "
@@ -202,7 +202,7 @@ def flaps_by_step(messages: list[Any], topic: str, grid: Grid, accept: Callable[
         if not accept(m.message.header.frame_id):
             out.foreign += 1
             continue
-        d = ifc.flap_from_msg(m.message)
+        d = contract.flap_from_msg(m.message)
         if not d.ok:
             out.malformed += 1
             continue
@@ -219,10 +219,10 @@ def sender_filters(messages: list[Any], run: RunStates) -> tuple[Callable[[str],
     frame; a bag whose mux did not stamp its commands keeps them all.
     """
     def applied(frame: str) -> bool:
-        return ifc.parse_sim_frame_id(frame) == (run.run_id, run.epoch)
+        return contract.parse_sim_frame_id(frame) == (run.run_id, run.epoch)
 
-    mux = ifc.mux_frame_id(run.run_id)
-    stamped = any(m.topic == ifc.FLAP_CMD_TOPIC and m.message is not None and m.message.header.frame_id == mux
+    mux = contract.mux_frame_id(run.run_id)
+    stamped = any(m.topic == contract.FLAP_CMD_TOPIC and m.message is not None and m.message.header.frame_id == mux
                   for m in messages)
     return applied, (lambda frame: frame == mux) if stamped else (lambda frame: True)
 

@@ -32,9 +32,9 @@ sys.path.insert(0, str(REPO / "test"))
 
 import conftest  # noqa: E402,F401  (a free ROS domain and localhost discovery, as the tests use)
 
-from aeroelastic_control import interfaces as ifc  # noqa: E402
 from aeroelastic_control.analysis import analyze_bag  # noqa: E402
 from aeroelastic_control.bag import read_bag  # noqa: E402
+from aeroelastic_control.core import contract  # noqa: E402
 from aeroelastic_control.ros_runner import run_ros  # noqa: E402
 
 DEMO = REPO / "config" / "scenarios" / "demo_switch.yaml"
@@ -44,10 +44,10 @@ CONTROLLERS = ("volterra_mpc", "lqr")
 def sim_counters(bag: Path) -> dict[str, str]:
     """Key-values of the simulator's last diagnostics status in the bag."""
     last: dict[str, str] = {}
-    for m in read_bag(bag, topics=[ifc.DIAGNOSTICS_TOPIC]).messages:
+    for m in read_bag(bag, topics=[contract.DIAGNOSTICS_TOPIC]).messages:
         for status in m.message.status:
-            if status.name == ifc.sim_status_name():
-                last = ifc.diagnostic_values(status)
+            if status.name == contract.sim_status_name():
+                last = contract.diagnostic_values(status)
     return last
 
 

@@ -95,6 +95,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from std_srvs.srv import Trigger
 
     from aeroelastic_control import interfaces as ifc
+    from aeroelastic_control.core import contract
     from aeroelastic_control.core.timebase import StepClock
 
     clock = StepClock.from_seconds(args.dt)
@@ -102,7 +103,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     with rclpy.init():
         node = rclpy.create_node("ros_driver")
-        pub = node.create_publisher(JointState, ifc.FLAP_CMD_TOPIC, ifc.COMMAND_QOS)
+        pub = node.create_publisher(JointState, contract.FLAP_CMD_TOPIC, ifc.COMMAND_QOS)
         run = {"remaining": 0, "pending": None, "inject": {}, "answered": 0, "received": 0, "diag": None,
                "answer_stamp": None, "applied_stamp": None, "mux_frame": ""}
 
@@ -128,14 +129,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             run["answered"] += 1
 
         def on_state(msg: JointState) -> None:
-            d = ifc.state_from_msg(msg)
+            d = contract.state_from_msg(msg)
             if not d.ok:
                 out["error"] = f"bad state from the simulator: {d.reason}"
                 return
             out["states"].append([d.stamp_ns, *d.value.tolist()])
             out.setdefault("frames", []).append(msg.header.frame_id)
-            sender = ifc.parse_sim_frame_id(msg.header.frame_id)
-            run["mux_frame"] = ifc.mux_frame_id(sender[0] if sender else "")
+            sender = contract.parse_sim_frame_id(msg.header.frame_id)
+            run["mux_frame"] = contract.mux_frame_id(sender[0] if sender else "")
             run["received"] += 1
             if run["remaining"] > 0:
                 answer(d.stamp_ns, d.value)
@@ -143,19 +144,19 @@ def main(argv: Sequence[str] | None = None) -> int:
                 run["pending"] = (d.stamp_ns, d.value)
 
         def on_applied(msg: JointState) -> None:
-            d = ifc.flap_from_msg(msg)
+            d = contract.flap_from_msg(msg)
             out["applied"].append([d.stamp_ns, d.value])
             out.setdefault("applied_frames", []).append(msg.header.frame_id)
             run["applied_stamp"] = d.stamp_ns
 
         def on_diag(msg: DiagnosticArray) -> None:
-            status = ifc.find_status(msg, ifc.sim_status_name(args.node))
+            status = contract.find_status(msg, contract.sim_status_name(args.node))
             if status is not None:
-                run["diag"] = ifc.diagnostic_values(status)
+                run["diag"] = contract.diagnostic_values(status)
 
-        node.create_subscription(JointState, ifc.STATE_TOPIC, on_state, ifc.STATE_QOS)
-        node.create_subscription(JointState, ifc.FLAP_APPLIED_TOPIC, on_applied, ifc.STATE_QOS)
-        node.create_subscription(DiagnosticArray, ifc.DIAGNOSTICS_TOPIC, on_diag, ifc.DIAGNOSTICS_QOS)
+        node.create_subscription(JointState, contract.STATE_TOPIC, on_state, ifc.STATE_QOS)
+        node.create_subscription(JointState, contract.FLAP_APPLIED_TOPIC, on_applied, ifc.STATE_QOS)
+        node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS_TOPIC, on_diag, ifc.DIAGNOSTICS_QOS)
         set_cli = node.create_client(SetParameters, f"/{args.node}/set_parameters")
         get_cli = node.create_client(GetParameters, f"/{args.node}/get_parameters")
         reset_cli = node.create_client(Trigger, f"/{args.node}/reset")

@@ -13,6 +13,7 @@ from aeroelastic_control import interfaces as ifc
 from aeroelastic_control.analysis import analyze_bag, compare_metrics, plot_run, write_run_to_bag
 from aeroelastic_control.bag import BagWriter
 from aeroelastic_control.cli import main
+from aeroelastic_control.core import contract
 from aeroelastic_control.core.errors import ConfigError, DataError
 from aeroelastic_control.runner import RunResult, run_in_process, segments_of
 from aeroelastic_control.scenario import Scenario
@@ -99,25 +100,25 @@ def test_fallbacks_rejections_and_switch_alignment(tmp_path: Path) -> None:
     """The String/diagnostics conventions: fallback text, cumulative counters, first state at or after a change."""
     n = 10
     with BagWriter(tmp_path / "fb") as bag:
-        bag.write(ifc.ACTIVE_CONTROLLER_TOPIC, ifc.active_controller_msg("volterra_mpc"), log_time_ns=T0)
-        bag.write(ifc.PITCH_REF_TOPIC, ifc.pitch_ref_msg(0.01), log_time_ns=T0)
+        bag.write(contract.ACTIVE_CONTROLLER_TOPIC, ifc.active_controller_msg("volterra_mpc"), log_time_ns=T0)
+        bag.write(contract.PITCH_REF_TOPIC, ifc.pitch_ref_msg(0.01), log_time_ns=T0)
         for k in range(n + 1):
             base = T0 + 100 + k * DT
-            bag.write(ifc.STATE_TOPIC, _state(k, 0.001 * k), log_time_ns=base)
+            bag.write(contract.STATE_TOPIC, _state(k, 0.001 * k), log_time_ns=base)
             if k == n:
                 break
             if k == 4:  # the fallback is received after state 4: it applies from state 5
-                bag.write(ifc.ACTIVE_CONTROLLER_TOPIC,
+                bag.write(contract.ACTIVE_CONTROLLER_TOPIC,
                           ifc.active_controller_msg("lqr (fallback from volterra_mpc: timeout)"), log_time_ns=base + 1)
             if k == 6:  # a reference change received exactly with state 7 applies to state 7
-                bag.write(ifc.PITCH_REF_TOPIC, ifc.pitch_ref_msg(0.02), log_time_ns=base + DT)
-            bag.write(ifc.FLAP_APPLIED_TOPIC, ifc.flap_to_msg(0.01 * k, k * DT), log_time_ns=base + 5)
+                bag.write(contract.PITCH_REF_TOPIC, ifc.pitch_ref_msg(0.02), log_time_ns=base + DT)
+            bag.write(contract.FLAP_APPLIED_TOPIC, ifc.flap_to_msg(0.01 * k, k * DT), log_time_ns=base + 5)
         sim = ifc.diagnostic_status("sim_node: simulator", "running", {"rejected_inputs": 1})
         sim2 = ifc.diagnostic_status("sim_node: simulator", "finished", {"phase": "finished", "rejected_inputs": 3})
         ctrl = ifc.diagnostic_status("controllers/lqr", "ok", {"rejected_inputs": 2, "stamp_ns": 0})
         mux = ifc.diagnostic_status("flap_mux", "lqr", {"fallbacks": 1})
         for i, s in enumerate((sim, ctrl, sim2, mux)):
-            bag.write(ifc.DIAGNOSTICS_TOPIC, ifc.diagnostic_array([s], 0), log_time_ns=T0 + 10 * n * DT + i)
+            bag.write(contract.DIAGNOSTICS_TOPIC, ifc.diagnostic_array([s], 0), log_time_ns=T0 + 10 * n * DT + i)
     r = analyze_bag(tmp_path / "fb")
     assert r.problems == []
     assert r.steps == n and r.status == "completed"
@@ -137,16 +138,16 @@ def test_fallbacks_rejections_and_switch_alignment(tmp_path: Path) -> None:
 def test_mux_records_take_precedence_over_log_time(tmp_path: Path) -> None:
     """A mux status with active_since_ns places a switch exactly, whatever the String's log time says."""
     with BagWriter(tmp_path / "m") as bag:
-        bag.write(ifc.ACTIVE_CONTROLLER_TOPIC, ifc.active_controller_msg("a"), log_time_ns=T0)
+        bag.write(contract.ACTIVE_CONTROLLER_TOPIC, ifc.active_controller_msg("a"), log_time_ns=T0)
         for k in range(7):
-            bag.write(ifc.STATE_TOPIC, _state(k, 0.0), log_time_ns=T0 + 10 + k * DT)
+            bag.write(contract.STATE_TOPIC, _state(k, 0.0), log_time_ns=T0 + 10 + k * DT)
             if k < 6:
-                bag.write(ifc.FLAP_APPLIED_TOPIC, ifc.flap_to_msg(0.0, k * DT), log_time_ns=T0 + 20 + k * DT)
+                bag.write(contract.FLAP_APPLIED_TOPIC, ifc.flap_to_msg(0.0, k * DT), log_time_ns=T0 + 20 + k * DT)
         # raced: the String arrives after state 3 was recorded, but the mux switched at state 3
-        bag.write(ifc.ACTIVE_CONTROLLER_TOPIC, ifc.active_controller_msg("b"), log_time_ns=T0 + 15 + 3 * DT)
+        bag.write(contract.ACTIVE_CONTROLLER_TOPIC, ifc.active_controller_msg("b"), log_time_ns=T0 + 15 + 3 * DT)
         for since, name in ((0, "a"), (3 * DT, "b")):
             s = ifc.diagnostic_status("flap_mux", name, {"active_controller": name, "active_since_ns": since})
-            bag.write(ifc.DIAGNOSTICS_TOPIC, ifc.diagnostic_array([s], since), log_time_ns=T0 + 30 + since)
+            bag.write(contract.DIAGNOSTICS_TOPIC, ifc.diagnostic_array([s], since), log_time_ns=T0 + 30 + since)
     r = analyze_bag(tmp_path / "m")
     assert r.active == ["a"] * 3 + ["b"] * 3
     assert "no pitch reference recorded for 7 of 7" in r.problems[0]  # and 0 rad is used
@@ -172,7 +173,7 @@ def test_truncated_bag_is_analysed_up_to_the_damage(run: RunResult, tmp_path: Pa
 
 def test_no_state_is_a_data_error(tmp_path: Path) -> None:
     with BagWriter(tmp_path / "e") as bag:
-        bag.write(ifc.PITCH_REF_TOPIC, ifc.pitch_ref_msg(0.0), log_time_ns=T0)
+        bag.write(contract.PITCH_REF_TOPIC, ifc.pitch_ref_msg(0.0), log_time_ns=T0)
     with pytest.raises(DataError, match="holds no readable /aeroelastic/state message"):
         analyze_bag(tmp_path / "e")
 
@@ -226,12 +227,12 @@ def test_latched_values_received_late_hold_before_them(tmp_path: Path) -> None:
     """A recorder that matched the latched publishers late still gets the right reference and controller."""
     with BagWriter(tmp_path / "late") as bag:
         for k in range(5):
-            bag.write(ifc.STATE_TOPIC, _state(k, 0.0), log_time_ns=T0 + k * DT)
+            bag.write(contract.STATE_TOPIC, _state(k, 0.0), log_time_ns=T0 + k * DT)
             if k == 2:
-                bag.write(ifc.ACTIVE_CONTROLLER_TOPIC, ifc.active_controller_msg("lqr"), log_time_ns=T0 + k * DT + 1)
-                bag.write(ifc.PITCH_REF_TOPIC, ifc.pitch_ref_msg(0.5), log_time_ns=T0 + k * DT + 1)
+                bag.write(contract.ACTIVE_CONTROLLER_TOPIC, ifc.active_controller_msg("lqr"), log_time_ns=T0 + k * DT + 1)
+                bag.write(contract.PITCH_REF_TOPIC, ifc.pitch_ref_msg(0.5), log_time_ns=T0 + k * DT + 1)
             if k < 4:
-                bag.write(ifc.FLAP_APPLIED_TOPIC, ifc.flap_to_msg(0.0, k * DT), log_time_ns=T0 + k * DT + 2)
+                bag.write(contract.FLAP_APPLIED_TOPIC, ifc.flap_to_msg(0.0, k * DT), log_time_ns=T0 + k * DT + 2)
     r = analyze_bag(tmp_path / "late")
     assert r.active == ["lqr"] * 4
     assert list(r.reference) == [0.5] * 5

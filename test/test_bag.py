@@ -27,6 +27,7 @@ from std_msgs.msg import Float64, String
 
 from aeroelastic_control import interfaces as ifc
 from aeroelastic_control.bag import BagError, BagReader, BagWriter, message_definition, read_bag
+from aeroelastic_control.core import contract
 
 T0 = 1_765_000_000_000_000_000  # a log time (ns since the epoch)
 DT = 10_000_000  # 0.01 s in ns
@@ -35,21 +36,21 @@ DT = 10_000_000  # 0.01 s in ns
 def _expected_messages(n: int = 60) -> list[tuple[str, object, int]]:
     """(topic, message, log_time_ns) of a small synthetic run, every stack topic and type included."""
     out: list[tuple[str, object, int]] = [
-        (ifc.ACTIVE_CONTROLLER_TOPIC, ifc.active_controller_msg("volterra_mpc"), T0),
-        (ifc.PITCH_REF_TOPIC, ifc.pitch_ref_msg(math.radians(1.0)), T0 + 1),
+        (contract.ACTIVE_CONTROLLER_TOPIC, ifc.active_controller_msg("volterra_mpc"), T0),
+        (contract.PITCH_REF_TOPIC, ifc.pitch_ref_msg(math.radians(1.0)), T0 + 1),
     ]
     for k in range(n):
         base = T0 + 1000 + k * DT
         x = [1e-3 * k, math.radians(5.0) - 1e-4 * k, -2e-3 * k, 0.5 + 0.01 * k]
-        out.append((ifc.CLOCK_TOPIC, ifc.clock_msg(k * DT), base))
-        out.append((ifc.STATE_TOPIC, ifc.state_to_msg(x, k * DT), base + 10))
+        out.append((contract.CLOCK_TOPIC, ifc.clock_msg(k * DT), base))
+        out.append((contract.STATE_TOPIC, ifc.state_to_msg(x, k * DT), base + 10))
         status = ifc.diagnostic_status("controllers/lqr", "ok", {"stamp_ns": k * DT, "solve_time_ms": 0.125 + k,
                                                                  "status": "ok", "rejected_inputs": k // 10})
-        out.append((ifc.DIAGNOSTICS_TOPIC, ifc.diagnostic_array([status], k * DT), base + 20))
-        out.append((ifc.FLAP_CMD_TOPIC, ifc.flap_to_msg(-0.01 * k, k * DT), base + 30))
-        out.append((ifc.FLAP_APPLIED_TOPIC, ifc.flap_to_msg(-0.01 * k + 1e-6, k * DT), base + 40))
+        out.append((contract.DIAGNOSTICS_TOPIC, ifc.diagnostic_array([status], k * DT), base + 20))
+        out.append((contract.FLAP_CMD_TOPIC, ifc.flap_to_msg(-0.01 * k, k * DT), base + 30))
+        out.append((contract.FLAP_APPLIED_TOPIC, ifc.flap_to_msg(-0.01 * k + 1e-6, k * DT), base + 40))
         if k == n // 2:
-            out.append((ifc.ACTIVE_CONTROLLER_TOPIC, ifc.active_controller_msg("lqr (fallback from volterra_mpc: "
+            out.append((contract.ACTIVE_CONTROLLER_TOPIC, ifc.active_controller_msg("lqr (fallback from volterra_mpc: "
                                                                              "timeout)"), base + 50))
     return out
 
@@ -63,7 +64,7 @@ def _write(path: Path, msgs: list[tuple[str, object, int]], **options: object) -
 
 def _stamp_ns(msg: object) -> int | None:
     header = getattr(msg, "header", None)
-    return None if header is None else ifc.stamp_to_ns(header.stamp)
+    return None if header is None else contract.stamp_to_ns(header.stamp)
 
 
 def _assert_same_message(actual: object, expected: object) -> None:
@@ -87,10 +88,10 @@ def test_round_trip_with_our_reader(tmp_path: Path) -> None:
         stamp = _stamp_ns(msg)
         assert got.publish_time_ns == (stamp if stamp is not None else log)
         _assert_same_message(got.message, msg)
-    assert bag.topics[ifc.STATE_TOPIC].msgtype == "sensor_msgs/msg/JointState"
-    assert bag.topics[ifc.STATE_TOPIC].count == 60
-    assert bag.topics[ifc.DIAGNOSTICS_TOPIC].msgtype == "diagnostic_msgs/msg/DiagnosticArray"
-    assert bag.topics[ifc.CLOCK_TOPIC].msgtype == "rosgraph_msgs/msg/Clock"
+    assert bag.topics[contract.STATE_TOPIC].msgtype == "sensor_msgs/msg/JointState"
+    assert bag.topics[contract.STATE_TOPIC].count == 60
+    assert bag.topics[contract.DIAGNOSTICS_TOPIC].msgtype == "diagnostic_msgs/msg/DiagnosticArray"
+    assert bag.topics[contract.CLOCK_TOPIC].msgtype == "rosgraph_msgs/msg/Clock"
     # a bare .mcap file reads the same
     bare = read_bag(tmp_path / "run" / "run_0.mcap")
     assert [m.data for m in bare.messages] == [m.data for m in bag.messages]
@@ -113,17 +114,17 @@ def test_rosbags_reads_every_value(tmp_path: Path) -> None:
             own.register(get_types_from_msg(c.msgdef.data, c.msgtype))
             assert c.digest == kilted.hash_rihs01(c.msgtype), c.topic  # topic_type_hash / type_description_hash
             assert c.ext.serialization_format == "cdr"
-        qos = conns[ifc.PITCH_REF_TOPIC].ext.offered_qos_profiles[0]
+        qos = conns[contract.PITCH_REF_TOPIC].ext.offered_qos_profiles[0]
         assert (qos.reliability.name, qos.durability.name, qos.depth) == ("RELIABLE", "TRANSIENT_LOCAL", 1)
-        qos = conns[ifc.STATE_TOPIC].ext.offered_qos_profiles[0]
+        qos = conns[contract.STATE_TOPIC].ext.offered_qos_profiles[0]
         assert (qos.history.name, qos.reliability.name, qos.durability.name, qos.depth) == \
-            ("KEEP_LAST", "RELIABLE", "VOLATILE", ifc.STREAM_DEPTH)
+            ("KEEP_LAST", "RELIABLE", "VOLATILE", contract.STREAM_DEPTH)
         decoded = [(c.topic, t, own.deserialize_cdr(raw, c.msgtype)) for c, t, raw in reader.messages()]
     assert len(decoded) == len(msgs)
     for (topic, log, got), (e_topic, exp, e_log) in zip(decoded, msgs):
         assert (topic, log) == (e_topic, e_log)
         if isinstance(exp, JointState):
-            assert ifc.stamp_to_ns(exp.header.stamp) == got.header.stamp.sec * 10**9 + got.header.stamp.nanosec
+            assert contract.stamp_to_ns(exp.header.stamp) == got.header.stamp.sec * 10**9 + got.header.stamp.nanosec
             assert list(got.name) == list(exp.name)
             assert list(got.position) == list(exp.position)  # bit-exact doubles
             assert list(got.velocity) == list(exp.velocity)
@@ -174,7 +175,7 @@ def test_layout_is_rosbag2_mcap(tmp_path: Path) -> None:
         assert ch.metadata["topic_type_hash"].startswith("RIHS01_")
         profiles = yaml.safe_load(ch.metadata["offered_qos_profiles"])
         assert profiles[0]["reliability"] == "reliable"
-    assert yaml.safe_load(channels[ifc.ACTIVE_CONTROLLER_TOPIC].metadata["offered_qos_profiles"])[0][
+    assert yaml.safe_load(channels[contract.ACTIVE_CONTROLLER_TOPIC].metadata["offered_qos_profiles"])[0][
         "durability"] == "transient_local"
     info = yaml.safe_load((tmp_path / "b" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert info["version"] == 9
@@ -184,10 +185,10 @@ def test_layout_is_rosbag2_mcap(tmp_path: Path) -> None:
     assert info["starting_time"]["nanoseconds_since_epoch"] == T0
     assert info["duration"]["nanoseconds"] == msgs[-1][2] - T0
     counts = {t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]}
-    assert counts[ifc.STATE_TOPIC] == 5 and sum(counts.values()) == len(msgs)
+    assert counts[contract.STATE_TOPIC] == 5 and sum(counts.values()) == len(msgs)
     tm = {t["topic_metadata"]["name"]: t["topic_metadata"] for t in info["topics_with_message_count"]}
-    assert tm[ifc.STATE_TOPIC]["offered_qos_profiles"][0]["depth"] == ifc.STREAM_DEPTH  # a list in version 9
-    assert tm[ifc.STATE_TOPIC]["type_description_hash"] == channels[ifc.STATE_TOPIC].metadata["topic_type_hash"]
+    assert tm[contract.STATE_TOPIC]["offered_qos_profiles"][0]["depth"] == contract.STREAM_DEPTH  # a list in version 9
+    assert tm[contract.STATE_TOPIC]["type_description_hash"] == channels[contract.STATE_TOPIC].metadata["topic_type_hash"]
     assert yaml.safe_load(meta["rosbag2"]["serialized_metadata"]) == info
 
 
@@ -202,13 +203,13 @@ def test_writer_options_and_errors(tmp_path: Path) -> None:
     with pytest.raises(BagError, match="chunk_size must be"):
         BagWriter(tmp_path / "z", chunk_size=0)
     with BagWriter(tmp_path / "w") as bag:
-        bag.write(ifc.PITCH_REF_TOPIC, Float64(data=0.5), log_time_ns=T0)
+        bag.write(contract.PITCH_REF_TOPIC, Float64(data=0.5), log_time_ns=T0)
         with pytest.raises(BagError, match="already recorded as std_msgs/msg/Float64"):
-            bag.add_topic(ifc.PITCH_REF_TOPIC, String)
+            bag.add_topic(contract.PITCH_REF_TOPIC, String)
         with pytest.raises(BagError, match="not registered"):
             bag.write_serialized("/other", b"\x00\x01\x00\x00", log_time_ns=T0)
     with pytest.raises(BagError, match="is closed"):
-        bag.write(ifc.PITCH_REF_TOPIC, Float64(data=0.5))
+        bag.write(contract.PITCH_REF_TOPIC, Float64(data=0.5))
 
 
 def test_chunks_finish_by_size_and_by_age(tmp_path: Path) -> None:
@@ -216,12 +217,12 @@ def test_chunks_finish_by_size_and_by_age(tmp_path: Path) -> None:
 
     with BagWriter(tmp_path / "a", chunk_size=1024, chunk_interval_s=3600) as bag:
         for k in range(100):
-            bag.write(ifc.STATE_TOPIC, ifc.state_to_msg([0.0, 0.1, 0.0, 0.0], k * DT), log_time_ns=T0 + k)
+            bag.write(contract.STATE_TOPIC, ifc.state_to_msg([0.0, 0.1, 0.0, 0.0], k * DT), log_time_ns=T0 + k)
         assert bag.chunks_written >= 8  # ~100 bytes a message
     with BagWriter(tmp_path / "b", chunk_size=1 << 20, chunk_interval_s=0.05) as bag:
-        bag.write(ifc.PITCH_REF_TOPIC, Float64(data=0.0), log_time_ns=T0)
+        bag.write(contract.PITCH_REF_TOPIC, Float64(data=0.0), log_time_ns=T0)
         time.sleep(0.06)
-        bag.write(ifc.PITCH_REF_TOPIC, Float64(data=1.0), log_time_ns=T0 + 1)
+        bag.write(contract.PITCH_REF_TOPIC, Float64(data=1.0), log_time_ns=T0 + 1)
         assert bag.chunks_written == 1  # the second write found the chunk too old and finished it
 
 
@@ -232,8 +233,8 @@ def test_raw_serialized_payload_is_cut_to_its_fields(tmp_path: Path) -> None:
     msg = ifc.state_to_msg([0.0, 0.1, 0.0, 0.0], 7 * DT)
     raw = serialize_message(msg)
     with BagWriter(tmp_path / "r") as bag:
-        bag.add_topic(ifc.STATE_TOPIC, JointState)
-        bag.write_serialized(ifc.STATE_TOPIC, raw, log_time_ns=T0)
+        bag.add_topic(contract.STATE_TOPIC, JointState)
+        bag.write_serialized(contract.STATE_TOPIC, raw, log_time_ns=T0)
     (got,) = read_bag(tmp_path / "r").messages
     assert len(got.data) <= len(raw) and raw.startswith(got.data)
     assert got.publish_time_ns == 7 * DT  # stamp read from the CDR header
@@ -429,16 +430,17 @@ _KILLED_WRITER = textwrap.dedent("""
     import sys, time
     from aeroelastic_control import interfaces as ifc
     from aeroelastic_control.bag import BagWriter
+    from aeroelastic_control.core import contract
 
     bag = BagWriter(sys.argv[1], chunk_size=4096, chunk_interval_s=3600)
     k = 0
     while bag.chunks_written < 3:
-        bag.write(ifc.STATE_TOPIC, ifc.state_to_msg([0.0, k * 1e-3, 0.0, 0.0], k * 10_000_000),
+        bag.write(contract.STATE_TOPIC, ifc.state_to_msg([0.0, k * 1e-3, 0.0, 0.0], k * 10_000_000),
                   log_time_ns=1_000 + k)
         k += 1
     on_disk = k
     for _ in range(5):  # these stay in the open chunk, in memory
-        bag.write(ifc.STATE_TOPIC, ifc.state_to_msg([0.0, k * 1e-3, 0.0, 0.0], k * 10_000_000), log_time_ns=1_000 + k)
+        bag.write(contract.STATE_TOPIC, ifc.state_to_msg([0.0, k * 1e-3, 0.0, 0.0], k * 10_000_000), log_time_ns=1_000 + k)
         k += 1
     print(on_disk, flush=True)
     time.sleep(60)
@@ -461,7 +463,7 @@ def test_writer_killed_with_sigkill_leaves_a_readable_bag(tmp_path: Path) -> Non
     bag = read_bag(tmp_path / "killed")
     assert len(bag.messages) == on_disk  # all three finished chunks; the 5 in memory are the only loss
     for k, m in enumerate(bag.messages):
-        assert ifc.state_from_msg(m.message).value[1] == k * 1e-3
+        assert contract.state_from_msg(m.message).value[1] == k * 1e-3
         assert m.publish_time_ns == k * DT
     assert "metadata.yaml is missing" in bag.problems[0]
     assert any("truncated" in p or "corrupt" in p for p in bag.problems[1:])

@@ -234,6 +234,7 @@ def test_a_refused_atomic_request_changes_nothing_in_the_running_mux(ros_process
     from sensor_msgs.msg import JointState
 
     from aeroelastic_control import interfaces as ifc
+    from aeroelastic_control.core import contract
 
     mux = ros_process("flap_mux", "--ros-args", "-p", "controllers:=[volterra_mpc, lqr]",
                       "-p", "active_controller:=volterra_mpc", "-p", "run_id:=r1", name="flap_mux")
@@ -244,11 +245,11 @@ def test_a_refused_atomic_request_changes_nothing_in_the_running_mux(ros_process
     executor.add_node(node)
     forwarded: dict[int, tuple[float, str]] = {}
     try:
-        state_pub = node.create_publisher(JointState, ifc.STATE_TOPIC, ifc.STATE_QOS)
-        cand = {n: node.create_publisher(JointState, ifc.controller_cmd_topic(n), ifc.COMMAND_QOS)
+        state_pub = node.create_publisher(JointState, contract.STATE_TOPIC, ifc.STATE_QOS)
+        cand = {n: node.create_publisher(JointState, contract.controller_cmd_topic(n), ifc.COMMAND_QOS)
                 for n in ("volterra_mpc", "lqr")}
-        node.create_subscription(JointState, ifc.FLAP_CMD_TOPIC, lambda m: forwarded.__setitem__(
-            ifc.stamp_to_ns(m.header.stamp), (m.position[0], m.header.frame_id)), ifc.COMMAND_QOS)
+        node.create_subscription(JointState, contract.FLAP_CMD_TOPIC, lambda m: forwarded.__setitem__(
+            contract.stamp_to_ns(m.header.stamp), (m.position[0], m.header.frame_id)), ifc.COMMAND_QOS)
         client = node.create_client(SetParametersAtomically, "/flap_mux/set_parameters_atomically")
 
         def spin_until(cond, what, timeout=30.0):
@@ -259,13 +260,13 @@ def test_a_refused_atomic_request_changes_nothing_in_the_running_mux(ros_process
 
         spin_until(lambda: client.service_is_ready() and state_pub.get_subscription_count() >= 1 and
                    all(p.get_subscription_count() >= 1 for p in cand.values()) and
-                   node.count_publishers(ifc.FLAP_CMD_TOPIC) >= 1, "the mux")
+                   node.count_publishers(contract.FLAP_CMD_TOPIC) >= 1, "the mux")
 
         def step(k: int) -> tuple[float, str]:
             stamp = k * 10_000_000
-            state_pub.publish(ifc.state_to_msg([0.0, 0.01, 0.0, 0.0], stamp, ifc.sim_frame_id("r1", 0)))
+            state_pub.publish(ifc.state_to_msg([0.0, 0.01, 0.0, 0.0], stamp, contract.sim_frame_id("r1", 0)))
             for value, name in ((0.1, "volterra_mpc"), (0.2, "lqr")):
-                cand[name].publish(ifc.flap_to_msg(value, stamp, ifc.sim_frame_id("r1", 0)))
+                cand[name].publish(ifc.flap_to_msg(value, stamp, contract.sim_frame_id("r1", 0)))
             spin_until(lambda: stamp in forwarded, f"the answer to state {k}")
             return forwarded[stamp]
 

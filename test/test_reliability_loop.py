@@ -26,6 +26,7 @@ import pytest
 
 from aeroelastic_control import interfaces as ifc
 from aeroelastic_control.bag import read_bag
+from aeroelastic_control.core import contract
 from aeroelastic_control.core.timebase import StepClock
 from aeroelastic_control.runner import run_in_process
 from aeroelastic_control.scenario import load_scenario
@@ -79,17 +80,17 @@ def leftovers(scenario: Path) -> None:
 
 def mux_statuses(bag: Path) -> list[dict[str, str]]:
     out = []
-    for m in read_bag(bag, topics=[ifc.DIAGNOSTICS_TOPIC]).messages:
-        out += [ifc.diagnostic_values(s) for s in m.message.status if s.name == "flap_mux"]
+    for m in read_bag(bag, topics=[contract.DIAGNOSTICS_TOPIC]).messages:
+        out += [contract.diagnostic_values(s) for s in m.message.status if s.name == "flap_mux"]
     return out
 
 
 def last_status(bag: Path, name: str) -> dict[str, str]:
     found = {}
-    for m in read_bag(bag, topics=[ifc.DIAGNOSTICS_TOPIC]).messages:
+    for m in read_bag(bag, topics=[contract.DIAGNOSTICS_TOPIC]).messages:
         for s in m.message.status:
             if s.name == name:
-                found = ifc.diagnostic_values(s)
+                found = contract.diagnostic_values(s)
     return found
 
 
@@ -99,8 +100,8 @@ def sim_states(bag: Path, frame_id: str) -> tuple[list[int], np.ndarray]:
     (A rogue copying the run's frame_id can only repeat a step already taken, or send garbage.)
     """
     steps, xs = [], []
-    for m in read_bag(bag, topics=[ifc.STATE_TOPIC]).messages:
-        d = ifc.state_from_msg(m.message)
+    for m in read_bag(bag, topics=[contract.STATE_TOPIC]).messages:
+        d = contract.state_from_msg(m.message)
         if m.message.header.frame_id == frame_id and d.ok and STEP.step_of(d.stamp_ns) not in steps:
             steps.append(STEP.step_of(d.stamp_ns))
             xs.append(d.value)
@@ -119,12 +120,12 @@ def test_dead_standby_switch_refused_then_dead_active_means_hold_then_zero_flap(
             from diagnostic_msgs.msg import DiagnosticArray
             from sensor_msgs.msg import JointState
 
-            node.create_subscription(JointState, ifc.STATE_TOPIC,
+            node.create_subscription(JointState, contract.STATE_TOPIC,
                                      lambda m: seen.append((STEP.step_of(m.header.stamp), m.header.frame_id)),
                                      ifc.reader_qos(ifc.STATE_QOS))
             node.create_subscription(
-                DiagnosticArray, ifc.DIAGNOSTICS_TOPIC,
-                lambda m: refused.extend(v for v in (ifc.diagnostic_values(s) for s in m.status
+                DiagnosticArray, contract.DIAGNOSTICS_TOPIC,
+                lambda m: refused.extend(v for v in (contract.diagnostic_values(s) for s in m.status
                                                      if s.name == "flap_mux") if v.get("event") == "refused"),
                 ifc.reader_qos(ifc.DIAGNOSTICS_QOS))
             spin_until(executor, lambda: seen and seen[-1][0] >= 150, 120, "state 150", proc)
@@ -160,11 +161,11 @@ def test_dead_standby_switch_refused_then_dead_active_means_hold_then_zero_flap(
     steps, states = sim_states(bag, f"{run_id}/0")
     assert steps == list(range(1001))
     commands = {STEP.step_of(m.message.header.stamp): m.message.position[0]
-                for m in read_bag(bag, topics=[ifc.FLAP_CMD_TOPIC]).messages
-                if m.message.header.frame_id == ifc.mux_frame_id(run_id)}
+                for m in read_bag(bag, topics=[contract.FLAP_CMD_TOPIC]).messages
+                if m.message.header.frame_id == contract.mux_frame_id(run_id)}
     assert sorted(commands) == list(range(1001))
     assert all(commands[k] == 0.0 for k in range(k_safe, 1001))
-    assert last_status(bag, ifc.sim_status_name())["phase"] == "finished"
+    assert last_status(bag, contract.sim_status_name())["phase"] == "finished"
     # Until the MPC died, the MPC was in charge all along: the in-process run without the switch.
     reference = run_in_process(load_scenario(str(scenario), ["switches=[]"]))
     assert np.max(np.abs(states[:501] - reference.states[:501])) <= 1e-9
@@ -182,16 +183,16 @@ def test_rogue_commands_and_stray_states_change_nothing_and_are_counted(tmp_path
         seen: list[tuple[int, str]] = []
         with rogue_peer("rogue") as (node, executor):
             # Joins once the run is going, so that it takes no part in the start-up handshake.
-            cmd_pub = node.create_publisher(JointState, ifc.FLAP_CMD_TOPIC, ifc.COMMAND_QOS)
-            state_pub = node.create_publisher(JointState, ifc.STATE_TOPIC, ifc.STATE_QOS)
+            cmd_pub = node.create_publisher(JointState, contract.FLAP_CMD_TOPIC, ifc.COMMAND_QOS)
+            state_pub = node.create_publisher(JointState, contract.STATE_TOPIC, ifc.STATE_QOS)
 
             def on_state(msg: JointState) -> None:
                 seen.append((STEP.step_of(msg.header.stamp), msg.header.frame_id))
                 # A second writer answering every state with 10 deg, before the mux can.
-                cmd_pub.publish(ifc.flap_to_msg(math.radians(10.0), ifc.stamp_to_ns(msg.header.stamp)))
+                cmd_pub.publish(ifc.flap_to_msg(math.radians(10.0), contract.stamp_to_ns(msg.header.stamp)))
                 sent["commands"] += 1
 
-            node.create_subscription(JointState, ifc.STATE_TOPIC, on_state, ifc.reader_qos(ifc.STATE_QOS))
+            node.create_subscription(JointState, contract.STATE_TOPIC, on_state, ifc.reader_qos(ifc.STATE_QOS))
             # The mux, both controllers, the recorder and the runner read states: wait until they read ours.
             spin_until(executor, lambda: seen and state_pub.get_subscription_count() >= 6, 60, "state readers",
                        proc)
@@ -217,7 +218,7 @@ def test_rogue_commands_and_stray_states_change_nothing_and_are_counted(tmp_path
     reference = run_in_process(load_scenario(str(scenario)))
     assert np.max(np.abs(states - reference.states)) <= 1e-9
     # ... and each rogue message was counted where it was refused.
-    sim = last_status(bag, ifc.sim_status_name())
+    sim = last_status(bag, contract.sim_status_name())
     assert sim["phase"] == "finished" and sim["misses"] == "0" and sim["run_id"] == run_id
     assert int(sim["foreign_commands"]) >= sent["commands"] - 5  # the last ones may come after the end
     assert int(sim["rejected_inputs"]) >= int(sim["foreign_commands"])

@@ -21,6 +21,7 @@ from aeroelastic_control.analysis import analyze_bag, compare_metrics, write_run
 from aeroelastic_control.bag import BagError, BagWriter
 from aeroelastic_control.bag_reader import BagMessage, read_bag
 from aeroelastic_control.cli import main
+from aeroelastic_control.core import contract
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.run_status import HEALTH_KEYS
 from aeroelastic_control.replay import is_stack_topic, parse_remaps, step_order, target_topics
@@ -71,7 +72,7 @@ def _rewrite(src: Path, dst: Path, edit: Callable[[list[BagMessage]], list[tuple
 def _raw(topic: str, msg: object, log: int) -> BagMessage:
     from rclpy.serialization import serialize_message
 
-    stamp = ifc.stamp_to_ns(msg.header.stamp) if hasattr(msg, "header") else log  # type: ignore[attr-defined]
+    stamp = contract.stamp_to_ns(msg.header.stamp) if hasattr(msg, "header") else log  # type: ignore[attr-defined]
     return BagMessage(topic, "", log, stamp, 0, serialize_message(msg))
 
 
@@ -104,15 +105,15 @@ def test_reordered_and_delayed_first_messages_change_nothing(demo: RunResult, de
     rng = random.Random(7)
 
     def edit(msgs: list[BagMessage]) -> list[tuple[BagMessage, int]]:
-        state0 = next(m for m in msgs if m.topic == ifc.STATE_TOPIC and m.publish_time_ns == 0)
+        state0 = next(m for m in msgs if m.topic == contract.STATE_TOPIC and m.publish_time_ns == 0)
         out = []
         for i, m in enumerate(msgs):
             log = m.log_time_ns + (rng.randrange(5 * MS) if i < 300 else 0)
             if m is state0:
                 log = m.log_time_ns + 30 * MS
-            elif m.topic == ifc.FLAP_APPLIED_TOPIC and m.publish_time_ns == 0:
+            elif m.topic == contract.FLAP_APPLIED_TOPIC and m.publish_time_ns == 0:
                 log = state0.log_time_ns - 1_000  # 1 us before the t = 0 state
-            elif m.topic in (ifc.PITCH_REF_TOPIC, ifc.ACTIVE_CONTROLLER_TOPIC) and m.publish_time_ns < T0 + DT:
+            elif m.topic in (contract.PITCH_REF_TOPIC, contract.ACTIVE_CONTROLLER_TOPIC) and m.publish_time_ns < T0 + DT:
                 log = m.log_time_ns + 30 * MS
             out.append((m, log))
         return _in_receive_order(out)
@@ -130,7 +131,7 @@ def test_switch_received_late_is_placed_by_stamps_without_diagnostics(demo: RunR
         out = []
         for i, m in enumerate(msgs):
             log = m.log_time_ns + (rng.randrange(3 * MS) if i < 200 else 0)
-            if m.topic == ifc.ACTIVE_CONTROLLER_TOPIC and m.log_time_ns > T0 + 100 * DT:
+            if m.topic == contract.ACTIVE_CONTROLLER_TOPIC and m.log_time_ns > T0 + 100 * DT:
                 log = m.log_time_ns + 30 * MS
             out.append((m, log))
         return _in_receive_order(out)
@@ -143,9 +144,9 @@ def test_switch_received_late_is_placed_by_stamps_without_diagnostics(demo: RunR
 
 def test_three_message_bag_with_the_flap_received_first(tmp_path: Path) -> None:
     with BagWriter(tmp_path / "three") as bag:
-        bag.write(ifc.FLAP_APPLIED_TOPIC, ifc.flap_to_msg(0.01, 0, "r/0"), log_time_ns=T0 + 9_000)
-        bag.write(ifc.STATE_TOPIC, ifc.state_to_msg([0, 0.02, 0, 0], 0, "r/0"), log_time_ns=T0 + 10_000)
-        bag.write(ifc.STATE_TOPIC, ifc.state_to_msg([0, 0.01, 0, 0], DT, "r/0"), log_time_ns=T0 + DT)
+        bag.write(contract.FLAP_APPLIED_TOPIC, ifc.flap_to_msg(0.01, 0, "r/0"), log_time_ns=T0 + 9_000)
+        bag.write(contract.STATE_TOPIC, ifc.state_to_msg([0, 0.02, 0, 0], 0, "r/0"), log_time_ns=T0 + 10_000)
+        bag.write(contract.STATE_TOPIC, ifc.state_to_msg([0, 0.01, 0, 0], DT, "r/0"), log_time_ns=T0 + DT)
     r = analyze_bag(tmp_path / "three")
     assert r.steps == 1 and list(r.flap) == [0.01]
     assert r.pitch_rmse_deg == pytest.approx(math.degrees(math.sqrt((0.02 ** 2 + 0.01 ** 2) / 2)), rel=1e-12)
@@ -155,17 +156,17 @@ def _small_run(path: Path, n: int = 10, *, diag: Callable[[BagWriter], None] | N
                frame: str = "r/0", final: dict | None = None) -> Path:
     """A bag of n steps; ``final`` = the simulator's last status values (None: no simulator status)."""
     with BagWriter(path) as bag:
-        bag.write(ifc.ACTIVE_CONTROLLER_TOPIC, ifc.active_controller_msg("volterra_mpc"), log_time_ns=T0)
+        bag.write(contract.ACTIVE_CONTROLLER_TOPIC, ifc.active_controller_msg("volterra_mpc"), log_time_ns=T0)
         for k in range(n + 1):
-            bag.write(ifc.STATE_TOPIC, ifc.state_to_msg([0.0, 0.001 * k, 0.0, 0.0], k * DT, frame),
+            bag.write(contract.STATE_TOPIC, ifc.state_to_msg([0.0, 0.001 * k, 0.0, 0.0], k * DT, frame),
                       log_time_ns=T0 + 100 + k * DT)
             if k < n:
-                bag.write(ifc.FLAP_APPLIED_TOPIC, ifc.flap_to_msg(0.0, k * DT, frame), log_time_ns=T0 + 200 + k * DT)
+                bag.write(contract.FLAP_APPLIED_TOPIC, ifc.flap_to_msg(0.0, k * DT, frame), log_time_ns=T0 + 200 + k * DT)
         if diag is not None:
             diag(bag)
         if final is not None:
-            sim = ifc.diagnostic_status(ifc.sim_status_name(), final.get("phase", ""), final)
-            bag.write(ifc.DIAGNOSTICS_TOPIC, ifc.diagnostic_array([sim], 0), log_time_ns=T0 + (n + 5) * DT)
+            sim = ifc.diagnostic_status(contract.sim_status_name(), final.get("phase", ""), final)
+            bag.write(contract.DIAGNOSTICS_TOPIC, ifc.diagnostic_array([sim], 0), log_time_ns=T0 + (n + 5) * DT)
     return path
 
 
@@ -173,12 +174,12 @@ def test_fallback_is_dated_by_the_mux_stamp(tmp_path: Path) -> None:
     """The mux fell back at state 5; its String and its status were received three states later."""
     def diag(bag: BagWriter) -> None:
         late = T0 + 100 + 8 * DT + 1
-        bag.write(ifc.ACTIVE_CONTROLLER_TOPIC,
+        bag.write(contract.ACTIVE_CONTROLLER_TOPIC,
                   ifc.active_controller_msg("lqr (fallback from volterra_mpc: timeout)"), log_time_ns=late)
         s = ifc.diagnostic_status("flap_mux", "fallback", {"event": "fallback", "previous": "volterra_mpc",
                                                            "active_controller": "lqr", "active_since_ns": 5 * DT,
                                                            "reason": "timeout", "fallbacks": 1})
-        bag.write(ifc.DIAGNOSTICS_TOPIC, ifc.diagnostic_array([s], 5 * DT), log_time_ns=late + 1)
+        bag.write(contract.DIAGNOSTICS_TOPIC, ifc.diagnostic_array([s], 5 * DT), log_time_ns=late + 1)
 
     r = analyze_bag(_small_run(tmp_path / "fb", diag=diag, final={"phase": "finished", "steps": 10}))
     assert [e.to_json() for e in r.fallback_events] == [{"t": 0.05, "from": "volterra_mpc", "to": "lqr",
@@ -194,9 +195,9 @@ def test_a_stray_state_at_step_300_is_counted_and_ignored(demo: RunResult, demo_
         out = []
         for m in msgs:
             out.append((m, m.log_time_ns))
-            if m.topic == ifc.STATE_TOPIC and m.publish_time_ns == 300 * DT:
+            if m.topic == contract.STATE_TOPIC and m.publish_time_ns == 300 * DT:
                 for frame in ("intruder/0", ""):
-                    stray = _raw(ifc.STATE_TOPIC, ifc.state_to_msg([0.0, 0.5, 0.0, 0.0], 0, frame), m.log_time_ns)
+                    stray = _raw(contract.STATE_TOPIC, ifc.state_to_msg([0.0, 0.5, 0.0, 0.0], 0, frame), m.log_time_ns)
                     out.append((stray, m.log_time_ns + 1))
         return out
 
@@ -212,16 +213,16 @@ def test_malformed_messages_are_counted_never_used(demo: RunResult, demo_bag: Pa
     def edit(msgs: list[BagMessage]) -> list[tuple[BagMessage, int]]:
         out = []
         for m in msgs:
-            if m.topic == ifc.FLAP_APPLIED_TOPIC and m.publish_time_ns == 7 * DT:
-                nan = _raw(ifc.FLAP_APPLIED_TOPIC, ifc.flap_to_msg(math.nan, 7 * DT, f"{RUN_ID}/0"), m.log_time_ns)
+            if m.topic == contract.FLAP_APPLIED_TOPIC and m.publish_time_ns == 7 * DT:
+                nan = _raw(contract.FLAP_APPLIED_TOPIC, ifc.flap_to_msg(math.nan, 7 * DT, f"{RUN_ID}/0"), m.log_time_ns)
                 out.append((nan, m.log_time_ns - 1))
             out.append((m, m.log_time_ns))
-            if m.topic == ifc.STATE_TOPIC and m.publish_time_ns == 300 * DT:
+            if m.topic == contract.STATE_TOPIC and m.publish_time_ns == 300 * DT:
                 bad = ifc.state_to_msg([0.0, 0.5, 0.0, 0.0], 10**15, f"{RUN_ID}/0")
                 bad.name = ["pitch", "pitch"]
-                out.append((_raw(ifc.STATE_TOPIC, bad, m.log_time_ns), m.log_time_ns + 1))
+                out.append((_raw(contract.STATE_TOPIC, bad, m.log_time_ns), m.log_time_ns + 1))
                 far = ifc.state_to_msg([0.0, 0.5, 0.0, 0.0], 10**15, f"{RUN_ID}/0")
-                out.append((_raw(ifc.STATE_TOPIC, far, m.log_time_ns), m.log_time_ns + 2))
+                out.append((_raw(contract.STATE_TOPIC, far, m.log_time_ns), m.log_time_ns + 2))
         return out
 
     path = _rewrite(demo_bag, tmp_path / "malformed", edit)
@@ -245,7 +246,7 @@ def test_a_reset_is_a_new_epoch_and_the_last_one_is_analysed(demo: RunResult, tm
     def edit(msgs: list[BagMessage]) -> list[tuple[BagMessage, int]]:
         # the mux answered epoch 0's last state (step 300) before the reset
         end = msgs[-1].log_time_ns
-        answer = _raw(ifc.FLAP_CMD_TOPIC, ifc.flap_to_msg(0.1, 300 * DT, ifc.mux_frame_id(RUN_ID)), end)
+        answer = _raw(contract.FLAP_CMD_TOPIC, ifc.flap_to_msg(0.1, 300 * DT, contract.mux_frame_id(RUN_ID)), end)
         return [(m, m.log_time_ns) for m in msgs] + [(answer, end + 1)] + [(m, m.log_time_ns) for m in e1]
 
     path = _rewrite(tmp_path / "e0", tmp_path / "both", edit)
@@ -272,11 +273,11 @@ def test_degraded_run_shows_its_counters(demo_bag: Path, tmp_path: Path, capsys:
         mux = ifc.diagnostic_status("flap_mux", "active: lqr", {"event": "periodic", "held": 7, "zero_flap": 4,
                                                                 "active_controller": "lqr",
                                                                 "active_since_ns": 500 * DT})
-        sim = ifc.diagnostic_status(ifc.sim_status_name(), "finished", {
+        sim = ifc.diagnostic_status(contract.sim_status_name(), "finished", {
             "phase": "finished", "steps": 1000, "misses": 6175, "deadline_misses": 2, "stale": 3})
         return [(m, m.log_time_ns) for m in msgs] + [
-            (_raw(ifc.DIAGNOSTICS_TOPIC, ifc.diagnostic_array([mux], 1000 * DT), end), end + 1),
-            (_raw(ifc.DIAGNOSTICS_TOPIC, ifc.diagnostic_array([sim], 1000 * DT), end), end + 2)]
+            (_raw(contract.DIAGNOSTICS_TOPIC, ifc.diagnostic_array([mux], 1000 * DT), end), end + 1),
+            (_raw(contract.DIAGNOSTICS_TOPIC, ifc.diagnostic_array([sim], 1000 * DT), end), end + 2)]
 
     path = _rewrite(demo_bag, tmp_path / "degraded", edit)
     assert main(["analyze", str(path), "--json"]) == 0
@@ -328,11 +329,11 @@ def test_old_bag_without_the_new_keys_still_analyses(tmp_path: Path) -> None:
     """A bag of before run ids and phases: empty frame_ids, a simulator status saying only 'finished'."""
     with BagWriter(tmp_path / "old") as bag:
         for k in range(6):
-            bag.write(ifc.STATE_TOPIC, ifc.state_to_msg([0.0, 0.01, 0.0, 0.0], k * DT), log_time_ns=T0 + k * DT)
+            bag.write(contract.STATE_TOPIC, ifc.state_to_msg([0.0, 0.01, 0.0, 0.0], k * DT), log_time_ns=T0 + k * DT)
             if k < 5:
-                bag.write(ifc.FLAP_APPLIED_TOPIC, ifc.flap_to_msg(0.0, k * DT), log_time_ns=T0 + k * DT + 5)
+                bag.write(contract.FLAP_APPLIED_TOPIC, ifc.flap_to_msg(0.0, k * DT), log_time_ns=T0 + k * DT + 5)
         sim = ifc.diagnostic_status("sim_node: simulator", "finished", {"steps": 5, "rejected_inputs": 0})
-        bag.write(ifc.DIAGNOSTICS_TOPIC, ifc.diagnostic_array([sim], 0), log_time_ns=T0 + 6 * DT)
+        bag.write(contract.DIAGNOSTICS_TOPIC, ifc.diagnostic_array([sim], 0), log_time_ns=T0 + 6 * DT)
     r = analyze_bag(tmp_path / "old")
     assert (r.steps, r.status, r.stray_states, r.resets) == (5, "completed", 0, 0)
 
@@ -479,8 +480,8 @@ def test_replay_order_follows_the_stamps(demo_bag: Path) -> None:
     raced = [BagMessage(m.topic, m.msgtype, T0 + 10**9 - i if i < 60 else m.log_time_ns, m.publish_time_ns,
                         m.sequence, m.data) for i, m in enumerate(msgs)]
     ordered = [m for _, m in step_order(raced)]
-    stamped = [(m.publish_time_ns, m.topic) for m in ordered if m.topic in (ifc.STATE_TOPIC, ifc.FLAP_APPLIED_TOPIC)]
-    assert stamped == sorted(stamped, key=lambda st: (st[0], st[1] != ifc.STATE_TOPIC))
+    stamped = [(m.publish_time_ns, m.topic) for m in ordered if m.topic in (contract.STATE_TOPIC, contract.FLAP_APPLIED_TOPIC)]
+    assert stamped == sorted(stamped, key=lambda st: (st[0], st[1] != contract.STATE_TOPIC))
     dues = [due for due, _ in step_order(raced)]
     assert dues == sorted(dues)
 
@@ -496,9 +497,9 @@ def test_replay_into_a_domain_with_a_running_simulator(ros_process, tmp_path: Pa
 
     with BagWriter(tmp_path / "old") as bag:
         for k in range(50):
-            bag.write(ifc.STATE_TOPIC, ifc.state_to_msg([0.0, 0.01, 0.0, 0.0], k * DT, "replayed/0"),
+            bag.write(contract.STATE_TOPIC, ifc.state_to_msg([0.0, 0.01, 0.0, 0.0], k * DT, "replayed/0"),
                       log_time_ns=T0 + k * DT)
-            bag.write(ifc.FLAP_APPLIED_TOPIC, ifc.flap_to_msg(0.0, k * DT, "replayed/0"), log_time_ns=T0 + k * DT + 5)
+            bag.write(contract.FLAP_APPLIED_TOPIC, ifc.flap_to_msg(0.0, k * DT, "replayed/0"), log_time_ns=T0 + k * DT + 5)
     sim = ros_process("sim_node", "--ros-args", "-p", "timing:=realtime", "-p", "min_state_subscribers:=1",
                       "-p", "min_command_publishers:=0", "-p", "run_id:=live", name="sim_node")
     live: list[str] = []
@@ -516,9 +517,9 @@ def test_replay_into_a_domain_with_a_running_simulator(ros_process, tmp_path: Pa
             executor.spin_once(timeout_sec=0.02)
 
     try:
-        node.create_subscription(JointState, ifc.STATE_TOPIC, lambda m: live.append(m.header.frame_id),
+        node.create_subscription(JointState, contract.STATE_TOPIC, lambda m: live.append(m.header.frame_id),
                                  ifc.reader_qos(ifc.STATE_QOS))
-        node.create_subscription(JointState, "/replay" + ifc.STATE_TOPIC,
+        node.create_subscription(JointState, "/replay" + contract.STATE_TOPIC,
                                  lambda m: replayed.append(m.header.frame_id), ifc.reader_qos(ifc.STATE_QOS))
         spin_until(lambda: len(live) >= 5, 60, "the live simulator's states")
         refused = subprocess.run(CLI + ["replay", str(tmp_path / "old"), "--prefix", ""], capture_output=True,

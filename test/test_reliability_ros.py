@@ -20,6 +20,7 @@ import pytest
 
 from aeroelastic_control import interfaces as ifc
 from aeroelastic_control.bag import read_bag
+from aeroelastic_control.core import contract
 from aeroelastic_control.core.timebase import StepClock
 from stack_helpers import (CLI, DEMO, ROOT, child_pids, demo_variant, live_pids, log_dirs, peer, pids_with,
                            start_ros_run, wait_for_bag_bytes)
@@ -29,7 +30,7 @@ STEP = StepClock.from_seconds(0.01)
 
 def state_steps(bag: Path) -> list[int]:
     """Steps of the bag's states, in file order."""
-    return [STEP.step_of(m.message.header.stamp) for m in read_bag(bag, topics=[ifc.STATE_TOPIC]).messages]
+    return [STEP.step_of(m.message.header.stamp) for m in read_bag(bag, topics=[contract.STATE_TOPIC]).messages]
 
 
 def wait_until_gone(pids: list[int], timeout: float) -> list[int]:
@@ -123,15 +124,15 @@ def test_states_and_applied_flaps_of_another_run_change_nothing(tmp_path):
     proc = start_ros_run(scenario, bag)
     wait_for_bag_bytes(bag, proc, 20_000)
     with peer("other_simulator") as (node, executor):
-        states = node.create_publisher(JointState, ifc.STATE_TOPIC, ifc.STATE_QOS)
-        applied = node.create_publisher(JointState, ifc.FLAP_APPLIED_TOPIC, ifc.STATE_QOS)
+        states = node.create_publisher(JointState, contract.STATE_TOPIC, ifc.STATE_QOS)
+        applied = node.create_publisher(JointState, contract.FLAP_APPLIED_TOPIC, ifc.STATE_QOS)
         deadline = time.monotonic() + 60.0
         # Every consumer of the run is matched: the controllers, the mux, the recorder and the runner.
         while (states.get_subscription_count() < 5 or applied.get_subscription_count() < 4) and \
                 time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
         # Another run's simulator "at" step 499, just before the switch the demo holds for.
-        frame = ifc.sim_frame_id("0123456789ab", 0)
+        frame = contract.sim_frame_id("0123456789ab", 0)
         states.publish(ifc.state_to_msg([0.0, 0.3, 0.0, 0.0], STEP.ns(499), frame))
         applied.publish(ifc.flap_to_msg(0.2, STEP.ns(499), frame))
         for pub in (states, applied):
@@ -147,7 +148,7 @@ def test_states_and_applied_flaps_of_another_run_change_nothing(tmp_path):
     strip = lambda m: {k: v for k, v in m.items() if k != "solve_time_ms"}  # noqa: E731
     assert compare_metrics(strip(metrics), strip(reference), tol=1e-9) == []
     # Every state the runner's own simulator published carries the run id the runner chose.
-    frames = {m.message.header.frame_id for m in read_bag(bag, topics=[ifc.STATE_TOPIC]).messages}
+    frames = {m.message.header.frame_id for m in read_bag(bag, topics=[contract.STATE_TOPIC]).messages}
     assert f"{metrics['run_id']}/0" in frames and frames <= {f"{metrics['run_id']}/0", frame}
 
 
@@ -240,8 +241,8 @@ def test_nan_answers_on_the_active_controllers_topic_never_reach_the_plant(tmp_p
     seen: list[tuple[int, str]] = []
     with peer("rogue_controller") as (node, executor):
         # Joins once the run is going, so that it takes no part in the start-up handshake.
-        rogue = node.create_publisher(JointState, ifc.controller_cmd_topic("volterra_mpc"), ifc.COMMAND_QOS)
-        node.create_subscription(JointState, ifc.STATE_TOPIC,
+        rogue = node.create_publisher(JointState, contract.controller_cmd_topic("volterra_mpc"), ifc.COMMAND_QOS)
+        node.create_subscription(JointState, contract.STATE_TOPIC,
                                  lambda m: seen.append((STEP.step_of(m.header.stamp), m.header.frame_id)),
                                  ifc.reader_qos(ifc.STATE_QOS))
         deadline = time.monotonic() + 120.0
@@ -264,7 +265,7 @@ def test_nan_answers_on_the_active_controllers_topic_never_reach_the_plant(tmp_p
     assert "non-finite" in metrics["fallback_events"][0]["reason"]
     assert [s["controller"] for s in metrics["segments"]] == ["volterra_mpc", "lqr"]
     assert STEP.time(step) <= metrics["segments"][1]["t_start"] <= STEP.time(first)
-    applied = [m.message.position[0] for m in read_bag(bag, topics=[ifc.FLAP_APPLIED_TOPIC]).messages]
+    applied = [m.message.position[0] for m in read_bag(bag, topics=[contract.FLAP_APPLIED_TOPIC]).messages]
     assert len(applied) == 1200 and all(math.isfinite(b) for b in applied)
 
 

@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 import yaml
 
-from aeroelastic_control import interfaces as ifc
 from aeroelastic_control.analysis import analyze_bag, compare_metrics
 from aeroelastic_control.bag import read_bag
+from aeroelastic_control.core import contract
 from aeroelastic_control.core.run_status import HEALTH_KEYS
 from aeroelastic_control.core.timebase import StepClock
 from aeroelastic_control.runner import run_in_process
@@ -57,8 +57,8 @@ def test_demo_through_ros_equals_the_in_process_run(demo_run):
     assert out["status"] == "completed" and out["diverged_at_s"] is None and out["warnings"] == []
     assert {k: out[k] for k in HEALTH_KEYS[2:]} == dict.fromkeys(HEALTH_KEYS[2:], 0)
     # One run id for the whole run, the one the runner chose and gave every node.
-    frames = {m.message.header.frame_id for m in read_bag(bag, topics=[ifc.STATE_TOPIC]).messages}
-    assert len(out["run_id"]) == 12 and frames == {ifc.sim_frame_id(out["run_id"], 0)}
+    frames = {m.message.header.frame_id for m in read_bag(bag, topics=[contract.STATE_TOPIC]).messages}
+    assert len(out["run_id"]) == 12 and frames == {contract.sim_frame_id(out["run_id"], 0)}
     # `analyze` on the bag, as a user would run it afterwards, gives the same.
     proc = subprocess.run(CLI + ["analyze", str(bag), "--json"], capture_output=True, text=True, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr
@@ -71,9 +71,9 @@ def test_demo_switch_happens_at_the_scheduled_step(demo_run):
     assert segments == [("volterra_mpc", 0.0, 5.0), ("lqr", 5.0, 10.0)]
     # The mux's own record of the switch: the first state the LQR answered is t = 5.0 s.
     changes = []
-    for m in read_bag(bag, topics=[ifc.DIAGNOSTICS_TOPIC]).messages:
+    for m in read_bag(bag, topics=[contract.DIAGNOSTICS_TOPIC]).messages:
         for status in m.message.status:
-            values = ifc.diagnostic_values(status)
+            values = contract.diagnostic_values(status)
             if status.name == "flap_mux" and values.get("event") == "switch":
                 changes.append((values["previous"], values["active_controller"], int(values["active_since_ns"])))
     assert changes == [("volterra_mpc", "lqr", 5_000_000_000)]
@@ -92,18 +92,18 @@ def test_bag_holds_every_sample_of_the_run(demo_run):
         by_topic.setdefault(m.topic, []).append(m)
     clock = StepClock.from_seconds(0.01)
     steps = lambda topic: [clock.step_of(m.message.header.stamp) for m in by_topic[topic]]  # noqa: E731
-    assert steps(ifc.STATE_TOPIC) == list(range(1001))
+    assert steps(contract.STATE_TOPIC) == list(range(1001))
     # Every state is answered, the final one too (its answer is never applied: the run is over).
-    assert steps(ifc.FLAP_CMD_TOPIC) == list(range(1001))
-    assert steps(ifc.FLAP_APPLIED_TOPIC) == list(range(1000))
+    assert steps(contract.FLAP_CMD_TOPIC) == list(range(1001))
+    assert steps(contract.FLAP_APPLIED_TOPIC) == list(range(1000))
     # Hot standby: both controllers answered every state.
     for name in ("volterra_mpc", "lqr"):
-        assert steps(ifc.controller_cmd_topic(name)) == list(range(1001)), name
-    assert len(by_topic[ifc.CLOCK_TOPIC]) >= 1001
+        assert steps(contract.controller_cmd_topic(name)) == list(range(1001)), name
+    assert len(by_topic[contract.CLOCK_TOPIC]) >= 1001
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert meta["version"] == 9 and meta["storage_identifier"] == "mcap"
     counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
-    assert counts[ifc.STATE_TOPIC] == 1001 and counts[ifc.FLAP_CMD_TOPIC] == 1001
+    assert counts[contract.STATE_TOPIC] == 1001 and counts[contract.FLAP_CMD_TOPIC] == 1001
 
 
 def test_bag_opens_with_rosbags_and_decodes_to_the_recorded_values(demo_run):
@@ -111,17 +111,17 @@ def test_bag_opens_with_rosbags_and_decodes_to_the_recorded_values(demo_run):
     from rosbags.typesys import Stores, get_typestore, get_types_from_msg
 
     bag, _, _ = demo_run
-    ours = [m for m in read_bag(bag, topics=[ifc.STATE_TOPIC]).messages]
+    ours = [m for m in read_bag(bag, topics=[contract.STATE_TOPIC]).messages]
     store = get_typestore(Stores.EMPTY)
     with Reader(bag) as reader:
         # Types only from the schemas stored in the bag: the bag is self-describing.
         for conn in reader.connections:
             store.register(get_types_from_msg(conn.msgdef.data, conn.msgtype))
-        conns = [c for c in reader.connections if c.topic == ifc.STATE_TOPIC]
+        conns = [c for c in reader.connections if c.topic == contract.STATE_TOPIC]
         theirs = [store.deserialize_cdr(raw, conn.msgtype) for conn, _, raw in reader.messages(connections=conns)]
         topics = {c.topic for c in reader.connections}
-    assert {ifc.STATE_TOPIC, ifc.FLAP_CMD_TOPIC, ifc.FLAP_APPLIED_TOPIC, ifc.PITCH_REF_TOPIC,
-            ifc.ACTIVE_CONTROLLER_TOPIC, ifc.CLOCK_TOPIC, ifc.DIAGNOSTICS_TOPIC} <= topics
+    assert {contract.STATE_TOPIC, contract.FLAP_CMD_TOPIC, contract.FLAP_APPLIED_TOPIC, contract.PITCH_REF_TOPIC,
+            contract.ACTIVE_CONTROLLER_TOPIC, contract.CLOCK_TOPIC, contract.DIAGNOSTICS_TOPIC} <= topics
     assert len(theirs) == len(ours) == 1001
     run = run_in_process(load_scenario(str(DEMO)))
     for k, (a, b) in enumerate(zip(ours, theirs)):
@@ -157,14 +157,14 @@ def test_killing_the_active_controller_falls_back_and_the_run_completes(tmp_path
         return {clock.step_of(m.message.header.stamp): m.message.position[0] for m in data.messages
                 if m.topic == topic}
 
-    commands, lqr = by_step(ifc.FLAP_CMD_TOPIC), by_step(ifc.controller_cmd_topic("lqr"))
+    commands, lqr = by_step(contract.FLAP_CMD_TOPIC), by_step(contract.controller_cmd_topic("lqr"))
     # The run went on: every state was answered, from the fallback on by the LQR.
     assert sorted(commands) == list(range(2001))
     switch_step = round(out["segments"][1]["t_start"] / 0.01)
     assert all(commands[k] == lqr[k] for k in range(switch_step, 2001))
     # Within the mux's watchdog (0.25 s): the simulator's own lockstep timeout (1 s) never fired.
-    sim = [ifc.diagnostic_values(st) for m in data.messages if m.topic == ifc.DIAGNOSTICS_TOPIC
-           for st in m.message.status if st.name == ifc.sim_status_name()]
+    sim = [contract.diagnostic_values(st) for m in data.messages if m.topic == contract.DIAGNOSTICS_TOPIC
+           for st in m.message.status if st.name == contract.sim_status_name()]
     assert sim and sim[-1]["misses"] == "0" and sim[-1]["phase"] == "finished"
     run = analyze_bag(bag)
     assert np.abs(np.degrees(run.states[-100:, 1]) - 1.0).max() < 0.05
@@ -194,7 +194,7 @@ def test_recorder_killed_mid_run_leaves_a_bag_readable_to_its_last_chunk(tmp_pat
     data = read_bag(bag)
     assert any("metadata.yaml is missing" in p for p in data.problems), data.problems
     assert any("truncated" in p and "kept the" in p for p in data.problems), data.problems
-    states = [m for m in data.messages if m.topic == ifc.STATE_TOPIC]
+    states = [m for m in data.messages if m.topic == contract.STATE_TOPIC]
     clock = StepClock.from_seconds(0.01)
     steps = [clock.step_of(m.message.header.stamp) for m in states]
     assert len(steps) > 100 and steps == list(range(len(steps)))  # a gap-free prefix of the run

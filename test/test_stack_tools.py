@@ -17,6 +17,7 @@ import yaml
 
 from aeroelastic_control import interfaces as ifc
 from aeroelastic_control.bag import read_bag
+from aeroelastic_control.core import contract
 from aeroelastic_control.core.controller import ControllerContext
 from aeroelastic_control.core.timebase import StepClock
 from aeroelastic_sim.model import AeroelasticPlant
@@ -95,18 +96,18 @@ def test_lqr_node_from_its_parameter_file_answers_as_the_core_and_validates_chan
     answers: dict[int, float] = {}
     diags: list[dict] = []
     with peer() as (node, executor):
-        state_pub = node.create_publisher(JointState, ifc.STATE_TOPIC, ifc.STATE_QOS)
-        applied_pub = node.create_publisher(JointState, ifc.FLAP_APPLIED_TOPIC, ifc.STATE_QOS)
-        ref_pub = node.create_publisher(Float64, ifc.PITCH_REF_TOPIC, ifc.LATCHED_QOS)
-        node.create_subscription(JointState, ifc.controller_cmd_topic("lqr"),
-                                 lambda m: answers.__setitem__(ifc.flap_from_msg(m).stamp_ns, m.position[0]),
+        state_pub = node.create_publisher(JointState, contract.STATE_TOPIC, ifc.STATE_QOS)
+        applied_pub = node.create_publisher(JointState, contract.FLAP_APPLIED_TOPIC, ifc.STATE_QOS)
+        ref_pub = node.create_publisher(Float64, contract.PITCH_REF_TOPIC, ifc.LATCHED_QOS)
+        node.create_subscription(JointState, contract.controller_cmd_topic("lqr"),
+                                 lambda m: answers.__setitem__(contract.flap_from_msg(m).stamp_ns, m.position[0]),
                                  ifc.COMMAND_QOS)
-        node.create_subscription(DiagnosticArray, ifc.DIAGNOSTICS_TOPIC,
-                                 lambda m: diags.extend(ifc.diagnostic_values(s) for s in m.status
+        node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS_TOPIC,
+                                 lambda m: diags.extend(contract.diagnostic_values(s) for s in m.status
                                                         if s.name == "controllers/lqr"), ifc.DIAGNOSTICS_QOS)
         ref_pub.publish(ifc.pitch_ref_msg(ref))
         spin_until(executor, lambda: state_pub.get_subscription_count() >= 1 and
-                   node.count_publishers(ifc.controller_cmd_topic("lqr")) >= 1, 30, "lqr_node")
+                   node.count_publishers(contract.controller_cmd_topic("lqr")) >= 1, 30, "lqr_node")
         ref_pub.wait_for_all_acked(__import__("rclpy").duration.Duration(seconds=5))
         time.sleep(0.2)  # the latched reference reaches the node's callback before the state
         state_pub.publish(ifc.state_to_msg(x0, 0))
@@ -183,9 +184,9 @@ def test_record_cli_records_a_live_stack_and_sigint_closes_the_bag(ros_process, 
     data = read_bag(bag)
     assert data.problems == []
     clock = StepClock.from_seconds(0.01)
-    states = [clock.step_of(m.message.header.stamp) for m in data.messages if m.topic == ifc.STATE_TOPIC]
+    states = [clock.step_of(m.message.header.stamp) for m in data.messages if m.topic == contract.STATE_TOPIC]
     assert states == list(range(101))
-    applied = [m for m in data.messages if m.topic == ifc.FLAP_APPLIED_TOPIC]
+    applied = [m for m in data.messages if m.topic == contract.FLAP_APPLIED_TOPIC]
     assert len(applied) == 100
 
 
@@ -200,20 +201,20 @@ def test_replay_runs_a_controller_node_against_a_recorded_state_stream(demo_run,
     bag, _, _ = demo_run
     ros_process("lqr_node", "--ros-args", "-p", f"scenario:={DEMO}", "-p", "scenario_controller:=lqr",
                 "-p", "controller_name:=lqr_replay", "-r", "__node:=lqr_replay", name="lqr_replay")
-    recorded = {ifc.flap_from_msg(m.message).stamp_ns: m.message.position[0]
-                for m in read_bag(bag, topics=[ifc.controller_cmd_topic("lqr")]).messages}
+    recorded = {contract.flap_from_msg(m.message).stamp_ns: m.message.position[0]
+                for m in read_bag(bag, topics=[contract.controller_cmd_topic("lqr")]).messages}
     answers: dict[int, float] = {}
     clocks: list[int] = []
     with peer() as (node, executor):
-        node.create_subscription(JointState, ifc.controller_cmd_topic("lqr_replay"),
-                                 lambda m: answers.__setitem__(ifc.flap_from_msg(m).stamp_ns, m.position[0]),
+        node.create_subscription(JointState, contract.controller_cmd_topic("lqr_replay"),
+                                 lambda m: answers.__setitem__(contract.flap_from_msg(m).stamp_ns, m.position[0]),
                                  ifc.reader_qos(ifc.COMMAND_QOS))
-        node.create_subscription(Clock, ifc.CLOCK_TOPIC, lambda m: clocks.append(ifc.stamp_to_ns(m.clock)),
+        node.create_subscription(Clock, contract.CLOCK_TOPIC, lambda m: clocks.append(contract.stamp_to_ns(m.clock)),
                                  ifc.reader_qos(ifc.CLOCK_QOS))
-        spin_until(executor, lambda: node.count_publishers(ifc.controller_cmd_topic("lqr_replay")) >= 1 and
-                   node.count_subscribers(ifc.STATE_TOPIC) >= 1, 30, "lqr_replay")
+        spin_until(executor, lambda: node.count_publishers(contract.controller_cmd_topic("lqr_replay")) >= 1 and
+                   node.count_subscribers(contract.STATE_TOPIC) >= 1, 30, "lqr_replay")
         replay = subprocess.Popen(CLI + ["replay", str(bag), "--rate", "4", "--prefix", "", "--topics",
-                                         ifc.STATE_TOPIC, ifc.FLAP_APPLIED_TOPIC, ifc.PITCH_REF_TOPIC],
+                                         contract.STATE_TOPIC, contract.FLAP_APPLIED_TOPIC, contract.PITCH_REF_TOPIC],
                                   cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         spin_until(executor, lambda: replay.poll() is not None and len(answers) >= 1001 and len(clocks) >= 1001,
                    120, "the replay")

@@ -1,9 +1,14 @@
 """The ``main()`` every node of the stack shares: start, spin, shut down cleanly.
 
-A bad parameter at start-up (:class:`ConfigError`) prints one line naming it
-and returns 2, without a traceback; Ctrl-C (SIGINT) and SIGTERM end the spin
-quietly, ``on_exit`` runs (the recorder closes its bag there), and the node
-and the context are destroyed.
+The standard shape of a ROS 2 node's entry point: ``rclpy.init(args=args)``,
+build the node, spin, end quietly on Ctrl-C (SIGINT) and SIGTERM
+(``KeyboardInterrupt``, ``ExternalShutdownException``), destroy the node,
+``rclpy.try_shutdown()``. A bad parameter at start-up (:class:`ConfigError`
+from the node's constructor) prints one line naming it and returns 2, without
+a traceback; so do arguments rcl refuses (``rclpy.init`` fails before any
+node exists, e.g. ``-p initial_state:=[0, 0.1]`` mixes an integer and a
+double). ``on_exit`` runs before the node is destroyed (the recorder closes
+its bag there).
 """
 
 from __future__ import annotations
@@ -14,6 +19,7 @@ from typing import Callable, Sequence, TypeVar
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.task import Future
 
 from aeroelastic_control.core.errors import ConfigError
 
@@ -21,17 +27,45 @@ N = TypeVar("N", bound=Node)
 
 
 def spin_node(make_node: Callable[[], N], name: str, args: Sequence[str] | None = None, *,
-              on_exit: Callable[[N], None] | None = None) -> int:
-    """Run the node built by ``make_node`` until shutdown; returns the process exit code."""
-    rclpy.init(args=args)
+              on_exit: Callable[[N], None] | None = None, until: Callable[[N], Future] | None = None,
+              exit_code: Callable[[N], int] | None = None) -> int:
+    """Run the node built by ``make_node`` until shutdown; returns the process exit code.
+
+    Parameters
+    ----------
+    make_node:
+        Builds the node (after ``rclpy.init``); a :class:`ConfigError` it raises is a user mistake.
+    name:
+        The node's name, which starts every error line.
+    args:
+        Command-line arguments (default ``sys.argv``).
+    on_exit:
+        Called with the node before it is destroyed, however the spin ended.
+    until:
+        The node's future whose completion ends the spin (e.g. a run that is over); None spins until
+        shutdown.
+    exit_code:
+        The exit code once the spin ended normally (default 0); a shutdown by signal is 0.
+    """
+    try:
+        rclpy.init(args=args)
+    except RuntimeError as exc:  # rcl refused the arguments; no node exists yet
+        print(f"{name}: error: {str(exc).splitlines()[0]}", file=sys.stderr)
+        return 2
     node: N | None = None
+    code = 0
     try:
         try:
             node = make_node()
         except ConfigError as exc:
             print(f"{name}: error: {exc}", file=sys.stderr)
             return 2
-        rclpy.spin(node)
+        if until is None:
+            rclpy.spin(node)
+        else:
+            rclpy.spin_until_future_complete(node, until(node))
+        if exit_code is not None:
+            code = exit_code(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -40,4 +74,4 @@ def spin_node(make_node: Callable[[], N], name: str, args: Sequence[str] | None 
                 on_exit(node)
             node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return code

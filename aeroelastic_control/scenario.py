@@ -41,6 +41,7 @@ from aeroelastic_control.core.errors import ConfigError, short_repr
 from aeroelastic_control.core.run_status import DEFAULT_PITCH_STOP_DEG
 from aeroelastic_control.core.validation import boolean, check_keys, choice, number, sequence
 from aeroelastic_sim.model import AeroelasticPlant, PlantParameters
+from aeroelastic_sim.stepper import TIMING_MODES
 
 #: Controller types: type name -> "module:factory". Factories are imported
 #: lazily so that a scenario only pays for the controllers it uses.
@@ -50,7 +51,6 @@ CONTROLLER_TYPES: dict[str, str] = {
     "volterra_mpc": "volterra_mpc.controller:from_options",
 }
 
-TIMING_MODES = ("lockstep", "realtime")
 MAX_STEPS = 10_000_000
 """Most steps a run may have (``duration / plant.dt``): an in-process run keeps every sample in memory."""
 MAX_SCENARIO_BYTES = 16 * 1024 * 1024

@@ -17,11 +17,12 @@ from typing import Any, Mapping, Sequence
 from aeroelastic_control.core.actuator import ActuatorLimits
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.run_status import DEFAULT_PITCH_STOP_DEG
-from aeroelastic_control.core.timebase import seconds_to_ns, StepClock
+from aeroelastic_control.core.timebase import StepClock, seconds_to_ns
+from aeroelastic_control.scenario import load_scenario
 from aeroelastic_sim.integrator import Simulator, as_state
 from aeroelastic_sim.model import AeroelasticPlant, PlantParameters, check_airspeed
+from aeroelastic_sim.stepper import TIMING_MODES, PeerCounts, StepperSettings
 
-TIMING_MODES = ("lockstep", "realtime")
 _RUN_ID = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
 
 
@@ -212,6 +213,18 @@ class SimNodeConfig:
                    hold_timeout_s=check_timeout(v["hold_timeout_s"], "hold_timeout_s"),
                    run_id=run_id or new_run_id())
 
+    def stepper_settings(self) -> StepperSettings:
+        """How the node steps (:class:`~aeroelastic_sim.stepper.Stepper`)."""
+        peers = PeerCounts(state_subscribers=self.min_state_subscribers,
+                           command_publishers=self.min_command_publishers,
+                           applied_subscribers=self.min_applied_subscribers,
+                           clock_subscribers=self.min_clock_subscribers)
+        return StepperSettings(clock=self.clock, run_id=self.run_id, timing=self.timing,
+                               lockstep_timeout_s=self.lockstep_timeout_s, n_steps=self.n_steps,
+                               hold_at_steps=self.hold_at_steps, hold_timeout_s=self.hold_timeout_s,
+                               min_peers=peers, start_timeout_s=self.start_timeout_s,
+                               diagnostics_period_s=self.diagnostics_period_s)
+
     def make_simulator(self) -> Simulator:
         """The in-process simulator this node wraps (same plant, step, limits, initial state)."""
         params = self.plant_params or PlantParameters()
@@ -273,9 +286,6 @@ def _plant_values(v: Mapping[str, Any]) -> dict[str, Any]:
 
 def _from_scenario(values: dict[str, Any]) -> tuple[dict[str, Any], PlantParameters]:
     """Parameter values with those of :data:`SCENARIO_REPLACES` taken from the scenario file."""
-    # Imported here: the scenario module is only needed when a scenario is given.
-    from aeroelastic_control.scenario import load_scenario
-
     overrides = values["scenario_overrides"]
     if isinstance(overrides, str) or not isinstance(overrides, Sequence) or \
             any(not isinstance(o, str) for o in overrides):

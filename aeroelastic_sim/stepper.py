@@ -1,17 +1,48 @@
-"""Pure parts of ``sim_node``'s stepping: which flap commands it takes, and what it counts.
+"""The simulator's stepping as a plain state machine: start-up, lockstep, realtime, holds, resets. No ROS here.
 
-The simulator applies commands from the flap mux only: a command is the
-mux's when its header's frame_id is ``"<run_id>/flap_mux"`` for this run's
-id (what :func:`aeroelastic_control.interfaces.mux_frame_id` gives; the node
-passes that text in). Anything else on ``/aeroelastic/flap_cmd`` (a second
-writer, a replayed bag, a test tool) is rejected and counted, and never ends
-the lockstep wait for the current step. No ROS here.
+``sim_node`` is a thin adapter around :class:`Stepper`: each ROS callback
+becomes one event (peers matched, a flap command decoded with its frame_id,
+a timer that fired, a service call, a parameter change), given the wall
+time, and the node carries out, in order, the actions the event returns:
+publish a state or an applied flap (:class:`PublishState`,
+:class:`PublishApplied`), (re)start or stop one of its timers
+(:class:`StartTimer`, :class:`StopTimer`), log a line (:class:`Log`), end
+the run (:class:`Finish`). Everything the node reports on /diagnostics comes
+from :meth:`Stepper.status`.
+
+Phases (:class:`Phase`)::
+
+    waiting --peers matched (or start timeout)--> running
+    running --step k-1 taken, k in hold_at_steps (lockstep)--> holding --resume--> running
+    holding --hold_timeout_s without resume--> failed
+    running --the run's last step--> finished
+    running --a state beyond pitch_stop_deg or not finite--> diverged
+    any phase but waiting --reset--> running, in a new epoch
+
+Which flap commands count: the simulator applies commands from the flap mux
+only, recognised by the header's frame_id ``"<run_id>/flap_mux"`` for this
+run's id (:attr:`StepperSettings.mux_frame_id`).
+Anything else on ``/aeroelastic/flap_cmd`` (a second writer, a replayed bag,
+a test tool) is rejected and counted, and never ends the lockstep wait for
+the current step (:func:`classify_command`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field, replace
+from enum import Enum
+from typing import Any, Union
 
+from aeroelastic_control.core import contract
+from aeroelastic_control.core.timebase import StepClock
+from aeroelastic_sim.integrator import Simulator
+
+TIMING_MODES = ("lockstep", "realtime")
+KEY_FOREIGN_COMMANDS = "foreign_commands"
+"""Diagnostics key: of the rejected commands, those not from this run's mux (read by no analysis)."""
+
+# --------------------------------------------------------------------------- command verdicts
 FOREIGN = "foreign"
 """Not from this run's mux: rejected, counted in ``rejected_inputs`` and ``foreign_commands``."""
 MALFORMED = "malformed"
@@ -83,5 +114,413 @@ class SimCounters:
         elif verdict == STALE:
             self.stale += 1
 
-    def as_dict(self) -> dict[str, int]:
-        return dict(self.__dict__)
+
+
+# --------------------------------------------------------------------------- phases, timers, actions
+class Phase(Enum):
+    """Where the run is; the value is what /diagnostics says (key ``phase``)."""
+
+    WAITING = contract.PHASE_WAITING
+    """Not started: waiting until the peers are matched."""
+    RUNNING = contract.PHASE_RUNNING
+    HOLDING = contract.PHASE_HOLDING
+    """Lockstep: step k-1 taken, state k not published until ``resume``."""
+    FINISHED = contract.PHASE_FINISHED
+    DIVERGED = contract.PHASE_DIVERGED
+    FAILED = contract.PHASE_FAILED
+    """A hold outlasted ``hold_timeout_s`` (the runner that should resume it is gone)."""
+
+    @property
+    def over(self) -> bool:
+        """True for the phases that end a run (finished, diverged, failed)."""
+        return self in (Phase.FINISHED, Phase.DIVERGED, Phase.FAILED)
+
+
+class Timer(Enum):
+    """The adapter's wall-clock timers; each one's expiry is one event of :class:`Stepper`."""
+
+    PEER_POLL = "peer_poll"
+    """Polls the matched peers (:meth:`Stepper.on_peers`) until the run starts."""
+    STEP_TIMEOUT = "step_timeout"
+    """Lockstep: no answer within ``lockstep_timeout_s`` of the state (:meth:`Stepper.on_timeout`)."""
+    TICK = "tick"
+    """Realtime: one step per ``dt`` of wall time (:meth:`Stepper.on_tick`)."""
+    HOLD_TIMEOUT = "hold_timeout"
+    """A hold without ``resume`` (:meth:`Stepper.on_hold_timeout`)."""
+    DIAGNOSTICS = "diagnostics"
+    """Periodic /diagnostics (the adapter publishes :meth:`Stepper.status`)."""
+
+
+@dataclass(frozen=True)
+class PublishState:
+    """Publish /clock at ``stamp_ns``, then state ``step`` with ``frame_id`` (``"<run_id>/<epoch>"``)."""
+
+    step: int
+    stamp_ns: int
+    state: tuple[float, float, float, float]
+    """SI state [h, alpha, hdot, alphadot]."""
+    frame_id: str
+
+
+@dataclass(frozen=True)
+class PublishApplied:
+    """Publish the flap held over step ``step`` (stamp of that step), rad."""
+
+    step: int
+    stamp_ns: int
+    flap: float
+    frame_id: str
+
+
+@dataclass(frozen=True)
+class StartTimer:
+    """(Re)start ``timer`` from now with ``period_s`` of wall time."""
+
+    timer: Timer
+    period_s: float
+
+
+@dataclass(frozen=True)
+class StopTimer:
+    timer: Timer
+
+
+@dataclass(frozen=True)
+class Log:
+    """One log line; ``level`` is ``info``, ``warning`` or ``error``."""
+
+    level: str
+    text: str
+
+
+@dataclass(frozen=True)
+class Finish:
+    """The run is over with ``phase``: publish the final diagnostics (and exit, with ``exit_on_finish``)."""
+
+    phase: Phase
+
+
+Action = Union[PublishState, PublishApplied, StartTimer, StopTimer, Log, Finish]
+
+
+@dataclass(frozen=True)
+class Reply:
+    """Answer to a service call (reset, resume) and what to do."""
+
+    success: bool
+    message: str
+    actions: list[Action]
+
+
+@dataclass(frozen=True)
+class Status:
+    """What the simulator reports on /diagnostics."""
+
+    level: bytes
+    """:data:`contract.OK`, :data:`contract.WARN` or :data:`contract.ERROR`."""
+    message: str
+    values: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class PeerCounts:
+    """Endpoints matched with the simulator's own (or the least it waits for)."""
+
+    state_subscribers: int = 1
+    command_publishers: int = 1
+    applied_subscribers: int = 0
+    clock_subscribers: int = 0
+
+    def covers(self, needed: "PeerCounts") -> bool:
+        """True when every count reaches the one in ``needed``."""
+        return (self.state_subscribers >= needed.state_subscribers
+                and self.command_publishers >= needed.command_publishers
+                and self.applied_subscribers >= needed.applied_subscribers
+                and self.clock_subscribers >= needed.clock_subscribers)
+
+
+@dataclass(frozen=True)
+class StepperSettings:
+    """How the simulator steps (the stepping part of ``sim_node``'s configuration)."""
+
+    clock: StepClock
+    """Step and stamps (state k is stamped ``k * dt_ns`` exactly)."""
+    run_id: str
+    """This run's identity: in the frame_id of every state and applied flap, and of the commands applied."""
+    timing: str = "lockstep"
+    """``lockstep`` or ``realtime``."""
+    lockstep_timeout_s: float = 1.0
+    """Lockstep: wall time to wait for the answer before holding the last command, s."""
+    n_steps: int | None = None
+    """Steps to run, None to run forever."""
+    hold_at_steps: frozenset[int] = frozenset()
+    """Lockstep: steps k before whose state the simulator holds until ``resume``."""
+    hold_timeout_s: float = 30.0
+    """Wall time a hold may last before the run fails, s."""
+    min_peers: PeerCounts = field(default_factory=PeerCounts)
+    """Peers to wait for before state 0 is published."""
+    start_timeout_s: float = 0.0
+    """Wall time to wait for the peers, s; 0 waits forever, otherwise the run starts anyway after it."""
+    diagnostics_period_s: float = 1.0
+    """Wall-time period of /diagnostics, s."""
+
+    @property
+    def lockstep(self) -> bool:
+        return self.timing == "lockstep"
+
+    @property
+    def mux_frame_id(self) -> str:
+        """The frame_id of the commands the simulator applies (this run's mux)."""
+        return contract.mux_frame_id(self.run_id)
+
+
+# --------------------------------------------------------------------------- the state machine
+class Stepper:
+    """The simulator's stepping (see the module docstring); every event returns the actions to carry out.
+
+    Parameters
+    ----------
+    settings:
+        How to step.
+    sim:
+        The simulator it steps (owned from now on: nothing else steps or resets it).
+    now:
+        Wall time at construction, s (any monotonic clock; the start timeout counts from it).
+    """
+
+    def __init__(self, settings: StepperSettings, sim: Simulator, now: float) -> None:
+        self.settings = settings
+        self.sim = sim
+        self.counters = SimCounters()
+        self.phase = Phase.WAITING
+        self.epoch = 0
+        """Counts resets: states and applied flaps carry ``"<run_id>/<epoch>"``."""
+        self.failure = ""
+        """Why the run failed (phase failed); empty otherwise."""
+        self.command = 0.0
+        """The last valid command, rad: what is held on a miss or a rejected answer."""
+        self._answered = False  # realtime: the answer to the current state has arrived
+        self._created_wall = now
+        self._started_wall = now
+        self._last_warning: dict[str, float] = {}
+
+    # ------------------------------------------------------------------ start-up
+    def on_peers(self, matched: PeerCounts, now: float) -> list[Action]:
+        """The peers matched now; starts the run when they are enough or the start timeout has passed."""
+        if self.phase is not Phase.WAITING:
+            return []
+        if matched.covers(self.settings.min_peers):
+            return self._start(now)
+        timeout = self.settings.start_timeout_s
+        if timeout > 0 and now - self._created_wall > timeout:
+            return [Log("warning", f"starting without all peers after {timeout} s: {matched.state_subscribers} "
+                                   f"state subscriber(s), {matched.command_publishers} command publisher(s) "
+                                   f"matched")] + self._start(now)
+        return []
+
+    def _start(self, now: float) -> list[Action]:
+        self.phase = Phase.RUNNING
+        self._started_wall = now
+        return [StopTimer(Timer.PEER_POLL), self._step_timer(), Log("info", "peers matched, started"),
+                self._publish_state()]
+
+    # ------------------------------------------------------------------ stepping
+    @property
+    def frame_id(self) -> str:
+        """frame_id of this run's states and applied flaps now: ``"<run_id>/<epoch>"``."""
+        return contract.sim_frame_id(self.settings.run_id, self.epoch)
+
+    @property
+    def current_ns(self) -> int:
+        """Stamp of the current state, ns."""
+        return self.settings.clock.ns(self.sim.step_index)
+
+    def on_command(self, frame_id: str, stamp_ns: int, value: float | None, reason: str,
+                   now: float) -> list[Action]:
+        """A flap command arrived: its header frame_id and stamp, its value (rad; None if it did not decode,
+        with the reason)."""
+        if self.phase is not Phase.RUNNING:
+            return []
+        realtime = not self.settings.lockstep
+        verdict = classify_command(frame_id, self.settings.mux_frame_id, value is not None, stamp_ns,
+                                   self.current_ns, realtime)
+        self.counters.count(verdict)
+        if verdict == FOREIGN:
+            # Not this run's mux: never applied, and it does not end the wait for the mux's answer.
+            return self._warn("foreign", now, f"rejected flap command from frame_id {frame_id!r} (only "
+                                              f"{self.settings.mux_frame_id!r} is applied); "
+                                              f"{self.counters.foreign_commands} so far")
+        actions: list[Action] = []
+        if verdict == MALFORMED:
+            actions += self._warn("rejected", now, f"rejected flap command (stamp {stamp_ns} ns): {reason}; "
+                                                   f"holding {self.command!r} rad")
+        elif verdict in (CURRENT, LATE):
+            # A late answer (realtime) is still the controller's newest word: held from the next tick.
+            self.command = float(value)  # type: ignore[arg-type]
+        else:
+            return []  # stale
+        if stamp_ns == self.current_ns:
+            if realtime:
+                self._answered = True
+            else:
+                actions += self._advance(self.command, now)
+        return actions
+
+    def on_timeout(self, now: float) -> list[Action]:
+        """Lockstep: no answer to the current state within ``lockstep_timeout_s``; the last command is held."""
+        if self.phase is not Phase.RUNNING:
+            return []
+        self.counters.misses += 1
+        return self._warn("miss", now, f"no answer to the state at t = {self.sim.t:.6g} s within "
+                                       f"{self.settings.lockstep_timeout_s} s; holding {self.command!r} rad") \
+            + self._advance(self.command, now)
+
+    def on_tick(self, now: float) -> list[Action]:
+        """Realtime: one step with the newest valid command; a deadline miss if the current state is unanswered."""
+        if self.phase is not Phase.RUNNING:
+            return []
+        if not self._answered:
+            self.counters.deadline_misses += 1
+        return self._advance(self.command, now)
+
+    def _advance(self, command: float, now: float) -> list[Action]:
+        """Take one step with ``command`` (a valid value, rad): publish its results, then hold, go on or finish."""
+        k = self.sim.step_index
+        applied = self.sim.step(command)
+        self.counters.steps += 1
+        self.counters.total_steps += 1
+        if self.sim.diverged:
+            # Beyond pitch_stop_deg (or not finite) the model means nothing: stop, and publish neither
+            # that state nor the flap that led to it (a run keeps the samples before the stop).
+            text = (f"diverged: the state at t = {self.sim.t:.6g} s is beyond pitch_stop_deg = "
+                    f"{self.sim.pitch_stop_deg:g} deg or not finite: {list(self.sim.state)}")
+            return [Log("error", text)] + self._finish(Phase.DIVERGED, now)
+        actions: list[Action] = [PublishApplied(k, self.settings.clock.ns(k), applied, self.frame_id)]
+        if self.settings.lockstep and self.sim.step_index in self.settings.hold_at_steps:
+            # Hold before publishing state k: nobody can answer it yet, so no lockstep timeout either;
+            # a hold that lasts hold_timeout_s (the runner is gone) ends the run as failed.
+            self.phase = Phase.HOLDING
+            return actions + [StopTimer(Timer.STEP_TIMEOUT),
+                              StartTimer(Timer.HOLD_TIMEOUT, self.settings.hold_timeout_s)]
+        return actions + self._release(now)
+
+    def _release(self, now: float) -> list[Action]:
+        """Publish the current state and go on (or finish after the run's last step)."""
+        actions: list[Action] = [self._publish_state()]
+        n_steps = self.settings.n_steps
+        if n_steps is not None and self.sim.step_index >= n_steps:
+            actions += self._finish(Phase.FINISHED, now)
+        elif self.settings.lockstep:
+            actions.append(self._step_timer())  # the timeout counts from the publication of the new state
+        return actions
+
+    def _publish_state(self) -> PublishState:
+        self._answered = False
+        return PublishState(self.sim.step_index, self.current_ns, tuple(self.sim.state), self.frame_id)
+
+    def _step_timer(self) -> StartTimer:
+        """The lockstep timeout or the realtime tick, (re)started."""
+        if self.settings.lockstep:
+            return StartTimer(Timer.STEP_TIMEOUT, self.settings.lockstep_timeout_s)
+        return StartTimer(Timer.TICK, self.settings.clock.dt)
+
+    def _finish(self, phase: Phase, now: float) -> list[Action]:
+        self.phase = phase
+        wall = now - self._started_wall
+        c = self.counters
+        rate = c.steps / wall if wall > 0 else math.inf
+        summary = (f"{phase.value}: {c.steps} steps ({self.sim.t:.6g} s simulated) in {wall:.3f} s wall "
+                   f"({rate:.0f} steps/s); misses {c.misses}, rejected {c.rejected_inputs}, deadline misses "
+                   f"{c.deadline_misses}, stale {c.stale}")
+        return [StopTimer(Timer.STEP_TIMEOUT), StopTimer(Timer.TICK), StopTimer(Timer.HOLD_TIMEOUT),
+                StopTimer(Timer.DIAGNOSTICS), Log("info", summary), Finish(phase)]
+
+    # ------------------------------------------------------------------ holds and resets
+    def on_hold_timeout(self, now: float) -> list[Action]:
+        """The hold has lasted ``hold_timeout_s`` without ``resume``: the run fails."""
+        actions: list[Action] = [StopTimer(Timer.HOLD_TIMEOUT)]
+        if self.phase is not Phase.HOLDING:
+            return actions
+        self.failure = (f"held before step {self.sim.step_index} for {self.settings.hold_timeout_s:g} s without "
+                        f"~/resume (the runner is gone?)")
+        return actions + [Log("error", f"failed: {self.failure}")] + self._finish(Phase.FAILED, now)
+
+    def resume(self, now: float) -> Reply:
+        """Publish the held state (see ``hold_at_steps``); refused when not holding."""
+        if self.phase is not Phase.HOLDING:
+            return Reply(False, f"not holding ({self.phase.value} at step {self.sim.step_index})", [])
+        self.phase = Phase.RUNNING
+        message = f"resumed at step {self.sim.step_index}"
+        return Reply(True, message, [StopTimer(Timer.HOLD_TIMEOUT)] + self._release(now))
+
+    def reset(self, now: float) -> Reply:
+        """Restart from the initial state at t = 0 in a new epoch (the explicit reset event consumers restart on).
+
+        Counters other than ``steps`` keep counting; a run that was over runs again. Before the start
+        (phase waiting) the run only moves to the new epoch.
+        """
+        self.sim.reset()
+        self.command = 0.0
+        self.counters.steps = 0
+        self.counters.resets += 1
+        self.epoch += 1
+        self.failure = ""
+        actions: list[Action] = [StopTimer(Timer.HOLD_TIMEOUT)]
+        if self.phase.over or self.phase is Phase.HOLDING:
+            self.phase = Phase.RUNNING
+            actions.append(StartTimer(Timer.DIAGNOSTICS, self.settings.diagnostics_period_s))
+        if self.phase is Phase.RUNNING:
+            self._started_wall = now
+            actions += [self._step_timer(), self._publish_state()]
+        message = f"restarted from the initial state {list(self.sim.state)} at t = 0"
+        return Reply(True, message, actions + [Log("info", message)])
+
+    # ------------------------------------------------------------------ runtime parameters
+    def set_airspeed(self, airspeed: float) -> list[Action]:
+        """A new airspeed (m/s, already validated), effective from the next step."""
+        self.sim.set_airspeed(airspeed)
+        return [Log("info", f"airspeed = {airspeed} m/s from step {self.sim.step_index}")]
+
+    def set_lockstep_timeout(self, seconds: float) -> list[Action]:
+        """A new lockstep timeout (s, already validated); it counts from now when a state is waiting."""
+        if not self.settings.lockstep:
+            return []
+        self.settings = replace(self.settings, lockstep_timeout_s=seconds)
+        return [self._step_timer()] if self.phase is Phase.RUNNING else []
+
+    # ------------------------------------------------------------------ reporting
+    def status(self) -> Status:
+        """The diagnostics status now: level, message and key-values."""
+        c = self.counters
+        trouble = c.misses + c.rejected_inputs + c.deadline_misses
+        if self.phase in (Phase.DIVERGED, Phase.FAILED):
+            level = contract.ERROR
+        else:
+            level = contract.WARN if trouble else contract.OK
+        message = "waiting for peers" if self.phase is Phase.WAITING else self.phase.value
+        if self.failure:
+            message += f": {self.failure}"
+        if trouble:
+            message += f" ({c.misses} misses, {c.rejected_inputs} rejected, {c.deadline_misses} deadline misses)"
+        return Status(level, message, self.status_values())
+
+    def status_values(self) -> dict[str, Any]:
+        """Key-values of the diagnostics status."""
+        c = self.counters
+        return {contract.KEY_PHASE: self.phase.value, contract.KEY_TIMING: self.settings.timing,
+                contract.KEY_T_SIM: self.sim.t, contract.KEY_STEP: self.sim.step_index,
+                contract.KEY_STEPS: c.steps, contract.KEY_TOTAL_STEPS: c.total_steps, contract.KEY_MISSES: c.misses,
+                contract.KEY_REJECTED: c.rejected_inputs, KEY_FOREIGN_COMMANDS: c.foreign_commands,
+                contract.KEY_DEADLINE_MISSES: c.deadline_misses, contract.KEY_STALE: c.stale,
+                contract.KEY_RESETS: c.resets,
+                contract.KEY_DIVERGED_AT: self.sim.diverged_at_s if self.phase is Phase.DIVERGED else None,
+                contract.KEY_RUN_ID: self.settings.run_id, contract.KEY_EPOCH: self.epoch,
+                contract.KEY_REASON: self.failure, contract.KEY_AIRSPEED: self.sim.plant.airspeed,
+                contract.KEY_FLAP_APPLIED: self.sim.actuator.applied}
+
+    def _warn(self, kind: str, now: float, text: str) -> list[Action]:
+        """A warning, at most once a second per kind (a broken controller must not flood the log)."""
+        if now - self._last_warning.get(kind, -math.inf) < 1.0:
+            return []
+        self._last_warning[kind] = now
+        return [Log("warning", text)]

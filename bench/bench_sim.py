@@ -33,7 +33,7 @@ sys.path.insert(0, str(REPO / "test"))
 
 from ros_driver import flap_law  # noqa: E402  (the same law as the end-to-end test)
 
-from aeroelastic_sim.node import SimNodeConfig  # noqa: E402
+from aeroelastic_sim.sim_config import SimNodeConfig  # noqa: E402
 
 
 def bench_in_process(steps: int, repeat: int) -> list[float]:

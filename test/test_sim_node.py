@@ -18,10 +18,11 @@ import numpy as np
 import pytest
 
 from aeroelastic_control import interfaces as ifc
+from aeroelastic_control.core import contract
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.timebase import seconds_to_ns, StepClock
 from aeroelastic_sim import stepper
-from aeroelastic_sim.node import SimNodeConfig, validate_runtime_change
+from aeroelastic_sim.sim_config import SimNodeConfig, validate_runtime_change
 from ros_driver import flap_law
 
 TEST_DIR = Path(__file__).resolve().parent
@@ -86,7 +87,7 @@ def test_stamps_are_exact_multiples_of_dt():
     assert clock.dt_ns == DT_NS and clock.dt == 0.01
     for k in (0, 1, 7, 99, 100, 1000, 123_456, 10**7):
         stamp = ifc.ns_to_stamp(clock.ns(k))
-        assert ifc.stamp_to_ns(stamp) == k * DT_NS
+        assert contract.stamp_to_ns(stamp) == k * DT_NS
         assert clock.step_of(stamp) == k
     assert clock.step_of(DT_NS + 1) is None
     assert clock.steps_in(10.0) == 1000
@@ -100,44 +101,44 @@ def test_stamps_are_exact_multiples_of_dt():
 
 def test_state_and_flap_round_trip_and_rejections():
     x = [0.001, -0.05, 0.2, 1.5]
-    d = ifc.state_from_msg(ifc.state_to_msg(x, 30 * DT_NS))
+    d = contract.state_from_msg(ifc.state_to_msg(x, 30 * DT_NS))
     assert d.ok and d.stamp_ns == 30 * DT_NS and d.value.tolist() == x
     swapped = ifc.state_to_msg(x, 0)
     swapped.name, swapped.position, swapped.velocity = ["pitch", "plunge"], [x[1], x[0]], [x[3], x[2]]
-    assert ifc.state_from_msg(swapped).value.tolist() == x  # names, not order, identify joints
+    assert contract.state_from_msg(swapped).value.tolist() == x  # names, not order, identify joints
 
-    f = ifc.flap_from_msg(ifc.flap_to_msg(0.1, 5 * DT_NS))
+    f = contract.flap_from_msg(ifc.flap_to_msg(0.1, 5 * DT_NS))
     assert f.ok and f.value == 0.1 and f.stamp_ns == 5 * DT_NS
 
     cases = {"names": ("aileron", None), "nan": ("flap", math.nan), "inf": ("flap", -math.inf)}
     for what, (joint, value) in cases.items():
         msg = ifc.flap_to_msg(0.0 if value is None else value, 7 * DT_NS)
         msg.name = [joint]
-        d = ifc.flap_from_msg(msg)
+        d = contract.flap_from_msg(msg)
         assert not d.ok and d.value is None and d.stamp_ns == 7 * DT_NS, what
     msg = ifc.flap_to_msg(0.0, 0)
     msg.position = [0.0, 0.1]
-    assert "must have 1 values" in ifc.flap_from_msg(msg).reason
+    assert "must have 1 values" in contract.flap_from_msg(msg).reason
     bad_state = ifc.state_to_msg(x, 0)
     bad_state.velocity = [0.0]
-    assert "velocity must have 2 values" in ifc.state_from_msg(bad_state).reason
-    assert "joint names must be" in ifc.flap_from_msg(ifc.state_to_msg(x, 0)).reason
+    assert "velocity must have 2 values" in contract.state_from_msg(bad_state).reason
+    assert "joint names must be" in contract.flap_from_msg(ifc.state_to_msg(x, 0)).reason
 
 
 def test_diagnostics_helper_keeps_values_exact():
     status = ifc.diagnostic_status("sim_node: simulator", "running", {"steps": 3, "t": 0.1, "ok": True},
-                                   level=ifc.WARN)
+                                   level=contract.WARN)
     array = ifc.diagnostic_array([status], 5)
-    found = ifc.find_status(array, "sim_node: simulator")
-    assert found.level == ifc.WARN
-    assert ifc.diagnostic_values(found) == {"steps": "3", "t": "0.1", "ok": "true"}
-    assert float(ifc.diagnostic_values(found)["t"]) == 0.1
+    found = contract.find_status(array, "sim_node: simulator")
+    assert found.level == contract.WARN
+    assert contract.diagnostic_values(found) == {"steps": "3", "t": "0.1", "ok": "true"}
+    assert float(contract.diagnostic_values(found)["t"]) == 0.1
 
 
 def test_controller_topic_names():
-    assert ifc.controller_cmd_topic("lqr") == "/controllers/lqr/flap_cmd"
+    assert contract.controller_cmd_topic("lqr") == "/controllers/lqr/flap_cmd"
     with pytest.raises(ConfigError, match="ROS name token"):
-        ifc.controller_cmd_topic("bad name")
+        contract.controller_cmd_topic("bad name")
 
 
 @pytest.mark.parametrize("name, value, match", [
@@ -199,7 +200,7 @@ def test_pitch_stop_hold_timeout_and_run_id_parameters():
 
 
 def test_only_this_runs_mux_commands_are_applied():
-    mux = ifc.mux_frame_id("abc")
+    mux = contract.mux_frame_id("abc")
     now = 30 * DT_NS
     assert stepper.classify_command("abc/flap_mux", mux, True, now, now, False) == stepper.CURRENT
     for frame in ("", "xyz/flap_mux", "abc/0", "abc"):

@@ -23,7 +23,8 @@ import numpy as np
 HERE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, HERE)
 
-from volterra_mpc.identification import default_config, identify  # noqa: E402
+from volterra_mpc.identification import identify  # noqa: E402
+from volterra_mpc.identification_config import default_config  # noqa: E402
 from volterra_mpc.kernels import KernelSet  # noqa: E402
 from volterra_mpc.predictor import Predictor, nodal_interpolation  # noqa: E402
 

@@ -19,7 +19,8 @@ import time
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from volterra_mpc.identification import default_config, identify  # noqa: E402
+from volterra_mpc.identification import identify  # noqa: E402
+from volterra_mpc.identification_config import default_config  # noqa: E402
 
 #: name -> (airspeed m/s, order)
 SETS = {

@@ -15,9 +15,10 @@ from scipy.linalg import expm
 from aeroelastic_control.cli import main as cli_main
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_sim.model import AeroelasticPlant
-from volterra_mpc.identification import (ExcitationConfig, IdentificationConfig, default_config, design_excitation,
-                                         identify, identify_from_records, simulate_records, v0_central_differences,
-                                         validate, validate_by_order)
+from volterra_mpc.identification import identify, identify_from_records, v0_central_differences
+from volterra_mpc.identification_config import ExcitationConfig, IdentificationConfig, default_config
+from volterra_mpc.identification_inputs import design_excitation, simulate_records
+from volterra_mpc.identification_validation import validate, validate_by_order
 from volterra_mpc.kernels import KernelSet
 
 KERNEL_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "config", "kernels")

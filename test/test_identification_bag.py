@@ -19,7 +19,10 @@ from aeroelastic_control.analysis import write_run_to_bag
 from aeroelastic_control.runner import run_in_process
 from aeroelastic_control.scenario import Scenario
 from aeroelastic_sim.model import AeroelasticPlant
-from volterra_mpc.identification import default_config, design_excitation, identify, validate
+from volterra_mpc.identification import identify
+from volterra_mpc.identification_config import default_config
+from volterra_mpc.identification_inputs import design_excitation
+from volterra_mpc.identification_validation import validate
 from volterra_mpc.kernels import KernelSet
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

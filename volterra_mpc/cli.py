@@ -95,7 +95,8 @@ def _check_out_file(path: str) -> None:
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
-    from volterra_mpc.identification import default_config, identify
+    from volterra_mpc.identification import identify
+    from volterra_mpc.identification_config import default_config
 
     if args.out is not None:
         _check_out_file(args.out)
@@ -192,7 +193,8 @@ def _flight_condition(args: argparse.Namespace, runs: list[tuple[str, Any]] | No
 def _identify_from_bags(args: argparse.Namespace, config: Any, runs: list[tuple[str, Any]]) -> Any:
     """Kernels fitted to the (flap applied, state) records of bags, validated on the simulator."""
     from aeroelastic_sim.model import AeroelasticPlant
-    from volterra_mpc.identification import IdentificationResult, identify_from_records, validate_by_order
+    from volterra_mpc.identification import IdentificationResult, identify_from_records
+    from volterra_mpc.identification_validation import validate_by_order
     from volterra_mpc.kernels import KernelSet
 
     t_start = time.perf_counter()
@@ -245,7 +247,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
     from aeroelastic_control.core.actuator import ActuatorLimits
     from aeroelastic_sim.integrator import Simulator
     from aeroelastic_sim.model import AeroelasticPlant
-    from volterra_mpc.identification import nmse
+    from volterra_mpc.identification_validation import nmse
     from volterra_mpc.kernels import KernelSet
     from volterra_mpc.predictor import predict_sequence
 

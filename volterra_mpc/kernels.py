@@ -54,6 +54,7 @@ from itertools import permutations
 from typing import Any, Mapping
 
 import numpy as np
+from numpy.lib import format as npy
 
 from aeroelastic_control.core.errors import ConfigError
 from volterra_mpc.basis import BasisSpec, pad_matrix
@@ -83,8 +84,6 @@ def check_npz_size(path: str, where: str) -> None:
     dtype), so that a small compressed file that inflates to gigabytes is
     refused before anything is allocated.
     """
-    from numpy.lib import format as npy
-
     total = 0
     try:
         with zipfile.ZipFile(path) as zf:
@@ -411,61 +410,17 @@ class KernelSet:
         """
         path = os.fspath(path)
         where = f"kernel file {path}"
-        if not os.path.isfile(path):
-            raise ConfigError(f"{where}: no such file")
-        check_npz_size(path, where)
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                arrays = {k: np.array(data[k]) for k in data.files}
-        except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError) as exc:
-            raise ConfigError(f"{where}: not a readable .npz kernel file ({exc})") from None
-        if "metadata" not in arrays:
-            raise ConfigError(f"{where}: no 'metadata' array; not a kernel file")
-        try:
-            meta = json.loads(str(arrays["metadata"]))
-        except ValueError as exc:
-            raise ConfigError(f"{where}: metadata is not valid JSON ({exc})") from None
-        if not isinstance(meta, dict) or meta.get("format") != FORMAT_NAME:
-            raise ConfigError(f"{where}: metadata 'format' is {meta.get('format') if isinstance(meta, dict) else None!r},"
-                              f" expected {FORMAT_NAME!r}")
-        version = meta.get("format_version")
-        if version != FORMAT_VERSION:
-            raise ConfigError(f"{where}: format_version {version!r} is not supported "
-                              f"(this version reads {FORMAT_VERSION})")
-        try:
-            order = meta["order"]
-            specs_raw = meta["bases"]
-            airspeed_file = meta["airspeed_m_s"]
-            dt_file = meta["dt_s"]
-            amplitude = meta["training_amplitude_rad"]
-        except KeyError as exc:
-            raise ConfigError(f"{where}: metadata lacks key {exc.args[0]!r}") from None
-        if not isinstance(order, int) or not 1 <= order <= 3:
-            raise ConfigError(f"{where}: metadata order must be 1..3, got {order!r}")
-        if not isinstance(specs_raw, list) or len(specs_raw) != order:
-            raise ConfigError(f"{where}: metadata 'bases' must list {order} basis descriptions")
-        needed = ["v0"] + [f"basis{r}" for r in range(1, order + 1)] + [f"c{r}" for r in range(1, order + 1)]
-        missing = [k for k in needed if k not in arrays]
-        if missing:
-            raise ConfigError(f"{where}: missing arrays {missing}")
-        specs = tuple(BasisSpec.from_dict(s, where=f"{where}: bases[{i}]") for i, s in enumerate(specs_raw))
-        for r, spec in enumerate(specs, start=1):
-            stored = arrays[f"basis{r}"]
-            if stored.ndim != 2 or stored.shape[1] != spec.size or stored.shape[0] < spec.memory_steps:
-                raise ConfigError(f"{where}: basis{r} has shape {stored.shape}, description says "
-                                  f"({spec.memory_steps}, {spec.size})")
-            # The stored matrix is what predictions use; it must be the described family (plus zero padding).
-            expected = spec.matrix()
-            if not np.allclose(stored[:spec.memory_steps], expected, rtol=1e-9, atol=1e-12) \
-                    or np.any(stored[spec.memory_steps:] != 0.0):
-                raise ConfigError(f"{where}: basis{r} does not match its description {spec.to_dict()}")
+        arrays = _read_arrays(path, where)
+        meta = _read_metadata(arrays, where)
+        specs = _stored_bases(meta, arrays, where)
+        order = len(specs)
         try:
             kernels = cls(
-                airspeed=airspeed_file, dt=dt_file, v0=arrays["v0"],
+                airspeed=meta["airspeed_m_s"], dt=meta["dt_s"], v0=arrays["v0"],
                 bases=tuple(arrays[f"basis{r}"] for r in range(1, order + 1)),
                 basis_specs=specs,
                 coefficients=tuple(arrays[f"c{r}"] for r in range(1, order + 1)),
-                training_amplitude=amplitude,
+                training_amplitude=meta["training_amplitude_rad"],
                 fading_memory=bool(meta.get("fading_memory", True)),
                 validation=meta.get("validation", {}) or {},
                 info=meta.get("info", {}) or {},
@@ -491,3 +446,67 @@ class KernelSet:
             "fading_memory": self.fading_memory,
             "validation": self.validation,
         }
+
+
+def _read_arrays(path: str, where: str) -> dict[str, np.ndarray]:
+    """Every array of the ``.npz`` file (size-checked first, no pickles)."""
+    if not os.path.isfile(path):
+        raise ConfigError(f"{where}: no such file")
+    check_npz_size(path, where)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return {k: np.array(data[k]) for k in data.files}
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError) as exc:
+        raise ConfigError(f"{where}: not a readable .npz kernel file ({exc})") from None
+
+
+#: Metadata keys a kernel file must have.
+_REQUIRED_METADATA = ("order", "bases", "airspeed_m_s", "dt_s", "training_amplitude_rad")
+
+
+def _read_metadata(arrays: Mapping[str, np.ndarray], where: str) -> dict[str, Any]:
+    """The file's JSON metadata, checked for the format, its version and the required keys."""
+    if "metadata" not in arrays:
+        raise ConfigError(f"{where}: no 'metadata' array; not a kernel file")
+    try:
+        meta = json.loads(str(arrays["metadata"]))
+    except ValueError as exc:
+        raise ConfigError(f"{where}: metadata is not valid JSON ({exc})") from None
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT_NAME:
+        raise ConfigError(f"{where}: metadata 'format' is {meta.get('format') if isinstance(meta, dict) else None!r},"
+                          f" expected {FORMAT_NAME!r}")
+    version = meta.get("format_version")
+    if version != FORMAT_VERSION:
+        raise ConfigError(f"{where}: format_version {version!r} is not supported "
+                          f"(this version reads {FORMAT_VERSION})")
+    for key in _REQUIRED_METADATA:
+        if key not in meta:
+            raise ConfigError(f"{where}: metadata lacks key {key!r}")
+    return meta
+
+
+def _stored_bases(meta: Mapping[str, Any], arrays: Mapping[str, np.ndarray], where: str) -> tuple[BasisSpec, ...]:
+    """The basis descriptions of the metadata, once every array is there and each stored basis matrix is
+    the family it describes (plus zero padding)."""
+    order = meta["order"]
+    specs_raw = meta["bases"]
+    if not isinstance(order, int) or not 1 <= order <= 3:
+        raise ConfigError(f"{where}: metadata order must be 1..3, got {order!r}")
+    if not isinstance(specs_raw, list) or len(specs_raw) != order:
+        raise ConfigError(f"{where}: metadata 'bases' must list {order} basis descriptions")
+    needed = ["v0"] + [f"basis{r}" for r in range(1, order + 1)] + [f"c{r}" for r in range(1, order + 1)]
+    missing = [k for k in needed if k not in arrays]
+    if missing:
+        raise ConfigError(f"{where}: missing arrays {missing}")
+    specs = tuple(BasisSpec.from_dict(s, where=f"{where}: bases[{i}]") for i, s in enumerate(specs_raw))
+    for r, spec in enumerate(specs, start=1):
+        stored = arrays[f"basis{r}"]
+        if stored.ndim != 2 or stored.shape[1] != spec.size or stored.shape[0] < spec.memory_steps:
+            raise ConfigError(f"{where}: basis{r} has shape {stored.shape}, description says "
+                              f"({spec.memory_steps}, {spec.size})")
+        # The stored matrix is what predictions use; it must be the described family (plus zero padding).
+        expected = spec.matrix()
+        if not np.allclose(stored[:spec.memory_steps], expected, rtol=1e-9, atol=1e-12) \
+                or np.any(stored[spec.memory_steps:] != 0.0):
+            raise ConfigError(f"{where}: basis{r} does not match its description {spec.to_dict()}")
+    return specs

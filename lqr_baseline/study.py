@@ -37,6 +37,8 @@ from dataclasses import dataclass
 from typing import Any, Iterable, Sequence
 
 from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_control.runner import run_in_process
+from aeroelastic_control.scenario import Scenario
 
 
 @dataclass(frozen=True)
@@ -112,99 +114,113 @@ class ThesisRow:
         }
 
 
-def _m1(table: str, config: str, row: int, U: float, nonlinear: bool, design: str,
-        h: float, hd: float, a: float, ad: float, r: float, rmse: float, ce: float) -> ThesisRow:
-    # Thesis column order: Q_h, Q_hdot, Q_alpha, Q_alphadot, R_pitch.
-    return ThesisRow(table, config, row, U, nonlinear, design, 1, h, hd, a, ad, r, rmse, ce)
+CONTINUOUS, DISCRETE = "continuous", "discrete"
+"""Values of :attr:`ThesisRow.design`."""
+LINEAR, NONLINEAR = False, True
+"""Values of :attr:`ThesisRow.nonlinear`."""
 
 
-def _m2(table: str, config: str, row: int, U: float, nonlinear: bool, design: str,
-        a: float, r: float, rmse: float, ce: float) -> ThesisRow:
-    return ThesisRow(table, config, row, U, nonlinear, design, 2, None, None, a, None, r, rmse, ce)
+def _all_states(table: str, *, config: str, airspeed: float, nonlinear: bool, design: str,
+                rows: Sequence[tuple[float, float, float, float, float, float, float]]) -> tuple[ThesisRow, ...]:
+    """A Q method 1 table (Bryson's rule on all four states), rows in the thesis's column order:
+    ``(Q_h m, Q_hdot m/s, Q_alpha deg, Q_alphadot deg/s, R_pitch deg, thesis RMSE deg, thesis CE deg)``."""
+    return tuple(ThesisRow(table, config, number, airspeed, nonlinear, design, q_method=1, qmax_plunge=plunge,
+                           qmax_plunge_rate=plunge_rate, qmax_pitch_deg=pitch_deg,
+                           qmax_pitch_rate_deg_s=pitch_rate_deg_s, r_pitch_deg=r_pitch_deg,
+                           thesis_rmse_deg=rmse, thesis_ce_deg=ce)
+                 for number, (plunge, plunge_rate, pitch_deg, pitch_rate_deg_s, r_pitch_deg, rmse, ce)
+                 in enumerate(rows, start=1))
 
 
-_C, _D = "continuous", "discrete"
+def _pitch_only(table: str, *, config: str, airspeed: float, nonlinear: bool, design: str,
+                rows: Sequence[tuple[float, float, float, float]]) -> tuple[ThesisRow, ...]:
+    """A Q method 2 table (pitch only), rows ``(Q_alpha deg, R_pitch deg, thesis RMSE deg, thesis CE deg)``."""
+    return tuple(ThesisRow(table, config, number, airspeed, nonlinear, design, q_method=2, qmax_plunge=None,
+                           qmax_plunge_rate=None, qmax_pitch_deg=pitch_deg, qmax_pitch_rate_deg_s=None,
+                           r_pitch_deg=r_pitch_deg, thesis_rmse_deg=rmse, thesis_ce_deg=ce)
+                 for number, (pitch_deg, r_pitch_deg, rmse, ce) in enumerate(rows, start=1))
+
 
 #: The thesis's LQR result tables, keyed by table number, rows in thesis order.
 THESIS_TABLES: dict[str, tuple[ThesisRow, ...]] = {
     # §4.1.1, continuous, linear plant, 6 m/s.
-    "4.9": (
-        _m1("4.9", "4.1", 1, 6.0, False, _C, 1, 1, 10, 5, 5, 1.479, 7.414),
-        _m1("4.9", "4.1", 2, 6.0, False, _C, 1, 1, 20, 5, 10, 1.461, 8.362),
-        _m1("4.9", "4.1", 3, 6.0, False, _C, 1, 1, 20, 20, 1, 1.639, 0.067),
-        _m1("4.9", "4.1", 4, 6.0, False, _C, 1, 1, 20, 10, 1, 1.628, 0.260),
-    ),
-    "4.10": (
-        _m2("4.10", "4.3", 1, 6.0, False, _C, 0.25, 5, 1.441, 8.339),
-        _m2("4.10", "4.3", 2, 6.0, False, _C, 0.5, 5, 1.487, 7.220),
-        _m2("4.10", "4.3", 3, 6.0, False, _C, 1, 5, 1.506, 5.077),
-        _m2("4.10", "4.3", 4, 6.0, False, _C, 10, 5, 1.636, 0.093),
-    ),
+    "4.9": _all_states("4.9", config="4.1", airspeed=6.0, nonlinear=LINEAR, design=CONTINUOUS, rows=[
+        (1, 1, 10, 5, 5, 1.479, 7.414),
+        (1, 1, 20, 5, 10, 1.461, 8.362),
+        (1, 1, 20, 20, 1, 1.639, 0.067),
+        (1, 1, 20, 10, 1, 1.628, 0.260),
+    ]),
+    "4.10": _pitch_only("4.10", config="4.3", airspeed=6.0, nonlinear=LINEAR, design=CONTINUOUS, rows=[
+        (0.25, 5, 1.441, 8.339),
+        (0.5, 5, 1.487, 7.220),
+        (1, 5, 1.506, 5.077),
+        (10, 5, 1.636, 0.093),
+    ]),
     # §4.1.2, continuous, linear plant, 12.5 m/s.
-    "4.11": (
-        _m1("4.11", "4.2", 1, 12.5, False, _C, 1, 1, 20, 5, 1, 1.490, 2.719),
-        _m1("4.11", "4.2", 2, 12.5, False, _C, 0.1, 0.1, 10, 1, 0.5, 1.416, 5.162),
-        _m1("4.11", "4.2", 3, 12.5, False, _C, 0.1, 0.1, 1, 1, 0.5, 1.415, 5.216),
-        _m1("4.11", "4.2", 4, 12.5, False, _C, 0.1, 0.1, 0.5, 1, 0.5, 1.412, 5.379),
-    ),
-    "4.12": (
-        _m2("4.12", "4.4", 1, 12.5, False, _C, 0.5, 1, 1.466, 3.378),
-        _m2("4.12", "4.4", 2, 12.5, False, _C, 0.8, 1, 1.522, 2.266),
-        _m2("4.12", "4.4", 3, 12.5, False, _C, 1, 1, 1.562, 1.889),
-        _m2("4.12", "4.4", 4, 12.5, False, _C, 0.5, 5, 1.024, 5.004),
-        _m2("4.12", "4.4", 5, 12.5, False, _C, 1, 5, 1.569, 7.208),
-    ),
+    "4.11": _all_states("4.11", config="4.2", airspeed=12.5, nonlinear=LINEAR, design=CONTINUOUS, rows=[
+        (1, 1, 20, 5, 1, 1.490, 2.719),
+        (0.1, 0.1, 10, 1, 0.5, 1.416, 5.162),
+        (0.1, 0.1, 1, 1, 0.5, 1.415, 5.216),
+        (0.1, 0.1, 0.5, 1, 0.5, 1.412, 5.379),
+    ]),
+    "4.12": _pitch_only("4.12", config="4.4", airspeed=12.5, nonlinear=LINEAR, design=CONTINUOUS, rows=[
+        (0.5, 1, 1.466, 3.378),
+        (0.8, 1, 1.522, 2.266),
+        (1, 1, 1.562, 1.889),
+        (0.5, 5, 1.024, 5.004),
+        (1, 5, 1.569, 7.208),
+    ]),
     # §4.1.3, discrete, linear plant, 6 m/s.
-    "4.13": (
-        _m1("4.13", "4.5", 1, 6.0, False, _D, 1, 1, 5, 2, 1, 1.548, 2.662),
-        _m1("4.13", "4.5", 2, 6.0, False, _D, 1, 1, 5, 5, 1, 1.615, 0.644),
-        _m1("4.13", "4.5", 3, 6.0, False, _D, 1, 1, 5, 2, 5, 1.631, 8.349),
-        _m1("4.13", "4.5", 4, 6.0, False, _D, 1, 1, 5, 5, 5, 1.495, 5.441),
-    ),
-    "4.14": (
-        _m2("4.14", "4.7", 1, 6.0, False, _D, 1, 1, 1.629, 0.212),
-        _m2("4.14", "4.7", 2, 6.0, False, _D, 1, 5, 1.566, 2.597),
-        _m2("4.14", "4.7", 3, 6.0, False, _D, 5, 10, 1.611, 0.731),
-        _m2("4.14", "4.7", 4, 6.0, False, _D, 5, 50, 1.538, 4.774),
-    ),
+    "4.13": _all_states("4.13", config="4.5", airspeed=6.0, nonlinear=LINEAR, design=DISCRETE, rows=[
+        (1, 1, 5, 2, 1, 1.548, 2.662),
+        (1, 1, 5, 5, 1, 1.615, 0.644),
+        (1, 1, 5, 2, 5, 1.631, 8.349),
+        (1, 1, 5, 5, 5, 1.495, 5.441),
+    ]),
+    "4.14": _pitch_only("4.14", config="4.7", airspeed=6.0, nonlinear=LINEAR, design=DISCRETE, rows=[
+        (1, 1, 1.629, 0.212),
+        (1, 5, 1.566, 2.597),
+        (5, 10, 1.611, 0.731),
+        (5, 50, 1.538, 4.774),
+    ]),
     # §4.1.4, discrete, linear plant, 12.5 m/s.
-    "4.15": (
-        _m1("4.15", "4.6", 1, 12.5, False, _D, 1, 1, 5, 2, 1, 1.485, 2.448),
-        _m1("4.15", "4.6", 2, 12.5, False, _D, 1, 1, 5, 2, 5, 1.458, 3.801),
-        _m1("4.15", "4.6", 3, 12.5, False, _D, 1, 1, 5, 5, 5, 1.467, 2.997),
-    ),
-    "4.16": (
-        _m2("4.16", "4.8", 1, 12.5, False, _D, 3, 2, 1.783, 0.985),
-        _m2("4.16", "4.8", 2, 12.5, False, _D, 3, 5, 1.617, 1.633),
-        _m2("4.16", "4.8", 3, 12.5, False, _D, 5, 2, 1.968, 1.734),
-        _m2("4.16", "4.8", 4, 12.5, False, _D, 5, 5, 1.683, 1.237),
-    ),
+    "4.15": _all_states("4.15", config="4.6", airspeed=12.5, nonlinear=LINEAR, design=DISCRETE, rows=[
+        (1, 1, 5, 2, 1, 1.485, 2.448),
+        (1, 1, 5, 2, 5, 1.458, 3.801),
+        (1, 1, 5, 5, 5, 1.467, 2.997),
+    ]),
+    "4.16": _pitch_only("4.16", config="4.8", airspeed=12.5, nonlinear=LINEAR, design=DISCRETE, rows=[
+        (3, 2, 1.783, 0.985),
+        (3, 5, 1.617, 1.633),
+        (5, 2, 1.968, 1.734),
+        (5, 5, 1.683, 1.237),
+    ]),
     # §5.1.1, discrete, nonlinear plant, 6 m/s.
-    "5.5": (
-        _m1("5.5", "5.1", 1, 6.0, True, _D, 1, 1, 1, 1, 1, 1.755, 3.191),
-        _m1("5.5", "5.1", 2, 6.0, True, _D, 1, 1, 10, 1, 10, 2.052, 9.484),
-        _m1("5.5", "5.1", 3, 6.0, True, _D, 1, 1, 10, 1, 0.5, 1.722, 1.360),
-    ),
-    "5.6": (
-        _m2("5.6", "5.3", 1, 6.0, True, _D, 1, 50, 1.782, 2.072),
-        _m2("5.6", "5.3", 2, 6.0, True, _D, 1, 100, 1.762, 2.243),
-        _m2("5.6", "5.3", 3, 6.0, True, _D, 5, 50, 1.780, 0.946),
-        _m2("5.6", "5.3", 4, 6.0, True, _D, 5, 100, 1.781, 1.519),
-        _m2("5.6", "5.3", 5, 6.0, True, _D, 0.5, 100, 1.746, 2.290),
-    ),
+    "5.5": _all_states("5.5", config="5.1", airspeed=6.0, nonlinear=NONLINEAR, design=DISCRETE, rows=[
+        (1, 1, 1, 1, 1, 1.755, 3.191),
+        (1, 1, 10, 1, 10, 2.052, 9.484),
+        (1, 1, 10, 1, 0.5, 1.722, 1.360),
+    ]),
+    "5.6": _pitch_only("5.6", config="5.3", airspeed=6.0, nonlinear=NONLINEAR, design=DISCRETE, rows=[
+        (1, 50, 1.782, 2.072),
+        (1, 100, 1.762, 2.243),
+        (5, 50, 1.780, 0.946),
+        (5, 100, 1.781, 1.519),
+        (0.5, 100, 1.746, 2.290),
+    ]),
     # §5.1.2, discrete, nonlinear plant, 12.5 m/s.
-    "5.7": (
-        _m1("5.7", "5.2", 1, 12.5, True, _D, 1, 1, 1, 1, 0.1, 1.836, 1.135),
-        _m1("5.7", "5.2", 2, 12.5, True, _D, 1, 1, 1, 1, 0.05, 1.915, 0.735),
-        _m1("5.7", "5.2", 3, 12.5, True, _D, 1, 1, 5, 1, 0.1, 1.836, 1.131),
-        _m1("5.7", "5.2", 4, 12.5, True, _D, 1, 1, 5, 1, 0.05, 1.916, 0.732),
-    ),
-    "5.8": (
-        _m2("5.8", "5.4", 1, 12.5, True, _D, 1, 1, 1.896, 1.191),
-        _m2("5.8", "5.4", 2, 12.5, True, _D, 1, 5, 1.986, 2.555),
-        _m2("5.8", "5.4", 3, 12.5, True, _D, 5, 1, 2.013, 0.450),
-        _m2("5.8", "5.4", 4, 12.5, True, _D, 0.5, 1, 1.890, 1.717),
-    ),
+    "5.7": _all_states("5.7", config="5.2", airspeed=12.5, nonlinear=NONLINEAR, design=DISCRETE, rows=[
+        (1, 1, 1, 1, 0.1, 1.836, 1.135),
+        (1, 1, 1, 1, 0.05, 1.915, 0.735),
+        (1, 1, 5, 1, 0.1, 1.836, 1.131),
+        (1, 1, 5, 1, 0.05, 1.916, 0.732),
+    ]),
+    "5.8": _pitch_only("5.8", config="5.4", airspeed=12.5, nonlinear=NONLINEAR, design=DISCRETE, rows=[
+        (1, 1, 1.896, 1.191),
+        (1, 5, 1.986, 2.555),
+        (5, 1, 2.013, 0.450),
+        (0.5, 1, 1.890, 1.717),
+    ]),
 }
 
 
@@ -255,9 +271,6 @@ class StudyResult:
 
 def run_row(row: ThesisRow, *, flap_limit_deg: float = 15.0) -> StudyResult:
     """Run one row's regulator scenario through the in-process runner."""
-    from aeroelastic_control.runner import run_in_process
-    from aeroelastic_control.scenario import Scenario
-
     result = run_in_process(Scenario.from_dict(row.scenario_dict(flap_limit_deg=flap_limit_deg)))
     max_flap = math.degrees(float(abs(result.flap).max())) if len(result.flap) else math.nan
     return StudyResult(row, result.pitch_rmse_deg, result.control_effort_deg, max_flap, flap_limit_deg)

@@ -98,26 +98,21 @@ from __future__ import annotations
 
 import math
 import os
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from aeroelastic_control import interfaces as ifc
+from aeroelastic_control import plotting
 from aeroelastic_control import run_labels as labels
 from aeroelastic_control import run_rebuild as rebuild
-from aeroelastic_control.bag import BagWriter
 from aeroelastic_control.bag_reader import Bag, read_bag
 from aeroelastic_control.core import contract
 from aeroelastic_control.core.errors import DataError
 from aeroelastic_control.core.run_status import COMPLETED, DIVERGED, FAILED, HEALTH_KEYS, exit_code
-from aeroelastic_control.core.timebase import seconds_to_ns
-from aeroelastic_control.run_labels import (  # noqa: F401  (part of this module's interface)
-    FALLBACK_RE, KEY_ACTIVE, KEY_ACTIVE_SINCE, KEY_FALLBACKS, KEY_REFERENCE, KEY_REJECTED, KEY_SOLVE_TIME,
-    KEY_STAMP, KEY_STATUS, UNKNOWN, FallbackEvent)
-from aeroelastic_control.runner import OPEN_LOOP, RunResult, Segment, TrajectoryMetrics, segments_of
+from aeroelastic_control.run_labels import FallbackEvent
+from aeroelastic_control.runner import RunResult, Segment, TrajectoryMetrics, segments_of
 from aeroelastic_sim.metrics import control_effort_deg, pitch_rmse_deg
 
 
@@ -297,7 +292,7 @@ def analyze_bag(source: str | os.PathLike[str] | Bag) -> BagRun:
 def _status(health: labels.Health, n: int, missing: int, lost: int | None,
             problems: list[str]) -> tuple[str, float | None]:
     """``status`` and ``diverged_at_s`` of the run (see "Health" in the module docstring)."""
-    if health.phase == "diverged":
+    if health.phase == contract.PHASE_DIVERGED:
         return DIVERGED, health.diverged_at_s
     if health.phase is None:
         if not missing and lost == 0:
@@ -305,7 +300,7 @@ def _status(health: labels.Health, n: int, missing: int, lost: int | None,
         problems.append("no simulator status in /diagnostics, and the bag is damaged: status failed (data "
                         "incomplete)")
         return FAILED, None
-    if health.phase == "finished":
+    if health.phase == contract.PHASE_FINISHED:
         if missing or (health.sim_steps is not None and n < health.sim_steps):
             took = f"{health.sim_steps} steps" if health.sim_steps is not None else "the run"
             problems.append(f"the simulator finished {took} but the bag holds {n} steps with {missing} samples "
@@ -313,7 +308,7 @@ def _status(health: labels.Health, n: int, missing: int, lost: int | None,
             return FAILED, None
         return COMPLETED, None
     at = f" at t = {health.t_sim_s:g} s" if math.isfinite(health.t_sim_s) else ""
-    if health.phase == "failed":
+    if health.phase == contract.PHASE_FAILED:
         problems.append(f"the simulator stopped the run as failed{at}: {health.reason or 'no reason given'}")
     else:
         problems.append(f"the simulator never reported the end of the run (its last phase: "
@@ -324,158 +319,22 @@ def _status(health: labels.Health, n: int, missing: int, lost: int | None,
 # --------------------------------------------------------------------------- plot
 
 def plot_run(run: BagRun | RunResult, path: str | os.PathLike[str], *, title: str | None = None) -> None:
-    """PNG of pitch and reference (deg) and applied flap (deg) against time, controller segments shaded."""
-    import matplotlib
+    """PNG of pitch and reference (deg) and applied flap (deg) against time, controller segments shaded.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    t = np.asarray(run.t)
-    fig, (ax1, ax2) = plt.subplots(2, 1, sharex=True, figsize=(9, 5.5))
-    ax1.plot(t, np.degrees(run.states[:, 1]), label="pitch", color="C0")
-    ax1.plot(t, np.degrees(run.reference), label="reference", color="k", linestyle="--", linewidth=1,
-             drawstyle="steps-post")
-    if len(run.flap):
-        # The flap is held over each step: draw it as a step function that ends at the last sample.
-        ax2.step(t, np.degrees(np.append(run.flap, run.flap[-1])), where="post", color="C3", label="flap applied")
-    ax1.set_ylabel("pitch (deg)")
-    ax2.set_ylabel("flap (deg)")
-    ax2.set_xlabel("time (s)")
-    colours = {}
-    palette = ["#dbe9f6", "#fde2c8", "#d9f0d3", "#eadcf2", "#f6d5d5", "#e8e8e8"]
-    for seg in run.segments:
-        c = colours.setdefault(seg.controller, palette[len(colours) % len(palette)])
-        for ax in (ax1, ax2):
-            ax.axvspan(seg.t_start, seg.t_end, color=c, alpha=0.8, linewidth=0, zorder=0)
-        ax1.text(seg.t_start, 1.01, f" {seg.controller}", transform=ax1.get_xaxis_transform(), fontsize=8,
-                 va="bottom", ha="left")
-    for e in getattr(run, "fallback_events", []):
-        if math.isfinite(e.t):
-            for ax in (ax1, ax2):
-                ax.axvline(e.t, color="r", linestyle=":", linewidth=1)
-    ax1.legend(loc="upper right", fontsize=8)
-    ax2.legend(loc="upper right", fontsize=8)
-    ax1.grid(True, alpha=0.3)
-    ax2.grid(True, alpha=0.3)
-    fig.suptitle(title or f"pitch RMSE {run.pitch_rmse_deg:.3f} deg, control effort {run.control_effort_deg:.3f} deg",
-                 fontsize=10)
-    fig.tight_layout()
-    fig.savefig(os.fspath(path), dpi=110)
-    plt.close(fig)
-
-
-# --------------------------------------------------------------------------- run -> bag
-
-_US = 1_000
-
-
-def write_run_to_bag(result: RunResult, path: str | os.PathLike[str], *, start_ns: int | None = None,
-                     diagnostics: bool = True, chunk_size: int = 32 * 1024, run_id: str = "", epoch: int = 0,
-                     candidates: bool = True) -> Path:
-    """Write an in-process run as the messages the ROS stack would have published and recorded.
-
-    Per step ``k`` (log times ``start_ns + k * dt`` plus a few µs, in the
-    stack's causal order): a changed ``active_controller`` and ``pitch_ref``,
-    ``/clock``, the state, each controller's ``/diagnostics`` solve report
-    (``stamp_ns``, ``solve_time_ms``, ``status``, ``rejected_inputs``,
-    ``pitch_ref_rad``), the mux's change record (``active_controller``,
-    ``active_since_ns``, ``fallbacks``), the active controller's candidate
-    command, ``flap_cmd`` and ``flap_applied``; then the final state and the
-    simulator's final status (``phase`` finished, diverged or, for an
-    interrupted run, running; its counters; ``airspeed_m_s``).
-
-    Parameters
-    ----------
-    result:
-        The run.
-    path:
-        Bag directory to create (must not exist).
-    start_ns:
-        Log time of the first state, ns since the epoch (default: now).
-    diagnostics:
-        Write the ``/diagnostics`` messages (without them the analysis has to
-        fall back on log-time placement and has no solve times).
-    run_id, epoch:
-        The simulator's run id and reset epoch: states and applied flaps are
-        stamped ``"<run_id>/<epoch>"`` and commands ``"<run_id>/flap_mux"``
-        (``run_id=""`` writes the empty frame_id of bags recorded before run ids).
-    candidates:
-        Write ``/controllers/<active>/flap_cmd`` (the active controller's
-        candidate, which the mux forwards), as the recorder does.
-
-    Returns
-    -------
-    Path
-        The bag directory.
+    Watchdog fallbacks (of a :class:`BagRun`) are dotted red lines. Errors of
+    writing the file (``OSError``) propagate.
     """
-    n = result.steps
-    if result.scenario is not None:
-        dt = result.scenario.plant.dt
-    elif len(result.t) >= 2:
-        dt = float(result.t[1] - result.t[0])
-    else:
-        dt = 0.01
-    dt_ns = seconds_to_ns(dt)
-    base0 = time.time_ns() if start_ns is None else int(start_ns)
-    sim_frame = contract.sim_frame_id(run_id, epoch) if run_id else ""
-    mux_frame = contract.mux_frame_id(run_id) if run_id else ""
-    with BagWriter(path, chunk_size=chunk_size) as bag:
-        for k in range(n + 1):
-            stamp = k * dt_ns
-            base = base0 + stamp
-            if k < n and (k == 0 or result.active[k] != result.active[k - 1]):
-                bag.write(contract.ACTIVE_CONTROLLER_TOPIC, ifc.active_controller_msg(result.active[k]),
-                          log_time_ns=base + 1 * _US)
-            if k == 0 or result.reference[k] != result.reference[k - 1]:
-                bag.write(contract.PITCH_REF_TOPIC, ifc.pitch_ref_msg(float(result.reference[k])),
-                          log_time_ns=base + 2 * _US)
-            bag.write(contract.CLOCK_TOPIC, ifc.clock_msg(stamp), log_time_ns=base + 5 * _US)
-            bag.write(contract.STATE_TOPIC, ifc.state_to_msg(result.states[k], stamp, sim_frame), log_time_ns=base + 10 * _US)
-            if k == n:
-                break
-            if diagnostics:
-                _write_step_diagnostics(bag, result, k, stamp, base)
-            if candidates and result.active[k] != OPEN_LOOP:
-                bag.write(contract.controller_cmd_topic(result.active[k]), ifc.flap_to_msg(float(result.command[k]), stamp),
-                          log_time_ns=base + 28 * _US)
-            bag.write(contract.FLAP_CMD_TOPIC, ifc.flap_to_msg(float(result.command[k]), stamp, mux_frame),
-                      log_time_ns=base + 30 * _US)
-            bag.write(contract.FLAP_APPLIED_TOPIC, ifc.flap_to_msg(float(result.flap[k]), stamp, sim_frame),
-                      log_time_ns=base + 40 * _US)
-        if diagnostics:
-            bag.write(contract.DIAGNOSTICS_TOPIC, ifc.diagnostic_array([_final_sim_status(result, n, dt, run_id)],
-                                                                  n * dt_ns),
-                      log_time_ns=base0 + n * dt_ns + 50 * _US)
-    return Path(path)
-
-
-def _write_step_diagnostics(bag: BagWriter, result: RunResult, k: int, stamp: int, base: int) -> None:
-    """The controllers' solve reports of step ``k`` and, at a change, the mux's record."""
-    for name, times in result.solve_times.items():  # one array per controller node, as each node publishes its own
-        status = ifc.diagnostic_status(
-            f"controllers/{name}", result.statuses[name][k],
-            {KEY_STAMP: stamp, KEY_SOLVE_TIME: float(times[k]) * 1e3, KEY_STATUS: result.statuses[name][k],
-             KEY_REJECTED: 0, KEY_REFERENCE: float(result.reference[k])})
-        bag.write(contract.DIAGNOSTICS_TOPIC, ifc.diagnostic_array([status], stamp), log_time_ns=base + 20 * _US)
-    if k == 0 or result.active[k] != result.active[k - 1]:
-        mux = ifc.diagnostic_status("flap_mux", result.active[k],
-                                    {KEY_ACTIVE: result.active[k], KEY_ACTIVE_SINCE: stamp, KEY_FALLBACKS: 0,
-                                     "event": "switch" if k else "start", "held": 0, "zero_flap": 0})
-        bag.write(contract.DIAGNOSTICS_TOPIC, ifc.diagnostic_array([mux], stamp), log_time_ns=base + 25 * _US)
-
-
-def _final_sim_status(result: RunResult, n: int, dt: float, run_id: str) -> Any:
-    """The simulator's last status for an in-process run (what sim_node publishes when it stops)."""
-    diverged_at = getattr(result, "diverged_at_s", None)
-    phase = "diverged" if diverged_at is not None else "running" if result.interrupted else "finished"
-    values: dict[str, Any] = {"phase": phase, "t_sim_s": n * dt if diverged_at is None else diverged_at,
-                              "step": n, "steps": n, "total_steps": n, "misses": 0, "deadline_misses": 0,
-                              "stale": 0, KEY_REJECTED: result.rejected_inputs, "resets": 0, "run_id": run_id}
-    if diverged_at is not None:
-        values["diverged_at_s"] = diverged_at
-    if result.scenario is not None:
-        values["airspeed_m_s"] = result.scenario.plant.airspeed
-    return ifc.diagnostic_status(contract.sim_status_name(), phase, values)
+    t = np.asarray(run.t)
+    fig, pitch_ax, flap_ax = plotting.trajectory_figure(figsize=(9, 5.5))
+    plotting.plot_pitch(pitch_ax, t, np.degrees(run.states[:, 1]), label="pitch", color="C0")
+    plotting.plot_reference(pitch_ax, t, np.degrees(run.reference), label="reference", linewidth=1,
+                            drawstyle="steps-post")
+    plotting.plot_flap(flap_ax, t, np.degrees(run.flap), color="C3", label="flap applied")
+    plotting.shade_segments((pitch_ax, flap_ax), [(s.controller, s.t_start, s.t_end) for s in run.segments])
+    plotting.mark_times((pitch_ax, flap_ax), [e.t for e in getattr(run, "fallback_events", []) if math.isfinite(e.t)])
+    plotting.finish_trajectory_axes(pitch_ax, flap_ax, legend_fontsize=8)
+    plotting.save_figure(fig, path, dpi=110, title=title or f"pitch RMSE {run.pitch_rmse_deg:.3f} deg, control "
+                                                          f"effort {run.control_effort_deg:.3f} deg")
 
 
 def compare_metrics(a: Mapping[str, Any], b: Mapping[str, Any], *, tol: float = 1e-9,

@@ -1,4 +1,4 @@
-"""Reading rosbag2-style MCAP bags, tolerating damage (the reader half of :mod:`aeroelastic_control.bag`).
+"""Reading rosbag2-style MCAP bags (layout: :mod:`aeroelastic_control.bag_schema`), tolerating damage; no ROS.
 
 :class:`BagReader` reads each ``.mcap`` file front to back, record by record
 (:class:`~aeroelastic_control.mcap_walk.FileWalk`), without needing the
@@ -10,7 +10,11 @@ that ends early keeps everything before the end.
 Every loss is a sentence in :attr:`BagReader.problems`, and
 :attr:`BagReader.lost_messages` counts the messages known to be lost (None
 when the count is unknown: no summary and no ``metadata.yaml`` survive).
-A bag that cannot be read at all raises :class:`~aeroelastic_control.bag.BagError`
+Messages are decoded without ROS, from the ``ros2msg`` definition each
+bag stores with its types (:mod:`aeroelastic_control.cdr`), so reading and
+analysing a bag needs neither rclpy nor the message packages.
+
+A bag that cannot be read at all raises :class:`~aeroelastic_control.bag_schema.BagError`
 with a one-line message: a missing path, a directory without ``.mcap``, a file
 that is not MCAP or cannot be read (permissions, I/O error), or a
 ``metadata.yaml`` naming a file outside the bag directory.
@@ -26,7 +30,8 @@ from typing import Any, Iterable, Iterator
 
 import yaml
 
-from aeroelastic_control.bag import _MCAP_MAGIC, MESSAGE_ENCODING, BagError, message_class
+from aeroelastic_control.bag_schema import MCAP_MAGIC, MESSAGE_ENCODING, SCHEMA_ENCODING, BagError
+from aeroelastic_control.cdr import CdrError, Layout, layout_of
 from aeroelastic_control.mcap_walk import FileWalk
 
 __all__ = ["Bag", "BagMessage", "BagReader", "TopicInfo", "read_bag"]
@@ -49,7 +54,8 @@ class BagMessage:
     data:
         The CDR bytes.
     message:
-        The decoded message (rclpy class), or None if it could not be decoded.
+        The decoded :class:`aeroelastic_control.cdr.Message` (attributes as
+        in rclpy's class of the type), or None if it could not be decoded.
     """
 
     topic: str
@@ -91,9 +97,10 @@ class BagReader:
         A bag directory (with or without ``metadata.yaml``: a recorder that
         was killed leaves none) or an ``.mcap`` file.
     decode:
-        Deserialise each message with :func:`rclpy.serialization.deserialize_message`
-        (default); messages whose type is not installed or whose bytes do not
-        decode keep ``message = None`` and are reported in :attr:`problems`.
+        Decode each message by the definition its channel's schema stores
+        (default); messages whose schema is missing or not ``ros2msg``, or
+        whose bytes do not fit it, keep ``message = None`` and are reported
+        in :attr:`problems`.
 
     Raises
     ------
@@ -124,8 +131,8 @@ class BagReader:
                 if not f.is_file():
                     raise BagError(f"bag file not found: {str(f)!r}")
                 with open(f, "rb") as fh:
-                    magic = fh.read(len(_MCAP_MAGIC))
-                if magic != _MCAP_MAGIC:
+                    magic = fh.read(len(MCAP_MAGIC))
+                if magic != MCAP_MAGIC:
                     what = "an empty file" if not magic else "not an MCAP file"
                     raise BagError(f"{str(f)!r} is {what} (this reader reads rosbag2 MCAP bags only)")
         except OSError as exc:
@@ -134,7 +141,7 @@ class BagReader:
         self._counts: dict[str, int] = {}
         self._types: dict[str, str] = {}
         self._qos: dict[str, str] = {}
-        self._classes: dict[str, type | None] = {}
+        self._layouts: dict[str, Layout | None] = {}
 
     def _files_of_directory(self) -> list[Path]:
         meta = self.path / "metadata.yaml"
@@ -232,25 +239,33 @@ class BagReader:
         self._qos.setdefault(ch.topic, ch.metadata.get("offered_qos_profiles", ""))
         if ch.message_encoding != MESSAGE_ENCODING:
             self.problems.append(f"channel {ch.topic}: message encoding {ch.message_encoding!r} is not cdr")
-            self._classes[ch.topic] = None
-        elif self.decode and ch.topic not in self._classes:
+            self._layouts[ch.topic] = None
+        elif self.decode and ch.topic not in self._layouts:
+            self._layouts[ch.topic] = self._layout(ch.topic, schema)
+
+    def _layout(self, topic: str, schema: Any) -> Layout | None:
+        """How to decode the messages of ``topic``, from its schema record; None (and a problem) if impossible."""
+        if schema is None or not schema.name:
+            why = "has no schema"
+        elif schema.encoding != SCHEMA_ENCODING:
+            why = f"has a schema in {schema.encoding!r}, not {SCHEMA_ENCODING}"
+        else:
             try:
-                self._classes[ch.topic] = message_class(msgtype) if msgtype else None
-            except BagError as exc:
-                self.problems.append(f"channel {ch.topic}: {exc}; its messages are kept undecoded")
-                self._classes[ch.topic] = None
+                return layout_of(schema.name, bytes(schema.data).decode("utf-8"))
+            except (CdrError, UnicodeDecodeError) as exc:
+                why = f"has a schema that cannot be read ({exc})"
+        self.problems.append(f"channel {topic} {why}; its messages are kept undecoded")
+        return None
 
     def _message(self, topic: str, rec: Any, undecodable: dict[str, int]) -> BagMessage:
-        from rclpy.serialization import deserialize_message
-
         self._counts[topic] = self._counts.get(topic, 0) + 1
         decoded = None
         if self.decode:
-            cls = self._classes.get(topic)
-            if cls is not None:
+            layout = self._layouts.get(topic)
+            if layout is not None:
                 try:
-                    decoded = deserialize_message(rec.data, cls)
-                except Exception:
+                    decoded = layout.decode(rec.data)
+                except CdrError:
                     undecodable[topic] = undecodable.get(topic, 0) + 1
         return BagMessage(topic, self._types.get(topic, ""), int(rec.log_time), int(rec.publish_time),
                           int(rec.sequence), bytes(rec.data), decoded)

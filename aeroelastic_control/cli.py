@@ -3,7 +3,8 @@
 Each subsystem contributes its subcommands through a ``register(subparsers)``
 function in the modules listed in :data:`SUBCOMMAND_MODULES`; a subcommand
 sets ``func(args) -> int``. User mistakes (:class:`ConfigError`, bad files)
-print one line and exit with 2, never a traceback.
+and bad data (:class:`DataError`: a bag without states) print one line and
+exit with 2, never a traceback.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import os
 import sys
 from typing import Sequence
 
-from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_control.core.errors import ConfigError, DataError
 
 SUBCOMMAND_MODULES = (
     "aeroelastic_control.cli_core",
@@ -47,7 +48,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except ConfigError as exc:
+    except (ConfigError, DataError) as exc:
         print(f"aeroelastic {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

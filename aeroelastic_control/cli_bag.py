@@ -17,7 +17,8 @@ import sys
 from pathlib import Path
 from typing import Any, TextIO
 
-from aeroelastic_control.core.errors import ConfigError, DataError
+from aeroelastic_control.cli_core import print_metrics
+from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.run_status import dumps
 
 
@@ -56,7 +57,7 @@ def check_new_directory(path: str, option: str) -> None:
 
 
 def cmd_record(args: argparse.Namespace) -> int:
-    from aeroelastic_control.recorder_node import record
+    from aeroelastic_control.recorder_node import record  # rclpy: loaded only by the subcommand that records
 
     if args.out is not None:
         check_new_directory(args.out, "--out")
@@ -86,7 +87,7 @@ def _register_replay(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
-    from aeroelastic_control.replay import parse_remaps, replay
+    from aeroelastic_control.replay import parse_remaps, replay  # a subcommand loads only what it runs
 
     show = sys.stderr.isatty()
 
@@ -119,8 +120,6 @@ def _register_analyze(sub: argparse._SubParsersAction) -> None:
 
 def print_analysis(metrics: dict[str, Any], out: TextIO | None = None) -> None:
     """Human-readable report of ``analyze``: the shared metrics table, then fallbacks and rejections."""
-    from aeroelastic_control.cli_core import print_metrics
-
     out = sys.stdout if out is None else out
     print(f"bag             {metrics['bag']}", file=out)
     print_metrics(metrics, out=out)
@@ -139,12 +138,9 @@ def print_analysis(metrics: dict[str, Any], out: TextIO | None = None) -> None:
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:
-    from aeroelastic_control.analysis import analyze_bag, plot_run
+    from aeroelastic_control.analysis import analyze_bag, plot_run  # the bag reader and matplotlib: only here
 
-    try:
-        run = analyze_bag(args.bag)
-    except DataError as exc:
-        raise ConfigError(str(exc)) from None
+    run = analyze_bag(args.bag)
     # Damage is a warning, not a failure: the metrics of what could be read are still printed.
     for problem in run.problems:
         print(f"aeroelastic analyze: warning: {problem}", file=sys.stderr)

@@ -25,6 +25,7 @@ Each damaged stretch becomes one sentence in the reader's ``problems``.
 
 from __future__ import annotations
 
+import datetime
 import io
 import struct
 import zlib
@@ -32,7 +33,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterator
 
-from aeroelastic_control.bag import _MCAP_MAGIC, PROFILE
+from mcap.data_stream import ReadDataStream
+from mcap.records import Channel, Chunk, Footer, Header, Message, Schema, Statistics
+from mcap.stream_reader import breakup_chunk
+
+from aeroelastic_control.bag_schema import MCAP_MAGIC, PROFILE
 
 # MCAP opcodes (https://mcap.dev/spec)
 _HEADER, _FOOTER, _SCHEMA, _CHANNEL, _MESSAGE, _CHUNK, _MESSAGE_INDEX = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06, 0x07
@@ -73,9 +78,6 @@ def _u64(data: bytes, pos: int) -> int:
 
 def _chunk_records(body: memoryview) -> tuple[list[Any], int]:
     """Records of a chunk record's body and its message count; :class:`_Unreadable` if it is not intact."""
-    from mcap.records import Chunk, Message
-    from mcap.stream_reader import breakup_chunk
-
     if len(body) < 36:
         raise _Unreadable("too short for a chunk")
     start, end, size, crc, n = struct.unpack_from("<QQQII", body, 0)
@@ -118,9 +120,6 @@ def _message_index_count(body: memoryview, *, strict: bool = False) -> int:
 
 def _read_simple(opcode: int, body: memoryview) -> Any:
     """A Header, Schema, Channel, Message, Statistics or Footer record from its body."""
-    from mcap.data_stream import ReadDataStream
-    from mcap.records import Channel, Footer, Header, Message, Schema, Statistics
-
     stream = ReadDataStream(io.BytesIO(bytes(body)))
     try:
         if opcode == _MESSAGE:
@@ -156,7 +155,7 @@ class FileWalk:
 
     # ------------------------------------------------------------------ the walk
     def records(self) -> Iterator[Any]:
-        pos = len(_MCAP_MAGIC)
+        pos = len(MCAP_MAGIC)
         while pos < self.size:
             if self.size - pos < _HEAD:
                 pos = self._past_the_end(pos, f"the file ends inside a record header ({self.size - pos} bytes "
@@ -207,10 +206,10 @@ class FileWalk:
             self.strict, self.in_summary = False, True
             return [], False
         if opcode == _FOOTER:
-            if len(body) != _FOOTER_LENGTH or self.data[end:end + len(_MCAP_MAGIC)] != _MCAP_MAGIC:
+            if len(body) != _FOOTER_LENGTH or self.data[end:end + len(MCAP_MAGIC)] != MCAP_MAGIC:
                 raise _Unreadable("inconsistent footer")
             self._close_damage(pos)
-            trailing = self.size - end - len(_MCAP_MAGIC)
+            trailing = self.size - end - len(MCAP_MAGIC)
             if trailing > 0:
                 self.reader.problems.append(f"{self.path}: {trailing} bytes of garbage after the end of the MCAP "
                                             "file were ignored")
@@ -224,8 +223,6 @@ class FileWalk:
 
     def _inner(self, record: Any) -> Any:
         """Register a schema or channel, or turn a message record into a :class:`BagMessage`."""
-        from mcap.records import Channel, Header, Message, Schema
-
         if isinstance(record, Header):
             if record.profile != PROFILE:
                 self.reader.problems.append(f"{self.path}: MCAP profile is {record.profile!r}, not 'ros2'")
@@ -277,7 +274,7 @@ class FileWalk:
             elif opcode == _DATA_END:
                 return length == 4 and (end == self.size or self.data[end] in _SUMMARY_OPCODES)
             elif opcode == _FOOTER:
-                return length == _FOOTER_LENGTH and self.data[end:end + len(_MCAP_MAGIC)] == _MCAP_MAGIC
+                return length == _FOOTER_LENGTH and self.data[end:end + len(MCAP_MAGIC)] == MCAP_MAGIC
         except _Unreadable:
             return False
         return True
@@ -329,8 +326,8 @@ class FileWalk:
         if self._summary is not None:
             return self._summary
         self._summary = []
-        foot = self.size - len(_MCAP_MAGIC) - _HEAD - _FOOTER_LENGTH
-        if foot < len(_MCAP_MAGIC) or self.data[-len(_MCAP_MAGIC):] != _MCAP_MAGIC or self.data[foot] != _FOOTER:
+        foot = self.size - len(MCAP_MAGIC) - _HEAD - _FOOTER_LENGTH
+        if foot < len(MCAP_MAGIC) or self.data[-len(MCAP_MAGIC):] != MCAP_MAGIC or self.data[foot] != _FOOTER:
             return self._summary
         start, offsets, crc = struct.unpack_from("<QQI", self.data, foot + _HEAD)
         stop = offsets or foot
@@ -352,8 +349,6 @@ class FileWalk:
         return out
 
     def _recover_channel(self, channel_id: int) -> bool:
-        from mcap.records import Channel, Schema
-
         records = self.summary()
         schemas = {r.id: r for r in records if isinstance(r, Schema)}
         for r in records:
@@ -365,14 +360,10 @@ class FileWalk:
         return False
 
     def total_from_summary(self) -> int | None:
-        from mcap.records import Statistics
-
         stats = [r for r in self.summary() if isinstance(r, Statistics)]
         return int(stats[0].message_count) if stats else None
 
 
 def _iso(ns: int) -> str:
     """A log time (ns since the epoch) as UTC ISO 8601 with ms, for messages to people."""
-    import datetime
-
     return datetime.datetime.fromtimestamp(ns / 1e9, datetime.timezone.utc).isoformat(timespec="milliseconds")

@@ -9,6 +9,7 @@ against time, in degrees and seconds:
 >>> plot_pitch(pitch_ax, t, pitch_deg, label="pitch")            # doctest: +SKIP
 >>> plot_reference(pitch_ax, t, reference_deg, label="reference")  # doctest: +SKIP
 >>> plot_flap(flap_ax, t, flap_deg, label="flap applied")        # doctest: +SKIP
+>>> shade_segments((pitch_ax, flap_ax), [("mpc", 0.0, 5.0), ("lqr", 5.0, 10.0)])  # doctest: +SKIP
 >>> finish_trajectory_axes(pitch_ax, flap_ax)                    # doctest: +SKIP
 >>> save_figure(fig, "run.png", title="pitch RMSE 0.444 deg")    # doctest: +SKIP
 
@@ -22,6 +23,7 @@ import os
 from typing import Any, Sequence
 
 import numpy as np
+
 
 def pyplot() -> Any:
     """``matplotlib.pyplot`` on the non-interactive Agg backend (figures are written to files)."""
@@ -85,6 +87,41 @@ def finish_trajectory_axes(pitch_ax: Any, flap_ax: Any, *, legend_fontsize: floa
         flap_ax.legend(fontsize=legend_fontsize, loc=legend_loc, ncol=legend_columns)
 
 
+SEGMENT_COLOURS = ("#dbe9f6", "#fde2c8", "#d9f0d3", "#eadcf2", "#f6d5d5", "#e8e8e8")
+"""Background colours of shaded stretches (one per name, in order of first appearance)."""
+
+
+def shade_segments(axes: Sequence[Any], segments: Sequence[tuple[str, float, float]]) -> None:
+    """Shade each stretch ``(name, t_start, t_end)`` (s) on every axes, one colour per name.
+
+    The name is written at the start of its stretch above the first axes.
+    """
+    colours: dict[str, str] = {}
+    for name, t_start, t_end in segments:
+        colour = colours.setdefault(name, SEGMENT_COLOURS[len(colours) % len(SEGMENT_COLOURS)])
+        for ax in axes:
+            ax.axvspan(t_start, t_end, color=colour, alpha=0.8, linewidth=0, zorder=0)
+        axes[0].text(t_start, 1.01, f" {name}", transform=axes[0].get_xaxis_transform(), fontsize=8,
+                     va="bottom", ha="left")
+
+
+def mark_times(axes: Sequence[Any], times: Sequence[float]) -> None:
+    """A dotted red vertical line at each time (s) on every axes: events such as a watchdog fallback."""
+    for t in times:
+        for ax in axes:
+            ax.axvline(t, color="r", linestyle=":", linewidth=1)
+
+
+def plot_symmetric_map(fig: Any, ax: Any, values: np.ndarray, lags: Sequence[float], title: str) -> None:
+    """A square array over ``lags`` x ``lags`` (s) as an image, red/blue symmetric about 0, with a colour bar."""
+    limit = float(np.max(np.abs(values))) or 1.0
+    image = ax.imshow(values, origin="lower", extent=(lags[0], lags[-1], lags[0], lags[-1]), cmap="RdBu_r",
+                      vmin=-limit, vmax=limit)
+    fig.colorbar(image, ax=ax, shrink=0.8)
+    ax.set_title(title)
+    ax.set_xlabel("lag [s]")
+
+
 def save_figure(fig: Any, path: str | os.PathLike[str], *, title: str | None = None,
                 title_fontsize: float | None = 10, dpi: float = 100) -> str:
     """Give ``fig`` its title, lay it out, write it as a PNG and close it (also when writing fails).
@@ -117,5 +154,5 @@ def save_figure(fig: Any, path: str | os.PathLike[str], *, title: str | None = N
     return os.fspath(path)
 
 
-__all__ = ["finish_trajectory_axes", "plot_flap", "plot_pitch", "plot_reference", "pyplot", "save_figure",
-           "trajectory_figure"]
+__all__ = ["SEGMENT_COLOURS", "finish_trajectory_axes", "mark_times", "plot_flap", "plot_pitch", "plot_reference",
+           "plot_symmetric_map", "pyplot", "save_figure", "shade_segments", "trajectory_figure"]

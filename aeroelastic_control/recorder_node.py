@@ -7,7 +7,7 @@ re-encoded, to every topic of docs/ros_interface.md (``/aeroelastic/*``, ``/cloc
 graph is polled every 0.5 s). Each topic is registered with the QoS profile
 its publishers offer, as rosbag2 does.
 
-The bag (:class:`aeroelastic_control.bag.BagWriter`) is chunked and flushed
+The bag (:class:`aeroelastic_control.bag_writer.BagWriter`) is chunked and flushed
 as it goes: a chunk is finished every ``chunk_interval_s`` (default 0.25 s)
 or ``chunk_size`` bytes, so a recorder killed with SIGKILL loses at most the
 last chunk; SIGINT or SIGTERM closes the bag cleanly (summary, footer and
@@ -35,7 +35,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 
 from aeroelastic_control import interfaces as ifc
-from aeroelastic_control.bag import BagWriter, default_qos
+from aeroelastic_control.bag_writer import BagWriter
 from aeroelastic_control.core import contract
 from aeroelastic_control.node_main import spin_node
 
@@ -49,13 +49,13 @@ STACK_TOPICS: dict[str, type] = {
     contract.CLOCK_TOPIC: Clock,
     contract.DIAGNOSTICS_TOPIC: DiagnosticArray,
 }
-NODE_NAME = "recorder_node"
+NODE_NAME = contract.RECORDER_NODE
 
 
 def qos_for(topic: str) -> QoSProfile:
     """The QoS the stack's publishers offer on ``topic`` (so the subscription matches and latched
     values arrive), with a reader history deep enough never to drop a sample while catching up."""
-    return ifc.reader_qos(default_qos(topic) or ifc.COMMAND_QOS)
+    return ifc.reader_qos(ifc.offered_qos_profile(topic))
 
 
 class RecorderNode(Node):
@@ -88,7 +88,7 @@ class RecorderNode(Node):
     def _subscribe(self, topic: str, msgtype: type) -> None:
         if topic in self._subs or (self.only is not None and topic not in self.only):
             return
-        self.bag.add_topic(topic, msgtype, qos=default_qos(topic) or ifc.COMMAND_QOS)
+        self.bag.add_topic(topic, msgtype, qos=contract.offered_qos(topic) or contract.COMMAND_QOS)
         self.counts[topic] = 0
         self._subs[topic] = self.create_subscription(msgtype, topic, lambda data, t=topic: self._on_message(t, data),
                                                      qos_for(topic), raw=True)
@@ -99,14 +99,13 @@ class RecorderNode(Node):
 
     def _discover(self) -> None:
         for topic, types in self.get_topic_names_and_types():
-            if topic.startswith("/controllers/") and topic.endswith("/flap_cmd") and \
-                    "sensor_msgs/msg/JointState" in types:
+            if contract.controller_of_cmd_topic(topic) is not None and "sensor_msgs/msg/JointState" in types:
                 self._subscribe(topic, JointState)
 
     def _publish_diagnostics(self) -> None:
-        values: dict[str, Any] = {"state_messages": self.counts.get(contract.STATE_TOPIC, 0),
-                                  "bag": str(self.bag.path)}
-        values.update({f"messages {t}": n for t, n in self.counts.items()})
+        values: dict[str, Any] = {contract.KEY_STATE_MESSAGES: self.counts.get(contract.STATE_TOPIC, 0),
+                                  contract.KEY_BAG: str(self.bag.path)}
+        values.update({contract.recorded_count_key(t): n for t, n in self.counts.items()})
         status = ifc.diagnostic_status(NODE_NAME, f"recording to {self.bag.path}", values)
         self.diag_pub.publish(ifc.diagnostic_array([status], time.time_ns()))
 

@@ -33,10 +33,14 @@ import sys
 import time
 from typing import Any, Callable, Mapping, Sequence
 
+from aeroelastic_control.bag_reader import read_bag
+from aeroelastic_control.bag_schema import message_class
+from aeroelastic_control.cdr import header_frame_id
 from aeroelastic_control.core import contract
 from aeroelastic_control.core.errors import ConfigError
 
-_STEP_RANK = {"/clock": 0, "/aeroelastic/state": 1, "/aeroelastic/flap_cmd": 3, "/aeroelastic/flap_applied": 4}
+_STEP_RANK = {contract.CLOCK_TOPIC: 0, contract.STATE_TOPIC: 1, contract.FLAP_CMD_TOPIC: 3,
+              contract.FLAP_APPLIED_TOPIC: 4}
 """Order within one step of the stack's step-bearing topics; candidate commands rank 2."""
 
 DISCOVERY_S = 3.0
@@ -45,7 +49,8 @@ DISCOVERY_S = 3.0
 
 def is_stack_topic(topic: str) -> bool:
     """True for the topics a live stack reads or records: ``/aeroelastic/*``, ``/controllers/*``, /clock, /diagnostics."""
-    return topic.startswith(("/aeroelastic/", "/controllers/")) or topic in ("/clock", "/diagnostics")
+    return topic.startswith((contract.STACK_TOPICS_PREFIX, contract.CONTROLLER_TOPICS_PREFIX)) \
+        or topic in (contract.CLOCK_TOPIC, contract.DIAGNOSTICS_TOPIC)
 
 
 def parse_remaps(items: Sequence[str]) -> dict[str, str]:
@@ -86,7 +91,7 @@ def target_topics(topics: Sequence[str], *, prefix: str = "/replay", remap: Mapp
 
 
 def _stamped(m: Any) -> bool:
-    return m.topic in _STEP_RANK or (m.topic.startswith("/controllers/") and m.topic.endswith("/flap_cmd"))
+    return m.topic in _STEP_RANK or contract.controller_of_cmd_topic(m.topic) is not None
 
 
 def step_order(messages: Sequence[Any]) -> list[tuple[int, Any]]:
@@ -109,7 +114,7 @@ def step_order(messages: Sequence[Any]) -> list[tuple[int, Any]]:
             pending.append((i, m))
             continue
         if m.topic in (contract.STATE_TOPIC, contract.FLAP_APPLIED_TOPIC):
-            ident = contract.parse_sim_frame_id(_frame_id(m))
+            ident = contract.parse_sim_frame_id(header_frame_id(m.data) or "")
             era = eras.setdefault(ident, len(eras)) if m.topic == contract.STATE_TOPIC or ident in eras else era
         rank = _STEP_RANK.get(m.topic, 2)
         key = (era, m.publish_time_ns, rank, i)
@@ -126,20 +131,9 @@ def step_order(messages: Sequence[Any]) -> list[tuple[int, Any]]:
     return out
 
 
-def _frame_id(m: Any) -> str:
-    """frame_id of a raw JointState's CDR bytes (the string after the 8-byte stamp), "" if unreadable."""
-    data = m.data
-    try:
-        little = data[1] & 1
-        n = int.from_bytes(data[12:16], "little" if little else "big")
-        return bytes(data[16:16 + max(n - 1, 0)]).decode("utf-8")
-    except (IndexError, UnicodeDecodeError):
-        return ""
-
-
 def simulator_running(node: Any, settle_s: float = DISCOVERY_S) -> bool:
     """True when the domain has a publisher on /aeroelastic/state or a node named sim_node (after discovery)."""
-    import rclpy
+    import rclpy  # ROS only while replaying: the rest of this module runs without it
 
     t0 = time.monotonic()
     while True:
@@ -167,11 +161,11 @@ def replay(bag_path: str, *, rate: float = 1.0, topics: Sequence[str] | None = N
     """
     if not (isinstance(rate, (int, float)) and math.isfinite(rate) and rate > 0):
         raise ConfigError(f"--rate must be finite and > 0, got {rate!r}")
+    # ROS only once the options are checked: the rest of this module (and its tests) runs without it
     import rclpy
     from rclpy.duration import Duration
 
-    from aeroelastic_control import interfaces as ifc
-    from aeroelastic_control.bag import default_qos, message_class, read_bag
+    from aeroelastic_control import interfaces as ifc  # rclpy's QoS profiles and messages, as above
 
     bag = read_bag(bag_path, topics=topics or None, decode=False)
     for problem in bag.problems:
@@ -188,13 +182,13 @@ def replay(bag_path: str, *, rate: float = 1.0, topics: Sequence[str] | None = N
     protected = sorted(dst for dst in targets.values() if is_stack_topic(dst))
     messages = step_order(bag.messages)
     with rclpy.init(args=[]):
-        node = rclpy.create_node("aeroelastic_replay")
+        node = rclpy.create_node(contract.REPLAY_NODE)
         try:
             if protected and not force and simulator_running(node):
                 raise ConfigError(f"a simulator is running in this ROS domain: refusing to publish onto "
                                   f"{', '.join(protected)} (use --prefix or --remap, or --force)")
             pubs = {name: node.create_publisher(message_class(info.msgtype), targets[name],
-                                                default_qos(name) or ifc.COMMAND_QOS)
+                                                ifc.offered_qos_profile(name))
                     for name, info in selected.items()}
             clock_pub = node.create_publisher(message_class("rosgraph_msgs/msg/Clock"), targets[contract.CLOCK_TOPIC],
                                               ifc.CLOCK_QOS) if make_clock else None
@@ -219,7 +213,7 @@ def replay(bag_path: str, *, rate: float = 1.0, topics: Sequence[str] | None = N
 def _wait_for_subscribers(node: Any, pubs: list[Any], settle_s: float) -> None:
     """Volatile topics deliver only to readers already matched: wait (up to ``settle_s``) until every topic
     has one, and at least a moment for the rest of a reader's endpoints."""
-    import rclpy
+    import rclpy  # ROS only while replaying: the rest of this module runs without it
 
     t0 = time.monotonic()
     while time.monotonic() - t0 < settle_s:

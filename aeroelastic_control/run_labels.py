@@ -38,19 +38,6 @@ UNKNOWN = "unknown"
 FALLBACK_RE = re.compile(r"^\s*(?P<to>\S+)\s+\(fallback from (?P<from>[^:)]+?)(?::\s*(?P<reason>.*))?\)\s*$")
 """An ``/aeroelastic/active_controller`` text announcing a watchdog fallback."""
 
-KEY_STAMP = "stamp_ns"
-KEY_REFERENCE = "pitch_ref_rad"
-KEY_ACTIVE = "active_controller"
-KEY_ACTIVE_SINCE = "active_since_ns"
-KEY_FALLBACKS = "fallbacks"
-KEY_REJECTED = "rejected_inputs"
-KEY_REJECTED_ALIAS = "rejected"
-KEY_SOLVE_TIME = "solve_time_ms"
-KEY_STATUS = "status"
-KEY_CONTROLLER = "controller"
-MUX_STATUS = "flap_mux"
-SIM_STATUS_SUFFIX = ": simulator"
-
 
 def number(text: Any) -> float:
     try:
@@ -68,13 +55,14 @@ def integer(text: Any) -> int | None:
 
 
 def controller_of(status_name: str, values: Mapping[str, str]) -> str:
-    if values.get(KEY_CONTROLLER):
-        return values[KEY_CONTROLLER]
+    if values.get(contract.KEY_CONTROLLER):
+        return values[contract.KEY_CONTROLLER]
     name = status_name.strip()
-    if name.startswith("controllers/"):
-        name = name[len("controllers/"):]
+    if name.startswith(contract.CONTROLLER_STATUS_PREFIX):
+        name = name[len(contract.CONTROLLER_STATUS_PREFIX):]
     name = name.split(":")[0].strip().split("/")[-1]
-    return name[: -len("_node")] if name.endswith("_node") else name
+    suffix = contract.CONTROLLER_NODE_SUFFIX
+    return name[: -len(suffix)] if name.endswith(suffix) else name
 
 
 def latest_at_or_before(times: np.ndarray, event_times: np.ndarray) -> np.ndarray:
@@ -128,9 +116,9 @@ def reference(messages: list[Any], diags: list[Diag], grid: Grid, n: int, logs: 
         ref[:] = [msgs[max(int(i), 0)][1] for i in idx]
         covered[:] = True
     for d in diags:
-        if KEY_REFERENCE in d.values and KEY_STAMP in d.values:
-            k = grid.step_of(integer(d.values[KEY_STAMP]))
-            value = number(d.values[KEY_REFERENCE])
+        if contract.KEY_REFERENCE in d.values and contract.KEY_STAMP in d.values:
+            k = grid.step_of(integer(d.values[contract.KEY_STAMP]))
+            value = number(d.values[contract.KEY_REFERENCE])
             if k is not None and k <= n and math.isfinite(value):
                 ref[k], covered[k], exact[k] = value, True, True
     if late and not exact[:late].all():
@@ -148,14 +136,13 @@ def _candidates(messages: list[Any], grid: Grid, run: RunStates) -> dict[str, di
     """Each controller's candidate command per step, from ``/controllers/<name>/flap_cmd``."""
     out: dict[str, dict[int, float]] = {}
     for m in messages:
-        parts = m.topic.split("/")
-        if len(parts) != 4 or parts[1] != "controllers" or parts[3] != "flap_cmd" or m.message is None \
-                or not run.belongs(m.log_time_ns):
+        name = contract.controller_of_cmd_topic(m.topic)
+        if name is None or m.message is None or not run.belongs(m.log_time_ns):
             continue
         d = contract.flap_from_msg(m.message)
         k = grid.step_of(d.stamp_ns) if d.ok else None
         if k is not None:  # the last answer of a stamp: after a reset, the new epoch's comes last
-            out.setdefault(parts[2], {})[k] = float(d.value)  # type: ignore[arg-type]
+            out.setdefault(name, {})[k] = float(d.value)  # type: ignore[arg-type]
     return out
 
 
@@ -208,10 +195,10 @@ def active_controller(messages: list[Any], diags: list[Diag], grid: Grid, n: int
             active[k] = words[0] if words else UNKNOWN
     records = []
     for d in diags:
-        if KEY_ACTIVE in d.values and KEY_ACTIVE_SINCE in d.values:
-            since = integer(d.values[KEY_ACTIVE_SINCE])
-            if since is not None and d.values[KEY_ACTIVE]:
-                records.append((since, d.values[KEY_ACTIVE].split()[0]))
+        if contract.KEY_ACTIVE_CONTROLLER in d.values and contract.KEY_ACTIVE_SINCE in d.values:
+            since = integer(d.values[contract.KEY_ACTIVE_SINCE])
+            if since is not None and d.values[contract.KEY_ACTIVE_CONTROLLER]:
+                records.append((since, d.values[contract.KEY_ACTIVE_CONTROLLER].split()[0]))
     exact = np.zeros(n, dtype=bool)
     if records and n:
         records.sort(key=lambda r: r[0])
@@ -253,16 +240,17 @@ class FallbackEvent:
 def fallback_events(messages: list[Any], diags: list[Diag], grid: Grid, n: int, logs: np.ndarray,
                     run: RunStates) -> list[FallbackEvent]:
     """Fallbacks dated by the mux's stamp in /diagnostics; without mux events, by the String's receive time."""
-    mux_events = [d for d in diags if d.name == MUX_STATUS and "event" in d.values]
+    mux_events = [d for d in diags if d.name == contract.MUX_STATUS and contract.KEY_EVENT in d.values]
     out: list[FallbackEvent] = []
     if mux_events:
         for d in mux_events:
-            if d.values["event"] != "fallback":
+            if d.values[contract.KEY_EVENT] != contract.EVENT_FALLBACK:
                 continue
-            k = grid.step_of(integer(d.values.get(KEY_ACTIVE_SINCE, d.values.get(KEY_STAMP))))
+            k = grid.step_of(integer(d.values.get(contract.KEY_ACTIVE_SINCE, d.values.get(contract.KEY_STAMP))))
             out.append(FallbackEvent(grid.time(k) if k is not None and k <= n else math.nan,
-                                     d.values.get("previous", ""), d.values.get(KEY_ACTIVE, "").split(" ")[0],
-                                     d.values.get("reason", "")))
+                                     d.values.get(contract.KEY_PREVIOUS, ""),
+                                     d.values.get(contract.KEY_ACTIVE_CONTROLLER, "").split(" ")[0],
+                                     d.values.get(contract.KEY_REASON, "")))
         return out
     for m in messages:
         if m.topic != contract.ACTIVE_CONTROLLER_TOPIC or m.message is None or not run.belongs(m.log_time_ns):
@@ -279,13 +267,13 @@ def solve_reports(diags: list[Diag], grid: Grid, n: int) -> tuple[dict[str, np.n
     """Per controller, solve time (s) and status at each step from the ``solve_time_ms`` reports."""
     solve: dict[str, dict[int, tuple[float, str]]] = {}
     for d in diags:
-        if KEY_SOLVE_TIME not in d.values:
+        if contract.KEY_SOLVE_TIME not in d.values:
             continue
-        k = grid.step_of(integer(d.values[KEY_STAMP]) if KEY_STAMP in d.values else d.stamp)
+        k = grid.step_of(integer(d.values[contract.KEY_STAMP]) if contract.KEY_STAMP in d.values else d.stamp)
         if k is None or k >= n:
             continue
-        ms = number(d.values[KEY_SOLVE_TIME])
-        solve.setdefault(controller_of(d.name, d.values), {})[k] = (ms / 1e3, d.values.get(KEY_STATUS, ""))
+        ms = number(d.values[contract.KEY_SOLVE_TIME])
+        solve.setdefault(controller_of(d.name, d.values), {})[k] = (ms / 1e3, d.values.get(contract.KEY_STATUS, ""))
     times = {name: np.array([per.get(k, (math.nan, ""))[0] for k in range(n)]) for name, per in solve.items()}
     statuses = {name: [per.get(k, (math.nan, ""))[1] for k in range(n)] for name, per in solve.items()}
     return times, statuses
@@ -322,31 +310,30 @@ def health(diags: list[Diag]) -> Health:
     mux: dict[str, str] = {}
     rejected: dict[str, int] = {}
     for d in diags:
-        if d.name.endswith(SIM_STATUS_SUFFIX):
+        if d.name.endswith(contract.SIM_STATUS_SUFFIX):
             sim.update(d.values)
-            h.phase = d.values.get("phase") or (d.message.split() or [""])[0]
-            speed = number(d.values.get("airspeed_m_s"))
+            h.phase = d.values.get(contract.KEY_PHASE) or (d.message.split() or [""])[0]
+            speed = number(d.values.get(contract.KEY_AIRSPEED))
             if math.isfinite(speed) and speed not in h.airspeeds:
                 h.airspeeds.append(speed)
-        elif d.name == MUX_STATUS:
+        elif d.name == contract.MUX_STATUS:
             mux.update(d.values)
-        key = KEY_REJECTED if KEY_REJECTED in d.values else KEY_REJECTED_ALIAS if KEY_REJECTED_ALIAS in d.values \
-            else None
+        key = next((k for k in (contract.KEY_REJECTED, contract.KEY_REJECTED_ALIAS) if k in d.values), None)
         v = integer(d.values[key]) if key is not None else None
         if v is not None:
             rejected[d.name] = max(rejected.get(d.name, 0), v)
-        v = integer(d.values.get(KEY_FALLBACKS))
+        v = integer(d.values.get(contract.KEY_FALLBACKS))
         if v is not None:
             h.fallbacks = max(h.fallbacks, v)
     count = lambda values, key: max(integer(values.get(key)) or 0, 0)  # noqa: E731
-    h.sim_misses, h.deadline_misses = count(sim, "misses"), count(sim, "deadline_misses")
-    h.stale_answers = count(sim, "stale")
-    h.mux_holds, h.zero_flap_steps = count(mux, "held"), count(mux, "zero_flap")
+    h.sim_misses, h.deadline_misses = count(sim, contract.KEY_MISSES), count(sim, contract.KEY_DEADLINE_MISSES)
+    h.stale_answers = count(sim, contract.KEY_STALE)
+    h.mux_holds, h.zero_flap_steps = count(mux, contract.KEY_HELD), count(mux, contract.KEY_ZERO_FLAP)
     h.rejected_inputs = sum(rejected.values())
-    h.t_sim_s = number(sim.get("t_sim_s"))
-    h.reason = sim.get("reason", "")
-    h.sim_steps = integer(sim.get("steps")) if "steps" in sim else None
-    if h.phase == "diverged":
-        at = number(sim.get("diverged_at_s", sim.get("t_sim_s")))
+    h.t_sim_s = number(sim.get(contract.KEY_T_SIM))
+    h.reason = sim.get(contract.KEY_REASON, "")
+    h.sim_steps = integer(sim.get(contract.KEY_STEPS)) if contract.KEY_STEPS in sim else None
+    if h.phase == contract.PHASE_DIVERGED:
+        at = number(sim.get(contract.KEY_DIVERGED_AT, sim.get(contract.KEY_T_SIM)))
         h.diverged_at_s = at if math.isfinite(at) else None
     return h

@@ -33,7 +33,7 @@ sys.path.insert(0, str(REPO / "test"))
 import conftest  # noqa: E402,F401  (a free ROS domain and localhost discovery, as the tests use)
 
 from aeroelastic_control.analysis import analyze_bag  # noqa: E402
-from aeroelastic_control.bag import read_bag  # noqa: E402
+from aeroelastic_control.bag_reader import read_bag  # noqa: E402
 from aeroelastic_control.core import contract  # noqa: E402
 from aeroelastic_control.ros_runner import run_ros  # noqa: E402
 

@@ -10,11 +10,12 @@ import numpy as np
 import pytest
 
 from aeroelastic_control import interfaces as ifc
-from aeroelastic_control.analysis import analyze_bag, compare_metrics, plot_run, write_run_to_bag
-from aeroelastic_control.bag import BagWriter
+from aeroelastic_control.analysis import analyze_bag, compare_metrics, plot_run
+from aeroelastic_control.bag_writer import BagWriter
 from aeroelastic_control.cli import main
 from aeroelastic_control.core import contract
 from aeroelastic_control.core.errors import ConfigError, DataError
+from aeroelastic_control.run_to_bag import write_run_to_bag
 from aeroelastic_control.runner import RunResult, run_in_process, segments_of
 from aeroelastic_control.scenario import Scenario
 from aeroelastic_sim.metrics import control_effort_deg, pitch_rmse_deg

@@ -8,6 +8,7 @@ types built from the schema text stored in the bag).
 
 from __future__ import annotations
 
+import array
 import math
 import os
 import shutil
@@ -26,7 +27,10 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 
 from aeroelastic_control import interfaces as ifc
-from aeroelastic_control.bag import BagError, BagReader, BagWriter, message_definition, read_bag
+from aeroelastic_control.bag_reader import BagReader, read_bag
+from aeroelastic_control.bag_schema import BagError, message_definition, type_name_of
+from aeroelastic_control.bag_writer import BagWriter
+from aeroelastic_control.cdr import Message
 from aeroelastic_control.core import contract
 
 T0 = 1_765_000_000_000_000_000  # a log time (ns since the epoch)
@@ -67,10 +71,23 @@ def _stamp_ns(msg: object) -> int | None:
     return None if header is None else contract.stamp_to_ns(header.stamp)
 
 
+def _fields(msg: object) -> object:
+    """A message's values as nested tuples of (field, value): rclpy's classes and the reader's decoded ones alike."""
+    if isinstance(msg, Message):
+        names = list(msg.__slots__)
+    elif hasattr(msg, "get_fields_and_field_types"):
+        names = list(msg.get_fields_and_field_types())
+    elif isinstance(msg, (list, tuple, array.array)):
+        return [_fields(v) for v in msg]
+    else:
+        return msg
+    return tuple((name, _fields(getattr(msg, name))) for name in names)
+
+
 def _assert_same_message(actual: object, expected: object) -> None:
-    """Field-by-field equality of two rclpy messages (lists compared exactly)."""
-    assert type(actual) is type(expected)
-    assert actual == expected, f"{actual} != {expected}"
+    """The decoded message has the written message's type and, field by field, its values (lists exactly)."""
+    assert isinstance(actual, Message) and actual.msgtype == type_name_of(type(expected))
+    assert _fields(actual) == _fields(expected), f"{actual} != {expected}"
 
 
 # --------------------------------------------------------------------------- round trips
@@ -238,7 +255,7 @@ def test_raw_serialized_payload_is_cut_to_its_fields(tmp_path: Path) -> None:
     (got,) = read_bag(tmp_path / "r").messages
     assert len(got.data) <= len(raw) and raw.startswith(got.data)
     assert got.publish_time_ns == 7 * DT  # stamp read from the CDR header
-    assert got.message == msg
+    _assert_same_message(got.message, msg)
 
 
 # --------------------------------------------------------------------------- damage
@@ -307,7 +324,7 @@ def test_truncated_bag_keeps_every_complete_chunk(chunked_bag, tmp_path: Path) -
     assert len(bag.messages) == kept
     for got, (topic, msg, log) in zip(bag.messages, msgs):
         assert (got.topic, got.log_time_ns) == (topic, log)
-        assert got.message == msg
+        _assert_same_message(got.message, msg)
     (problem,) = bag.problems
     assert "truncated at byte" in problem and f"of {cut}" in problem
     assert f"kept the {kept} messages of the complete chunks" in problem
@@ -429,7 +446,7 @@ def test_unreadable_bags_raise_clear_errors(tmp_path: Path) -> None:
 _KILLED_WRITER = textwrap.dedent("""
     import sys, time
     from aeroelastic_control import interfaces as ifc
-    from aeroelastic_control.bag import BagWriter
+    from aeroelastic_control.bag_writer import BagWriter
     from aeroelastic_control.core import contract
 
     bag = BagWriter(sys.argv[1], chunk_size=4096, chunk_interval_s=3600)

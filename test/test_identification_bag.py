@@ -15,7 +15,7 @@ import sys
 import numpy as np
 import pytest
 
-from aeroelastic_control.analysis import write_run_to_bag
+from aeroelastic_control.run_to_bag import write_run_to_bag
 from aeroelastic_control.runner import run_in_process
 from aeroelastic_control.scenario import Scenario
 from aeroelastic_sim.model import AeroelasticPlant

@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 
 from aeroelastic_control import interfaces as ifc
-from aeroelastic_control.bag import read_bag
+from aeroelastic_control.bag_reader import read_bag
 from aeroelastic_control.core import contract
 from aeroelastic_control.core.timebase import StepClock
 from aeroelastic_control.runner import run_in_process

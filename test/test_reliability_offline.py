@@ -17,14 +17,16 @@ import numpy as np
 import pytest
 
 from aeroelastic_control import interfaces as ifc
-from aeroelastic_control.analysis import analyze_bag, compare_metrics, write_run_to_bag
-from aeroelastic_control.bag import BagError, BagWriter
+from aeroelastic_control.analysis import analyze_bag, compare_metrics
 from aeroelastic_control.bag_reader import BagMessage, read_bag
+from aeroelastic_control.bag_schema import BagError
+from aeroelastic_control.bag_writer import BagWriter
 from aeroelastic_control.cli import main
 from aeroelastic_control.core import contract
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.run_status import HEALTH_KEYS
 from aeroelastic_control.replay import is_stack_topic, parse_remaps, step_order, target_topics
+from aeroelastic_control.run_to_bag import write_run_to_bag
 from aeroelastic_control.runner import RunResult, run_in_process
 from aeroelastic_control.scenario import Scenario, load_scenario
 

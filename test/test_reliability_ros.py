@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 
 from aeroelastic_control import interfaces as ifc
-from aeroelastic_control.bag import read_bag
+from aeroelastic_control.bag_reader import read_bag
 from aeroelastic_control.core import contract
 from aeroelastic_control.core.timebase import StepClock
 from stack_helpers import (CLI, DEMO, ROOT, child_pids, demo_variant, live_pids, log_dirs, peer, pids_with,

@@ -18,7 +18,7 @@ import pytest
 import yaml
 
 from aeroelastic_control.analysis import analyze_bag, compare_metrics
-from aeroelastic_control.bag import read_bag
+from aeroelastic_control.bag_reader import read_bag
 from aeroelastic_control.core import contract
 from aeroelastic_control.core.run_status import HEALTH_KEYS
 from aeroelastic_control.core.timebase import StepClock

@@ -16,7 +16,7 @@ import pytest
 import yaml
 
 from aeroelastic_control import interfaces as ifc
-from aeroelastic_control.bag import read_bag
+from aeroelastic_control.bag_reader import read_bag
 from aeroelastic_control.core import contract
 from aeroelastic_control.core.controller import ControllerContext
 from aeroelastic_control.core.timebase import StepClock

@@ -10,14 +10,19 @@ import argparse
 import csv
 import math
 import os
-import time
 import sys
+import time
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
-from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_control import plotting
+from aeroelastic_control.core.actuator import ActuatorLimits
+from aeroelastic_control.core.errors import ConfigError, DataError
 from aeroelastic_control.core.run_status import dumps
+from aeroelastic_sim.integrator import Simulator
+from aeroelastic_sim.model import AeroelasticPlant
 
 
 def _progress(message: str) -> None:
@@ -95,6 +100,7 @@ def _check_out_file(path: str) -> None:
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
+    # scipy through the basis: 1 s, loaded only by the subcommands that use it
     from volterra_mpc.identification import identify
     from volterra_mpc.identification_config import default_config
 
@@ -110,8 +116,6 @@ def cmd_identify(args: argparse.Namespace) -> int:
     airspeed, dt = _flight_condition(args, runs)
     config = default_config(airspeed, args.order, memory_s=args.memory, quick=args.quick, seed=args.seed)
     if dt is not None and dt != config.dt:  # the bags' step: the same memories in s, records of as many s
-        from dataclasses import replace
-
         steps = max(int(round(config.excitation.record_steps * config.dt / dt)), 1)
         config = replace(config, dt=dt, excitation=replace(config.excitation, record_steps=steps))
     if runs is not None:
@@ -139,8 +143,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
 def _read_bags(paths: list[str]) -> list[tuple[str, Any]]:
     """(path, rebuilt run) of each ``--from-bag`` bag, checked to hold a complete record of flap and states."""
-    from aeroelastic_control.analysis import analyze_bag
-    from aeroelastic_control.core.errors import DataError
+    from aeroelastic_control.analysis import analyze_bag  # the bag reader: loaded only with --from-bag
 
     out = []
     for path in paths:
@@ -192,7 +195,7 @@ def _flight_condition(args: argparse.Namespace, runs: list[tuple[str, Any]] | No
 
 def _identify_from_bags(args: argparse.Namespace, config: Any, runs: list[tuple[str, Any]]) -> Any:
     """Kernels fitted to the (flap applied, state) records of bags, validated on the simulator."""
-    from aeroelastic_sim.model import AeroelasticPlant
+    # scipy through the basis: 1 s, loaded only by the subcommands that use it
     from volterra_mpc.identification import IdentificationResult, identify_from_records
     from volterra_mpc.identification_validation import validate_by_order
     from volterra_mpc.kernels import KernelSet
@@ -244,9 +247,7 @@ def _read_flap_csv(path: str) -> tuple[np.ndarray, np.ndarray]:
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
-    from aeroelastic_control.core.actuator import ActuatorLimits
-    from aeroelastic_sim.integrator import Simulator
-    from aeroelastic_sim.model import AeroelasticPlant
+    # scipy through the basis: 1 s, loaded only by the subcommands that use it
     from volterra_mpc.identification_validation import nmse
     from volterra_mpc.kernels import KernelSet
     from volterra_mpc.predictor import predict_sequence
@@ -285,6 +286,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 
 def cmd_kernels_info(args: argparse.Namespace) -> int:
+    # scipy through the basis: 1 s, loaded only by the subcommands that use it
     from volterra_mpc.kernels import KernelSet
 
     print(dumps(KernelSet.load(args.kernels).metadata()))
@@ -292,11 +294,7 @@ def cmd_kernels_info(args: argparse.Namespace) -> int:
 
 
 def cmd_kernels_plot(args: argparse.Namespace) -> int:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    # scipy through the basis: 1 s, loaded only by the subcommands that use it
     from volterra_mpc.kernels import STATE_NAMES, KernelSet
 
     k = KernelSet.load(args.kernels)
@@ -304,7 +302,7 @@ def cmd_kernels_plot(args: argparse.Namespace) -> int:
     if not os.path.isdir(out_dir):
         raise ConfigError(f"--out {args.out}: directory {out_dir} does not exist")
     panels = 2 + (1 if k.order >= 2 else 0) + (1 if k.order >= 3 else 0)
-    fig, axes = plt.subplots(2, panels, figsize=(4.2 * panels, 7.0), squeeze=False)
+    fig, axes = plotting.pyplot().subplots(2, panels, figsize=(4.2 * panels, 7.0), squeeze=False)
     for row, output in enumerate(("pitch", "plunge")):
         ax = axes[row][0]
         t0 = k.time_grid(0)
@@ -319,36 +317,19 @@ def cmd_kernels_plot(args: argparse.Namespace) -> int:
         ax.set_title(f"V1 {output} [{'1/s' if output == 'pitch' else 'm/(rad s)'}]")
         ax.set_xlabel("lag [s]")
         if k.order >= 2:
-            ax = axes[row][2]
-            lags = k.time_grid(2)
-            v2 = k.sampled(2, output)
-            lim = float(np.max(np.abs(v2))) or 1.0
-            im = ax.imshow(v2, origin="lower", extent=(lags[0], lags[-1], lags[0], lags[-1]), cmap="RdBu_r",
-                           vmin=-lim, vmax=lim)
-            fig.colorbar(im, ax=ax, shrink=0.8)
-            ax.set_title(f"V2 {output}")
-            ax.set_xlabel("lag [s]")
+            plotting.plot_symmetric_map(fig, axes[row][2], k.sampled(2, output), k.time_grid(2), f"V2 {output}")
         if k.order >= 3:
-            ax = axes[row][3]
             f = k.bases[2]
             c = k.coefficient(3, output)
             m = int(np.argmax(np.abs(k.sampled(1, output)[:f.shape[0]])))
             # Slice V3[:, :, m] at the lag of V1's peak: a full V3 grid is M**3 values.
-            slice_ = f @ (c @ f[m]) @ f.T / k.dt ** 3
             lags = k.time_grid(3)
-            lim = float(np.max(np.abs(slice_))) or 1.0
-            im = ax.imshow(slice_, origin="lower", extent=(lags[0], lags[-1], lags[0], lags[-1]), cmap="RdBu_r",
-                           vmin=-lim, vmax=lim)
-            fig.colorbar(im, ax=ax, shrink=0.8)
-            ax.set_title(f"V3 {output}, third lag {lags[m]:.2f} s")
-            ax.set_xlabel("lag [s]")
-    fig.suptitle(f"Volterra kernels, U = {k.airspeed:g} m/s, dt = {k.dt:g} s, order {k.order}")
-    fig.tight_layout()
+            plotting.plot_symmetric_map(fig, axes[row][3], f @ (c @ f[m]) @ f.T / k.dt ** 3, lags,
+                                        f"V3 {output}, third lag {lags[m]:.2f} s")
     try:
-        fig.savefig(args.out, dpi=90)
+        plotting.save_figure(fig, args.out, dpi=90, title_fontsize=None,
+                             title=f"Volterra kernels, U = {k.airspeed:g} m/s, dt = {k.dt:g} s, order {k.order}")
     except (ValueError, OSError) as exc:
         raise ConfigError(f"--out {args.out}: cannot write image ({exc})") from None
-    finally:
-        plt.close(fig)
     _progress(f"wrote {args.out}")
     return 0

@@ -51,6 +51,8 @@ CLOCK_TOPIC = "/clock"
 """rosgraph_msgs/Clock from the simulator: simulation time."""
 DIAGNOSTICS_TOPIC = "/diagnostics"
 """diagnostic_msgs/DiagnosticArray from every node."""
+STACK_TOPICS_PREFIX = "/aeroelastic/"
+"""Namespace of the loop's own topics (state, commands, applied flap, reference, active controller)."""
 CONTROLLER_TOPICS_PREFIX = "/controllers/"
 """Namespace of the controllers' candidate commands (:func:`controller_cmd_topic`)."""
 
@@ -230,9 +232,12 @@ def service_name(node: str, service: str) -> str:
     return f"/{node.strip('/')}/{service}"
 
 
+CONTROLLER_NODE_SUFFIX = "_node"
+
+
 def controller_node_name(controller_type: str) -> str:
     """Default node name of a controller executable: ``<type>_node`` (``lqr_node``, ``volterra_mpc_node``)."""
-    return f"{controller_type}_node"
+    return f"{controller_type}{CONTROLLER_NODE_SUFFIX}"
 
 
 # --------------------------------------------------------------------------- diagnostics: status names, levels
@@ -289,6 +294,8 @@ KEY_DEADLINE_MISSES = "deadline_misses"
 KEY_STALE = "stale"
 """Valid commands that answered no current state (read as ``stale_answers``)."""
 KEY_RESETS = "resets"
+KEY_FOREIGN_COMMANDS = "foreign_commands"
+"""Of the rejected commands, those not from this run's mux (another writer on the topic)."""
 KEY_DIVERGED_AT = "diverged_at_s"
 KEY_AIRSPEED = "airspeed_m_s"
 KEY_FLAP_APPLIED = "flap_applied_rad"

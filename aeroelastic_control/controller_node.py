@@ -291,12 +291,14 @@ class ControllerNode(Node):
         self.cmd_pub.publish(ifc.flap_to_msg(answer.beta, answer.stamp_ns, frame))
         level = contract.OK if info.ok else contract.WARN
         solve_ms = info.time_s * 1e3 if info.time_s is not None else math.nan
-        values = {"stamp_ns": answer.stamp_ns, "solve_time_ms": solve_ms, "status": info.status,
-                  "pitch_ref_rad": answer.state.reference,
-                  "iterations": info.iterations, "rejected_inputs": self.rejected, "steps": self.core.steps,
-                  "not_ok": self.not_ok, "command_rad": answer.beta, "stray_states": self.core.stray_states,
-                  "stray_applied": self.core.stray_applied, "epoch": answer.state.epoch}
-        status = ifc.diagnostic_status(f"controllers/{self.controller_name}", info.status, values, level=level)
+        values = {contract.KEY_STAMP: answer.stamp_ns, contract.KEY_SOLVE_TIME: solve_ms,
+                  contract.KEY_STATUS: info.status, contract.KEY_REFERENCE: answer.state.reference,
+                  contract.KEY_ITERATIONS: info.iterations, contract.KEY_REJECTED: self.rejected,
+                  contract.KEY_STEPS: self.core.steps, contract.KEY_NOT_OK: self.not_ok,
+                  contract.KEY_COMMAND: answer.beta, contract.KEY_STRAY_STATES: self.core.stray_states,
+                  contract.KEY_STRAY_APPLIED: self.core.stray_applied, contract.KEY_EPOCH: answer.state.epoch}
+        status = ifc.diagnostic_status(contract.controller_status_name(self.controller_name), info.status, values,
+                                       level=level)
         self.diag_pub.publish(ifc.diagnostic_array([status], answer.stamp_ns))
 
 

@@ -78,6 +78,8 @@ def _gate_from(dt: Any, max_steps: Any, run_id: Any) -> StateGate:
 
 
 class FlapMuxNode(Node):
+    """The flap mux node (see the module docstring); the selection logic is :class:`MuxCore`."""
+
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
         self.declare_parameter("controllers", ["volterra_mpc", "lqr"])
@@ -169,21 +171,23 @@ class FlapMuxNode(Node):
             self._last_warn[key] = now
             self.get_logger().warn(text)
 
-    def _values(self, event: MuxEvent | None) -> dict:
-        c = self.core
-        changes = [e for e in c.events if e.changes_active]
-        last = changes[-1].stamp_ns if changes else 0
-        values = {"event": event.kind if event else "periodic", "active": c.active,
-                  "active_controller": event.active if event else c.active,
-                  "active_since_ns": event.stamp_ns if event and event.kind != "refused" else last,
-                  "previous": event.previous if event else c.active,
-                  "stamp_ns": event.stamp_ns if event else self._last_stamp,
-                  "reason": event.reason if event else "", "requested": event.requested if event else "",
-                  "fallbacks": c.fallbacks, "forwarded": c.forwarded, "held": c.held, "zero_flap": c.zero_flap,
-                  "refused_switches": c.refused_switches, "stray_states": self.gate.stray,
-                  "stray_candidates": self.stray_candidates, "rejected_inputs": self.gate.malformed,
-                  "run_id": self.gate.run_id or ""}
-        return values
+    def _status_values(self, event: MuxEvent | None) -> dict[str, Any]:
+        """Key-values of a diagnostics status: about ``event``, or the periodic one (None)."""
+        core = self.core
+        changes = [e for e in core.events if e.changes_active]
+        last_change = changes[-1].stamp_ns if changes else 0
+        return {contract.KEY_EVENT: event.kind if event else contract.EVENT_PERIODIC, contract.KEY_ACTIVE: core.active,
+                contract.KEY_ACTIVE_CONTROLLER: event.active if event else core.active,
+                contract.KEY_ACTIVE_SINCE: event.stamp_ns if event and event.kind != "refused" else last_change,
+                contract.KEY_PREVIOUS: event.previous if event else core.active,
+                contract.KEY_STAMP: event.stamp_ns if event else self._last_stamp,
+                contract.KEY_REASON: event.reason if event else "",
+                contract.KEY_REQUESTED: event.requested if event else "",
+                contract.KEY_FALLBACKS: core.fallbacks, contract.KEY_FORWARDED: core.forwarded,
+                contract.KEY_HELD: core.held, contract.KEY_ZERO_FLAP: core.zero_flap,
+                contract.KEY_REFUSED_SWITCHES: core.refused_switches, contract.KEY_STRAY_STATES: self.gate.stray,
+                contract.KEY_STRAY_CANDIDATES: self.stray_candidates, contract.KEY_REJECTED: self.gate.malformed,
+                contract.KEY_RUN_ID: self.gate.run_id or ""}
 
     def _publish_event(self, event: MuxEvent) -> None:
         if event.changes_active:
@@ -194,7 +198,7 @@ class FlapMuxNode(Node):
         else:
             log(f"{event.kind}: {event.previous} -> {event.active} at stamp {event.stamp_ns} ns ({event.reason})")
         level = contract.ERROR if event.kind == "safe" else contract.OK if event.kind == "switch" else contract.WARN
-        status = ifc.diagnostic_status(NODE_NAME, f"{event.kind}: {event.describe()}", self._values(event),
+        status = ifc.diagnostic_status(NODE_NAME, f"{event.kind}: {event.describe()}", self._status_values(event),
                                        level=level)
         self.diag_pub.publish(ifc.diagnostic_array([status], event.stamp_ns))
 
@@ -215,7 +219,7 @@ class FlapMuxNode(Node):
         if counters == self._periodic_sent and now - self._periodic_wall < 1.0:
             return
         self._periodic_sent, self._periodic_wall = counters, now
-        status = ifc.diagnostic_status(NODE_NAME, f"active: {self.core.active}", self._values(None))
+        status = ifc.diagnostic_status(NODE_NAME, f"active: {self.core.active}", self._status_values(None))
         self.diag_pub.publish(ifc.diagnostic_array([status], self._last_stamp))
 
 

@@ -53,11 +53,11 @@ import subprocess
 import sys
 import tempfile
 import time
-import uuid
 from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
 import rclpy
+import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.duration import Duration
 from rclpy.node import Node
@@ -75,6 +75,7 @@ from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.timebase import StepClock
 from aeroelastic_control.scenario import Scenario, load_scenario
 from aeroelastic_control.standby import StateGate
+from aeroelastic_sim.sim_config import new_run_id
 
 #: Module run with ``python -m`` per controller type (the same code as its console script).
 CONTROLLER_MODULES = {
@@ -151,10 +152,13 @@ class NodeProcess:
             return ""
 
 
+def controller_process(controller: str) -> str:
+    """Node (and process) name of scenario controller ``controller`` in a run: ``<name>_controller``."""
+    return f"{controller}_controller"
+
+
 def ros_args(params: dict[str, Any]) -> list[str]:
     """``--ros-args -p name:=value ...`` for plain parameter values (YAML syntax)."""
-    import yaml
-
     out = ["--ros-args"]
     for name, value in params.items():
         text = yaml.safe_dump(value, default_flow_style=True, width=10_000).strip()
@@ -178,11 +182,6 @@ def fallback_of(scenario: Scenario) -> str:
     if scenario.fallback is not None:
         return scenario.fallback
     return "lqr" if "lqr" in scenario.controllers else scenario.active  # type: ignore[return-value]
-
-
-def new_run_id() -> str:
-    """A fresh run id: 12 hex digits."""
-    return uuid.uuid4().hex[:12]
 
 
 def bag_destination(out: str | None, scenario: Scenario, scenario_path: str) -> str:
@@ -242,20 +241,23 @@ def plan_nodes(scenario: Scenario, scenario_path: str, overrides: Sequence[str],
         argv = [sys.executable, "-m", GUARD_MODULE, module] + ros_args(params) + ["-r", f"__node:={name}"]
         procs.append(NodeProcess(name, argv, os.path.join(log_dir, f"{name}.log"), essential))
 
-    add("recorder_node", RECORDER_MODULE, {"output": out, "expected_controllers": list(scenario.controllers)}, True)
+    add(contract.RECORDER_NODE, RECORDER_MODULE,
+        {"output": out, "expected_controllers": list(scenario.controllers)}, True)
     for name, options in scenario.controllers.items():
         # Candidates go to the mux, the recorder and this runner (which waits for a standby to catch
         # up before switching to it): answer only once all three are matched.
-        add(f"{name}_controller", CONTROLLER_MODULES[options["type"]],
+        add(controller_process(name), CONTROLLER_MODULES[options["type"]],
             dict(common, controller_name=name, min_command_subscribers=3, run_id=run_id), False)
-    add("flap_mux", MUX_MODULE, {"controllers": list(scenario.controllers), "active_controller": scenario.active,
-                                 "fallback_controller": fallback_of(scenario), "run_id": run_id,
-                                 "dt": scenario.plant.dt, "max_steps": scenario.steps}, True)
+    add(contract.MUX_NODE, MUX_MODULE,
+        {"controllers": list(scenario.controllers), contract.MUX_ACTIVE_PARAMETER: scenario.active,
+         "fallback_controller": fallback_of(scenario), "run_id": run_id, "dt": scenario.plant.dt,
+         "max_steps": scenario.steps}, True)
     # State subscribers to wait for: every controller, the mux, the recorder and this runner.
     # ... and of the applied flap: every controller, the recorder and this runner.
-    add("sim_node", SIM_MODULE, dict(common, min_state_subscribers=n_controllers + 3, min_command_publishers=1,
-                                     min_applied_subscribers=n_controllers + 2, min_clock_subscribers=1,
-                                     exit_on_finish=True, hold_at_steps=holds or [-1], run_id=run_id), True)
+    add(contract.SIM_NODE, SIM_MODULE,
+        dict(common, min_state_subscribers=n_controllers + 3, min_command_publishers=1,
+             min_applied_subscribers=n_controllers + 2, min_clock_subscribers=1, exit_on_finish=True,
+             hold_at_steps=holds or [-1], run_id=run_id), True)
     return procs
 
 
@@ -403,7 +405,7 @@ class RunnerNode(Node):
 
     def __init__(self, scenario: Scenario, run_id: str, stop: StopFlag | None = None,
                  warn: Callable[[str], None] = lambda s: None) -> None:
-        super().__init__("aeroelastic_run")
+        super().__init__(contract.RUNNER_NODE)
         self.scenario = scenario
         self.run_id = run_id
         self.stop = stop or StopFlag()
@@ -433,8 +435,9 @@ class RunnerNode(Node):
             self.create_subscription(JointState, contract.controller_cmd_topic(name),
                                      lambda msg, name=name: self._on_candidate(name, msg),
                                      ifc.reader_qos(ifc.COMMAND_QOS))
-        self.mux_params = AsyncParameterClient(self, "flap_mux")
-        self.resume = self.create_client(Trigger, "/sim_node/resume")
+        self.mux_params = AsyncParameterClient(self, contract.MUX_NODE)
+        self.resume = self.create_client(Trigger,
+                                         contract.service_name(contract.SIM_NODE, contract.SIM_RESUME_SERVICE))
 
     def spin_once(self, timeout: float) -> None:
         """One spin; a pending Ctrl-C/SIGTERM (see :func:`run_ros`) surfaces here as KeyboardInterrupt."""
@@ -479,10 +482,11 @@ class RunnerNode(Node):
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         self.diagnostics_seen += 1
         for status in msg.status:
-            if status.name == "recorder_node":
+            if status.name == contract.RECORDER_STATUS:
                 values = contract.diagnostic_values(status)
-                self.recorded_states = int(values.get("state_messages", 0) or 0)
-                self.recorded_diagnostics = int(values.get(f"messages {contract.DIAGNOSTICS_TOPIC}", 0) or 0)
+                self.recorded_states = int(values.get(contract.KEY_STATE_MESSAGES, 0) or 0)
+                self.recorded_diagnostics = int(values.get(contract.recorded_count_key(contract.DIAGNOSTICS_TOPIC), 0)
+                                                or 0)
 
     def publish_reference(self, value: float) -> None:
         self.ref_pub.publish(ifc.pitch_ref_msg(value))
@@ -512,7 +516,7 @@ class RunnerNode(Node):
 
     def _switch(self, controller: str, k: int) -> None:
         """Ask the mux to switch; a refusal is a warning with the mux's reason, and the run goes on."""
-        future = self.mux_params.set_parameters([Parameter("active_controller", Parameter.Type.STRING,
+        future = self.mux_params.set_parameters([Parameter(contract.MUX_ACTIVE_PARAMETER, Parameter.Type.STRING,
                                                            controller)])
         result = self._wait(future, 5.0, "flap_mux set_parameters").results[0]
         if not result.successful:
@@ -540,7 +544,7 @@ class RunnerNode(Node):
         mux refuses that switch), nor for longer than ``timeout`` s.
         """
         deadline = time.monotonic() + timeout
-        proc = next((p for p in self.procs if p.name == f"{controller}_controller"), None)
+        proc = next((p for p in self.procs if p.name == controller_process(controller)), None)
         while self.answered.get(controller, k) < k - 1 and time.monotonic() < deadline:
             if proc is not None and proc.died():
                 return

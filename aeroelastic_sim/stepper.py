@@ -39,8 +39,6 @@ from aeroelastic_control.core.timebase import StepClock
 from aeroelastic_sim.integrator import Simulator
 
 TIMING_MODES = ("lockstep", "realtime")
-KEY_FOREIGN_COMMANDS = "foreign_commands"
-"""Diagnostics key: of the rejected commands, those not from this run's mux (read by no analysis)."""
 
 # --------------------------------------------------------------------------- command verdicts
 FOREIGN = "foreign"
@@ -510,7 +508,7 @@ class Stepper:
         return {contract.KEY_PHASE: self.phase.value, contract.KEY_TIMING: self.settings.timing,
                 contract.KEY_T_SIM: self.sim.t, contract.KEY_STEP: self.sim.step_index,
                 contract.KEY_STEPS: c.steps, contract.KEY_TOTAL_STEPS: c.total_steps, contract.KEY_MISSES: c.misses,
-                contract.KEY_REJECTED: c.rejected_inputs, KEY_FOREIGN_COMMANDS: c.foreign_commands,
+                contract.KEY_REJECTED: c.rejected_inputs, contract.KEY_FOREIGN_COMMANDS: c.foreign_commands,
                 contract.KEY_DEADLINE_MISSES: c.deadline_misses, contract.KEY_STALE: c.stale,
                 contract.KEY_RESETS: c.resets,
                 contract.KEY_DIVERGED_AT: self.sim.diverged_at_s if self.phase is Phase.DIVERGED else None,

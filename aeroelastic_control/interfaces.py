@@ -145,12 +145,3 @@ def diagnostic_array(statuses: Iterable[DiagnosticStatus], stamp_ns: int) -> Dia
     msg.status = list(statuses)
     return msg
 
-
-# --------------------------------------------------------------------------- moved names (transitional)
-# These names moved to aeroelastic_control.core.contract; they stay importable from here only until the
-# modules still being rewritten by concurrent changes take them from there. Do not use them in new code.
-from aeroelastic_control.core.contract import (  # noqa: E402,F401
-    ACTIVE_CONTROLLER_TOPIC, CLOCK_TOPIC, DIAGNOSTICS_TOPIC, ERROR, FLAP_APPLIED_TOPIC, FLAP_CMD_TOPIC, FLAP_JOINTS,
-    MUX_FRAME_SUFFIX, OK, PITCH_REF_TOPIC, READER_DEPTH, SIM_NODE, STALE, STATE_JOINTS, STATE_TOPIC, STREAM_DEPTH,
-    WARN, Decoded, controller_cmd_topic, diagnostic_values, find_status, flap_from_msg, format_value, mux_frame_id,
-    parse_sim_frame_id, pitch_ref_from_msg, sim_frame_id, sim_status_name, stamp_to_ns, state_from_msg)

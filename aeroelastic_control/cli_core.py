@@ -4,12 +4,16 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 from collections import Counter
 from typing import Any
 
-from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_control.core import safe_yaml
+from aeroelastic_control.core.errors import ConfigError, short_repr
 from aeroelastic_control.core.run_status import COMPLETED, DIVERGED, HEALTH_KEYS, INTERRUPTED, dumps
+from aeroelastic_control.runner import run_in_process
+from aeroelastic_control.scenario import load_scenario
 from aeroelastic_sim.model import AeroelasticPlant, PlantParameters, check_airspeed, flutter_speed
 
 
@@ -37,9 +41,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def parse_param_overrides(items: list[str]) -> dict[str, Any]:
-    from aeroelastic_control.core import safe_yaml
-    from aeroelastic_control.core.errors import short_repr
-
     out: dict[str, Any] = {}
     for item in items:
         if "=" not in item:
@@ -115,9 +116,6 @@ def _progress(k: int, n: int) -> None:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from aeroelastic_control.runner import run_in_process
-    from aeroelastic_control.scenario import load_scenario
-
     if args.ros and args.in_process:
         raise ConfigError("--ros and --in-process exclude each other")
     if (args.out or args.plot) and not args.ros:
@@ -126,8 +124,6 @@ def cmd_run(args: argparse.Namespace) -> int:
         return cmd_run_ros(args)
     scenario = load_scenario(args.scenario, args.overrides)
     if args.trajectory:
-        from aeroelastic_control.cli_ros import check_output_file
-
         check_output_file(args.trajectory, "--trajectory")
     for warning in scenario.warnings:
         print(f"aeroelastic run: warning: {warning}", file=sys.stderr)
@@ -178,11 +174,24 @@ def status_note(metrics: dict[str, Any]) -> str:
     return ""
 
 
+def check_output_file(path: str, option: str) -> None:
+    """:class:`ConfigError` naming ``option`` unless a file can be written at ``path`` (nothing is created)."""
+    full = os.path.abspath(path)
+    parent = os.path.dirname(full)
+    if os.path.isdir(full):
+        raise ConfigError(f"{option} {path}: is a directory")
+    if not os.path.isdir(parent):
+        what = "is not a directory" if os.path.exists(parent) else "does not exist"
+        raise ConfigError(f"{option} {path}: {parent} {what}")
+    if not os.access(parent, os.W_OK | os.X_OK) or (os.path.exists(full) and not os.access(full, os.W_OK)):
+        raise ConfigError(f"{option} {path}: permission denied")
+
+
 def cmd_run_ros(args: argparse.Namespace) -> int:
     """``run --ros``: real processes, a bag, and the bag's analysis printed like an in-process run.
 
     See :func:`aeroelastic_control.cli_ros.run_ros_command` (status, exit code, output order).
     """
-    from aeroelastic_control.cli_ros import run_ros_command
+    from aeroelastic_control.cli_ros import run_ros_command  # cli_ros imports this module: a cycle otherwise
 
     return run_ros_command(args)

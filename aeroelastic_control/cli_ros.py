@@ -7,12 +7,13 @@ which hands over to :func:`run_ros_command` here.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from typing import Any
 
+from aeroelastic_control.cli_core import _progress, check_output_file, print_metrics, status_note
 from aeroelastic_control.core.errors import ConfigError, DataError
 from aeroelastic_control.core.run_status import COMPLETED, DIVERGED, FAILED, INTERRUPTED, dumps, exit_code
+from aeroelastic_control.runner import write_trajectory_csv
 
 EXIT_REFUSED = 2
 """Exit code of ``switch`` when the mux refuses the request (unknown name, controller not answering)."""
@@ -32,6 +33,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 # --------------------------------------------------------------------------- switch
 def parameter_client(node: Any, mux: str) -> Any:
     """A parameter client of node ``mux``; :class:`ConfigError` naming ``--mux`` if it is no valid node name."""
+    # rclpy only when the subcommand talks to a running stack: offline subcommands work without ROS.
     from rclpy.exceptions import NameValidationException
     from rclpy.parameter_client import AsyncParameterClient
 
@@ -49,6 +51,7 @@ def switch(controller: str, mux: str = "flap_mux", timeout: float = 5.0) -> tupl
 
     ``accepted`` is None when no mux answered (none found, or no answer within ``timeout`` s).
     """
+    # rclpy only when the subcommand talks to a running stack: offline subcommands work without ROS.
     import rclpy
     from rclpy.parameter import Parameter
 
@@ -81,22 +84,9 @@ def cmd_switch(args: argparse.Namespace) -> int:
 
 
 # --------------------------------------------------------------------------- run --ros
-def check_output_file(path: str, option: str) -> None:
-    """:class:`ConfigError` naming ``option`` unless a file can be written at ``path`` (nothing is created)."""
-    full = os.path.abspath(path)
-    parent = os.path.dirname(full)
-    if os.path.isdir(full):
-        raise ConfigError(f"{option} {path}: is a directory")
-    if not os.path.isdir(parent):
-        what = "is not a directory" if os.path.exists(parent) else "does not exist"
-        raise ConfigError(f"{option} {path}: {parent} {what}")
-    if not os.access(parent, os.W_OK | os.X_OK) or (os.path.exists(full) and not os.access(full, os.W_OK)):
-        raise ConfigError(f"{option} {path}: permission denied")
-
-
 def _analyse(ros: Any) -> Any:
     """The bag's analysis; None when a run that was interrupted or failed recorded nothing to analyse."""
-    from aeroelastic_control.analysis import analyze_bag
+    from aeroelastic_control.analysis import analyze_bag  # the bag reader: loaded only by runs that record
 
     try:
         return analyze_bag(ros.bag)
@@ -121,8 +111,6 @@ def ros_status(analysed: str, ros: Any) -> str:
 
 
 def _print_summary(metrics: dict[str, Any]) -> None:
-    from aeroelastic_control.cli_core import print_metrics
-
     print_metrics(metrics)
     print(f"fallbacks       {metrics['fallbacks']}")
     print(f"bag             {metrics['bag']}")
@@ -130,8 +118,7 @@ def _print_summary(metrics: dict[str, Any]) -> None:
 
 def _write_outputs(run: Any, args: argparse.Namespace) -> list[str]:
     """Write ``--trajectory`` and ``--plot`` (each even if the other fails); returns one line per failure."""
-    from aeroelastic_control.analysis import plot_run
-    from aeroelastic_control.runner import write_trajectory_csv
+    from aeroelastic_control.analysis import plot_run  # the bag reader: loaded only by runs that record
 
     errors = []
     for option, path, write in (("--trajectory", args.trajectory, write_trajectory_csv),
@@ -157,8 +144,7 @@ def run_ros_command(args: argparse.Namespace) -> int:
     for option, path in (("--trajectory", args.trajectory), ("--plot", args.plot)):
         if path:
             check_output_file(path, option)
-    from aeroelastic_control.cli_core import _progress, status_note
-    from aeroelastic_control.ros_runner import RunFailed, run_ros
+    from aeroelastic_control.ros_runner import RunFailed, run_ros  # rclpy: loaded only by runs through ROS
 
     show = sys.stderr.isatty() and not args.json
     try:

@@ -7,6 +7,8 @@ command-line front ends can print it without a traceback and exit with 2.
 
 from __future__ import annotations
 
+import reprlib
+
 
 class AeroelasticError(Exception):
     """Base class of the package's own errors."""
@@ -44,8 +46,6 @@ def short_repr(value: object, limit: int = 60) -> str:
 
 def _bounded_repr(value: object, limit: int) -> str:
     """``repr`` that refuses to descend into large nested containers."""
-    import reprlib
-
     r = reprlib.Repr()
     r.maxlevel, r.maxlist, r.maxtuple, r.maxdict, r.maxset = 3, 8, 8, 6, 8
     r.maxstring, r.maxother, r.maxlong = limit, limit, limit

@@ -17,6 +17,7 @@ def package_root() -> str:
     if os.path.isdir(os.path.join(share, "config")):
         return share
     try:
+        # ROS: present in a colcon workspace only, and only needed there.
         from ament_index_python.packages import get_package_share_directory
 
         return get_package_share_directory("aeroelastic_control")

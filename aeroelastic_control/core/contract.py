@@ -421,24 +421,33 @@ def _values(seq: Sequence[float], index: list[int], n: int, field: str, what: st
     return out, None
 
 
+def _joint_values(msg: Any, joints: Sequence[str], fields: Sequence[str], what: str
+                  ) -> tuple[int, list[list[float]] | None, str | None]:
+    """Header stamp, and the finite values of each of ``fields`` in the order of ``joints`` (or a reason)."""
+    stamp = stamp_to_ns(msg.header.stamp)
+    index, reason = _order(msg.name, joints, what)
+    if index is None:
+        return stamp, None, reason
+    out = []
+    for field in fields:
+        values, reason = _values(getattr(msg, field), index, len(joints), field, what)
+        if values is None:
+            return stamp, None, reason
+        out.append(values)
+    return stamp, out, None
+
+
 def state_from_msg(msg: Any) -> Decoded[np.ndarray]:
     """Decode a state message (sensor_msgs/JointState) into ``[h, alpha, hdot, alphadot]`` (SI), shape (4,).
 
     Joint names may come in any order; they must be exactly ``plunge`` and
     ``pitch``, with one finite position and velocity each (effort is ignored).
     """
-    stamp = stamp_to_ns(msg.header.stamp)
-    what = "state"
-    index, reason = _order(msg.name, STATE_JOINTS, what)
-    if index is None:
+    stamp, values, reason = _joint_values(msg, STATE_JOINTS, ("position", "velocity"), "state")
+    if values is None:
         return Decoded(None, stamp, reason)
-    pos, reason = _values(msg.position, index, 2, "position", what)
-    if pos is None:
-        return Decoded(None, stamp, reason)
-    vel, reason = _values(msg.velocity, index, 2, "velocity", what)
-    if vel is None:
-        return Decoded(None, stamp, reason)
-    return Decoded(np.array([pos[0], pos[1], vel[0], vel[1]]), stamp)
+    (h, alpha), (hdot, alphadot) = values
+    return Decoded(np.array([h, alpha, hdot, alphadot]), stamp)
 
 
 def flap_from_msg(msg: Any) -> Decoded[float]:
@@ -447,19 +456,14 @@ def flap_from_msg(msg: Any) -> Decoded[float]:
     The name must be exactly ``[flap]`` with one finite position; velocity
     and effort, if present, must have one value each and are ignored.
     """
-    stamp = stamp_to_ns(msg.header.stamp)
-    what = "flap"
-    index, reason = _order(msg.name, FLAP_JOINTS, what)
-    if index is None:
-        return Decoded(None, stamp, reason)
-    pos, reason = _values(msg.position, index, 1, "position", what)
-    if pos is None:
+    stamp, values, reason = _joint_values(msg, FLAP_JOINTS, ("position",), "flap")
+    if values is None:
         return Decoded(None, stamp, reason)
     for field in ("velocity", "effort"):
         n = len(getattr(msg, field))
         if n not in (0, 1):
-            return Decoded(None, stamp, f"{what}: {field} must be empty or have 1 value, got {n}")
-    return Decoded(pos[0], stamp)
+            return Decoded(None, stamp, f"flap: {field} must be empty or have 1 value, got {n}")
+    return Decoded(values[0][0], stamp)
 
 
 def pitch_ref_from_msg(msg: Any) -> Decoded[float]:

@@ -241,22 +241,16 @@ def run_in_process(scenario: Scenario, *, progress: Callable[[int, int], None] |
     run stops there with status ``diverged``: the result holds the steps and
     samples before the state that crossed the stop, never that state.
     """
-    cfg = scenario.plant
-    sim = Simulator(cfg.plant, dt=cfg.dt, limits=cfg.limits, initial_state=scenario.initial_state,
-                    pitch_stop_deg=cfg.pitch_stop_deg)
+    plant = scenario.plant
+    sim = Simulator(plant.plant, dt=plant.dt, limits=plant.limits, initial_state=scenario.initial_state,
+                    pitch_stop_deg=plant.pitch_stop_deg)
     controllers = scenario.build_controllers()
     x0 = np.array(scenario.initial_state)
-    for c in controllers.values():
-        c.reset(x0, 0.0)
+    for controller in controllers.values():
+        controller.reset(x0, 0.0)
     n = scenario.steps
     schedule = scenario.active_schedule()
-    states = np.empty((n + 1, 4))
-    flap = np.empty(n)
-    command = np.empty(n)
-    reference = np.empty(n + 1)
-    solve_times = {name: np.full(n, np.nan) for name in controllers}
-    statuses: dict[str, list[str]] = {name: [] for name in controllers}
-    states[0] = sim.state
+    trace = _Trace(n, list(controllers), sim.state)
     every = max(1, n // 100)
     done = n
     interrupted = False
@@ -264,36 +258,56 @@ def run_in_process(scenario: Scenario, *, progress: Callable[[int, int], None] |
     k = 0
     try:
         for k in range(n):
-            t = k * cfg.dt
-            x = sim.state
-            r = scenario.reference_at(t)
-            reference[k] = r
-            commands = {}
-            for name, c in controllers.items():
-                commands[name] = c.update(t, x, r)
-                info = c.last_solve
-                solve_times[name][k] = info.time_s if info.time_s is not None else np.nan
-                statuses[name].append(info.status)
+            t = k * plant.dt
+            reference = scenario.reference_at(t)
+            trace.reference[k] = reference
+            commands = {name: trace.solved(name, k, controller, controller.update(t, sim.state, reference))
+                        for name, controller in controllers.items()}
             active = schedule[k]
-            u = commands[active] if active is not None else 0.0
-            command[k] = u
-            flap[k] = sim.step(u)
+            command = commands[active] if active is not None else 0.0
+            trace.command[k] = command
+            trace.flap[k] = sim.step(command)
             if sim.diverged:
                 done = k  # samples 0..k are before the stop; step k led beyond it
                 break
-            for c in controllers.values():
-                c.observe_applied(flap[k])
-            states[k + 1] = sim.state
+            for controller in controllers.values():
+                controller.observe_applied(trace.flap[k])
+            trace.states[k + 1] = sim.state
             if progress is not None and (k + 1) % every == 0:
                 progress(k + 1, n)
     except KeyboardInterrupt:
         interrupted = True
         done = k  # steps 0..k-1 completed; step k was cut short
-    reference[done] = scenario.reference_at(done * cfg.dt)
+    trace.reference[done] = scenario.reference_at(done * plant.dt)
     wall = time.perf_counter() - wall0
     active_names = [name if name is not None else OPEN_LOOP for name in schedule[:done]]
-    return RunResult(t=np.arange(done + 1) * cfg.dt, states=states[: done + 1].copy(), flap=flap[:done].copy(),
-                     command=command[:done].copy(), reference=reference[: done + 1].copy(), active=active_names,
-                     solve_times={k_: v[:done] for k_, v in solve_times.items()},
-                     statuses={k_: v[:done] for k_, v in statuses.items()}, rejected_inputs=sim.rejected,
-                     wall_s=wall, interrupted=interrupted, scenario=scenario, diverged_at_s=sim.diverged_at_s)
+    return RunResult(**trace.first(done), t=np.arange(done + 1) * plant.dt, active=active_names,
+                     rejected_inputs=sim.rejected, wall_s=wall, interrupted=interrupted, scenario=scenario,
+                     diverged_at_s=sim.diverged_at_s)
+
+
+class _Trace:
+    """The arrays of an in-process run of ``n`` steps, filled as it goes."""
+
+    def __init__(self, n: int, controllers: list[str], x0: Any) -> None:
+        self.states = np.empty((n + 1, 4))
+        self.states[0] = x0
+        self.flap = np.empty(n)
+        self.command = np.empty(n)
+        self.reference = np.empty(n + 1)
+        self.solve_times = {name: np.full(n, np.nan) for name in controllers}
+        self.statuses: dict[str, list[str]] = {name: [] for name in controllers}
+
+    def solved(self, name: str, k: int, controller: Any, command: float) -> float:
+        """Record how controller ``name`` solved step ``k``; returns its ``command``."""
+        info = controller.last_solve
+        self.solve_times[name][k] = info.time_s if info.time_s is not None else np.nan
+        self.statuses[name].append(info.status)
+        return command
+
+    def first(self, steps: int) -> dict[str, Any]:
+        """Copies of the arrays of the first ``steps`` steps (and their ``steps + 1`` samples)."""
+        return dict(states=self.states[: steps + 1].copy(), flap=self.flap[:steps].copy(),
+                    command=self.command[:steps].copy(), reference=self.reference[: steps + 1].copy(),
+                    solve_times={name: v[:steps] for name, v in self.solve_times.items()},
+                    statuses={name: v[:steps] for name, v in self.statuses.items()})

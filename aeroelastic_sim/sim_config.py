@@ -96,27 +96,27 @@ SCENARIO_REPLACES = ("airspeed", "nonlinear", "initial_state", "initial_pitch_de
 
 
 def _number(values: Mapping[str, Any], name: str) -> float:
-    v = values[name]
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ConfigError(f"parameter '{name}' must be a number, got {v!r}")
-    v = float(v)
-    if not math.isfinite(v):
-        raise ConfigError(f"parameter '{name}' must be finite, got {v!r}")
-    return v
+    value = values[name]
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"parameter '{name}' must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ConfigError(f"parameter '{name}' must be finite, got {value!r}")
+    return value
 
 
 def _integer(values: Mapping[str, Any], name: str, minimum: int) -> int:
-    v = values[name]
-    if isinstance(v, bool) or not isinstance(v, int) or v < minimum:
-        raise ConfigError(f"parameter '{name}' must be an integer >= {minimum}, got {v!r}")
-    return int(v)
+    value = values[name]
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ConfigError(f"parameter '{name}' must be an integer >= {minimum}, got {value!r}")
+    return int(value)
 
 
 def _boolean(values: Mapping[str, Any], name: str) -> bool:
-    v = values[name]
-    if not isinstance(v, bool):
-        raise ConfigError(f"parameter '{name}' must be true or false, got {v!r}")
-    return v
+    value = values[name]
+    if not isinstance(value, bool):
+        raise ConfigError(f"parameter '{name}' must be true or false, got {value!r}")
+    return value
 
 
 def _renamed(exc: ConfigError, name: str) -> ConfigError:
@@ -172,45 +172,45 @@ class SimNodeConfig:
         unknown = sorted(set(values) - set(PARAMETERS))
         if unknown:
             raise ConfigError(f"unknown parameter '{unknown[0]}'")
-        v = {name: spec.default for name, spec in PARAMETERS.items()}
-        v.update(values)
+        merged = {name: spec.default for name, spec in PARAMETERS.items()}
+        merged.update(values)
         plant_params = None
-        scenario = v["scenario"]
+        scenario = merged["scenario"]
         if not isinstance(scenario, str):
             raise ConfigError(f"parameter 'scenario' must be a file path, got {scenario!r}")
         if scenario:
-            v, plant_params = _from_scenario(v)
-        holds = v["hold_at_steps"]
+            merged, plant_params = _from_scenario(merged)
+        holds = merged["hold_at_steps"]
         if isinstance(holds, (str, bytes)) or not isinstance(holds, Sequence) or \
                 any(isinstance(k, bool) or not isinstance(k, int) for k in holds):
             raise ConfigError(f"parameter 'hold_at_steps' must be a list of integers, got {holds!r}")
-        plant = _plant_values(v)
+        plant = _plant_values(merged)
         clock = plant.pop("clock")
-        timing = v["timing"]
+        timing = merged["timing"]
         if timing not in TIMING_MODES:
             raise ConfigError(f"parameter 'timing' must be one of {list(TIMING_MODES)}, got {timing!r}")
-        duration = _number(v, "duration_s")
+        duration = _number(merged, "duration_s")
         if duration < 0.0:
             raise ConfigError(f"parameter 'duration_s' must be >= 0 s (0 = forever), got {duration!r}")
         n_steps = clock.steps_in(duration, "parameter 'duration_s'") or None
-        start_timeout = _number(v, "start_timeout_s")
+        start_timeout = _number(merged, "start_timeout_s")
         if start_timeout < 0.0:
             raise ConfigError(f"parameter 'start_timeout_s' must be >= 0 s (0 = wait forever), got {start_timeout!r}")
-        run_id = v["run_id"]
+        run_id = merged["run_id"]
         if not isinstance(run_id, str) or (run_id and not _RUN_ID.match(run_id)):
             raise ConfigError(f"parameter 'run_id' must be 1-64 letters, digits, '_' or '-' (or empty for a "
                               f"random one), got {run_id!r}")
         return cls(**plant, clock=clock, timing=timing,
-                   lockstep_timeout_s=check_timeout(v["lockstep_timeout_s"]),
-                   n_steps=n_steps, exit_on_finish=_boolean(v, "exit_on_finish"),
-                   min_state_subscribers=_integer(v, "min_state_subscribers", 0),
-                   min_command_publishers=_integer(v, "min_command_publishers", 0),
-                   min_applied_subscribers=_integer(v, "min_applied_subscribers", 0),
-                   min_clock_subscribers=_integer(v, "min_clock_subscribers", 0),
+                   lockstep_timeout_s=check_timeout(merged["lockstep_timeout_s"]),
+                   n_steps=n_steps, exit_on_finish=_boolean(merged, "exit_on_finish"),
+                   min_state_subscribers=_integer(merged, "min_state_subscribers", 0),
+                   min_command_publishers=_integer(merged, "min_command_publishers", 0),
+                   min_applied_subscribers=_integer(merged, "min_applied_subscribers", 0),
+                   min_clock_subscribers=_integer(merged, "min_clock_subscribers", 0),
                    start_timeout_s=start_timeout,
-                   diagnostics_period_s=check_timeout(v["diagnostics_period_s"], "diagnostics_period_s"),
+                   diagnostics_period_s=check_timeout(merged["diagnostics_period_s"], "diagnostics_period_s"),
                    plant_params=plant_params, hold_at_steps=frozenset(int(k) for k in holds if k >= 0),
-                   hold_timeout_s=check_timeout(v["hold_timeout_s"], "hold_timeout_s"),
+                   hold_timeout_s=check_timeout(merged["hold_timeout_s"], "hold_timeout_s"),
                    run_id=run_id or new_run_id())
 
     def stepper_settings(self) -> StepperSettings:
@@ -234,10 +234,10 @@ class SimNodeConfig:
                          limits=self.limits, initial_state=self.initial_state, pitch_stop_deg=self.pitch_stop_deg)
 
 
-def _initial_state(v: Mapping[str, Any]) -> tuple[float, float, float, float]:
-    if v["initial_state"] is None:
-        return (0.0, math.radians(_number(v, "initial_pitch_deg")), 0.0, 0.0)
-    raw = v["initial_state"]
+def _initial_state(values: Mapping[str, Any]) -> tuple[float, float, float, float]:
+    if values["initial_state"] is None:
+        return (0.0, math.radians(_number(values, "initial_pitch_deg")), 0.0, 0.0)
+    raw = values["initial_state"]
     if isinstance(raw, (str, bytes)) or not isinstance(raw, Sequence) or \
             any(isinstance(e, bool) or not isinstance(e, (int, float)) for e in raw):
         raise ConfigError(f"parameter 'initial_state' must be 4 numbers [h, alpha, hdot, alphadot] "
@@ -248,9 +248,9 @@ def _initial_state(v: Mapping[str, Any]) -> tuple[float, float, float, float]:
         raise ConfigError(str(exc)) from None
 
 
-def _limits(v: Mapping[str, Any]) -> ActuatorLimits:
+def _limits(values: Mapping[str, Any]) -> ActuatorLimits:
     """The flap limits through the rule the scenario check uses (:meth:`ActuatorLimits.from_degrees`)."""
-    limit, rate = v["flap_limit_deg"], v["flap_rate_limit_deg_s"]
+    limit, rate = values["flap_limit_deg"], values["flap_rate_limit_deg_s"]
     if isinstance(rate, (int, float)) and not isinstance(rate, bool) and rate <= 0.0:
         rate = None  # <= 0 means no rate limit
     try:
@@ -263,18 +263,18 @@ def _limits(v: Mapping[str, Any]) -> ActuatorLimits:
         raise _renamed(exc, "flap_rate_limit_deg_s") from None
 
 
-def _plant_values(v: Mapping[str, Any]) -> dict[str, Any]:
+def _plant_values(values: Mapping[str, Any]) -> dict[str, Any]:
     """The plant's part of the configuration (airspeed, model, initial state, step, limits, pitch stop)."""
     try:
-        airspeed = check_airspeed(v["airspeed"], "parameter 'airspeed'")
+        airspeed = check_airspeed(values["airspeed"], "parameter 'airspeed'")
     except ConfigError as exc:
         raise ConfigError(str(exc)) from None
-    nonlinear = _boolean(v, "nonlinear")
-    initial = _initial_state(v)
-    clock = StepClock(seconds_to_ns(_number(v, "dt"), "parameter 'dt'"))
-    substeps = _integer(v, "substeps", 1)
-    limits = _limits(v)
-    stop = _number(v, "pitch_stop_deg")
+    nonlinear = _boolean(values, "nonlinear")
+    initial = _initial_state(values)
+    clock = StepClock(seconds_to_ns(_number(values, "dt"), "parameter 'dt'"))
+    substeps = _integer(values, "substeps", 1)
+    limits = _limits(values)
+    stop = _number(values, "pitch_stop_deg")
     if stop <= 0.0:
         raise ConfigError(f"parameter 'pitch_stop_deg' must be > 0 deg, got {stop!r}")
     if abs(math.degrees(initial[1])) > stop:

@@ -5,17 +5,30 @@ puts the executables under ``lib/aeroelastic_control`` for ``ros2 run``.
 With pip, ``pip install .[ros]`` pulls the ROS 2 client libraries from PyPI.
 """
 
+import importlib.util
 from glob import glob
+from pathlib import Path
 
 from setuptools import find_packages, setup
 
 package_name = "aeroelastic_control"
 
+
+def controller_console_scripts() -> list[str]:
+    """The controller nodes' entry points, from the controller table (aeroelastic_control/core/registry.py).
+
+    The file is loaded by its path: building the package must not import it (nor numpy, nor ROS).
+    """
+    path = Path(__file__).resolve().parent / "aeroelastic_control" / "core" / "registry.py"
+    spec = importlib.util.spec_from_file_location("_aeroelastic_controller_registry", path)
+    registry = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(registry)
+    return registry.console_scripts()
+
+
 NODES = [
     "sim_node = aeroelastic_sim.node:main",
-    "lqr_node = lqr_baseline.node:main",
-    "volterra_mpc_node = volterra_mpc.node:main",
-    "open_loop_node = aeroelastic_control.open_loop_node:main",
+    *controller_console_scripts(),
     "flap_mux = aeroelastic_control.mux_node:main",
     "recorder_node = aeroelastic_control.recorder_node:main",
 ]

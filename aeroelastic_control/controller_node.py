@@ -1,7 +1,7 @@
 """One ROS adapter for every controller core: ``lqr_node``, ``volterra_mpc_node``, ``open_loop_node``.
 
 The node knows nothing about the controller it holds: it builds it through
-the scenario's controller factories (:data:`aeroelastic_control.scenario.CONTROLLER_TYPES`)
+the scenario, from the controller types of :data:`aeroelastic_control.core.registry.CONTROLLER_TYPES`,
 and drives it through the :class:`~aeroelastic_control.core.controller.Controller`
 interface, exactly as the in-process runner does.
 

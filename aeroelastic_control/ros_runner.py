@@ -72,17 +72,12 @@ from aeroelastic_control import interfaces as ifc
 from aeroelastic_control.child_process import PARENT_PID_ENV
 from aeroelastic_control.core import contract
 from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_control.core.registry import CONTROLLER_TYPES
 from aeroelastic_control.core.timebase import StepClock
 from aeroelastic_control.scenario import Scenario, load_scenario
 from aeroelastic_control.standby import StateGate
 from aeroelastic_sim.sim_config import new_run_id
 
-#: Module run with ``python -m`` per controller type (the same code as its console script).
-CONTROLLER_MODULES = {
-    "lqr": "lqr_baseline.node",
-    "volterra_mpc": "volterra_mpc.node",
-    "open_loop": "aeroelastic_control.open_loop_node",
-}
 SIM_MODULE = "aeroelastic_sim.node"
 MUX_MODULE = "aeroelastic_control.mux_node"
 RECORDER_MODULE = "aeroelastic_control.recorder_node"
@@ -246,7 +241,7 @@ def plan_nodes(scenario: Scenario, scenario_path: str, overrides: Sequence[str],
     for name, options in scenario.controllers.items():
         # Candidates go to the mux, the recorder and this runner (which waits for a standby to catch
         # up before switching to it): answer only once all three are matched.
-        add(controller_process(name), CONTROLLER_MODULES[options["type"]],
+        add(controller_process(name), CONTROLLER_TYPES[options["type"]].node_module,
             dict(common, controller_name=name, min_command_subscribers=3, run_id=run_id), False)
     add(contract.MUX_NODE, MUX_MODULE,
         {"controllers": list(scenario.controllers), contract.MUX_ACTIVE_PARAMETER: scenario.active,

@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import ast
 import fnmatch
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -361,6 +362,14 @@ def test_the_local_import_rule_itself(tmp_path: Path) -> None:
                         "aeroelastic_control.core.errors is light and imports nothing that imports "
                         "aeroelastic_control.runner: import it at module level",
                         "no one-line reason (a comment on the line or just above)"]
+
+
+def test_the_registry_imports_only_the_standard_library() -> None:
+    """setup.py loads core/registry.py by its path, before anything is installed."""
+    info = MODULES["aeroelastic_control.core.registry"]
+    assert not project_imports(info)
+    external = {package_of(r.name) for r in info.imports}
+    assert external <= set(sys.stdlib_module_names) | {"__future__"}, external
 
 
 def test_the_classification_itself() -> None:

@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import ast
+import importlib
 import json
 import math
-import re
+import runpy
 import signal
 import subprocess
 import time
@@ -13,12 +14,14 @@ from contextlib import contextmanager
 
 import numpy as np
 import pytest
+import setuptools
 import yaml
 
 from aeroelastic_control import interfaces as ifc
 from aeroelastic_control.bag_reader import read_bag
 from aeroelastic_control.core import contract
 from aeroelastic_control.core.controller import ControllerContext
+from aeroelastic_control.core.registry import CONTROLLER_TYPES
 from aeroelastic_control.core.timebase import StepClock
 from aeroelastic_sim.model import AeroelasticPlant
 from lqr_baseline.controller import from_options as lqr_from_options
@@ -29,12 +32,29 @@ PARAMS = ROOT / "config" / "params"
 
 
 # --------------------------------------------------------------------------- launch file (no ROS needed)
-def test_launch_file_starts_installed_executables_with_existing_parameter_files():
+def setup_arguments(monkeypatch) -> dict:
+    """The keyword arguments setup.py passes to ``setuptools.setup`` (setup.py run, nothing built)."""
+    captured: dict = {}
+    monkeypatch.setattr(setuptools, "setup", lambda **kwargs: captured.update(kwargs))
+    monkeypatch.chdir(ROOT)
+    runpy.run_path(str(ROOT / "setup.py"))
+    return captured
+
+
+def test_setup_installs_a_node_executable_for_every_controller_type(monkeypatch):
+    scripts = dict(s.split(" = ") for s in setup_arguments(monkeypatch)["entry_points"]["console_scripts"])
+    for name, entry in CONTROLLER_TYPES.items():
+        assert scripts[entry.node_executable] == f"{entry.node_module}:main", name
+        assert callable(importlib.import_module(entry.node_module).main), name
+    assert scripts["aeroelastic"] == "aeroelastic_control.cli:main"
+
+
+def test_launch_file_starts_installed_executables_with_existing_parameter_files(monkeypatch):
     tree = ast.parse((ROOT / "launch" / "stack.launch.py").read_text())
     nodes = next(ast.literal_eval(n.value) for n in tree.body
                  if isinstance(n, ast.Assign) and getattr(n.targets[0], "id", "") == "NODES")
     setup = (ROOT / "setup.py").read_text()
-    scripts = set(re.findall(r'"(\w+) = [\w.]+:main"', setup))
+    scripts = {s.split(" = ")[0] for s in setup_arguments(monkeypatch)["entry_points"]["console_scripts"]}
     assert {exe for exe, _, _ in nodes} == {"sim_node", "lqr_node", "volterra_mpc_node", "flap_mux",
                                             "recorder_node"}
     for exe, name, param_file in nodes:

@@ -1,4 +1,4 @@
-"""Offline analysis of a recorded run: rebuild the trajectory from a bag and compute SPEC §2 metrics.
+"""Offline analysis of a recorded run: rebuild the trajectory from a bag and compute its metrics (docs/metrics.md).
 
 :func:`analyze_bag` reads a bag (:mod:`aeroelastic_control.bag_reader`; a
 damaged bag is analysed as far as it can be read, the damage is listed in
@@ -7,9 +7,11 @@ damaged bag is analysed as far as it can be read, the damage is listed in
 the same functions, as the in-process runner (``aeroelastic_sim.metrics`` and
 :func:`aeroelastic_control.runner.segments_of`), so that ``aeroelastic
 analyze`` on the bag of a run prints what ``aeroelastic run`` printed.
-:func:`write_run_to_bag` does the reverse for an in-process
-:class:`~aeroelastic_control.runner.RunResult`: it writes the messages the
-ROS stack would have published.
+:func:`aeroelastic_control.run_to_bag.write_run_to_bag` does the reverse
+for an in-process :class:`~aeroelastic_control.runner.RunResult`. Nothing
+here imports ROS: messages are decoded from the definitions the bag stores
+(:mod:`aeroelastic_control.cdr`), names and keys come from
+:mod:`aeroelastic_control.core.contract`.
 
 Conventions the publishers follow (the recorder, simulator, controller
 nodes and flap mux) — this is the contract the analysis reads
@@ -245,24 +247,8 @@ def analyze_bag(source: str | os.PathLike[str] | Bag) -> BagRun:
     grid = rebuild.step_grid(run, problems)
     diags, bad_diags = labels.diagnostics(msgs, run)
     health = labels.health(diags)
-    accept_applied, accept_command = rebuild.sender_filters(msgs, run)
-    applied = rebuild.flaps_by_step(msgs, contract.FLAP_APPLIED_TOPIC, grid, accept_applied, run.belongs)
-    commands = rebuild.flaps_by_step(msgs, contract.FLAP_CMD_TOPIC, grid, accept_command, run.belongs,
-                                     last_wins=run.resets > 0)
-    if not applied.values and commands.values:
-        problems.append(f"no {contract.FLAP_APPLIED_TOPIC} in the bag: the commands of {contract.FLAP_CMD_TOPIC} are used as "
-                        "the applied flap (saturation and rate limit not accounted for)")
-        applied.values = dict(commands.values)
-    stop = None
-    if health.diverged_at_s is not None and grid.dt_ns > 0:
-        stop = round((health.diverged_at_s * 1e9 - grid.stamp0) / grid.dt_ns)
-    n, missing_states, missing_flaps = rebuild.run_length(grid, applied.values, stop)
-    if n < grid.last and (stop is None or n < stop - 1):
-        problems.append(f"the last {grid.last - n} state samples (from t = {grid.time(n + 1):.6g} s) have no "
-                        f"applied flap before them and were ignored (the bag ends early?)")
-    missing = len(missing_states) + len(missing_flaps)
-    if missing:
-        problems.append(rebuild.describe_holes(grid, n, missing_states, missing_flaps))
+    applied, commands = _flaps(msgs, grid, run, problems)
+    n, missing = _run_extent(grid, applied, health, problems)
     foreign = applied.foreign + commands.foreign
     if foreign:
         problems.append(f"{foreign} flap messages from another sender than the run's simulator and mux were ignored")
@@ -287,6 +273,36 @@ def analyze_bag(source: str | os.PathLike[str] | Bag) -> BagRun:
         malformed_messages=run.malformed + applied.malformed + commands.malformed + bad_diags,
         lost_messages=bag.lost_messages, missing_samples=missing, dt_s=grid.dt_ns / 1e9,
         airspeeds=list(health.airspeeds))
+
+
+def _flaps(msgs: list[Any], grid: rebuild.Grid, run: rebuild.RunStates,
+           problems: list[str]) -> tuple[rebuild.Flaps, rebuild.Flaps]:
+    """The applied flaps and the mux's forwarded commands by step (the commands stand in for absent flaps)."""
+    accept_applied, accept_command = rebuild.sender_filters(msgs, run)
+    applied = rebuild.flaps_by_step(msgs, contract.FLAP_APPLIED_TOPIC, grid, accept_applied, run.belongs)
+    commands = rebuild.flaps_by_step(msgs, contract.FLAP_CMD_TOPIC, grid, accept_command, run.belongs,
+                                     last_wins=run.resets > 0)
+    if not applied.values and commands.values:
+        problems.append(f"no {contract.FLAP_APPLIED_TOPIC} in the bag: the commands of {contract.FLAP_CMD_TOPIC} "
+                        "are used as the applied flap (saturation and rate limit not accounted for)")
+        applied.values = dict(commands.values)
+    return applied, commands
+
+
+def _run_extent(grid: rebuild.Grid, applied: rebuild.Flaps, health: labels.Health,
+                problems: list[str]) -> tuple[int, int]:
+    """Steps of the run (up to a divergence, down to the last state with a flap before it) and samples missing."""
+    stop = None
+    if health.diverged_at_s is not None and grid.dt_ns > 0:
+        stop = round((health.diverged_at_s * 1e9 - grid.stamp0) / grid.dt_ns)
+    n, missing_states, missing_flaps = rebuild.run_length(grid, applied.values, stop)
+    if n < grid.last and (stop is None or n < stop - 1):
+        problems.append(f"the last {grid.last - n} state samples (from t = {grid.time(n + 1):.6g} s) have no "
+                        f"applied flap before them and were ignored (the bag ends early?)")
+    missing = len(missing_states) + len(missing_flaps)
+    if missing:
+        problems.append(rebuild.describe_holes(grid, n, missing_states, missing_flaps))
+    return n, missing
 
 
 def _status(health: labels.Health, n: int, missing: int, lost: int | None,

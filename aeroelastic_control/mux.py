@@ -40,10 +40,8 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
+from aeroelastic_control.core.contract import ZERO_FLAP  # the safe state's name in MuxCore.active and the reports
 from aeroelastic_control.core.errors import ConfigError
-
-ZERO_FLAP = "zero_flap"
-"""Name of the safe state in :attr:`MuxCore.active` and in the mux's reports (zero flap, no controller)."""
 
 RUNTIME_PARAMETERS = ("active_controller", "fallback_controller", "watchdog_steps", "watchdog_timeout_s")
 """Parameters :meth:`MuxCore.configure` can change while the mux runs."""

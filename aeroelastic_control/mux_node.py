@@ -62,7 +62,7 @@ from aeroelastic_control.mux import MuxCore, MuxEvent
 from aeroelastic_control.node_main import spin_node
 from aeroelastic_control.standby import StateGate
 
-NODE_NAME = "flap_mux"
+NODE_NAME = contract.MUX_NODE
 
 
 def _gate_from(dt: Any, max_steps: Any, run_id: Any) -> StateGate:

@@ -497,7 +497,7 @@ class RunnerNode(Node):
                 if self.count_publishers(topic) < 1 or self.count_subscribers(topic) < 3:
                     missing.append(f"{name} controller")
             if self.count_publishers(contract.FLAP_CMD_TOPIC) < 1:
-                missing.append("flap_mux")
+                missing.append(contract.MUX_NODE)
             if self.count_subscribers(contract.FLAP_APPLIED_TOPIC) < len(controllers) + 1:
                 missing.append("recorder")
             if not missing and self.mux_params.services_are_ready():

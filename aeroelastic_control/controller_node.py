@@ -130,7 +130,7 @@ class ControllerNode(Node):
     """Generic controller node (see module docstring)."""
 
     def __init__(self, ctype: str, default_name: str) -> None:
-        super().__init__(f"{default_name}_node", allow_undeclared_parameters=True,
+        super().__init__(contract.controller_node_name(default_name), allow_undeclared_parameters=True,
                          automatically_declare_parameters_from_overrides=True)
         self.ctype = ctype
         self._declare("controller_name", default_name)
@@ -304,4 +304,4 @@ class ControllerNode(Node):
 
 def run(ctype: str, default_name: str, args: list[str] | None = None) -> int:
     """Entry point shared by the controller executables."""
-    return spin_node(lambda: ControllerNode(ctype, default_name), f"{default_name}_node", args)
+    return spin_node(lambda: ControllerNode(ctype, default_name), contract.controller_node_name(default_name), args)

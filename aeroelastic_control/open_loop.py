@@ -16,6 +16,7 @@ import bisect
 import csv
 import io
 import math
+from dataclasses import dataclass
 from typing import Any, Mapping
 
 import numpy as np
@@ -89,25 +90,45 @@ def read_flap_csv(path: str, where: str = "csv") -> tuple[np.ndarray, np.ndarray
     return np.array(times), np.array(flap)
 
 
-def from_options(options: Mapping[str, Any], context: ControllerContext) -> OpenLoopController:
-    """Build from scenario options (see module docstring)."""
+@dataclass(frozen=True)
+class OpenLoopSchedule:
+    """Validated settings of an ``open_loop`` controller: the flap schedule."""
+
+    times: tuple[float, ...]
+    """Start of each entry, s (strictly increasing, >= 0)."""
+    flap: tuple[float, ...]
+    """Flap from each start on, rad."""
+
+
+def validate(options: Mapping[str, Any], context: ControllerContext) -> OpenLoopSchedule:
+    """The schedule of an ``open_loop`` controller from scenario options (see module docstring); errors name
+    ``context.path.<key>``."""
     path = context.path
     opts = check_keys(options, path, ("flap", "csv"))
     if ("flap" in opts) == ("csv" in opts):
         raise ConfigError(f"{path}: give exactly one of 'flap' (a list of {{t, flap_deg}}) or 'csv' (a file)")
     if "csv" in opts:
         times, flap = read_flap_csv(resolve_file(opts["csv"], f"{path}.csv", context.base_dir), f"{path}.csv")
-    else:
-        t_list: list[float] = []
-        f_list: list[float] = []
-        for i, item in enumerate(sequence(opts["flap"], f"{path}.flap")):
-            entry = check_keys(item, f"{path}.flap.{i}", ("t", "flap_deg"), ("t", "flap_deg"))
-            t_i = number(entry["t"], f"{path}.flap.{i}.t", minimum=0.0)
-            if t_list and t_i <= t_list[-1]:
-                raise ConfigError(f"{path}.flap.{i}.t: times must increase strictly")
-            t_list.append(t_i)
-            f_list.append(math.radians(number(entry["flap_deg"], f"{path}.flap.{i}.flap_deg")))
-        if not t_list:
-            raise ConfigError(f"{path}.flap: needs at least one entry")
-        times, flap = np.array(t_list), np.array(f_list)
-    return OpenLoopController(times, flap, context.dt)
+        return OpenLoopSchedule(tuple(float(t) for t in times), tuple(float(f) for f in flap))
+    t_list: list[float] = []
+    f_list: list[float] = []
+    for i, item in enumerate(sequence(opts["flap"], f"{path}.flap")):
+        entry = check_keys(item, f"{path}.flap.{i}", ("t", "flap_deg"), ("t", "flap_deg"))
+        t_i = number(entry["t"], f"{path}.flap.{i}.t", minimum=0.0)
+        if t_list and t_i <= t_list[-1]:
+            raise ConfigError(f"{path}.flap.{i}.t: times must increase strictly")
+        t_list.append(t_i)
+        f_list.append(math.radians(number(entry["flap_deg"], f"{path}.flap.{i}.flap_deg")))
+    if not t_list:
+        raise ConfigError(f"{path}.flap: needs at least one entry")
+    return OpenLoopSchedule(tuple(t_list), tuple(f_list))
+
+
+def build(schedule: OpenLoopSchedule, context: ControllerContext) -> OpenLoopController:
+    """An :class:`OpenLoopController` playing a validated schedule at ``context``'s step."""
+    return OpenLoopController(np.array(schedule.times), np.array(schedule.flap), context.dt)
+
+
+def from_options(options: Mapping[str, Any], context: ControllerContext) -> OpenLoopController:
+    """:func:`build` of :func:`validate`: a controller from scenario options."""
+    return build(validate(options, context), context)

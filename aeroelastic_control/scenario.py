@@ -43,12 +43,14 @@ from aeroelastic_control.core.validation import boolean, check_keys, choice, num
 from aeroelastic_sim.model import AeroelasticPlant, PlantParameters
 from aeroelastic_sim.stepper import TIMING_MODES
 
-#: Controller types: type name -> "module:factory". Factories are imported
-#: lazily so that a scenario only pays for the controllers it uses.
+#: Controller types: type name -> the module that implements it, imported lazily so that a scenario
+#: only pays for the controllers it uses. The module provides ``validate(options, context) -> settings``
+#: (checks only, nothing built), ``build(settings, context) -> Controller`` and, if it can tell from the
+#: settings alone that the controller will not control well, ``config_warnings(settings, context)``.
 CONTROLLER_TYPES: dict[str, str] = {
-    "open_loop": "aeroelastic_control.open_loop:from_options",
-    "lqr": "lqr_baseline.controller:from_options",
-    "volterra_mpc": "volterra_mpc.controller:from_options",
+    "open_loop": "aeroelastic_control.open_loop",
+    "lqr": "lqr_baseline.controller",
+    "volterra_mpc": "volterra_mpc.controller",
 }
 
 MAX_STEPS = 10_000_000
@@ -119,6 +121,9 @@ class Scenario:
     base_dir: str = "."
     raw: Mapping[str, Any] = field(default_factory=dict, repr=False, compare=False)
     """The document the scenario was built from (after ``--set`` overrides)."""
+    controller_settings: Mapping[str, Any] = field(default_factory=dict, repr=False, compare=False)
+    """name -> the validated settings of that controller (its type's ``validate``), what ``build_controller``
+    builds from."""
     warnings: tuple[str, ...] = field(default=(), compare=False)
     """One line each: what the check found suspicious but not wrong (e.g. an ill-conditioned MPC
     prediction); ``aeroelastic run`` prints them to stderr."""
@@ -162,10 +167,9 @@ class Scenario:
                                  path=f"controllers.{name}", base_dir=self.base_dir)
 
     def build_controller(self, name: str) -> Controller:
-        """A fresh controller ``name`` built from its options."""
-        options = dict(self.controllers[name])
-        ctype = options.pop("type")
-        return controller_factory(ctype, f"controllers.{name}.type")(options, self.context(name))
+        """A fresh controller ``name`` built from its validated settings."""
+        build = controller_entry(self.controllers[name]["type"], "build", f"controllers.{name}.type")
+        return build(self.controller_settings[name], self.context(name))
 
     def build_controllers(self) -> dict[str, Controller]:
         """Fresh instances of every controller of the scenario, in file order."""
@@ -236,10 +240,18 @@ class Scenario:
 
         scenario = cls(plant, x0, duration, tuple(reference), controllers, active, tuple(switches), timing,
                        fallback, name, description, os.path.abspath(base_dir), copy.deepcopy(dict(doc)))
-        # Build every controller once so that its options are refused now, not mid-run, and collect
-        # what they can already tell will go wrong.
-        notes = [f"controllers.{name}: {w}" for name, c in scenario.build_controllers().items()
-                 for w in (c.config_warnings() if hasattr(c, "config_warnings") else ())]
+        # Validate every controller's options now (refused before a run, not mid-run; nothing is built)
+        # and collect what the settings already tell will go wrong.
+        settings: dict[str, Any] = {}
+        notes: list[str] = []
+        for name, options in controllers.items():
+            where, context = f"controllers.{name}.type", scenario.context(name)
+            ctype = options["type"]
+            settings[name] = controller_entry(ctype, "validate", where)(
+                {k: v for k, v in options.items() if k != "type"}, context)
+            warn = controller_entry(ctype, "config_warnings", where, required=False)
+            notes += [f"controllers.{name}: {w}" for w in (warn(settings[name], context) if warn else ())]
+        object.__setattr__(scenario, "controller_settings", settings)
         object.__setattr__(scenario, "warnings", tuple(notes))
         return scenario
 
@@ -284,18 +296,18 @@ def _duration(value: Any, dt: float) -> float:
     return duration
 
 
-def controller_factory(ctype: str, path: str):
-    """The factory registered for controller type ``ctype``."""
-    target = CONTROLLER_TYPES.get(ctype)
-    if target is None:
+def controller_entry(ctype: str, attr: str, path: str, *, required: bool = True):
+    """Function ``attr`` (``validate``, ``build``, ``config_warnings``) of controller type ``ctype``'s module
+    (None when it has none and ``required`` is false)."""
+    module_name = CONTROLLER_TYPES.get(ctype)
+    if module_name is None:
         raise ConfigError(f"{path}: unknown controller type {short_repr(ctype)} (known: {', '.join(CONTROLLER_TYPES)})")
-    module_name, func = target.split(":")
     try:
         module = importlib.import_module(module_name)
     except ModuleNotFoundError as exc:
         raise ConfigError(f"{path}: controller type {short_repr(ctype)} is not available in this installation "
                           f"({exc.name} missing)") from None
-    return getattr(module, func)
+    return getattr(module, attr) if required else getattr(module, attr, None)
 
 
 # --------------------------------------------------------------------------- files and overrides

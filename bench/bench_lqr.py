@@ -28,8 +28,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from aeroelastic_sim.integrator import Simulator  # noqa: E402
 from aeroelastic_sim.model import AeroelasticPlant  # noqa: E402
-from lqr_baseline.controller import LQRConfig, LQRController  # noqa: E402
+from lqr_baseline.controller import LQRController  # noqa: E402
 from lqr_baseline.design import QMax  # noqa: E402
+from lqr_baseline.settings import LQRSettings  # noqa: E402
 
 DT = 0.01
 CONFIG = dict(qmax=QMax(1.0, 5.0, 1.0, 1.0), r_pitch_deg=0.1)  # Table 5.2 set 3
@@ -40,7 +41,7 @@ def percentile(values: list[float], q: float) -> float:
 
 
 def bench_design(design: str, tracking: str, repeats: int) -> list[float]:
-    ctl = LQRController(AeroelasticPlant(12.5), DT, LQRConfig(design=design, tracking=tracking, **CONFIG))
+    ctl = LQRController(AeroelasticPlant(12.5), LQRSettings(design=design, tracking=tracking, dt=DT, **CONFIG))
     times = []
     speeds = (12.0, 12.5)
     for i in range(repeats):
@@ -52,7 +53,7 @@ def bench_design(design: str, tracking: str, repeats: int) -> list[float]:
 
 def bench_law(tracking: str, steps: int) -> list[float]:
     plant = AeroelasticPlant(12.5)
-    ctl = LQRController(plant, DT, LQRConfig(tracking=tracking, **CONFIG))
+    ctl = LQRController(plant, LQRSettings(tracking=tracking, dt=DT, **CONFIG))
     sim = Simulator(plant, initial_state=(0.0, math.radians(5.0), 0.0, 0.0))
     ctl.reset(sim.state)
     times = []

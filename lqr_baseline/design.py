@@ -43,6 +43,7 @@ import scipy.linalg
 from scipy.integrate import solve_ivp
 
 from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_control.core.validation import positive
 
 #: Degrees per radian; the factor between the documented (deg) and SI weights.
 DEG = 180.0 / math.pi
@@ -101,16 +102,6 @@ class QMax:
     def as_array(self) -> np.ndarray:
         """``[plunge, pitch_deg, plunge_rate, pitch_rate_deg_s]`` as floats."""
         return np.array([getattr(self, k) for k in QMAX_KEYS], dtype=float)
-
-
-def positive(value: Any, name: str) -> float:
-    """``value`` as a finite float > 0, else :class:`ConfigError` naming ``name``."""
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ConfigError(f"{name} must be a number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v) or v <= 0.0:
-        raise ConfigError(f"{name} must be finite and > 0, got {value!r}")
-    return v
 
 
 def q_method1(qmax: QMax) -> np.ndarray:
@@ -244,6 +235,18 @@ def check_detectable(A: np.ndarray, Q: np.ndarray, *, discrete: bool = False, q_
                               "through Q): no stabilising LQR exists; weight more states")
 
 
+def check_solvable(kind: str, A: np.ndarray, B: np.ndarray, Q: np.ndarray) -> None:
+    """Refuse a design of ``kind`` that has no stabilising solution, without solving a Riccati equation.
+
+    Every design needs ``(A, B)`` stabilisable; the infinite-horizon ones (``continuous``, ``discrete``:
+    then ``A``, ``B`` are the discretised pair) need ``(Q, A)`` detectable too.
+    """
+    discrete = kind == "discrete"
+    check_stabilisable(A, B, discrete=discrete)
+    if kind != "fixed_horizon":
+        check_detectable(A, Q, discrete=discrete)
+
+
 # --------------------------------------------------------------------------- designs
 @dataclass(frozen=True)
 class LQRDesign:
@@ -308,8 +311,7 @@ def lqr(A: Any, B: Any, Q: Any, R: Any) -> LQRDesign:
     """
     a, b = check_system(A, B)
     q, r = check_weights(Q, R, a.shape[0], b.shape[1])
-    check_stabilisable(a, b)
-    check_detectable(a, q)
+    check_solvable("continuous", a, b, q)
     try:
         p = scipy.linalg.solve_continuous_are(a, b, q, r)
     except (np.linalg.LinAlgError, ValueError) as exc:
@@ -341,8 +343,7 @@ def dlqr(Ad: Any, Bd: Any, Q: Any, R: Any, *, dt: float | None = None) -> LQRDes
     """
     a, b = check_system(Ad, Bd)
     q, r = check_weights(Q, R, a.shape[0], b.shape[1])
-    check_stabilisable(a, b, discrete=True)
-    check_detectable(a, q, discrete=True)
+    check_solvable("discrete", a, b, q)
     try:
         p = scipy.linalg.solve_discrete_are(a, b, q, r)
     except (np.linalg.LinAlgError, ValueError) as exc:
@@ -478,7 +479,7 @@ def fixed_horizon_lqr(A: Any, B: Any, Q: Any, R: Any, horizon: float = DEFAULT_H
     """Receding-horizon gain of the fixed-horizon LQR (thesis §4.3), as an :class:`LQRDesign`."""
     a, b = check_system(A, B)
     q, r = check_weights(Q, R, a.shape[0], b.shape[1])
-    check_stabilisable(a, b)
+    check_solvable("fixed_horizon", a, b, q)
     sol = riccati_differential(a, b, q, r, horizon, times=[0.0])
     k = sol.receding_gain
     return LQRDesign(k, sol.P[0], _sorted_eigenvalues(a - b @ k), "fixed_horizon", q, r, horizon=sol.horizon)

@@ -7,14 +7,16 @@ import math
 import numpy as np
 import pytest
 
+from aeroelastic_control.core.actuator import ActuatorLimits
 from aeroelastic_control.core.controller import Controller, ControllerContext
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.runner import run_in_process
 from aeroelastic_control.scenario import Scenario
 from aeroelastic_sim.integrator import Simulator
 from aeroelastic_sim.model import AeroelasticPlant, PlantParameters
-from lqr_baseline.controller import LQRConfig, LQRController, config_from_options, from_options
+from lqr_baseline.controller import LQRController, from_options, validate
 from lqr_baseline.design import DEG, QMax, bryson_weights, lqr_discretised, zoh
+from lqr_baseline.settings import OPTION_KEYS, LQRSettings
 from lqr_baseline.study import THESIS_TABLES
 
 DT = 0.01
@@ -96,8 +98,8 @@ def test_lqi_removes_the_offset_of_a_wrong_design_model(airspeed):
     qmax = QMax(**weights["qmax"])
     errors = {}
     for tracking in ("feedforward", "integral"):
-        ctl = LQRController(design_model, DT, LQRConfig(qmax=qmax, r_pitch_deg=weights["r_pitch_deg"],
-                                                        tracking=tracking))
+        ctl = LQRController(design_model, LQRSettings(dt=DT, qmax=qmax, r_pitch_deg=weights["r_pitch_deg"],
+                                                      tracking=tracking))
         states, _ = closed_loop(ctl, plant, (0, 0, 0, 0), ONE_DEG, 800)
         errors[tracking] = math.degrees(float(np.mean(states[-100:, 1] - ONE_DEG)))
     assert abs(errors["feedforward"]) > 0.05
@@ -115,7 +117,7 @@ def test_feedforward_is_exact_when_the_model_is_the_plant():
 # --------------------------------------------------------------------------- the law itself
 def test_law_is_feedforward_minus_state_feedback():
     plant = AeroelasticPlant(6.0)
-    ctl = LQRController(plant, DT, LQRConfig(), flap_limit=math.inf)
+    ctl = LQRController(plant, LQRSettings(dt=DT, flap_limit=math.inf))
     q, r = bryson_weights(1, QMax(), 1.0)
     k = lqr_discretised(plant.A, plant.B, q, r, DT).K
     x_ss, beta_ss = plant.steady_state(0.01)
@@ -128,8 +130,8 @@ def test_law_is_feedforward_minus_state_feedback():
 
 
 def test_saturation_and_rate_limit():
-    ctl = LQRController(AeroelasticPlant(12.5), DT, LQRConfig(), flap_limit=math.radians(5.0),
-                        flap_rate_limit=math.radians(100.0))
+    ctl = LQRController(AeroelasticPlant(12.5), LQRSettings(dt=DT, flap_limit=math.radians(5.0),
+                                                            flap_rate_limit=math.radians(100.0)))
     big = np.array([0.0, math.radians(10.0), 0.0, 0.0])
     ctl.reset(big)
     # Rate limit first: 100 deg/s for 0.01 s from the applied 0.
@@ -142,7 +144,7 @@ def test_saturation_and_rate_limit():
 
 
 def test_integral_does_not_wind_up_while_saturated():
-    ctl = LQRController(AeroelasticPlant(6.0), DT, LQRConfig(tracking="integral"), flap_limit=math.radians(0.5))
+    ctl = LQRController(AeroelasticPlant(6.0), LQRSettings(tracking="integral", dt=DT, flap_limit=math.radians(0.5)))
     x = np.zeros(4)
     ctl.reset(x)
     for _ in range(200):
@@ -150,7 +152,7 @@ def test_integral_does_not_wind_up_while_saturated():
         assert ctl.last_solve.detail["saturated"]
     assert ctl.integral_state == 0.0
     # Unsaturated, it integrates: dt * error per step.
-    free = LQRController(AeroelasticPlant(6.0), DT, LQRConfig(tracking="integral"), flap_limit=math.inf)
+    free = LQRController(AeroelasticPlant(6.0), LQRSettings(tracking="integral", dt=DT, flap_limit=math.inf))
     free.reset(x)
     free.update(0.0, x, ONE_DEG)
     assert free.integral_state == pytest.approx(-DT * ONE_DEG, rel=1e-12)
@@ -159,7 +161,7 @@ def test_integral_does_not_wind_up_while_saturated():
 @pytest.mark.parametrize("bad", [[0.0, math.nan, 0.0, 0.0], [0.0, math.inf, 0.0, 0.0], [0.0, 0.0, 0.0],
                                  "not a state"])
 def test_non_finite_state_holds_the_applied_flap_with_a_status(bad):
-    ctl = LQRController(AeroelasticPlant(12.5), DT, LQRConfig(tracking="integral"))
+    ctl = LQRController(AeroelasticPlant(12.5), LQRSettings(dt=DT, tracking="integral"))
     ctl.reset(np.zeros(4))
     ctl.observe_applied(0.03)
     z_before = ctl.integral_state
@@ -174,7 +176,7 @@ def test_non_finite_state_holds_the_applied_flap_with_a_status(bad):
 # --------------------------------------------------------------------------- airspeed changes
 def test_set_airspeed_redesigns_the_gain():
     q, r = bryson_weights(1, QMax(), 1.0)
-    ctl = LQRController(AeroelasticPlant(6.0), DT, LQRConfig())
+    ctl = LQRController(AeroelasticPlant(6.0), LQRSettings(dt=DT))
     ctl.set_airspeed(12.5)
     p12 = AeroelasticPlant(12.5)
     np.testing.assert_allclose(ctl.K, lqr_discretised(p12.A, p12.B, q, r, DT).K, rtol=1e-12)
@@ -191,8 +193,8 @@ def test_one_controller_serves_a_changing_flight_condition():
     # the 12.5 m/s loop unstable (eigenvalue +0.033/s), so only the redesigned
     # gain keeps the wing regulated.
     def run(redesign):
-        ctl = LQRController(AeroelasticPlant(6.0), DT, LQRConfig(q_method=2, qmax=QMax(pitch_deg=10.0),
-                                                                 r_pitch_deg=5.0))
+        ctl = LQRController(AeroelasticPlant(6.0), LQRSettings(dt=DT, q_method=2, qmax=QMax(pitch_deg=10.0),
+                                                               r_pitch_deg=5.0))
         sim = Simulator(AeroelasticPlant(6.0), initial_state=(0.0, math.radians(5.0), 0.0, 0.0))
         ctl.reset(sim.state)
         pitch = []
@@ -211,7 +213,7 @@ def test_one_controller_serves_a_changing_flight_condition():
 
 
 def test_failed_redesign_keeps_the_previous_gain():
-    ctl = LQRController(AeroelasticPlant(6.0), DT, LQRConfig())
+    ctl = LQRController(AeroelasticPlant(6.0), LQRSettings(dt=DT))
     k = ctl.K.copy()
     with pytest.raises(ConfigError, match=r"airspeed must be finite and > 0 m/s, got -3"):
         ctl.set_airspeed(-3)
@@ -232,7 +234,7 @@ def test_lqi_gain_matches_augmented_dlqr_from_python_control():
     import control
 
     plant = AeroelasticPlant(12.5)
-    ctl = LQRController(plant, DT, LQRConfig(tracking="integral", integral_gain=50.0))
+    ctl = LQRController(plant, LQRSettings(dt=DT, tracking="integral", integral_gain=50.0))
     ad, bd = zoh(plant.A, plant.B, DT)
     a = np.block([[ad, np.zeros((4, 1))], [np.array([[0.0, DT, 0.0, 0.0]]), np.ones((1, 1))]])
     b = np.vstack([bd, [[0.0]]])
@@ -246,12 +248,12 @@ def test_lqi_gain_matches_augmented_dlqr_from_python_control():
 
 # --------------------------------------------------------------------------- scenario options
 def test_options_build_the_documented_weights():
-    cfg = config_from_options({"q_method": 1, "qmax": {"plunge": 0.1, "pitch_deg": 10, "plunge_rate": 0.1,
+    cfg = LQRSettings.from_options({"q_method": 1, "qmax": {"plunge": 0.1, "pitch_deg": 10, "plunge_rate": 0.1,
                                                        "pitch_rate_deg_s": 1}, "r_pitch_deg": 0.5})
     q, r = cfg.weights()
     np.testing.assert_allclose(np.diag(q), [100.0, (DEG / 10) ** 2, 100.0, DEG ** 2])
     np.testing.assert_allclose(r, [[(DEG / 0.5) ** 2]])
-    explicit = config_from_options({"Q": q.tolist(), "R": r.tolist()})
+    explicit = LQRSettings.from_options({"Q": q.tolist(), "R": r.tolist()})
     ctl_a = from_options({"q_method": 1, "qmax": {"plunge": 0.1, "pitch_deg": 10, "plunge_rate": 0.1,
                                                    "pitch_rate_deg_s": 1}, "r_pitch_deg": 0.5}, context())
     ctl_b = from_options({"Q": q.tolist(), "R": float(r[0, 0])}, context())
@@ -263,7 +265,7 @@ def test_options_reach_the_controller():
     ctl = from_options({"design": "fixed_horizon", "horizon": 3.0, "tracking": "integral", "integral_gain": 7.0},
                        context(rate=1.0))
     assert ctl.design.kind == "fixed_horizon" and ctl.design.horizon == 3.0
-    assert ctl.config.integral_gain == 7.0 and ctl.flap_rate_limit == 1.0 and ctl.dt == DT
+    assert ctl.settings.integral_gain == 7.0 and ctl.settings.flap_rate_limit == 1.0 and ctl.dt == DT
 
 
 @pytest.mark.parametrize("options,match", [
@@ -298,3 +300,81 @@ def test_bad_options_refused_with_dotted_path(options, match):
 def test_scenario_refuses_bad_lqr_options_before_running():
     with pytest.raises(ConfigError, match=r"^controllers\.lqr\.r_pitch_deg: must be > 0, got -1"):
         scenario(6.0, {"r_pitch_deg": -1})
+
+
+# --------------------------------------------------------------------------- settings: one place, validated once
+def test_settings_hold_every_option_with_its_default_and_doc():
+    import ast
+    import dataclasses
+    import inspect
+    import textwrap
+
+    s = LQRSettings.from_options({}, "controllers.lqr")
+    assert s == LQRSettings() and s.path == "controllers.lqr"
+    assert set(OPTION_KEYS) == {f.name for f in dataclasses.fields(LQRSettings)} - {"dt", "flap_limit",
+                                                                                     "flap_rate_limit", "path"}
+    body = ast.parse(textwrap.dedent(inspect.getsource(LQRSettings))).body[0].body
+    documented = {a.target.id for a, b in zip(body, body[1:]) if isinstance(a, ast.AnnAssign)
+                  and isinstance(b, ast.Expr) and isinstance(b.value, ast.Constant) and isinstance(b.value.value, str)}
+    assert {f.name for f in dataclasses.fields(LQRSettings)} <= documented
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        s.design = "continuous"  # type: ignore[misc]
+    with pytest.raises(ConfigError, match=r"^lqr\.r_pitch_deg: must be > 0, got -1"):
+        LQRSettings(r_pitch_deg=-1)
+
+
+def test_the_scenario_check_validates_without_building_the_controller(monkeypatch):
+    built = []
+    real_init = LQRController.__init__
+
+    def counting_init(self, *args, **kwargs):
+        built.append(self)
+        real_init(self, *args, **kwargs)
+
+    monkeypatch.setattr(LQRController, "__init__", counting_init)
+    sc = scenario(12.5, {**TRACKING[12.5], "tracking": "integral"})
+    assert built == [] and isinstance(sc.controller_settings["lqr"], LQRSettings)
+    c = sc.build_controller("lqr")
+    assert built == [c] and c.settings is sc.controller_settings["lqr"]
+    # A design without a stabilising solution is refused by the check, still without building anything.
+    with pytest.raises(ConfigError, match=r"^controllers\.lqr: Q does not weight the mode"):
+        scenario(12.5, {"Q": np.zeros((4, 4)).tolist()})
+    assert len(built) == 1
+
+
+@pytest.mark.parametrize("design", ["continuous", "discrete", "fixed_horizon"])
+@pytest.mark.parametrize("tracking", ["feedforward", "integral"])
+@pytest.mark.parametrize("Q", [np.zeros((4, 4)), np.diag([0.0, 1.0, 0.0, 0.0]), np.diag([1.0, 0.0, 0.0, 0.0])])
+def test_validate_refuses_exactly_what_the_design_refuses(design, tracking, Q):
+    options = {"design": design, "tracking": tracking, "Q": Q.tolist()}
+    try:
+        from_options(options, context(12.5))
+        refused = None
+    except ConfigError as exc:
+        refused = str(exc)
+    if refused is None:
+        validate(options, context(12.5))
+    else:
+        with pytest.raises(ConfigError) as exc:
+            validate(options, context(12.5))
+        assert str(exc.value) == refused
+
+
+def test_the_plant_applies_exactly_what_the_lqr_commands():
+    """The LQR limits its command with the actuator's own rule: the simulator never clips it further."""
+    plant = AeroelasticPlant(12.5)
+    limits = ActuatorLimits(math.radians(3.0), math.radians(40.0))
+    ctl = LQRController(plant, LQRSettings(**{k: v for k, v in TRACKING[12.5].items() if k != "qmax"},
+                                           qmax=QMax(**TRACKING[12.5]["qmax"]), tracking="integral",
+                                           flap_limit=limits.flap_limit, flap_rate_limit=limits.flap_rate_limit))
+    sim = Simulator(plant, limits=limits, initial_state=(0.0, math.radians(5.0), 0.0, 0.0))
+    ctl.reset(sim.state)
+    commands = []
+    for _ in range(300):
+        u = ctl.update(sim.t, sim.state, ONE_DEG)
+        applied = sim.step(u)
+        assert applied == u
+        commands.append(u)
+        ctl.observe_applied(applied)
+    assert max(map(abs, commands)) == pytest.approx(math.radians(3.0))
+    assert max(abs(b - a) for a, b in zip(commands, commands[1:])) == pytest.approx(math.radians(40.0) * DT)

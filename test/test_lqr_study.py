@@ -21,7 +21,8 @@ from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.scenario import Scenario
 from aeroelastic_sim.integrator import Simulator
 from aeroelastic_sim.metrics import control_effort_deg, pitch_rmse_deg
-from lqr_baseline.controller import config_from_options, LQRController
+from lqr_baseline.controller import LQRController
+from lqr_baseline.settings import LQRSettings
 from lqr_baseline.study import THESIS_TABLES, all_rows, format_table, run_row, run_study
 
 # (table, row): (our pitch RMSE deg, our control effort deg, thesis RMSE, thesis CE)
@@ -113,7 +114,7 @@ def test_study_row_is_the_spec_metric_of_the_plain_loop():
     scen = Scenario.from_dict(row.scenario_dict())
     options = dict(row.controller_options())
     options.pop("type")
-    ctl = LQRController(scen.plant.plant, 0.01, config_from_options(options), flap_limit=math.radians(15.0))
+    ctl = LQRController(scen.plant.plant, LQRSettings.from_options(options, dt=0.01, flap_limit=math.radians(15.0)))
     sim = Simulator(scen.plant.plant, limits=scen.plant.limits, initial_state=(0.0, math.radians(5.0), 0.0, 0.0))
     ctl.reset(sim.state)
     states, flap = [sim.state], []

@@ -1,5 +1,6 @@
 """The Volterra MPC controller: options, the exact model, hold/free, fallback, robustness."""
 
+import dataclasses
 import math
 import os
 
@@ -12,8 +13,10 @@ from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.scenario import Scenario
 from aeroelastic_sim.integrator import Simulator
 from aeroelastic_sim.model import AeroelasticPlant, PlantParameters
-from volterra_mpc.controller import (ExactVolterraModel, MPCConfig, from_options,
-                                     interpolation_matrix)
+from volterra_mpc.controller import VolterraMPC, build, config_warnings, from_options, validate
+from volterra_mpc.models import ExactVolterraModel, prediction_model
+from volterra_mpc.predictor import nodal_interpolation
+from volterra_mpc.settings import OPTION_KEYS, MPCSettings
 from volterra_mpc.optimizer import Solution
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -63,12 +66,12 @@ def test_scenario_builds_the_controller_and_refuses_bad_keys():
 
 
 def test_config_derived_sizes():
-    c = MPCConfig(horizon=4.0, node_spacing=0.25, control_horizon=0.5)
+    c = MPCSettings(horizon=4.0, node_spacing=0.25, control_horizon=0.5)
     assert (c.horizon_steps, c.node_steps, c.n_nodes, c.control_steps) == (400, 25, 17, 50)
 
 
 def test_interpolation_matrix():
-    P = interpolation_matrix(4, 2)
+    P = nodal_interpolation(4, 2, with_end=True)
     np.testing.assert_allclose(P @ np.array([0.0, 2.0, 4.0]), [0, 1, 2, 3, 4])
     np.testing.assert_allclose(P.sum(axis=1), 1.0)
 
@@ -77,23 +80,24 @@ def test_interpolation_matrix():
 def test_exact_order1_is_the_zoh_linear_plant():
     """V0 and V1 of the linear plant are exactly the ZOH free and forced responses."""
     plant = AeroelasticPlant(12.5, PlantParameters().linear())
-    P = interpolation_matrix(200, 20)
+    P = nodal_interpolation(200, 20, with_end=True)
     model = ExactVolterraModel(plant, 0.01, P, 1)
     x0 = np.array([0.001, math.radians(3), -0.01, 0.2])
     z = np.radians(np.linspace(-2, 3, P.shape[1]))
-    pitch, plunge, Jp, _ = model.prepare(x0).evaluate(z)
+    pred = model.prepare(x0).evaluate(z)
+    pitch, plunge, Jp = pred.pitch, pred.plunge, pred.d_pitch
     sim = Simulator(plant, dt=0.01, substeps=50, limits=ActuatorLimits(math.radians(90)), initial_state=x0)
     states, _ = sim.simulate(P[:200] @ z)
     np.testing.assert_allclose(pitch, states[1:, 1], atol=1e-9)
     np.testing.assert_allclose(plunge, states[1:, 0], atol=1e-11)
     # Linear in the nodes: the Jacobian is the response matrix.
-    p2, *_ = model.prepare(x0).evaluate(z + 0.01)
+    p2 = model.prepare(x0).evaluate(z + 0.01).pitch
     np.testing.assert_allclose(p2 - pitch, Jp @ np.full(len(z), 0.01), atol=1e-12)
 
 
 def test_exact_higher_orders_converge_to_the_nonlinear_plant():
     plant = AeroelasticPlant(6.0)
-    P = interpolation_matrix(200, 25)
+    P = nodal_interpolation(200, 25, with_end=True)
     x0 = np.array([0.0, math.radians(5), 0.0, 0.0])
     z = np.radians(np.array([0, -3, 2, 4, -1, 0, 1, 0, 0]))
     sim = Simulator(plant, dt=0.01, substeps=8, limits=ActuatorLimits(math.radians(90)), initial_state=x0)
@@ -101,12 +105,13 @@ def test_exact_higher_orders_converge_to_the_nonlinear_plant():
     errors = []
     for order in (1, 2, 3):
         model = ExactVolterraModel(plant, 0.01, P, order)
-        pitch, _, Jp, _ = model.prepare(x0).evaluate(z)
+        pred = model.prepare(x0).evaluate(z)
+        pitch, Jp = pred.pitch, pred.d_pitch
         errors.append(np.max(np.abs(pitch - truth)))
         # Jacobian against central differences.
         dz = np.zeros_like(z)
         dz[3] = 1e-6
-        fd = (model.prepare(x0).evaluate(z + dz)[0] - model.prepare(x0).evaluate(z - dz)[0]) / 2e-6
+        fd = (model.prepare(x0).evaluate(z + dz).pitch - model.prepare(x0).evaluate(z - dz).pitch) / 2e-6
         np.testing.assert_allclose(Jp[:, 3], fd, atol=1e-7)
     assert errors[1] < 0.3 * errors[0] and errors[2] < 0.5 * errors[1]
     assert math.degrees(errors[2]) < 0.1  # 5 deg start, 4 deg flap: the series is truncated at order 3
@@ -249,8 +254,8 @@ def test_identified_order1_kernels_predict_like_the_exact_model():
     b = from_options(dict(BASE), ctx)
     x0 = np.array([0.0, math.radians(5), 0.0, 0.0])
     z = np.radians(np.linspace(-3, 3, 17))
-    pa = a.model.prepare(x0).evaluate(z)[0]
-    pb = b.model.prepare(x0).evaluate(z)[0]
+    pa = a.model.prepare(x0).evaluate(z).pitch
+    pb = b.model.prepare(x0).evaluate(z).pitch
     assert np.max(np.abs(pa - pb)) < 0.05 * np.max(np.abs(pb))
 
 
@@ -264,18 +269,19 @@ def test_kernel_horizon_beyond_memory_needs_padding():
 @pytest.mark.parametrize("name, order", [("u6_order3.npz", 3), ("u12p5_order2.npz", 2), ("u12p5_order1.npz", 1)])
 def test_fast_kernel_adapter_matches_the_reference_predictor(name, order):
     """Our specialised evaluation equals volterra_mpc.predictor.Predictor (Eq. 3.17, past_flap=None)."""
-    from volterra_mpc.controller import KernelVolterraModel
+    from volterra_mpc.models import KernelVolterraModel
     from volterra_mpc.kernels import KernelSet
     from volterra_mpc.predictor import Predictor
 
     k = KernelSet.load(os.path.join(KERNELS, name))
     if k.fading_memory:
         k = k.padded(4.0)
-    P = interpolation_matrix(400, 25)
+    P = nodal_interpolation(400, 25, with_end=True)
     ours = KernelVolterraModel(k, P, order).prepare(np.array([0.001, 0.05, -0.01, 0.3]))
     ref = Predictor(k, P[:400], order=order).prepare(np.array([0.001, 0.05, -0.01, 0.3]))
     z = np.radians(np.linspace(-3, 4, 17))
-    pitch, plunge, Jp, Jh = ours.evaluate(z)
+    o = ours.evaluate(z)
+    pitch, plunge, Jp, Jh = o.pitch, o.plunge, o.d_pitch, o.d_plunge
     r = ref.evaluate(z)
     np.testing.assert_allclose(pitch, r.pitch, atol=1e-12)
     np.testing.assert_allclose(plunge, r.plunge, atol=1e-13)
@@ -304,14 +310,132 @@ def test_terminal_cost_and_plunge_weight():
 
 def test_resolving_every_step_uses_one_real_time_iteration():
     c = from_options({**BEST, "order": 3}, context(6.0))
-    assert c.settings.gn_max_iter == 1 and not c.settings.line_search
+    assert c.solver_settings.gn_max_iter == 1 and not c.solver_settings.line_search
     c2 = from_options({**BASE, "order": 3, "horizon": 2.0}, context(6.0))
-    assert c2.settings.gn_max_iter > 1 and c2.settings.line_search
-    assert c2.settings.time_limit <= 0.8 * 0.01
+    assert c2.solver_settings.gn_max_iter > 1 and c2.solver_settings.line_search
+    assert c2.solver_settings.time_limit <= 0.8 * 0.01
 
 
 def test_time_limit_option():
     c = from_options({**BASE, "time_limit": 0.5}, context())
-    assert c.settings.time_limit == 0.5
+    assert c.solver_settings.time_limit == 0.5
     with pytest.raises(ConfigError, match=r"controllers\.mpc\.time_limit: must be > 0"):
         from_options({**BASE, "time_limit": 0}, context())
+
+
+# --------------------------------------------------------------------------- settings: one place, validated once
+def undocumented_fields(cls):
+    """Fields of dataclass ``cls`` without a docstring right under them in its source."""
+    import ast
+    import inspect
+    import textwrap
+
+    body = ast.parse(textwrap.dedent(inspect.getsource(cls))).body[0].body
+    documented = {stmt.target.id for stmt, after in zip(body, body[1:])
+                  if isinstance(stmt, ast.AnnAssign) and isinstance(after, ast.Expr)
+                  and isinstance(after.value, ast.Constant) and isinstance(after.value.value, str)}
+    return [f.name for f in dataclasses.fields(cls) if f.name not in documented]
+
+
+def test_settings_hold_every_option_with_its_default_and_doc():
+    s = MPCSettings.from_options({"kernels": "exact"}, "controllers.mpc", dt=0.01)
+    assert s == MPCSettings()  # the defaults of the options are the fields' defaults (path is not compared)
+    assert s.path == "controllers.mpc"
+    assert set(OPTION_KEYS) == {f.name for f in dataclasses.fields(MPCSettings)} - {"dt", "flap_limit",
+                                                                                     "flap_rate_limit", "path"}
+    assert undocumented_fields(MPCSettings) == []
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        s.horizon = 2.0  # type: ignore[misc]
+
+
+def test_settings_built_directly_are_validated_the_same_way():
+    with pytest.raises(ConfigError, match=r"^controllers\.mpc\.horizon: 4\.1 s is not a whole number of node_spacing"):
+        MPCSettings(horizon=4.1, path="controllers.mpc")
+    with pytest.raises(ConfigError, match=r"^volterra_mpc\.order: must be <= 3"):
+        MPCSettings(order=4)
+    s = MPCSettings(horizon=2, w_pitch=50)
+    assert isinstance(s.horizon, float) and isinstance(s.w_pitch, float)
+
+
+def test_solver_settings_follow_the_time_limit_and_the_control_horizon():
+    assert MPCSettings().solver_settings().time_limit == pytest.approx(0.008)
+    assert MPCSettings(dt=0.005).solver_settings().time_limit == pytest.approx(0.004)  # 0.8 dt
+    assert MPCSettings(dt=0.02, node_spacing=0.2).solver_settings().time_limit == pytest.approx(0.008)
+    assert MPCSettings(time_limit=0.5).solver_settings().time_limit == 0.5
+    rti = MPCSettings(control_horizon=0.01, first_node="free").solver_settings()
+    assert rti.gn_max_iter == 1 and not rti.line_search
+
+
+def test_the_scenario_check_validates_without_building_the_controller(monkeypatch):
+    built = []
+    real_init = VolterraMPC.__init__
+
+    def counting_init(self, *args, **kwargs):
+        built.append(self)
+        real_init(self, *args, **kwargs)
+
+    monkeypatch.setattr(VolterraMPC, "__init__", counting_init)
+    doc = {"plant": {"airspeed": 6.0}, "active": "mpc",
+           "controllers": {"mpc": {"type": "volterra_mpc", **BASE, "kernels": "config/kernels/u6_order1.npz"}}}
+    sc = Scenario.from_dict(doc, base_dir=ROOT)
+    assert built == []
+    settings = sc.controller_settings["mpc"]
+    assert isinstance(settings, MPCSettings) and settings.kernels == os.path.join(KERNELS, "u6_order1.npz")
+    c = sc.build_controller("mpc")
+    assert built == [c] and c.settings is settings
+
+
+@pytest.mark.skipif(not os.path.isfile(os.path.join(KERNELS, "u6_order3.npz")), reason="kernel files not shipped")
+def test_validate_checks_the_kernel_file_against_the_settings():
+    with pytest.raises(ConfigError, match=r"^controllers\.mpc\.horizon: .*pad"):
+        validate({**BASE, "kernels": "config/kernels/u6_order3.npz", "order": 3}, context(6.0))
+    with pytest.raises(ConfigError, match=r"^controllers\.mpc\.kernels: .*airspeed"):
+        validate({**BASE, "kernels": "config/kernels/u6_order1.npz"}, context(12.5))
+    with pytest.raises(ConfigError, match=r"^controllers\.mpc\.order: 3 needs kernels up to order 3"):
+        validate({**BASE, "kernels": "config/kernels/u6_order1.npz", "order": 3}, context(6.0))
+    s = validate({**BASE, "kernels": "config/kernels/u6_order3.npz", "order": 3, "pad_to": 4.0}, context(6.0))
+    assert s.order == 3 and s.pad_to == 4.0
+
+
+@pytest.mark.parametrize("kernels, order", [("exact", 3), ("config/kernels/u6_order3.npz", 3),
+                                            ("config/kernels/u6_order2.npz", 2)])
+def test_config_warnings_judge_the_built_controllers_sensitivity(kernels, order):
+    """The check builds only the order-1 model: at rest the higher orders add nothing to the Jacobian."""
+    if kernels != "exact" and not os.path.isfile(os.path.join(ROOT, kernels)):
+        pytest.skip("kernel files not shipped")
+    ctx = context(6.0)
+    s = validate({**BASE, "kernels": kernels, "order": order, "pad_to": None if kernels == "exact" else 4.0}, ctx)
+    full = build(s, ctx).model.prepare(np.zeros(4)).evaluate(np.zeros(s.n_nodes)).d_pitch
+    order1 = prediction_model(dataclasses.replace(s, order=1), ctx.plant)
+    np.testing.assert_array_equal(full, order1.prepare(np.zeros(4)).evaluate(np.zeros(s.n_nodes)).d_pitch)
+    assert config_warnings(s, ctx) == []
+    at30 = context(30.0)
+    assert config_warnings(validate({**BASE}, at30), at30)[0].startswith("the prediction over the 4 s horizon is "
+                                                                        "ill-conditioned")
+
+
+def test_interpolation_with_and_without_its_end_row_is_one_matrix():
+    with_end = nodal_interpolation(400, 25, with_end=True)
+    assert with_end.shape == (401, 17)
+    np.testing.assert_array_equal(with_end[:400], nodal_interpolation(400, 25))
+    np.testing.assert_array_equal(with_end[400], np.eye(17)[16])  # the last sample is the last node
+
+
+@pytest.mark.parametrize("first_node, control_horizon", [("free", 0.01), ("hold", 0.5)])
+def test_the_plant_applies_exactly_what_the_mpc_commands(first_node, control_horizon):
+    """The MPC limits its command with the actuator's own rule: the simulator never clips it further."""
+    ctx = context(12.5, flap_limit_deg=3.0, rate_deg_s=40.0)
+    c = from_options({**BASE, "first_node": first_node, "control_horizon": control_horizon, "node_spacing": 0.1,
+                      "time_limit": 1.0}, ctx)
+    sim = Simulator(ctx.plant, dt=0.01, limits=ActuatorLimits(ctx.flap_limit, ctx.flap_rate_limit),
+                    initial_state=(0, math.radians(5), 0, 0))
+    c.reset(sim.state)
+    commands = []
+    for k in range(150):
+        u = c.update(k * 0.01, sim.state, 0.0)
+        applied = sim.step(u)
+        assert applied == u, k
+        commands.append(u)
+        c.observe_applied(applied)
+    assert max(abs(u) for u in commands) == pytest.approx(math.radians(3.0))  # it did saturate
+    assert max(abs(b - a) for a, b in zip(commands, commands[1:])) == pytest.approx(math.radians(40.0) * 0.01)

@@ -217,15 +217,15 @@ class NodalProblem:
         self._A = full[:, self._offset:].tocsc()
         self._diff_pinned_col = np.asarray(diff[:, 0].todense()).ravel()  # coefficient of z[0] in each diff row
         # Full upper-triangle pattern, explicitly stored, so that Px updates keep the pattern.
-        iu_rows, iu_cols = [], []
+        upper_rows, upper_cols = [], []
         for j in range(nv):
             for i in range(j + 1):
-                iu_rows.append(i)
-                iu_cols.append(j)
-        self._iu = (np.array(iu_rows), np.array(iu_cols))
-        self._P_shape = (nv, nv)
+                upper_rows.append(i)
+                upper_cols.append(j)
+        self._upper_triangle = (np.array(upper_rows), np.array(upper_cols))
+        self._hessian_shape = (nv, nv)
         self._solver: osqp.OSQP | None = None
-        self._last_P: np.ndarray | None = None
+        self._last_hessian: np.ndarray | None = None
 
     # ------------------------------------------------------------------ building blocks
     def bounds(self, applied: float) -> tuple[np.ndarray, np.ndarray]:
@@ -297,21 +297,21 @@ class NodalProblem:
         reg = self.settings.regularisation * max(float(np.max(np.abs(np.diag(Hr)))), 1e-12)
         Hr = Hr + reg * np.eye(Hr.shape[0])
         l, u = self.bounds(applied)
-        Px = Hr[self._iu]
+        Px = Hr[self._upper_triangle]
         limit = self.settings.time_limit if time_limit is None else max(time_limit, 1e-5)
         if self._solver is None:
-            P = sp.csc_matrix((Px, self._iu), shape=self._P_shape)
-            # csc_matrix from COO data sorts by column then row: the order of self._iu.
+            P = sp.csc_matrix((Px, self._upper_triangle), shape=self._hessian_shape)
+            # csc_matrix from COO data sorts by column then row: the order of self._upper_triangle.
             s = self.settings
             self._solver = osqp.OSQP()
             self._solver.setup(P=P, q=gr, A=self._A, l=l, u=u, eps_abs=s.eps_abs, eps_rel=s.eps_rel,
                                max_iter=s.max_iter, polishing=s.polish, verbose=False, warm_starting=True,
                                time_limit=limit, adaptive_rho=True, check_termination=10)
-            self._last_P = Px
+            self._last_hessian = Px
         else:
-            if self._last_P is None or not np.array_equal(Px, self._last_P):
+            if self._last_hessian is None or not np.array_equal(Px, self._last_hessian):
                 self._solver.update(Px=Px, q=gr, l=l, u=u)
-                self._last_P = Px
+                self._last_hessian = Px
             else:
                 self._solver.update(q=gr, l=l, u=u)
             self._solver.update_settings(time_limit=limit)
@@ -359,7 +359,7 @@ class NodalProblem:
         total_iter, n_qp = 0, 0
         accepted = False
         status = "ok"
-        for _ in range(self.settings.gn_max_iter):
+        for iteration in range(self.settings.gn_max_iter):
             remaining = budget - (time.perf_counter() - start)
             if remaining <= 0:
                 status = "time_limit_reached"
@@ -382,21 +382,12 @@ class NodalProblem:
                     status = sol.status
                 if float(np.max(np.abs(step))) < self.settings.gn_tol:
                     break
-                r, J = residual(z) if _ + 1 < self.settings.gn_max_iter else (r, J)
+                r, J = residual(z) if iteration + 1 < self.settings.gn_max_iter else (r, J)
                 continue
-            t = 1.0
-            improved = False
-            for _ls in range(6):
-                cand = self.project(z + t * step, applied)
-                r_c, J_c = residual(cand)
-                c_c = float(r_c @ r_c)
-                if math.isfinite(c_c) and c_c <= cost + 1e-12 * max(cost, 1.0):
-                    improved = True
-                    break
-                t *= 0.5
-            if not improved:
+            found = self._line_search(residual, z, step, cost, applied)
+            if found is None:
                 break  # no descent along the GN step: z is (locally) optimal to the model's accuracy
-            z, r, J, cost = cand, r_c, J_c, c_c
+            t, z, r, J, cost = found
             accepted = True
             if sol.status != "ok":
                 status = sol.status
@@ -410,3 +401,21 @@ class NodalProblem:
             # accepted iterate is feasible and better than the warm start.
             status = "ok" if status != "time_limit_reached" else "inaccurate"
         return Solution(z, status, total_iter, n_qp, cost, elapsed)
+
+    def _line_search(self, residual: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]], z: np.ndarray,
+                     step: np.ndarray, cost: float, applied: float
+                     ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, float] | None:
+        """Backtracking along ``step`` from ``z`` on the true cost (halving, at most 6 tries).
+
+        Returns ``(t, z_new, r_new, J_new, cost_new)`` of the first projected point that does not
+        increase the cost, or None when there is none.
+        """
+        t = 1.0
+        for _ in range(6):
+            candidate = self.project(z + t * step, applied)
+            r_c, J_c = residual(candidate)
+            cost_c = float(r_c @ r_c)
+            if math.isfinite(cost_c) and cost_c <= cost + 1e-12 * max(cost, 1.0):
+                return t, candidate, r_c, J_c, cost_c
+            t *= 0.5
+        return None

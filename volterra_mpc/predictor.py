@@ -34,6 +34,7 @@ Two interfaces:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -157,7 +158,7 @@ def predict_sequence(kernels: KernelSet, x0: np.ndarray | None, flap: np.ndarray
     return y[0], y[1]
 
 
-def nodal_interpolation(horizon_steps: int, node_spacing_steps: int) -> np.ndarray:
+def nodal_interpolation(horizon_steps: int, node_spacing_steps: int, *, with_end: bool = False) -> np.ndarray:
     """Matrix P of linear interpolation between equally spaced flap nodes.
 
     Node q sits at sample ``q * node_spacing_steps``, q = 0 .. H/spacing;
@@ -166,9 +167,16 @@ def nodal_interpolation(horizon_steps: int, node_spacing_steps: int) -> np.ndarr
     25)`` has shape (400, 17). Node 0 is the flap over the first step (hold
     it at the applied flap by moving its column into ``offset``).
 
+    Parameters
+    ----------
+    horizon_steps, node_spacing_steps:
+        H and the node spacing, in steps (H a multiple of the spacing).
+    with_end:
+        Add row H, the last node (the MPC's flap cost and plan use samples 0..H).
+
     Returns
     -------
-    ndarray, shape (horizon_steps, horizon_steps // node_spacing_steps + 1)
+    ndarray, shape (horizon_steps (+ 1 with ``with_end``), horizon_steps // node_spacing_steps + 1)
     """
     for value, name in ((horizon_steps, "horizon_steps"), (node_spacing_steps, "node_spacing_steps")):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
@@ -177,13 +185,14 @@ def nodal_interpolation(horizon_steps: int, node_spacing_steps: int) -> np.ndarr
         raise ConfigError(f"horizon_steps ({horizon_steps}) must be a multiple of node_spacing_steps "
                           f"({node_spacing_steps})")
     n_nodes = horizon_steps // node_spacing_steps + 1
-    j = np.arange(horizon_steps) / node_spacing_steps
-    lower = np.floor(j).astype(int)
+    rows = np.arange(horizon_steps + 1 if with_end else horizon_steps)
+    j = rows / node_spacing_steps
+    lower = np.minimum(np.floor(j).astype(int), n_nodes - 1)
     frac = j - lower
-    P = np.zeros((horizon_steps, n_nodes))
-    P[np.arange(horizon_steps), lower] = 1.0 - frac
+    P = np.zeros((rows.size, n_nodes))
+    P[rows, lower] = 1.0 - frac
     upper = np.minimum(lower + 1, n_nodes - 1)
-    P[np.arange(horizon_steps), upper] += frac
+    P[rows, upper] += frac
     return P
 
 
@@ -209,8 +218,21 @@ class Prediction:
     d_plunge: np.ndarray | None = None
 
 
-class PredictionContext:
-    """Everything about one prediction instant that does not depend on the nodes.
+class PredictionContext(Protocol):
+    """One prediction instant: the state (and past flap) fixed, the nodes free.
+
+    What every prediction's ``prepare`` returns: :meth:`Predictor.prepare`
+    and the MPC's models (:mod:`volterra_mpc.models`). ``evaluate`` may be
+    called many times per control tick (optimiser iterations).
+    """
+
+    def evaluate(self, nodes: np.ndarray) -> Prediction:
+        """Pitch (rad) and plunge (m) at samples 1..H, with their Jacobian, for these node values (rad)."""
+
+
+class PredictorContext:
+    """The :class:`PredictionContext` of a :class:`Predictor`: everything about one instant that does not
+    depend on the nodes.
 
     Built by :meth:`Predictor.prepare` once per control tick (cost: a few
     filterings of length H); then :meth:`predict` / :meth:`evaluate` can be
@@ -224,7 +246,7 @@ class PredictionContext:
         H = pr.horizon_steps
         y = free_response(pr.kernels, x0, H)[:, 1:]
         has_offset = bool(np.any(offset != 0.0))
-        self._base: list[np.ndarray | None] = [None]
+        self._offset_filtered: list[np.ndarray | None] = [None]
         for r in range(1, pr.order + 1):
             basis = pr.kernels.bases[r - 1]
             coeff = pr.kernels.coefficients[r - 1]
@@ -232,22 +254,22 @@ class PredictionContext:
             z_off = filter_bank(offset, basis)[1:] if has_offset else np.zeros((H, basis.shape[1]))
             if r == 1:
                 y = y + term_values(1, z_off, coeff)
-                self._base.append(None)
+                self._offset_filtered.append(None)
                 continue
             if past is not None:
                 z_past = filter_bank(np.zeros(H), basis, past)[1:]
                 y = y - term_values(r, z_past, coeff)
                 z_off = z_off + z_past
-            self._base.append(z_off)
+            self._offset_filtered.append(z_off)
         # Order 2 is an exact quadratic in the nodes: z = G q + b gives
         # z C z = q (G C G) q + 2 q G C b + b C b; the first matrix is fixed
         # (Predictor), the linear and constant parts are fixed here.
-        self._lin2 = np.zeros((2, H, pr.n_nodes))
+        self._order2_linear = np.zeros((2, H, pr.n_nodes))
         if pr.order >= 2:
-            b = self._base[2]
-            g = pr._g[2].reshape(H, b.shape[1], pr.n_nodes)
+            b = self._offset_filtered[2]
+            g = pr._filtered[2].reshape(H, b.shape[1], pr.n_nodes)
             cb = np.einsum("oij,tj->oti", pr.kernels.coefficients[1], b, optimize=True)
-            self._lin2 = 2.0 * np.einsum("oti,tiq->otq", cb, g, optimize=True)
+            self._order2_linear = 2.0 * np.einsum("oti,tiq->otq", cb, g, optimize=True)
             y = y + np.einsum("oti,ti->ot", cb, b)
         self._constant = y  # (2, H): everything but the node-dependent terms
 
@@ -259,20 +281,20 @@ class PredictionContext:
             raise ConfigError(f"nodes must have {pr.n_nodes} values (rad), got shape {np.shape(nodes)}")
         H = pr.horizon_steps
         nn = pr.n_nodes
-        y = self._constant + pr._k1 @ q
-        jac = pr._k1.copy() if jacobian else None
+        y = self._constant + pr._linear @ q
+        jac = pr._linear.copy() if jacobian else None
         if pr.order >= 2:
-            qq = (pr._q2 @ q).reshape(2, H, nn)  # (G C G) q per output and sample
-            y = y + qq @ q + self._lin2 @ q
+            qq = (pr._quadratic @ q).reshape(2, H, nn)  # (G C G) q per output and sample
+            y = y + qq @ q + self._order2_linear @ q
             if jacobian:
-                jac = jac + 2.0 * qq + self._lin2
+                jac = jac + 2.0 * qq + self._order2_linear
         if pr.order >= 3:
-            g = pr._g[3]  # (H * N, n_nodes)
+            g = pr._filtered[3]  # (H * N, n_nodes)
             n = pr.kernels.bases[2].shape[1]
-            z = (g @ q).reshape(H, n) + self._base[3]
+            z = (g @ q).reshape(H, n) + self._offset_filtered[3]
             zz = (z[:, :, None] * z[:, None, :]).reshape(H, n * n)
             # (C z z)_i per output and sample; C3 is small (N3 <= ~10), so this beats a nodal cubic form.
-            czz = zz @ pr._c3  # (2, H, N)
+            czz = zz @ pr._cubic  # (2, H, N)
             y = y + np.sum(czz * z, axis=2)
             if jacobian:
                 jac = jac + 3.0 * (czz[:, :, None, :] @ g.reshape(H, n, nn))[:, :, 0, :]
@@ -348,8 +370,10 @@ class Predictor:
             raise ConfigError(f"horizon of {self.horizon_steps} steps exceeds the {kernels.max_memory_steps}-step "
                               f"window of a kernel set without fading memory (airspeed {kernels.airspeed:g} m/s)")
         H = self.horizon_steps
-        self._g: dict[int, np.ndarray] = {}
-        self._k1 = np.zeros((2, H, self.n_nodes))
+        #: Orders 2, 3: the basis filtered over each column of P, (H * basis size, n_nodes).
+        self._filtered: dict[int, np.ndarray] = {}
+        #: Order 1 as one matrix: output per node, (2, H, n_nodes).
+        self._linear = np.zeros((2, H, self.n_nodes))
         for r in range(1, self.order + 1):
             basis = kernels.bases[r - 1]
             n = basis.shape[1]
@@ -357,14 +381,14 @@ class Predictor:
             for qi in range(self.n_nodes):
                 g[:, :, qi] = filter_bank(P[:, qi], basis)[1:]
             if r == 1:
-                self._k1 = np.einsum("oi,tiq->otq", kernels.coefficients[0], g)
+                self._linear = np.einsum("oi,tiq->otq", kernels.coefficients[0], g)
             else:
-                self._g[r] = g.reshape(H * n, self.n_nodes)
-            if r == 2:
+                self._filtered[r] = g.reshape(H * n, self.n_nodes)
+            if r == 2:  # the quadratic forms G' C2 G per output and sample, stacked for one product
                 q2 = np.einsum("tiq,oij,tjp->otqp", g, kernels.coefficients[1], g, optimize=True)
-                self._q2 = np.ascontiguousarray(q2.reshape(2 * H * self.n_nodes, self.n_nodes))
-            if r == 3:
-                self._c3 = np.ascontiguousarray(kernels.coefficients[2].reshape(2, n * n, n))
+                self._quadratic = np.ascontiguousarray(q2.reshape(2 * H * self.n_nodes, self.n_nodes))
+            if r == 3:  # C3 as (2, N3^2, N3): (z z') C3 per output in one product
+                self._cubic = np.ascontiguousarray(kernels.coefficients[2].reshape(2, n * n, n))
 
     @property
     def dt(self) -> float:
@@ -372,7 +396,7 @@ class Predictor:
         return self.kernels.dt
 
     def prepare(self, x0: np.ndarray | None, past_flap: np.ndarray | None = None,
-                offset: np.ndarray | None = None) -> PredictionContext:
+                offset: np.ndarray | None = None) -> PredictorContext:
         """Fix the state, past flap and offset of one prediction instant.
 
         Parameters
@@ -388,7 +412,7 @@ class Predictor:
         x = _state(x0)
         past = _flap(past_flap, "past_flap") if past_flap is not None else None
         off = _flap(offset, "offset", self.horizon_steps) if offset is not None else np.zeros(self.horizon_steps)
-        return PredictionContext(self, x, past, off)
+        return PredictorContext(self, x, past, off)
 
     def predict(self, x0: np.ndarray | None, nodes: np.ndarray, past_flap: np.ndarray | None = None,
                 offset: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,199 @@
+"""Settings of the Volterra MPC: every option with its type, default, unit and meaning, validated once.
+
+:class:`MPCSettings` is the one place where the controller's options are
+written down: the scenario keys of a ``volterra_mpc`` controller are its
+fields (:data:`OPTION_KEYS`), their defaults are the field defaults, and
+:meth:`MPCSettings.__post_init__` is the one validation (each refusal a
+:class:`ConfigError` naming the dotted key, e.g. ``controllers.mpc.order``).
+The control step and the flap limits are not options: they come from the
+scenario's plant (:meth:`MPCSettings.from_options` takes them as keywords).
+
+Units inside the cost: pitch and flap in degrees, plunge in millimetres, so
+that the thesis's weights (w_alpha = 100, w_beta = 0 ... 40) keep their
+meaning and the problem is well scaled for OSQP.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields, replace
+from typing import Any, Mapping
+
+from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_control.core.validation import check_keys, choice, integer, number, resolve_file
+from volterra_mpc.optimizer import SolverSettings
+
+#: ``first_node`` values: node 0 pinned to the applied flap, or left to the optimiser.
+FIRST_NODE_MODES = ("hold", "free")
+#: Largest horizon (and kernel padding) in steps, and largest number of plan nodes: the prediction
+#: tables grow as steps x nodes (x basis size), so these keep a controller within a few hundred MB.
+MAX_HORIZON_STEPS = 2000
+MAX_NODES = 201
+#: Share of the control step one solve may take by default (the real-time setting).
+REAL_TIME_SHARE = 0.8
+#: Settings that come from the scenario's plant, not from the controller's options.
+PLANT_FIELDS = ("dt", "flap_limit", "flap_rate_limit")
+
+
+def whole_steps(value: float, dt: float, path: str) -> int:
+    """``value`` s as a whole number (>= 1) of steps of ``dt`` s, else a :class:`ConfigError` naming ``path``."""
+    n = int(round(value / dt))
+    if n < 1 or abs(n * dt - value) > 1e-6 * max(1.0, value):
+        raise ConfigError(f"{path}: {value} s is not a whole number (>= 1) of steps of dt = {dt} s")
+    return n
+
+
+@dataclass(frozen=True)
+class MPCSettings:
+    """Validated settings of :class:`volterra_mpc.controller.VolterraMPC` (see the module docstring).
+
+    Build from scenario options with :meth:`from_options`, or directly with
+    keywords (the same validation runs either way).
+    """
+
+    kernels: str = "exact"
+    """Prediction model: a kernel set file (``.npz``, resolved path) or ``exact`` (the plant's own expansion)."""
+    order: int = 1
+    """Volterra model order, 1..3 (V0 + V1, then + V2, + V3)."""
+    horizon: float = 4.0
+    """Cost horizon T_H, s: a whole number of node spacings, at most :data:`MAX_HORIZON_STEPS` steps."""
+    control_horizon: float = 2.0
+    """Part of each plan applied before the next solve, T_C, s (dt <= T_C <= T_H)."""
+    node_spacing: float = 0.25
+    """Spacing dT_D of the plan's flap nodes, s (a whole number of steps; at most :data:`MAX_NODES` nodes)."""
+    w_pitch: float = 100.0
+    """Weight of the pitch error, per deg^2 s (>= 0)."""
+    w_flap: float = 0.0
+    """Weight of the flap, per deg^2 s (>= 0)."""
+    w_plunge: float = 0.0
+    """Weight of the plunge, per mm^2 s (>= 0; w_pitch + w_plunge > 0)."""
+    first_node: str = "hold"
+    """``hold``: node 0 pinned to the flap applied; ``free``: left to the optimiser (rate-limited)."""
+    pad_to: float | None = None
+    """Memory the kernels are padded to, s, or None (no padding)."""
+    integral: float | None = None
+    """Gain of the offset-free tracking (reference shift per integrated error), 1/s, or None (off)."""
+    terminal_cost: float | None = None
+    """Factor on the Riccati terminal cost (dimensionless, >= 0), or None (no terminal cost)."""
+    time_limit: float | None = None
+    """Wall-time budget of one solve, s; None: 0.8 dt capped at 8 ms (real time). Offline studies give more."""
+    dt: float = 0.01
+    """Control step, s (the scenario's ``plant.dt``)."""
+    flap_limit: float = math.radians(15.0)
+    """Flap bound |beta| <= flap_limit, rad (the scenario's ``plant.flap_limit_deg``)."""
+    flap_rate_limit: float | None = None
+    """Flap rate bound |d beta/dt| <= flap_rate_limit, rad/s, or None (``plant.flap_rate_limit_deg_s``)."""
+    path: str = field(default="volterra_mpc", compare=False, repr=False)
+    """Dotted option path that error messages start with (``controllers.<name>``)."""
+
+    def __post_init__(self) -> None:
+        self._check_values()
+        self._check_steps()
+
+    def _set(self, name: str, value: Any) -> None:
+        object.__setattr__(self, name, value)
+
+    def _check_values(self) -> None:
+        """Each field on its own: type and range."""
+        p = self.path
+        if not isinstance(self.kernels, str) or not self.kernels:
+            raise ConfigError(f"{p}.kernels: expected a file name or exact, got {self.kernels!r}")
+        self._set("order", integer(self.order, f"{p}.order", minimum=1, maximum=3))
+        for name in ("horizon", "control_horizon", "node_spacing"):
+            self._set(name, number(getattr(self, name), f"{p}.{name}", greater=0.0))
+        for name in ("w_pitch", "w_flap", "w_plunge"):
+            self._set(name, number(getattr(self, name), f"{p}.{name}", minimum=0.0))
+        if self.w_pitch + self.w_plunge <= 0.0:
+            raise ConfigError(f"{p}.w_pitch: w_pitch and w_plunge cannot both be 0 (nothing to control)")
+        choice(self.first_node, f"{p}.first_node", FIRST_NODE_MODES)
+        for name, bound in (("pad_to", "greater"), ("integral", "minimum"), ("terminal_cost", "minimum"),
+                            ("time_limit", "greater"), ("flap_rate_limit", "greater")):
+            value = getattr(self, name)
+            if value is not None:
+                self._set(name, number(value, f"{p}.{name}", **{bound: 0.0}))
+        self._set("dt", number(self.dt, f"{p}.dt", greater=0.0))
+        self._set("flap_limit", number(self.flap_limit, f"{p}.flap_limit", greater=0.0))
+
+    def _check_steps(self) -> None:
+        """The fields together: whole numbers of steps and nodes, the sizes the prediction tables allow."""
+        p, dt = self.path, self.dt
+        n = whole_steps(self.horizon, dt, f"{p}.horizon")
+        if n > MAX_HORIZON_STEPS:
+            raise ConfigError(f"{p}.horizon: {self.horizon:g} s is {n} steps of dt = {dt:g} s; at most "
+                              f"{MAX_HORIZON_STEPS} steps")
+        if self.pad_to is not None and self.pad_to / dt > MAX_HORIZON_STEPS:
+            raise ConfigError(f"{p}.pad_to: {self.pad_to:g} s is {self.pad_to / dt:.3g} steps of dt = {dt:g} s; "
+                              f"at most {MAX_HORIZON_STEPS} steps")
+        m = whole_steps(self.node_spacing, dt, f"{p}.node_spacing")
+        c = whole_steps(self.control_horizon, dt, f"{p}.control_horizon")
+        if n % m:
+            raise ConfigError(f"{p}.horizon: {self.horizon} s is not a whole number of node_spacing = "
+                              f"{self.node_spacing} s")
+        if n // m + 1 > MAX_NODES:
+            raise ConfigError(f"{p}.node_spacing: {self.node_spacing:g} s over the {self.horizon:g} s horizon "
+                              f"gives {n // m + 1} nodes; at most {MAX_NODES}")
+        if c > n:
+            raise ConfigError(f"{p}.control_horizon: {self.control_horizon} s exceeds the horizon "
+                              f"({self.horizon} s)")
+        if self.first_node == "hold" and c == 1:
+            raise ConfigError(f"{p}.first_node: 'hold' with control_horizon = dt would pin every command to the "
+                              "flap already applied; use first_node: free to re-solve every step")
+
+    # ------------------------------------------------------------------ building
+    @classmethod
+    def from_options(cls, options: Mapping[str, Any], path: str = "volterra_mpc", *, dt: float,
+                     flap_limit: float = math.radians(15.0), flap_rate_limit: float | None = None,
+                     base_dir: str = ".") -> "MPCSettings":
+        """Settings from a scenario's controller options (keys :data:`OPTION_KEYS`; ``kernels`` required).
+
+        ``dt`` (s), ``flap_limit`` (rad; infinite: 90 deg) and ``flap_rate_limit`` (rad/s or None) come
+        from the plant; a relative ``kernels`` file is resolved against ``base_dir``. Errors name
+        ``path.<key>``.
+        """
+        opts = dict(check_keys(options, path, OPTION_KEYS, required=("kernels",)))
+        if opts["kernels"] != "exact":
+            opts["kernels"] = resolve_file(opts["kernels"], f"{path}.kernels", base_dir)
+        limit = flap_limit if math.isfinite(flap_limit) else math.radians(90.0)
+        return cls(**opts, dt=dt, flap_limit=limit, flap_rate_limit=flap_rate_limit, path=path)
+
+    # ------------------------------------------------------------------ derived sizes
+    @property
+    def horizon_steps(self) -> int:
+        """Cost horizon in steps, N."""
+        return int(round(self.horizon / self.dt))
+
+    @property
+    def control_steps(self) -> int:
+        """Steps of each plan applied before the next solve."""
+        return int(round(self.control_horizon / self.dt))
+
+    @property
+    def node_steps(self) -> int:
+        """Steps between two plan nodes."""
+        return int(round(self.node_spacing / self.dt))
+
+    @property
+    def n_nodes(self) -> int:
+        """Number of plan nodes, N / node_steps + 1."""
+        return self.horizon_steps // self.node_steps + 1
+
+    def solver_settings(self) -> SolverSettings:
+        """OSQP and Gauss-Newton settings for these settings.
+
+        Without ``time_limit`` a solve gets at most :data:`REAL_TIME_SHARE` of the step; re-solving
+        every step (T_C = dt) makes each solve one real-time iteration (see
+        :attr:`SolverSettings.line_search`).
+        """
+        if self.time_limit is None:
+            solver = SolverSettings()
+            if solver.time_limit > REAL_TIME_SHARE * self.dt:
+                solver = replace(solver, time_limit=REAL_TIME_SHARE * self.dt)
+        else:
+            solver = SolverSettings(time_limit=self.time_limit)
+        if self.control_steps == 1:
+            solver = replace(solver, gn_max_iter=1, line_search=False)
+        return solver
+
+
+#: Scenario option keys of a ``volterra_mpc`` controller: the settings' fields but the plant's and the path.
+OPTION_KEYS: tuple[str, ...] = tuple(f.name for f in fields(MPCSettings) if f.name not in (*PLANT_FIELDS, "path"))

@@ -309,15 +309,7 @@ def lqr(A: Any, B: Any, Q: Any, R: Any) -> LQRDesign:
     ``K = R^-1 B' P`` with P the stabilising solution of
     ``A'P + PA - PBR^-1B'P + Q = 0`` (thesis Eqs. 2.17-2.18).
     """
-    a, b = check_system(A, B)
-    q, r = check_weights(Q, R, a.shape[0], b.shape[1])
-    check_solvable("continuous", a, b, q)
-    try:
-        p = scipy.linalg.solve_continuous_are(a, b, q, r)
-    except (np.linalg.LinAlgError, ValueError) as exc:
-        raise ConfigError(f"the continuous Riccati equation has no stabilising solution: {exc}") from None
-    k = np.linalg.solve(r, b.T @ p)
-    return LQRDesign(k, p, _sorted_eigenvalues(a - b @ k), "continuous", q, r)
+    return _infinite_horizon("continuous", A, B, Q, R)
 
 
 def zoh(A: Any, B: Any, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -341,15 +333,22 @@ def dlqr(Ad: Any, Bd: Any, Q: Any, R: Any, *, dt: float | None = None) -> LQRDes
 
     Minimises ``sum_k x'Qx + u'Ru``; ``K = (R + Bd'P Bd)^-1 Bd'P Ad``.
     """
-    a, b = check_system(Ad, Bd)
+    return _infinite_horizon("discrete", Ad, Bd, Q, R, dt=dt)
+
+
+def _infinite_horizon(kind: str, A: Any, B: Any, Q: Any, R: Any, *, dt: float | None = None) -> LQRDesign:
+    """The ``continuous`` (CARE) or ``discrete`` (DARE) infinite-horizon design, inputs checked."""
+    a, b = check_system(A, B)
     q, r = check_weights(Q, R, a.shape[0], b.shape[1])
-    check_solvable("discrete", a, b, q)
+    check_solvable(kind, a, b, q)
+    discrete = kind == "discrete"
+    solve = scipy.linalg.solve_discrete_are if discrete else scipy.linalg.solve_continuous_are
     try:
-        p = scipy.linalg.solve_discrete_are(a, b, q, r)
+        p = solve(a, b, q, r)
     except (np.linalg.LinAlgError, ValueError) as exc:
-        raise ConfigError(f"the discrete Riccati equation has no stabilising solution: {exc}") from None
-    k = np.linalg.solve(r + b.T @ p @ b, b.T @ p @ a)
-    return LQRDesign(k, p, _sorted_eigenvalues(a - b @ k), "discrete", q, r, dt=dt)
+        raise ConfigError(f"the {kind} Riccati equation has no stabilising solution: {exc}") from None
+    k = np.linalg.solve(r + b.T @ p @ b, b.T @ p @ a) if discrete else np.linalg.solve(r, b.T @ p)
+    return LQRDesign(k, p, _sorted_eigenvalues(a - b @ k), kind, q, r, dt=dt)
 
 
 def lqr_discretised(A: Any, B: Any, Q: Any, R: Any, dt: float) -> LQRDesign:

@@ -38,20 +38,11 @@ from aeroelastic_control.core import safe_yaml
 from aeroelastic_control.core.actuator import ActuatorLimits
 from aeroelastic_control.core.controller import Controller, ControllerContext
 from aeroelastic_control.core.errors import ConfigError, short_repr
+from aeroelastic_control.core.registry import CONTROLLER_TYPES
 from aeroelastic_control.core.run_status import DEFAULT_PITCH_STOP_DEG
 from aeroelastic_control.core.validation import boolean, check_keys, choice, number, sequence
 from aeroelastic_sim.model import AeroelasticPlant, PlantParameters
 from aeroelastic_sim.stepper import TIMING_MODES
-
-#: Controller types: type name -> the module that implements it, imported lazily so that a scenario
-#: only pays for the controllers it uses. The module provides ``validate(options, context) -> settings``
-#: (checks only, nothing built), ``build(settings, context) -> Controller`` and, if it can tell from the
-#: settings alone that the controller will not control well, ``config_warnings(settings, context)``.
-CONTROLLER_TYPES: dict[str, str] = {
-    "open_loop": "aeroelastic_control.open_loop",
-    "lqr": "lqr_baseline.controller",
-    "volterra_mpc": "volterra_mpc.controller",
-}
 
 MAX_STEPS = 10_000_000
 """Most steps a run may have (``duration / plant.dt``): an in-process run keeps every sample in memory."""
@@ -180,80 +171,105 @@ class Scenario:
         """Validate a scenario document (see module docstring) and build it."""
         doc = check_keys(data, "", _TOP_KEYS)
         plant = _plant_config(doc.get("plant"))
-        dt = plant.dt
         x0 = _initial_state(doc.get("initial_state"), plant.pitch_stop_deg)
-        duration = _duration(doc.get("duration", 10.0), dt)
-
-        reference: list[tuple[float, float]] = []
-        for i, item in enumerate(sequence(doc.get("reference", [{"t": 0.0, "pitch_deg": 0.0}]), "reference")):
-            entry = check_keys(item, f"reference.{i}", ("t", "pitch_deg"), ("t", "pitch_deg"))
-            t_i = number(entry["t"], f"reference.{i}.t", minimum=0.0)
-            if reference and t_i <= reference[-1][0]:
-                raise ConfigError(f"reference.{i}.t: times must increase strictly, got {t_i} after {reference[-1][0]}")
-            reference.append((t_i, math.radians(number(entry["pitch_deg"], f"reference.{i}.pitch_deg",
-                                                       minimum=-90.0, maximum=90.0))))
-
-        controllers_doc = doc.get("controllers") or {}
-        if not isinstance(controllers_doc, Mapping):
-            raise ConfigError(f"controllers: expected a mapping of names to options, got {short_repr(controllers_doc)}")
-        controllers: dict[str, Mapping[str, Any]] = {}
-        for name, options in controllers_doc.items():
-            path = f"controllers.{name}"
-            if not isinstance(name, str) or not _NAME_RE.match(name):
-                raise ConfigError(f"{path}: controller names must match [A-Za-z][A-Za-z0-9_]* (they become ROS "
-                                  "topic names)")
-            if not isinstance(options, Mapping):
-                raise ConfigError(f"{path}: expected a mapping with a 'type' key, got {short_repr(options)}")
-            if "type" not in options:
-                raise ConfigError(f"{path}.type: missing required key (one of {', '.join(CONTROLLER_TYPES)})")
-            choice(options["type"], f"{path}.type", tuple(CONTROLLER_TYPES))
-            controllers[name] = dict(options)
-
-        def controller_name(value: Any, path: str) -> str | None:
-            if value is None:
-                return None
-            if value not in controllers:
-                known = ", ".join(controllers) or "none defined"
-                raise ConfigError(f"{path}: unknown controller {short_repr(value)} (controllers: {known}; null = open loop)")
-            return value
-
-        active = controller_name(doc.get("active"), "active")
-        switches: list[Switch] = []
-        for i, item in enumerate(sequence(doc.get("switches"), "switches")):
-            entry = check_keys(item, f"switches.{i}", ("t", "controller"), ("t", "controller"))
-            t_i = number(entry["t"], f"switches.{i}.t", minimum=0.0)
-            if t_i >= duration:
-                raise ConfigError(f"switches.{i}.t: {t_i} s is not before the end of the run ({duration} s)")
-            if switches and t_i <= switches[-1].t:
-                raise ConfigError(f"switches.{i}.t: times must increase strictly, got {t_i} after {switches[-1].t}")
-            switches.append(Switch(t_i, controller_name(entry["controller"], f"switches.{i}.controller")))
+        duration = _duration(doc.get("duration", 10.0), plant.dt)
+        reference = _reference(doc.get("reference", [{"t": 0.0, "pitch_deg": 0.0}]))
+        controllers = _controllers(doc.get("controllers") or {})
+        active = _controller_name(doc.get("active"), "active", controllers)
+        switches = _switches(doc.get("switches"), duration, controllers)
         timing = choice(doc.get("timing", "lockstep"), "timing", TIMING_MODES)
-        fallback = controller_name(doc.get("fallback"), "fallback")
-        name = doc.get("name", "") or ""
-        description = doc.get("description", "") or ""
-        for key, value in (("name", name), ("description", description)):
-            if not isinstance(value, str):
-                raise ConfigError(f"{key}: expected text, got {short_repr(value)}")
-        if name and (not _RUN_NAME_RE.match(name) or name in (".", "..")):
-            raise ConfigError(f"name: {short_repr(name)} is not a plain name (letters, digits, '_', '.', '-'; it "
-                              "names the run's bag directory)")
-
-        scenario = cls(plant, x0, duration, tuple(reference), controllers, active, tuple(switches), timing,
-                       fallback, name, description, os.path.abspath(base_dir), copy.deepcopy(dict(doc)))
-        # Validate every controller's options now (refused before a run, not mid-run; nothing is built)
-        # and collect what the settings already tell will go wrong.
-        settings: dict[str, Any] = {}
-        notes: list[str] = []
-        for name, options in controllers.items():
-            where, context = f"controllers.{name}.type", scenario.context(name)
-            ctype = options["type"]
-            settings[name] = controller_entry(ctype, "validate", where)(
-                {k: v for k, v in options.items() if k != "type"}, context)
-            warn = controller_entry(ctype, "config_warnings", where, required=False)
-            notes += [f"controllers.{name}: {w}" for w in (warn(settings[name], context) if warn else ())]
+        fallback = _controller_name(doc.get("fallback"), "fallback", controllers)
+        name, description = _run_name(doc)
+        scenario = cls(plant, x0, duration, reference, controllers, active, switches, timing, fallback, name,
+                       description, os.path.abspath(base_dir), copy.deepcopy(dict(doc)))
+        settings, notes = _controller_settings(scenario)
         object.__setattr__(scenario, "controller_settings", settings)
-        object.__setattr__(scenario, "warnings", tuple(notes))
+        object.__setattr__(scenario, "warnings", notes)
         return scenario
+
+
+def _reference(section: Any) -> tuple[tuple[float, float], ...]:
+    """The ``reference`` list as (t in s, pitch in rad), times strictly increasing."""
+    reference: list[tuple[float, float]] = []
+    for i, item in enumerate(sequence(section, "reference")):
+        entry = check_keys(item, f"reference.{i}", ("t", "pitch_deg"), ("t", "pitch_deg"))
+        t_i = number(entry["t"], f"reference.{i}.t", minimum=0.0)
+        if reference and t_i <= reference[-1][0]:
+            raise ConfigError(f"reference.{i}.t: times must increase strictly, got {t_i} after {reference[-1][0]}")
+        reference.append((t_i, math.radians(number(entry["pitch_deg"], f"reference.{i}.pitch_deg",
+                                                   minimum=-90.0, maximum=90.0))))
+    return tuple(reference)
+
+
+def _controllers(section: Any) -> dict[str, Mapping[str, Any]]:
+    """The ``controllers`` mapping: names usable as ROS topic names, each with a known ``type``."""
+    if not isinstance(section, Mapping):
+        raise ConfigError(f"controllers: expected a mapping of names to options, got {short_repr(section)}")
+    controllers: dict[str, Mapping[str, Any]] = {}
+    for name, options in section.items():
+        path = f"controllers.{name}"
+        if not isinstance(name, str) or not _NAME_RE.match(name):
+            raise ConfigError(f"{path}: controller names must match [A-Za-z][A-Za-z0-9_]* (they become ROS "
+                              "topic names)")
+        if not isinstance(options, Mapping):
+            raise ConfigError(f"{path}: expected a mapping with a 'type' key, got {short_repr(options)}")
+        if "type" not in options:
+            raise ConfigError(f"{path}.type: missing required key (one of {', '.join(CONTROLLER_TYPES)})")
+        choice(options["type"], f"{path}.type", tuple(CONTROLLER_TYPES))
+        controllers[name] = dict(options)
+    return controllers
+
+
+def _controller_name(value: Any, path: str, controllers: Mapping[str, Any]) -> str | None:
+    """A controller of the scenario, or None (open loop)."""
+    if value is None:
+        return None
+    if value not in controllers:
+        known = ", ".join(controllers) or "none defined"
+        raise ConfigError(f"{path}: unknown controller {short_repr(value)} (controllers: {known}; null = open loop)")
+    return value
+
+
+def _switches(section: Any, duration: float, controllers: Mapping[str, Any]) -> tuple[Switch, ...]:
+    """The ``switches`` list: times strictly increasing and before the end of the run."""
+    switches: list[Switch] = []
+    for i, item in enumerate(sequence(section, "switches")):
+        entry = check_keys(item, f"switches.{i}", ("t", "controller"), ("t", "controller"))
+        t_i = number(entry["t"], f"switches.{i}.t", minimum=0.0)
+        if t_i >= duration:
+            raise ConfigError(f"switches.{i}.t: {t_i} s is not before the end of the run ({duration} s)")
+        if switches and t_i <= switches[-1].t:
+            raise ConfigError(f"switches.{i}.t: times must increase strictly, got {t_i} after {switches[-1].t}")
+        switches.append(Switch(t_i, _controller_name(entry["controller"], f"switches.{i}.controller", controllers)))
+    return tuple(switches)
+
+
+def _run_name(doc: Mapping[str, Any]) -> tuple[str, str]:
+    """``name`` (a plain name: it names the run's bag directory) and ``description``."""
+    name = doc.get("name", "") or ""
+    description = doc.get("description", "") or ""
+    for key, value in (("name", name), ("description", description)):
+        if not isinstance(value, str):
+            raise ConfigError(f"{key}: expected text, got {short_repr(value)}")
+    if name and (not _RUN_NAME_RE.match(name) or name in (".", "..")):
+        raise ConfigError(f"name: {short_repr(name)} is not a plain name (letters, digits, '_', '.', '-'; it "
+                          "names the run's bag directory)")
+    return name, description
+
+
+def _controller_settings(scenario: Scenario) -> tuple[dict[str, Any], tuple[str, ...]]:
+    """Every controller's validated settings (refused before a run, not mid-run; nothing is built) and what
+    the settings already tell will go wrong (one line each)."""
+    settings: dict[str, Any] = {}
+    notes: list[str] = []
+    for name, options in scenario.controllers.items():
+        where, context = f"controllers.{name}.type", scenario.context(name)
+        ctype = options["type"]
+        settings[name] = controller_entry(ctype, "validate", where)(
+            {k: v for k, v in options.items() if k != "type"}, context)
+        warn = controller_entry(ctype, "config_warnings", where, required=False)
+        notes += [f"controllers.{name}: {w}" for w in (warn(settings[name], context) if warn else ())]
+    return settings, tuple(notes)
 
 
 def _plant_config(section: Any) -> PlantConfig:
@@ -298,12 +314,18 @@ def _duration(value: Any, dt: float) -> float:
 
 def controller_entry(ctype: str, attr: str, path: str, *, required: bool = True):
     """Function ``attr`` (``validate``, ``build``, ``config_warnings``) of controller type ``ctype``'s module
-    (None when it has none and ``required`` is false)."""
-    module_name = CONTROLLER_TYPES.get(ctype)
-    if module_name is None:
+    (None when it has none and ``required`` is false).
+
+    The types and their modules are :data:`aeroelastic_control.core.registry.CONTROLLER_TYPES`; a module
+    provides ``validate(options, context) -> settings`` (checks only, nothing built), ``build(settings,
+    context) -> Controller`` and, if it can tell from the settings alone that the controller will not
+    control well, ``config_warnings(settings, context)``. It is imported only when a scenario uses its type.
+    """
+    entry = CONTROLLER_TYPES.get(ctype)
+    if entry is None:
         raise ConfigError(f"{path}: unknown controller type {short_repr(ctype)} (known: {', '.join(CONTROLLER_TYPES)})")
     try:
-        module = importlib.import_module(module_name)
+        module = importlib.import_module(entry.module)
     except ModuleNotFoundError as exc:
         raise ConfigError(f"{path}: controller type {short_repr(ctype)} is not available in this installation "
                           f"({exc.name} missing)") from None

@@ -111,7 +111,8 @@ def print_metrics(metrics: dict[str, Any], out=sys.stdout) -> None:
                   f"{_fmt(s['control_effort_deg']):>10}", file=out)
 
 
-def _progress(k: int, n: int) -> None:
+def print_progress(k: int, n: int) -> None:
+    """Progress of a run on stderr (one line, rewritten in place)."""
     print(f"\r{100 * k // max(n, 1):3d} % ({k}/{n} steps)", end="", file=sys.stderr, flush=True)
 
 
@@ -128,7 +129,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     for warning in scenario.warnings:
         print(f"aeroelastic run: warning: {warning}", file=sys.stderr)
     show = sys.stderr.isatty() and not args.json
-    progress = _progress
+    progress = print_progress
 
     result = run_in_process(scenario, progress=progress if show else None)
     if show:

@@ -10,7 +10,8 @@ import argparse
 import sys
 from typing import Any
 
-from aeroelastic_control.cli_core import _progress, check_output_file, print_metrics, status_note
+from aeroelastic_control.core import contract
+from aeroelastic_control.cli_core import check_output_file, print_progress, print_metrics, status_note
 from aeroelastic_control.core.errors import ConfigError, DataError
 from aeroelastic_control.core.run_status import COMPLETED, DIVERGED, FAILED, INTERRUPTED, dumps, exit_code
 from aeroelastic_control.runner import write_trajectory_csv
@@ -25,7 +26,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     s = sub.add_parser("switch", help="make NAME the active controller (sets flap_mux's active_controller "
                                       "through its parameter service, like `ros2 param set`)")
     s.add_argument("controller", help="controller name, e.g. lqr or volterra_mpc")
-    s.add_argument("--mux", default="flap_mux", help="name of the mux node (default: flap_mux)")
+    s.add_argument("--mux", default=contract.MUX_NODE, help=f"name of the mux node (default: {contract.MUX_NODE})")
     s.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for the mux (default 5)")
     s.set_defaults(func=cmd_switch)
 
@@ -46,7 +47,7 @@ def parameter_client(node: Any, mux: str) -> Any:
         raise ConfigError(f"--mux {mux!r}: not a valid node name ({reason})") from None
 
 
-def switch(controller: str, mux: str = "flap_mux", timeout: float = 5.0) -> tuple[bool | None, str]:
+def switch(controller: str, mux: str = contract.MUX_NODE, timeout: float = 5.0) -> tuple[bool | None, str]:
     """Set ``active_controller`` on the mux; returns ``(accepted, reason)``.
 
     ``accepted`` is None when no mux answered (none found, or no answer within ``timeout`` s).
@@ -61,7 +62,7 @@ def switch(controller: str, mux: str = "flap_mux", timeout: float = 5.0) -> tupl
             client = parameter_client(node, mux)
             if not client.wait_for_services(timeout_sec=timeout):
                 return None, f"no parameter service of node '{mux}' found within {timeout} s (is the stack running?)"
-            future = client.set_parameters([Parameter("active_controller", Parameter.Type.STRING, controller)])
+            future = client.set_parameters([Parameter(contract.MUX_ACTIVE_PARAMETER, Parameter.Type.STRING, controller)])
             rclpy.spin_until_future_complete(node, future, timeout_sec=timeout)
             if not future.done():
                 return None, f"'{mux}' did not answer within {timeout} s"
@@ -148,7 +149,7 @@ def run_ros_command(args: argparse.Namespace) -> int:
 
     show = sys.stderr.isatty() and not args.json
     try:
-        ros = run_ros(args.scenario, args.overrides, out=args.out, progress=_progress if show else None)
+        ros = run_ros(args.scenario, args.overrides, out=args.out, progress=print_progress if show else None)
     except RunFailed as exc:
         if exc.run is None:
             raise

@@ -40,10 +40,11 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
-from aeroelastic_control.core.contract import ZERO_FLAP  # the safe state's name in MuxCore.active and the reports
+# ZERO_FLAP: the safe state's name in MuxCore.active and in the reports.
+from aeroelastic_control.core.contract import MUX_ACTIVE_PARAMETER, ZERO_FLAP
 from aeroelastic_control.core.errors import ConfigError
 
-RUNTIME_PARAMETERS = ("active_controller", "fallback_controller", "watchdog_steps", "watchdog_timeout_s")
+RUNTIME_PARAMETERS = (MUX_ACTIVE_PARAMETER, "fallback_controller", "watchdog_steps", "watchdog_timeout_s")
 """Parameters :meth:`MuxCore.configure` can change while the mux runs."""
 
 Key = tuple[int, int]

@@ -23,6 +23,7 @@ import numpy as np
 
 from aeroelastic_control.core.controller import BaseController, ControllerContext
 from aeroelastic_control.core.errors import ConfigError, short_repr
+from aeroelastic_control.core.paths import read_text_file
 from aeroelastic_control.core.validation import check_keys, number, resolve_file, sequence
 
 
@@ -46,26 +47,11 @@ MAX_CSV_BYTES = 64 * 1024 * 1024
 """Largest flap schedule CSV read, bytes."""
 
 
-def _read_text(path: str, where: str) -> str:
-    """The text of a CSV file (UTF-8, at most :data:`MAX_CSV_BYTES`); one-line errors naming it."""
-    try:
-        with open(path, "rb") as fh:
-            data = fh.read(MAX_CSV_BYTES + 1)
-    except OSError as exc:
-        raise ConfigError(f"{where}: {path}: cannot read the file ({exc.strerror or exc})") from None
-    if len(data) > MAX_CSV_BYTES:
-        raise ConfigError(f"{where}: {path}: larger than {MAX_CSV_BYTES} bytes; refused")
-    try:
-        return data.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ConfigError(f"{where}: {path}: not a text file (byte {exc.start} is not UTF-8)") from None
-
-
 def read_flap_csv(path: str, where: str = "csv") -> tuple[np.ndarray, np.ndarray]:
     """Read a ``t,flap_deg`` CSV; returns (t in s, flap in rad). Errors name the file and line."""
     times: list[float] = []
     flap: list[float] = []
-    reader = csv.DictReader(io.StringIO(_read_text(path, where), newline=""))
+    reader = csv.DictReader(io.StringIO(read_text_file(path, f"{where}: {path}", "file", MAX_CSV_BYTES), newline=""))
     try:
         if reader.fieldnames is None or not {"t", "flap_deg"} <= {f.strip() for f in reader.fieldnames}:
             raise ConfigError(f"{where}: {path}: needs a header with columns t,flap_deg, got "

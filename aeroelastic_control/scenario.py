@@ -38,6 +38,7 @@ from aeroelastic_control.core import safe_yaml
 from aeroelastic_control.core.actuator import ActuatorLimits
 from aeroelastic_control.core.controller import Controller, ControllerContext
 from aeroelastic_control.core.errors import ConfigError, short_repr
+from aeroelastic_control.core.paths import read_text_file
 from aeroelastic_control.core.registry import CONTROLLER_TYPES
 from aeroelastic_control.core.run_status import DEFAULT_PITCH_STOP_DEG
 from aeroelastic_control.core.validation import boolean, check_keys, choice, number, sequence
@@ -371,17 +372,7 @@ def load_document(path: str) -> dict:
         raise ConfigError(f"{path}: is a directory, not a scenario file")
     if not os.path.isfile(path):
         raise ConfigError(f"scenario file not found: {path}")
-    try:
-        with open(path, "rb") as fh:
-            data = fh.read(MAX_SCENARIO_BYTES + 1)
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read the scenario file ({exc.strerror or exc})") from None
-    if len(data) > MAX_SCENARIO_BYTES:
-        raise ConfigError(f"{path}: scenario file larger than {MAX_SCENARIO_BYTES} bytes; refused")
-    try:
-        text = data.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ConfigError(f"{path}: not a text scenario file (byte {exc.start} is not UTF-8)") from None
+    text = read_text_file(path, path, "scenario file", MAX_SCENARIO_BYTES)
     doc = safe_yaml.load(text, path)
     if doc is None:
         doc = {}

@@ -134,11 +134,6 @@ class BaseController:
         self._last = SolveInfo(time.perf_counter() - start, status, iterations, detail)
         return float(beta)
 
-    def config_warnings(self) -> list[str]:
-        """Conditions, known when the controller is built, under which it will not control well (one line
-        each; the scenario check collects them). None by default."""
-        return []
-
     def _reset(self, state: np.ndarray, t: float) -> None:  # pragma: no cover - interface
         raise NotImplementedError
 

@@ -1,9 +1,11 @@
-"""Where the package's data lives: the directory that holds ``config/`` (scenarios, parameters, kernels)."""
+"""Files of the package and of the user: where ``config/`` lives, and reading a user's text file safely."""
 
 from __future__ import annotations
 
 import os
 import sys
+
+from aeroelastic_control.core.errors import ConfigError
 
 
 def package_root() -> str:
@@ -23,3 +25,23 @@ def package_root() -> str:
         return get_package_share_directory("aeroelastic_control")
     except Exception:  # noqa: BLE001 - any failure means "no share dir"
         return here
+
+
+def read_text_file(path: str, prefix: str, noun: str, max_bytes: int) -> str:
+    """The UTF-8 text of a user's file of at most ``max_bytes`` bytes.
+
+    Every failure is a one-line :class:`ConfigError` starting with ``prefix`` (the file, or the key
+    naming it) and calling the file ``noun`` (``"file"``, ``"scenario file"``): unreadable, too large
+    (the bound in the message; nothing larger is read into memory), or not text.
+    """
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read(max_bytes + 1)
+    except OSError as exc:
+        raise ConfigError(f"{prefix}: cannot read the {noun} ({exc.strerror or exc})") from None
+    if len(data) > max_bytes:
+        raise ConfigError(f"{prefix}: {noun} larger than {max_bytes} bytes; refused")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{prefix}: not a text {noun} (byte {exc.start} is not UTF-8)") from None

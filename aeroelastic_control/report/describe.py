@@ -9,6 +9,7 @@ from __future__ import annotations
 from typing import Any
 
 from aeroelastic_control.report.conventions import FLAP_LIMIT_DEG, MPC_TIME_LIMIT_S
+from volterra_mpc.settings import MPCSettings
 
 
 def short_number(x: float) -> str:
@@ -46,13 +47,14 @@ def describe_mpc(opts: dict[str, Any]) -> str:
     terminal = opts.get("terminal_cost")
     horizons = (f"T_H {short_number(opts['horizon'])} s, T_C {short_number(opts['control_horizon'])} s, "
                 f"ΔT_D {short_number(opts['node_spacing'])} s")
-    weights = f"w_α {short_number(opts.get('w_pitch', 100.0))}, w_β {short_number(opts.get('w_flap', 0.0))}"
+    weights = (f"w_α {short_number(opts.get('w_pitch', MPCSettings.w_pitch))}, "
+               f"w_β {short_number(opts.get('w_flap', MPCSettings.w_flap))}")
     padding = f"kernels padded to {short_number(pad)} s" if pad else "kernels not padded"
     integral_action = f"integral action {short_number(integral)} /s" if integral else "no integral action"
     terminal_cost = f"terminal cost ×{short_number(terminal)}" if terminal else "no terminal cost"
     budget = short_number(opts.get("time_limit", MPC_TIME_LIMIT_S))
     return (f"Volterra MPC, order {order} ({model}) from {source}; {horizons}, {weights}, "
-            f"first node {opts.get('first_node', 'hold')}, {padding}, {integral_action}, {terminal_cost}, "
+            f"first node {opts.get('first_node', MPCSettings.first_node)}, {padding}, {integral_action}, {terminal_cost}, "
             f"solve budget {budget} s")
 
 

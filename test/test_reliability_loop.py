@@ -18,7 +18,6 @@ import re
 import signal
 import subprocess
 import time
-from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -30,29 +29,13 @@ from aeroelastic_control.core import contract
 from aeroelastic_control.core.timebase import StepClock
 from aeroelastic_control.runner import run_in_process
 from aeroelastic_control.scenario import load_scenario
-from stack_helpers import demo_variant, pids_with, start_ros_run, wait_for_bag_bytes
+from stack_helpers import demo_variant, peer, pids_with, start_ros_run, wait_for_bag_bytes
 
 pytestmark = pytest.mark.slow
 
 STEP = StepClock.from_seconds(0.01)
 
 
-@contextmanager
-def rogue_peer(name: str):
-    """An rclpy node of this test process, with its executor."""
-    import rclpy
-
-    context = rclpy.context.Context()
-    rclpy.init(context=context)
-    node = rclpy.create_node(name, context=context)
-    executor = rclpy.executors.SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    try:
-        yield node, executor
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.shutdown(context=context)
 
 
 def spin_until(executor, cond, timeout: float, what: str, proc: subprocess.Popen) -> None:
@@ -116,7 +99,7 @@ def test_dead_standby_switch_refused_then_dead_active_means_hold_then_zero_flap(
         wait_for_bag_bytes(bag, proc, 20_000)
         seen: list[tuple[int, str]] = []
         refused: list[dict[str, str]] = []
-        with rogue_peer("fault_injector") as (node, executor):
+        with peer("fault_injector") as (node, executor):
             from diagnostic_msgs.msg import DiagnosticArray
             from sensor_msgs.msg import JointState
 
@@ -181,7 +164,7 @@ def test_rogue_commands_and_stray_states_change_nothing_and_are_counted(tmp_path
     try:
         wait_for_bag_bytes(bag, proc, 20_000)
         seen: list[tuple[int, str]] = []
-        with rogue_peer("rogue") as (node, executor):
+        with peer("rogue") as (node, executor):
             # Joins once the run is going, so that it takes no part in the start-up handshake.
             cmd_pub = node.create_publisher(JointState, contract.FLAP_CMD_TOPIC, ifc.COMMAND_QOS)
             state_pub = node.create_publisher(JointState, contract.STATE_TOPIC, ifc.STATE_QOS)

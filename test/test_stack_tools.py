@@ -10,7 +10,6 @@ import runpy
 import signal
 import subprocess
 import time
-from contextlib import contextmanager
 
 import numpy as np
 import pytest
@@ -26,7 +25,7 @@ from aeroelastic_control.core.timebase import StepClock
 from aeroelastic_sim.model import AeroelasticPlant
 from lqr_baseline.controller import from_options as lqr_from_options
 
-from stack_helpers import CLI, DEMO, ROOT, demo_variant, pids_with, start_ros_run, wait_for_bag_bytes
+from stack_helpers import CLI, DEMO, ROOT, demo_variant, peer, pids_with, start_ros_run, wait_for_bag_bytes
 
 PARAMS = ROOT / "config" / "params"
 
@@ -66,22 +65,6 @@ def test_launch_file_starts_installed_executables_with_existing_parameter_files(
 
 
 # --------------------------------------------------------------------------- helpers
-@contextmanager
-def peer(name: str = "test_peer"):
-    """An rclpy node in this test process (the session's isolated ROS domain)."""
-    import rclpy
-
-    context = rclpy.context.Context()
-    rclpy.init(context=context)
-    node = rclpy.create_node(name, context=context)
-    executor = rclpy.executors.SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    try:
-        yield node, executor
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.shutdown(context=context)
 
 
 def spin_until(executor, condition, timeout: float, what: str) -> None:

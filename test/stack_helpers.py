@@ -18,14 +18,8 @@ DEMO = ROOT / "config" / "scenarios" / "demo_switch.yaml"
 
 
 def demo_variant(path: Path, **changes) -> Path:
-    """The demo scenario with top-level keys changed, written to ``path``.
-
-    The MPC gets an offline solve budget of 1 s (as the report's studies do) instead of the real-time
-    0.8 dt: a solve cut short by a loaded machine would otherwise change the trajectory, and these
-    variants are compared with in-process runs to 1e-9.
-    """
+    """The demo scenario with top-level keys changed, written to ``path``."""
     doc = yaml.safe_load(DEMO.read_text())
-    doc["controllers"]["volterra_mpc"]["time_limit"] = 1.0
     doc.update(changes)
     path.write_text(yaml.safe_dump(doc))
     return path

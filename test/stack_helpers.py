@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -62,6 +63,14 @@ def pids_with(*markers: str) -> list[int]:
         if all(m in cmd for m in markers):
             pids.append(int(entry.name))
     return pids
+
+
+def kill_node(marker: Path, node_name: str) -> None:
+    """SIGKILL of the run's node ``node_name``, found by its name and a path on its command line (the
+    test's scenario file or bag directory)."""
+    pids = pids_with(str(marker), f"__node:={node_name}")
+    assert len(pids) == 1, (node_name, pids)
+    os.kill(pids[0], signal.SIGKILL)
 
 
 def _stat(pid: int) -> list[str] | None:

@@ -29,7 +29,7 @@ from aeroelastic_control.core import contract
 from aeroelastic_control.core.timebase import StepClock
 from aeroelastic_control.runner import run_in_process
 from aeroelastic_control.scenario import load_scenario
-from stack_helpers import demo_variant, peer, pids_with, start_ros_run, wait_for_bag_bytes
+from stack_helpers import demo_variant, kill_node, peer, pids_with, start_ros_run, wait_for_bag_bytes
 
 pytestmark = pytest.mark.slow
 
@@ -44,13 +44,6 @@ def spin_until(executor, cond, timeout: float, what: str, proc: subprocess.Popen
         if time.monotonic() > deadline or proc.poll() is not None:
             pytest.fail(f"{what}: not seen within {timeout} s (run exit code {proc.poll()})")
         executor.spin_once(timeout_sec=0.02)
-
-
-def kill_node(scenario: Path, node_name: str) -> None:
-    """SIGKILL of the run's node ``node_name`` (found by this test's scenario path and its node name)."""
-    pids = pids_with(str(scenario), f"__node:={node_name}")
-    assert len(pids) == 1, (node_name, pids)
-    os.kill(pids[0], signal.SIGKILL)
 
 
 def leftovers(scenario: Path) -> None:

@@ -22,8 +22,8 @@ from aeroelastic_control import interfaces as ifc
 from aeroelastic_control.bag_reader import read_bag
 from aeroelastic_control.core import contract
 from aeroelastic_control.core.timebase import StepClock
-from stack_helpers import (CLI, DEMO, ROOT, child_pids, demo_variant, live_pids, log_dirs, peer, pids_with,
-                           start_ros_run, wait_for_bag_bytes)
+from stack_helpers import (CLI, DEMO, ROOT, child_pids, demo_variant, kill_node, live_pids, log_dirs, peer,
+                           pids_with, start_ros_run, wait_for_bag_bytes)
 
 STEP = StepClock.from_seconds(0.01)
 
@@ -87,9 +87,7 @@ def test_a_timed_switch_to_a_dead_standby_is_refused_with_a_warning_and_the_run_
     tmpdir.mkdir()
     proc = start_ros_run(scenario, bag, tmpdir=tmpdir)
     wait_for_bag_bytes(bag, proc, 50_000)  # the run is going, far from 5 s
-    pids = pids_with(str(scenario), "__node:=lqr_controller")
-    assert len(pids) == 1
-    os.kill(pids[0], signal.SIGKILL)
+    kill_node(scenario, "lqr_controller")
     out, err = proc.communicate(timeout=240)
     assert proc.returncode == 0, err
     metrics = json.loads(out)

@@ -8,8 +8,6 @@ project's reader and with the independent ``rosbags`` library.
 from __future__ import annotations
 
 import json
-import os
-import signal
 import subprocess
 from pathlib import Path
 
@@ -24,7 +22,7 @@ from aeroelastic_control.core.run_status import HEALTH_KEYS
 from aeroelastic_control.core.timebase import StepClock
 from aeroelastic_control.runner import run_in_process
 from aeroelastic_control.scenario import load_scenario
-from stack_helpers import CLI, DEMO, demo_variant, pids_with, start_ros_run, wait_for_bag_bytes
+from stack_helpers import CLI, DEMO, demo_variant, kill_node, start_ros_run, wait_for_bag_bytes
 
 pytestmark = pytest.mark.slow
 
@@ -138,9 +136,7 @@ def test_killing_the_active_controller_falls_back_and_the_run_completes(tmp_path
     bag = tmp_path / "bag"
     proc = start_ros_run(scenario, bag)
     wait_for_bag_bytes(bag, proc, 300_000)
-    pids = pids_with(str(scenario), "__node:=volterra_mpc_controller")
-    assert len(pids) == 1
-    os.kill(pids[0], signal.SIGKILL)
+    kill_node(scenario, "volterra_mpc_controller")
     stdout, stderr = proc.communicate(timeout=240)
     assert proc.returncode == 0, stderr
     out = json.loads(stdout)
@@ -180,9 +176,7 @@ def test_recorder_killed_mid_run_leaves_a_bag_readable_to_its_last_chunk(tmp_pat
     bag = tmp_path / "bag"
     proc = start_ros_run(scenario, bag)
     wait_for_bag_bytes(bag, proc, 300_000)
-    pids = pids_with(str(bag), "__node:=recorder_node")
-    assert len(pids) == 1
-    os.kill(pids[0], signal.SIGKILL)
+    kill_node(bag, "recorder_node")
     stdout, stderr = proc.communicate(timeout=120)
     # The recorder is essential: the runner stops the others and says why, then analyses what was recorded.
     assert proc.returncode == 1 and "recorder_node died" in stderr and "Traceback" not in stderr

@@ -262,7 +262,10 @@ def test_nan_answers_on_the_active_controllers_topic_never_reach_the_plant(tmp_p
     assert [(e["from"], e["to"]) for e in metrics["fallback_events"]] == [("volterra_mpc", "lqr")]
     assert "non-finite" in metrics["fallback_events"][0]["reason"]
     assert [s["controller"] for s in metrics["segments"]] == ["volterra_mpc", "lqr"]
-    assert STEP.time(step) <= metrics["segments"][1]["t_start"] <= STEP.time(first)
+    # The mux falls back as soon as the NaN arrives, at the state it is on. In lockstep that is the state this
+    # test last saw or the one before (the simulator publishes state k only after the mux answered k - 1, and
+    # the mux may receive state k after this test does), never earlier than the NaN was sent.
+    assert STEP.time(step - 1) <= metrics["segments"][1]["t_start"] <= STEP.time(first)
     applied = [m.message.position[0] for m in read_bag(bag, topics=[contract.FLAP_APPLIED_TOPIC]).messages]
     assert len(applied) == 1200 and all(math.isfinite(b) for b in applied)
 

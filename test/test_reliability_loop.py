@@ -162,7 +162,11 @@ def test_rogue_commands_and_stray_states_change_nothing_and_are_counted(tmp_path
             cmd_pub = node.create_publisher(JointState, contract.FLAP_CMD_TOPIC, ifc.COMMAND_QOS)
             state_pub = node.create_publisher(JointState, contract.STATE_TOPIC, ifc.STATE_QOS)
 
+            own: set[tuple] = set()  # the rogue's own stray states, which DDS delivers back to it
+
             def on_state(msg: JointState) -> None:
+                if (msg.header.frame_id, contract.stamp_to_ns(msg.header.stamp), tuple(msg.position)) in own:
+                    return  # answer only the simulator's states, so that sent["commands"] counts answers to them
                 seen.append((STEP.step_of(msg.header.stamp), msg.header.frame_id))
                 # A second writer answering every state with 10 deg, before the mux can.
                 cmd_pub.publish(ifc.flap_to_msg(math.radians(10.0), contract.stamp_to_ns(msg.header.stamp)))
@@ -176,6 +180,8 @@ def test_rogue_commands_and_stray_states_change_nothing_and_are_counted(tmp_path
             stray = ifc.state_to_msg([0.0, 0.3, 0.0, 0.0], 0)  # well-formed, stamp 0, no run id
             repeat = ifc.state_to_msg([0.0, 0.3, 0.0, 0.0], 0, frame)  # this run's frame, a step already taken
             malformed = ifc.state_to_msg([0.0, math.nan, 0.0, 0.0], 10**15, frame)
+            own.update((m.header.frame_id, contract.stamp_to_ns(m.header.stamp), tuple(m.position))
+                       for m in (stray, repeat, malformed))
             for msg in (stray, repeat, malformed):
                 state_pub.publish(msg)
                 sent["strays"] += 1

@@ -105,9 +105,15 @@ def test_dead_standby_switch_refused_then_dead_active_means_hold_then_zero_flap(
                                                      if s.name == "flap_mux") if v.get("event") == "refused"),
                 ifc.reader_qos(ifc.DIAGNOSTICS_QOS))
             spin_until(executor, lambda: seen and seen[-1][0] >= 150, 120, "state 150", proc)
+            assert seen[-1][0] < 450, "the run went too far before the standby could be killed"
             kill_node(scenario, "lqr_controller")  # the standby dies, long before the switch at 5 s
-            killed_at = seen[-1][0]
-            assert killed_at < 450, "the run went too far before the standby could be killed"
+            # The newest state the simulator had published when the kill returned bounds the LQR's last
+            # answer; `seen` is only as fresh as the last spin, so drain what was in flight (DDS on one host
+            # delivers in milliseconds; 1 s is margin for a loaded machine) and take the newest after that.
+            drain_until = time.monotonic() + 1.0
+            while time.monotonic() < drain_until:
+                executor.spin_once(timeout_sec=0.02)
+            killed_at = max(step for step, _ in seen)
             spin_until(executor, lambda: refused, 120, "the mux refusing the switch", proc)
             kill_node(scenario, "volterra_mpc_controller")  # now the active one dies too
         out, err = proc.communicate(timeout=300)
@@ -174,8 +180,11 @@ def test_rogue_commands_and_stray_states_change_nothing_and_are_counted(tmp_path
 
             node.create_subscription(JointState, contract.STATE_TOPIC, on_state, ifc.reader_qos(ifc.STATE_QOS))
             # The mux, both controllers, the recorder and the runner read states: wait until they read ours.
-            spin_until(executor, lambda: seen and state_pub.get_subscription_count() >= 6, 60, "state readers",
-                       proc)
+            # Strays go out only well after step 0: a slow start-up can fill the bag's first bytes before the
+            # first state, and a "repeat" of step 0 that reached a controller before the real state 0 would be
+            # taken for it (the gate takes the first sample of a step), which is not what this test is about.
+            spin_until(executor, lambda: seen and seen[-1][0] >= 100 and state_pub.get_subscription_count() >= 6,
+                       60, "state readers", proc)
             frame = seen[-1][1]
             stray = ifc.state_to_msg([0.0, 0.3, 0.0, 0.0], 0)  # well-formed, stamp 0, no run id
             repeat = ifc.state_to_msg([0.0, 0.3, 0.0, 0.0], 0, frame)  # this run's frame, a step already taken
@@ -202,7 +211,10 @@ def test_rogue_commands_and_stray_states_change_nothing_and_are_counted(tmp_path
     # ... and each rogue message was counted where it was refused.
     sim = last_status(bag, contract.sim_status_name())
     assert sim["phase"] == "finished" and sim["misses"] == "0" and sim["run_id"] == run_id
-    assert int(sim["foreign_commands"]) >= sent["commands"] - 5  # the last ones may come after the end
+    # The rogue answers from its own queue: on a loaded machine it lags the run by up to ~20 states (measured
+    # with two busy loops beside the run), and what it sends after the simulator's final status is not counted
+    # there. 50 (5 %) is that lag with margin; a counter that missed rogue commands would fall far below.
+    assert sent["commands"] - 50 <= int(sim["foreign_commands"]) <= sent["commands"]
     assert int(sim["rejected_inputs"]) >= int(sim["foreign_commands"])
     mux = mux_statuses(bag)[-1]
     assert (mux["stray_states"], mux["rejected_inputs"], mux["zero_flap"], mux["held"]) == ("2", "1", "0", "0")

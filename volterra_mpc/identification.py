@@ -74,14 +74,14 @@ def identify(config: IdentificationConfig, *, progress: Progress = quiet, valida
     t_fit = time.perf_counter()
     progress("  V0 from +-eps initial-condition responses")
     v0 = v0_central_differences(plant, config.memory_steps[0], config.dt, config.v0_eps)
-    kernels = _assemble(config, fit, v0, source="simulator")
+    kernels = assemble_kernel_set(config, fit, v0, source="simulator")
     by_order = _held_out(kernels, config, plant, validate_kinds, validation_seed, progress)
     figures = by_order[config.order]
     t_end = time.perf_counter()
     timings = {"simulate_s": t_sim - t_start, "fit_s": t_fit - t_sim, "total_s": t_end - t_start}
     kernels = replace(kernels, validation={"held_out": figures, "basis_selection": fit.selection,
                                            "validation_seed": validation_seed})
-    report = {"config": _config_summary(config), "held_out": figures,
+    report = {"config": config_summary(config), "held_out": figures,
               "held_out_by_order": {str(r): t for r, t in by_order.items()}, "basis_selection": fit.selection,
               "chosen_sizes": [s.size for s in fit.specs], "timings": timings,
               "training_rows": fit.training_rows, "selection_rows": fit.selection_rows}
@@ -122,7 +122,8 @@ def _held_out(kernels: KernelSet, config: IdentificationConfig, plant: Aeroelast
     return by_order
 
 
-def _config_summary(config: IdentificationConfig) -> dict[str, Any]:
+def config_summary(config: IdentificationConfig) -> dict[str, Any]:
+    """JSON-ready summary of the identification settings (report and kernel-file provenance)."""
     exc = config.excitation
     return {"airspeed_m_s": config.airspeed, "order": config.order, "dt_s": config.dt,
             "memory_s": list(config.memory_s), "basis_kind": config.basis_kind,
@@ -133,12 +134,13 @@ def _config_summary(config: IdentificationConfig) -> dict[str, Any]:
             "v0_eps": list(config.v0_eps)}
 
 
-def _assemble(config: IdentificationConfig, fit: FitResult, v0: np.ndarray, source: str) -> KernelSet:
+def assemble_kernel_set(config: IdentificationConfig, fit: FitResult, v0: np.ndarray, source: str) -> KernelSet:
+    """The :class:`KernelSet` of a fit and its V0, with the identification settings as provenance."""
     return KernelSet(
         airspeed=config.airspeed, dt=config.dt, v0=v0,
         bases=tuple(s.matrix() for s in fit.specs), basis_specs=fit.specs, coefficients=fit.coefficients,
         training_amplitude=config.excitation.amplitude, fading_memory=config.fading_memory,
-        info={"source": source, "identification": _config_summary(config),
+        info={"source": source, "identification": config_summary(config),
               "plant_params": {"k_alpha": list(config.params.k_alpha)},
               "training_rows": fit.training_rows, "selection_rows": fit.selection_rows})
 
@@ -215,7 +217,7 @@ def identify_from_records(records: Sequence[Record], config: IdentificationConfi
     progress(f"identify_from_records: {len(train)} training and {len(select)} selection stretches")
     fit = fit_kernels(train, select, config.candidate_specs(), ridge=config.ridge, progress=progress)
     m0 = config.memory_steps[0]
-    provisional = _assemble(config, fit, np.zeros((2, m0 + 1, 4)), source="records")
+    provisional = assemble_kernel_set(config, fit, np.zeros((2, m0 + 1, 4)), source="records")
     return replace(provisional, v0=_zero_order_kernels(v0, provisional, moving, config))
 
 
@@ -289,14 +291,16 @@ def _zero_order_kernels(v0: np.ndarray | KernelSet | None, kernels: KernelSet, m
                         config: IdentificationConfig) -> np.ndarray:
     """V0 as given (an array, or a compatible kernel set's), or fitted to the records away from rest."""
     if v0 is None:
-        return _fit_v0(kernels, moving, config.memory_steps[0])
+        return fit_v0_to_residuals(kernels, moving, config.memory_steps[0])
     if isinstance(v0, KernelSet):
         v0.check_compatible(dt=config.dt, airspeed=config.airspeed, source="v0 kernel set")
         return np.array(v0.v0)
     return np.asarray(v0, dtype=float)
 
 
-def _fit_v0(kernels: KernelSet, moving: Sequence[Record], m0: int) -> np.ndarray:
+def fit_v0_to_residuals(kernels: KernelSet, moving: Sequence[Record], m0: int) -> np.ndarray:
+    """V0 (2, m0 + 1, 4) by least squares over the records' initial states, sample by sample, of what
+    ``kernels`` (with their V0 ignored) leave unexplained in each record's first ``m0`` samples."""
     usable = [(u, x) for u, x in moving if u.size >= m0]
     if not usable:
         raise ConfigError(f"V0 needs records starting away from rest, at least {m0} steps long (free responses "

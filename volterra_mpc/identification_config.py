@@ -124,6 +124,9 @@ class IdentificationConfig:
     """Steps per validation record (None: the training record length)."""
     fading_memory: bool = True
     """False at a non-fading condition (flutter): records and predictions stay within the window."""
+    closed_loop: bool = False
+    """True for closed-loop identification (:mod:`volterra_mpc.identification_closed_loop`): records are long
+    runs cut into windows of the V0 memory, so they may exceed the window without fading memory."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "airspeed", check_airspeed(self.airspeed))
@@ -172,7 +175,7 @@ class IdentificationConfig:
         integer_at_least(self.validation_records, "validation_records")
         if self.validation_steps is not None:
             integer_at_least(self.validation_steps, "validation_steps", 2)
-        if not self.fading_memory and self.excitation.record_steps > max(steps):
+        if not self.fading_memory and not self.closed_loop and self.excitation.record_steps > max(steps):
             raise ConfigError(f"without fading memory every record must fit the kernel window: record_steps "
                               f"{self.excitation.record_steps} > {max(steps)}")
 

@@ -90,7 +90,7 @@ class _Group:
 
 
 @dataclass
-class _NormalEquations:
+class NormalEquations:
     """Accumulated normal equations for one set of rows."""
 
     gram: np.ndarray
@@ -101,8 +101,8 @@ class _NormalEquations:
     """Sum of Y^2 per output, (2,)."""
     rows: int = 0
 
-    def __add__(self, other: "_NormalEquations") -> "_NormalEquations":
-        return _NormalEquations(self.gram + other.gram, self.rhs + other.rhs,
+    def __add__(self, other: "NormalEquations") -> "NormalEquations":
+        return NormalEquations(self.gram + other.gram, self.rhs + other.rhs,
                                 self.output_energy + other.output_energy, self.rows + other.rows)
 
 
@@ -115,7 +115,7 @@ class _Option:
     columns: np.ndarray
 
 
-class _Design:
+class KernelDesign:
     """Regressor groups of every candidate basis, with their normal equations."""
 
     def __init__(self, candidates: list[list[BasisSpec]]) -> None:
@@ -148,14 +148,16 @@ class _Design:
 
     def regressors(self, record: FitRecord) -> tuple[np.ndarray, np.ndarray]:
         """The record's regressor matrix X (rows x every column) and outputs Y (rows x 2)."""
-        blocks = []
-        for g in self.groups:
-            filtered = filter_bank(record.flap, g.matrix)[record.first_row:]
-            blocks.append(_products(g.order, filtered, g.indices))
-        return np.hstack(blocks), record.outputs[record.first_row:]
+        filtered = [filter_bank(record.flap, g.matrix)[record.first_row:] for g in self.groups]
+        return self.products(filtered), record.outputs[record.first_row:]
 
-    def normal_equations(self, records: Sequence[FitRecord]) -> _NormalEquations:
-        n = _NormalEquations(np.zeros((self.ncols, self.ncols)), np.zeros((self.ncols, 2)), np.zeros(2))
+    def products(self, filtered: Sequence[np.ndarray]) -> np.ndarray:
+        """Regressor matrix (rows x every column) from the basis-filtered flap of each group (rows x its
+        basis size, in :attr:`groups` order)."""
+        return np.hstack([_products(g.order, z, g.indices) for g, z in zip(self.groups, filtered)])
+
+    def normal_equations(self, records: Sequence[FitRecord]) -> NormalEquations:
+        n = NormalEquations(np.zeros((self.ncols, self.ncols)), np.zeros((self.ncols, 2)), np.zeros(2))
         for record in records:
             X, Y = self.regressors(record)
             n.gram += X.T @ X
@@ -177,7 +179,7 @@ class _Design:
         return np.indices([len(o) for o in self.options]).reshape(len(self.options), -1).T
 
 
-def _solve(normal: _NormalEquations, cols: np.ndarray, ridge: float) -> np.ndarray:
+def _solve(normal: NormalEquations, cols: np.ndarray, ridge: float) -> np.ndarray:
     G = normal.gram[np.ix_(cols, cols)]
     scale = np.sqrt(np.maximum(np.diag(G), 1e-300))
     Gs = G / np.outer(scale, scale)
@@ -190,7 +192,7 @@ def _solve(normal: _NormalEquations, cols: np.ndarray, ridge: float) -> np.ndarr
     return theta / scale[:, None]
 
 
-def _squared_error(normal: _NormalEquations, cols: np.ndarray, theta: np.ndarray) -> np.ndarray:
+def _squared_error(normal: NormalEquations, cols: np.ndarray, theta: np.ndarray) -> np.ndarray:
     """Sum of squared residuals per output of the fit ``theta`` on the rows of ``normal``."""
     G = normal.gram[np.ix_(cols, cols)]
     b = normal.rhs[cols]
@@ -207,10 +209,21 @@ def fit_kernels(train: Sequence[FitRecord], select: Sequence[FitRecord], candida
     """
     if not train:
         raise ConfigError("no training data for the kernel fit")
-    design = _Design(candidates)
+    design = KernelDesign(candidates)
     progress(f"  building {design.ncols} regressor columns over {len(train) + len(select)} records")
     training = design.normal_equations(train)
     selection = design.normal_equations(select) if select else None
+    return fit_normal_equations(design, training, selection, ridge=ridge, progress=progress)
+
+
+def fit_normal_equations(design: KernelDesign, training: NormalEquations, selection: NormalEquations | None, *,
+                         ridge: float = 1e-10, progress: Progress = quiet) -> FitResult:
+    """:func:`fit_kernels` from normal equations already accumulated over ``design``'s columns.
+
+    The basis combination with the least pitch error on ``selection`` (on ``training`` when None) wins
+    and is refitted on both together. For data whose rows are not records from rest (e.g. the windows
+    of :mod:`volterra_mpc.identification_closed_loop`, with V0 eliminated first).
+    """
     table, best_error, choice = _select_basis(design, training, selection, ridge)
     theta = _solve(training if selection is None else training + selection, design.columns(choice), ridge)
     specs, coefficients = _coefficients(design, choice, theta)
@@ -218,7 +231,7 @@ def fit_kernels(train: Sequence[FitRecord], select: Sequence[FitRecord], candida
     return FitResult(specs, coefficients, table, training.rows, selection.rows if selection else 0)
 
 
-def _select_basis(design: _Design, training: _NormalEquations, selection: _NormalEquations | None,
+def _select_basis(design: KernelDesign, training: NormalEquations, selection: NormalEquations | None,
                   ridge: float) -> tuple[list[dict[str, Any]], float, tuple[int, ...]]:
     """The selection table (sizes and NMSE per candidate combination), the least pitch NMSE and its choice."""
     judge = selection if selection is not None else training
@@ -239,7 +252,7 @@ def _select_basis(design: _Design, training: _NormalEquations, selection: _Norma
     return table, best[0], best[1]
 
 
-def _coefficients(design: _Design, choice: tuple[int, ...],
+def _coefficients(design: KernelDesign, choice: tuple[int, ...],
                   theta: np.ndarray) -> tuple[tuple[BasisSpec, ...], tuple[np.ndarray, ...]]:
     """The chosen bases and, per order, the coefficient array (symmetric from order 2) per output."""
     specs = []

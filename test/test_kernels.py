@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 import zipfile
 
 import numpy as np
@@ -11,7 +12,7 @@ import pytest
 
 from aeroelastic_control.core.errors import ConfigError
 from volterra_mpc.basis import BasisSpec, bspline_matrix, filter_bank, laguerre_matrix
-from volterra_mpc.kernels import FORMAT_VERSION, KernelSet
+from volterra_mpc.kernels import FORMAT_VERSION, KernelAirspeedWarning, KernelSet
 from volterra_mpc.predictor import Predictor, nodal_interpolation, predict_sequence
 
 from test_predictor import random_set
@@ -126,13 +127,19 @@ def test_inconsistent_shapes_and_bases_are_refused(tmp_path, saved):
         KernelSet.load(bad)
 
 
-def test_dt_and_airspeed_mismatch_are_refused(saved):
+def test_dt_mismatch_is_refused_and_airspeed_mismatch_warned_about(saved):
     _, path = saved
     with pytest.raises(ConfigError, match=r"identified at dt = 0.01 s but the running dt is 0.02 s"):
         KernelSet.load(path, dt=0.02)
+    # Another airspeed is a model mismatch a study may want on purpose: a warning, the set loaded.
+    with pytest.warns(KernelAirspeedWarning, match=r"identified at airspeed 6 m/s and is used at 12.5 m/s"):
+        assert KernelSet.load(path, airspeed=12.5).airspeed == 6.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        KernelSet.load(path, dt=0.01, airspeed=6.0)
+    # check_compatible (identification: a V0 set must be of the same flight condition) still refuses.
     with pytest.raises(ConfigError, match=r"identified at airspeed 6 m/s but the running airspeed is 12.5 m/s"):
-        KernelSet.load(path, airspeed=12.5)
-    KernelSet.load(path, dt=0.01, airspeed=6.0)
+        KernelSet.load(path).check_compatible(airspeed=12.5)
 
 
 def test_padding_extends_memory_without_changing_predictions():

@@ -389,8 +389,8 @@ def test_the_scenario_check_validates_without_building_the_controller(monkeypatc
 def test_validate_checks_the_kernel_file_against_the_settings():
     with pytest.raises(ConfigError, match=r"^controllers\.mpc\.horizon: .*pad"):
         validate({**BASE, "kernels": "config/kernels/u6_order3.npz", "order": 3}, context(6.0))
-    with pytest.raises(ConfigError, match=r"^controllers\.mpc\.kernels: .*airspeed"):
-        validate({**BASE, "kernels": "config/kernels/u6_order1.npz"}, context(12.5))
+    # Kernels of another airspeed are a model mismatch, warned about (test_schedule.py), not refused.
+    assert validate({**BASE, "kernels": "config/kernels/u6_order1.npz"}, context(12.5)).order == 1
     with pytest.raises(ConfigError, match=r"^controllers\.mpc\.order: 3 needs kernels up to order 3"):
         validate({**BASE, "kernels": "config/kernels/u6_order1.npz", "order": 3}, context(6.0))
     s = validate({**BASE, "kernels": "config/kernels/u6_order3.npz", "order": 3, "pad_to": 4.0}, context(6.0))

@@ -65,9 +65,11 @@ from aeroelastic_control.core.actuator import limit_flap
 from aeroelastic_control.core.controller import BaseController, ControllerContext
 from aeroelastic_control.core.errors import ConfigError
 from volterra_mpc.conditioning import prediction_warnings
-from volterra_mpc.models import PredictionModel, load_kernel_set, plan_interpolation, prediction_model
+from volterra_mpc.models import (PredictionModel, check_kernels, kernel_mismatch_warning, plan_interpolation,
+                                  prediction_model, scheduled_settings)
 from volterra_mpc.optimizer import NodalProblem, Solution
 from volterra_mpc.predictor import PredictionContext
+from volterra_mpc.schedule import KernelSchedule, ScheduleEntry
 from volterra_mpc.settings import MPCSettings
 
 DEG = 180.0 / math.pi
@@ -119,16 +121,35 @@ class VolterraMPC(BaseController):
         terminal cost (its linearisation).
     """
 
-    def __init__(self, settings: MPCSettings, model: PredictionModel, plant: Any) -> None:
+    def __init__(self, settings: MPCSettings, model: PredictionModel, plant: Any, *,
+                 schedule: KernelSchedule | None = None, base_settings: MPCSettings | None = None,
+                 entry: ScheduleEntry | None = None) -> None:
         super().__init__(settings.dt)
-        self.settings = settings
-        self.model = model
         self.plant = plant
+        self.airspeed = float(plant.airspeed)
+        #: The kernel schedule (None: one kernel file or the exact expansion), its entry in force, and the
+        #: settings before that entry's horizon and node spacing were applied.
+        self.schedule, self.entry = schedule, entry
+        self.base_settings = settings if base_settings is None else base_settings
+        self._configure(settings, model)
+        self._reset(np.zeros(4), 0.0)
+
+    def _configure(self, settings: MPCSettings, model: PredictionModel) -> None:
+        """Everything that depends on the settings and the prediction model (at construction and on a
+        change of airspeed that changes the model); the plan, the integral and the counters are kept."""
         if model.horizon_steps != settings.horizon_steps or model.n_nodes != settings.n_nodes:
             raise ConfigError(f"{settings.path}: the prediction model's horizon or nodes do not match the settings")
+        rebuild_problem = getattr(self, "settings", None) is None or settings.n_nodes != self.settings.n_nodes \
+            or settings.node_spacing != self.settings.node_spacing
+        self.settings = settings
+        self.model = model
+        kernels = getattr(model, "kernels", None)
+        #: Airspeed the prediction model describes, m/s (the kernels' own; the plant's for the exact model).
+        self.kernel_airspeed = float(kernels.airspeed) if kernels is not None else self.airspeed
         self.solver_settings = settings.solver_settings()
         self._interpolation = plan_interpolation(settings)  # (N+1, n_nodes): flap at steps 0..N from the nodes
-        self.problem = self._nodal_problem()
+        if rebuild_problem:
+            self.problem = self._nodal_problem()
         dt = settings.dt
         # Square roots of the weights times dt: the cost is the squared norm of the residual they scale.
         self._pitch_scale = math.sqrt(settings.w_pitch * dt)
@@ -140,7 +161,34 @@ class VolterraMPC(BaseController):
         if model.order == 1:
             with np.errstate(over="ignore", invalid="ignore"):  # absurd kernels: reported by config_warnings
                 self._linear = self._linear_prediction()
-        self._reset(np.zeros(4), 0.0)
+
+    def set_airspeed(self, airspeed: float) -> None:
+        """Follow the plant's airspeed (m/s; called when it changes, at most once per step).
+
+        * ``kernels: exact``: the expansion is rebuilt at the new airspeed.
+        * a schedule: the entry is selected again (:meth:`KernelSchedule.select`); the prediction model,
+          and the horizon and node spacing when the entry gives them, are rebuilt only when the entry
+          changes. The OSQP workspace is rebuilt only when the number or spacing of the nodes changes.
+        * one kernel file: kept; the mismatch is in the status detail (``kernel_airspeed_m_s``).
+
+        The plant used for the reference's steady state follows the airspeed in every case; the terminal
+        cost is computed again whenever the model is rebuilt. The current plan stays the warm start (it
+        is resampled at the new nodes), so a switch of entry does not restart the optimisation.
+        """
+        u = float(airspeed)
+        if not math.isfinite(u) or u <= 0.0:
+            raise ValueError(f"airspeed must be finite and > 0 m/s, got {airspeed!r}")
+        if u == self.airspeed:
+            return
+        self.plant = self.plant.at_airspeed(u)
+        self.airspeed = u
+        if self.base_settings.kernels == "exact":
+            self._configure(self.settings, prediction_model(self.settings, self.plant))
+        elif self.schedule is not None:
+            settings, file, entry = scheduled_settings(self.base_settings, u, self.schedule)
+            if entry != self.entry:
+                self.entry = entry
+                self._configure(settings, prediction_model(settings, self.plant, file=file))
 
     # ------------------------------------------------------------------ set-up
     def _nodal_problem(self) -> NodalProblem:
@@ -322,6 +370,8 @@ class VolterraMPC(BaseController):
         detail: dict[str, Any] = {"solved": False}
         if self._plan is None or self._plan_step >= self.settings.control_steps or self._solve_failed:
             status, iterations, detail = self._replan(state, ref_deg, reference)
+        detail["airspeed_m_s"] = self.airspeed
+        detail["kernel_airspeed_m_s"] = self.kernel_airspeed
         if self._plan is None:
             u = self.applied
         else:
@@ -354,6 +404,7 @@ class VolterraMPC(BaseController):
             return ("ok" if sol.status == "ok" else "solved_inaccurate"), sol.iterations, detail
         self.failures += 1
         self._solve_failed = True
+        detail["failed"] = sol.status  # why: the status says only what is applied instead
         return ("fallback_shifted_plan" if self._plan is not None else "fallback_hold"), sol.iterations, detail
 
 
@@ -365,23 +416,26 @@ def settings_from_context(options: Mapping[str, Any], context: ControllerContext
 
 
 def validate(options: Mapping[str, Any], context: ControllerContext) -> MPCSettings:
-    """The settings of a ``volterra_mpc`` controller, and its kernel file checked against them, without
-    building a prediction model or a controller; errors name ``context.path.<key>``.
+    """The settings of a ``volterra_mpc`` controller, and its kernel file (or every file of its schedule) checked
+    against them, without building a prediction model or a controller; errors name ``context.path.<key>``.
 
     Keys (:data:`volterra_mpc.settings.OPTION_KEYS`, defaults and units in :class:`MPCSettings`):
-    ``kernels`` (file, or ``exact`` for the plant's own expansion; required), ``order``, ``horizon``,
-    ``control_horizon``, ``node_spacing``, ``w_pitch``, ``w_flap``, ``w_plunge``, ``first_node``,
+    ``kernels`` (file, schedule directory, or ``exact`` for the plant's own expansion; required), ``order``,
+    ``horizon``, ``control_horizon``, ``node_spacing``, ``w_pitch``, ``w_flap``, ``w_plunge``, ``first_node``,
     ``pad_to``, ``integral``, ``terminal_cost``, ``time_limit``.
     """
     settings = settings_from_context(options, context)
-    if settings.kernels != "exact":
-        load_kernel_set(settings, context.plant.airspeed)
+    check_kernels(settings)
     return settings
 
 
 def build(settings: MPCSettings, context: ControllerContext) -> VolterraMPC:
-    """A :class:`VolterraMPC` for validated ``settings`` on ``context``'s plant."""
-    return VolterraMPC(settings, prediction_model(settings, context.plant), context.plant)
+    """A :class:`VolterraMPC` for validated ``settings`` on ``context``'s plant (at its airspeed)."""
+    plant = context.plant
+    schedule = KernelSchedule.load(settings.kernels, f"{settings.path}.kernels") if settings.scheduled else None
+    in_force, file, entry = scheduled_settings(settings, plant.airspeed, schedule)
+    return VolterraMPC(in_force, prediction_model(in_force, plant, file=file), plant, schedule=schedule,
+                       base_settings=settings, entry=entry)
 
 
 def from_options(options: Mapping[str, Any], context: ControllerContext) -> VolterraMPC:
@@ -390,12 +444,18 @@ def from_options(options: Mapping[str, Any], context: ControllerContext) -> Volt
 
 
 def config_warnings(settings: MPCSettings, context: ControllerContext) -> list[str]:
-    """Why solves with these settings may fail whatever the state (see :mod:`volterra_mpc.conditioning`).
+    """Why solves with these settings may fail whatever the state (see :mod:`volterra_mpc.conditioning`), and
+    a model mismatch (kernels identified at another airspeed than the plant's).
 
     The sensitivity judged is the prediction's at rest, where only the order-1 terms contribute, so
-    only the order-1 model is built.
+    only the order-1 model is built (with a schedule: the entry in force at the plant's airspeed).
     """
+    plant = context.plant
+    in_force, file, _ = scheduled_settings(settings, plant.airspeed)
     with np.errstate(all="ignore"):
-        linear = prediction_model(replace(settings, order=1), context.plant)
-        d_pitch = linear.prepare(np.zeros(4)).evaluate(np.zeros(settings.n_nodes)).d_pitch
-    return prediction_warnings(context.plant, settings.horizon, d_pitch)
+        linear = prediction_model(replace(in_force, order=1), plant, file=file)
+        d_pitch = linear.prepare(np.zeros(4)).evaluate(np.zeros(in_force.n_nodes)).d_pitch
+    out = prediction_warnings(plant, in_force.horizon, d_pitch)
+    kernels = getattr(linear, "kernels", None)
+    mismatch = None if kernels is None else kernel_mismatch_warning(kernels.airspeed, plant.airspeed)
+    return out + ([mismatch] if mismatch else [])

@@ -48,6 +48,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import warnings
 import zipfile
 from dataclasses import dataclass, field, replace
 from itertools import permutations
@@ -75,6 +76,10 @@ _SYM_TOL = 1e-10
 MAX_LOADED_BYTES = 64 * 1024 * 1024
 #: Most arrays in a kernel file.
 MAX_ARRAYS = 16
+
+
+class KernelAirspeedWarning(UserWarning):
+    """A kernel set is used at an airspeed other than the one it was identified at (model mismatch)."""
 
 
 def check_npz_size(path: str, where: str) -> None:
@@ -269,6 +274,10 @@ class KernelSet:
                               f"is {float(airspeed):g} m/s; Volterra kernels depend on the flight condition: "
                               f"identify a set with `aeroelastic identify --airspeed {float(airspeed):g}`")
 
+    def airspeed_mismatch(self, airspeed: float) -> bool:
+        """Whether ``airspeed`` (m/s) differs from the set's own by more than :data:`AIRSPEED_ATOL`."""
+        return abs(self.airspeed - float(airspeed)) > AIRSPEED_ATOL
+
     # ------------------------------------------------------------------ derived sets
     def truncated(self, order: int) -> "KernelSet":
         """The same set keeping only orders 1..``order`` (V0 kept)."""
@@ -400,13 +409,14 @@ class KernelSet:
         dt:
             The running time step, s; a set identified at another dt is refused.
         airspeed:
-            The running airspeed, m/s; a set identified elsewhere is refused.
+            The running airspeed, m/s; a set identified elsewhere is loaded with a
+            :class:`KernelAirspeedWarning` (a model-mismatch study uses it on purpose), not refused.
 
         Raises
         ------
         ConfigError
             Missing or corrupt file, unknown format or version, inconsistent
-            shapes, or a dt/airspeed mismatch (the message names the file).
+            shapes, or a dt mismatch (the message names the file).
         """
         path = os.fspath(path)
         where = f"kernel file {path}"
@@ -431,7 +441,11 @@ class KernelSet:
         if memory is not None and memory != kernels.memory_steps:
             raise ConfigError(f"{where}: metadata memory_steps {memory} disagree with the arrays "
                               f"{kernels.memory_steps}")
-        kernels.check_compatible(dt=dt, airspeed=airspeed, source=where)
+        kernels.check_compatible(dt=dt, source=where)
+        if airspeed is not None and kernels.airspeed_mismatch(airspeed):
+            warnings.warn(KernelAirspeedWarning(
+                f"{where} was identified at airspeed {kernels.airspeed:g} m/s and is used at {float(airspeed):g} "
+                "m/s: its predictions are those of another flight condition (model mismatch)"), stacklevel=2)
         return kernels
 
     def summary(self) -> dict[str, Any]:

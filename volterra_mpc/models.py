@@ -16,9 +16,10 @@ returns a :class:`volterra_mpc.predictor.PredictionContext`, whose
 
 Both take the node interpolation of :func:`volterra_mpc.predictor.nodal_interpolation`
 (with its end row, shape (N + 1, n_nodes)); the prediction is at samples 1..N.
-:func:`prediction_model` builds the one a :class:`volterra_mpc.settings.MPCSettings` names;
-:func:`load_kernel_set` is the check of a kernel file against the settings (dt, airspeed,
-order, memory) that validation runs without building a model.
+:func:`prediction_model` builds the one a :class:`volterra_mpc.settings.MPCSettings` names
+(with a kernel schedule, :func:`scheduled_settings` says which entry and settings are in force);
+:func:`load_kernel_set` is the check of a kernel file against the settings (dt, order, memory)
+that validation runs without building a model (:func:`check_kernels`: every file a schedule names).
 """
 
 from __future__ import annotations
@@ -30,9 +31,10 @@ import numpy as np
 import scipy.linalg
 
 from aeroelastic_control.core.errors import ConfigError
-from volterra_mpc.basis import filter_bank
-from volterra_mpc.kernels import KernelSet
+from volterra_mpc.basis import BasisSpec, filter_bank
+from volterra_mpc.kernels import AIRSPEED_ATOL, KernelSet
 from volterra_mpc.predictor import Prediction, PredictionContext, nodal_interpolation
+from volterra_mpc.schedule import KernelSchedule, ScheduleEntry
 from volterra_mpc.settings import MPCSettings
 
 
@@ -263,16 +265,46 @@ class _KernelContext:
         return Prediction(y[0], y[1], J[0], J[1])
 
 
+def linearised_kernel_set(plant: Any, dt: float, memory_steps: int, basis_size: int | None = None) -> KernelSet:
+    """The order-1 kernel set of ``plant``'s linearisation (V0 and h1 exact, h1 projected on a B-spline basis).
+
+    ``V0[n] = C Ad^n`` and ``h1[k] = C Ad^(k-1) Bd`` (zero-order hold), ``k = 1 .. memory_steps``, fitted in
+    the least-squares sense by ``basis_size`` cubic B-splines (default ``memory_steps``: the fit is then exact
+    to round-off). A reference set for tests, schedules made before identification, and the measurement of
+    schedule interpolation (``docs/kernel_schedule.md``); identified sets come from :mod:`volterra_mpc.identification`.
+    """
+    M = int(memory_steps)
+    spec = BasisSpec("bspline", int(basis_size or M), M)
+    A, B = np.asarray(plant.A, float), np.asarray(plant.B, float).reshape(4, 1)
+    E = scipy.linalg.expm(np.block([[A, B], [np.zeros((1, 5))]]) * dt)
+    Ad, Bd = E[:4, :4], E[:4, 4]
+    C = np.array([[0.0, 1.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]])  # pitch, plunge
+    v0 = np.empty((2, M + 1, 4))
+    power = np.eye(4)
+    for n in range(M + 1):
+        v0[:, n] = C @ power
+        power = Ad @ power
+    markov = np.einsum("onj,j->on", v0[:, :M], Bd)  # (2, M): h1 at lags 1..M
+    basis = spec.matrix()
+    coeff = np.linalg.lstsq(basis, markov.T, rcond=None)[0].T  # (2, size)
+    return KernelSet(airspeed=plant.airspeed, dt=dt, v0=v0, bases=(basis,), basis_specs=(spec,),
+                     coefficients=(coeff,), training_amplitude=math.radians(15.0),
+                     fading_memory=bool(np.max(np.linalg.eigvals(A).real) < 0),
+                     info={"source": "linearised_kernel_set (exact linearisation, not identified)"})
+
+
 # =========================================================================== from settings
-def load_kernel_set(settings: MPCSettings, airspeed: float) -> KernelSet:
-    """The kernel set ``settings.kernels`` names, checked against the running dt, airspeed, order and horizon.
+def load_kernel_set(settings: MPCSettings, file: str | None = None) -> KernelSet:
+    """The kernel set ``file`` (default: ``settings.kernels``), checked against the running dt, order and horizon.
 
     Truncated to ``settings.order`` and padded to ``settings.pad_to``; errors name
-    ``settings.path.<key>``.
+    ``settings.path.<key>``. The set's airspeed is not checked here: a set used at another
+    airspeed is a model mismatch the controller reports (:func:`kernel_mismatch_warning`), not an error.
     """
-    where, path = settings.path, settings.kernels
+    where = settings.path
+    path = settings.kernels if file is None else file
     try:
-        kernels = KernelSet.load(path, dt=settings.dt, airspeed=airspeed)
+        kernels = KernelSet.load(path, dt=settings.dt)
     except ConfigError as exc:
         raise ConfigError(f"{where}.kernels: {exc}") from None
     if kernels.order < settings.order:
@@ -295,19 +327,57 @@ def load_kernel_set(settings: MPCSettings, airspeed: float) -> KernelSet:
     return kernels
 
 
+def kernel_mismatch_warning(kernel_airspeed: float, airspeed: float) -> str | None:
+    """The one-line warning for kernels identified at ``kernel_airspeed`` used at ``airspeed`` (m/s), or None."""
+    if abs(kernel_airspeed - airspeed) <= AIRSPEED_ATOL:
+        return None
+    return (f"kernels identified at {kernel_airspeed:g} m/s are used at {airspeed:g} m/s (model mismatch: the "
+            "prediction is that of another flight condition; status detail kernel_airspeed_m_s)")
+
+
 def plan_interpolation(settings: MPCSettings) -> np.ndarray:
     """Flap at samples 0..N from the plan's nodes, shape (N + 1, n_nodes) (row N: the last node)."""
     return nodal_interpolation(settings.horizon_steps, settings.node_steps, with_end=True)
 
 
-def prediction_model(settings: MPCSettings, plant: Any, interpolation: np.ndarray | None = None) -> PredictionModel:
-    """The prediction model ``settings`` names (``kernels``, ``order``) for ``plant`` (its airspeed, or its
-    own expansion), over the settings' horizon and nodes."""
+def prediction_model(settings: MPCSettings, plant: Any, interpolation: np.ndarray | None = None,
+                     file: str | None = None) -> PredictionModel:
+    """The prediction model ``settings`` names (``kernels``, ``order``) for ``plant`` (its own expansion at
+    its airspeed, or the kernel set ``file``, default ``settings.kernels``), over the settings' horizon and nodes.
+
+    With a schedule, ``file`` is the selected entry's (:func:`scheduled_settings`)."""
     P = plan_interpolation(settings) if interpolation is None else interpolation
     if settings.kernels == "exact":
         return ExactVolterraModel(plant, settings.dt, P, settings.order)
-    kernels = load_kernel_set(settings, plant.airspeed)
+    kernels = load_kernel_set(settings, file)
     try:
         return KernelVolterraModel(kernels, P, settings.order)
     except ConfigError as exc:
         raise ConfigError(f"{settings.path}.kernels: {exc}") from None
+
+
+def scheduled_settings(settings: MPCSettings, airspeed: float, schedule: KernelSchedule | None = None
+                       ) -> tuple[MPCSettings, str | None, ScheduleEntry | None]:
+    """``(settings, file, entry)`` in force at ``airspeed`` (m/s): with a schedule, its selected entry's file and
+    the settings with the entry's horizon and node spacing; otherwise the settings themselves (file None)."""
+    if not settings.scheduled:
+        return settings, None, None
+    if schedule is None:
+        schedule = KernelSchedule.load(settings.kernels, f"{settings.path}.kernels")
+    entry = schedule.select(airspeed)
+    return settings.for_entry(entry), entry.file, entry
+
+
+def check_kernels(settings: MPCSettings) -> None:
+    """Read and check every kernel set ``settings`` may use (one file, or each entry of a schedule)."""
+    if settings.kernels == "exact":
+        return
+    if not settings.scheduled:
+        load_kernel_set(settings)
+        return
+    schedule = KernelSchedule.load(settings.kernels, f"{settings.path}.kernels")
+    for entry in schedule.entries:
+        kernels = load_kernel_set(settings.for_entry(entry), entry.file)
+        if kernels.airspeed_mismatch(entry.airspeed):
+            raise ConfigError(f"{settings.path}.kernels: {schedule.directory}/index.yaml: the entry at "
+                              f"{entry.airspeed:g} m/s names {entry.file}, identified at {kernels.airspeed:g} m/s")

@@ -15,6 +15,7 @@ meaning and the problem is well scaled for OSQP.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, field, fields, replace
 from typing import Any, Mapping
@@ -22,6 +23,7 @@ from typing import Any, Mapping
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.validation import check_keys, choice, integer, number, resolve_file
 from volterra_mpc.optimizer import SolverSettings
+from volterra_mpc.schedule import KernelSchedule, ScheduleEntry, is_schedule, resolve_directory
 
 #: ``first_node`` values: node 0 pinned to the applied flap, or left to the optimiser.
 FIRST_NODE_MODES = ("hold", "free")
@@ -52,7 +54,8 @@ class MPCSettings:
     """
 
     kernels: str = "exact"
-    """Prediction model: a kernel set file (``.npz``, resolved path) or ``exact`` (the plant's own expansion)."""
+    """Prediction model: a kernel set file (``.npz``), a kernel schedule directory (:mod:`volterra_mpc.schedule`;
+    resolved paths) or ``exact`` (the plant's own expansion at the running airspeed)."""
     order: int = 1
     """Volterra model order, 1..3 (V0 + V1, then + V2, + V3)."""
     horizon: float = 4.0
@@ -89,6 +92,37 @@ class MPCSettings:
     def __post_init__(self) -> None:
         self._check_values()
         self._check_steps()
+        if self.scheduled:
+            schedule = KernelSchedule.load(self.kernels, f"{self.path}.kernels")
+            for entry in schedule.entries:
+                self.for_entry(entry)  # every entry's horizon and node spacing valid with the other settings
+
+    @property
+    def scheduled(self) -> bool:
+        """Whether ``kernels`` names a kernel schedule (a directory) rather than one file or ``exact``."""
+        return self.kernels != "exact" and is_schedule(self.kernels)
+
+    def for_entry(self, entry: ScheduleEntry) -> "MPCSettings":
+        """These settings with the horizon and node spacing a schedule entry gives (itself when it gives none).
+
+        A :class:`ConfigError` names ``path.kernels``, the entry and the setting that does not fit.
+        """
+        changes = {name: getattr(entry, name) for name in ("horizon", "node_spacing")
+                   if getattr(entry, name) is not None}
+        if not changes:
+            return self
+        # A copy with the fields changed, checked as __post_init__ checks (not rebuilt: the schedule is not read
+        # again for each entry).
+        variant = copy.copy(self)
+        for name, value in changes.items():
+            variant._set(name, value)
+        try:
+            variant._check_values()
+            variant._check_steps()
+        except ConfigError as exc:
+            raise ConfigError(f"{self.path}.kernels: the schedule entry at {entry.airspeed:g} m/s "
+                              f"({', '.join(f'{k} {v:g} s' for k, v in changes.items())}): {exc}") from None
+        return variant
 
     def _set(self, name: str, value: Any) -> None:
         object.__setattr__(self, name, value)
@@ -147,12 +181,14 @@ class MPCSettings:
         """Settings from a scenario's controller options (keys :data:`OPTION_KEYS`; ``kernels`` required).
 
         ``dt`` (s), ``flap_limit`` (rad; infinite: 90 deg) and ``flap_rate_limit`` (rad/s or None) come
-        from the plant; a relative ``kernels`` file is resolved against ``base_dir``. Errors name
-        ``path.<key>``.
+        from the plant; a relative ``kernels`` file or schedule directory is resolved against ``base_dir``.
+        Errors name ``path.<key>``.
         """
         opts = dict(check_keys(options, path, OPTION_KEYS, required=("kernels",)))
         if opts["kernels"] != "exact":
-            opts["kernels"] = resolve_file(opts["kernels"], f"{path}.kernels", base_dir)
+            directory = resolve_directory(opts["kernels"], base_dir) \
+                if isinstance(opts["kernels"], str) and opts["kernels"] else None
+            opts["kernels"] = directory or resolve_file(opts["kernels"], f"{path}.kernels", base_dir)
         limit = flap_limit if math.isfinite(flap_limit) else math.radians(90.0)
         return cls(**opts, dt=dt, flap_limit=limit, flap_rate_limit=flap_rate_limit, path=path)
 

@@ -1,0 +1,196 @@
+"""Kernel schedules (volterra_mpc.schedule) and the MPC following the airspeed (VolterraMPC.set_airspeed).
+
+The kernel sets here are the exact linearisation's (volterra_mpc.models.linearised_kernel_set, equal to the
+exact order-1 expansion to round-off, checked below), so that which set is in force can be told from the
+predictions themselves, independently of the controller's bookkeeping.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+import yaml
+
+from aeroelastic_control.core.controller import ControllerContext
+from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_control.runner import run_in_process
+from aeroelastic_control.scenario import load_scenario
+from aeroelastic_sim.model import AeroelasticPlant
+from volterra_mpc.controller import build, config_warnings, validate
+from volterra_mpc.models import ExactVolterraModel, KernelVolterraModel, linearised_kernel_set, plan_interpolation
+from volterra_mpc.schedule import FORMAT_NAME, KernelSchedule, ScheduleEntry
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+BEST = os.path.join(ROOT, "config", "scenarios", "u12p5_regulator_best.yaml")
+DT = 0.01
+OPTS = {"order": 1, "horizon": 0.5, "control_horizon": 0.01, "node_spacing": 0.05, "first_node": "free",
+        "w_pitch": 100, "w_flap": 0}
+
+
+def write_schedule(directory, entries, *, memory_steps=100, **doc_overrides):
+    """A schedule directory with linearised kernel sets at the entries' airspeeds; returns its path."""
+    os.makedirs(directory, exist_ok=True)
+    rows = []
+    for e in entries:
+        e = dict(e)
+        name = e.setdefault("file", f"u{e['airspeed']:g}.npz")
+        if not os.path.exists(os.path.join(directory, name)):
+            kernel_u = e.pop("kernel_airspeed", e["airspeed"])
+            linearised_kernel_set(AeroelasticPlant(kernel_u), DT, memory_steps).save(os.path.join(directory, name))
+        e.pop("kernel_airspeed", None)
+        rows.append(e)
+    doc = {"format": FORMAT_NAME, "format_version": 1, "entries": rows, **doc_overrides}
+    with open(os.path.join(directory, "index.yaml"), "w", encoding="utf-8") as fh:
+        yaml.safe_dump(doc, fh)
+    return str(directory)
+
+
+def context(U, path="controllers.mpc"):
+    return ControllerContext(plant=AeroelasticPlant(U), dt=DT, flap_limit=np.radians(15.0), flap_rate_limit=None,
+                             path=path, base_dir=ROOT)
+
+
+@pytest.fixture(scope="module")
+def schedule_dir(tmp_path_factory):
+    return write_schedule(tmp_path_factory.mktemp("schedule"),
+                          [{"airspeed": 12.5, "horizon": 1.0, "node_spacing": 0.1}, {"airspeed": 18.0},
+                           {"airspeed": 25.0, "horizon": 0.4, "node_spacing": 0.02}])
+
+
+# --------------------------------------------------------------------------- the index
+def test_selection_is_the_nearest_entry_and_a_tie_goes_to_the_faster(schedule_dir):
+    s = KernelSchedule.load(schedule_dir)
+    assert s.airspeeds() == (12.5, 18.0, 25.0)
+    picks = {u: s.select(u).airspeed for u in (1.0, 12.5, 15.0, 15.25, 15.26, 21.4, 21.5, 40.0)}
+    # 15.25 is midway between 12.5 and 18: the tie goes to 18; 21.5 midway between 18 and 25.
+    assert picks == {1.0: 12.5, 12.5: 12.5, 15.0: 12.5, 15.25: 18.0, 15.26: 18.0, 21.4: 18.0, 21.5: 25.0,
+                     40.0: 25.0}
+    assert s.select(25.0) == ScheduleEntry(25.0, os.path.join(schedule_dir, "u25.npz"), 0.4, 0.02)
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"format": "other"}, r"index\.yaml: format: expected 'aeroelastic_control\.kernel_schedule'"),
+    ({"format_version": 2}, r"index\.yaml: format_version: expected 1, got 2"),
+    ({"extra": 1}, r"index\.yaml: unknown key\(s\) \['extra'\]"),
+    ({"entries": []}, r"index\.yaml: entries: expected a non-empty list"),
+    ({"entries": [{"airspeed": 18.0}]}, r"entries\[0\]: missing key 'file'"),
+    ({"entries": [{"airspeed": -1, "file": "u18.npz"}]}, r"entries\[0\]\.airspeed: expected a finite number > 0"),
+    ({"entries": [{"airspeed": 18.0, "file": "u18.npz", "horizon": "long"}]}, r"entries\[0\]\.horizon"),
+    ({"entries": [{"airspeed": 18.0, "file": "u18.npz", "bogus": 1}]}, r"entries\[0\]: unknown key\(s\) \['bogus'\]"),
+    ({"entries": [{"airspeed": 18.0, "file": "missing.npz"}]}, r"entries\[0\]\.file: file not found"),
+    ({"entries": [{"airspeed": 18.0, "file": "../u18.npz"}]}, r"entries\[0\]\.file: expected a file name inside"),
+    ({"entries": [{"airspeed": 18.0, "file": "u18.npz"}, {"airspeed": 18.0, "file": "u18.npz"}]},
+     r"entries\[1\]\.airspeed: 18 m/s does not follow 18 m/s"),
+])
+def test_a_bad_index_is_a_config_error_naming_the_key_and_the_file(tmp_path, change, message):
+    d = write_schedule(tmp_path / "s", [{"airspeed": 18.0}])
+    with open(os.path.join(d, "index.yaml"), encoding="utf-8") as fh:
+        doc = yaml.safe_load(fh)
+    doc.update(change)
+    with open(os.path.join(d, "index.yaml"), "w", encoding="utf-8") as fh:
+        yaml.safe_dump(doc, fh)
+    with pytest.raises(ConfigError, match=r"^controllers\.mpc\.kernels: .*" + message):
+        validate({**OPTS, "kernels": d}, context(18.0))
+
+
+def test_settings_check_every_entry_and_every_file(tmp_path):
+    # An entry's horizon that does not fit the other settings names the entry.
+    d = write_schedule(tmp_path / "a", [{"airspeed": 18.0, "horizon": 0.45, "node_spacing": 0.1}])
+    with pytest.raises(ConfigError, match=r"^controllers\.mpc\.kernels: the schedule entry at 18 m/s \(horizon "
+                                          r"0\.45 s, node_spacing 0\.1 s\): controllers\.mpc\.horizon: 0\.45 s is not"):
+        validate({**OPTS, "kernels": d}, context(18.0))
+    # A file whose own airspeed is not the entry's is refused: the index would lie about it.
+    d = write_schedule(tmp_path / "b", [{"airspeed": 18.0, "kernel_airspeed": 20.0}])
+    with pytest.raises(ConfigError, match=r"^controllers\.mpc\.kernels: .*the entry at 18 m/s names .*u18\.npz, "
+                                          r"identified at 20 m/s"):
+        validate({**OPTS, "kernels": d}, context(18.0))
+    # A horizon beyond an entry's kernel memory (0.5 s here) is the thesis's rule, entry by entry.
+    d = write_schedule(tmp_path / "c", [{"airspeed": 18.0}, {"airspeed": 25.0, "horizon": 1.0}],
+                       memory_steps=50)
+    with pytest.raises(ConfigError, match=r"^controllers\.mpc\.horizon: 1\.0 s exceeds the shortest kernel memory"):
+        validate({**OPTS, "kernels": d}, context(18.0))
+    with pytest.raises(ConfigError, match=r"^controllers\.mpc\.kernels: .* is a directory without index\.yaml"):
+        validate({**OPTS, "kernels": str(tmp_path)}, context(18.0))
+
+
+# --------------------------------------------------------------------------- the controller follows the airspeed
+def test_the_linearised_kernels_predict_as_the_exact_expansion():
+    """The premise of the tests below: which set is in force shows in the prediction (to round-off)."""
+    plant = AeroelasticPlant(25.0)
+    P = plan_interpolation(validate({**OPTS, "kernels": "exact"}, context(25.0)))
+    exact = ExactVolterraModel(plant, DT, P, 1)
+    kernel = KernelVolterraModel(linearised_kernel_set(plant, DT, 100), P, 1)
+    x0, z = np.array([1e-3, 0.05, 0.0, 0.1]), np.linspace(-0.1, 0.1, P.shape[1])
+    a, b = exact.prepare(x0).evaluate(z), kernel.prepare(x0).evaluate(z)
+    np.testing.assert_allclose(b.pitch, a.pitch, rtol=0, atol=1e-12 * np.max(np.abs(a.pitch)))
+
+
+def free_pitch(controller):
+    """The in-force model's pitch response to a unit initial pitch with zero flap (rad)."""
+    n = controller.settings.n_nodes
+    return controller.model.prepare(np.array([0.0, 1.0, 0.0, 0.0])).evaluate(np.zeros(n)).pitch
+
+
+def test_set_airspeed_switches_kernels_horizon_and_nodes_only_when_the_entry_changes(schedule_dir):
+    c = build(validate({**OPTS, "kernels": schedule_dir}, context(13.0)), context(13.0))
+    assert (c.entry.airspeed, c.settings.horizon, c.settings.node_spacing) == (12.5, 1.0, 0.1)
+    c.reset(np.array([0.0, np.radians(5.0), 0.0, 0.0]))
+    x = np.array([0.0, np.radians(5.0), 0.0, 0.0])
+    c.update(0.0, x, 0.0)
+    assert c.last_solve.detail["kernel_airspeed_m_s"] == 12.5 and c.last_solve.detail["airspeed_m_s"] == 13.0
+    model, problem = c.model, c.problem
+    c.set_airspeed(14.0)  # still nearest to 12.5: nothing rebuilt
+    assert c.model is model and c.problem is problem and c.airspeed == 14.0
+    c.set_airspeed(19.0)  # 18 m/s: the schedule's set, the controller's own horizon and nodes
+    assert (c.entry.airspeed, c.settings.horizon, c.settings.node_spacing) == (18.0, 0.5, 0.05)
+    want = ExactVolterraModel(AeroelasticPlant(18.0), DT, plan_interpolation(c.settings), 1)
+    got = free_pitch(c)
+    # Round-off of the B-spline projection (see the test above).
+    np.testing.assert_allclose(got, want.prepare(np.array([0.0, 1.0, 0.0, 0.0])).evaluate(
+        np.zeros(c.settings.n_nodes)).pitch, rtol=0, atol=1e-12 * np.max(np.abs(got)))
+    c.update(0.01, x, 0.0)
+    assert c.last_solve.status == "ok" and c.last_solve.detail["kernel_airspeed_m_s"] == 18.0
+    c.set_airspeed(30.0)
+    assert (c.entry.airspeed, c.settings.horizon, c.settings.node_spacing, c.settings.n_nodes) == (25.0, 0.4, 0.02, 21)
+    c.update(0.02, x, 0.0)
+    assert c.last_solve.status == "ok" and c.last_solve.detail["kernel_airspeed_m_s"] == 25.0
+
+
+def test_set_airspeed_with_exact_kernels_rebuilds_the_expansion():
+    c = build(validate({**OPTS, "kernels": "exact"}, context(18.0)), context(18.0))
+    c.set_airspeed(30.0)
+    want = ExactVolterraModel(AeroelasticPlant(30.0), DT, plan_interpolation(c.settings), 1)
+    np.testing.assert_array_equal(free_pitch(c), want.prepare(np.array([0.0, 1.0, 0.0, 0.0])).evaluate(
+        np.zeros(c.settings.n_nodes)).pitch)
+    c.reset(np.zeros(4))
+    c.update(0.0, np.zeros(4), 0.0)
+    assert c.last_solve.detail["kernel_airspeed_m_s"] == 30.0 == c.last_solve.detail["airspeed_m_s"]
+
+
+def test_one_kernel_file_at_another_airspeed_is_a_warning_and_a_status_detail(tmp_path):
+    path = str(tmp_path / "u18.npz")
+    linearised_kernel_set(AeroelasticPlant(18.0), DT, 100).save(path)
+    ctx = context(20.0)
+    settings = validate({**OPTS, "kernels": path}, ctx)  # not refused
+    warnings = config_warnings(settings, ctx)
+    assert warnings == ["kernels identified at 18 m/s are used at 20 m/s (model mismatch: the prediction is that "
+                        "of another flight condition; status detail kernel_airspeed_m_s)"]
+    assert config_warnings(settings, context(18.0)) == []
+    c = build(settings, ctx)
+    c.reset(np.zeros(4))
+    c.set_airspeed(22.0)  # one file: kept
+    c.update(0.0, np.array([0.0, 0.01, 0.0, 0.0]), 0.0)
+    assert c.last_solve.status == "ok"
+    assert (c.last_solve.detail["kernel_airspeed_m_s"], c.last_solve.detail["airspeed_m_s"]) == (18.0, 22.0)
+
+
+def test_a_scenario_runs_on_a_schedule_at_an_airspeed_between_its_entries(schedule_dir):
+    sc = load_scenario(BEST, [f"controllers.mpc.kernels={schedule_dir}", "plant.airspeed=17", "duration=2.0",
+                              "controllers.mpc.horizon=0.5"])
+    assert any("kernels identified at 18 m/s are used at 17 m/s" in w for w in sc.warnings)
+    res = run_in_process(sc)
+    assert res.status == "completed" and res.not_ok_steps() == {"mpc": 0}
+    # Suppressed: from 5 deg, the last 0.5 s within 0.05 deg (the envelope's criterion).
+    assert np.max(np.abs(np.degrees(res.states[-50:, 1]))) < 0.05

@@ -1,0 +1,163 @@
+"""Kernel schedules: Volterra kernel sets at a grid of airspeeds, and which one the MPC uses at an airspeed.
+
+A schedule is a directory holding ``index.yaml`` and the ``.npz`` kernel sets it names
+(:mod:`volterra_mpc.kernels` describes those)::
+
+    format: aeroelastic_control.kernel_schedule
+    format_version: 1
+    entries:                       # sorted by airspeed, m/s
+      - {airspeed: 6.0, file: u6_order1.npz}
+      - {airspeed: 30.0, file: u30_order1.npz, horizon: 0.5, node_spacing: 0.02}   # optional, s
+
+``horizon`` and ``node_spacing`` (s) are optional per entry: when given, the MPC uses them at the airspeeds
+that entry is selected for (the horizon that suits the plant changes with its instability); otherwise the
+controller's own settings apply. Each entry's ``file`` is relative to the directory (no absolute paths, no
+``..``: the directory is self-contained and can be moved).
+
+Selection: the **nearest** entry by airspeed (a tie goes to the faster entry, whose model is the more
+unstable one). Interpolating the coefficients of neighbouring entries (possible when their bases match)
+was measured against it on the exact linearised kernels (``docs/kernel_schedule.md``): between entries
+5 m/s apart above the flutter speed, the interpolated impulse response is no closer to the true one than
+the nearest entry's, because the flutter mode's frequency and growth change with airspeed and a convex
+combination of two responses with different phases is not the response at the middle airspeed. Nearest
+also keeps the prediction model fixed between switches (the MPC rebuilds only when the entry changes).
+
+:meth:`KernelSchedule.load` validates the whole index once (every error a :class:`ConfigError` naming the
+key, the entry and the file); the kernel files themselves are read and checked (dt, order, memory, their
+airspeed against the entry's) by :func:`volterra_mpc.models.check_kernels` when a scenario is validated.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from typing import Any
+
+from aeroelastic_control.core import safe_yaml
+from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_control.core.paths import package_root, read_text_file
+
+FORMAT_NAME = "aeroelastic_control.kernel_schedule"
+#: Version of the ``index.yaml`` layout read here.
+FORMAT_VERSION = 1
+#: Name of the index file inside a schedule directory.
+INDEX_FILE = "index.yaml"
+#: Largest index file read, bytes.
+MAX_INDEX_BYTES = 256 * 1024
+#: Most entries in one schedule.
+MAX_ENTRIES = 200
+_ENTRY_KEYS = ("airspeed", "file", "horizon", "node_spacing")
+
+
+@dataclass(frozen=True)
+class ScheduleEntry:
+    """One kernel set of a schedule."""
+
+    airspeed: float
+    """Airspeed the kernels were identified at, m/s."""
+    file: str
+    """Absolute path of the ``.npz`` kernel set."""
+    horizon: float | None = None
+    """Cost horizon T_H to use with these kernels, s, or None (the controller's own)."""
+    node_spacing: float | None = None
+    """Node spacing dT_D to use with these kernels, s, or None (the controller's own)."""
+
+
+@dataclass(frozen=True)
+class KernelSchedule:
+    """A validated kernel schedule (see the module docstring)."""
+
+    directory: str
+    """The schedule directory (absolute)."""
+    entries: tuple[ScheduleEntry, ...]
+    """Entries sorted by strictly increasing airspeed."""
+
+    @classmethod
+    def load(cls, directory: str, where: str = "kernels") -> "KernelSchedule":
+        """Read and validate ``directory/index.yaml``; errors start with ``where`` and name the index file."""
+        index = os.path.join(directory, INDEX_FILE)
+        prefix = f"{where}: {index}"
+        if not os.path.isfile(index):
+            raise ConfigError(f"{where}: {directory} is a directory without {INDEX_FILE} (not a kernel schedule)")
+        doc = safe_yaml.load(read_text_file(index, prefix, "file", MAX_INDEX_BYTES), prefix)
+        if not isinstance(doc, dict):
+            raise ConfigError(f"{prefix}: expected a mapping with format, format_version and entries")
+        unknown = sorted(set(map(str, doc)) - {"format", "format_version", "entries"})
+        if unknown:
+            raise ConfigError(f"{prefix}: unknown key(s) {unknown}; expected format, format_version, entries")
+        if doc.get("format") != FORMAT_NAME:
+            raise ConfigError(f"{prefix}: format: expected {FORMAT_NAME!r}, got {doc.get('format')!r}")
+        if doc.get("format_version") != FORMAT_VERSION:
+            raise ConfigError(f"{prefix}: format_version: expected {FORMAT_VERSION}, got "
+                              f"{doc.get('format_version')!r}")
+        raw = doc.get("entries")
+        if not isinstance(raw, list) or not raw:
+            raise ConfigError(f"{prefix}: entries: expected a non-empty list, got {raw!r}")
+        if len(raw) > MAX_ENTRIES:
+            raise ConfigError(f"{prefix}: entries: {len(raw)} entries; at most {MAX_ENTRIES}")
+        entries = tuple(_entry(item, f"{prefix}: entries[{i}]", directory) for i, item in enumerate(raw))
+        for i in range(1, len(entries)):
+            if not entries[i].airspeed > entries[i - 1].airspeed:
+                raise ConfigError(f"{prefix}: entries[{i}].airspeed: {entries[i].airspeed:g} m/s does not follow "
+                                  f"{entries[i - 1].airspeed:g} m/s (entries sorted by strictly increasing airspeed)")
+        return cls(os.path.abspath(directory), entries)
+
+    # ------------------------------------------------------------------ selection
+    def select(self, airspeed: float) -> ScheduleEntry:
+        """The entry used at ``airspeed`` (m/s): the nearest one, a tie going to the faster entry."""
+        u = float(airspeed)
+        if not math.isfinite(u):
+            raise ValueError(f"airspeed must be finite, got {airspeed!r}")
+        best = self.entries[0]
+        for entry in self.entries[1:]:
+            if abs(entry.airspeed - u) <= abs(best.airspeed - u):
+                best = entry
+        return best
+
+    def airspeeds(self) -> tuple[float, ...]:
+        """The entries' airspeeds, m/s."""
+        return tuple(e.airspeed for e in self.entries)
+
+
+def _entry(item: Any, where: str, directory: str) -> ScheduleEntry:
+    """One validated entry of the index (``where`` names it in errors)."""
+    if not isinstance(item, dict):
+        raise ConfigError(f"{where}: expected a mapping with airspeed and file, got {item!r}")
+    unknown = sorted(set(map(str, item)) - set(_ENTRY_KEYS))
+    if unknown:
+        raise ConfigError(f"{where}: unknown key(s) {unknown}; expected {', '.join(_ENTRY_KEYS)}")
+    for key in ("airspeed", "file"):
+        if key not in item:
+            raise ConfigError(f"{where}: missing key {key!r}")
+    values: dict[str, float | None] = {}
+    for key in ("airspeed", "horizon", "node_spacing"):
+        v = item.get(key)
+        if v is None and key != "airspeed":
+            values[key] = None
+            continue
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+            raise ConfigError(f"{where}.{key}: expected a finite number > 0, got {v!r}")
+        values[key] = float(v)
+    name = item["file"]
+    if not isinstance(name, str) or not name or os.path.isabs(name) or ".." in name.replace("\\", "/").split("/"):
+        raise ConfigError(f"{where}.file: expected a file name inside the schedule directory, got {name!r}")
+    path = os.path.join(directory, name)
+    if not os.path.isfile(path):
+        raise ConfigError(f"{where}.file: file not found: {path}")
+    return ScheduleEntry(values["airspeed"], os.path.abspath(path), values["horizon"], values["node_spacing"])
+
+
+def is_schedule(value: str) -> bool:
+    """Whether a ``kernels`` option names a schedule (a directory) rather than one kernel file."""
+    return os.path.isdir(value)
+
+
+def resolve_directory(value: str, base_dir: str) -> str | None:
+    """The schedule directory ``value`` names (relative names resolved as files are), or None if none."""
+    candidates = [value] if os.path.isabs(value) else [os.path.join(base_dir, value), value,
+                                                        os.path.join(package_root(), value)]
+    for cand in candidates:
+        if os.path.isdir(cand):
+            return os.path.abspath(cand)
+    return None

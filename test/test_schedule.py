@@ -26,7 +26,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BEST = os.path.join(ROOT, "config", "scenarios", "u12p5_regulator_best.yaml")
 DT = 0.01
 OPTS = {"order": 1, "horizon": 0.5, "control_horizon": 0.01, "node_spacing": 0.05, "first_node": "free",
-        "w_pitch": 100, "w_flap": 0}
+        "w_pitch": 100, "w_flap": 0, "time_limit": 1.0}  # an offline solve budget: a loaded machine changes nothing
 
 
 def write_schedule(directory, entries, *, memory_steps=100, **doc_overrides):
@@ -60,14 +60,18 @@ def schedule_dir(tmp_path_factory):
 
 
 # --------------------------------------------------------------------------- the index
-def test_selection_is_the_nearest_entry_and_a_tie_goes_to_the_faster(schedule_dir):
+def test_selection_brackets_and_the_nearest_entry_a_tie_going_to_the_faster(schedule_dir):
     s = KernelSchedule.load(schedule_dir)
     assert s.airspeeds() == (12.5, 18.0, 25.0)
-    picks = {u: s.select(u).airspeed for u in (1.0, 12.5, 15.0, 15.25, 15.26, 21.4, 21.5, 40.0)}
+    picks = {u: s.nearest(u).airspeed for u in (1.0, 12.5, 15.0, 15.25, 15.26, 21.4, 21.5, 40.0)}
     # 15.25 is midway between 12.5 and 18: the tie goes to 18; 21.5 midway between 18 and 25.
     assert picks == {1.0: 12.5, 12.5: 12.5, 15.0: 12.5, 15.25: 18.0, 15.26: 18.0, 21.4: 18.0, 21.5: 25.0,
                      40.0: 25.0}
-    assert s.select(25.0) == ScheduleEntry(25.0, os.path.join(schedule_dir, "u25.npz"), 0.4, 0.02)
+    assert s.nearest(25.0) == ScheduleEntry(25.0, os.path.join(schedule_dir, "u25.npz"), 0.4, 0.02)
+    brackets = {u: (sel.lower.airspeed, sel.upper.airspeed, sel.weight, sel.nearest.airspeed)
+                for u, sel in ((u, s.select(u)) for u in (1.0, 12.5, 14.0, 18.0, 21.5, 40.0))}
+    assert brackets == {1.0: (12.5, 12.5, 0.0, 12.5), 12.5: (12.5, 12.5, 0.0, 12.5), 14.0: (12.5, 18.0, 1.5 / 5.5, 12.5),
+                        18.0: (18.0, 18.0, 0.0, 18.0), 21.5: (18.0, 25.0, 0.5, 25.0), 40.0: (25.0, 25.0, 0.0, 25.0)}
 
 
 @pytest.mark.parametrize("change, message", [
@@ -133,29 +137,60 @@ def free_pitch(controller):
     return controller.model.prepare(np.array([0.0, 1.0, 0.0, 0.0])).evaluate(np.zeros(n)).pitch
 
 
-def test_set_airspeed_switches_kernels_horizon_and_nodes_only_when_the_entry_changes(schedule_dir):
+def exact_free_pitch(U, settings):
+    model = ExactVolterraModel(AeroelasticPlant(U), DT, plan_interpolation(settings), 1)
+    return model.prepare(np.array([0.0, 1.0, 0.0, 0.0])).evaluate(np.zeros(settings.n_nodes)).pitch
+
+
+def test_set_airspeed_interpolates_and_takes_the_nearest_entrys_horizon_and_nodes(schedule_dir):
     c = build(validate({**OPTS, "kernels": schedule_dir}, context(13.0)), context(13.0))
     assert (c.entry.airspeed, c.settings.horizon, c.settings.node_spacing) == (12.5, 1.0, 0.1)
-    c.reset(np.array([0.0, np.radians(5.0), 0.0, 0.0]))
     x = np.array([0.0, np.radians(5.0), 0.0, 0.0])
+    c.reset(x)
     c.update(0.0, x, 0.0)
-    assert c.last_solve.detail["kernel_airspeed_m_s"] == 12.5 and c.last_solve.detail["airspeed_m_s"] == 13.0
+    assert c.last_solve.detail["kernel_airspeed_m_s"] == pytest.approx(13.0, abs=1e-12)
+    assert c.last_solve.detail["airspeed_m_s"] == 13.0
     model, problem = c.model, c.problem
-    c.set_airspeed(14.0)  # still nearest to 12.5: nothing rebuilt
-    assert c.model is model and c.problem is problem and c.airspeed == 14.0
-    c.set_airspeed(19.0)  # 18 m/s: the schedule's set, the controller's own horizon and nodes
+    c.set_airspeed(13.04)  # within REBUILD_AIRSPEED_M_S of the model: nothing rebuilt
+    assert c.model is model and c.problem is problem and c.airspeed == 13.04
+    c.set_airspeed(13.5)  # same entries, same nodes: a new model, the same OSQP workspace
+    assert c.model is not model and c.problem is problem and c.kernel_airspeed == pytest.approx(13.5, abs=1e-12)
+    c.set_airspeed(19.0)  # between 18 and 25, nearest 18: the controller's own horizon and nodes
     assert (c.entry.airspeed, c.settings.horizon, c.settings.node_spacing) == (18.0, 0.5, 0.05)
-    want = ExactVolterraModel(AeroelasticPlant(18.0), DT, plan_interpolation(c.settings), 1)
-    got = free_pitch(c)
-    # Round-off of the B-spline projection (see the test above).
-    np.testing.assert_allclose(got, want.prepare(np.array([0.0, 1.0, 0.0, 0.0])).evaluate(
-        np.zeros(c.settings.n_nodes)).pitch, rtol=0, atol=1e-12 * np.max(np.abs(got)))
+    assert c.problem is not problem  # 11 nodes instead of 11 at another spacing: rebuilt
+    # The prediction is linear in the kernels: the interpolated set predicts the same interpolation of the two
+    # exact expansions (round-off of the B-spline projection, see above).
+    want = (6.0 * exact_free_pitch(18.0, c.settings) + exact_free_pitch(25.0, c.settings)) / 7.0
+    np.testing.assert_allclose(free_pitch(c), want, rtol=0, atol=1e-12 * np.max(np.abs(want)))
+    # ... which is not the exact expansion at 19 m/s (the interpolation is an approximation).
+    assert np.max(np.abs(free_pitch(c) - exact_free_pitch(19.0, c.settings))) > 1e-3 * np.max(np.abs(want))
     c.update(0.01, x, 0.0)
-    assert c.last_solve.status == "ok" and c.last_solve.detail["kernel_airspeed_m_s"] == 18.0
-    c.set_airspeed(30.0)
+    assert c.last_solve.status == "ok" and c.last_solve.detail["kernel_airspeed_m_s"] == pytest.approx(19.0)
+    c.set_airspeed(30.0)  # beyond the grid: the last entry, its horizon and nodes, no extrapolation
     assert (c.entry.airspeed, c.settings.horizon, c.settings.node_spacing, c.settings.n_nodes) == (25.0, 0.4, 0.02, 21)
+    np.testing.assert_allclose(free_pitch(c), exact_free_pitch(25.0, c.settings), rtol=0,
+                               atol=1e-12 * np.max(np.abs(free_pitch(c))))
+    model = c.model
+    c.set_airspeed(35.0)
+    assert c.model is model
     c.update(0.02, x, 0.0)
     assert c.last_solve.status == "ok" and c.last_solve.detail["kernel_airspeed_m_s"] == 25.0
+    assert c.last_solve.detail["airspeed_m_s"] == 35.0
+
+
+def test_entries_with_different_bases_are_not_interpolated(tmp_path):
+    d = tmp_path / "s"
+    os.makedirs(d)
+    linearised_kernel_set(AeroelasticPlant(18.0), DT, 100).save(str(d / "u18.npz"))
+    linearised_kernel_set(AeroelasticPlant(25.0), DT, 100, basis_size=60).save(str(d / "u25.npz"))
+    write_schedule(d, [{"airspeed": 18.0}, {"airspeed": 25.0}])
+    c = build(validate({**OPTS, "kernels": str(d)}, context(20.0)), context(20.0))
+    assert c.kernel_airspeed == 18.0 and c.selection.weight == 0.0
+    np.testing.assert_allclose(free_pitch(c), exact_free_pitch(18.0, c.settings), rtol=0,
+                               atol=1e-9 * np.max(np.abs(free_pitch(c))))
+    model = c.model
+    c.set_airspeed(20.5)  # still nearest to 18, nothing to interpolate: nothing rebuilt
+    assert c.model is model
 
 
 def test_set_airspeed_with_exact_kernels_rebuilds_the_expansion():
@@ -188,8 +223,13 @@ def test_one_kernel_file_at_another_airspeed_is_a_warning_and_a_status_detail(tm
 
 def test_a_scenario_runs_on_a_schedule_at_an_airspeed_between_its_entries(schedule_dir):
     sc = load_scenario(BEST, [f"controllers.mpc.kernels={schedule_dir}", "plant.airspeed=17", "duration=2.0",
-                              "controllers.mpc.horizon=0.5"])
-    assert any("kernels identified at 18 m/s are used at 17 m/s" in w for w in sc.warnings)
+                              "controllers.mpc.horizon=0.5", "controllers.mpc.time_limit=1.0"])
+    assert sc.warnings == ()  # interpolated to 17 m/s: no mismatch
+    beyond = load_scenario(BEST, [f"controllers.mpc.kernels={schedule_dir}", "plant.airspeed=27", "duration=0.1",
+                                  "controllers.mpc.horizon=0.5", "controllers.mpc.time_limit=1.0"])
+    assert beyond.warnings == ("controllers.mpc: kernels identified at 25 m/s are used at 27 m/s (model mismatch: "
+                               "the prediction is that of another flight condition; status detail "
+                               "kernel_airspeed_m_s)",)
     res = run_in_process(sc)
     assert res.status == "completed" and res.not_ok_steps() == {"mpc": 0}
     # Suppressed: from 5 deg, the last 0.5 s within 0.05 deg (the envelope's criterion).

@@ -64,12 +64,13 @@ import scipy.linalg
 from aeroelastic_control.core.actuator import limit_flap
 from aeroelastic_control.core.controller import BaseController, ControllerContext
 from aeroelastic_control.core.errors import ConfigError
+from volterra_mpc.adaptation import KernelAdapter
 from volterra_mpc.conditioning import prediction_warnings
-from volterra_mpc.models import (PredictionModel, check_kernels, kernel_mismatch_warning, plan_interpolation,
-                                  prediction_model, scheduled_settings)
+from volterra_mpc.models import (KernelVolterraModel, PredictionModel, check_kernels, kernel_mismatch_warning,
+                                  plan_interpolation, prediction_model, scheduled_kernels)
 from volterra_mpc.optimizer import NodalProblem, Solution
 from volterra_mpc.predictor import PredictionContext
-from volterra_mpc.schedule import KernelSchedule, ScheduleEntry
+from volterra_mpc.schedule import REBUILD_AIRSPEED_M_S, KernelSchedule, ScheduleEntry, Selection
 from volterra_mpc.settings import MPCSettings
 
 DEG = 180.0 / math.pi
@@ -123,13 +124,16 @@ class VolterraMPC(BaseController):
 
     def __init__(self, settings: MPCSettings, model: PredictionModel, plant: Any, *,
                  schedule: KernelSchedule | None = None, base_settings: MPCSettings | None = None,
-                 entry: ScheduleEntry | None = None) -> None:
+                 selection: Selection | None = None) -> None:
         super().__init__(settings.dt)
         self.plant = plant
         self.airspeed = float(plant.airspeed)
-        #: The kernel schedule (None: one kernel file or the exact expansion), its entry in force, and the
-        #: settings before that entry's horizon and node spacing were applied.
-        self.schedule, self.entry = schedule, entry
+        #: The kernel schedule (None: one kernel file or the exact expansion), what it selected for the model
+        #: in force (:meth:`KernelSchedule.select` at the airspeed it was built for, before any fallback to the
+        #: nearest entry), and the settings before the nearest entry's horizon and node spacing were applied.
+        self.schedule = schedule
+        self._selected = None if schedule is None else schedule.select(self.airspeed)
+        self.selection = selection
         self.base_settings = settings if base_settings is None else base_settings
         self._configure(settings, model)
         self._reset(np.zeros(4), 0.0)
@@ -146,6 +150,9 @@ class VolterraMPC(BaseController):
         kernels = getattr(model, "kernels", None)
         #: Airspeed the prediction model describes, m/s (the kernels' own; the plant's for the exact model).
         self.kernel_airspeed = float(kernels.airspeed) if kernels is not None else self.airspeed
+        #: Online adaptation of the kernels (``adapt``; None: off), restarted from these kernels.
+        self.adapter = None if settings.adapt is None or kernels is None else \
+            KernelAdapter(kernels, settings.adapt, settings.horizon_steps)
         self.solver_settings = settings.solver_settings()
         self._interpolation = plan_interpolation(settings)  # (N+1, n_nodes): flap at steps 0..N from the nodes
         if rebuild_problem:
@@ -166,9 +173,11 @@ class VolterraMPC(BaseController):
         """Follow the plant's airspeed (m/s; called when it changes, at most once per step).
 
         * ``kernels: exact``: the expansion is rebuilt at the new airspeed.
-        * a schedule: the entry is selected again (:meth:`KernelSchedule.select`); the prediction model,
-          and the horizon and node spacing when the entry gives them, are rebuilt only when the entry
-          changes. The OSQP workspace is rebuilt only when the number or spacing of the nodes changes.
+        * a schedule: selected again (:meth:`KernelSchedule.select`: kernels interpolated between the
+          bracketing entries, horizon and node spacing of the nearest); the prediction model is rebuilt only
+          when the entries change or an interpolated model's airspeed is more than
+          :data:`volterra_mpc.schedule.REBUILD_AIRSPEED_M_S` away. The OSQP workspace is rebuilt only when
+          the number or spacing of the nodes changes.
         * one kernel file: kept; the mismatch is in the status detail (``kernel_airspeed_m_s``).
 
         The plant used for the reference's steady state follows the airspeed in every case; the terminal
@@ -185,10 +194,25 @@ class VolterraMPC(BaseController):
         if self.base_settings.kernels == "exact":
             self._configure(self.settings, prediction_model(self.settings, self.plant))
         elif self.schedule is not None:
-            settings, file, entry = scheduled_settings(self.base_settings, u, self.schedule)
-            if entry != self.entry:
-                self.entry = entry
-                self._configure(settings, prediction_model(settings, self.plant, file=file))
+            selected = self.schedule.select(u)
+            if self._needs_rebuild(selected):
+                settings, kernels, self.selection = scheduled_kernels(self.base_settings, u, self.schedule)
+                self._selected = selected
+                self._configure(settings, prediction_model(settings, self.plant, kernels=kernels))
+
+    @property
+    def entry(self) -> ScheduleEntry | None:
+        """The schedule entry nearest to the airspeed the model was built for (its horizon and node spacing)."""
+        return None if self.selection is None else self.selection.nearest
+
+    def _needs_rebuild(self, selected: Selection) -> bool:
+        """Whether the schedule's selection at a new airspeed asks for another model than the one in force."""
+        old = self._selected
+        assert old is not None and self.selection is not None
+        if (selected.nearest, selected.lower, selected.upper) != (old.nearest, old.lower, old.upper):
+            return True
+        interpolated = self.selection.lower is not self.selection.upper
+        return interpolated and abs(selected.airspeed - old.airspeed) > REBUILD_AIRSPEED_M_S
 
     # ------------------------------------------------------------------ set-up
     def _nodal_problem(self) -> NodalProblem:
@@ -278,6 +302,25 @@ class VolterraMPC(BaseController):
         self.last_solution: Solution | None = None
         self.solves = 0
         self.failures = 0
+        if self.adapter is not None:  # a new run starts from the nominal kernels
+            adapted = self.adapter.updates > 0
+            self.adapter.reset()
+            if adapted:
+                self._use_kernels(self.adapter.kernels)
+
+    def _adapt(self, state: np.ndarray) -> None:
+        """Give the adapter the measured state; when it accepts an update, predict with the adapted kernels."""
+        if self.adapter is not None:
+            kernels = self.adapter.measure(state)
+            if kernels is not None:
+                self._use_kernels(kernels)
+
+    def _use_kernels(self, kernels: Any) -> None:
+        """The prediction model (and the order-1 tables) for another kernel set on the same horizon and nodes."""
+        self.model = KernelVolterraModel(kernels, self._interpolation, self.settings.order)
+        if self.model.order == 1:
+            with np.errstate(over="ignore", invalid="ignore"):
+                self._linear = self._linear_prediction()
 
     def _terminal_reference(self, ref_rad: float) -> np.ndarray:
         """Steady state (mm, deg, mm/s, deg/s) of the pitch reference, for the terminal cost."""
@@ -341,6 +384,8 @@ class VolterraMPC(BaseController):
         if standby and self.settings.integral:
             self._integral = self._conditioned_shift(flap, last)
         super().observe_applied(flap)
+        if self.adapter is not None:
+            self.adapter.applied(flap)
         if standby:
             self._plan_step = self.settings.control_steps  # re-plan at the next update
 
@@ -365,6 +410,7 @@ class VolterraMPC(BaseController):
 
     def _compute(self, t: float, state: np.ndarray, reference: float) -> tuple[float, str, int, dict]:
         ref_deg = reference * DEG
+        self._adapt(state)
         self._integrate_error(ref_deg, state)
         status, iterations = "ok", 0
         detail: dict[str, Any] = {"solved": False}
@@ -372,6 +418,8 @@ class VolterraMPC(BaseController):
             status, iterations, detail = self._replan(state, ref_deg, reference)
         detail["airspeed_m_s"] = self.airspeed
         detail["kernel_airspeed_m_s"] = self.kernel_airspeed
+        if self.adapter is not None:
+            detail.update(self.adapter.diagnostics())
         if self._plan is None:
             u = self.applied
         else:
@@ -433,9 +481,9 @@ def build(settings: MPCSettings, context: ControllerContext) -> VolterraMPC:
     """A :class:`VolterraMPC` for validated ``settings`` on ``context``'s plant (at its airspeed)."""
     plant = context.plant
     schedule = KernelSchedule.load(settings.kernels, f"{settings.path}.kernels") if settings.scheduled else None
-    in_force, file, entry = scheduled_settings(settings, plant.airspeed, schedule)
-    return VolterraMPC(in_force, prediction_model(in_force, plant, file=file), plant, schedule=schedule,
-                       base_settings=settings, entry=entry)
+    in_force, kernels, selection = scheduled_kernels(settings, plant.airspeed, schedule)
+    return VolterraMPC(in_force, prediction_model(in_force, plant, kernels=kernels), plant, schedule=schedule,
+                       base_settings=settings, selection=selection)
 
 
 def from_options(options: Mapping[str, Any], context: ControllerContext) -> VolterraMPC:
@@ -451,9 +499,9 @@ def config_warnings(settings: MPCSettings, context: ControllerContext) -> list[s
     only the order-1 model is built (with a schedule: the entry in force at the plant's airspeed).
     """
     plant = context.plant
-    in_force, file, _ = scheduled_settings(settings, plant.airspeed)
+    in_force, kernels, _ = scheduled_kernels(replace(settings, order=1), plant.airspeed)
     with np.errstate(all="ignore"):
-        linear = prediction_model(replace(in_force, order=1), plant, file=file)
+        linear = prediction_model(in_force, plant, kernels=kernels)
         d_pitch = linear.prepare(np.zeros(4)).evaluate(np.zeros(in_force.n_nodes)).d_pitch
     out = prediction_warnings(plant, in_force.horizon, d_pitch)
     kernels = getattr(linear, "kernels", None)

@@ -17,7 +17,7 @@ returns a :class:`volterra_mpc.predictor.PredictionContext`, whose
 Both take the node interpolation of :func:`volterra_mpc.predictor.nodal_interpolation`
 (with its end row, shape (N + 1, n_nodes)); the prediction is at samples 1..N.
 :func:`prediction_model` builds the one a :class:`volterra_mpc.settings.MPCSettings` names
-(with a kernel schedule, :func:`scheduled_settings` says which entry and settings are in force);
+(with a kernel schedule, :func:`scheduled_kernels` gives the settings and the kernel set in force);
 :func:`load_kernel_set` is the check of a kernel file against the settings (dt, order, memory)
 that validation runs without building a model (:func:`check_kernels`: every file a schedule names).
 """
@@ -25,6 +25,7 @@ that validation runs without building a model (:func:`check_kernels`: every file
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Any, Protocol
 
 import numpy as np
@@ -34,7 +35,7 @@ from aeroelastic_control.core.errors import ConfigError
 from volterra_mpc.basis import BasisSpec, filter_bank
 from volterra_mpc.kernels import AIRSPEED_ATOL, KernelSet
 from volterra_mpc.predictor import Prediction, PredictionContext, nodal_interpolation
-from volterra_mpc.schedule import KernelSchedule, ScheduleEntry
+from volterra_mpc.schedule import KernelSchedule, ScheduleEntry, Selection, interpolable, interpolate_kernel_sets
 from volterra_mpc.settings import MPCSettings
 
 
@@ -294,8 +295,9 @@ def linearised_kernel_set(plant: Any, dt: float, memory_steps: int, basis_size: 
 
 
 # =========================================================================== from settings
-def load_kernel_set(settings: MPCSettings, file: str | None = None) -> KernelSet:
-    """The kernel set ``file`` (default: ``settings.kernels``), checked against the running dt, order and horizon.
+def load_kernel_set(settings: MPCSettings, file: str | None = None, loaded: KernelSet | None = None) -> KernelSet:
+    """The kernel set ``file`` (default: ``settings.kernels``; or ``loaded``, read already), checked against the
+    running dt, order and horizon.
 
     Truncated to ``settings.order`` and padded to ``settings.pad_to``; errors name
     ``settings.path.<key>``. The set's airspeed is not checked here: a set used at another
@@ -304,7 +306,7 @@ def load_kernel_set(settings: MPCSettings, file: str | None = None) -> KernelSet
     where = settings.path
     path = settings.kernels if file is None else file
     try:
-        kernels = KernelSet.load(path, dt=settings.dt)
+        kernels = KernelSet.load(path, dt=settings.dt) if loaded is None else loaded
     except ConfigError as exc:
         raise ConfigError(f"{where}.kernels: {exc}") from None
     if kernels.order < settings.order:
@@ -341,31 +343,55 @@ def plan_interpolation(settings: MPCSettings) -> np.ndarray:
 
 
 def prediction_model(settings: MPCSettings, plant: Any, interpolation: np.ndarray | None = None,
-                     file: str | None = None) -> PredictionModel:
+                     kernels: KernelSet | None = None) -> PredictionModel:
     """The prediction model ``settings`` names (``kernels``, ``order``) for ``plant`` (its own expansion at
-    its airspeed, or the kernel set ``file``, default ``settings.kernels``), over the settings' horizon and nodes.
+    its airspeed, or the kernel file ``settings.kernels``), over the settings' horizon and nodes.
 
-    With a schedule, ``file`` is the selected entry's (:func:`scheduled_settings`)."""
+    With a schedule, ``kernels`` is the set in force (:func:`scheduled_kernels`)."""
     P = plan_interpolation(settings) if interpolation is None else interpolation
     if settings.kernels == "exact":
         return ExactVolterraModel(plant, settings.dt, P, settings.order)
-    kernels = load_kernel_set(settings, file)
+    if kernels is None:
+        kernels = load_kernel_set(settings)
     try:
         return KernelVolterraModel(kernels, P, settings.order)
     except ConfigError as exc:
         raise ConfigError(f"{settings.path}.kernels: {exc}") from None
 
 
-def scheduled_settings(settings: MPCSettings, airspeed: float, schedule: KernelSchedule | None = None
-                       ) -> tuple[MPCSettings, str | None, ScheduleEntry | None]:
-    """``(settings, file, entry)`` in force at ``airspeed`` (m/s): with a schedule, its selected entry's file and
-    the settings with the entry's horizon and node spacing; otherwise the settings themselves (file None)."""
+def scheduled_kernels(settings: MPCSettings, airspeed: float, schedule: KernelSchedule | None = None
+                      ) -> tuple[MPCSettings, KernelSet | None, Selection | None]:
+    """``(settings, kernels, selection)`` in force at ``airspeed`` (m/s).
+
+    With a schedule: the settings with the nearest entry's horizon and node spacing, and the kernel set
+    interpolated between the bracketing entries (:func:`volterra_mpc.schedule.interpolate_kernel_sets`; the
+    nearest entry's set when their bases differ or the farther set does not fit the horizon). Otherwise the
+    settings themselves and no set (:func:`prediction_model` reads the one file).
+    """
     if not settings.scheduled:
         return settings, None, None
     if schedule is None:
         schedule = KernelSchedule.load(settings.kernels, f"{settings.path}.kernels")
-    entry = schedule.select(airspeed)
-    return settings.for_entry(entry), entry.file, entry
+    selection = schedule.select(airspeed)
+    in_force = settings.for_entry(selection.nearest)
+
+    def checked(entry: ScheduleEntry) -> KernelSet:
+        try:
+            raw = schedule.kernel_set(entry, settings.dt)
+        except ConfigError as exc:
+            raise ConfigError(f"{settings.path}.kernels: {exc}") from None
+        return load_kernel_set(in_force, entry.file, loaded=raw)
+
+    nearest = checked(selection.nearest)
+    if selection.lower is selection.upper:
+        return in_force, nearest, selection
+    try:
+        lower, upper = checked(selection.lower), checked(selection.upper)
+    except ConfigError:  # the farther set does not fit the nearest entry's horizon: no interpolation
+        return in_force, nearest, replace(selection, lower=selection.nearest, upper=selection.nearest, weight=0.0)
+    if not interpolable(lower, upper):
+        return in_force, nearest, replace(selection, lower=selection.nearest, upper=selection.nearest, weight=0.0)
+    return in_force, interpolate_kernel_sets(lower, upper, selection.weight), selection
 
 
 def check_kernels(settings: MPCSettings) -> None:

@@ -14,13 +14,17 @@ that entry is selected for (the horizon that suits the plant changes with its in
 controller's own settings apply. Each entry's ``file`` is relative to the directory (no absolute paths, no
 ``..``: the directory is self-contained and can be moved).
 
-Selection: the **nearest** entry by airspeed (a tie goes to the faster entry, whose model is the more
-unstable one). Interpolating the coefficients of neighbouring entries (possible when their bases match)
-was measured against it on the exact linearised kernels (``docs/kernel_schedule.md``): between entries
-5 m/s apart above the flutter speed, the interpolated impulse response is no closer to the true one than
-the nearest entry's, because the flutter mode's frequency and growth change with airspeed and a convex
-combination of two responses with different phases is not the response at the middle airspeed. Nearest
-also keeps the prediction model fixed between switches (the MPC rebuilds only when the entry changes).
+Selection (:meth:`KernelSchedule.select`): between two entries whose kernel sets share their bases (same
+basis descriptions and matrices, order, dt and V0 length), the kernel coefficients and V0 are **interpolated
+linearly** in airspeed (:func:`interpolate_kernel_sets`); otherwise, and outside the grid (no extrapolation),
+the **nearest** entry is used (a tie goes to the faster entry, whose model is the more unstable one). The
+horizon and node spacing are always the nearest entry's. Measured on the exact linearised kernels
+(``docs/kernel_schedule.md``): midway between entries 5-7 m/s apart, the interpolated pitch impulse response
+over 0.5 s is 4-5 times closer to the true one than the nearest entry's (relative error 0.12-0.27 against
+0.64-1.08), and the MPC on interpolated kernels matches the MPC on the true ones (RMSE 0.584 / 0.655 / 0.862
+against 0.584 / 0.656 / 0.832 at 21.5 / 27.5 / 35 m/s; nearest: 0.599 / 0.670 / 1.230). The controller rebuilds
+its model when the bracketing entries change or the airspeed has moved by more than
+:data:`REBUILD_AIRSPEED_M_S` since the last build, not at every step of a ramp.
 
 :meth:`KernelSchedule.load` validates the whole index once (every error a :class:`ConfigError` naming the
 key, the entry and the file); the kernel files themselves are read and checked (dt, order, memory, their
@@ -31,12 +35,15 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from typing import Any
+
+import numpy as np
 
 from aeroelastic_control.core import safe_yaml
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.paths import package_root, read_text_file
+from volterra_mpc.kernels import KernelSet
 
 FORMAT_NAME = "aeroelastic_control.kernel_schedule"
 #: Version of the ``index.yaml`` layout read here.
@@ -48,6 +55,9 @@ MAX_INDEX_BYTES = 256 * 1024
 #: Most entries in one schedule.
 MAX_ENTRIES = 200
 _ENTRY_KEYS = ("airspeed", "file", "horizon", "node_spacing")
+#: Change of airspeed, m/s, after which an interpolated model is rebuilt (between two entries 5 m/s apart the
+#: interpolated kernels then differ from the exact interpolation by at most 1 % of the difference of the entries).
+REBUILD_AIRSPEED_M_S = 0.05
 
 
 @dataclass(frozen=True)
@@ -72,6 +82,7 @@ class KernelSchedule:
     """The schedule directory (absolute)."""
     entries: tuple[ScheduleEntry, ...]
     """Entries sorted by strictly increasing airspeed."""
+    _loaded: dict = field(default_factory=dict, compare=False, repr=False)
 
     @classmethod
     def load(cls, directory: str, where: str = "kernels") -> "KernelSchedule":
@@ -104,8 +115,8 @@ class KernelSchedule:
         return cls(os.path.abspath(directory), entries)
 
     # ------------------------------------------------------------------ selection
-    def select(self, airspeed: float) -> ScheduleEntry:
-        """The entry used at ``airspeed`` (m/s): the nearest one, a tie going to the faster entry."""
+    def nearest(self, airspeed: float) -> ScheduleEntry:
+        """The entry nearest to ``airspeed`` (m/s), a tie going to the faster entry."""
         u = float(airspeed)
         if not math.isfinite(u):
             raise ValueError(f"airspeed must be finite, got {airspeed!r}")
@@ -115,9 +126,72 @@ class KernelSchedule:
                 best = entry
         return best
 
+    def select(self, airspeed: float) -> "Selection":
+        """What is used at ``airspeed`` (m/s): the bracketing entries and the weight of the upper one, and the
+        nearest entry (its horizon and node spacing). Outside the grid both bracketing entries are the end one."""
+        nearest = self.nearest(airspeed)
+        u = float(airspeed)
+        lower = [e for e in self.entries if e.airspeed <= u]
+        upper = [e for e in self.entries if e.airspeed >= u]
+        if not lower or not upper:
+            return Selection(nearest, nearest, nearest, 0.0)
+        lo, hi = lower[-1], upper[0]
+        if lo is hi:
+            return Selection(nearest, lo, lo, 0.0)
+        return Selection(nearest, lo, hi, (u - lo.airspeed) / (hi.airspeed - lo.airspeed))
+
+    def kernel_set(self, entry: ScheduleEntry, dt: float) -> KernelSet:
+        """The kernel set of ``entry`` as stored (checked against ``dt``, s), read once per schedule."""
+        key = (entry.file, float(dt))
+        if key not in self._loaded:
+            self._loaded[key] = KernelSet.load(entry.file, dt=dt)
+        return self._loaded[key]
+
     def airspeeds(self) -> tuple[float, ...]:
         """The entries' airspeeds, m/s."""
         return tuple(e.airspeed for e in self.entries)
+
+
+@dataclass(frozen=True)
+class Selection:
+    """The entries a schedule uses at one airspeed."""
+
+    nearest: ScheduleEntry
+    """The nearest entry: its horizon and node spacing, and its kernels when the bases do not match."""
+    lower: ScheduleEntry
+    """Entry at or below the airspeed (the end entry outside the grid)."""
+    upper: ScheduleEntry
+    """Entry at or above the airspeed (the end entry outside the grid)."""
+    weight: float
+    """Weight of ``upper`` in the interpolation, 0..1."""
+
+    @property
+    def airspeed(self) -> float:
+        """Airspeed the interpolated kernels describe, m/s."""
+        return (1.0 - self.weight) * self.lower.airspeed + self.weight * self.upper.airspeed
+
+
+def interpolable(a: KernelSet, b: KernelSet) -> bool:
+    """Whether two kernel sets share their bases (descriptions and matrices), order, dt and V0 length."""
+    return (a.order == b.order and a.basis_specs == b.basis_specs and a.v0.shape == b.v0.shape
+            and math.isclose(a.dt, b.dt, rel_tol=1e-9, abs_tol=0.0)
+            and all(np.array_equal(x, y) for x, y in zip(a.bases, b.bases)))
+
+
+def interpolate_kernel_sets(a: KernelSet, b: KernelSet, weight: float) -> KernelSet:
+    """``(1 - weight) a + weight b``: V0 and every coefficient array; the airspeed likewise (sets must be
+    :func:`interpolable`)."""
+    if not interpolable(a, b):
+        raise ConfigError(f"kernel sets at {a.airspeed:g} and {b.airspeed:g} m/s do not share their bases")
+    w = float(weight)
+    if w == 0.0:
+        return a
+    if w == 1.0:
+        return b
+    return replace(a, airspeed=(1.0 - w) * a.airspeed + w * b.airspeed, v0=(1.0 - w) * a.v0 + w * b.v0,
+                   coefficients=tuple((1.0 - w) * x + w * y for x, y in zip(a.coefficients, b.coefficients)),
+                   training_amplitude=min(a.training_amplitude, b.training_amplitude), validation={},
+                   info={"interpolated": [a.airspeed, b.airspeed], "weight": w})
 
 
 def _entry(item: Any, where: str, directory: str) -> ScheduleEntry:

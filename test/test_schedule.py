@@ -234,3 +234,90 @@ def test_a_scenario_runs_on_a_schedule_at_an_airspeed_between_its_entries(schedu
     assert res.status == "completed" and res.not_ok_steps() == {"mpc": 0}
     # Suppressed: from 5 deg, the last 0.5 s within 0.05 deg (the envelope's criterion).
     assert np.max(np.abs(np.degrees(res.states[-50:, 1]))) < 0.05
+
+
+# --------------------------------------------------------------------------- honest failure, terminal cost
+def test_a_controller_that_cannot_solve_says_so_at_every_step_after_a_change_of_airspeed():
+    """30 m/s with a 4 s horizon: the linearised plant grows by 2e15 over the horizon, the Hessian 2 R'R spans
+    ~30 orders of magnitude and round-off makes it indefinite, so OSQP answers 'non convex' on every solve.
+    The controller then holds the flap (0 here), and its status says so at every step: never a silent 0."""
+    c = build(validate({**OPTS, "kernels": "exact", "horizon": 4.0, "node_spacing": 0.1}, context(12.5)),
+              context(12.5))
+    x = np.array([0.0, np.radians(5.0), 0.0, 0.0])
+    c.reset(x)
+    assert c.update(0.0, x, 0.0) != 0.0 and c.last_solve.status == "ok"  # solvable at 12.5 m/s
+    c.reset(x)
+    c.set_airspeed(30.0)
+    for k in range(5):
+        assert c.update(k * DT, x, 0.0) == 0.0
+        info = c.last_solve
+        assert info.status == "fallback_hold" and not info.ok
+        assert info.detail["failed"] == "non_convex" and info.detail["kernel_airspeed_m_s"] == 30.0
+    assert config_warnings(c.settings, context(30.0))[0].startswith("the prediction over the 4 s horizon is "
+                                                                    "ill-conditioned")
+
+
+def closed_loop(U, terminal_cost):
+    """The 12.5 m/s best regulator case at ``U`` (exact kernels, H 0.4 s, nodes 0.02 s, offline solve budget):
+    (pitch RMSE deg, OSQP iterations summed over the run, not-ok steps)."""
+    from aeroelastic_sim.integrator import Simulator
+
+    over = [f"plant.airspeed={U}", "controllers.mpc.kernels=exact", "controllers.mpc.horizon=0.4",
+            "controllers.mpc.node_spacing=0.02", "controllers.mpc.time_limit=1.0",
+            f"controllers.mpc.terminal_cost={'null' if terminal_cost is None else terminal_cost}"]
+    sc = load_scenario(BEST, over)
+    p = sc.plant
+    sim = Simulator(p.plant, dt=p.dt, limits=p.limits, initial_state=sc.initial_state,
+                    pitch_stop_deg=p.pitch_stop_deg)
+    c = sc.build_controller("mpc")
+    c.reset(np.array(sc.initial_state))
+    pitch, iterations, not_ok = [sim.state[1]], 0, 0
+    for k in range(sc.steps):
+        beta = c.update(k * p.dt, sim.state, 0.0)
+        iterations += c.last_solve.iterations
+        not_ok += not c.last_solve.ok
+        c.observe_applied(sim.step(beta))
+        pitch.append(sim.state[1])
+    return float(np.degrees(np.sqrt(np.mean(np.square(pitch))))), iterations, not_ok
+
+
+def test_the_riccati_terminal_cost_keeps_30_m_s_within_5_percent_of_the_physical_limit_in_fewer_iterations():
+    from aeroelastic_control.report.conventions import ENVELOPE_PHYSICAL_LIMIT_DEG
+
+    limit = ENVELOPE_PHYSICAL_LIMIT_DEG[None][30.0]  # whole-run optimum on the nonlinear plant: nothing does better
+    with_terminal = closed_loop(30.0, 1.0)
+    without = closed_loop(30.0, None)
+    # The acceptance tolerance of issue 12 (1.05 x the limit); the limit itself bounds it from below (it is
+    # computed to 3 digits, hence the 0.5e-3 below it).
+    assert limit - 0.5e-3 <= with_terminal[0] <= 1.05 * limit and with_terminal[2] == 0
+    # The terminal cost gives the last nodes the curvature the pitch cost alone leaves them (w_flap = 0): OSQP
+    # converges in far fewer iterations (measured: 12670 against 899260 over the run; it is what keeps the
+    # real-time solve within its budget), at the same RMSE to 0.2 % (measured: 0.6817 against 0.6821 deg).
+    assert with_terminal[1] < 0.5 * without[1]
+    assert abs(with_terminal[0] - without[0]) < 2e-3 * limit
+
+
+def test_40_m_s_on_a_schedule_is_within_25_percent_of_the_physical_limit(tmp_path):
+    from aeroelastic_control.report.conventions import ENVELOPE_PHYSICAL_LIMIT_DEG
+
+    d = write_schedule(tmp_path / "s", [{"airspeed": 30.0, "horizon": 0.4, "node_spacing": 0.02},
+                                        {"airspeed": 40.0, "horizon": 0.3, "node_spacing": 0.03}], memory_steps=50)
+    sc = load_scenario(BEST, ["plant.airspeed=40", f"controllers.mpc.kernels={d}", "controllers.mpc.horizon=0.4",
+                              "controllers.mpc.node_spacing=0.02", "controllers.mpc.terminal_cost=1",
+                              "controllers.mpc.time_limit=1.0"])
+    res = run_in_process(sc)
+    limit = ENVELOPE_PHYSICAL_LIMIT_DEG[None][40.0]
+    # Issue 12's acceptance at 40 m/s: <= 1.25 x the limit (measured 1.137; exact QP solves of the same
+    # formulation give 1.133-1.137 at any horizon 0.3-0.8 s, the rest is the order-1 model's mismatch).
+    assert res.status == "completed" and res.not_ok_steps() == {"mpc": 0}
+    assert limit - 0.5e-3 <= res.pitch_rmse_deg <= 1.25 * limit
+    assert np.max(np.abs(np.degrees(res.states[-200:, 1]))) < 0.05  # suppressed over the last 2 s
+
+
+def test_exact_kernels_are_rebuilt_only_past_the_rebuild_step():
+    c = build(validate({**OPTS, "kernels": "exact"}, context(18.0)), context(18.0))
+    model = c.model
+    c.set_airspeed(18.04)
+    assert c.model is model and c.kernel_airspeed == 18.0 and c.airspeed == 18.04
+    c.set_airspeed(18.06)
+    assert c.model is not model and c.kernel_airspeed == 18.06

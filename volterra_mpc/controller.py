@@ -172,7 +172,9 @@ class VolterraMPC(BaseController):
     def set_airspeed(self, airspeed: float) -> None:
         """Follow the plant's airspeed (m/s; called when it changes, at most once per step).
 
-        * ``kernels: exact``: the expansion is rebuilt at the new airspeed.
+        * ``kernels: exact``: the expansion is rebuilt at the new airspeed once it is more than
+          :data:`volterra_mpc.schedule.REBUILD_AIRSPEED_M_S` away from the one the model was built for
+          (a rebuild takes 10-40 ms, ``bench/bench_schedule.py``: not at every step of a ramp).
         * a schedule: selected again (:meth:`KernelSchedule.select`: kernels interpolated between the
           bracketing entries, horizon and node spacing of the nearest); the prediction model is rebuilt only
           when the entries change or an interpolated model's airspeed is more than
@@ -192,7 +194,8 @@ class VolterraMPC(BaseController):
         self.plant = self.plant.at_airspeed(u)
         self.airspeed = u
         if self.base_settings.kernels == "exact":
-            self._configure(self.settings, prediction_model(self.settings, self.plant))
+            if abs(u - self.kernel_airspeed) > REBUILD_AIRSPEED_M_S:  # a rebuild takes 10-40 ms: not every step
+                self._configure(self.settings, prediction_model(self.settings, self.plant))
         elif self.schedule is not None:
             selected = self.schedule.select(u)
             if self._needs_rebuild(selected):

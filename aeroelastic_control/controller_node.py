@@ -6,8 +6,9 @@ and drives it through the :class:`~aeroelastic_control.core.controller.Controlle
 interface, exactly as the in-process runner does.
 
 Topics
-    subscribes ``/aeroelastic/state``, ``/aeroelastic/flap_applied`` and
-    ``/aeroelastic/pitch_ref`` (latched; 0 until one arrives); publishes
+    subscribes ``/aeroelastic/state``, ``/aeroelastic/flap_applied``,
+    ``/aeroelastic/pitch_ref`` (latched; 0 until one arrives) and
+    ``/aeroelastic/airspeed`` (latched; see "Airspeed" below); publishes
     ``/controllers/<controller_name>/flap_cmd`` stamped with the state it
     answers (and that state's frame_id, ``"<run_id>/<epoch>"``, so the mux
     can tell an answer to a state before a reset from one after it), and
@@ -15,7 +16,8 @@ Topics
     ``controllers/<controller_name>``, keys ``stamp_ns``, ``solve_time_ms``,
     ``status``, ``pitch_ref_rad`` (the reference this answer used), ``iterations``,
     ``rejected_inputs``, ``steps``, ``not_ok``, ``command_rad``, ``stray_states``,
-    ``stray_applied``, ``epoch``; the keys :mod:`aeroelastic_control.analysis` reads).
+    ``stray_applied``, ``epoch``, ``airspeed_m_s`` (the airspeed last told to the controller);
+    the keys :mod:`aeroelastic_control.analysis` reads).
 
 Which states count
     Only the simulator's, as :class:`aeroelastic_control.standby.StateGate`
@@ -36,6 +38,22 @@ Hot standby
     that has none):
     that ordering is what makes a ROS run equal the in-process one. The
     ordering is :class:`aeroelastic_control.standby.StandbyCore` (no ROS).
+
+Airspeed
+    Before answering the state of step k, a controller with ``set_airspeed``
+    is told the airspeed of step k when it differs from the last one told
+    (:class:`~aeroelastic_control.core.controller.AirspeedFollower`, as in
+    process). That airspeed is the scenario's at step k (its airspeed
+    profile, or its constant airspeed), taken from the state's stamp, so it
+    is step-exact and a ROS run equals the in-process one whatever order the
+    topics arrive in. ``/aeroelastic/airspeed`` is for what the scenario does
+    not know: a value the scenario never gives at any step (the simulator's
+    ``airspeed`` parameter changed at runtime, or a node started without
+    the simulator's scenario) overrides it, and from then on each state is
+    answered at the latest value received (applied from the next state
+    answered, not step-exact); so does a runtime change of this node's own
+    ``airspeed`` parameter (:class:`~aeroelastic_control.core.controller.AirspeedSchedule`).
+    A controller without ``set_airspeed`` is not told and keeps its model.
 
 Parameters
     ``controller_name`` (topic name; default from the executable),
@@ -70,12 +88,13 @@ from diagnostic_msgs.msg import DiagnosticArray
 
 from aeroelastic_control import interfaces as ifc
 from aeroelastic_control.core import contract
-from aeroelastic_control.core.controller import Controller
+from aeroelastic_control.core.controller import AirspeedFollower, AirspeedSchedule, Controller
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.timebase import StepClock
 from aeroelastic_control.node_main import spin_node
 from aeroelastic_control.scenario import Scenario, load_scenario
 from aeroelastic_control.standby import Answer, StandbyCore, StateGate
+from aeroelastic_sim.model import check_airspeed
 
 PLANT_PARAMETERS: dict[str, Any] = {
     "airspeed": 12.5,
@@ -151,7 +170,11 @@ class ControllerNode(Node):
         clock = StepClock.from_seconds(self.scenario.plant.dt)
         # The run's length is known only from a scenario file (a parameter-built one is a single step).
         max_step = self.scenario.steps if self.get_parameter("scenario").value else None
-        self.core = StandbyCore(controller, StateGate(clock.dt_ns, run_id=run_id, max_step=max_step))
+        self.follower = AirspeedFollower(self.scenario.plant.airspeed)
+        self.airspeed = AirspeedSchedule(lambda k: self.scenario.airspeed_at_step(k),
+                                         lambda value: self.scenario.gives_airspeed(value))
+        self.core = StandbyCore(controller, StateGate(clock.dt_ns, run_id=run_id, max_step=max_step),
+                                before_update=self._tell_airspeed)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self.reference = 0.0
@@ -164,6 +187,7 @@ class ControllerNode(Node):
         # The reference first: when a new reference and a state are ready in the same wake-up,
         # the executor takes subscriptions in creation order, and the state must see the new reference.
         self.create_subscription(Float64, contract.PITCH_REF_TOPIC, self._on_reference, ifc.LATCHED_QOS)
+        self.create_subscription(Float64, contract.AIRSPEED_TOPIC, self._on_airspeed, ifc.LATCHED_QOS)
         # Deep reader histories: a standby controller that falls behind catches up, it never skips a state.
         self.create_subscription(JointState, contract.FLAP_APPLIED_TOPIC, self._on_applied,
                                  ifc.reader_qos(ifc.STATE_QOS))
@@ -179,7 +203,7 @@ class ControllerNode(Node):
 
     @property
     def rejected(self) -> int:
-        """Malformed inputs: states, applied flaps and references that did not decode."""
+        """Malformed inputs: states, applied flaps, references and airspeeds that did not decode."""
         return self.core.rejected + self.rejected_reference
 
     # ------------------------------------------------------------------ parameters
@@ -220,13 +244,16 @@ class ControllerNode(Node):
                                        reason=f"{', '.join(fixed)} cannot change while the node runs")
         try:
             if names == {"airspeed"} and hasattr(self.controller, "set_airspeed"):
-                self.controller.set_airspeed(float(params["airspeed"]))
+                airspeed = check_airspeed(params["airspeed"], "parameter 'airspeed'")
+                self.follower.tell(self.controller, airspeed)
+                self.airspeed.override = airspeed
                 return SetParametersResult(successful=True)
             controller, scenario = self._build(params)
         except (ConfigError, ValueError, TypeError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         self.core.replace_controller(controller)
         self.scenario = scenario
+        self.follower = AirspeedFollower(scenario.plant.airspeed)  # what the new controller is built for
         self.get_logger().info(f"parameters {sorted(names)} changed: controller rebuilt")
         return SetParametersResult(successful=True)
 
@@ -238,6 +265,21 @@ class ControllerNode(Node):
         else:
             self.rejected_reference += 1
             self._warn("reference", f"rejected pitch reference: {decoded.reason}")
+
+    def _on_airspeed(self, msg: Float64) -> None:
+        decoded = contract.airspeed_from_msg(msg)
+        if not decoded.ok:
+            self.rejected_reference += 1
+            self._warn("airspeed", f"rejected airspeed: {decoded.reason}")
+            return
+        overriding = self.airspeed.override is not None
+        if self.airspeed.offer(decoded.value) and not overriding:
+            self.get_logger().info(f"airspeed {decoded.value:g} m/s from {contract.AIRSPEED_TOPIC} is not the "
+                                   "scenario's at any step: following the topic from now on")
+
+    def _tell_airspeed(self, controller: Controller, pending: Any) -> None:
+        """Before the answer to ``pending``: the airspeed of its step (see "Airspeed" in the module docstring)."""
+        self.follower.tell(controller, self.airspeed.at_step(pending.step))
 
     def _on_applied(self, msg: JointState) -> None:
         decoded = contract.flap_from_msg(msg)
@@ -296,7 +338,8 @@ class ControllerNode(Node):
                   contract.KEY_ITERATIONS: info.iterations, contract.KEY_REJECTED: self.rejected,
                   contract.KEY_STEPS: self.core.steps, contract.KEY_NOT_OK: self.not_ok,
                   contract.KEY_COMMAND: answer.beta, contract.KEY_STRAY_STATES: self.core.stray_states,
-                  contract.KEY_STRAY_APPLIED: self.core.stray_applied, contract.KEY_EPOCH: answer.state.epoch}
+                  contract.KEY_STRAY_APPLIED: self.core.stray_applied, contract.KEY_EPOCH: answer.state.epoch,
+                  contract.KEY_AIRSPEED: self.follower.airspeed}
         status = ifc.diagnostic_status(contract.controller_status_name(self.controller_name), info.status, values,
                                        level=level)
         self.diag_pub.publish(ifc.diagnostic_array([status], answer.stamp_ns))

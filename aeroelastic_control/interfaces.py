@@ -100,6 +100,11 @@ def pitch_ref_msg(pitch_rad: float) -> Float64:
     return Float64(data=float(pitch_rad))
 
 
+def airspeed_msg(airspeed: float) -> Float64:
+    """std_msgs/Float64 airspeed, m/s."""
+    return Float64(data=float(airspeed))
+
+
 def active_controller_msg(name: str) -> String:
     """std_msgs/String naming the active controller."""
     return String(data=name)

@@ -46,6 +46,7 @@ STACK_TOPICS: dict[str, type] = {
     contract.FLAP_APPLIED_TOPIC: JointState,
     contract.PITCH_REF_TOPIC: Float64,
     contract.ACTIVE_CONTROLLER_TOPIC: String,
+    contract.AIRSPEED_TOPIC: Float64,
     contract.CLOCK_TOPIC: Clock,
     contract.DIAGNOSTICS_TOPIC: DiagnosticArray,
 }

@@ -1,6 +1,9 @@
 """The in-process scenario runner: the plant core and the controller cores in one loop.
 
-Each step k (time t_k = k dt): every controller of the scenario computes its
+Each step k (time t_k = k dt): every controller that has ``set_airspeed`` is told
+the airspeed of step k when it differs from the last one told (a scenario's
+airspeed profile; :class:`~aeroelastic_control.core.controller.AirspeedFollower`),
+every controller of the scenario computes its
 command from the measured state x_k (hot standby: inactive controllers run
 too, so that a switch to them is bumpless), the active one's command goes
 through the actuator, the plant advances one step with that flap held, and
@@ -27,11 +30,12 @@ import csv
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
 from aeroelastic_control.core import run_status
+from aeroelastic_control.core.controller import AirspeedFollower
 from aeroelastic_control.core.run_status import COMPLETED, DIVERGED, FAILED, HEALTH_KEYS, INTERRUPTED
 from aeroelastic_control.scenario import Scenario
 from aeroelastic_sim.integrator import Simulator
@@ -120,6 +124,8 @@ class TrajectoryMetrics:
     deadline_misses: int = 0
     mux_holds: int = 0
     stale_answers: int = 0
+    airspeeds: Sequence[float] = ()
+    """The airspeeds of the run, m/s, distinct and in order (the first at t = 0, the last at the end)."""
 
     @property
     def exit_code(self) -> int:
@@ -168,6 +174,8 @@ class TrajectoryMetrics:
             "solve_time_ms_by_controller": {name: solve_time_stats_ms(v) for name, v in self.solve_times.items()},
             "not_ok_steps": self.not_ok_steps(),
             "rejected_inputs": self.rejected_inputs,
+            "airspeed_m_s": ({"start": float(self.airspeeds[0]), "end": float(self.airspeeds[-1])}
+                             if len(self.airspeeds) else None),
             **self.health_json(),
         }
 
@@ -203,6 +211,9 @@ class RunResult(TrajectoryMetrics):
     """Time of the first state beyond ``plant.pitch_stop_deg`` (or not finite), s; None if the plant did not."""
     status: str = ""
     """How the run ended; derived from ``interrupted`` and ``diverged_at_s`` (:func:`status_of`) when empty."""
+    airspeeds: list[float] = field(default_factory=list)
+    """The airspeeds of the run's steps, m/s, distinct and in order, then the airspeed at the end (what the
+    simulator reports last)."""
 
     def __post_init__(self) -> None:
         if not self.status:
@@ -243,8 +254,9 @@ def run_in_process(scenario: Scenario, *, progress: Callable[[int, int], None] |
     """
     plant = scenario.plant
     sim = Simulator(plant.plant, dt=plant.dt, limits=plant.limits, initial_state=scenario.initial_state,
-                    pitch_stop_deg=plant.pitch_stop_deg)
+                    pitch_stop_deg=plant.pitch_stop_deg, airspeed_profile=plant.airspeed_profile)
     controllers = scenario.build_controllers()
+    followers = {name: AirspeedFollower(plant.airspeed) for name in controllers}
     x0 = np.array(scenario.initial_state)
     for controller in controllers.values():
         controller.reset(x0, 0.0)
@@ -261,6 +273,9 @@ def run_in_process(scenario: Scenario, *, progress: Callable[[int, int], None] |
             t = k * plant.dt
             reference = scenario.reference_at(t)
             trace.reference[k] = reference
+            trace.airspeed(sim.airspeed)
+            for name, controller in controllers.items():
+                followers[name].tell(controller, sim.airspeed)  # the airspeed of step k, before state k's answer
             commands = {name: trace.solved(name, k, controller, controller.update(t, sim.state, reference))
                         for name, controller in controllers.items()}
             active = schedule[k]
@@ -279,11 +294,12 @@ def run_in_process(scenario: Scenario, *, progress: Callable[[int, int], None] |
         interrupted = True
         done = k  # steps 0..k-1 completed; step k was cut short
     trace.reference[done] = scenario.reference_at(done * plant.dt)
+    trace.airspeed(sim.airspeed)
     wall = time.perf_counter() - wall0
     active_names = [name if name is not None else OPEN_LOOP for name in schedule[:done]]
     return RunResult(**trace.first(done), t=np.arange(done + 1) * plant.dt, active=active_names,
                      rejected_inputs=sim.rejected, wall_s=wall, interrupted=interrupted, scenario=scenario,
-                     diverged_at_s=sim.diverged_at_s)
+                     diverged_at_s=sim.diverged_at_s, airspeeds=trace.airspeeds)
 
 
 class _Trace:
@@ -297,6 +313,12 @@ class _Trace:
         self.reference = np.empty(n + 1)
         self.solve_times = {name: np.full(n, np.nan) for name in controllers}
         self.statuses: dict[str, list[str]] = {name: [] for name in controllers}
+        self.airspeeds: list[float] = []
+
+    def airspeed(self, value: float) -> None:
+        """Note the airspeed of a step (kept when it differs from the last one noted), m/s."""
+        if not self.airspeeds or value != self.airspeeds[-1]:
+            self.airspeeds.append(value)
 
     def solved(self, name: str, k: int, controller: Any, command: float) -> float:
         """Record how controller ``name`` solved step ``k``; returns its ``command``."""

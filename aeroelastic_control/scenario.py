@@ -5,6 +5,8 @@ Keys (a contract other tools rely on: keys may be added, never renamed)::
     plant: {airspeed: 12.5, nonlinear: true, params: {}, dt: 0.01,
             flap_limit_deg: 15, flap_rate_limit_deg_s: null,
             pitch_stop_deg: 45}                   # |pitch| beyond which a run stops as diverged
+        # airspeed, m/s: a number, or a piecewise-linear profile over the run, constant after its last
+        # point: [{t: 0, U: 10}, {t: 60, U: 25}] (t in s, the first 0, strictly increasing; U > 0)
     initial_state: {plunge: 0.0, pitch_deg: 5.0, plunge_rate: 0.0, pitch_rate_deg_s: 0.0}
     duration: 10.0
     reference: [{t: 0.0, pitch_deg: 0.0}]     # piecewise-constant pitch reference
@@ -16,6 +18,11 @@ Keys (a contract other tools rely on: keys may be added, never renamed)::
                                               # else the active controller
     name: ""                                  # optional plain name [A-Za-z0-9_.-] (names the bag directory)
     description: ""
+
+An airspeed profile is followed by the simulator step by step: step k (from t_k = k dt to t_k + dt) is
+taken at the profile's airspeed at t_k (:meth:`Scenario.airspeed_at_step`), and every controller with a
+``set_airspeed`` is told that airspeed before it answers state k (in process and over ROS alike).
+:attr:`Scenario.plant` describes the plant at t = 0 (what the controllers are designed for).
 
 Everything is validated when the scenario is built, before a run starts:
 unknown keys, wrong types, out-of-range values and missing files raise
@@ -42,6 +49,7 @@ from aeroelastic_control.core.paths import read_text_file
 from aeroelastic_control.core.registry import CONTROLLER_TYPES
 from aeroelastic_control.core.run_status import DEFAULT_PITCH_STOP_DEG
 from aeroelastic_control.core.validation import boolean, check_keys, choice, number, sequence
+from aeroelastic_sim.integrator import AirspeedProfile, MAX_PROFILE_POINTS
 from aeroelastic_sim.model import AeroelasticPlant, PlantParameters
 from aeroelastic_sim.stepper import TIMING_MODES
 
@@ -63,7 +71,7 @@ class PlantConfig:
     """Plant section of a scenario (validated)."""
 
     airspeed: float
-    """Free-stream velocity, m/s."""
+    """Free-stream velocity at t = 0, m/s."""
     nonlinear: bool
     params: PlantParameters
     """Full parameter set (already linear when ``nonlinear`` is false)."""
@@ -73,6 +81,8 @@ class PlantConfig:
     flap_rate_limit_deg_s: float | None
     pitch_stop_deg: float = DEFAULT_PITCH_STOP_DEG
     """|pitch| beyond which the simulator stops the run as diverged, deg."""
+    airspeed_profile: AirspeedProfile | None = None
+    """The airspeed over the run when ``plant.airspeed`` is a profile that changes (None: constant)."""
 
     @property
     def plant(self) -> AeroelasticPlant:
@@ -124,6 +134,16 @@ class Scenario:
     def steps(self) -> int:
         """Number of control steps, ``round(duration / dt)``."""
         return int(round(self.duration / self.plant.dt))
+
+    def airspeed_at_step(self, k: int) -> float:
+        """Airspeed of step ``k`` (held from state k to state k+1), m/s: the profile at ``k * dt``."""
+        profile = self.plant.airspeed_profile
+        return self.plant.airspeed if profile is None else profile.at_step(k, self.plant.dt)
+
+    def gives_airspeed(self, airspeed: float) -> bool:
+        """True when ``airspeed`` (m/s) is exactly :meth:`airspeed_at_step` of some step."""
+        profile = self.plant.airspeed_profile
+        return airspeed == self.plant.airspeed if profile is None else profile.gives(airspeed, self.plant.dt)
 
     def step_of(self, t: float) -> int:
         """First step index whose time is at or after ``t`` (1e-9 s tolerance against rounding)."""
@@ -276,7 +296,7 @@ def _controller_settings(scenario: Scenario) -> tuple[dict[str, Any], tuple[str,
 def _plant_config(section: Any) -> PlantConfig:
     """The ``plant`` section, validated."""
     p = check_keys(section, "plant", _PLANT_KEYS)
-    airspeed = number(p.get("airspeed", 12.5), "plant.airspeed", greater=0.0)
+    airspeed, profile = _airspeed(p.get("airspeed", 12.5))
     nonlinear = boolean(p.get("nonlinear", True), "plant.nonlinear")
     params = PlantParameters.from_overrides(p.get("params") or {}, path="plant.params")
     if not nonlinear:
@@ -287,7 +307,28 @@ def _plant_config(section: Any) -> PlantConfig:
     rate = None if rate is None else number(rate, "plant.flap_rate_limit_deg_s", greater=0.0)
     ActuatorLimits.from_degrees(flap_limit, rate, prefix="plant.")  # the rule sim_node applies too
     pitch_stop = number(p.get("pitch_stop_deg", DEFAULT_PITCH_STOP_DEG), "plant.pitch_stop_deg", greater=0.0)
-    return PlantConfig(airspeed, nonlinear, params, dt, flap_limit, rate, pitch_stop)
+    return PlantConfig(airspeed, nonlinear, params, dt, flap_limit, rate, pitch_stop, profile)
+
+
+def _airspeed(value: Any) -> tuple[float, AirspeedProfile | None]:
+    """``plant.airspeed``: a number, or a profile ``[{t, U}, ...]``; the airspeed at t = 0 and the profile (None
+    when the airspeed never changes)."""
+    if not isinstance(value, (list, tuple)):
+        return number(value, "plant.airspeed", greater=0.0), None
+    if not 1 <= len(value) <= MAX_PROFILE_POINTS:
+        raise ConfigError(f"plant.airspeed: a profile has 1 to {MAX_PROFILE_POINTS} points, got {len(value)}")
+    points: list[tuple[float, float]] = []
+    for i, item in enumerate(value):
+        entry = check_keys(item, f"plant.airspeed.{i}", ("t", "U"), ("t", "U"))
+        t_i = number(entry["t"], f"plant.airspeed.{i}.t", minimum=0.0)
+        if i == 0 and t_i != 0.0:
+            raise ConfigError(f"plant.airspeed.0.t: a profile starts at t = 0, got {short_repr(entry['t'])}")
+        if points and t_i <= points[-1][0]:
+            raise ConfigError(f"plant.airspeed.{i}.t: times must increase strictly, got {t_i:g} after "
+                              f"{points[-1][0]:g}")
+        points.append((t_i, number(entry["U"], f"plant.airspeed.{i}.U", greater=0.0)))
+    profile = AirspeedProfile(tuple(points))
+    return profile.initial, (None if profile.constant else profile)
 
 
 def _initial_state(section: Any, pitch_stop_deg: float) -> tuple[float, float, float, float]:

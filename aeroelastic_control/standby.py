@@ -15,8 +15,9 @@ last one taken is a stray duplicate. Everything refused is counted.
 :class:`StandbyCore` is the controller node's hot-standby ordering: state k
 is answered only once the flap applied over step k-1 is known (or, forced,
 after a wait), each state with the reference in force when it arrived, the
-controller reset at the first state of the run and of each epoch. The node
-publishes what it returns.
+controller reset at the first state of the run and of each epoch, and told
+the airspeed of the state's step (its ``before_update`` hook) just before it
+answers, as the in-process runner does. The node publishes what it returns.
 
 Neither imports ROS.
 """
@@ -25,7 +26,7 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 from aeroelastic_control.core.timebase import NS_PER_S
 
@@ -180,6 +181,10 @@ class StandbyCore:
         Any object with the controller interface (``reset``, ``update``, ``observe_applied``, ``last_solve``).
     gate:
         The gate (its ``dt_ns`` gives the stamps and times).
+    before_update:
+        Called as ``before_update(controller, pending)`` after the reset or ``observe_applied`` that precedes
+        the answer to ``pending`` and before its ``update`` (the controller node tells the airspeed of the
+        state's step there); None: nothing.
 
     Attributes
     ----------
@@ -191,11 +196,13 @@ class StandbyCore:
         States answered.
     """
 
-    def __init__(self, controller: Any, gate: StateGate) -> None:
+    def __init__(self, controller: Any, gate: StateGate,
+                 before_update: Callable[[Any, PendingState], None] | None = None) -> None:
         if gate.dt_ns is None:
             raise ValueError("StandbyCore needs a gate that knows the step (dt_ns)")
         self.controller = controller
         self.gate = gate
+        self.before_update = before_update
         self.pending: deque[PendingState] = deque()
         self.applied: dict[tuple[str, int, int], float] = {}
         self.last: PendingState | None = None
@@ -259,6 +266,8 @@ class StandbyCore:
             force = False
             self.pending.popleft()
             self._forget_applied(run_id, p)
+            if self.before_update is not None:
+                self.before_update(self.controller, p)
             beta = self.controller.update(self.time_of(p.step), p.x, p.reference)
             self.last = p
             self.steps += 1

@@ -9,6 +9,7 @@ of a tight-tolerance adaptive solution over 10 s at 6 and 12.5 m/s (see
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
@@ -22,6 +23,87 @@ from aeroelastic_control.core.validation import positive
 from aeroelastic_sim.model import AeroelasticPlant
 
 State = tuple[float, float, float, float]
+
+MAX_PROFILE_POINTS = 10_000
+"""Most points an airspeed profile may have."""
+
+
+@dataclass(frozen=True)
+class AirspeedProfile:
+    """Airspeed over time, piecewise linear between points and constant after the last one.
+
+    Parameters
+    ----------
+    points:
+        ``(t, U)`` pairs: time in s (the first 0, then strictly increasing) and airspeed in m/s (finite,
+        > 0). One point is a constant airspeed.
+
+    The airspeed of step ``k`` (held over the step from ``t_k`` to ``t_k + dt``, as the flap is) is
+    :meth:`at_step`: the profile at ``t_k = k * dt``, computed the same way wherever it is needed (the
+    simulator, the runner, the controller node), so that every party agrees on it to the bit.
+    """
+
+    points: tuple[tuple[float, float], ...]
+
+    def __post_init__(self) -> None:
+        points = tuple((float(t), float(u)) for t, u in self.points)
+        if not 1 <= len(points) <= MAX_PROFILE_POINTS:
+            raise ConfigError(f"an airspeed profile needs 1 to {MAX_PROFILE_POINTS} points, got {len(points)}")
+        if points[0][0] != 0.0:
+            raise ConfigError(f"an airspeed profile starts at t = 0, got t = {points[0][0]!r}")
+        for (t0, _), (t1, _) in zip(points, points[1:]):
+            if not (math.isfinite(t1) and t1 > t0):
+                raise ConfigError(f"airspeed profile times must increase strictly, got {t1!r} after {t0!r}")
+        for _, u in points:
+            if not (math.isfinite(u) and u > 0.0):
+                raise ConfigError(f"airspeed profile values must be finite and > 0 m/s, got {u!r}")
+        object.__setattr__(self, "points", points)
+        object.__setattr__(self, "_times", tuple(t for t, _ in points))
+
+    @property
+    def constant(self) -> bool:
+        """True when the airspeed never changes."""
+        return all(u == self.points[0][1] for _, u in self.points)
+
+    @property
+    def initial(self) -> float:
+        """Airspeed at t = 0, m/s."""
+        return self.points[0][1]
+
+    def at(self, t: float) -> float:
+        """Airspeed at time ``t`` (s), m/s: the first value before 0, the last after the last point."""
+        i = bisect.bisect_right(self._times, t)  # type: ignore[attr-defined]
+        if i == 0:
+            return self.points[0][1]
+        if i == len(self.points):
+            return self.points[-1][1]
+        (t0, u0), (t1, u1) = self.points[i - 1], self.points[i]
+        return u0 + (u1 - u0) * ((t - t0) / (t1 - t0))
+
+    def at_step(self, k: int, dt: float) -> float:
+        """Airspeed of step ``k`` of step ``dt`` (s): :meth:`at` ``(k * dt)``, m/s."""
+        return self.at(k * dt)
+
+    def gives(self, airspeed: float, dt: float) -> bool:
+        """True when ``airspeed`` (m/s) is exactly :meth:`at_step` of some step ``k >= 0`` of step ``dt`` (s)."""
+        if airspeed == self.points[-1][1]:
+            return True  # reached and held from the last point on
+        for (t0, u0), (t1, u1) in zip(self.points, self.points[1:]):
+            if u0 == u1:
+                if airspeed == u0:
+                    return True
+                continue
+            if not min(u0, u1) <= airspeed <= max(u0, u1):
+                continue
+            k = round((t0 + (airspeed - u0) / (u1 - u0) * (t1 - t0)) / dt)
+            if any(self.at_step(j, dt) == airspeed for j in range(max(k - 2, 0), k + 3)):
+                return True
+        return False
+
+    def range(self) -> tuple[float, float]:
+        """Lowest and highest airspeed of the profile, m/s."""
+        values = [u for _, u in self.points]
+        return min(values), max(values)
 
 
 def as_state(x: Sequence[float] | np.ndarray, name: str = "state") -> State:
@@ -74,6 +156,12 @@ class Simulator:
         produces a non-finite state or a pitch beyond it sets :attr:`diverged`;
         the state it produced is kept as :attr:`state`, and every further
         :meth:`step` raises ``RuntimeError`` until :meth:`reset`.
+    airspeed_profile:
+        Airspeed over the run (None: ``plant``'s, constant). Step k is taken at the profile's
+        :meth:`AirspeedProfile.at_step` ``(k, dt)``; ``plant`` is replaced by the plant at that airspeed when
+        state k is reached (and at :meth:`reset`), so :attr:`airspeed` is always the airspeed of the step
+        that follows the current state. :meth:`set_airspeed` overrides the profile from then on (resets
+        included).
     """
 
     plant: AeroelasticPlant
@@ -82,6 +170,7 @@ class Simulator:
     limits: ActuatorLimits = field(default_factory=ActuatorLimits)
     initial_state: Sequence[float] = (0.0, 0.0, 0.0, 0.0)
     pitch_stop_deg: float = DEFAULT_PITCH_STOP_DEG
+    airspeed_profile: AirspeedProfile | None = None
 
     def __post_init__(self) -> None:
         self.dt = positive(self.dt, "dt")
@@ -91,6 +180,7 @@ class Simulator:
         self._pitch_stop = math.radians(self.pitch_stop_deg)
         self.initial_state = self._start_state(self.initial_state, "initial_state")
         self.actuator = Actuator(self.limits)
+        self._profile = self.airspeed_profile
         self.reset()
 
     def _start_state(self, x: Sequence[float], name: str) -> State:
@@ -106,6 +196,8 @@ class Simulator:
         self.step_index = 0
         self._diverged_at: float | None = None
         self.actuator.reset(0.0)
+        if self._profile is not None:
+            self._follow_profile()
 
     @property
     def t(self) -> float:
@@ -127,9 +219,27 @@ class Simulator:
         """Number of non-finite flap commands rejected so far."""
         return self.actuator.rejected
 
+    @property
+    def airspeed(self) -> float:
+        """Airspeed of the next step (the one from the current state), m/s."""
+        return self.plant.airspeed
+
+    @property
+    def follows_profile(self) -> bool:
+        """True while the airspeed comes from ``airspeed_profile`` (not overridden by :meth:`set_airspeed`)."""
+        return self._profile is not None
+
     def set_airspeed(self, airspeed: float) -> None:
-        """Change the flight condition; takes effect from the next step."""
+        """Change the flight condition; takes effect from the next step and overrides ``airspeed_profile``
+        from then on (a reset keeps it)."""
+        self._profile = None
         self.plant = self.plant.at_airspeed(airspeed)
+
+    def _follow_profile(self) -> None:
+        """The plant at the profile's airspeed of the current step (rebuilt only when it changes)."""
+        airspeed = self._profile.at_step(self.step_index, self.dt)  # type: ignore[union-attr]
+        if airspeed != self.plant.airspeed:
+            self.plant = self.plant.at_airspeed(airspeed)
 
     def step(self, command: float) -> float:
         """Apply ``command`` (rad) through the actuator for one step; returns the applied flap.
@@ -142,6 +252,8 @@ class Simulator:
         x = rk4_step(self.plant.derivative_tuple, self.state, beta, self.dt, self.substeps)
         self.state = x
         self.step_index += 1
+        if self._profile is not None:
+            self._follow_profile()
         # abs(NaN) <= stop is False; x0 + x2 + x3 is non-finite if any of them is.
         if not (abs(x[1]) <= self._pitch_stop and math.isfinite(x[0] + x[2] + x[3])):
             self._diverged_at = self.t

@@ -20,6 +20,7 @@ Eq. 2.7, which swaps F1 and F2.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, fields, replace
 from typing import Any, Mapping
@@ -191,6 +192,22 @@ def check_airspeed(airspeed: Any, name: str = "airspeed") -> float:
     return value
 
 
+@functools.lru_cache(maxsize=64)
+def _fixed_parts(p: PlantParameters) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[float, float],
+                                               tuple[float, ...]]:
+    """The airspeed-independent parts of the equations of motion (cached per parameter set: a plant is
+    rebuilt at every step of an airspeed ramp): inverse mass matrix, structural stiffness and damping, the
+    acceleration per N m of nonlinear spring moment, and the nonlinear spring coefficients."""
+    mass = np.array([[p.m, p.m * p.b * p.x_alpha], [p.m * p.b * p.x_alpha, p.I_alpha]])
+    minv = np.linalg.inv(mass)
+    stiff = np.array([[p.k_h, 0.0], [0.0, p.k_alpha1]])
+    damp = np.array([[p.c_h, 0.0], [0.0, p.c_alpha]])
+    nonlinear_column = minv @ np.array([0.0, -1.0])  # acceleration per N m of extra spring moment
+    for array in (minv, stiff, damp):
+        array.setflags(write=False)
+    return (minv, stiff, damp, (float(nonlinear_column[0]), float(nonlinear_column[1])), tuple(p.k_alpha[1:]))
+
+
 @dataclass(frozen=True)
 class AeroelasticPlant:
     """The plant at one airspeed: dynamics, linearisation and modes.
@@ -212,8 +229,7 @@ class AeroelasticPlant:
             raise ConfigError(f"params must be PlantParameters, got {type(self.params).__name__}")
         p = self.params
         U = self.airspeed
-        mass = np.array([[p.m, p.m * p.b * p.x_alpha], [p.m * p.b * p.x_alpha, p.I_alpha]])
-        minv = np.linalg.inv(mass)
+        minv, stiff, damp, ncol, spring = _fixed_parts(p)
         q = p.rho * U * U
         # Aerodynamic "effective angle" bracket: alpha + hdot/U + b(1/2-a) alphadot/U.
         # Lift enters the plunge equation with a minus sign (lift up, h down).
@@ -224,12 +240,10 @@ class AeroelasticPlant:
         f_alpha = aero * bracket[0]
         f_hdot = aero * bracket[1]
         f_alphadot = aero * bracket[2]
-        stiff = np.array([[p.k_h, 0.0], [0.0, p.k_alpha1]])
-        damp = np.array([[p.c_h, 0.0], [0.0, p.c_alpha]])
-        k_eff = stiff - np.column_stack([np.zeros(2), f_alpha])
-        c_eff = damp - np.column_stack([f_hdot, f_alphadot])
+        k_eff = stiff - np.array([[0.0, f_alpha[0]], [0.0, f_alpha[1]]])
+        c_eff = damp - np.array([[f_hdot[0], f_alphadot[0]], [f_hdot[1], f_alphadot[1]]])
         A = np.zeros((4, 4))
-        A[0:2, 2:4] = np.eye(2)
+        A[0, 2] = A[1, 3] = 1.0
         A[2:4, 0:2] = -minv @ k_eff
         A[2:4, 2:4] = -minv @ c_eff
         B = np.zeros((4, 1))
@@ -239,11 +253,10 @@ class AeroelasticPlant:
         object.__setattr__(self, "A", A)
         object.__setattr__(self, "B", B)
         # Plain-float copies for the integrator's hot loop (numpy is slow on 4-vectors).
-        nonlinear_column = minv @ np.array([0.0, -1.0])  # acceleration per N m of extra spring moment
-        object.__setattr__(self, "_rows", tuple(tuple(float(v) for v in A[i]) for i in (2, 3)))
+        object.__setattr__(self, "_rows", (tuple(A[2].tolist()), tuple(A[3].tolist())))
         object.__setattr__(self, "_bcol", (float(B[2, 0]), float(B[3, 0])))
-        object.__setattr__(self, "_ncol", (float(nonlinear_column[0]), float(nonlinear_column[1])))
-        object.__setattr__(self, "_spring", tuple(p.k_alpha[1:]))
+        object.__setattr__(self, "_ncol", ncol)
+        object.__setattr__(self, "_spring", spring)
 
     A: np.ndarray = field(init=False, repr=False, compare=False)
     """State matrix of the linearisation at the origin, 4x4, SI units."""

@@ -10,7 +10,11 @@ Topics (docs/ros_interface.md, names and QoS from :mod:`aeroelastic_control.inte
 * publishes ``/aeroelastic/state`` (state k, stamp ``k * dt`` exactly, integer
   ns), ``/aeroelastic/flap_applied`` (the flap held over step k, stamp of
   step k), both with frame_id ``"<run_id>/<epoch>"``, ``/clock`` (simulation
-  time) and ``/diagnostics`` (status ``"sim_node: simulator"``, about once a
+  time), ``/aeroelastic/airspeed`` (std_msgs/Float64, m/s, latched: the
+  airspeed of the steps from the next state on, published before state 0,
+  before every state whose step is taken at a new airspeed (a scenario's
+  airspeed profile) and at once on a runtime change of ``airspeed``) and
+  ``/diagnostics`` (status ``"sim_node: simulator"``, about once a
   second and once more at the end);
 * subscribes ``/aeroelastic/flap_cmd`` (stamp = the state it answers) and
   applies only the flap mux's commands for this run (frame_id
@@ -85,7 +89,10 @@ failed), ``timing``, ``t_sim_s``, ``step``, the counters of
 ``flap_applied_rad``.
 
 Parameters are listed in :data:`aeroelastic_sim.sim_config.PARAMETERS` (with units); a ``scenario``
-file, when given, supplies the plant, initial state, duration and timing.
+file, when given, supplies the plant (with its airspeed profile, if any: step k is taken at the
+profile's airspeed at ``k * dt``), initial state, duration and timing. A runtime change of the
+``airspeed`` parameter overrides the profile from the next step on, for the rest of the run (resets
+included).
 Bad parameter values at start-up print one line naming the parameter and
 exit with code 2 (no traceback); bad runtime sets are refused with a reason
 and change nothing. ``main`` exits cleanly (code 0) on SIGINT and SIGTERM.
@@ -105,6 +112,7 @@ from rclpy.parameter import Parameter
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: I001 - grouped with the other message types
 
@@ -114,8 +122,8 @@ from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.timebase import NS_PER_S
 from aeroelastic_control.node_main import spin_node
 from aeroelastic_sim.sim_config import PARAMETERS, SCENARIO_REPLACES, SimNodeConfig, validate_runtime_change
-from aeroelastic_sim.stepper import (Action, Finish, Log, PeerCounts, Phase, PublishApplied, PublishState, StartTimer,
-                                     Stepper, StopTimer, Timer)
+from aeroelastic_sim.stepper import (Action, Finish, Log, PeerCounts, Phase, PublishAirspeed, PublishApplied,
+                                     PublishState, StartTimer, Stepper, StopTimer, Timer)
 
 NODE_NAME = contract.SIM_NODE
 PEER_POLL_S = 0.01
@@ -140,6 +148,7 @@ class SimNode(Node):
         self._state_pub = self.create_publisher(JointState, contract.STATE_TOPIC, ifc.STATE_QOS)
         self._applied_pub = self.create_publisher(JointState, contract.FLAP_APPLIED_TOPIC, ifc.STATE_QOS)
         self._clock_pub = self.create_publisher(Clock, contract.CLOCK_TOPIC, ifc.CLOCK_QOS)
+        self._airspeed_pub = self.create_publisher(Float64, contract.AIRSPEED_TOPIC, ifc.LATCHED_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS_TOPIC, ifc.DIAGNOSTICS_QOS)
         self._cmd_sub = self.create_subscription(JointState, contract.FLAP_CMD_TOPIC, self._on_command,
                                                  ifc.COMMAND_QOS)
@@ -251,6 +260,8 @@ class SimNode(Node):
                 self._state_pub.publish(ifc.state_to_msg(action.state, action.stamp_ns, action.frame_id))
             elif isinstance(action, PublishApplied):
                 self._applied_pub.publish(ifc.flap_to_msg(action.flap, action.stamp_ns, action.frame_id))
+            elif isinstance(action, PublishAirspeed):
+                self._airspeed_pub.publish(ifc.airspeed_msg(action.airspeed))
             elif isinstance(action, StartTimer):
                 timer = self._wall_timers[action.timer]
                 period_ns = int(float(action.period_s) * NS_PER_S)
@@ -277,7 +288,7 @@ class SimNode(Node):
         self._publish_diagnostics()
         if self.config.exit_on_finish:
             # Reliable delivery of the last samples before the process goes away.
-            for pub in (self._state_pub, self._applied_pub, self._clock_pub, self._diag_pub):
+            for pub in (self._state_pub, self._applied_pub, self._clock_pub, self._airspeed_pub, self._diag_pub):
                 pub.wait_for_all_acked(Duration(seconds=1.0))
             self.done.set_result(phase)
 

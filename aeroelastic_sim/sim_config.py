@@ -19,7 +19,7 @@ from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.run_status import DEFAULT_PITCH_STOP_DEG
 from aeroelastic_control.core.timebase import StepClock, seconds_to_ns
 from aeroelastic_control.scenario import load_scenario
-from aeroelastic_sim.integrator import Simulator, as_state
+from aeroelastic_sim.integrator import AirspeedProfile, Simulator, as_state
 from aeroelastic_sim.model import AeroelasticPlant, PlantParameters, check_airspeed
 from aeroelastic_sim.stepper import TIMING_MODES, PeerCounts, StepperSettings
 
@@ -43,7 +43,8 @@ class ParameterSpec:
 
 PARAMETERS: dict[str, ParameterSpec] = {
     "airspeed": ParameterSpec(12.5, "Free-stream velocity U, m/s (> 0); may be changed at runtime, "
-                                    "effective from the next step", runtime=True),
+                                    "effective from the next step (it then overrides a scenario's airspeed "
+                                    "profile for the rest of the run, resets included)", runtime=True),
     "nonlinear": ParameterSpec(True, "true: the polynomial pitch spring of docs/plant.md; false: the linear plant"),
     "initial_state": ParameterSpec(None, "Initial state [h, alpha, hdot, alphadot], SI (m, rad, m/s, rad/s); "
                                          "when not set, initial_pitch_deg is used with the other states 0"),
@@ -162,6 +163,8 @@ class SimNodeConfig:
     """|pitch| beyond which the run stops as diverged, deg."""
     run_id: str = ""
     """This run's identity in frame_ids (never empty once validated)."""
+    airspeed_profile: AirspeedProfile | None = None
+    """The scenario's airspeed profile (None: ``airspeed`` throughout)."""
 
     @classmethod
     def from_parameters(cls, values: Mapping[str, Any]) -> "SimNodeConfig":
@@ -174,12 +177,12 @@ class SimNodeConfig:
             raise ConfigError(f"unknown parameter '{unknown[0]}'")
         merged = {name: spec.default for name, spec in PARAMETERS.items()}
         merged.update(values)
-        plant_params = None
+        plant_params, profile = None, None
         scenario = merged["scenario"]
         if not isinstance(scenario, str):
             raise ConfigError(f"parameter 'scenario' must be a file path, got {scenario!r}")
         if scenario:
-            merged, plant_params = _from_scenario(merged)
+            merged, plant_params, profile = _from_scenario(merged)
         holds = merged["hold_at_steps"]
         if isinstance(holds, (str, bytes)) or not isinstance(holds, Sequence) or \
                 any(isinstance(k, bool) or not isinstance(k, int) for k in holds):
@@ -211,7 +214,7 @@ class SimNodeConfig:
                    diagnostics_period_s=check_timeout(merged["diagnostics_period_s"], "diagnostics_period_s"),
                    plant_params=plant_params, hold_at_steps=frozenset(int(k) for k in holds if k >= 0),
                    hold_timeout_s=check_timeout(merged["hold_timeout_s"], "hold_timeout_s"),
-                   run_id=run_id or new_run_id())
+                   run_id=run_id or new_run_id(), airspeed_profile=profile)
 
     def stepper_settings(self) -> StepperSettings:
         """How the node steps (:class:`~aeroelastic_sim.stepper.Stepper`)."""
@@ -231,7 +234,8 @@ class SimNodeConfig:
         if not self.nonlinear:
             params = params.linear()
         return Simulator(AeroelasticPlant(self.airspeed, params), dt=self.clock.dt, substeps=self.substeps,
-                         limits=self.limits, initial_state=self.initial_state, pitch_stop_deg=self.pitch_stop_deg)
+                         limits=self.limits, initial_state=self.initial_state, pitch_stop_deg=self.pitch_stop_deg,
+                         airspeed_profile=self.airspeed_profile)
 
 
 def _initial_state(values: Mapping[str, Any]) -> tuple[float, float, float, float]:
@@ -284,8 +288,9 @@ def _plant_values(values: Mapping[str, Any]) -> dict[str, Any]:
                 limits=limits, pitch_stop_deg=stop)
 
 
-def _from_scenario(values: dict[str, Any]) -> tuple[dict[str, Any], PlantParameters]:
-    """Parameter values with those of :data:`SCENARIO_REPLACES` taken from the scenario file."""
+def _from_scenario(values: dict[str, Any]) -> tuple[dict[str, Any], PlantParameters, AirspeedProfile | None]:
+    """Parameter values with those of :data:`SCENARIO_REPLACES` taken from the scenario file (``airspeed``: the
+    one at t = 0), its plant parameters and its airspeed profile."""
     overrides = values["scenario_overrides"]
     if isinstance(overrides, str) or not isinstance(overrides, Sequence) or \
             any(not isinstance(o, str) for o in overrides):
@@ -303,7 +308,7 @@ def _from_scenario(values: dict[str, Any]) -> tuple[dict[str, Any], PlantParamet
                pitch_stop_deg=sc.plant.pitch_stop_deg,
                # The scenario's own step count (round(duration / dt)), so both runners agree.
                duration_s=sc.steps * sc.plant.dt, timing=sc.timing)
-    return out, sc.plant.params
+    return out, sc.plant.params, sc.plant.airspeed_profile
 
 
 def validate_runtime_change(name: str, value: Any) -> str | None:

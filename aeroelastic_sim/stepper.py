@@ -4,8 +4,8 @@
 becomes one event (peers matched, a flap command decoded with its frame_id,
 a timer that fired, a service call, a parameter change), given the wall
 time, and the node carries out, in order, the actions the event returns:
-publish a state or an applied flap (:class:`PublishState`,
-:class:`PublishApplied`), (re)start or stop one of its timers
+publish a state, an applied flap or the airspeed (:class:`PublishState`,
+:class:`PublishApplied`, :class:`PublishAirspeed`), (re)start or stop one of its timers
 (:class:`StartTimer`, :class:`StopTimer`), log a line (:class:`Log`), end
 the run (:class:`Finish`). Everything the node reports on /diagnostics comes
 from :meth:`Stepper.status`.
@@ -161,6 +161,15 @@ class PublishState:
 
 
 @dataclass(frozen=True)
+class PublishAirspeed:
+    """Publish the airspeed of the steps from the next state on (m/s): before the first state of a run or an
+    epoch, before each state whose step is taken at another airspeed than the last one published (an airspeed
+    profile), and at once when the ``airspeed`` parameter changes."""
+
+    airspeed: float
+
+
+@dataclass(frozen=True)
 class PublishApplied:
     """Publish the flap held over step ``step`` (stamp of that step), rad."""
 
@@ -198,7 +207,7 @@ class Finish:
     phase: Phase
 
 
-Action = Union[PublishState, PublishApplied, StartTimer, StopTimer, Log, Finish]
+Action = Union[PublishState, PublishApplied, PublishAirspeed, StartTimer, StopTimer, Log, Finish]
 
 
 @dataclass(frozen=True)
@@ -298,6 +307,7 @@ class Stepper:
         self.command = 0.0
         """The last valid command, rad: what is held on a miss or a rejected answer."""
         self._answered = False  # realtime: the answer to the current state has arrived
+        self._published_airspeed: float | None = None  # the last PublishAirspeed's value
         self._created_wall = now
         self._started_wall = now
         self._last_warning: dict[str, float] = {}
@@ -320,7 +330,7 @@ class Stepper:
         self.phase = Phase.RUNNING
         self._started_wall = now
         return [StopTimer(Timer.PEER_POLL), self._step_timer(), Log("info", "peers matched, started"),
-                self._publish_state()]
+                *self._publish_state()]
 
     # ------------------------------------------------------------------ stepping
     @property
@@ -404,7 +414,7 @@ class Stepper:
 
     def _release(self, now: float) -> list[Action]:
         """Publish the current state and go on (or finish after the run's last step)."""
-        actions: list[Action] = [self._publish_state()]
+        actions: list[Action] = self._publish_state()
         n_steps = self.settings.n_steps
         if n_steps is not None and self.sim.step_index >= n_steps:
             actions += self._finish(Phase.FINISHED, now)
@@ -412,9 +422,18 @@ class Stepper:
             actions.append(self._step_timer())  # the timeout counts from the publication of the new state
         return actions
 
-    def _publish_state(self) -> PublishState:
+    def _publish_state(self) -> list[Action]:
+        """The current state, after the airspeed of its step when that is new (see :class:`PublishAirspeed`)."""
         self._answered = False
-        return PublishState(self.sim.step_index, self.current_ns, tuple(self.sim.state), self.frame_id)
+        state = PublishState(self.sim.step_index, self.current_ns, tuple(self.sim.state), self.frame_id)
+        return [*self._airspeed_news(), state]
+
+    def _airspeed_news(self) -> list[Action]:
+        airspeed = self.sim.airspeed
+        if airspeed == self._published_airspeed:
+            return []
+        self._published_airspeed = airspeed
+        return [PublishAirspeed(airspeed)]
 
     def _step_timer(self) -> StartTimer:
         """The lockstep timeout or the realtime tick, (re)started."""
@@ -469,15 +488,18 @@ class Stepper:
             actions.append(StartTimer(Timer.DIAGNOSTICS, self.settings.diagnostics_period_s))
         if self.phase is Phase.RUNNING:
             self._started_wall = now
-            actions += [self._step_timer(), self._publish_state()]
+            self._published_airspeed = None  # consumers restart on the new epoch: tell them again
+            actions += [self._step_timer(), *self._publish_state()]
         message = f"restarted from the initial state {list(self.sim.state)} at t = 0"
         return Reply(True, message, actions + [Log("info", message)])
 
     # ------------------------------------------------------------------ runtime parameters
     def set_airspeed(self, airspeed: float) -> list[Action]:
-        """A new airspeed (m/s, already validated), effective from the next step."""
+        """A new airspeed (m/s, already validated), effective from the next step and published at once
+        (before the run starts: with state 0); it overrides a scenario's airspeed profile from then on."""
         self.sim.set_airspeed(airspeed)
-        return [Log("info", f"airspeed = {airspeed} m/s from step {self.sim.step_index}")]
+        log = Log("info", f"airspeed = {airspeed} m/s from step {self.sim.step_index}")
+        return [log] if self.phase is Phase.WAITING else [*self._airspeed_news(), log]
 
     def set_lockstep_timeout(self, seconds: float) -> list[Action]:
         """A new lockstep timeout (s, already validated); it counts from now when a state is waiting."""

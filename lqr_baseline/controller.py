@@ -15,9 +15,13 @@ the integral stops accumulating while the command is saturated in the
 direction the error would push it (anti-windup by conditional integration),
 so a long saturation does not cause an overshoot afterwards.
 
-The gain is redesigned by :meth:`LQRController.set_airspeed` (a design
-takes milliseconds, see ``bench/bench_lqr.py``), so one controller can
-follow a changing flight condition.
+The gain follows the airspeed through :meth:`LQRController.set_airspeed`: it is
+designed exactly at the airspeeds of a grid (:data:`AIRSPEED_GRID_M_S`, each design
+cached) and interpolated linearly between the two grid airspeeds around the
+current one; the feed-forward uses the plant at the current airspeed itself.
+A design takes milliseconds (``bench/bench_lqr.py``), so an airspeed ramp that
+changes the airspeed at every step costs one design per grid airspeed it
+crosses, not one per step.
 
 The options, their defaults and units are :class:`lqr_baseline.settings.LQRSettings`.
 Scenario entry points (controller type ``lqr``): :func:`validate` (the
@@ -37,9 +41,17 @@ import numpy as np
 from aeroelastic_control.core.actuator import limit_flap
 from aeroelastic_control.core.controller import BaseController, ControllerContext
 from aeroelastic_control.core.errors import ConfigError
-from aeroelastic_sim.model import AeroelasticPlant
+from aeroelastic_sim.model import AeroelasticPlant, check_airspeed
 from lqr_baseline.design import DEG, LQRDesign, augment_integral, check_solvable, design_gain, dlqr, zoh
 from lqr_baseline.settings import LQRSettings
+
+
+AIRSPEED_GRID_M_S = 0.1
+"""Spacing of the airspeeds the gain is designed at when the airspeed changes, m/s (see the module docstring).
+Between neighbours 0.1 m/s apart the interpolated gain is within 0.1 % of the exact design at 6-40 m/s
+(``test/test_airspeed_profile.py``)."""
+MAX_CACHED_DESIGNS = 1000
+"""Most grid designs one controller keeps (the cache starts again beyond it)."""
 
 
 def design_system(settings: LQRSettings, plant: AeroelasticPlant) -> tuple[np.ndarray, np.ndarray, np.ndarray,
@@ -89,10 +101,16 @@ class LQRController(BaseController):
         super().__init__(self.settings.dt)
         self.plant = plant
         self.design = design_for(self.settings, plant)
-        self._gain = tuple(float(v) for v in self.design.K[0])  # plain floats: numpy costs microseconds here
+        """The exact design behind the gain in force: at the airspeed the controller was built for, and after
+        :meth:`set_airspeed` the grid design nearest to the airspeed (the gain itself is :attr:`K`)."""
+        self._set_gain(self.design.K[0])
+        self._grid: dict[int, LQRDesign] = {}  # grid index -> design at index * AIRSPEED_GRID_M_S
         self._z = 0.0
         self._steady_key: float | None = None
         self._steady: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0)
+
+    def _set_gain(self, gain: np.ndarray) -> None:
+        self._gain = tuple(float(v) for v in gain)  # plain floats: numpy costs microseconds here
 
     # ------------------------------------------------------------------ design
     @property
@@ -107,26 +125,52 @@ class LQRController(BaseController):
 
     @property
     def K(self) -> np.ndarray:
-        """State gain, 1x4 (flap in rad = -K x for the SI state)."""
-        return self.design.K[:, :4]
+        """State gain in force, 1x4 (flap in rad = -K x for the SI state)."""
+        return np.array([self._gain[:4]])
 
     @property
     def k_integral(self) -> float:
         """Gain on the pitch-error integral (rad of flap per rad s), 0 without LQI."""
-        return float(self.design.K[0, 4]) if self.integral else 0.0
+        return self._gain[4] if self.integral else 0.0
 
     def set_airspeed(self, airspeed: float) -> None:
-        """Redesign the gain (and the feed-forward) for airspeed ``airspeed`` m/s.
+        """Follow airspeed ``airspeed`` m/s: the gain of the airspeed grid (see the module docstring) and the
+        feed-forward of the plant at ``airspeed``.
 
-        On failure (:class:`ConfigError`) the previous design stays in force.
-        The integral state is kept so the switch of gain is bumpless in the
-        steady state.
+        On failure (:class:`ConfigError`: no stabilising design at a grid airspeed) the previous gain and
+        plant stay in force and the error is raised. The integral state is kept so the change of gain is
+        bumpless in the steady state.
         """
-        plant = self.plant.at_airspeed(airspeed)
-        design = design_for(self.settings, plant)
-        self.plant, self.design = plant, design
-        self._gain = tuple(float(v) for v in design.K[0])
+        airspeed = check_airspeed(airspeed)
+        if airspeed == self.plant.airspeed:
+            return
+        position = airspeed / AIRSPEED_GRID_M_S
+        low = math.floor(position + 1e-9)
+        weight = position - low
+        if low < 1:  # below the first grid airspeed: an exact design
+            design = design_for(self.settings, self.plant.at_airspeed(airspeed))
+            gain = design.K[0]
+        elif weight <= 1e-9:  # on a grid airspeed: its exact design
+            design = self._grid_design(low)
+            gain = design.K[0]
+        else:
+            lower, upper = self._grid_design(low), self._grid_design(low + 1)
+            gain = (1.0 - weight) * lower.K[0] + weight * upper.K[0]
+            design = lower if weight <= 0.5 else upper
+        self.plant = self.plant.at_airspeed(airspeed)
+        self.design = design
+        self._set_gain(gain)
         self._steady_key = None
+
+    def _grid_design(self, index: int) -> LQRDesign:
+        """The (cached) design at grid airspeed ``index * AIRSPEED_GRID_M_S``."""
+        design = self._grid.get(index)
+        if design is None:
+            if len(self._grid) >= MAX_CACHED_DESIGNS:
+                self._grid.clear()
+            design = design_for(self.settings, self.plant.at_airspeed(index * AIRSPEED_GRID_M_S))
+            self._grid[index] = design
+        return design
 
     # ------------------------------------------------------------------ loop
     def _reset(self, state: np.ndarray, t: float) -> None:

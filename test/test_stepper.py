@@ -15,7 +15,8 @@ from aeroelastic_control.core import contract
 from aeroelastic_control.core.timebase import StepClock
 from aeroelastic_sim.integrator import Simulator
 from aeroelastic_sim.model import AeroelasticPlant, PlantParameters
-from aeroelastic_sim.stepper import (Finish, Log, PeerCounts, Phase, PublishApplied, PublishState, StartTimer, Stepper,
+from aeroelastic_sim.stepper import (Finish, Log, PeerCounts, Phase, PublishAirspeed, PublishApplied, PublishState,
+                                     StartTimer, Stepper,
                                      StepperSettings, StopTimer, Timer)
 
 DT_NS = 10_000_000
@@ -65,7 +66,7 @@ def test_waits_for_its_peers_then_publishes_state_0():
     assert stepper.on_command(MUX, 0, 0.1, "", 0.1) == []  # nothing is applied before the start
     actions = stepper.on_peers(ENOUGH, 0.2)
     assert actions == [StopTimer(Timer.PEER_POLL), StartTimer(Timer.STEP_TIMEOUT, 1.0),
-                       Log("info", "peers matched, started"), PublishState(0, 0, X0, "run1/0")]
+                       Log("info", "peers matched, started"), PublishAirspeed(12.5), PublishState(0, 0, X0, "run1/0")]
     assert stepper.phase is Phase.RUNNING
     assert stepper.on_peers(ENOUGH, 0.3) == []  # started once
 
@@ -264,7 +265,7 @@ def test_runtime_timeout_and_airspeed():
     assert stepper.set_lockstep_timeout(4.0) == [StartTimer(Timer.STEP_TIMEOUT, 4.0)]
     assert answer(stepper)[-1] == StartTimer(Timer.STEP_TIMEOUT, 4.0)
     assert "4.0 s" in stepper.on_timeout(9.0)[0].text
-    assert stepper.set_airspeed(6.0) == [Log("info", "airspeed = 6.0 m/s from step 2")]
+    assert stepper.set_airspeed(6.0) == [PublishAirspeed(6.0), Log("info", "airspeed = 6.0 m/s from step 2")]
     assert stepper.status().values["airspeed_m_s"] == 6.0
     realtime, _ = started("realtime")
     assert realtime.set_lockstep_timeout(4.0) == [] and realtime.settings.lockstep_timeout_s == 1.0

@@ -47,6 +47,9 @@ PITCH_REF_TOPIC = "/aeroelastic/pitch_ref"
 """std_msgs/Float64, pitch reference in rad (transient local: late joiners get the current value)."""
 ACTIVE_CONTROLLER_TOPIC = "/aeroelastic/active_controller"
 """std_msgs/String from the flap mux: name of the controller whose commands are forwarded (transient local)."""
+AIRSPEED_TOPIC = "/aeroelastic/airspeed"
+"""std_msgs/Float64 from the simulator, m/s: the airspeed of the steps from the next state on (transient local;
+published at the start, before each state whose step has a new airspeed, and at a runtime change)."""
 CLOCK_TOPIC = "/clock"
 """rosgraph_msgs/Clock from the simulator: simulation time."""
 DIAGNOSTICS_TOPIC = "/diagnostics"
@@ -128,7 +131,8 @@ not receive stale answers from before it existed.
 """
 
 LATCHED_QOS = QosSpec(1, durability="transient_local")
-"""/aeroelastic/pitch_ref and /aeroelastic/active_controller: reliable, transient local, keep last 1.
+"""/aeroelastic/pitch_ref, /aeroelastic/active_controller and /aeroelastic/airspeed: reliable, transient local,
+keep last 1 (the current value; a reader that lags behind a ramp may skip intermediate values).
 
 Publishers and subscribers must both use it to get the latched value.
 """
@@ -148,7 +152,7 @@ def offered_qos(topic: str) -> QosSpec | None:
         return STATE_QOS
     if topic == FLAP_CMD_TOPIC or controller_of_cmd_topic(topic) is not None:
         return COMMAND_QOS
-    if topic in (PITCH_REF_TOPIC, ACTIVE_CONTROLLER_TOPIC):
+    if topic in (PITCH_REF_TOPIC, ACTIVE_CONTROLLER_TOPIC, AIRSPEED_TOPIC):
         return LATCHED_QOS
     if topic == CLOCK_TOPIC:
         return CLOCK_QOS
@@ -471,6 +475,14 @@ def pitch_ref_from_msg(msg: Any) -> Decoded[float]:
     value = float(msg.data)
     if not math.isfinite(value):
         return Decoded(None, 0, f"pitch_ref: non-finite value {value}")
+    return Decoded(value, 0)
+
+
+def airspeed_from_msg(msg: Any) -> Decoded[float]:
+    """Decode an airspeed (std_msgs/Float64, m/s); values that are not finite and > 0 are rejected. No stamp."""
+    value = float(msg.data)
+    if not (math.isfinite(value) and value > 0.0):
+        return Decoded(None, 0, f"airspeed: {value} is not a finite airspeed > 0 m/s")
     return Decoded(value, 0)
 
 

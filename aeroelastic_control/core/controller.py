@@ -14,6 +14,14 @@ Life cycle::
 
 ``observe_applied`` is how a controller in hot standby follows the flap that
 another controller commanded, so that a switch to it is bumpless.
+
+Optional: ``c.set_airspeed(U)`` (m/s). A controller that has it follows a
+changing flight condition: the in-process runner and the controller node call
+it, through :class:`AirspeedFollower`, before the update of every state whose
+step is taken at another airspeed than the last one told (at most once per
+step; the order is ``observe_applied`` of step k-1, ``set_airspeed`` of step
+k, ``update`` of state k). A controller without it is not told, and keeps the
+model it was built with.
 """
 
 from __future__ import annotations
@@ -75,6 +83,68 @@ class Controller(Protocol):
     @property
     def last_solve(self) -> SolveInfo:
         """Report of the last :meth:`update`."""
+
+
+class AirspeedFollower:
+    """Tells a controller the plant's airspeed when it changes (see the module docstring).
+
+    Parameters
+    ----------
+    airspeed:
+        The airspeed (m/s) the controller was built for.
+    """
+
+    def __init__(self, airspeed: float) -> None:
+        self.airspeed = float(airspeed)
+        """The airspeed last told (or built for), m/s."""
+
+    def tell(self, controller: Any, airspeed: float) -> bool:
+        """Call ``controller.set_airspeed(airspeed)`` if ``airspeed`` differs from the last one told and the
+        controller has that method; returns whether the airspeed changed."""
+        if airspeed == self.airspeed:
+            return False
+        setter = getattr(controller, "set_airspeed", None)
+        if setter is not None:
+            setter(float(airspeed))  # an error leaves the airspeed last told as it was
+        self.airspeed = float(airspeed)
+        return True
+
+
+class AirspeedSchedule:
+    """The airspeed a controller node tells its controller before answering the state of step k.
+
+    By default the scenario's own: ``at_step(k)`` (its airspeed profile, or its constant airspeed), known
+    from the state's stamp alone, so it is exact whatever the order in which the simulator's
+    ``/aeroelastic/airspeed`` messages and its states arrive, and equal to the in-process run's. A value
+    from the topic (or the node's ``airspeed`` parameter) that the scenario never gives at any step
+    (``gives(value)`` false: the simulator's ``airspeed`` parameter was changed at runtime, or the node
+    runs without the simulator's scenario) is an override: from then on every state is answered at the
+    latest such value (applied from the next state answered, so not step-exact).
+
+    Parameters
+    ----------
+    at_step:
+        The scenario's airspeed of step k, m/s.
+    gives:
+        Whether a value (m/s) is the scenario's airspeed at some step.
+    """
+
+    def __init__(self, at_step: Callable[[int], float], gives: Callable[[float], bool]) -> None:
+        self._at_step = at_step
+        self._gives = gives
+        self.override: float | None = None
+        """The overriding airspeed, m/s (None: the scenario's)."""
+
+    def offer(self, airspeed: float) -> bool:
+        """A value from the topic; returns whether it overrides (or keeps overriding) the scenario's."""
+        if self.override is None and self._gives(airspeed):
+            return False
+        self.override = float(airspeed)
+        return True
+
+    def at_step(self, k: int) -> float:
+        """Airspeed to tell the controller before it answers the state of step ``k``, m/s."""
+        return self.override if self.override is not None else self._at_step(k)
 
 
 def check_state(state: Sequence[float] | np.ndarray) -> np.ndarray | None:

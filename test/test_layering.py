@@ -57,6 +57,7 @@ LAYERS: dict[int, tuple[str, ...]] = {
         "volterra_mpc", "volterra_mpc.basis", "volterra_mpc.kernels", "volterra_mpc.identification",
         "volterra_mpc.identification_*", "volterra_mpc.predictor", "volterra_mpc.optimizer",
         "volterra_mpc.models", "volterra_mpc.settings", "volterra_mpc.conditioning", "volterra_mpc.controller",
+        "volterra_mpc.adaptation",
         "volterra_mpc.schedule",
         "aeroelastic_control.mux", "aeroelastic_control.standby", "aeroelastic_control.open_loop",
         "aeroelastic_sim.stepper"),

@@ -22,6 +22,7 @@ from typing import Any, Mapping
 
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.validation import check_keys, choice, integer, number, resolve_file
+from volterra_mpc.adaptation import AdaptSettings
 from volterra_mpc.optimizer import SolverSettings
 from volterra_mpc.schedule import KernelSchedule, ScheduleEntry, is_schedule, resolve_directory
 
@@ -80,6 +81,9 @@ class MPCSettings:
     """Factor on the Riccati terminal cost (dimensionless, >= 0), or None (no terminal cost)."""
     time_limit: float | None = None
     """Wall-time budget of one solve, s; None: 0.8 dt capped at 8 ms (real time). Offline studies give more."""
+    adapt: AdaptSettings | None = None
+    """Online adaptation of the kernels (:class:`volterra_mpc.adaptation.AdaptSettings`; the option is a mapping
+    of its keys, ``{}`` for the defaults), or None (off). Needs a kernel file or schedule, not ``exact``."""
     dt: float = 0.01
     """Control step, s (the scenario's ``plant.dt``)."""
     flap_limit: float = math.radians(15.0)
@@ -147,6 +151,20 @@ class MPCSettings:
                 self._set(name, number(value, f"{p}.{name}", **{bound: 0.0}))
         self._set("dt", number(self.dt, f"{p}.dt", greater=0.0))
         self._set("flap_limit", number(self.flap_limit, f"{p}.flap_limit", greater=0.0))
+        self._check_adapt()
+
+    def _check_adapt(self) -> None:
+        """``adapt``: None, :class:`AdaptSettings`, or the option's mapping (validated into one)."""
+        p = self.path
+        if self.adapt is None or isinstance(self.adapt, AdaptSettings):
+            pass
+        elif isinstance(self.adapt, Mapping):
+            self._set("adapt", AdaptSettings.from_options(self.adapt, f"{p}.adapt"))
+        else:
+            raise ConfigError(f"{p}.adapt: expected a mapping of adaptation settings or null, got {self.adapt!r}")
+        if self.adapt is not None and self.kernels == "exact":
+            raise ConfigError(f"{p}.adapt: adaptation needs identified kernels (a file or schedule); "
+                              "kernels: exact is the plant's own expansion")
 
     def _check_steps(self) -> None:
         """The fields together: whole numbers of steps and nodes, the sizes the prediction tables allow."""

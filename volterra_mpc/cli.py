@@ -47,7 +47,8 @@ def register(subparsers: Any) -> None:
     p.add_argument("--order", type=int, required=True, choices=(1, 2, 3), help="highest Volterra order")
     p.add_argument("--memory", type=_memory, default=None,
                    help="memory of V0,V1,..,VN in s, comma separated (default 4,4,2,2 with fading memory, "
-                        "a 4 s window otherwise)")
+                        "a 4 s window otherwise); with --closed-loop one value, the window (default 2 s, shorter "
+                        "above flutter: the longest MPC horizon the set will serve)")
     p.add_argument("--out", default=None, help="output kernel file (.npz)")
     p.add_argument("--force", action="store_true", help="replace an existing --out file")
     p.add_argument("--quick", action="store_true", help="a quarter of the training data (for trying things)")
@@ -59,6 +60,14 @@ def register(subparsers: Any) -> None:
     p.add_argument("--v0-from", default=None, metavar="KERNELS.npz",
                    help="with --from-bag: take V0 from this kernel set instead of fitting it from the bags "
                         "(a bag of one run rarely spans the four initial-state directions V0 needs)")
+    p.add_argument("--closed-loop", nargs="?", const="", default=None, metavar="SCENARIO",
+                   help="identify in closed loop (needed above the flutter speed): a stabilising controller holds "
+                        "the plant while the excitation is added to its flap command, and the plant's kernels are "
+                        "fitted to the applied flap and the states; the controller is an LQR designed at "
+                        "--airspeed, or SCENARIO's active controller (its plant parameters and dt; --airspeed "
+                        "defaults to its airspeed); with --from-bag: fit the bags' closed-loop records")
+    p.add_argument("--excitation-deg", type=float, default=None,
+                   help="with --closed-loop: peak of the excitation added to the command, deg (default 1)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(func=cmd_identify)
 
@@ -108,20 +117,24 @@ def cmd_identify(args: argparse.Namespace) -> int:
         _check_out_file(args.out)
         if os.path.exists(args.out) and not args.force:
             raise ConfigError(f"--out {args.out}: file exists (add --force to replace it)")
-    if args.memory is not None and len(args.memory) != args.order + 1:
-        raise ConfigError(f"--memory needs {args.order + 1} values (V0..V{args.order}, s), got {len(args.memory)}")
-    if args.v0_from is not None and args.from_bag is None:
-        raise ConfigError("--v0-from needs --from-bag")
-    runs = _read_bags(args.from_bag) if args.from_bag is not None else None
-    airspeed, dt = _flight_condition(args, runs)
-    config = default_config(airspeed, args.order, memory_s=args.memory, quick=args.quick, seed=args.seed)
-    if dt is not None and dt != config.dt:  # the bags' step: the same memories in s, records of as many s
-        steps = max(int(round(config.excitation.record_steps * config.dt / dt)), 1)
-        config = replace(config, dt=dt, excitation=replace(config.excitation, record_steps=steps))
-    if runs is not None:
-        result = _identify_from_bags(args, config, runs)
+    if args.closed_loop is not None:
+        result, config = _closed_loop(args)
     else:
-        result = identify(config, progress=_progress)
+        if args.excitation_deg is not None:
+            raise ConfigError("--excitation-deg needs --closed-loop")
+        if args.memory is not None and len(args.memory) != args.order + 1:
+            raise ConfigError(f"--memory needs {args.order + 1} values (V0..V{args.order}, s), got {len(args.memory)}")
+        if args.v0_from is not None and args.from_bag is None:
+            raise ConfigError("--v0-from needs --from-bag")
+        runs = _read_bags(args.from_bag) if args.from_bag is not None else None
+        airspeed, dt = _flight_condition(args, runs)
+        config = _at_dt(default_config(airspeed, args.order, memory_s=args.memory, quick=args.quick, seed=args.seed),
+                        dt)
+        _refuse_open_loop_beyond_flutter(config, "--from-bag" if runs is not None else "--airspeed")
+        if runs is not None:
+            result = _identify_from_bags(args, config, runs)
+        else:
+            result = identify(config, progress=_progress)
     if args.out is not None:
         result.kernels.save(args.out, overwrite=args.force)
         _progress(f"wrote {args.out}")
@@ -139,6 +152,84 @@ def cmd_identify(args: argparse.Namespace) -> int:
             print(f"{r:>5s}  " + "  ".join(f"{table[k]['nmse']:10.3e}" for k in kinds))
         print(f"basis sizes {report['chosen_sizes']}, identification {report['timings']['total_s']:.1f} s")
     return 0
+
+
+def _at_dt(config: Any, dt: float | None) -> Any:
+    """``config`` at the bags' (or scenario's) step: the same memories in s, records of as many s."""
+    if dt is None or dt == config.dt:
+        return config
+    steps = max(int(round(config.excitation.record_steps * config.dt / dt)), 1)
+    return replace(config, dt=dt, excitation=replace(config.excitation, record_steps=steps))
+
+
+def _refuse_open_loop_beyond_flutter(config: Any, option: str) -> None:
+    """One-line ConfigError, before any work, when open-loop identification cannot work at this airspeed."""
+    # scipy through the basis: loaded only by the subcommands that use it
+    from volterra_mpc.identification_closed_loop import open_loop_problem
+
+    problem = open_loop_problem(AeroelasticPlant(config.airspeed, config.params), max(config.memory_s))
+    if problem is not None:
+        raise ConfigError(f"{option}: {problem}")
+
+
+def _closed_loop_factory(args: argparse.Namespace) -> tuple[Any, float, Any, float]:
+    """``(controller_factory, airspeed m/s, plant parameters, dt s)`` of ``--closed-loop [SCENARIO]``: an LQR
+    at ``--airspeed`` with default settings, or the scenario's active controller built for the plant given."""
+    # the controllers and scenarios (top layer and the LQR): loaded only by --closed-loop
+    from aeroelastic_control.scenario import controller_entry, load_scenario
+    from aeroelastic_sim.model import PlantParameters
+    from lqr_baseline.controller import LQRController
+
+    if not args.closed_loop:
+        if args.airspeed is None and args.from_bag is None:
+            raise ConfigError("--airspeed is required (m/s)")
+        return LQRController, args.airspeed, PlantParameters(), 0.01
+    scenario = load_scenario(args.closed_loop)
+    name = scenario.active
+    if name is None:
+        raise ConfigError(f"--closed-loop {args.closed_loop}: the scenario has no active controller to hold the plant")
+    build = controller_entry(scenario.controllers[name]["type"], "build", f"controllers.{name}.type")
+    settings, context = scenario.controller_settings[name], scenario.context(name)
+
+    def factory(plant: AeroelasticPlant) -> Any:
+        return build(settings, replace(context, plant=plant))
+
+    airspeed = args.airspeed if args.airspeed is not None else scenario.plant.airspeed
+    return factory, airspeed, scenario.plant.params, scenario.plant.dt
+
+
+def _closed_loop(args: argparse.Namespace) -> tuple[Any, Any]:
+    """``--closed-loop``: the identification result and its settings (from the simulator or from bags)."""
+    # scipy through the basis: loaded only by the subcommands that use it
+    from volterra_mpc.identification import IdentificationResult
+    from volterra_mpc.identification_closed_loop import (closed_loop_config, identify_closed_loop,
+                                                         identify_closed_loop_from_records, validate_closed_loop)
+
+    if args.v0_from is not None:
+        raise ConfigError("--v0-from: closed-loop identification fits V0 jointly with the kernels; drop --v0-from")
+    if args.memory is not None and len(args.memory) != 1:
+        raise ConfigError(f"--memory with --closed-loop takes one value (the window of V0 and every order, s), got "
+                          f"{len(args.memory)}")
+    factory, airspeed, params, dt = _closed_loop_factory(args)
+    runs = _read_bags(args.from_bag) if args.from_bag is not None else None
+    if runs is not None:
+        airspeed, dt = _flight_condition(argparse.Namespace(**{**vars(args), "airspeed": airspeed}), runs)
+    kw = {} if args.excitation_deg is None else {"amplitude_deg": args.excitation_deg}
+    config = _at_dt(closed_loop_config(airspeed, args.order, params=params, quick=args.quick, seed=args.seed,
+                                       memory_s=args.memory[0] if args.memory else None, **kw), dt)
+    if runs is None:
+        return identify_closed_loop(config, factory, progress=_progress), config
+    t_start = time.perf_counter()
+    records = [(np.asarray(run.flap), np.asarray(run.states)) for _, run in runs]
+    kernels = identify_closed_loop_from_records(records, config, progress=_progress)
+    plant = AeroelasticPlant(config.airspeed, config.params)
+    by_order = validate_closed_loop(kernels, plant, factory(plant), config, progress=_progress)
+    report = {"source": [path for path, _ in runs], "closed_loop": True, "airspeed_m_s": config.airspeed,
+              "dt_s": config.dt, "held_out": by_order[kernels.order],
+              "held_out_by_order": {str(r): t for r, t in by_order.items()},
+              "chosen_sizes": [spec.size for spec in kernels.basis_specs],
+              "timings": {"total_s": time.perf_counter() - t_start}}
+    return IdentificationResult(kernels, report), config
 
 
 def _read_bags(paths: list[str]) -> list[tuple[str, Any]]:

@@ -86,18 +86,18 @@ from dataclasses import dataclass, replace
 from typing import Callable, Sequence
 
 import numpy as np
-from scipy import linalg
+from scipy import linalg, signal
 
 from aeroelastic_control.core.actuator import ActuatorLimits
 from aeroelastic_control.core.controller import Controller
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_sim.integrator import Simulator
-from aeroelastic_sim.model import AeroelasticPlant, PlantParameters
+from aeroelastic_sim.model import AeroelasticPlant, PlantParameters, flutter_speed
 from volterra_mpc.identification import (SELECTION_SEED_OFFSET, IdentificationResult, Record,
                                          assemble_kernel_set, config_summary, fit_v0_to_residuals)
 from volterra_mpc.identification_config import (ExcitationConfig, IdentificationConfig, integer_at_least,
                                                 plant_has_fading_memory)
-from volterra_mpc.identification_fit import (FitRecord, FitResult, KernelDesign, NormalEquations, Progress,
+from volterra_mpc.identification_fit import (FitResult, KernelDesign, NormalEquations, Progress,
                                              fit_normal_equations, quiet)
 from volterra_mpc.identification_inputs import design_excitation, validation_inputs
 from volterra_mpc.kernels import KernelSet
@@ -118,7 +118,7 @@ DEFAULT_BANDWIDTH_HZ = 5.0
 #: must fight; above ~25 m/s at 2 deg the LQR loses the plant on them).
 CLOSED_LOOP_KINDS = ("draws", "chirp")
 #: Windows per regressor block (rows stacked for one matrix product).
-_CHUNK_WINDOWS = 24
+_CHUNK_WINDOWS = 64
 
 
 # ---------------------------------------------------------------------------- settings
@@ -273,28 +273,42 @@ class _WindowSums:
         return NormalEquations(gram, rhs, energy, self.normal.rows)
 
 
+def _window_flap(windows: Sequence[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
+    """The windows' flap (W, M) and states (W, M + 1, 4) as arrays."""
+    return np.array([u for u, _ in windows]), np.array([x for _, x in windows])
+
+
+def filter_windows(flap: np.ndarray, matrix: np.ndarray) -> np.ndarray:
+    """:func:`~volterra_mpc.basis.filter_bank` of every window's flap from rest, at samples 1..M.
+
+    ``flap`` (W, M), ``matrix`` a basis (M_r, N); returns (W, M, N): row t - 1 of window w is
+    ``sum_{k=1..t} matrix[k-1] u_w[t-k]`` (the window's own flap only). One FFT convolution for all windows.
+    """
+    m = flap.shape[1]
+    taps = np.vstack([np.zeros((1, matrix.shape[1])), matrix])
+    return signal.fftconvolve(flap[:, :, None], taps[None, :, :], mode="full", axes=1)[:, 1:m + 1]
+
+
 def _window_sums(design: KernelDesign, windows: Sequence[tuple[np.ndarray, np.ndarray]],
                  memory_steps: int) -> _WindowSums:
     """:class:`_WindowSums` of ``windows`` (flap, states) over the columns of ``design``."""
-    n = design.ncols
+    n, m = design.ncols, memory_steps
     sums = _WindowSums(NormalEquations(np.zeros((n, n)), np.zeros((n, 2)), np.zeros(2)), np.zeros((4, 4)),
-                       np.zeros((memory_steps, 4, n)), np.zeros((memory_steps, 4, 2)))
+                       np.zeros((m, 4, n)), np.zeros((m, 4, 2)))
     for start in range(0, len(windows), _CHUNK_WINDOWS):
-        chunk = windows[start:start + _CHUNK_WINDOWS]
-        X = np.empty((len(chunk), memory_steps, n))
-        Y = np.empty((len(chunk), memory_steps, 2))
-        X0 = np.array([x[0] for _, x in chunk])
-        for i, (u, x) in enumerate(chunk):
-            X[i], Y[i] = design.regressors(FitRecord(u, x[:, [1, 0]]))
-        rows = X.reshape(-1, n)
-        outputs = Y.reshape(-1, 2)
-        sums.normal.gram += rows.T @ rows
-        sums.normal.rhs += rows.T @ outputs
-        sums.normal.output_energy += np.sum(outputs * outputs, axis=0)
-        sums.normal.rows += rows.shape[0]
+        flap, states = _window_flap(windows[start:start + _CHUNK_WINDOWS])
+        w = flap.shape[0]
+        filtered = [filter_windows(flap, g.matrix).reshape(w * m, -1) for g in design.groups]
+        X = design.products(filtered)  # (w M, n): rows window-major, lag-minor
+        Y = states[:, 1:, [1, 0]].reshape(w * m, 2)
+        X0 = states[:, 0]
+        sums.normal.gram += X.T @ X
+        sums.normal.rhs += X.T @ Y
+        sums.normal.output_energy += np.sum(Y * Y, axis=0)
+        sums.normal.rows += w * m
         sums.s00 += X0.T @ X0
-        sums.s0x += np.einsum("wi,wnp->nip", X0, X, optimize=True)
-        sums.s0y += np.einsum("wi,wno->nio", X0, Y, optimize=True)
+        sums.s0x += (X0.T @ X.reshape(w, m * n)).reshape(4, m, n).transpose(1, 0, 2)
+        sums.s0y += (X0.T @ Y.reshape(w, m * 2)).reshape(4, m, 2).transpose(1, 0, 2)
     return sums
 
 
@@ -500,3 +514,28 @@ def validate_closed_loop(kernels: KernelSet, plant: AeroelasticPlant, controller
             progress(f"    terms up to order {r}: {kind:6s} pitch NMSE {f['nmse']:.3e}  "
                      f"max error {f['max_error_deg']:.3g} deg")
     return out
+
+
+# ---------------------------------------------------------------------------- where open loop cannot work
+#: Open-loop identification is refused where the flutter mode grows by more than this over its window.
+OPEN_LOOP_MAX_GROWTH = 2.0
+
+
+def open_loop_problem(plant: AeroelasticPlant, window_s: float) -> str | None:
+    """Why open-loop identification cannot work at ``plant``'s airspeed over a ``window_s`` record, or None.
+
+    Refused when the linearised plant's flutter mode grows by more than
+    :data:`OPEN_LOOP_MAX_GROWTH` over the window: records from rest then grow
+    out of the Volterra regime into the limit cycle or diverge (14.5 m/s:
+    diverges in 4 s; 13.5 m/s: finishes with held-out chirp NMSE 0.46). Just
+    above the flutter speed (12.5 m/s, the thesis's condition: x1.4 over
+    4 s) the limit cycle keeps records bounded and it still works.
+    """
+    sigma = float(np.max(np.linalg.eigvals(plant.A).real))
+    growth = math.exp(sigma * window_s)
+    if growth <= OPEN_LOOP_MAX_GROWTH:
+        return None
+    u_f = flutter_speed(plant.params)
+    return (f"airspeed {plant.airspeed:g} m/s is above the flutter speed ({u_f:.2f} m/s, from the plant's "
+            f"linearisation): the flutter mode grows x{growth:.3g} over a {window_s:g} s record, so open-loop "
+            "identification cannot work; identify in closed loop: add --closed-loop")

@@ -154,5 +154,5 @@ def divergence_message(plant: AeroelasticPlant, at_s: float | None, pitch_stop_d
         u_f = math.nan
     if math.isfinite(u_f) and plant.airspeed > u_f:
         return (f"{what}; above the flutter speed ({u_f:.2f} m/s for these parameters) open-loop identification "
-                "cannot work: closed-loop identification (--closed-loop, not available yet) is needed")
+                "cannot work: identify in closed loop instead (aeroelastic identify --closed-loop)")
     return f"{what}; lower the excitation amplitude"

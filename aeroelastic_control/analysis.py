@@ -86,6 +86,11 @@ Health
     count (``rejected`` is accepted too); the largest value per status name,
     summed over names.
 
+Airspeed
+    ``airspeeds`` (and ``airspeed_m_s``: its first and last value) are the values of
+    ``/aeroelastic/airspeed`` received during the run, in order of reception; in a bag without that
+    topic, the ``airspeed_m_s`` values of the simulator's statuses.
+
 Solve times and statuses
     A status with ``solve_time_ms`` (and ``status``; ``nan`` or an empty
     value when no solve happened) reports one solve of one controller: the
@@ -169,7 +174,8 @@ class BagRun(TrajectoryMetrics):
     """State samples and applied flaps missing inside the run."""
     dt_s: float = 0.0
     airspeeds: list[float] = field(default_factory=list)
-    """Airspeeds the simulator reported (m/s, distinct, in order; empty if it reported none)."""
+    """Airspeeds the simulator published on ``/aeroelastic/airspeed`` during the run (m/s, each change, in
+    order), or in bags without that topic the distinct airspeeds its diagnostics reported; empty if neither."""
 
     @property
     def exit_code(self) -> int:
@@ -272,7 +278,18 @@ def analyze_bag(source: str | os.PathLike[str] | Bag) -> BagRun:
         stray_states=run.stray, resets=run.resets,
         malformed_messages=run.malformed + applied.malformed + commands.malformed + bad_diags,
         lost_messages=bag.lost_messages, missing_samples=missing, dt_s=grid.dt_ns / 1e9,
-        airspeeds=list(health.airspeeds))
+        airspeeds=_airspeeds(msgs, run) or list(health.airspeeds))
+
+
+def _airspeeds(msgs: list[Any], run: rebuild.RunStates) -> list[float]:
+    """The distinct values of ``/aeroelastic/airspeed`` received during the run, in order (m/s)."""
+    out: list[float] = []
+    for m in msgs:
+        if m.topic == contract.AIRSPEED_TOPIC and m.message is not None and run.belongs(m.log_time_ns):
+            decoded = contract.airspeed_from_msg(m.message)
+            if decoded.ok and (not out or decoded.value != out[-1]):
+                out.append(decoded.value)
+    return out
 
 
 def _flaps(msgs: list[Any], grid: rebuild.Grid, run: rebuild.RunStates,

@@ -4,7 +4,8 @@ A script, not a timed test: it prints figures for the README, it asserts nothing
 
 * in-process: ``Simulator.step`` with the end-to-end test's law
   (``test/ros_driver.py:flap_law``), nonlinear plant at 12.5 m/s, dt = 0.01 s,
-  4 RK4 sub-steps;
+  4 RK4 sub-steps; and the same on an airspeed ramp (10 to 25 m/s over the
+  whole run, so that the plant is rebuilt at every step);
 * two-process lockstep: ``sim_node`` (its own process) <-> ``test/ros_driver.py``
   (a second process) over Fast DDS on localhost, one state and one command
   message per step; the rate is counted from the driver's first answer to
@@ -26,6 +27,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
@@ -33,14 +35,18 @@ sys.path.insert(0, str(REPO / "test"))
 
 from ros_driver import flap_law  # noqa: E402  (the same law as the end-to-end test)
 
+from aeroelastic_sim.integrator import AirspeedProfile  # noqa: E402
 from aeroelastic_sim.sim_config import SimNodeConfig  # noqa: E402
 
 
-def bench_in_process(steps: int, repeat: int) -> list[float]:
-    """Steps per second of ``Simulator.step`` with the law evaluated each step."""
+def bench_in_process(steps: int, repeat: int, profile: AirspeedProfile | None = None) -> list[float]:
+    """Steps per second of ``Simulator.step`` with the law evaluated each step (on ``profile`` if given)."""
     rates = []
     for _ in range(repeat):
-        sim = SimNodeConfig.from_parameters({}).make_simulator()
+        config = SimNodeConfig.from_parameters({})
+        if profile is not None:
+            config = replace(config, airspeed=profile.initial, airspeed_profile=profile)
+        sim = config.make_simulator()
         start = time.perf_counter()
         for k in range(steps):
             sim.step(flap_law(k, sim.state))
@@ -94,6 +100,10 @@ def main() -> int:
     med = statistics.median(rates)
     print(f"in-process Simulator.step + law: {med:,.0f} steps/s median of {args.repeat} x {args.steps} "
           f"(real-time factor {med * 0.01:,.0f}x)")
+    profile = AirspeedProfile(((0.0, 10.0), (args.steps * 0.01, 25.0)))
+    ramp = statistics.median(bench_in_process(args.steps, args.repeat, profile))
+    print(f"  the same on a 10 -> 25 m/s airspeed ramp over the run: {ramp:,.0f} steps/s median "
+          f"(real-time factor {ramp * 0.01:,.0f}x)")
     driver, sim = bench_lockstep(args.ros_steps, args.repeat)
     med = statistics.median(driver)
     print(f"two-process lockstep sim_node <-> driver over DDS: {med:,.0f} steps/s median of {args.repeat} x "

@@ -325,4 +325,4 @@ def test_a_ramp_through_ros_records_the_airspeed_and_equals_the_in_process_run(t
     # Latched keep-last-1: a recorder that lags may skip values of the ramp, but it has the first and the last,
     # and every value it has is one of the profile's.
     assert speeds[0] == 11.0 and speeds[-1] == 14.0 and set(speeds) <= given and len(speeds) >= 2
-    assert analysed["airspeed_m_s"]["end"] == 14.0
+    assert analysed["airspeed_m_s"] == reference["airspeed_m_s"] == {"start": 11.0, "end": 14.0}

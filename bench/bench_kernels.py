@@ -1,11 +1,15 @@
 #!/usr/bin/env python3
 """Benchmark: kernel identification time, and MPC prediction-plus-Jacobian time.
 
-    .venv/bin/python bench/bench_kernels.py [--skip-identify] [--repeat 2000]
+    .venv/bin/python bench/bench_kernels.py [--skip-identify] [--skip-closed-loop] [--closed-loop-only]
+                                            [--airspeeds 6,12,14.5,18,25,30,40] [--repeat 2000]
 
 Prints (1) the wall-clock time of ``identify(default_config(U, N))`` for the
 shipped sets (target: under 20 s for 6 m/s order 3 on 2 cores), split into
-simulation, fit and total, and (2) the time of one ``Predictor`` prepare
+simulation, fit and total, (1b) closed-loop identification time per
+airspeed (``identify_closed_loop(closed_loop_config(U, N), LQRController)``,
+orders 1 and 2, default memory, validation included) with its memory and
+held-out chirp NMSE, and (2) the time of one ``Predictor`` prepare
 (once per control tick) and one prediction-plus-Jacobian evaluation (per
 optimiser iteration) for a 4 s horizon, 17 nodes at 0.25 s spacing, with
 the shipped sets, plus the multiply-add count of the evaluation.
@@ -23,7 +27,9 @@ import numpy as np
 HERE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, HERE)
 
+from lqr_baseline.controller import LQRController  # noqa: E402
 from volterra_mpc.identification import identify  # noqa: E402
+from volterra_mpc.identification_closed_loop import closed_loop_config, identify_closed_loop  # noqa: E402
 from volterra_mpc.identification_config import default_config  # noqa: E402
 from volterra_mpc.kernels import KernelSet  # noqa: E402
 from volterra_mpc.predictor import Predictor, nodal_interpolation  # noqa: E402
@@ -45,12 +51,34 @@ def _flops(k: KernelSet, H: int, nn: int) -> int:
     return total
 
 
+def _closed_loop(airspeeds: list[float]) -> None:
+    """Closed-loop identification time per airspeed and order (the LQR holds the plant)."""
+    print("closed-loop identification (closed_loop_config defaults, LQR, validation on draws and chirp included):")
+    for airspeed in airspeeds:
+        for order in (1, 2):
+            t0 = time.perf_counter()
+            result = identify_closed_loop(closed_loop_config(airspeed, order), LQRController)
+            t = result.report["timings"]
+            k = result.kernels
+            print(f"  U={airspeed:4.1f} order {order}: memory {k.memory_s['v0']:4.2f} s, total "
+                  f"{time.perf_counter() - t0:5.2f} s (simulate {t['simulate_s']:.2f} s, fit {t['fit_s']:.2f} s), "
+                  f"{result.report['training_rows']} rows, sizes {result.report['chosen_sizes']}, held-out chirp "
+                  f"NMSE {result.report['held_out']['chirp']['nmse']:.2e}")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--skip-identify", action="store_true")
+    parser.add_argument("--skip-closed-loop", action="store_true")
+    parser.add_argument("--closed-loop-only", action="store_true")
+    parser.add_argument("--airspeeds", default="6,12,14.5,18,25,30,40", help="closed loop: m/s, comma separated")
     parser.add_argument("--repeat", type=int, default=2000)
     args = parser.parse_args(argv)
-    print(f"cores available: {os.cpu_count()}")
+    print(f"cores available: {os.cpu_count()}, OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}")
+    if not args.skip_closed_loop:
+        _closed_loop([float(u) for u in args.airspeeds.split(",")])
+    if args.closed_loop_only:
+        return 0
     if not args.skip_identify:
         print("identification (default_config, validation on 4 kinds included):")
         for name, (airspeed, order) in SETS.items():

@@ -24,6 +24,7 @@ SUBCOMMAND_MODULES = (
     "aeroelastic_control.cli_bag",
     "volterra_mpc.cli",
     "aeroelastic_control.cli_report",
+    "aeroelastic_control.cli_envelope",
 )
 
 

@@ -5,7 +5,8 @@ chapters 4 and 5 (LQR Tables 4.9-4.16 and 5.5-5.8 from
 :mod:`lqr_baseline.study`, MPC Tables 4.17-4.22 and 5.9-5.23 from
 :mod:`volterra_mpc.tables`, the comparison Tables 4.18, 4.21, 5.19 and
 5.22 that quote rows of the others), the open-loop references (Figures
-2.3-2.6) and our own designs ("Beyond the thesis"), then writes a Markdown
+2.3-2.6), our own designs ("Beyond the thesis") and the flight envelope
+(:mod:`~aeroelastic_control.report.flight_envelope`), then writes a Markdown
 report with the thesis's rows and ours side by side, and PNG figures.
 
 Conventions of every run (the cases and metrics of ``docs/metrics.md``):
@@ -34,13 +35,14 @@ Modules, one role each:
 * :mod:`~aeroelastic_control.report.describe`: each run's configuration in words.
 * :mod:`~aeroelastic_control.report.markdown`: the Markdown.
 * :mod:`~aeroelastic_control.report.figures`: the PNGs.
+* :mod:`~aeroelastic_control.report.flight_envelope`: "Beyond the thesis: the flight envelope".
 """
 
 from __future__ import annotations
 
 import os
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Sequence
 
 from aeroelastic_control.core.errors import ConfigError
@@ -51,6 +53,7 @@ from aeroelastic_control.report.conventions import (FAIR_LQR_R_PITCH_DEG, FAIR_L
                                                     TIMING_MARKER)
 from aeroelastic_control.report.describe import describe_doc, describe_lqr, describe_mpc
 from aeroelastic_control.report.figures import FigureJob, draw_figure, draw_figures, figure_jobs
+from aeroelastic_control.report.flight_envelope import EnvelopeResult, run_envelopes
 from aeroelastic_control.report.markdown import headline_markdown, report_markdown, timing_markdown
 from aeroelastic_control.report.plan import Plan, Row, Section
 
@@ -65,6 +68,8 @@ class Report:
     results: dict[str, CaseResult]
     wall_s: float
     path: str | None
+    envelopes: dict[str, EnvelopeResult] = field(default_factory=dict)
+    """The flight envelopes (``envelope``, ``envelope_rate``) when that section was selected."""
 
 
 def known_tables() -> list[str]:
@@ -95,7 +100,8 @@ def build_report(out_dir: str | None = "docs/report", *, jobs: int = 1, only: Se
     jobs:
         Parallel processes (1 runs everything in this process).
     only:
-        Section ids (thesis table numbers, ``open-loop``, ``kernels``, ``beyond``); all when None or empty.
+        Section ids (thesis table numbers, ``open-loop``, ``kernels``, ``beyond``, ``envelope``); all when None
+        or empty.
     figures:
         Draw the PNGs; the Markdown (with its image links) is the same either way.
     progress:
@@ -111,11 +117,13 @@ def build_report(out_dir: str | None = "docs/report", *, jobs: int = 1, only: Se
     if progress:
         progress(f"running {len(cases)} cases with {jobs} process{'es' if jobs > 1 else ''}")
     results = run_cases(cases, jobs, progress)
-    markdown = report_markdown(plan, sections, results, only=only)
+    envelopes = run_envelopes(jobs, progress) if any(s.id == "envelope" for s in sections) else {}
+    markdown = report_markdown(plan, sections, results, only=only, envelopes=envelopes)
     if figures and out_dir is not None:
-        draw_figures(figure_jobs(sections, results, cases, out_dir), jobs, progress)
+        draw_figures(figure_jobs(sections, results, cases, out_dir, envelopes), jobs, progress)
     wall = time.perf_counter() - start
-    full = markdown + "\n" + "\n".join(timing_markdown(results, cases, wall, jobs, figures)).rstrip() + "\n"
+    timing = timing_markdown(results, cases, wall, jobs, figures, envelopes)
+    full = markdown + "\n" + "\n".join(timing).rstrip() + "\n"
     path = None
     if out_dir is not None:
         path = os.path.join(out_dir, "README.md")
@@ -123,7 +131,7 @@ def build_report(out_dir: str | None = "docs/report", *, jobs: int = 1, only: Se
             fh.write(full)
         if progress:
             progress(f"wrote {path} in {wall:.1f} s")
-    return Report(markdown, full, results, wall, path)
+    return Report(markdown, full, results, wall, path, envelopes)
 
 
 def compared_part(text: str) -> str:

@@ -14,13 +14,13 @@ from __future__ import annotations
 import math
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
 import numpy as np
 
 from aeroelastic_control.core.paths import package_root
+from aeroelastic_control.process_pool import run_pool
 from aeroelastic_control.report.conventions import FAIR_LQR_R_PITCH_DEG, FAIR_LQR_TRACKING, FLAP_LIMIT_DEG
 from aeroelastic_control.runner import RunResult, run_in_process
 from aeroelastic_control.scenario import Scenario
@@ -170,7 +170,11 @@ def run_lqr_grid(case: Case, start: float) -> CaseResult:
 
 def run_cases(cases: Sequence[Case], jobs: int = 1, progress: Progress | None = stderr_progress
               ) -> dict[str, CaseResult]:
-    """Run cases (longest first), in ``jobs`` processes when ``jobs > 1``; results by key."""
+    """Run cases (longest first), in ``jobs`` processes when ``jobs > 1``; results by key.
+
+    Ctrl-C raises ``KeyboardInterrupt`` once the cases under way have finished
+    (:func:`~aeroelastic_control.process_pool.run_pool`).
+    """
     order = sorted(cases, key=lambda c: -c.cost)
     results: dict[str, CaseResult] = {}
     n = len(order)
@@ -181,14 +185,8 @@ def run_cases(cases: Sequence[Case], jobs: int = 1, progress: Progress | None = 
             status = "" if res.ok else f"  FAILED: {res.error}"
             progress(f"[{len(results):3d}/{n}] {res.key} ({res.wall_s:.1f} s){status}")
 
-    if jobs <= 1:
-        for c in order:
-            done(run_case(c))
-        return results
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
-        futures = [pool.submit(run_case, c) for c in order]
-        for f in as_completed(futures):
-            done(f.result())
+    if run_pool(run_case, order, jobs, done).interrupted:
+        raise KeyboardInterrupt
     return results
 
 

@@ -27,3 +27,15 @@ PHYSICAL_LIMIT_DEG = {"u6_regulator": 0.526, "u6_tracking": 0.135, "u12p5_regula
 #: 1-2-5 grid (only the ratio R_pitch/alpha_max matters with one weight), plain DLQR and LQI.
 FAIR_LQR_R_PITCH_DEG = (1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, 2000)
 FAIR_LQR_TRACKING = ("feedforward", "integral")
+
+#: Physical-limit reference points of the flight envelope (``aeroelastic envelope`` and the report's "Beyond the
+#: thesis: the flight envelope"): pitch RMSE, deg, by airspeed (m/s), per flap-rate limit (deg/s; None: no rate
+#: limit). Provenance: computed earlier in this project (issue 12) as PHYSICAL_LIMIT_DEG is (docs/metrics.md):
+#: whole-run optimal control on the exact nonlinear plant, |beta| <= 15 deg, 5 deg initial pitch, reference 0,
+#: 10 s at dt 0.01 s, with the RMSE metric itself as the cost; nothing can do better on those runs. 6 and 12.5 m/s
+#: are the thesis cases' regulator limits above.
+ENVELOPE_PHYSICAL_LIMIT_DEG: dict[float | None, dict[float, float]] = {
+    None: {6.0: PHYSICAL_LIMIT_DEG["u6_regulator"], 12.5: PHYSICAL_LIMIT_DEG["u12p5_regulator"], 18.0: 0.551,
+           25.0: 0.604, 30.0: 0.670, 40.0: 0.959},
+    100.0: {12.5: 0.561, 18.0: 0.610, 25.0: 0.736, 30.0: 1.421},
+}

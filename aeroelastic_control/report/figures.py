@@ -14,17 +14,20 @@ import contextlib
 import io
 import math
 import os
-from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
 import numpy as np
 
 from aeroelastic_control.core.paths import package_root
+from aeroelastic_control.envelope import draw_envelope_figure
 from aeroelastic_control.plotting import (finish_trajectory_axes, plot_flap, plot_pitch, plot_reference, pyplot,
                                           save_figure, trajectory_figure)
+from aeroelastic_control.process_pool import run_pool
 from aeroelastic_control.report import thesis
 from aeroelastic_control.report.cases import Case, CaseResult, Progress, solve_time_groups, stderr_progress
+from aeroelastic_control.report.flight_envelope import FIGURE as ENVELOPE_FIGURE
+from aeroelastic_control.report.flight_envelope import Envelopes, limits_of
 from aeroelastic_control.report.plan import Section
 from volterra_mpc.cli import cmd_kernels_plot
 
@@ -171,9 +174,14 @@ def _draw_grid(job: FigureJob) -> None:
     save_figure(fig, job.path, title=job.title)
 
 
+def _draw_envelope(job: FigureJob) -> None:
+    """Pitch RMSE against airspeed (:func:`aeroelastic_control.envelope.draw_envelope_figure`)."""
+    draw_envelope_figure(job.extra["result"], job.extra["limits"], job.path, job.title)
+
+
 _DRAWERS: dict[str, Callable[[FigureJob], None]] = {"kernels": _draw_kernels, "histogram": _draw_histogram,
                                                     "open_loop": _draw_open_loop, "lines": _draw_lines,
-                                                    "grid": _draw_grid}
+                                                    "grid": _draw_grid, "envelope": _draw_envelope}
 
 
 def draw_figure(job: FigureJob) -> str:
@@ -185,18 +193,16 @@ def draw_figure(job: FigureJob) -> str:
 def draw_figures(figures: Sequence[FigureJob], jobs: int = 1, progress: Progress | None = stderr_progress) -> None:
     """Draw figures, in ``jobs`` processes when ``jobs > 1``."""
     n = len(figures)
-    if jobs <= 1:
-        for i, job in enumerate(figures, 1):
-            draw_figure(job)
-            if progress:
-                progress(f"figure {i}/{n} {os.path.basename(job.path)}")
-        return
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
-        futures: list[Future[str]] = [pool.submit(draw_figure, job) for job in figures]
-        for i, f in enumerate(as_completed(futures), 1):
-            path = f.result()
-            if progress:
-                progress(f"figure {i}/{n} {os.path.basename(path)}")
+    count = 0
+
+    def done(path: str) -> None:
+        nonlocal count
+        count += 1
+        if progress:
+            progress(f"figure {count}/{n} {os.path.basename(path)}")
+
+    if run_pool(draw_figure, figures, jobs, done).interrupted:
+        raise KeyboardInterrupt
 
 
 # --------------------------------------------------------------------------- which figures
@@ -245,7 +251,7 @@ def _section_job(section: Section, results: dict[str, CaseResult], out_dir: str)
 
 
 def figure_jobs(sections: Sequence[Section], results: dict[str, CaseResult], cases: Sequence[Case],
-                out_dir: str) -> list[FigureJob]:
+                out_dir: str, envelopes: Envelopes | None = None) -> list[FigureJob]:
     """The figures of the selected sections, plus the solve-time histogram."""
     jobs: list[FigureJob] = []
     for s in sections:
@@ -253,6 +259,11 @@ def figure_jobs(sections: Sequence[Section], results: dict[str, CaseResult], cas
             jobs += _kernel_jobs(out_dir)
         elif s.id == "beyond":
             jobs += _beyond_jobs(results, out_dir)
+        elif s.id == "envelope" and envelopes:
+            main = envelopes["envelope"]
+            jobs.append(FigureJob(os.path.join(out_dir, ENVELOPE_FIGURE), "envelope",
+                                  "Flight envelope: 5 deg initial pitch, |flap| <= 15 deg, 10 s",
+                                  extra={"result": main, "limits": limits_of(main)}))
         elif s.figure:
             jobs.append(_section_job(s, results, out_dir))
     groups = {name: times for name, (_, times) in solve_time_groups(results, cases).items()}

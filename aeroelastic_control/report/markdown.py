@@ -22,6 +22,7 @@ from aeroelastic_control.report.cases import Case, CaseResult, solve_time_groups
 from aeroelastic_control.report.conventions import (FAIR_LQR_R_PITCH_DEG, PHYSICAL_LIMIT_DEG, REPRODUCE_TOL_DEG,
                                                     TIMING_MARKER)
 from aeroelastic_control.report.describe import describe_doc, short_number
+from aeroelastic_control.report.flight_envelope import Envelopes, envelope_markdown, envelope_timing_markdown
 from aeroelastic_control.report.plan import Plan, Row, Section
 from volterra_mpc.kernels import KernelSet
 
@@ -361,8 +362,8 @@ def _headline_part(results: Results, plan: Plan, ids: set[str]) -> list[str]:
 
 
 def report_markdown(plan: Plan, sections: Sequence[Section], results: Results, *,
-                    only: Sequence[str] | None = None) -> str:
-    """The compared (deterministic) part of the report."""
+                    only: Sequence[str] | None = None, envelopes: Envelopes | None = None) -> str:
+    """The compared (deterministic) part of the report (``envelopes``: the flight envelope, when selected)."""
     lines = _preamble(only)
     ids = {s.id for s in sections}
     if set(thesis.HEADLINE_TABLES) <= ids:
@@ -371,6 +372,9 @@ def report_markdown(plan: Plan, sections: Sequence[Section], results: Results, *
     for s in sections:
         if s.id == "beyond":
             lines += beyond_markdown(results, plan)
+            continue
+        if s.id == "envelope":
+            lines += envelope_markdown(envelopes or {})
             continue
         if s.chapter != current:
             current = s.chapter
@@ -383,7 +387,8 @@ def report_markdown(plan: Plan, sections: Sequence[Section], results: Results, *
 
 
 # --------------------------------------------------------------------------- timing (not compared)
-def timing_markdown(results: Results, cases: Sequence[Case], total_s: float, jobs: int, figures: bool) -> list[str]:
+def timing_markdown(results: Results, cases: Sequence[Case], total_s: float, jobs: int, figures: bool,
+                    envelopes: Envelopes | None = None) -> list[str]:
     """The wall-clock part of the report, starting with :data:`TIMING_MARKER`."""
     lines = [TIMING_MARKER, "", "## Timing", "",
              f"This run: {len(cases)} cases in {total_s:.1f} s wall-clock with `--jobs {jobs}`"
@@ -401,6 +406,8 @@ def timing_markdown(results: Results, cases: Sequence[Case], total_s: float, job
         lines += ["Median solve time of the order 1 / order 2 comparison (ms): " + ", ".join(
             f"{k.split(':', 1)[1]} {np.nanmedian(r.solve_times_s) * 1e3:.2f}" for k, r in sorted(order_cmp)
             if r.ok and r.solve_times_s is not None and r.solve_times_s.size) + ".", ""]
+    if envelopes:
+        lines += envelope_timing_markdown(envelopes)
     lines += ["![solve-time histogram](fig_solve_times.png)", "",
               "*fig_solve_times.png: solve-time histogram per controller (wall-clock, machine-dependent).*", ""]
     return lines

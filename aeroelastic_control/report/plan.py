@@ -106,6 +106,7 @@ class Plan:
         every = {**lqr, **mpc, **comparisons}
         self.sections += [every[t] for t in thesis.TABLE_ORDER]
         self._beyond_section()
+        self.sections.append(Section("envelope", "Beyond the thesis: the flight envelope", "beyond", []))
 
     # ------------------------------------------------------------------ helpers
     def add(self, case: Case) -> str:

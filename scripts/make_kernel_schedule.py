@@ -1,0 +1,120 @@
+#!/usr/bin/env python3
+"""Regenerate the shipped kernel schedule ``config/kernels/schedule/`` (index.yaml and one .npz per airspeed).
+
+    .venv/bin/python scripts/make_kernel_schedule.py [--out-dir config/kernels/schedule] [--jobs 2]
+                                                     [--only 18 25 ...]
+
+Every entry is identified in closed loop (``volterra_mpc.identification_closed_loop.identify_closed_loop``
+with ``closed_loop_config(U, 1, memory_s=horizon)``: training seed 0, validation seed 10000), the plant
+held by the envelope's LQR (the demo's discrete LQI, ``aeroelastic_control.envelope``) while a 1 deg,
+5 Hz band-limited excitation is added to its command. Closed loop is the only way above the flutter speed
+(12.37 m/s); below it the same method is used so that every entry is made alike. Order 1, memory = the
+horizon the MPC uses with the entry (:data:`DESIGNS`), so that the files stay small. Identification is
+deterministic: rerunning gives the same files up to floating-point summation order. ``--only`` rewrites
+those entries and keeps the other files; the index always lists every entry of :data:`AIRSPEEDS` whose
+file exists.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from typing import Any
+
+# One BLAS thread per process: the fit is about ten times faster so on a loaded machine, and the files do not
+# depend on the thread count. Set before numpy is imported.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+from aeroelastic_control.core.paths import package_root  # noqa: E402
+from aeroelastic_control.envelope import EnvelopeSettings, point_document  # noqa: E402
+from aeroelastic_control.process_pool import run_pool  # noqa: E402
+from aeroelastic_control.scenario import Scenario  # noqa: E402
+from volterra_mpc.identification_closed_loop import closed_loop_config, identify_closed_loop  # noqa: E402
+
+#: Airspeeds of the entries, m/s: every 2 m/s from 6 to 40, and the thesis's 12.5 (just above flutter).
+AIRSPEEDS = tuple(sorted({float(u) for u in range(6, 41, 2)} | {12.5}))
+#: The MPC design per entry: (horizon, node spacing), s. The memory of the kernels is the horizon. One design
+#: suits the whole envelope (measured with exact kernels, terminal cost 1, against the physical limit, with and
+#: without a 100 deg/s rate limit: docs/envelope.md): a short horizon above the flutter speed, where a longer
+#: one is ill-conditioned, and fine nodes for the first tenths of a second.
+DESIGNS: dict[float, tuple[float, float]] = {u: (0.48, 0.03) for u in AIRSPEEDS}
+#: Training and validation seeds (tests validate on others).
+SEED, VALIDATION_SEED = 0, 10_000
+FORMAT = "aeroelastic_control.kernel_schedule"
+
+
+def file_name(airspeed: float) -> str:
+    """``u6_order1.npz``, ``u12p5_order1.npz``."""
+    return f"u{airspeed:g}".replace(".", "p") + "_order1.npz"
+
+
+def lqr_factory(plant: Any) -> Any:
+    """The envelope's LQR at ``plant``'s airspeed (it holds the plant during the experiment)."""
+    doc = point_document(EnvelopeSettings(kernels="exact", controllers=("lqr",)), "lqr", plant.airspeed)
+    return Scenario.from_dict(doc, base_dir=package_root()).build_controller("lqr")
+
+
+def identify_entry(job: tuple[float, str]) -> dict[str, Any]:
+    """Identify one entry and write its file; returns a summary (runs in a worker process)."""
+    airspeed, out_dir = job
+    horizon, _ = DESIGNS[airspeed]
+    t0 = time.perf_counter()
+    config = closed_loop_config(airspeed, 1, memory_s=horizon, seed=SEED)
+    result = identify_closed_loop(config, lqr_factory, validation_seed=VALIDATION_SEED)
+    path = os.path.join(out_dir, file_name(airspeed))
+    result.kernels.save(path, overwrite=True)
+    return {"airspeed": airspeed, "file": path, "seconds": round(time.perf_counter() - t0, 1),
+            "sizes": result.report["chosen_sizes"],
+            "held_out_nmse": {k: v["nmse"] for k, v in result.report["held_out"].items()}}
+
+
+def write_index(out_dir: str) -> str:
+    """``index.yaml`` listing every entry of :data:`AIRSPEEDS` whose file exists, with its design."""
+    lines = ["# The shipped kernel schedule, written by scripts/make_kernel_schedule.py (do not edit by hand):",
+             "# order-1 kernels identified in closed loop under the demo's LQI with a 1 deg, 5 Hz excitation",
+             f"# (seeds {SEED}/{VALIDATION_SEED}); memory = the entry's horizon. Format: docs/kernel_schedule.md.",
+             f"format: {FORMAT}", "format_version: 1", "entries:"]
+    for airspeed in AIRSPEEDS:
+        if os.path.isfile(os.path.join(out_dir, file_name(airspeed))):
+            horizon, spacing = DESIGNS[airspeed]
+            lines.append(f"  - {{airspeed: {airspeed:g}, file: {file_name(airspeed)}, horizon: {horizon:g}, "
+                         f"node_spacing: {spacing:g}}}")
+    path = os.path.join(out_dir, "index.yaml")
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write("\n".join(lines) + "\n")
+    return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out-dir", default=os.path.join(package_root(), "config", "kernels", "schedule"))
+    parser.add_argument("--jobs", type=int, default=1, help="parallel processes (default 1)")
+    parser.add_argument("--only", nargs="*", type=float, default=None, metavar="U",
+                        help=f"only these airspeeds (of {', '.join(f'{u:g}' for u in AIRSPEEDS)})")
+    args = parser.parse_args(argv)
+    wanted = AIRSPEEDS if args.only is None else tuple(args.only)
+    unknown = [u for u in wanted if u not in AIRSPEEDS]
+    if unknown:
+        parser.error(f"--only: not entries of the schedule: {unknown}")
+    os.makedirs(args.out_dir, exist_ok=True)
+    t0 = time.perf_counter()
+    print(f"identifying {len(wanted)} entries with {args.jobs} process(es)", file=sys.stderr, flush=True)
+
+    def done(summary: dict[str, Any]) -> None:
+        print(json.dumps(summary), flush=True)
+
+    # The fastest airspeeds first: their records are the costliest to fit (the LQR works hardest there).
+    jobs = [(u, args.out_dir) for u in sorted(wanted, reverse=True)]
+    pooled = run_pool(identify_entry, jobs, args.jobs, done)
+    index = write_index(args.out_dir)
+    print(f"wrote {index} ({len(pooled.results)} entries identified in {time.perf_counter() - t0:.0f} s)",
+          file=sys.stderr)
+    return 130 if pooled.interrupted else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -84,6 +84,7 @@ def write_run_to_bag(result: RunResult, path: str | os.PathLike[str], *, start_n
             if k == 0 or result.reference[k] != result.reference[k - 1]:
                 bag.write(contract.PITCH_REF_TOPIC, ifc.pitch_ref_msg(float(result.reference[k])),
                           log_time_ns=base + 2 * _US)
+            _write_airspeed(bag, result, k, base)
             bag.write(contract.CLOCK_TOPIC, ifc.clock_msg(stamp), log_time_ns=base + 5 * _US)
             bag.write(contract.STATE_TOPIC, ifc.state_to_msg(result.states[k], stamp, sim_frame),
                       log_time_ns=base + 10 * _US)
@@ -123,6 +124,15 @@ def _write_step_diagnostics(bag: BagWriter, result: RunResult, k: int, stamp: in
         bag.write(contract.DIAGNOSTICS_TOPIC, ifc.diagnostic_array([mux], stamp), log_time_ns=base + 25 * _US)
 
 
+def _write_airspeed(bag: BagWriter, result: RunResult, k: int, log_ns: int) -> None:
+    """The simulator's ``/aeroelastic/airspeed`` before state ``k``: at the start and at each change."""
+    if result.scenario is None:
+        return
+    airspeed = result.scenario.airspeed_at_step(k)
+    if k == 0 or airspeed != result.scenario.airspeed_at_step(k - 1):
+        bag.write(contract.AIRSPEED_TOPIC, ifc.airspeed_msg(airspeed), log_time_ns=log_ns + 3 * _US)
+
+
 def _final_sim_status(result: RunResult, n: int, dt: float, run_id: str) -> Any:
     """The simulator's last status for an in-process run (what sim_node publishes when it stops)."""
     diverged_at = getattr(result, "diverged_at_s", None)
@@ -136,5 +146,5 @@ def _final_sim_status(result: RunResult, n: int, dt: float, run_id: str) -> Any:
     if diverged_at is not None:
         values[contract.KEY_DIVERGED_AT] = diverged_at
     if result.scenario is not None:
-        values[contract.KEY_AIRSPEED] = result.scenario.plant.airspeed
+        values[contract.KEY_AIRSPEED] = result.scenario.airspeed_at_step(n)
     return ifc.diagnostic_status(contract.sim_status_name(), phase, values)

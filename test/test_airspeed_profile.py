@@ -295,6 +295,21 @@ def test_the_ramp_with_the_lqr_in_charge_never_diverges_and_tracks_within_half_a
     assert run.airspeeds[0] == 10.0 and run.airspeeds[3000] == pytest.approx(17.5, abs=1e-12)
 
 
+def test_the_bag_of_an_in_process_ramp_analyses_like_the_run(tmp_path):
+    from aeroelastic_control.analysis import analyze_bag, compare_metrics
+    from aeroelastic_control.run_to_bag import write_run_to_bag
+
+    doc = load_document(str(RAMP))
+    del doc["controllers"]["mpc"]
+    doc.update(active="lqr", fallback=None, duration=2.0, switches=[])
+    doc["plant"]["airspeed"] = [{"t": 0.0, "U": 11.0}, {"t": 1.0, "U": 14.0}]
+    run = run_in_process(Scenario.from_dict(doc, base_dir=str(RAMP.parent)))
+    analysed = analyze_bag(write_run_to_bag(run, tmp_path / "bag", run_id="abc"))
+    assert compare_metrics(analysed.to_json(), run.to_json(), tol=1e-12) == []
+    assert analysed.airspeeds == run.airspeeds and len(run.airspeeds) == 101  # steps 0..100: 11 .. 14 m/s
+    assert analysed.to_json()["airspeed_m_s"] == run.to_json()["airspeed_m_s"] == {"start": 11.0, "end": 14.0}
+
+
 # --------------------------------------------------------------------------- over ROS
 @pytest.mark.slow
 def test_a_ramp_through_ros_records_the_airspeed_and_equals_the_in_process_run(tmp_path):

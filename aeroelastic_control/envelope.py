@@ -14,9 +14,9 @@ The controllers (:data:`CONTROLLERS`):
 * ``volterra_mpc``: the Volterra MPC of :data:`MPC_DESIGN` on a kernel
   schedule (``kernels``: a directory with ``index.yaml``, by default the
   shipped :data:`SHIPPED_SCHEDULE`; or ``exact``, the plant's own expansion),
-  with the horizon and node spacing of the schedule's entry selected at the
-  airspeed (:func:`scheduled_design`: the nearest entry's, as the MPC's own
-  :meth:`volterra_mpc.schedule.KernelSchedule.select` gives them);
+  (the MPC's own :meth:`volterra_mpc.schedule.KernelSchedule.select`: kernels
+  interpolated between neighbouring entries), with the horizon and node spacing of
+  the nearest entry (:func:`scheduled_design`);
 * ``lqr``: the demo's discrete LQI, the options of ``controllers.lqr`` in
   :data:`LQR_SOURCE` (read from that file, so that it is written once),
   designed at the run's airspeed.

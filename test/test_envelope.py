@@ -244,7 +244,8 @@ def test_mpc_with_a_rate_limit_within_the_factor_of_the_physical_limit() -> None
 
 
 def test_mpc_suppresses_flutter_between_the_schedule_entries() -> None:
-    """The odd airspeeds 7-39 m/s, where the MPC predicts with kernels identified 1 m/s away (the nearest entry).
+    """The odd airspeeds 7-39 m/s, midway between entries: the MPC predicts with kernels interpolated between two
+    sets identified 1 m/s away on either side.
 
     With the entries (every 2 m/s, tested by the acceptance and scenario tests at 18, 25, 30, 40) this covers
     the envelope's integer airspeeds on a coarse grid; the whole 6-40 m/s sweep runs in the report (its table,

@@ -86,8 +86,8 @@ def envelope_markdown(envelopes: Envelopes) -> list[str]:
     lines = ["## Beyond the thesis: the flight envelope", "",
              "The thesis stops at 12.5 m/s, just above the flutter speed (12.37 m/s). Here the Volterra MPC runs "
              "at every integer airspeed from 6 to 40 m/s (and 12.5) on kernels identified at a grid of airspeeds (closed loop "
-             "above the flutter speed; the shipped schedule `config/kernels/schedule/`, nearest entry, with that "
-             "entry's horizon and node spacing), beside the demo's LQR (discrete LQI, designed at each airspeed) "
+             "above the flutter speed; the shipped schedule `config/kernels/schedule/`: kernels interpolated "
+             "between the neighbouring entries, the nearest entry's horizon and node spacing), beside the demo's LQR (discrete LQI, designed at each airspeed) "
              "and the open loop: `aeroelastic envelope --jobs 2 --out DIR` "
              "([envelope.md](../envelope.md)). The physical limits are whole-run optimal control on the exact "
              "nonlinear plant with the RMSE itself as the cost, as in [metrics.md](../metrics.md), computed for this "

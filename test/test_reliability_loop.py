@@ -85,7 +85,10 @@ def sim_states(bag: Path, frame_id: str) -> tuple[list[int], np.ndarray]:
 
 
 def test_dead_standby_switch_refused_then_dead_active_means_hold_then_zero_flap(tmp_path):
-    scenario = demo_variant(tmp_path / "dead_standby.yaml")  # the demo: MPC, timed switch to the LQR at 5 s
+    # The demo (MPC, timed switch to the LQR at 5 s), 20 s long: the MPC must die after the refused switch and
+    # before the end, and on a loaded machine the refusal reaches this test well after the mux sent it.
+    scenario = demo_variant(tmp_path / "dead_standby.yaml", duration=20.0)
+    n_states = 2001
     bag = tmp_path / "bag"
     proc = start_ros_run(scenario, bag)
     try:
@@ -137,16 +140,16 @@ def test_dead_standby_switch_refused_then_dead_active_means_hold_then_zero_flap(
     final = statuses[-1]
     k_safe = STEP.step_of(int(safe["active_since_ns"]))
     assert final["held"] == "3" and final["refused_switches"] == "1" and final["fallbacks"] == "1"
-    assert final["zero_flap"] == str(1001 - k_safe) and final["active"] == "zero_flap"  # states k_safe..1000
+    assert final["zero_flap"] == str(n_states - k_safe) and final["active"] == "zero_flap"  # states k_safe..2000
 
     # Every step was taken (no timeout per step) and every command from the safe state on is 0.
     steps, states = sim_states(bag, f"{run_id}/0")
-    assert steps == list(range(1001))
+    assert steps == list(range(n_states))
     commands = {STEP.step_of(m.message.header.stamp): m.message.position[0]
                 for m in read_bag(bag, topics=[contract.FLAP_CMD_TOPIC]).messages
                 if m.message.header.frame_id == contract.mux_frame_id(run_id)}
-    assert sorted(commands) == list(range(1001))
-    assert all(commands[k] == 0.0 for k in range(k_safe, 1001))
+    assert sorted(commands) == list(range(n_states))
+    assert all(commands[k] == 0.0 for k in range(k_safe, n_states))
     assert last_status(bag, contract.sim_status_name())["phase"] == "finished"
     # Until the MPC died, the MPC was in charge all along: the in-process run without the switch.
     reference = run_in_process(load_scenario(str(scenario), ["switches=[]"]))

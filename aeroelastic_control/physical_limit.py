@@ -1,0 +1,375 @@
+"""The physical limit of a case: whole-run optimal control of the exact plant.
+
+The best pitch RMSE any controller could reach on a deterministic case is the
+minimum, over every admissible flap sequence ``u_0 .. u_{N-1}`` (one value held
+over each step, as the simulator applies it), of the run's own metric
+
+    J(u) = sum_{k=0..N} (alpha_k(u) - r_k)^2,    RMSE = sqrt(J / (N + 1)),
+
+subject to the plant's nonlinear dynamics (the simulator's RK4 step) and the
+actuator's limits ``|u_k| <= flap_limit`` and ``|u_k - u_{k-1}| <= rate * dt``
+(``u_{-1} = 0``, the flap at rest, as the actuator starts). No controller
+structure, no horizon, no model error: a controller that reaches it is as good
+as the flap allows.
+
+Method (:func:`solve_limit`): sequential quadratic programming, Gauss-Newton
+on the residuals with a Levenberg-Marquardt damping of the step. At each
+iteration the trajectory of the current flap is simulated exactly, the RK4
+step is differentiated exactly (its tangent, stage by stage, batched over the
+steps), and the QP in the step and the state deviations (multiple-shooting
+form: sparse, banded) is solved by OSQP with the box and rate constraints. A
+step is kept only when the exactly simulated cost falls; otherwise the damping
+grows and the QP is solved again. The RMSE returned is that of the simulator
+run of the returned flap sequence, so it is a metric of a real run, not of the
+model the QP used.
+
+The cost is not convex (the pitch spring is nonlinear), so the result is a
+local optimum from the zero-flap start; on the shipped cases it agrees with
+independent whole-run optimisations to well within 0.5 % (``test/test_physical_limit.py``).
+
+Not yet: flap-rate limits (refused with a one-line error: the iteration does not converge on them) and
+command-line access (``aeroelastic limit``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Callable
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from aeroelastic_control.core.actuator import ActuatorLimits
+from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_sim.integrator import Simulator
+from aeroelastic_sim.metrics import control_effort_deg, pitch_rmse_deg
+from aeroelastic_sim.model import AeroelasticPlant
+
+if TYPE_CHECKING:  # the scenario is only read by problem_from_scenario
+    from aeroelastic_control.scenario import Scenario
+
+Progress = Callable[[str], None]
+
+
+def _quiet(_: str) -> None:
+    pass
+
+
+@dataclass(frozen=True)
+class LimitSettings:
+    """How hard :func:`solve_limit` works."""
+
+    max_iterations: int = 60
+    """Most accepted and rejected sequential-QP iterations together."""
+    tolerance: float = 1e-7
+    """Stop when an accepted step lowers the cost J by less than this fraction of it."""
+    damping: float = 1e-4
+    """Initial Levenberg-Marquardt weight on the squared flap step, rad^-2 in units of J (rad^2)."""
+    osqp_eps: float = 1e-7
+    """OSQP's absolute and relative tolerances for each QP."""
+
+    def __post_init__(self) -> None:
+        if isinstance(self.max_iterations, bool) or not isinstance(self.max_iterations, int) or \
+                self.max_iterations < 1:
+            raise ConfigError(f"max_iterations must be an integer >= 1, got {self.max_iterations!r}")
+        for name in ("tolerance", "damping", "osqp_eps"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ConfigError(f"{name} must be finite and > 0, got {value!r}")
+
+
+@dataclass(frozen=True)
+class LimitProblem:
+    """A deterministic case: the plant, where it starts, the reference, the actuator limits.
+
+    Attributes
+    ----------
+    plant:
+        The exact plant (airspeed and parameters).
+    x0:
+        SI initial state ``[h, alpha, hdot, alphadot]``.
+    reference:
+        Pitch reference at each sample 0..N, rad, shape (N + 1,).
+    dt:
+        Step, s.
+    limits:
+        The actuator's flap and rate limits.
+    substeps:
+        RK4 sub-steps per step (the simulator's).
+    """
+
+    plant: AeroelasticPlant
+    x0: np.ndarray
+    reference: np.ndarray
+    dt: float
+    limits: ActuatorLimits
+    substeps: int = 4
+
+    @property
+    def steps(self) -> int:
+        return int(self.reference.size - 1)
+
+
+@dataclass(frozen=True)
+class LimitResult:
+    """The optimal flap sequence and what it achieves on the exact plant."""
+
+    flap: np.ndarray
+    """Flap over each step, rad, shape (N,)."""
+    states: np.ndarray
+    """States of the simulator run of ``flap``, shape (N + 1, 4), SI."""
+    pitch_rmse_deg: float
+    control_effort_deg: float
+    iterations: int
+    """Sequential-QP iterations (accepted and rejected)."""
+    converged: bool
+    """The last accepted step lowered the cost by less than the tolerance."""
+    wall_s: float
+
+    def to_json(self) -> dict:
+        return {"limit_pitch_rmse_deg": self.pitch_rmse_deg, "control_effort_deg": self.control_effort_deg,
+                "iterations": self.iterations, "converged": self.converged, "wall_s": self.wall_s,
+                "flap_deg": [math.degrees(v) for v in self.flap]}
+
+
+def problem_from_scenario(scenario: "Scenario") -> LimitProblem:
+    """The deterministic case a scenario describes: its plant, initial state, reference and actuator limits
+    (its controllers play no part). An airspeed profile is refused: the limit is computed at one airspeed."""
+    if scenario.plant.airspeed_profile is not None and not scenario.plant.airspeed_profile.constant:
+        raise ConfigError("plant.airspeed: the physical limit is computed at one airspeed, not along a profile")
+    dt = scenario.plant.dt
+    reference = np.array([scenario.reference_at(k * dt) for k in range(scenario.steps + 1)])
+    return LimitProblem(scenario.plant.plant, np.array(scenario.initial_state, dtype=float), reference, dt,
+                        scenario.plant.limits)
+
+
+# ---------------------------------------------------------------------------- the exact run and its tangent
+def simulate(problem: LimitProblem, flap: np.ndarray) -> np.ndarray:
+    """States (N + 1, 4) of the simulator run of ``flap`` (applied through the actuator, which passes an
+    admissible sequence unchanged)."""
+    sim = Simulator(problem.plant, dt=problem.dt, substeps=problem.substeps, limits=problem.limits,
+                    initial_state=problem.x0, pitch_stop_deg=1e9)
+    states = np.empty((flap.size + 1, 4))
+    states[0] = sim.state
+    for k, u in enumerate(flap):
+        sim.step(float(u))
+        states[k + 1] = sim.state
+    return states
+
+
+def _spring_terms(plant: AeroelasticPlant) -> tuple[np.ndarray, np.ndarray]:
+    """The nonlinear spring's acceleration direction ``e`` (4,) and its coefficients ``c_i`` of
+    ``alpha^(i+1)`` (the plant's ``k_alpha[1:]``), so that ``f(x, u) = A x + B u + e * sum c_i alpha^(i+1)``."""
+    coeffs = np.asarray(plant.params.k_alpha[1:], dtype=float)
+    if coeffs.size == 0 or not np.any(coeffs):
+        return np.zeros(4), np.zeros(0)
+    alpha = 0.1
+    f = np.array(plant.derivative_tuple((0.0, alpha, 0.0, 0.0), 0.0))
+    e = (f - plant.A[:, 1] * alpha) / plant.spring_moment_nonlinear(alpha)
+    return e, coeffs
+
+
+def step_jacobians(problem: LimitProblem, states: np.ndarray, flap: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Exact Jacobians of the RK4 step at each step k: ``A_k = dx_{k+1}/dx_k`` (N, 4, 4) and
+    ``B_k = dx_{k+1}/du_k`` (N, 4), by the RK4 tangent batched over the steps."""
+    plant = problem.plant
+    A, B = plant.A, plant.B[:, 0]
+    e, c = _spring_terms(plant)
+    powers = np.arange(2, c.size + 2)
+
+    def f(X: np.ndarray, u: np.ndarray) -> np.ndarray:
+        out = X @ A.T + u[:, None] * B
+        if c.size:
+            out += np.outer((X[:, 1:2] ** powers) @ c, e)
+        return out
+
+    def jac(X: np.ndarray) -> np.ndarray:
+        J = np.broadcast_to(A, (X.shape[0], 4, 4)).copy()
+        if c.size:
+            slope = (X[:, 1:2] ** (powers - 1)) @ (c * powers)
+            J[:, :, 1] += slope[:, None] * e
+        return J
+
+    n = flap.size
+    h = problem.dt / problem.substeps
+    Bu = np.zeros((4, 5))
+    Bu[:, 4] = B
+    X = np.array(states[:-1], dtype=float)
+    D = np.zeros((n, 4, 5))
+    D[:, :, :4] = np.eye(4)
+    for _ in range(problem.substeps):
+        K1 = f(X, flap)
+        D1 = jac(X) @ D + Bu
+        X2, DX2 = X + 0.5 * h * K1, D + 0.5 * h * D1
+        K2 = f(X2, flap)
+        D2 = jac(X2) @ DX2 + Bu
+        X3, DX3 = X + 0.5 * h * K2, D + 0.5 * h * D2
+        K3 = f(X3, flap)
+        D3 = jac(X3) @ DX3 + Bu
+        X4, DX4 = X + h * K3, D + h * D3
+        K4 = f(X4, flap)
+        D4 = jac(X4) @ DX4 + Bu
+        X = X + h / 6.0 * (K1 + 2.0 * K2 + 2.0 * K3 + K4)
+        D = D + h / 6.0 * (D1 + 2.0 * D2 + 2.0 * D3 + D4)
+    return D[:, :, :4], D[:, :, 4]
+
+
+# ---------------------------------------------------------------------------- one QP
+class _StepQP:
+    """The damped Gauss-Newton QP of one iteration, in ``z = (dx_1 .. dx_N, du_0 .. du_{N-1})``.
+
+    Its sparsity never changes (dynamics rows, flap bounds, rate rows), so OSQP is set up once and each
+    iteration only updates the values: the symbolic factorisation is reused.
+    """
+
+    def __init__(self, problem: LimitProblem, eps: float) -> None:
+        self.problem = problem
+        self.n = n = problem.steps
+        self.nx = nx = 4 * n
+        k = np.arange(n)
+        i = np.arange(4)
+        # Dynamics: dx_{k+1} - A_k dx_k - B_k du_k = 0 (dx_0 = 0: the initial state is given).
+        eye_r = (4 * k[:, None] + i).ravel()
+        a_r = np.broadcast_to((4 * k[1:, None, None] + i[:, None]), (n - 1, 4, 4)).ravel()
+        a_c = np.broadcast_to((4 * (k[1:, None, None] - 1) + i[None, :]), (n - 1, 4, 4)).ravel()
+        b_r = eye_r
+        b_c = np.repeat(nx + k, 4)
+        rows = [eye_r, a_r, b_r, nx + k]
+        cols = [eye_r, a_c, b_c, nx + k]
+        if problem.limits.flap_rate_limit is not None:  # rows u_k - u_{k-1}
+            rows += [2 * n + k, 2 * n + k[1:]]
+            cols += [nx + k, nx + k[1:] - 1]
+        self._rows, self._cols = np.concatenate(rows), np.concatenate(cols)
+        self._m = nx + n + (n if problem.limits.flap_rate_limit is not None else 0)
+        self.solver: osqp.OSQP | None = None
+        self.eps = eps
+
+    def _constraint_matrix(self, Ak: np.ndarray, Bk: np.ndarray) -> sp.csc_matrix:
+        n = self.n
+        vals = [np.ones(4 * n), -Ak[1:].ravel(), -Bk.ravel(), np.ones(n)]
+        if self.problem.limits.flap_rate_limit is not None:
+            vals += [np.ones(n), -np.ones(n - 1)]
+        return sp.csc_matrix((np.concatenate(vals), (self._rows, self._cols)), shape=(self._m, self.nx + n))
+
+    def solve(self, flap: np.ndarray, residual: np.ndarray, Ak: np.ndarray, Bk: np.ndarray,
+              damping: float) -> np.ndarray | None:
+        """The flap step, or None when OSQP finds no solution."""
+        n, nx, problem = self.n, self.nx, self.problem
+        # Cost: sum over samples 1..N of (res_k + d alpha_k)^2, plus damping |du|^2 (sample 0 is fixed).
+        diag = np.zeros(nx + n)
+        diag[1:nx:4] = 2.0
+        diag[nx:] = 2.0 * damping
+        q = np.zeros(nx + n)
+        q[1:nx:4] = 2.0 * residual[1:]
+        lim = problem.limits.flap_limit
+        lower, upper = [np.zeros(nx), -lim - flap], [np.zeros(nx), lim - flap]
+        if problem.limits.flap_rate_limit is not None:
+            step = problem.limits.flap_rate_limit * problem.dt
+            moved = np.diff(np.concatenate([[0.0], flap]))
+            lower.append(-step - moved)
+            upper.append(step - moved)
+        P, A = sp.diags(diag, format="csc"), self._constraint_matrix(Ak, Bk)
+        l, u = np.concatenate(lower), np.concatenate(upper)
+        if self.solver is None:
+            self.solver = osqp.OSQP()
+            self.solver.setup(P, q, A, l, u, eps_abs=self.eps, eps_rel=self.eps, max_iter=100_000, polish=True,
+                              verbose=False)
+        else:
+            self.solver.update(q=q, l=l, u=u, Px=P.data, Ax=A.data)
+        result = self.solver.solve(raise_error=False)
+        if result.info.status not in ("solved", "solved inaccurate") or result.x is None:
+            return None
+        return np.asarray(result.x[nx:], dtype=float)
+
+
+def _admissible(problem: LimitProblem, flap: np.ndarray) -> np.ndarray:
+    """``flap`` moved onto the actuator's limits (OSQP's solutions violate them by up to its tolerance)."""
+    lim = problem.limits.flap_limit
+    out = np.clip(flap, -lim, lim)
+    if problem.limits.flap_rate_limit is not None:
+        step = problem.limits.flap_rate_limit * problem.dt
+        previous = 0.0
+        for k in range(out.size):
+            out[k] = min(max(out[k], previous - step), previous + step)
+            previous = out[k]
+    return out
+
+
+# ---------------------------------------------------------------------------- the loop
+def solve_limit(problem: LimitProblem, settings: LimitSettings = LimitSettings(), *,
+                progress: Progress = _quiet, initial_flap: np.ndarray | None = None) -> LimitResult:
+    """The whole-run optimal flap sequence of ``problem`` (module docstring) and its metrics.
+
+    A flap-rate limit is refused (:class:`ConfigError`) for now: the sequential QPs do not converge on it
+    (from zero flap, each damped step is limited by the rates and OSQP's tolerance ends the descent far
+    from the optimum), and a number that is not the limit must not be printed as one.
+    """
+    if problem.limits.flap_rate_limit is not None:
+        raise ConfigError("plant.flap_rate_limit_deg_s: the physical limit with a flap-rate limit is not "
+                          "computed yet (only flap-position limits)")
+    return _solve(problem, settings, progress, initial_flap)
+
+
+def _solve(problem: LimitProblem, settings: LimitSettings, progress: Progress,
+           initial_flap: np.ndarray | None) -> LimitResult:
+    t0 = time.perf_counter()
+    n = problem.steps
+    flap = np.zeros(n) if initial_flap is None else _admissible(problem, np.array(initial_flap, dtype=float))
+    states = simulate(problem, flap)
+    cost = _cost(problem, states)
+    damping = settings.damping
+    qp = _StepQP(problem, settings.osqp_eps)
+    converged = False
+    iterations = 0
+    while iterations < settings.max_iterations:
+        iterations += 1
+        Ak, Bk = step_jacobians(problem, states, flap)
+        du = qp.solve(flap, states[:, 1] - problem.reference, Ak, Bk, damping)
+        if du is None:
+            damping *= 10.0
+            continue
+        trial, trial_states, trial_cost = _line_search(problem, flap, du, cost)
+        if trial is None:
+            damping *= 10.0
+            progress(f"  iteration {iterations}: no descent along the step, damping {damping:.1e}")
+            if damping > 1e6:
+                converged = True  # no descent left at any step length: a (local) optimum
+                break
+            continue
+        gain = (cost - trial_cost) / cost
+        flap, states, cost = trial, trial_states, trial_cost
+        damping = max(damping / 3.0, 1e-12)
+        progress(f"  iteration {iterations}: RMSE {_rmse(problem, cost):.6f} deg")
+        if gain < settings.tolerance:
+            converged = True
+            break
+    return LimitResult(flap, states, pitch_rmse_deg(states[:, 1], problem.reference), control_effort_deg(flap),
+                       iterations, converged, time.perf_counter() - t0)
+
+
+STEP_FRACTIONS = (1.0, 0.5, 0.25, 0.125)
+"""Fractions of the QP's step tried in turn; the first that lowers the exactly simulated cost is kept (the
+current and the stepped flap are both admissible, so every fraction between is too)."""
+
+
+def _line_search(problem: LimitProblem, flap: np.ndarray, du: np.ndarray,
+                 cost: float) -> tuple[np.ndarray | None, np.ndarray | None, float]:
+    for fraction in STEP_FRACTIONS:
+        trial = _admissible(problem, flap + fraction * du)
+        trial_states = simulate(problem, trial)
+        trial_cost = _cost(problem, trial_states)
+        if trial_cost < cost:
+            return trial, trial_states, trial_cost
+    return None, None, cost
+
+
+def _cost(problem: LimitProblem, states: np.ndarray) -> float:
+    err = states[:, 1] - problem.reference
+    return float(err @ err)
+
+
+def _rmse(problem: LimitProblem, cost: float) -> float:
+    return math.degrees(math.sqrt(cost / (problem.steps + 1)))

@@ -289,6 +289,28 @@ def test_fast_kernel_adapter_matches_the_reference_predictor(name, order):
     np.testing.assert_allclose(Jh, r.d_plunge, atol=1e-13)
 
 
+def test_a_coefficient_swap_predicts_as_a_model_built_for_the_new_kernels():
+    """with_kernels (what adaptation and schedule interpolation use instead of re-filtering the bases) gives the
+    model a fresh build would, and refuses a kernel set on other bases."""
+    from volterra_mpc.kernels import KernelSet
+    from volterra_mpc.models import KernelVolterraModel
+
+    k = KernelSet.load(os.path.join(KERNELS, "u6_order2.npz"))
+    P = nodal_interpolation(200, 25, with_end=True)
+    base = KernelVolterraModel(k, P, 2)
+    rng = np.random.default_rng(3)
+    other = dataclasses.replace(k, v0=k.v0 * (1 + 0.1 * rng.standard_normal(k.v0.shape)),
+                        coefficients=tuple(c * 1.2 for c in k.coefficients))
+    x0, z = np.array([0.001, 0.05, -0.01, 0.3]), np.radians(np.linspace(-3, 4, P.shape[1]))
+    swapped = base.with_kernels(other).prepare(x0).evaluate(z)
+    fresh = KernelVolterraModel(other, P, 2).prepare(x0).evaluate(z)
+    for a, b in ((swapped.pitch, fresh.pitch), (swapped.plunge, fresh.plunge), (swapped.d_pitch, fresh.d_pitch)):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-15)  # the same arithmetic on the same tables
+    assert not np.allclose(swapped.pitch, base.prepare(x0).evaluate(z).pitch)  # and not the old kernels
+    with pytest.raises(ConfigError, match="other bases"):
+        base.with_kernels(KernelSet.load(os.path.join(KERNELS, "u12p5_order2.npz")))
+
+
 @pytest.mark.skipif(not os.path.isfile(os.path.join(KERNELS, "u12p5_order1.npz")), reason="kernel files not shipped")
 def test_robustness_with_identified_kernels():
     """The best 12.5 m/s tracking design on identified kernels, plant k_alpha2 +20 %, 0.05 deg noise, rate limit."""

@@ -201,7 +201,7 @@ class VolterraMPC(BaseController):
             if self._needs_rebuild(selected):
                 settings, kernels, self.selection = scheduled_kernels(self.base_settings, u, self.schedule)
                 self._selected = selected
-                self._configure(settings, prediction_model(settings, self.plant, kernels=kernels))
+                self._configure(settings, self._model_for(settings, kernels))
 
     @property
     def entry(self) -> ScheduleEntry | None:
@@ -318,9 +318,20 @@ class VolterraMPC(BaseController):
             if kernels is not None:
                 self._use_kernels(kernels)
 
+    def _model_for(self, settings: MPCSettings, kernels: Any) -> PredictionModel:
+        """The prediction model of ``kernels`` under ``settings``: the current model with its coefficients
+        swapped when the horizon, nodes and bases are the same (no filtering: ~0.1 ms instead of ~10 ms, so
+        that a ramp through a schedule costs no control step), else a new one."""
+        if isinstance(self.model, KernelVolterraModel) and settings == self.settings:
+            try:
+                return self.model.with_kernels(kernels)
+            except ConfigError:
+                pass
+        return prediction_model(settings, self.plant, kernels=kernels)
+
     def _use_kernels(self, kernels: Any) -> None:
         """The prediction model (and the order-1 tables) for another kernel set on the same horizon and nodes."""
-        self.model = KernelVolterraModel(kernels, self._interpolation, self.settings.order)
+        self.model = self._model_for(self.settings, kernels)
         if self.model.order == 1:
             with np.errstate(over="ignore", invalid="ignore"):
                 self._linear = self._linear_prediction()

@@ -24,6 +24,7 @@ that validation runs without building a model (:func:`check_kernels`: every file
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import replace
 from typing import Any, Protocol
@@ -207,11 +208,6 @@ class KernelVolterraModel:
         self.order = int(order)
         self.horizon_steps, self.n_nodes = N, P.shape[1]
         self.kernels = kernels
-        v0 = np.asarray(kernels.v0, dtype=float)  # (2, M0+1, 4)
-        free = np.zeros((2, N, 4))
-        m = min(N, v0.shape[1] - 1)
-        free[:, :m] = v0[:, 1:m + 1]  # zero beyond the V0 memory (padding)
-        self._free = free
         #: Per order r: the basis filtered over each node's hat function, (N, basis size, n_nodes) ...
         self._filtered: list[np.ndarray] = []
         #: ... and the same as one (N * basis size, n_nodes) matrix, for one product per evaluation.
@@ -223,6 +219,29 @@ class KernelVolterraModel:
                 g[:, :, q] = filter_bank(P[:N, q], basis)[1:]
             self._filtered.append(g)
             self._filtered_2d.append(g.reshape(N * basis.shape[1], self.n_nodes))
+        self._set_coefficients(kernels)
+
+    def with_kernels(self, kernels: KernelSet) -> "KernelVolterraModel":
+        """The same model for another kernel set on the same bases (an adapted set, or one interpolated between
+        schedule entries): V0 and the coefficients are swapped, the filtered bases (the expensive part, tens of
+        ms) are shared. :class:`ConfigError` when the bases differ (then build a new model)."""
+        if len(kernels.bases) < self.order or any(
+                np.shape(a) != np.shape(b) or not np.array_equal(a, b)
+                for a, b in zip(kernels.bases[:self.order], self.kernels.bases[:self.order])):
+            raise ConfigError("with_kernels: the kernel set has other bases; build a new model")
+        new = copy.copy(self)
+        new._set_coefficients(kernels)
+        return new
+
+    def _set_coefficients(self, kernels: KernelSet) -> None:
+        """V0's free-response table and the per-order coefficient tables (cheap: no filtering)."""
+        N = self.horizon_steps
+        self.kernels = kernels
+        v0 = np.asarray(kernels.v0, dtype=float)  # (2, M0+1, 4)
+        free = np.zeros((2, N, 4))
+        m = min(N, v0.shape[1] - 1)
+        free[:, :m] = v0[:, 1:m + 1]  # zero beyond the V0 memory (padding)
+        self._free = free
         coeff = [np.asarray(c, dtype=float) for c in kernels.coefficients[:self.order]]
         self._linear = np.einsum("oi,tiq->otq", coeff[0], self._filtered[0])  # (2, N, n_nodes)
         if self.order >= 2:

@@ -453,7 +453,7 @@ def test_identify_above_the_flutter_speed_open_loop_is_a_one_line_error(tmp_path
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     last = proc.stderr.strip().splitlines()[-1]
     assert last.startswith("aeroelastic identify: error:")
-    assert "diverges" in last and "flutter speed (12.37 m/s" in last and "--closed-loop" in last
+    assert "above the flutter speed (12.37 m/s" in last and "--closed-loop" in last
     assert not out.exists()
 
 

@@ -27,8 +27,9 @@ The cost is not convex (the pitch spring is nonlinear), so the result is a
 local optimum from the zero-flap start; on the shipped cases it agrees with
 independent whole-run optimisations to well within 0.5 % (``test/test_physical_limit.py``).
 
-Not yet: flap-rate limits (refused with a one-line error: the iteration does not converge on them) and
-command-line access (``aeroelastic limit``).
+Flap-rate limits are rows ``u_k - u_{k-1}`` of the same QP (an earlier version placed them on rows of the
+dynamics block, so that the QP's step broke the rates and the projection onto them undid it: that, not the
+method, made the iteration crawl). The command is ``aeroelastic limit`` (:mod:`aeroelastic_control.cli_limit`).
 """
 
 from __future__ import annotations
@@ -239,8 +240,9 @@ class _StepQP:
         b_c = np.repeat(nx + k, 4)
         rows = [eye_r, a_r, b_r, nx + k]
         cols = [eye_r, a_c, b_c, nx + k]
-        if problem.limits.flap_rate_limit is not None:  # rows u_k - u_{k-1}
-            rows += [2 * n + k, 2 * n + k[1:]]
+        # Rows: dynamics 0..4n-1, flap bounds 4n..5n-1, rates u_k - u_{k-1} 5n..6n-1.
+        if problem.limits.flap_rate_limit is not None:
+            rows += [nx + n + k, nx + n + k[1:]]
             cols += [nx + k, nx + k[1:] - 1]
         self._rows, self._cols = np.concatenate(rows), np.concatenate(cols)
         self._m = nx + n + (n if problem.limits.flap_rate_limit is not None else 0)
@@ -303,18 +305,8 @@ def solve_limit(problem: LimitProblem, settings: LimitSettings = LimitSettings()
                 progress: Progress = _quiet, initial_flap: np.ndarray | None = None) -> LimitResult:
     """The whole-run optimal flap sequence of ``problem`` (module docstring) and its metrics.
 
-    A flap-rate limit is refused (:class:`ConfigError`) for now: the sequential QPs do not converge on it
-    (from zero flap, each damped step is limited by the rates and OSQP's tolerance ends the descent far
-    from the optimum), and a number that is not the limit must not be printed as one.
+    ``initial_flap`` (rad, shape (N,)) is the start, moved onto the actuator's limits; zero flap by default.
     """
-    if problem.limits.flap_rate_limit is not None:
-        raise ConfigError("plant.flap_rate_limit_deg_s: the physical limit with a flap-rate limit is not "
-                          "computed yet (only flap-position limits)")
-    return _solve(problem, settings, progress, initial_flap)
-
-
-def _solve(problem: LimitProblem, settings: LimitSettings, progress: Progress,
-           initial_flap: np.ndarray | None) -> LimitResult:
     t0 = time.perf_counter()
     n = problem.steps
     flap = np.zeros(n) if initial_flap is None else _admissible(problem, np.array(initial_flap, dtype=float))

@@ -1,7 +1,7 @@
 """The physical limit (whole-run optimal control of the exact plant) against values computed independently.
 
-The three reference values (12.5 m/s from 5 deg over 10 s with the flap limited to 15 deg and to 3 deg; 6 m/s
-tracking 1 deg over 8 s) come from whole-run optimisations made outside this code; they are the limits the
+The five reference values (12.5 m/s from 5 deg over 10 s with the flap limited to 15 deg and to 3 deg, and
+with the flap rate limited to 100 and 50 deg/s; 6 m/s tracking 1 deg over 8 s) come from whole-run optimisations made outside this code; they are the limits the
 report and the scenario files quote. The tolerance is 0.5 %: the reference values are given to three digits
 (+-0.1 %) and a local optimum of this non-convex problem a little off theirs would still be within it.
 """
@@ -59,9 +59,17 @@ def test_the_tracking_limit_at_6_m_s():
     assert result.converged and abs(result.pitch_rmse_deg - 0.135) <= 0.005 * 0.135
 
 
-def test_a_rate_limit_is_refused_rather_than_answered_wrong():
-    with pytest.raises(ConfigError, match=r"^plant\.flap_rate_limit_deg_s: .*not computed yet"):
-        solve_limit(problem(REGULATOR, "plant.flap_rate_limit_deg_s=100"))
+@pytest.mark.parametrize("rate, expected", [(100, 0.561), (50, 0.577)])
+def test_the_regulator_limit_under_a_flap_rate_limit(rate, expected):
+    p = problem(REGULATOR, f"plant.flap_rate_limit_deg_s={rate}")
+    result = solve_limit(p)
+    assert result.converged
+    assert abs(result.pitch_rmse_deg - expected) <= 0.005 * expected
+    # The returned flap keeps the rate (to rounding: it is moved onto the limits after each step) and starts
+    # from the flap at rest, as the actuator does.
+    moves = np.abs(np.diff(np.concatenate([[0.0], result.flap])))
+    assert np.max(moves) <= p.limits.flap_rate_limit * p.dt * (1 + 1e-12)
+    assert result.pitch_rmse_deg == pitch_rmse_deg(simulate(p, result.flap)[:, 1], p.reference)
 
 
 def test_an_airspeed_profile_is_refused():

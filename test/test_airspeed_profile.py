@@ -341,3 +341,24 @@ def test_a_ramp_through_ros_records_the_airspeed_and_equals_the_in_process_run(t
     # and every value it has is one of the profile's.
     assert speeds[0] == 11.0 and speeds[-1] == 14.0 and set(speeds) <= given and len(speeds) >= 2
     assert analysed["airspeed_m_s"] == reference["airspeed_m_s"] == {"start": 11.0, "end": 14.0}
+
+
+def test_identify_from_a_ramp_bag_is_one_short_line(tmp_path):
+    """A bag whose airspeed changes is one flight condition too many for identification: the refusal names the
+    range and the count, not every value (a 60 s ramp bag holds 6001)."""
+    import subprocess
+
+    from aeroelastic_control.run_to_bag import write_run_to_bag
+    from stack_helpers import CLI, ROOT
+
+    doc = load_document(str(RAMP))
+    del doc["controllers"]["mpc"]
+    doc.update(active="lqr", fallback=None, duration=2.0, switches=[])
+    doc["plant"]["airspeed"] = [{"t": 0.0, "U": 11.0}, {"t": 1.0, "U": 14.0}]
+    bag = write_run_to_bag(run_in_process(Scenario.from_dict(doc, base_dir=str(RAMP.parent))), tmp_path / "bag",
+                           run_id="abc")
+    proc = subprocess.run(CLI + ["identify", "--order", "1", "--from-bag", str(bag), "--out", str(tmp_path / "k.npz")],
+                          capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    last = proc.stderr.strip().splitlines()[-1]
+    assert "the airspeed changed during the run (11 to 14 m/s, 101 values)" in last and len(last) < 300, last

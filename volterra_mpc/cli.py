@@ -251,7 +251,8 @@ def _read_bags(paths: list[str]) -> list[tuple[str, Any]]:
                               "(damaged bag); identification needs a complete record")
         if len(run.airspeeds) > 1:
             raise ConfigError(f"--from-bag {path}: the airspeed changed during the run "
-                              f"({', '.join(f'{u:g}' for u in run.airspeeds)} m/s); one flight condition per bag")
+                              f"({run.airspeeds[0]:g} to {run.airspeeds[-1]:g} m/s, {len(run.airspeeds)} values); "
+                              "one flight condition per bag")
         out.append((path, run))
     return out
 

@@ -25,6 +25,7 @@ SUBCOMMAND_MODULES = (
     "volterra_mpc.cli",
     "aeroelastic_control.cli_report",
     "aeroelastic_control.cli_envelope",
+    "aeroelastic_control.cli_limit",
 )
 
 

@@ -37,7 +37,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 import osqp
@@ -67,6 +67,9 @@ class LimitSettings:
     """Most accepted and rejected sequential-QP iterations together."""
     tolerance: float = 1e-7
     """Stop when an accepted step lowers the cost J by less than this fraction of it."""
+    rmse_floor_deg: float = 1e-6
+    """Stop once the pitch RMSE is below this, deg (a case the flap cancels entirely, as a gust it knows
+    ahead can be: the relative test would never end)."""
     damping: float = 1e-4
     """Initial Levenberg-Marquardt weight on the squared flap step, rad^-2 in units of J (rad^2)."""
     osqp_eps: float = 1e-7
@@ -76,7 +79,7 @@ class LimitSettings:
         if isinstance(self.max_iterations, bool) or not isinstance(self.max_iterations, int) or \
                 self.max_iterations < 1:
             raise ConfigError(f"max_iterations must be an integer >= 1, got {self.max_iterations!r}")
-        for name in ("tolerance", "damping", "osqp_eps"):
+        for name in ("tolerance", "rmse_floor_deg", "damping", "osqp_eps"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"{name} must be finite and > 0, got {value!r}")
@@ -100,6 +103,10 @@ class LimitProblem:
         The actuator's flap and rate limits.
     substeps:
         RK4 sub-steps per step (the simulator's).
+    disturbance:
+        The known vertical gust over the run (a gust signal of :mod:`aeroelastic_sim.gust`: its
+        ``step_values(k, offsets)`` in m/s at the RK4 stage times), or None for still air. The optimum then
+        knows the whole gust ahead: the limit of any controller, previewing or not.
     """
 
     plant: AeroelasticPlant
@@ -108,6 +115,7 @@ class LimitProblem:
     dt: float
     limits: ActuatorLimits
     substeps: int = 4
+    disturbance: Any = None
 
     @property
     def steps(self) -> int:
@@ -127,7 +135,7 @@ class LimitResult:
     iterations: int
     """Sequential-QP iterations (accepted and rejected)."""
     converged: bool
-    """The last accepted step lowered the cost by less than the tolerance."""
+    """The last accepted step lowered the cost by less than the tolerance, or the RMSE is below its floor."""
     wall_s: float
 
     def to_json(self) -> dict:
@@ -138,21 +146,28 @@ class LimitResult:
 
 def problem_from_scenario(scenario: "Scenario") -> LimitProblem:
     """The deterministic case a scenario describes: its plant, initial state, reference and actuator limits
-    (its controllers play no part). An airspeed profile is refused: the limit is computed at one airspeed."""
+    and its known gust (its controllers play no part). An airspeed profile is refused (the limit is computed at
+    one airspeed), and so are a servo lag and a delay (the limit is that of the ideal actuator)."""
     if scenario.plant.airspeed_profile is not None and not scenario.plant.airspeed_profile.constant:
         raise ConfigError("plant.airspeed: the physical limit is computed at one airspeed, not along a profile")
+    for key in ("flap_lag_s", "flap_delay_steps"):
+        if getattr(scenario.plant, key, 0):
+            raise ConfigError(f"plant.{key}: the physical limit is computed for the ideal actuator (flap and rate "
+                              "limits only), not through a servo lag or delay")
     dt = scenario.plant.dt
     reference = np.array([scenario.reference_at(k * dt) for k in range(scenario.steps + 1)])
+    gust = getattr(scenario, "gust_signal", lambda: None)()
     return LimitProblem(scenario.plant.plant, np.array(scenario.initial_state, dtype=float), reference, dt,
-                        scenario.plant.limits)
+                        scenario.plant.limits, disturbance=gust)
 
 
 # ---------------------------------------------------------------------------- the exact run and its tangent
 def simulate(problem: LimitProblem, flap: np.ndarray) -> np.ndarray:
     """States (N + 1, 4) of the simulator run of ``flap`` (applied through the actuator, which passes an
     admissible sequence unchanged)."""
+    gust = {} if problem.disturbance is None else {"disturbance": problem.disturbance}
     sim = Simulator(problem.plant, dt=problem.dt, substeps=problem.substeps, limits=problem.limits,
-                    initial_state=problem.x0, pitch_stop_deg=1e9)
+                    initial_state=problem.x0, pitch_stop_deg=1e9, **gust)
     states = np.empty((flap.size + 1, 4))
     states[0] = sim.state
     for k, u in enumerate(flap):
@@ -181,8 +196,14 @@ def step_jacobians(problem: LimitProblem, states: np.ndarray, flap: np.ndarray) 
     e, c = _spring_terms(plant)
     powers = np.arange(2, c.size + 2)
 
-    def f(X: np.ndarray, u: np.ndarray) -> np.ndarray:
+    n = flap.size
+    h = problem.dt / problem.substeps
+    gust = _stage_gusts(problem, n)  # (N, 2 substeps + 1) m/s at every half sub-step, or None
+
+    def f(X: np.ndarray, u: np.ndarray, stage: int) -> np.ndarray:
         out = X @ A.T + u[:, None] * B
+        if gust is not None:
+            out += np.outer(gust[:, stage], problem.plant.G[:, 0])
         if c.size:
             out += np.outer((X[:, 1:2] ** powers) @ c, e)
         return out
@@ -194,28 +215,35 @@ def step_jacobians(problem: LimitProblem, states: np.ndarray, flap: np.ndarray) 
             J[:, :, 1] += slope[:, None] * e
         return J
 
-    n = flap.size
-    h = problem.dt / problem.substeps
     Bu = np.zeros((4, 5))
     Bu[:, 4] = B
     X = np.array(states[:-1], dtype=float)
     D = np.zeros((n, 4, 5))
     D[:, :, :4] = np.eye(4)
-    for _ in range(problem.substeps):
-        K1 = f(X, flap)
+    for j in range(problem.substeps):
+        K1 = f(X, flap, 2 * j)
         D1 = jac(X) @ D + Bu
         X2, DX2 = X + 0.5 * h * K1, D + 0.5 * h * D1
-        K2 = f(X2, flap)
+        K2 = f(X2, flap, 2 * j + 1)
         D2 = jac(X2) @ DX2 + Bu
         X3, DX3 = X + 0.5 * h * K2, D + 0.5 * h * D2
-        K3 = f(X3, flap)
+        K3 = f(X3, flap, 2 * j + 1)
         D3 = jac(X3) @ DX3 + Bu
         X4, DX4 = X + h * K3, D + h * D3
-        K4 = f(X4, flap)
+        K4 = f(X4, flap, 2 * j + 2)
         D4 = jac(X4) @ DX4 + Bu
         X = X + h / 6.0 * (K1 + 2.0 * K2 + 2.0 * K3 + K4)
         D = D + h / 6.0 * (D1 + 2.0 * D2 + 2.0 * D3 + D4)
     return D[:, :, :4], D[:, :, 4]
+
+
+def _stage_gusts(problem: LimitProblem, n: int) -> np.ndarray | None:
+    """The gust (m/s) at every half sub-step of each step, as the simulator feeds it to RK4's stages."""
+    if problem.disturbance is None:
+        return None
+    h2 = problem.dt / problem.substeps / 2.0
+    offsets = tuple(i * h2 for i in range(2 * problem.substeps + 1))
+    return np.array([problem.disturbance.step_values(k, offsets) for k in range(n)], dtype=float)
 
 
 # ---------------------------------------------------------------------------- one QP
@@ -335,7 +363,7 @@ def solve_limit(problem: LimitProblem, settings: LimitSettings = LimitSettings()
         flap, states, cost = trial, trial_states, trial_cost
         damping = max(damping / 3.0, 1e-12)
         progress(f"  iteration {iterations}: RMSE {_rmse(problem, cost):.6f} deg")
-        if gain < settings.tolerance:
+        if gain < settings.tolerance or _rmse(problem, cost) < settings.rmse_floor_deg:
             converged = True
             break
     return LimitResult(flap, states, pitch_rmse_deg(states[:, 1], problem.reference), control_effort_deg(flap),

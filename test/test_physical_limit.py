@@ -8,9 +8,12 @@ report and the scenario files quote. The tolerance is 0.5 %: the reference value
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
+from aeroelastic_control.cli import main
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.physical_limit import (LimitProblem, problem_from_scenario, simulate, solve_limit,
                                                 step_jacobians)
@@ -76,3 +79,58 @@ def test_an_airspeed_profile_is_refused():
     with pytest.raises(ConfigError, match=r"^plant\.airspeed: "):
         problem(REGULATOR, "plant.airspeed=[{t: 0, U: 10}, {t: 5, U: 12}]")
 
+
+
+GUST = "disturbance={type: one_minus_cosine, w_m_s: 1.0, gradient_m: 5.0, t_start: 0.5}"
+
+
+def test_the_tangent_in_a_known_gust_is_the_simulators():
+    pytest.importorskip("aeroelastic_sim.gust")
+    p = problem(REGULATOR, "initial_state.pitch_deg=0", GUST)
+    assert p.disturbance is not None
+    flap = np.random.default_rng(1).uniform(-0.1, 0.1, p.steps)
+    states = simulate(p, flap)
+    _, B = step_jacobians(p, states, flap)
+    eps = 1e-6
+    for k in (45, 60, 80):  # inside the gust (0.5 s to 1.3 s)
+        moved = flap.copy()
+        moved[k] += eps
+        # A one-sided difference of the simulator run: exact to O(eps) times the second derivative (~1e-6).
+        numeric = (simulate(p, moved)[k + 1] - states[k + 1]) / eps
+        assert np.max(np.abs(numeric - B[k])) <= 1e-5
+    # The gust moves the pitch: the state the tangent is taken along is the gust's, not still air's.
+    still = problem(REGULATOR, "initial_state.pitch_deg=0")
+    assert np.max(np.abs(simulate(still, flap)[:, 1] - states[:, 1])) > 1e-3
+
+
+def test_the_limit_in_a_known_gust_is_below_what_the_flap_limit_allows_without_it():
+    pytest.importorskip("aeroelastic_sim.gust")
+    # With 3 deg of flap the gust (which needs ~5 deg to cancel) cannot be cancelled: a positive limit, and
+    # a run of the returned flap reproduces it.
+    p = problem(REGULATOR, "initial_state.pitch_deg=0", "plant.flap_limit_deg=3", GUST)
+    result = solve_limit(p)
+    assert result.converged and result.pitch_rmse_deg > 0.01
+    assert result.pitch_rmse_deg == pitch_rmse_deg(simulate(p, result.flap)[:, 1], p.reference)
+    # Zero flap is admissible: the limit is below the open loop in the same gust.
+    assert result.pitch_rmse_deg < pitch_rmse_deg(simulate(p, np.zeros(p.steps))[:, 1], p.reference)
+
+
+def test_the_command_prints_the_limit_as_json(capsys):
+    code = main(["limit", REGULATOR, "--set", "plant.flap_rate_limit_deg_s=100", "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert code == 0
+    assert {"limit_pitch_rmse_deg", "control_effort_deg", "iterations", "converged", "flap_deg"} <= set(out)
+    assert abs(out["limit_pitch_rmse_deg"] - 0.561) <= 0.005 * 0.561 and out["converged"] is True
+    assert len(out["flap_deg"]) == 1000 and abs(out["flap_deg"][0]) <= 1.0 + 1e-9  # 100 deg/s over 10 ms
+
+
+@pytest.mark.parametrize("args, start", [
+    ([REGULATOR, "--set", "plant.flap_rate_limit_deg_s=-3"], "plant.flap_rate_limit_deg_s: "),
+    ([REGULATOR, "--max-iterations", "0"], "--max-iterations: "),
+    ([REGULATOR, "--csv", "/nonexistent-dir/x.csv"], "--csv /nonexistent-dir/x.csv: "),
+    (["no-such-scenario.yaml"], "scenario file not found"),
+])
+def test_bad_input_is_one_line_exit_2(capsys, args, start):
+    assert main(["limit", *args]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith(f"aeroelastic limit: error: {start}")

@@ -214,6 +214,8 @@ class RunResult(TrajectoryMetrics):
     airspeeds: list[float] = field(default_factory=list)
     """The airspeeds of the run's steps, m/s, distinct and in order, then the airspeed at the end (what the
     simulator reports last)."""
+    gust: np.ndarray | None = None
+    """Vertical gust velocity at each sample, m/s, (n+1,) (None: still air)."""
 
     def __post_init__(self) -> None:
         if not self.status:
@@ -263,6 +265,7 @@ def run_in_process(scenario: Scenario, *, progress: Callable[[int, int], None] |
     n = scenario.steps
     schedule = scenario.active_schedule()
     trace = _Trace(n, list(controllers), sim.state)
+    sim.disturbance = scenario.gust_signal()
     every = max(1, n // 100)
     done = n
     interrupted = False
@@ -273,6 +276,7 @@ def run_in_process(scenario: Scenario, *, progress: Callable[[int, int], None] |
             t = k * plant.dt
             reference = scenario.reference_at(t)
             trace.reference[k] = reference
+            trace.gust[k] = sim.gust
             trace.airspeed(sim.airspeed)
             for name, controller in controllers.items():
                 followers[name].tell(controller, sim.airspeed)  # the airspeed of step k, before state k's answer
@@ -294,12 +298,14 @@ def run_in_process(scenario: Scenario, *, progress: Callable[[int, int], None] |
         interrupted = True
         done = k  # steps 0..k-1 completed; step k was cut short
     trace.reference[done] = scenario.reference_at(done * plant.dt)
+    trace.gust[done] = sim.gust
     trace.airspeed(sim.airspeed)
     wall = time.perf_counter() - wall0
     active_names = [name if name is not None else OPEN_LOOP for name in schedule[:done]]
     return RunResult(**trace.first(done), t=np.arange(done + 1) * plant.dt, active=active_names,
                      rejected_inputs=sim.rejected, wall_s=wall, interrupted=interrupted, scenario=scenario,
-                     diverged_at_s=sim.diverged_at_s, airspeeds=trace.airspeeds)
+                     diverged_at_s=sim.diverged_at_s, airspeeds=trace.airspeeds,
+                     gust=trace.gust[: done + 1].copy() if sim.disturbance is not None else None)
 
 
 class _Trace:
@@ -311,6 +317,7 @@ class _Trace:
         self.flap = np.empty(n)
         self.command = np.empty(n)
         self.reference = np.empty(n + 1)
+        self.gust = np.zeros(n + 1)
         self.solve_times = {name: np.full(n, np.nan) for name in controllers}
         self.statuses: dict[str, list[str]] = {name: [] for name in controllers}
         self.airspeeds: list[float] = []

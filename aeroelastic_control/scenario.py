@@ -17,6 +17,9 @@ Keys (a contract other tools rely on: keys may be added, never renamed)::
     fallback: null                            # the mux's watchdog fallback (--ros); null: lqr if defined,
                                               # else the active controller
     name: ""                                  # optional plain name [A-Za-z0-9_.-] (names the bag directory)
+    disturbance: null                         # a vertical gust (docs/gust.md):
+        # {type: one_minus_cosine, w_m_s: 1.0, gradient_m: 5.0, t_start: 0.0}
+        # {type: dryden, sigma_m_s: 0.5, length_m: 10.0, seed: 0}
     description: ""
 
 An airspeed profile is followed by the simulator step by step: step k (from t_k = k dt to t_k + dt) is
@@ -49,6 +52,7 @@ from aeroelastic_control.core.paths import read_text_file
 from aeroelastic_control.core.registry import CONTROLLER_TYPES
 from aeroelastic_control.core.run_status import DEFAULT_PITCH_STOP_DEG
 from aeroelastic_control.core.validation import boolean, check_keys, choice, number, sequence
+from aeroelastic_sim.gust import Disturbance, GustSignal, disturbance_from_options
 from aeroelastic_sim.integrator import AirspeedProfile, MAX_PROFILE_POINTS
 from aeroelastic_sim.model import AeroelasticPlant, PlantParameters
 from aeroelastic_sim.stepper import TIMING_MODES
@@ -60,7 +64,7 @@ MAX_SCENARIO_BYTES = 16 * 1024 * 1024
 _NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 _RUN_NAME_RE = re.compile(r"^[A-Za-z0-9_.-]{1,100}$")
 _TOP_KEYS = ("plant", "initial_state", "duration", "reference", "controllers", "active", "switches", "timing",
-             "fallback", "name", "description")
+             "fallback", "name", "description", "disturbance")
 _PLANT_KEYS = ("airspeed", "nonlinear", "params", "dt", "flap_limit_deg", "flap_rate_limit_deg_s", "pitch_stop_deg")
 _STATE_KEYS = ("plunge", "pitch_deg", "plunge_rate", "pitch_rate_deg_s")
 
@@ -129,6 +133,19 @@ class Scenario:
     warnings: tuple[str, ...] = field(default=(), compare=False)
     """One line each: what the check found suspicious but not wrong (e.g. an ill-conditioned MPC
     prediction); ``aeroelastic run`` prints them to stderr."""
+    disturbance: Disturbance | None = None
+    """The vertical gust of the run (``disturbance``; None: still air)."""
+
+    def gust_signal(self) -> GustSignal | None:
+        """The run's gust over time (a fresh signal, the same bits each time; None: still air). The 1-cosine
+        gust is crossed at the airspeed at its start, the Dryden filter is that of the airspeed at t = 0."""
+        d = self.disturbance
+        if d is None:
+            return None
+        profile = self.plant.airspeed_profile
+        t = getattr(d, "t_start", 0.0)
+        airspeed = self.plant.airspeed if profile is None else profile.at(t)
+        return d.signal(airspeed, self.plant.dt)
 
     @property
     def steps(self) -> int:
@@ -181,7 +198,12 @@ class Scenario:
     def build_controller(self, name: str) -> Controller:
         """A fresh controller ``name`` built from its validated settings."""
         build = controller_entry(self.controllers[name]["type"], "build", f"controllers.{name}.type")
-        return build(self.controller_settings[name], self.context(name))
+        controller = build(self.controller_settings[name], self.context(name))
+        preview = getattr(controller, "set_disturbance_preview", None)
+        signal = self.gust_signal()
+        if preview is not None and signal is not None:
+            preview(signal.at)  # the known gust ahead (used only by a controller whose options ask for it)
+        return controller
 
     def build_controllers(self) -> dict[str, Controller]:
         """Fresh instances of every controller of the scenario, in file order."""
@@ -204,6 +226,7 @@ class Scenario:
         scenario = cls(plant, x0, duration, reference, controllers, active, switches, timing, fallback, name,
                        description, os.path.abspath(base_dir), copy.deepcopy(dict(doc)))
         settings, notes = _controller_settings(scenario)
+        object.__setattr__(scenario, "disturbance", disturbance_from_options(doc.get("disturbance")))
         object.__setattr__(scenario, "controller_settings", settings)
         object.__setattr__(scenario, "warnings", notes)
         return scenario

@@ -20,6 +20,7 @@ from aeroelastic_control.core.actuator import Actuator, ActuatorLimits
 from aeroelastic_control.core.errors import ConfigError, short_repr
 from aeroelastic_control.core.run_status import DEFAULT_PITCH_STOP_DEG
 from aeroelastic_control.core.validation import positive
+from aeroelastic_sim.gust import GustSignal, GustStages, stage_offsets
 from aeroelastic_sim.model import AeroelasticPlant
 
 State = tuple[float, float, float, float]
@@ -162,6 +163,9 @@ class Simulator:
         state k is reached (and at :meth:`reset`), so :attr:`airspeed` is always the airspeed of the step
         that follows the current state. :meth:`set_airspeed` overrides the profile from then on (resets
         included).
+    disturbance:
+        A vertical gust over time (:mod:`aeroelastic_sim.gust`; None: still air), evaluated at every RK4
+        stage time of a step (a pure function of time: a reset replays it from t = 0).
     """
 
     plant: AeroelasticPlant
@@ -171,6 +175,7 @@ class Simulator:
     initial_state: Sequence[float] = (0.0, 0.0, 0.0, 0.0)
     pitch_stop_deg: float = DEFAULT_PITCH_STOP_DEG
     airspeed_profile: AirspeedProfile | None = None
+    disturbance: GustSignal | None = None
 
     def __post_init__(self) -> None:
         self.dt = positive(self.dt, "dt")
@@ -180,6 +185,7 @@ class Simulator:
         self._pitch_stop = math.radians(self.pitch_stop_deg)
         self.initial_state = self._start_state(self.initial_state, "initial_state")
         self.actuator = Actuator(self.limits)
+        self._stage_offsets = stage_offsets(self.dt, self.substeps)
         self._profile = self.airspeed_profile
         self.reset()
 
@@ -203,6 +209,19 @@ class Simulator:
     def t(self) -> float:
         """Simulation time of the current state, s (``step_index * dt``)."""
         return self.step_index * self.dt
+
+    @property
+    def gust(self) -> float:
+        """Vertical gust velocity at the current state's time, m/s (0 without a disturbance)."""
+        return 0.0 if self.disturbance is None else self.disturbance.step_values(self.step_index, (0.0,))[0]
+
+    def _derivative(self) -> Callable[[State, float], State]:
+        """The derivative for this step's RK4 calls: the plant's, or in a gust the plant's fed the gust at each
+        stage time (:class:`aeroelastic_sim.gust.GustStages`; one per step, used once)."""
+        if self.disturbance is None:
+            return self.plant.derivative_tuple
+        values = self.disturbance.step_values(self.step_index, self._stage_offsets)
+        return GustStages(self.plant.derivative_gust_tuple, values, self.substeps)
 
     @property
     def diverged(self) -> bool:
@@ -249,7 +268,7 @@ class Simulator:
         if self._diverged_at is not None:
             raise RuntimeError(f"simulator diverged at t = {self._diverged_at:g} s; reset it to go on")
         beta = self.actuator.apply(command, self.dt)
-        x = rk4_step(self.plant.derivative_tuple, self.state, beta, self.dt, self.substeps)
+        x = rk4_step(self._derivative(), self.state, beta, self.dt, self.substeps)
         self.state = x
         self.step_index += 1
         if self._profile is not None:

@@ -248,13 +248,18 @@ class AeroelasticPlant:
         A[2:4, 2:4] = -minv @ c_eff
         B = np.zeros((4, 1))
         B[2:4, 0] = minv @ flap
-        A.setflags(write=False)
-        B.setflags(write=False)
+        # A vertical gust w_g (m/s, up) adds w_g/U to the bracket, as hdot does: its column is f_hdot's.
+        G = np.zeros((4, 1))
+        G[2:4, 0] = minv @ (aero * bracket[1])
+        for matrix in (A, B, G):
+            matrix.setflags(write=False)
         object.__setattr__(self, "A", A)
         object.__setattr__(self, "B", B)
+        object.__setattr__(self, "G", G)
         # Plain-float copies for the integrator's hot loop (numpy is slow on 4-vectors).
         object.__setattr__(self, "_rows", (tuple(A[2].tolist()), tuple(A[3].tolist())))
         object.__setattr__(self, "_bcol", (float(B[2, 0]), float(B[3, 0])))
+        object.__setattr__(self, "_gcol", (float(G[2, 0]), float(G[3, 0])))
         object.__setattr__(self, "_ncol", ncol)
         object.__setattr__(self, "_spring", spring)
 
@@ -262,6 +267,8 @@ class AeroelasticPlant:
     """State matrix of the linearisation at the origin, 4x4, SI units."""
     B: np.ndarray = field(init=False, repr=False, compare=False)
     """Input matrix (flap in rad), 4x1."""
+    G: np.ndarray = field(init=False, repr=False, compare=False)
+    """Input matrix of the vertical gust velocity w_g (m/s, > 0 up: + w_g/U on the effective angle), 4x1."""
 
     @property
     def nonlinear(self) -> bool:
@@ -300,6 +307,12 @@ class AeroelasticPlant:
             acc_h += self._ncol[0] * extra
             acc_a += self._ncol[1] * extra
         return (hd, ad, acc_h, acc_a)
+
+    def derivative_gust_tuple(self, x: tuple[float, float, float, float], beta: float,
+                              gust: float) -> tuple[float, float, float, float]:
+        """:meth:`derivative_tuple` in a vertical gust of ``gust`` m/s (> 0 up)."""
+        hd, ad, acc_h, acc_a = self.derivative_tuple(x, beta)
+        return (hd, ad, acc_h + self._gcol[0] * gust, acc_a + self._gcol[1] * gust)
 
     def modes(self) -> list["Mode"]:
         """Modes of the linearised plant, one per complex pair, slowest-decaying last.

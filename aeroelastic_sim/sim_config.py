@@ -19,6 +19,7 @@ from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.run_status import DEFAULT_PITCH_STOP_DEG
 from aeroelastic_control.core.timebase import StepClock, seconds_to_ns
 from aeroelastic_control.scenario import load_scenario
+from aeroelastic_sim.gust import GustSignal
 from aeroelastic_sim.integrator import AirspeedProfile, Simulator, as_state
 from aeroelastic_sim.model import AeroelasticPlant, PlantParameters, check_airspeed
 from aeroelastic_sim.stepper import TIMING_MODES, PeerCounts, StepperSettings
@@ -165,6 +166,8 @@ class SimNodeConfig:
     """This run's identity in frame_ids (never empty once validated)."""
     airspeed_profile: AirspeedProfile | None = None
     """The scenario's airspeed profile (None: ``airspeed`` throughout)."""
+    disturbance: GustSignal | None = None
+    """The scenario's vertical gust (``disturbance``, :mod:`aeroelastic_sim.gust`; None: still air)."""
 
     @classmethod
     def from_parameters(cls, values: Mapping[str, Any]) -> "SimNodeConfig":
@@ -214,7 +217,8 @@ class SimNodeConfig:
                    diagnostics_period_s=check_timeout(merged["diagnostics_period_s"], "diagnostics_period_s"),
                    plant_params=plant_params, hold_at_steps=frozenset(int(k) for k in holds if k >= 0),
                    hold_timeout_s=check_timeout(merged["hold_timeout_s"], "hold_timeout_s"),
-                   run_id=run_id or new_run_id(), airspeed_profile=profile)
+                   run_id=run_id or new_run_id(), airspeed_profile=profile,
+                   disturbance=merged.get("disturbance"))
 
     def stepper_settings(self) -> StepperSettings:
         """How the node steps (:class:`~aeroelastic_sim.stepper.Stepper`)."""
@@ -235,7 +239,7 @@ class SimNodeConfig:
             params = params.linear()
         return Simulator(AeroelasticPlant(self.airspeed, params), dt=self.clock.dt, substeps=self.substeps,
                          limits=self.limits, initial_state=self.initial_state, pitch_stop_deg=self.pitch_stop_deg,
-                         airspeed_profile=self.airspeed_profile)
+                         airspeed_profile=self.airspeed_profile, disturbance=self.disturbance)
 
 
 def _initial_state(values: Mapping[str, Any]) -> tuple[float, float, float, float]:
@@ -308,6 +312,7 @@ def _from_scenario(values: dict[str, Any]) -> tuple[dict[str, Any], PlantParamet
                pitch_stop_deg=sc.plant.pitch_stop_deg,
                # The scenario's own step count (round(duration / dt)), so both runners agree.
                duration_s=sc.steps * sc.plant.dt, timing=sc.timing)
+    out["disturbance"] = sc.gust_signal()  # not a parameter: the gust comes from a scenario only
     return out, sc.plant.params, sc.plant.airspeed_profile
 
 

@@ -56,7 +56,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 import scipy.linalg
@@ -66,6 +66,7 @@ from aeroelastic_control.core.controller import BaseController, ControllerContex
 from aeroelastic_control.core.errors import ConfigError
 from volterra_mpc.adaptation import KernelAdapter
 from volterra_mpc.conditioning import prediction_warnings
+from volterra_mpc.gust_preview import GustPreviewer
 from volterra_mpc.models import (KernelVolterraModel, PredictionModel, check_kernels, kernel_mismatch_warning,
                                   plan_interpolation, prediction_model, scheduled_kernels)
 from volterra_mpc.optimizer import NodalProblem, Solution
@@ -216,6 +217,15 @@ class VolterraMPC(BaseController):
             return True
         interpolated = self.selection.lower is not self.selection.upper
         return interpolated and abs(selected.airspeed - old.airspeed) > REBUILD_AIRSPEED_M_S
+
+    # ------------------------------------------------------------------ gust preview
+    _previewer: GustPreviewer | None = None
+
+    def set_disturbance_preview(self, preview: Callable[[float], float] | None) -> None:
+        """The gust ahead: ``preview(t)`` is the vertical gust velocity (m/s, > 0 up) at time t (s) of the run
+        (None: unknown). Used only with ``gust_preview: true`` (:mod:`volterra_mpc.gust_preview`): before each
+        solve at time t the prediction gains the gust's response over the horizon."""
+        self._previewer = None if preview is None else GustPreviewer(preview)
 
     # ------------------------------------------------------------------ set-up
     def _nodal_problem(self) -> NodalProblem:
@@ -424,6 +434,8 @@ class VolterraMPC(BaseController):
 
     def _compute(self, t: float, state: np.ndarray, reference: float) -> tuple[float, str, int, dict]:
         ref_deg = reference * DEG
+        if self._previewer is not None and self.settings.gust_preview:
+            self._previewer.apply(self, t)
         self._adapt(state)
         self._integrate_error(ref_deg, state)
         status, iterations = "ok", 0

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field, fields, replace
 from typing import Any, Mapping
 
 from aeroelastic_control.core.errors import ConfigError
-from aeroelastic_control.core.validation import check_keys, choice, integer, number, resolve_file
+from aeroelastic_control.core.validation import boolean, check_keys, choice, integer, number, resolve_file
 from volterra_mpc.adaptation import AdaptSettings
 from volterra_mpc.optimizer import SolverSettings
 from volterra_mpc.schedule import KernelSchedule, ScheduleEntry, is_schedule, resolve_directory
@@ -73,6 +73,9 @@ class MPCSettings:
     """Weight of the plunge, per mm^2 s (>= 0; w_pitch + w_plunge > 0)."""
     first_node: str = "hold"
     """``hold``: node 0 pinned to the flap applied; ``free``: left to the optimiser (rate-limited)."""
+    gust_preview: bool = False
+    """Predict with the known gust ahead (docs/gust.md: the scenario's ``disturbance``, handed over with
+    :meth:`volterra_mpc.controller.VolterraMPC.set_disturbance_preview`); false: the gust is unknown."""
     pad_to: float | None = None
     """Memory the kernels are padded to, s, or None (no padding)."""
     integral: float | None = None
@@ -144,6 +147,7 @@ class MPCSettings:
         if self.w_pitch + self.w_plunge <= 0.0:
             raise ConfigError(f"{p}.w_pitch: w_pitch and w_plunge cannot both be 0 (nothing to control)")
         choice(self.first_node, f"{p}.first_node", FIRST_NODE_MODES)
+        self._set("gust_preview", boolean(self.gust_preview, f"{p}.gust_preview"))
         for name, bound in (("pad_to", "greater"), ("integral", "minimum"), ("terminal_cost", "minimum"),
                             ("time_limit", "greater"), ("flap_rate_limit", "greater")):
             value = getattr(self, name)

@@ -25,8 +25,11 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-osqp</exec_depend>
   <exec_depend>python3-mcap</exec_depend>
+  <!-- the live view's Foxglove WebSocket server (pip: foxglove-sdk) -->
+  <exec_depend>foxglove-sdk-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-websocket</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -31,6 +31,7 @@ NODES = [
     *controller_console_scripts(),
     "flap_mux = aeroelastic_control.mux_node:main",
     "recorder_node = aeroelastic_control.recorder_node:main",
+    "live_view = aeroelastic_control.live_view_node:main",
 ]
 
 setup(
@@ -50,10 +51,10 @@ setup(
                       "matplotlib>=3.7"],
     extras_require={
         # ROS 2 Kilted client libraries from PyPI (ros-python-wheels); a full
-        # ROS 2 install provides them instead.
+        # ROS 2 install provides them instead. foxglove-sdk: the live view's WebSocket server.
         "ros": ["ros-rclpy[fastrtps]", "ros-std-msgs", "ros-sensor-msgs", "ros-rosgraph-msgs",
-                "ros-diagnostic-msgs", "ros-std-srvs"],
-        "test": ["pytest>=7", "control>=0.10", "rosbags>=0.10"],
+                "ros-diagnostic-msgs", "ros-std-srvs", "foxglove-sdk>=0.30,<1"],
+        "test": ["pytest>=7", "control>=0.10", "rosbags>=0.10", "websocket-client>=1.6"],
     },
     zip_safe=True,
     maintainer="aeroelastic_control developers",

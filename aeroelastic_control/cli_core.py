@@ -35,6 +35,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="run every node as its own ROS 2 process over DDS, record a bag and analyse it")
     r.add_argument("--out", metavar="BAGDIR", help="with --ros: bag directory to create (default runs/<name>_<time>)")
     r.add_argument("--plot", metavar="OUT.png", help="with --ros: also write the analysis plot")
+    r.add_argument("--live", action="store_true",
+                   help="with --ros: serve the run live to Foxglove (ws://127.0.0.1:8765; docs/live_view.md)")
+    r.add_argument("--live-port", type=int, metavar="N", help="with --live: the WebSocket port (default 8765)")
     r.add_argument("--json", action="store_true", help="print the metrics as JSON")
     r.add_argument("--trajectory", metavar="OUT.csv", help="write the trajectory as CSV")
     r.set_defaults(func=cmd_run)
@@ -121,6 +124,12 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise ConfigError("--ros and --in-process exclude each other")
     if (args.out or args.plot) and not args.ros:
         raise ConfigError("--out and --plot need --ros (an in-process run records no bag)")
+    if args.live and not args.ros:
+        raise ConfigError("--live needs --ros (the live view subscribes to the ROS topics)")
+    if args.live_port is not None and not args.live:
+        raise ConfigError("--live-port needs --live")
+    if args.live_port is not None and not 1 <= args.live_port <= 65535:
+        raise ConfigError(f"--live-port: must be a port number in 1..65535, got {args.live_port}")
     if args.ros:
         return cmd_run_ros(args)
     scenario = load_scenario(args.scenario, args.overrides)

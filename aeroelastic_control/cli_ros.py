@@ -146,10 +146,13 @@ def run_ros_command(args: argparse.Namespace) -> int:
         if path:
             check_output_file(path, option)
     from aeroelastic_control.ros_runner import RunFailed, run_ros  # rclpy: loaded only by runs through ROS
+    from aeroelastic_control.live_view import DEFAULT_PORT  # loaded only by runs through ROS
 
     show = sys.stderr.isatty() and not args.json
     try:
-        ros = run_ros(args.scenario, args.overrides, out=args.out, progress=print_progress if show else None)
+        live_port = (DEFAULT_PORT if args.live_port is None else args.live_port) if args.live else None
+        ros = run_ros(args.scenario, args.overrides, out=args.out, progress=print_progress if show else None,
+                      live_port=live_port)
     except RunFailed as exc:
         if exc.run is None:
             raise

@@ -74,6 +74,7 @@ from aeroelastic_control.core import contract
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.registry import CONTROLLER_TYPES
 from aeroelastic_control.core.timebase import StepClock
+from aeroelastic_control.live_view import DEFAULT_HOST, LIVE_VIEW_NODE, check_port_free
 from aeroelastic_control.scenario import Scenario, load_scenario
 from aeroelastic_control.standby import StateGate
 from aeroelastic_sim.sim_config import new_run_id
@@ -81,6 +82,7 @@ from aeroelastic_sim.sim_config import new_run_id
 SIM_MODULE = "aeroelastic_sim.node"
 MUX_MODULE = "aeroelastic_control.mux_node"
 RECORDER_MODULE = "aeroelastic_control.recorder_node"
+LIVE_VIEW_MODULE = "aeroelastic_control.live_view_node"
 GUARD_MODULE = "aeroelastic_control.child_process"
 LOG_DIR_PREFIX = "aeroelastic_run_logs_"
 """Prefix of the temporary directory holding the nodes' logs of one run."""
@@ -225,8 +227,8 @@ class RosRun:
 
 
 def plan_nodes(scenario: Scenario, scenario_path: str, overrides: Sequence[str], out: str, log_dir: str,
-               run_id: str) -> list[NodeProcess]:
-    """The run's processes in start order: recorder, controllers, mux, simulator (the last)."""
+               run_id: str, live_port: int | None = None) -> list[NodeProcess]:
+    """The run's processes in start order: recorder, controllers, mux, live view (not essential), simulator."""
     common = {"scenario": scenario_path, "scenario_overrides": list(overrides) or [""]}
     holds = event_steps(scenario) if scenario.timing == "lockstep" else []
     n_controllers = len(scenario.controllers)
@@ -247,6 +249,9 @@ def plan_nodes(scenario: Scenario, scenario_path: str, overrides: Sequence[str],
         {"controllers": list(scenario.controllers), contract.MUX_ACTIVE_PARAMETER: scenario.active,
          "fallback_controller": fallback_of(scenario), "run_id": run_id, "dt": scenario.plant.dt,
          "max_steps": scenario.steps}, True)
+    if live_port is not None:
+        add(LIVE_VIEW_NODE, LIVE_VIEW_MODULE,
+            {"port": live_port, "flap_limit_deg": float(scenario.plant.flap_limit_deg)}, False)
     # State subscribers to wait for: every controller, the mux, the recorder and this runner.
     # ... and of the applied flap: every controller, the recorder and this runner.
     add(contract.SIM_NODE, SIM_MODULE,
@@ -258,13 +263,13 @@ def plan_nodes(scenario: Scenario, scenario_path: str, overrides: Sequence[str],
 
 def run_ros(scenario_path: str, overrides: Sequence[str] = (), *, out: str | None = None,
             progress: Callable[[int, int], None] | None = None, start_timeout_s: float = 60.0,
-            log: Callable[[str], None] = lambda s: print(s, file=sys.stderr)) -> RosRun:
+            log: Callable[[str], None] = lambda s: print(s, file=sys.stderr), live_port: int | None = None) -> RosRun:
     """Run a scenario file as ROS processes and record it; returns where the bag is and how it went.
 
     Raises :class:`ConfigError` for a bad scenario or ``--out`` (before anything starts), and
     :class:`RunFailed` when the run could not go on (an essential node died, start-up failed), after
     every node has been stopped and the bag closed; its ``run`` is the :class:`RosRun` so far, with
-    :attr:`RosRun.failure` set.
+    :attr:`RosRun.failure` set. ``live_port``: also start the ``live_view`` node serving on that port.
     """
     scenario = load_scenario(scenario_path, overrides)
     if scenario.active is None or not scenario.controllers:
@@ -272,9 +277,11 @@ def run_ros(scenario_path: str, overrides: Sequence[str] = (), *, out: str | Non
                           "commands); use an open_loop controller for open-loop runs")
     scenario_path = os.path.abspath(scenario_path)
     out = bag_destination(out, scenario, scenario_path)
+    if live_port is not None:
+        check_port_free(DEFAULT_HOST, live_port, "--live-port")
     run_id = new_run_id()
     log_dir = tempfile.mkdtemp(prefix=LOG_DIR_PREFIX)
-    procs = plan_nodes(scenario, scenario_path, overrides, out, log_dir, run_id)
+    procs = plan_nodes(scenario, scenario_path, overrides, out, log_dir, run_id, live_port)
     warnings: list[str] = []
 
     def warn(message: str) -> None:
@@ -353,7 +360,8 @@ def follow_run(runner: "RunnerNode", procs: list[NodeProcess], progress: Callabl
                 raise RunFailed(f"{p.name} died (exit code {p.proc.returncode}):\n{p.tail()}")
             if p.name not in runner.dead:
                 runner.dead.add(p.name)
-                warn(f"{p.name} exited (code {p.proc.returncode}); the mux falls back")
+                warn(f"{p.name} exited (code {p.proc.returncode}); " +
+                     ("the run goes on without it" if p.name == LIVE_VIEW_NODE else "the mux falls back"))
         if pending and runner.applied_through >= pending[0] - 1:
             runner.apply_events_at(pending.pop(0))
         if scenario.timing == "realtime":
@@ -500,6 +508,9 @@ class RunnerNode(Node):
                 missing.append(contract.MUX_NODE)
             if self.count_subscribers(contract.FLAP_APPLIED_TOPIC) < len(controllers) + 1:
                 missing.append("recorder")
+            if any(p.name == LIVE_VIEW_NODE for p in procs) and \
+                    self.count_subscribers(contract.STATE_TOPIC) < len(controllers) + 4:
+                missing.append(LIVE_VIEW_NODE)  # controllers, mux, recorder, this node and the live view
             if not missing and self.mux_params.services_are_ready():
                 return
             for p in procs:

@@ -61,6 +61,7 @@ LAYERS: dict[int, tuple[str, ...]] = {
         "volterra_mpc.adaptation",
         "volterra_mpc.schedule", "volterra_mpc.gust_preview",
         "aeroelastic_control.mux", "aeroelastic_control.standby", "aeroelastic_control.open_loop",
+        "aeroelastic_control.live_view",
         "aeroelastic_sim.stepper"),
 }
 """Modules of layers 0-2 (exact names or ``fnmatch`` patterns); package ``__init__`` modules are named by

@@ -105,6 +105,11 @@ def airspeed_msg(airspeed: float) -> Float64:
     return Float64(data=float(airspeed))
 
 
+def gust_msg(gust: float) -> Float64:
+    """std_msgs/Float64 vertical gust velocity, m/s (> 0 up)."""
+    return Float64(data=float(gust))
+
+
 def active_controller_msg(name: str) -> String:
     """std_msgs/String naming the active controller."""
     return String(data=name)

@@ -47,6 +47,7 @@ STACK_TOPICS: dict[str, type] = {
     contract.PITCH_REF_TOPIC: Float64,
     contract.ACTIVE_CONTROLLER_TOPIC: String,
     contract.AIRSPEED_TOPIC: Float64,
+    contract.GUST_TOPIC: Float64,
     contract.CLOCK_TOPIC: Clock,
     contract.DIAGNOSTICS_TOPIC: DiagnosticArray,
 }

@@ -125,12 +125,15 @@ def _write_step_diagnostics(bag: BagWriter, result: RunResult, k: int, stamp: in
 
 
 def _write_airspeed(bag: BagWriter, result: RunResult, k: int, log_ns: int) -> None:
-    """The simulator's ``/aeroelastic/airspeed`` before state ``k``: at the start and at each change."""
-    if result.scenario is None:
-        return
-    airspeed = result.scenario.airspeed_at_step(k)
-    if k == 0 or airspeed != result.scenario.airspeed_at_step(k - 1):
-        bag.write(contract.AIRSPEED_TOPIC, ifc.airspeed_msg(airspeed), log_time_ns=log_ns + 3 * _US)
+    """The simulator's ``/aeroelastic/airspeed`` before state ``k``: at the start and at each change; then, in a
+    run with a disturbance, its ``/aeroelastic/gust`` (before every state)."""
+    if result.scenario is not None:
+        airspeed = result.scenario.airspeed_at_step(k)
+        if k == 0 or airspeed != result.scenario.airspeed_at_step(k - 1):
+            bag.write(contract.AIRSPEED_TOPIC, ifc.airspeed_msg(airspeed), log_time_ns=log_ns + 3 * _US)
+    gust = getattr(result, "gust", None)
+    if gust is not None:
+        bag.write(contract.GUST_TOPIC, ifc.gust_msg(float(gust[k])), log_time_ns=log_ns + 4 * _US)
 
 
 def _final_sim_status(result: RunResult, n: int, dt: float, run_id: str) -> Any:

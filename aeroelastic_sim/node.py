@@ -13,8 +13,10 @@ Topics (docs/ros_interface.md, names and QoS from :mod:`aeroelastic_control.inte
   time), ``/aeroelastic/airspeed`` (std_msgs/Float64, m/s, latched: the
   airspeed of the steps from the next state on, published before state 0,
   before every state whose step is taken at a new airspeed (a scenario's
-  airspeed profile) and at once on a runtime change of ``airspeed``) and
-  ``/diagnostics`` (status ``"sim_node: simulator"``, about once a
+  airspeed profile) and at once on a runtime change of ``airspeed``),
+  ``/aeroelastic/gust`` (std_msgs/Float64, m/s: with a scenario's
+  ``disturbance``, the vertical gust at the time of each state, just before
+  it) and ``/diagnostics`` (status ``"sim_node: simulator"``, about once a
   second and once more at the end);
 * subscribes ``/aeroelastic/flap_cmd`` (stamp = the state it answers) and
   applies only the flap mux's commands for this run (frame_id
@@ -123,7 +125,7 @@ from aeroelastic_control.core.timebase import NS_PER_S
 from aeroelastic_control.node_main import spin_node
 from aeroelastic_sim.sim_config import PARAMETERS, SCENARIO_REPLACES, SimNodeConfig, validate_runtime_change
 from aeroelastic_sim.stepper import (Action, Finish, Log, PeerCounts, Phase, PublishAirspeed, PublishApplied,
-                                     PublishState, StartTimer, Stepper, StopTimer, Timer)
+                                     PublishGust, PublishState, StartTimer, Stepper, StopTimer, Timer)
 
 NODE_NAME = contract.SIM_NODE
 PEER_POLL_S = 0.01
@@ -149,6 +151,7 @@ class SimNode(Node):
         self._applied_pub = self.create_publisher(JointState, contract.FLAP_APPLIED_TOPIC, ifc.STATE_QOS)
         self._clock_pub = self.create_publisher(Clock, contract.CLOCK_TOPIC, ifc.CLOCK_QOS)
         self._airspeed_pub = self.create_publisher(Float64, contract.AIRSPEED_TOPIC, ifc.LATCHED_QOS)
+        self._gust_pub = self.create_publisher(Float64, contract.GUST_TOPIC, ifc.STATE_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS_TOPIC, ifc.DIAGNOSTICS_QOS)
         self._cmd_sub = self.create_subscription(JointState, contract.FLAP_CMD_TOPIC, self._on_command,
                                                  ifc.COMMAND_QOS)
@@ -262,6 +265,8 @@ class SimNode(Node):
                 self._applied_pub.publish(ifc.flap_to_msg(action.flap, action.stamp_ns, action.frame_id))
             elif isinstance(action, PublishAirspeed):
                 self._airspeed_pub.publish(ifc.airspeed_msg(action.airspeed))
+            elif isinstance(action, PublishGust):
+                self._gust_pub.publish(ifc.gust_msg(action.gust))
             elif isinstance(action, StartTimer):
                 timer = self._wall_timers[action.timer]
                 period_ns = int(float(action.period_s) * NS_PER_S)
@@ -288,7 +293,8 @@ class SimNode(Node):
         self._publish_diagnostics()
         if self.config.exit_on_finish:
             # Reliable delivery of the last samples before the process goes away.
-            for pub in (self._state_pub, self._applied_pub, self._clock_pub, self._airspeed_pub, self._diag_pub):
+            for pub in (self._state_pub, self._applied_pub, self._clock_pub, self._airspeed_pub, self._gust_pub,
+                        self._diag_pub):
                 pub.wait_for_all_acked(Duration(seconds=1.0))
             self.done.set_result(phase)
 

@@ -4,8 +4,8 @@
 becomes one event (peers matched, a flap command decoded with its frame_id,
 a timer that fired, a service call, a parameter change), given the wall
 time, and the node carries out, in order, the actions the event returns:
-publish a state, an applied flap or the airspeed (:class:`PublishState`,
-:class:`PublishApplied`, :class:`PublishAirspeed`), (re)start or stop one of its timers
+publish a state, an applied flap, the airspeed or the gust (:class:`PublishState`,
+:class:`PublishApplied`, :class:`PublishAirspeed`, :class:`PublishGust`), (re)start or stop one of its timers
 (:class:`StartTimer`, :class:`StopTimer`), log a line (:class:`Log`), end
 the run (:class:`Finish`). Everything the node reports on /diagnostics comes
 from :meth:`Stepper.status`.
@@ -170,6 +170,15 @@ class PublishAirspeed:
 
 
 @dataclass(frozen=True)
+class PublishGust:
+    """Publish the vertical gust velocity at the time of state ``step`` (m/s), just before that state (only
+    when the simulator has a disturbance)."""
+
+    step: int
+    gust: float
+
+
+@dataclass(frozen=True)
 class PublishApplied:
     """Publish the flap held over step ``step`` (stamp of that step), rad."""
 
@@ -207,7 +216,7 @@ class Finish:
     phase: Phase
 
 
-Action = Union[PublishState, PublishApplied, PublishAirspeed, StartTimer, StopTimer, Log, Finish]
+Action = Union[PublishState, PublishApplied, PublishAirspeed, PublishGust, StartTimer, StopTimer, Log, Finish]
 
 
 @dataclass(frozen=True)
@@ -426,7 +435,8 @@ class Stepper:
         """The current state, after the airspeed of its step when that is new (see :class:`PublishAirspeed`)."""
         self._answered = False
         state = PublishState(self.sim.step_index, self.current_ns, tuple(self.sim.state), self.frame_id)
-        return [*self._airspeed_news(), state]
+        gust = [] if self.sim.disturbance is None else [PublishGust(self.sim.step_index, self.sim.gust)]
+        return [*self._airspeed_news(), *gust, state]
 
     def _airspeed_news(self) -> list[Action]:
         airspeed = self.sim.airspeed

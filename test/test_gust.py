@@ -188,3 +188,48 @@ def test_in_process_dryden_run_is_reproducible_to_the_bit():
     runs = [run_in_process(Scenario.from_dict(doc, base_dir=os.path.dirname(DRYDEN))) for _ in range(2)]
     assert np.array_equal(runs[0].states, runs[1].states) and np.array_equal(runs[0].gust, runs[1].gust)
     assert np.std(runs[0].gust) > 0.1  # turbulence, not still air
+
+
+def test_bag_of_an_in_process_gust_run_holds_the_gust(tmp_path):
+    from aeroelastic_control.bag_reader import read_bag
+    from aeroelastic_control.core import contract
+    from aeroelastic_control.run_to_bag import write_run_to_bag
+
+    _, _, run = _peak_and_rmse(GUST_1COS, "lqr")
+    bag = write_run_to_bag(run, tmp_path / "bag")
+    gust = [m.message.data for m in read_bag(bag, topics=[contract.GUST_TOPIC]).messages]
+    assert gust == run.gust.tolist() and len(gust) == run.steps + 1  # one value before every state, as sim_node
+
+
+@pytest.mark.slow
+def test_dryden_lockstep_ros_run_is_the_in_process_run_to_the_bit(tmp_path):
+    import json
+    import subprocess
+
+    import yaml
+
+    from aeroelastic_control.analysis import compare_metrics
+    from aeroelastic_control.bag_reader import read_bag
+    from aeroelastic_control.core import contract
+    from stack_helpers import CLI, ROOT as STACK_ROOT
+
+    doc = load_document(DRYDEN)
+    doc["controllers"] = {k: doc["controllers"][k] for k in ("volterra_mpc_preview", "lqr")}
+    doc["active"], doc["duration"], doc["fallback"] = "volterra_mpc_preview", 3.0, "lqr"
+    scenario_file = tmp_path / "dryden_3s.yaml"
+    scenario_file.write_text(yaml.safe_dump(doc))
+    bag = tmp_path / "bag"
+    proc = subprocess.run(CLI + ["run", str(scenario_file), "--ros", "--out", str(bag), "--json"],
+                          capture_output=True, text=True, cwd=STACK_ROOT, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    out = json.loads(proc.stdout)
+    reference = run_in_process(load_scenario(str(scenario_file)))
+    strip = lambda m: {k: v for k, v in m.items() if k != "solve_time_ms"}  # noqa: E731 - wall-clock only
+    assert compare_metrics(strip(out), strip(reference.to_json()), tol=1e-9) == []
+    data = read_bag(bag, topics=[contract.STATE_TOPIC, contract.GUST_TOPIC])
+    states = [m.message for m in data.messages if m.topic == contract.STATE_TOPIC]
+    gust = [m.message.data for m in data.messages if m.topic == contract.GUST_TOPIC]
+    assert len(states) == len(gust) == 301
+    # The same bits: the turbulence from its seed, the plant, the MPC with the turbulence ahead.
+    assert gust == reference.gust.tolist()
+    assert [[*s.position, *s.velocity] for s in states] == reference.states[:, [0, 1, 2, 3]].tolist()

@@ -50,6 +50,9 @@ ACTIVE_CONTROLLER_TOPIC = "/aeroelastic/active_controller"
 AIRSPEED_TOPIC = "/aeroelastic/airspeed"
 """std_msgs/Float64 from the simulator, m/s: the airspeed of the steps from the next state on (transient local;
 published at the start, before each state whose step has a new airspeed, and at a runtime change)."""
+GUST_TOPIC = "/aeroelastic/gust"
+"""std_msgs/Float64 from the simulator, m/s: the vertical gust velocity (> 0 up) at the time of the state that
+follows, published just before each state when the run has a ``disturbance`` (a stream like the state)."""
 CLOCK_TOPIC = "/clock"
 """rosgraph_msgs/Clock from the simulator: simulation time."""
 DIAGNOSTICS_TOPIC = "/diagnostics"
@@ -121,7 +124,8 @@ class QosSpec:
 
 
 STATE_QOS = QosSpec(STREAM_DEPTH)
-"""/aeroelastic/state and /aeroelastic/flap_applied: reliable, volatile, keep last :data:`STREAM_DEPTH`."""
+"""/aeroelastic/state, /aeroelastic/flap_applied and /aeroelastic/gust: reliable, volatile, keep last
+:data:`STREAM_DEPTH`."""
 
 COMMAND_QOS = QosSpec(STREAM_DEPTH)
 """/aeroelastic/flap_cmd and /controllers/<name>/flap_cmd: reliable, volatile, keep last :data:`STREAM_DEPTH`.
@@ -148,7 +152,7 @@ deep history so that a recorder never loses the per-step solve reports."""
 
 def offered_qos(topic: str) -> QosSpec | None:
     """The QoS the stack's publishers offer on ``topic``, or None if the topic is not the stack's."""
-    if topic in (STATE_TOPIC, FLAP_APPLIED_TOPIC):
+    if topic in (STATE_TOPIC, FLAP_APPLIED_TOPIC, GUST_TOPIC):
         return STATE_QOS
     if topic == FLAP_CMD_TOPIC or controller_of_cmd_topic(topic) is not None:
         return COMMAND_QOS

@@ -19,7 +19,7 @@ controllers:
     control_horizon: 0.01
     node_spacing: 0.05
     w_pitch: 100
-    w_flap: 0
+    w_flap: 2
     first_node: free
     time_limit: 0.5
   volterra_mpc_preview:
@@ -30,7 +30,7 @@ controllers:
     control_horizon: 0.01
     node_spacing: 0.05
     w_pitch: 100
-    w_flap: 0
+    w_flap: 2
     first_node: free
     time_limit: 0.5
     gust_preview: true

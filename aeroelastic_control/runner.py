@@ -256,7 +256,8 @@ def run_in_process(scenario: Scenario, *, progress: Callable[[int, int], None] |
     """
     plant = scenario.plant
     sim = Simulator(plant.plant, dt=plant.dt, limits=plant.limits, initial_state=scenario.initial_state,
-                    pitch_stop_deg=plant.pitch_stop_deg, airspeed_profile=plant.airspeed_profile)
+                    pitch_stop_deg=plant.pitch_stop_deg, airspeed_profile=plant.airspeed_profile,
+                    dynamics=plant.dynamics)
     controllers = scenario.build_controllers()
     followers = {name: AirspeedFollower(plant.airspeed) for name in controllers}
     x0 = np.array(scenario.initial_state)

@@ -4,7 +4,9 @@ Keys (a contract other tools rely on: keys may be added, never renamed)::
 
     plant: {airspeed: 12.5, nonlinear: true, params: {}, dt: 0.01,
             flap_limit_deg: 15, flap_rate_limit_deg_s: null,
-            pitch_stop_deg: 45}                   # |pitch| beyond which a run stops as diverged
+            pitch_stop_deg: 45,                   # |pitch| beyond which a run stops as diverged
+            flap_lag_s: 0, flap_delay_steps: 0}   # servo lag time constant, s (>= 0), and transport delay,
+                                                  # whole steps (>= 0); 0 = none (docs/actuator.md)
         # airspeed, m/s: a number, or a piecewise-linear profile over the run, constant after its last
         # point: [{t: 0, U: 10}, {t: 60, U: 25}] (t in s, the first 0, strictly increasing; U > 0)
     initial_state: {plunge: 0.0, pitch_deg: 5.0, plunge_rate: 0.0, pitch_rate_deg_s: 0.0}
@@ -45,7 +47,7 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
 from aeroelastic_control.core import safe_yaml
-from aeroelastic_control.core.actuator import ActuatorLimits
+from aeroelastic_control.core.actuator import ActuatorDynamics, ActuatorLimits
 from aeroelastic_control.core.controller import Controller, ControllerContext
 from aeroelastic_control.core.errors import ConfigError, short_repr
 from aeroelastic_control.core.paths import read_text_file
@@ -65,7 +67,8 @@ _NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 _RUN_NAME_RE = re.compile(r"^[A-Za-z0-9_.-]{1,100}$")
 _TOP_KEYS = ("plant", "initial_state", "duration", "reference", "controllers", "active", "switches", "timing",
              "fallback", "name", "description", "disturbance")
-_PLANT_KEYS = ("airspeed", "nonlinear", "params", "dt", "flap_limit_deg", "flap_rate_limit_deg_s", "pitch_stop_deg")
+_PLANT_KEYS = ("airspeed", "nonlinear", "params", "dt", "flap_limit_deg", "flap_rate_limit_deg_s", "pitch_stop_deg",
+               "flap_lag_s", "flap_delay_steps")
 _STATE_KEYS = ("plunge", "pitch_deg", "plunge_rate", "pitch_rate_deg_s")
 
 
@@ -87,6 +90,15 @@ class PlantConfig:
     """|pitch| beyond which the simulator stops the run as diverged, deg."""
     airspeed_profile: AirspeedProfile | None = None
     """The airspeed over the run when ``plant.airspeed`` is a profile that changes (None: constant)."""
+    flap_lag_s: float = 0.0
+    """Servo lag time constant, s (0: none; docs/actuator.md)."""
+    flap_delay_steps: int = 0
+    """Transport delay of the flap command, steps (0: none)."""
+
+    @property
+    def dynamics(self) -> ActuatorDynamics:
+        """The servo's lag and delay (what the simulator applies after the limits)."""
+        return ActuatorDynamics(self.flap_lag_s, self.flap_delay_steps)
 
     @property
     def plant(self) -> AeroelasticPlant:
@@ -193,7 +205,8 @@ class Scenario:
                                  flap_limit=math.radians(self.plant.flap_limit_deg),
                                  flap_rate_limit=(None if self.plant.flap_rate_limit_deg_s is None
                                                   else math.radians(self.plant.flap_rate_limit_deg_s)),
-                                 path=f"controllers.{name}", base_dir=self.base_dir)
+                                 path=f"controllers.{name}", base_dir=self.base_dir,
+                                 flap_lag=self.plant.flap_lag_s, flap_delay_steps=self.plant.flap_delay_steps)
 
     def build_controller(self, name: str) -> Controller:
         """A fresh controller ``name`` built from its validated settings."""
@@ -330,7 +343,9 @@ def _plant_config(section: Any) -> PlantConfig:
     rate = None if rate is None else number(rate, "plant.flap_rate_limit_deg_s", greater=0.0)
     ActuatorLimits.from_degrees(flap_limit, rate, prefix="plant.")  # the rule sim_node applies too
     pitch_stop = number(p.get("pitch_stop_deg", DEFAULT_PITCH_STOP_DEG), "plant.pitch_stop_deg", greater=0.0)
-    return PlantConfig(airspeed, nonlinear, params, dt, flap_limit, rate, pitch_stop, profile)
+    dynamics = ActuatorDynamics.from_config(p.get("flap_lag_s", 0.0), p.get("flap_delay_steps", 0), prefix="plant.")
+    return PlantConfig(airspeed, nonlinear, params, dt, flap_limit, rate, pitch_stop, profile,
+                       dynamics.lag_s, dynamics.delay_steps)
 
 
 def _airspeed(value: Any) -> tuple[float, AirspeedProfile | None]:

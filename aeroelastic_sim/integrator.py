@@ -1,7 +1,10 @@
 """Fixed-step simulation of the plant with a zero-order-hold flap through the actuator.
 
 The flap is held constant over each control step ``dt`` (docs/metrics.md) and the
-state is advanced with classical RK4 on ``substeps`` equal sub-steps. With
+state is advanced with classical RK4 on ``substeps`` equal sub-steps. With a servo
+lag (:class:`~aeroelastic_control.core.actuator.ActuatorDynamics`, docs/actuator.md) the servo's
+reference is held instead and the flap follows it through the lag, solved exactly within the step
+(the lag does not depend on the plant) and evaluated at every RK4 stage time. With
 the defaults (dt = 0.01 s, 4 sub-steps) the trajectory stays within 1e-6 deg
 of a tight-tolerance adaptive solution over 10 s at 6 and 12.5 m/s (see
 ``test/test_integrator.py``), well inside the 1e-4 deg the project requires.
@@ -10,13 +13,14 @@ of a tight-tolerance adaptive solution over 10 s at 6 and 12.5 m/s (see
 from __future__ import annotations
 
 import bisect
+import collections
 import math
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
 import numpy as np
 
-from aeroelastic_control.core.actuator import Actuator, ActuatorLimits
+from aeroelastic_control.core.actuator import Actuator, ActuatorDynamics, ActuatorLimits
 from aeroelastic_control.core.errors import ConfigError, short_repr
 from aeroelastic_control.core.run_status import DEFAULT_PITCH_STOP_DEG
 from aeroelastic_control.core.validation import positive
@@ -27,6 +31,8 @@ State = tuple[float, float, float, float]
 
 MAX_PROFILE_POINTS = 10_000
 """Most points an airspeed profile may have."""
+MAX_LAG_SUBSTEPS = 1000
+"""Most RK4 sub-steps of one step with a servo lag shorter than the sub-step (sub-steps of at most the lag)."""
 
 
 @dataclass(frozen=True)
@@ -135,6 +141,31 @@ def rk4_step(f: Callable[[State, float], State], x: State, beta: float, dt: floa
     return (x0, x1, x2, x3)
 
 
+def rk4_step_lagged(f: Callable[[State, float], State], x: State, reference: float, flap: float, lag_s: float,
+                    dt: float, substeps: int) -> State:
+    """Advance ``x`` by ``dt`` seconds while the flap follows ``reference`` through a first-order lag of time
+    constant ``lag_s`` (> 0) from ``flap`` at the start: RK4 on ``substeps`` sub-steps, the flap taken from the
+    lag's exact solution ``reference + (flap - reference) exp(-s / lag_s)`` at each stage time ``s``."""
+    h = dt / substeps
+    h2 = 0.5 * h
+    h6 = h / 6.0
+    gap = flap - reference
+    x0, x1, x2, x3 = x
+    for i in range(substeps):
+        b1 = reference + gap * math.exp(-(i * h) / lag_s)
+        b2 = reference + gap * math.exp(-(i * h + h2) / lag_s)
+        b4 = reference + gap * math.exp(-((i + 1) * h) / lag_s)
+        k1 = f((x0, x1, x2, x3), b1)
+        k2 = f((x0 + h2 * k1[0], x1 + h2 * k1[1], x2 + h2 * k1[2], x3 + h2 * k1[3]), b2)
+        k3 = f((x0 + h2 * k2[0], x1 + h2 * k2[1], x2 + h2 * k2[2], x3 + h2 * k2[3]), b2)
+        k4 = f((x0 + h * k3[0], x1 + h * k3[1], x2 + h * k3[2], x3 + h * k3[3]), b4)
+        x0 += h6 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
+        x1 += h6 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
+        x2 += h6 * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
+        x3 += h6 * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])
+    return (x0, x1, x2, x3)
+
+
 @dataclass
 class Simulator:
     """The plant advanced in fixed steps with the flap held over each step.
@@ -163,6 +194,9 @@ class Simulator:
         state k is reached (and at :meth:`reset`), so :attr:`airspeed` is always the airspeed of the step
         that follows the current state. :meth:`set_airspeed` overrides the profile from then on (resets
         included).
+    dynamics:
+        The servo's lag and transport delay (default none: the flap is the limited command held over the
+        step). With them, :meth:`step` returns the flap's average over the step (docs/actuator.md).
     disturbance:
         A vertical gust over time (:mod:`aeroelastic_sim.gust`; None: still air), evaluated at every RK4
         stage time of a step (a pure function of time: a reset replays it from t = 0).
@@ -175,6 +209,7 @@ class Simulator:
     initial_state: Sequence[float] = (0.0, 0.0, 0.0, 0.0)
     pitch_stop_deg: float = DEFAULT_PITCH_STOP_DEG
     airspeed_profile: AirspeedProfile | None = None
+    dynamics: ActuatorDynamics = field(default_factory=ActuatorDynamics)
     disturbance: GustSignal | None = None
 
     def __post_init__(self) -> None:
@@ -202,6 +237,10 @@ class Simulator:
         self.step_index = 0
         self._diverged_at: float | None = None
         self.actuator.reset(0.0)
+        self.flap_position = 0.0
+        """Where the lagged flap is now (the lag's state), rad; the servo's reference without a lag."""
+        self._input = 0.0  # the last valid command, rad (held in place of a rejected one)
+        self._delay_line = collections.deque([0.0] * self.dynamics.delay_steps)
         if self._profile is not None:
             self._follow_profile()
 
@@ -267,8 +306,12 @@ class Simulator:
         """
         if self._diverged_at is not None:
             raise RuntimeError(f"simulator diverged at t = {self._diverged_at:g} s; reset it to go on")
-        beta = self.actuator.apply(command, self.dt)
-        x = rk4_step(self._derivative(), self.state, beta, self.dt, self.substeps)
+        if self.dynamics.ideal:
+            beta = self.actuator.apply(command, self.dt)
+            x = rk4_step(self._derivative(), self.state, beta, self.dt, self.substeps)
+            self.flap_position = beta
+        else:
+            beta, x = self._step_through_dynamics(command)
         self.state = x
         self.step_index += 1
         if self._profile is not None:
@@ -277,6 +320,34 @@ class Simulator:
         if not (abs(x[1]) <= self._pitch_stop and math.isfinite(x[0] + x[2] + x[3])):
             self._diverged_at = self.t
         return beta
+
+    def _step_through_dynamics(self, command: float) -> tuple[float, State]:
+        """One step through delay, limits and lag: ``(the flap's average over the step, the next state)``."""
+        try:
+            value = float(command)
+        except (TypeError, ValueError):
+            value = math.nan
+        if math.isfinite(value):
+            self._input = value
+        else:
+            self.actuator.rejected += 1
+        delayed = self._input
+        if self.dynamics.delay_steps:
+            self._delay_line.append(delayed)
+            delayed = self._delay_line.popleft()
+        reference = self.actuator.apply(delayed, self.dt)
+        lag = self.dynamics.lag_s
+        if lag == 0.0:
+            self.flap_position = reference
+            return reference, rk4_step(self._derivative(), self.state, reference, self.dt, self.substeps)
+        start = self.flap_position
+        # A lag shorter than the sub-step would be sampled too coarsely by the stages: sub-steps of at most
+        # tau (at most MAX_LAG_SUBSTEPS of them), so that the error vanishes with the lag (docs/actuator.md).
+        substeps = max(self.substeps, min(math.ceil(self.dt / lag), MAX_LAG_SUBSTEPS))
+        x = rk4_step_lagged(self._derivative(), self.state, reference, start, lag, self.dt, substeps)
+        a, c = self.dynamics.lag_factors(self.dt)
+        self.flap_position = reference + a * (start - reference)
+        return reference + c * (start - reference), x
 
     def simulate(self, flap: Sequence[float] | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Run from the current state over the flap sequence (rad, one per step).

@@ -14,7 +14,7 @@ import uuid
 from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
-from aeroelastic_control.core.actuator import ActuatorLimits
+from aeroelastic_control.core.actuator import ActuatorDynamics, ActuatorLimits
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.run_status import DEFAULT_PITCH_STOP_DEG
 from aeroelastic_control.core.timebase import StepClock, seconds_to_ns
@@ -54,6 +54,9 @@ PARAMETERS: dict[str, ParameterSpec] = {
     "substeps": ParameterSpec(4, "RK4 sub-steps per step (integer >= 1)"),
     "flap_limit_deg": ParameterSpec(15.0, "Flap saturation |beta| <= flap_limit_deg, deg (> 0)"),
     "flap_rate_limit_deg_s": ParameterSpec(0.0, "Flap rate limit, deg/s; <= 0 means no rate limit"),
+    "flap_lag_s": ParameterSpec(0.0, "Servo first-order lag time constant, s (>= 0; 0 = none); "
+                                     "/aeroelastic/flap_applied then carries the flap's average over the step"),
+    "flap_delay_steps": ParameterSpec(0, "Transport delay of the flap command, whole steps (integer >= 0)"),
     "timing": ParameterSpec("lockstep", "'lockstep' (step when the answer to the current state arrives) "
                                         "or 'realtime' (wall-clock timer at 1/dt)"),
     "lockstep_timeout_s": ParameterSpec(1.0, "Lockstep: wall time to wait for the answer before holding the "
@@ -94,7 +97,8 @@ PARAMETERS: dict[str, ParameterSpec] = {
 
 #: Parameters a scenario file replaces when ``scenario`` is set.
 SCENARIO_REPLACES = ("airspeed", "nonlinear", "initial_state", "initial_pitch_deg", "dt", "flap_limit_deg",
-                     "flap_rate_limit_deg_s", "pitch_stop_deg", "duration_s", "timing")
+                     "flap_rate_limit_deg_s", "pitch_stop_deg", "duration_s", "timing", "flap_lag_s",
+                     "flap_delay_steps")
 
 
 def _number(values: Mapping[str, Any], name: str) -> float:
@@ -164,6 +168,8 @@ class SimNodeConfig:
     """|pitch| beyond which the run stops as diverged, deg."""
     run_id: str = ""
     """This run's identity in frame_ids (never empty once validated)."""
+    dynamics: ActuatorDynamics = ActuatorDynamics()
+    """The servo's lag and transport delay (parameters ``flap_lag_s``, ``flap_delay_steps``)."""
     airspeed_profile: AirspeedProfile | None = None
     """The scenario's airspeed profile (None: ``airspeed`` throughout)."""
     disturbance: GustSignal | None = None
@@ -238,6 +244,7 @@ class SimNodeConfig:
         if not self.nonlinear:
             params = params.linear()
         return Simulator(AeroelasticPlant(self.airspeed, params), dt=self.clock.dt, substeps=self.substeps,
+                         dynamics=self.dynamics,
                          limits=self.limits, initial_state=self.initial_state, pitch_stop_deg=self.pitch_stop_deg,
                          airspeed_profile=self.airspeed_profile, disturbance=self.disturbance)
 
@@ -271,6 +278,19 @@ def _limits(values: Mapping[str, Any]) -> ActuatorLimits:
         raise _renamed(exc, "flap_rate_limit_deg_s") from None
 
 
+def _dynamics(values: Mapping[str, Any]) -> ActuatorDynamics:
+    """The servo's lag and delay (parameters ``flap_lag_s``, ``flap_delay_steps``)."""
+    lag = values["flap_lag_s"]
+    if isinstance(lag, bool) or not isinstance(lag, (int, float)):
+        raise ConfigError(f"parameter 'flap_lag_s' must be a number >= 0 s, got {lag!r}")
+    delay = _integer(values, "flap_delay_steps", 0)
+    try:
+        return ActuatorDynamics(float(lag), delay)
+    except ConfigError as exc:
+        name, _, rest = str(exc).partition(": ")
+        raise ConfigError(f"parameter '{name}': {rest}") from None
+
+
 def _plant_values(values: Mapping[str, Any]) -> dict[str, Any]:
     """The plant's part of the configuration (airspeed, model, initial state, step, limits, pitch stop)."""
     try:
@@ -282,6 +302,7 @@ def _plant_values(values: Mapping[str, Any]) -> dict[str, Any]:
     clock = StepClock(seconds_to_ns(_number(values, "dt"), "parameter 'dt'"))
     substeps = _integer(values, "substeps", 1)
     limits = _limits(values)
+    dynamics = _dynamics(values)
     stop = _number(values, "pitch_stop_deg")
     if stop <= 0.0:
         raise ConfigError(f"parameter 'pitch_stop_deg' must be > 0 deg, got {stop!r}")
@@ -289,7 +310,7 @@ def _plant_values(values: Mapping[str, Any]) -> dict[str, Any]:
         raise ConfigError(f"parameter 'initial_state': pitch {math.degrees(initial[1]):g} deg is beyond "
                           f"pitch_stop_deg = {stop:g} deg (the run would stop at once)")
     return dict(airspeed=airspeed, nonlinear=nonlinear, initial_state=initial, clock=clock, substeps=substeps,
-                limits=limits, pitch_stop_deg=stop)
+                limits=limits, pitch_stop_deg=stop, dynamics=dynamics)
 
 
 def _from_scenario(values: dict[str, Any]) -> tuple[dict[str, Any], PlantParameters, AirspeedProfile | None]:
@@ -309,7 +330,8 @@ def _from_scenario(values: dict[str, Any]) -> tuple[dict[str, Any], PlantParamet
     out.update(airspeed=sc.plant.airspeed, nonlinear=sc.plant.nonlinear, initial_state=list(sc.initial_state),
                dt=sc.plant.dt, flap_limit_deg=sc.plant.flap_limit_deg,
                flap_rate_limit_deg_s=sc.plant.flap_rate_limit_deg_s or 0.0,
-               pitch_stop_deg=sc.plant.pitch_stop_deg,
+               pitch_stop_deg=sc.plant.pitch_stop_deg, flap_lag_s=sc.plant.flap_lag_s,
+               flap_delay_steps=sc.plant.flap_delay_steps,
                # The scenario's own step count (round(duration / dt)), so both runners agree.
                duration_s=sc.steps * sc.plant.dt, timing=sc.timing)
     out["disturbance"] = sc.gust_signal()  # not a parameter: the gust comes from a scenario only

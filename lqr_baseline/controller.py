@@ -43,6 +43,7 @@ from aeroelastic_control.core.controller import BaseController, ControllerContex
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_sim.model import AeroelasticPlant, check_airspeed
 from lqr_baseline.design import DEG, LQRDesign, augment_integral, check_solvable, design_gain, dlqr, zoh
+from lqr_baseline.actuator_lqr import ServoStateLQR, servo_augmented_system
 from lqr_baseline.settings import LQRSettings
 
 
@@ -104,6 +105,9 @@ class LQRController(BaseController):
         """The exact design behind the gain in force: at the airspeed the controller was built for, and after
         :meth:`set_airspeed` the grid design nearest to the airspeed (the gain itself is :attr:`K`)."""
         self._set_gain(self.design.K[0])
+        #: ``anti_windup: actuator_state``: the law with the servo in its design (None: today's law).
+        self.servo_law = ServoStateLQR(self.settings, plant) if self.settings.anti_windup == "actuator_state" \
+            else None
         self._grid: dict[int, LQRDesign] = {}  # grid index -> design at index * AIRSPEED_GRID_M_S
         self._z = 0.0
         self._steady_key: float | None = None
@@ -144,6 +148,8 @@ class LQRController(BaseController):
         airspeed = check_airspeed(airspeed)
         if airspeed == self.plant.airspeed:
             return
+        if self.servo_law is not None:
+            self.servo_law.redesign(self.plant.at_airspeed(airspeed))
         position = airspeed / AIRSPEED_GRID_M_S
         low = math.floor(position + 1e-9)
         weight = position - low
@@ -178,6 +184,8 @@ class LQRController(BaseController):
         self._last_cmd: float | None = None
         self._u_free = 0.0  # the last command before saturation, without the integral term
         self._dz = 0.0      # the last step's increment of the integral
+        if getattr(self, "servo_law", None) is not None:
+            self.servo_law.reset()
 
     def observe_applied(self, flap: float) -> None:
         """Follow the flap actually applied; with LQI, track it (bumpless transfer).
@@ -191,6 +199,10 @@ class LQRController(BaseController):
         integral wound up against someone else's commands.
         """
         super().observe_applied(flap)
+        if self.servo_law is not None:
+            if math.isfinite(flap):
+                self.servo_law.servo.applied(flap)  # the law feeds back the servo's state: nothing to condition
+            return
         if not self.integral or self._last_cmd is None or not math.isfinite(flap):
             return
         k_i = self._gain[4]
@@ -211,6 +223,12 @@ class LQRController(BaseController):
         k = self._gain
         # Plain floats: numpy costs microseconds per call on 4-vectors.
         u = beta_ss - (k[0] * (h - s0) + k[1] * (al - s1) + k[2] * (hd - s2) + k[3] * (ad - s3))
+        if self.servo_law is not None:
+            dx = np.array([h - s0, al - s1, hd - s2, ad - s3])
+            beta, limited = self.servo_law.command(dx, reference, al, beta_ss)
+            self._z = self.servo_law.z
+            self._last_cmd = beta
+            return beta, "ok", 0, {"saturated": limited}
         if self.integral:
             u -= k[4] * self._z
         s = self.settings
@@ -244,10 +262,15 @@ def validate(options: Mapping[str, Any], context: ControllerContext) -> LQRSetti
     """The settings of an ``lqr`` controller at ``context``'s step and limits, and its design checked for a
     stabilising solution on ``context``'s plant without solving it; errors name ``context.path``."""
     settings = LQRSettings.from_options(options, context.path, dt=context.dt, flap_limit=context.flap_limit,
-                                        flap_rate_limit=context.flap_rate_limit)
+                                        flap_rate_limit=context.flap_rate_limit,
+                                        flap_lag=getattr(context, "flap_lag", 0.0),
+                                        flap_delay_steps=getattr(context, "flap_delay_steps", 0))
     with _named(context.path):
         A, B, q, _ = design_system(settings, context.plant)
         check_solvable(settings.design, A, B, q)
+        if settings.anti_windup == "actuator_state":
+            A, B, q, _ = servo_augmented_system(settings, context.plant)
+            check_solvable("discrete", A, B, q)
     return settings
 
 

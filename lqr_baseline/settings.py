@@ -20,6 +20,8 @@ Scenario options (``controllers.<name>`` with ``type: lqr``)::
     integral_gain: 100.0        # only with tracking: integral
     Q: [[...4x4...]]            # explicit SI state weight instead of q_method/qmax
     R: 1.0                      # explicit SI flap weight (rad) instead of r_pitch_deg
+    anti_windup: none           # none | actuator_state (docs/actuator.md: the servo in the design, the applied
+                                # flap fed back; only with design: discrete)
 """
 
 from __future__ import annotations
@@ -36,11 +38,14 @@ from lqr_baseline.design import (DEFAULT_HORIZON_S, DESIGN_KINDS, QMAX_KEYS, QMa
                                  check_weights)
 
 TRACKING_MODES: tuple[str, ...] = ("feedforward", "integral")
+#: ``anti_windup`` values: today's law, or the servo (applied flap, lag, delay) in the design
+#: (:mod:`lqr_baseline.actuator_lqr`).
+ANTI_WINDUP_MODES: tuple[str, ...] = ("none", "actuator_state")
 #: Longest fixed-horizon design, s (the Riccati solution has long converged to the infinite-horizon one by
 #: then; a longer one only costs integration time).
 MAX_HORIZON_S = 100.0
 #: Settings that come from the scenario's plant, not from the controller's options.
-PLANT_FIELDS = ("dt", "flap_limit", "flap_rate_limit")
+PLANT_FIELDS = ("dt", "flap_limit", "flap_rate_limit", "flap_lag", "flap_delay_steps")
 
 
 @dataclass(frozen=True)
@@ -71,12 +76,19 @@ class LQRSettings:
     """Explicit SI state weight (m, rad, m/s, rad/s), 4 x 4, instead of ``q_method``/``qmax``, or None."""
     R: np.ndarray | None = None
     """Explicit SI flap weight (rad), 1 x 1, instead of ``r_pitch_deg``, or None."""
+    anti_windup: str = "none"
+    """``none`` or ``actuator_state``: the flap applied (and the servo's lag and delay) a state of the design,
+    the command's change per step its input (:mod:`lqr_baseline.actuator_lqr`); needs ``design: discrete``."""
     dt: float = 0.01
     """Control step, s (the scenario's ``plant.dt``)."""
     flap_limit: float = math.radians(15.0)
     """Saturation of the command, rad (``math.inf`` for none; the scenario's ``plant.flap_limit_deg``)."""
     flap_rate_limit: float | None = None
     """Rate limit of the command against the flap last applied, rad/s, or None."""
+    flap_lag: float = 0.0
+    """The servo's lag time constant, s (``plant.flap_lag_s``; used by ``anti_windup: actuator_state``)."""
+    flap_delay_steps: int = 0
+    """The flap command's transport delay, steps (``plant.flap_delay_steps``; idem)."""
     path: str = field(default="lqr", compare=False, repr=False)
     """Dotted option path that error messages start with (``controllers.<name>``)."""
 
@@ -84,6 +96,9 @@ class LQRSettings:
         p = self.path
         choice(self.design, f"{p}.design", DESIGN_KINDS)
         choice(self.tracking, f"{p}.tracking", TRACKING_MODES)
+        choice(self.anti_windup, f"{p}.anti_windup", ANTI_WINDUP_MODES)
+        if self.anti_windup == "actuator_state" and self.design != "discrete":
+            raise ConfigError(f"{p}.anti_windup: actuator_state needs design: discrete (design is {self.design})")
         if isinstance(self.q_method, bool) or self.q_method not in (1, 2):
             raise ConfigError(f"{p}.q_method: must be 1 or 2, got {self.q_method!r}")
         if not isinstance(self.qmax, QMax):
@@ -114,7 +129,8 @@ class LQRSettings:
 
     @classmethod
     def from_options(cls, options: Mapping[str, Any], path: str = "lqr", *, dt: float = 0.01,
-                     flap_limit: float = math.radians(15.0), flap_rate_limit: float | None = None) -> "LQRSettings":
+                     flap_limit: float = math.radians(15.0), flap_rate_limit: float | None = None,
+                     flap_lag: float = 0.0, flap_delay_steps: int = 0) -> "LQRSettings":
         """Settings from a scenario's controller options (keys :data:`OPTION_KEYS`, all optional).
 
         ``dt`` (s), ``flap_limit`` (rad) and ``flap_rate_limit`` (rad/s or None) come from the plant.
@@ -127,7 +143,8 @@ class LQRSettings:
         # QMax checks its values too, in its own words; these name the scenario key.
         qmax = QMax(**{key: number(qdoc[key], f"{qpath}.{key}", greater=0) for key in qdoc}, path=qpath)
         values = {key: value for key, value in opts.items() if key != "qmax"}
-        settings = cls(**values, qmax=qmax, dt=dt, flap_limit=flap_limit, flap_rate_limit=flap_rate_limit, path=path)
+        settings = cls(**values, qmax=qmax, dt=dt, flap_limit=flap_limit, flap_rate_limit=flap_rate_limit, path=path,
+                       flap_lag=flap_lag, flap_delay_steps=flap_delay_steps)
         settings._refuse_unused(opts, qdoc)
         return settings
 

@@ -311,8 +311,8 @@ def test_settings_hold_every_option_with_its_default_and_doc():
 
     s = LQRSettings.from_options({}, "controllers.lqr")
     assert s == LQRSettings() and s.path == "controllers.lqr"
-    assert set(OPTION_KEYS) == {f.name for f in dataclasses.fields(LQRSettings)} - {"dt", "flap_limit",
-                                                                                     "flap_rate_limit", "path"}
+    assert set(OPTION_KEYS) == {f.name for f in dataclasses.fields(LQRSettings)} - {
+        "dt", "flap_limit", "flap_rate_limit", "flap_lag", "flap_delay_steps", "path"}
     body = ast.parse(textwrap.dedent(inspect.getsource(LQRSettings))).body[0].body
     documented = {a.target.id for a, b in zip(body, body[1:]) if isinstance(a, ast.AnnAssign)
                   and isinstance(b, ast.Expr) and isinstance(b.value, ast.Constant) and isinstance(b.value.value, str)}

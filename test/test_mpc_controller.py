@@ -363,8 +363,8 @@ def test_settings_hold_every_option_with_its_default_and_doc():
     s = MPCSettings.from_options({"kernels": "exact"}, "controllers.mpc", dt=0.01)
     assert s == MPCSettings()  # the defaults of the options are the fields' defaults (path is not compared)
     assert s.path == "controllers.mpc"
-    assert set(OPTION_KEYS) == {f.name for f in dataclasses.fields(MPCSettings)} - {"dt", "flap_limit",
-                                                                                     "flap_rate_limit", "path"}
+    assert set(OPTION_KEYS) == {f.name for f in dataclasses.fields(MPCSettings)} - {
+        "dt", "flap_limit", "flap_rate_limit", "flap_lag", "flap_delay_steps", "path"}
     assert undocumented_fields(MPCSettings) == []
     with pytest.raises(dataclasses.FrozenInstanceError):
         s.horizon = 2.0  # type: ignore[misc]

@@ -61,9 +61,10 @@ from typing import Any, Callable, Mapping
 import numpy as np
 import scipy.linalg
 
-from aeroelastic_control.core.actuator import limit_flap
+from aeroelastic_control.core.actuator import ActuatorDynamics, ServoTracker, limit_flap
 from aeroelastic_control.core.controller import BaseController, ControllerContext
 from aeroelastic_control.core.errors import ConfigError
+from volterra_mpc.actuated import model_for
 from volterra_mpc.adaptation import KernelAdapter
 from volterra_mpc.conditioning import prediction_warnings
 from volterra_mpc.gust_preview import GustPreviewer
@@ -136,6 +137,9 @@ class VolterraMPC(BaseController):
         self._selected = None if schedule is None else schedule.select(self.airspeed)
         self.selection = selection
         self.base_settings = settings if base_settings is None else base_settings
+        #: The servo's state (pending commands, lagged flap) when predicting through it (``actuator_model``).
+        self.servo = ServoTracker(ActuatorDynamics(settings.flap_lag, settings.flap_delay_steps), settings.dt) \
+            if settings.actuated else None
         self._configure(settings, model)
         self._reset(np.zeros(4), 0.0)
 
@@ -166,7 +170,7 @@ class VolterraMPC(BaseController):
         self._flap_rows = flap_scale * self._interpolation if settings.w_flap > 0 else np.zeros((0, settings.n_nodes))
         self._terminal = self._terminal_factor() if settings.terminal_cost else None
         self._linear: LinearPrediction | None = None
-        if model.order == 1:
+        if model.order == 1 and self.servo is None:  # through the servo: the generic path (its known input)
             with np.errstate(over="ignore", invalid="ignore"):  # absurd kernels: reported by config_warnings
                 self._linear = self._linear_prediction()
 
@@ -196,7 +200,7 @@ class VolterraMPC(BaseController):
         self.airspeed = u
         if self.base_settings.kernels == "exact":
             if abs(u - self.kernel_airspeed) > REBUILD_AIRSPEED_M_S:  # a rebuild takes 10-40 ms: not every step
-                self._configure(self.settings, prediction_model(self.settings, self.plant))
+                self._configure(self.settings, model_for(self.settings, self.plant))
         elif self.schedule is not None:
             selected = self.schedule.select(u)
             if self._needs_rebuild(selected):
@@ -315,6 +319,8 @@ class VolterraMPC(BaseController):
         self.last_solution: Solution | None = None
         self.solves = 0
         self.failures = 0
+        if getattr(self, "servo", None) is not None:
+            self.servo.reset()
         if self.adapter is not None:  # a new run starts from the nominal kernels
             adapted = self.adapter.updates > 0
             self.adapter.reset()
@@ -337,12 +343,12 @@ class VolterraMPC(BaseController):
                 return self.model.with_kernels(kernels)
             except ConfigError:
                 pass
-        return prediction_model(settings, self.plant, kernels=kernels)
+        return model_for(settings, self.plant, kernels=kernels)
 
     def _use_kernels(self, kernels: Any) -> None:
         """The prediction model (and the order-1 tables) for another kernel set on the same horizon and nodes."""
         self.model = self._model_for(self.settings, kernels)
-        if self.model.order == 1:
+        if self.model.order == 1 and self.servo is None:
             with np.errstate(over="ignore", invalid="ignore"):
                 self._linear = self._linear_prediction()
 
@@ -357,12 +363,17 @@ class VolterraMPC(BaseController):
         """The previous plan shifted to now, sampled at the new nodes (deg): the warm start."""
         s = self.settings
         if self._plan is None:
-            return np.full(s.n_nodes, self.applied * DEG)
+            return np.full(s.n_nodes, self._anchor() * DEG)
         idx = np.minimum(self._plan_step + np.arange(s.n_nodes) * s.node_steps, len(self._plan) - 1)
         return self._plan[idx] * DEG
 
+    def _anchor(self) -> float:
+        """The flap the plan starts from and the next command is rate-limited against, rad: the flap applied,
+        or through the servo the last command sent (:attr:`ServoTracker.anchor`)."""
+        return self.applied if self.servo is None else self.servo.anchor
+
     def _solve(self, x: np.ndarray, ref_deg: float, ref_rad: float) -> Solution:
-        applied = self.applied * DEG
+        applied = self._anchor() * DEG
         warm = self._shifted_plan_nodes()
         terminal_ref = self._terminal_reference(ref_rad)
         lin = self._linear
@@ -372,6 +383,8 @@ class VolterraMPC(BaseController):
             zero = np.zeros(self.settings.n_nodes)
             a, _ = self._residual_and_jacobian(pitch, plunge, lin.d_pitch, lin.d_plunge, zero, ref_deg, terminal_ref)
             return self.problem.solve_qp(lin.hessian, 2.0 * (lin.residual_jacobian.T @ a), applied, warm=warm)
+        if self.servo is not None:
+            self.model.set_actuator_state(self.servo.pending, self.servo.flap)  # type: ignore[attr-defined]
         ctx = self.model.prepare(x)
 
         def residual(nodes_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -383,9 +396,10 @@ class VolterraMPC(BaseController):
     def _limited(self, u: float) -> float:
         """``u`` inside the flap bound and the rate limit from the applied flap (finite)."""
         s = self.settings
+        anchor = self._anchor()
         if not math.isfinite(u):
-            u = self.applied
-        return limit_flap(u, self.applied, s.flap_limit, s.flap_rate_limit, s.dt)
+            u = anchor
+        return limit_flap(u, anchor, s.flap_limit, s.flap_rate_limit, s.dt)
 
     def observe_applied(self, flap: float) -> None:
         """Follow the flap actually applied; in hot standby, stay ready to take over.
@@ -404,9 +418,16 @@ class VolterraMPC(BaseController):
         integral wound up against someone else's commands.
         """
         last = self._last_command
-        standby = last is not None and math.isfinite(flap) and flap != last
+        if self.servo is not None and math.isfinite(flap):
+            # Through the servo the applied flap is never the command: compare the servo's reference instead.
+            followed = self.servo.applied(flap)
+            standby = last is not None and not followed
+            flap_now = self.servo.reference
+        else:
+            standby = last is not None and math.isfinite(flap) and flap != last
+            flap_now = flap
         if standby and self.settings.integral:
-            self._integral = self._conditioned_shift(flap, last)
+            self._integral = self._conditioned_shift(flap_now, last)
         super().observe_applied(flap)
         if self.adapter is not None:
             self.adapter.applied(flap)
@@ -453,6 +474,8 @@ class VolterraMPC(BaseController):
             self._plan_step += 1
         beta = self._limited(u)
         self._last_command = beta
+        if self.servo is not None:
+            self.servo.commanded(beta)
         return beta, status, iterations, detail
 
     def _integrate_error(self, ref_deg: float, state: np.ndarray) -> None:
@@ -486,7 +509,9 @@ class VolterraMPC(BaseController):
 def settings_from_context(options: Mapping[str, Any], context: ControllerContext) -> MPCSettings:
     """:meth:`MPCSettings.from_options` with the step, flap limits, path and base directory of ``context``."""
     return MPCSettings.from_options(options, context.path, dt=context.dt, flap_limit=context.flap_limit,
-                                    flap_rate_limit=context.flap_rate_limit, base_dir=context.base_dir)
+                                    flap_rate_limit=context.flap_rate_limit, base_dir=context.base_dir,
+                                    flap_lag=getattr(context, "flap_lag", 0.0),
+                                    flap_delay_steps=getattr(context, "flap_delay_steps", 0))
 
 
 def validate(options: Mapping[str, Any], context: ControllerContext) -> MPCSettings:
@@ -508,7 +533,7 @@ def build(settings: MPCSettings, context: ControllerContext) -> VolterraMPC:
     plant = context.plant
     schedule = KernelSchedule.load(settings.kernels, f"{settings.path}.kernels") if settings.scheduled else None
     in_force, kernels, selection = scheduled_kernels(settings, plant.airspeed, schedule)
-    return VolterraMPC(in_force, prediction_model(in_force, plant, kernels=kernels), plant, schedule=schedule,
+    return VolterraMPC(in_force, model_for(in_force, plant, kernels=kernels), plant, schedule=schedule,
                        base_settings=settings, selection=selection)
 
 

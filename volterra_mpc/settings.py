@@ -20,6 +20,7 @@ import math
 from dataclasses import dataclass, field, fields, replace
 from typing import Any, Mapping
 
+from aeroelastic_control.core.actuator import ActuatorDynamics
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.validation import boolean, check_keys, choice, integer, number, resolve_file
 from volterra_mpc.adaptation import AdaptSettings
@@ -35,7 +36,7 @@ MAX_NODES = 201
 #: Share of the control step one solve may take by default (the real-time setting).
 REAL_TIME_SHARE = 0.8
 #: Settings that come from the scenario's plant, not from the controller's options.
-PLANT_FIELDS = ("dt", "flap_limit", "flap_rate_limit")
+PLANT_FIELDS = ("dt", "flap_limit", "flap_rate_limit", "flap_lag", "flap_delay_steps")
 
 
 def whole_steps(value: float, dt: float, path: str) -> int:
@@ -87,12 +88,19 @@ class MPCSettings:
     adapt: AdaptSettings | None = None
     """Online adaptation of the kernels (:class:`volterra_mpc.adaptation.AdaptSettings`; the option is a mapping
     of its keys, ``{}`` for the defaults), or None (off). Needs a kernel file or schedule, not ``exact``."""
+    actuator_model: bool | None = None
+    """Predict through the servo's lag and delay, the plan being the command (:mod:`volterra_mpc.actuated`,
+    docs/actuator.md): None follows the plant (on when it has a lag or a delay); false ignores them."""
     dt: float = 0.01
     """Control step, s (the scenario's ``plant.dt``)."""
     flap_limit: float = math.radians(15.0)
     """Flap bound |beta| <= flap_limit, rad (the scenario's ``plant.flap_limit_deg``)."""
     flap_rate_limit: float | None = None
     """Flap rate bound |d beta/dt| <= flap_rate_limit, rad/s, or None (``plant.flap_rate_limit_deg_s``)."""
+    flap_lag: float = 0.0
+    """The servo's lag time constant, s (``plant.flap_lag_s``)."""
+    flap_delay_steps: int = 0
+    """The flap command's transport delay, steps (``plant.flap_delay_steps``)."""
     path: str = field(default="volterra_mpc", compare=False, repr=False)
     """Dotted option path that error messages start with (``controllers.<name>``)."""
 
@@ -155,6 +163,9 @@ class MPCSettings:
                 self._set(name, number(value, f"{p}.{name}", **{bound: 0.0}))
         self._set("dt", number(self.dt, f"{p}.dt", greater=0.0))
         self._set("flap_limit", number(self.flap_limit, f"{p}.flap_limit", greater=0.0))
+        if self.actuator_model is not None and not isinstance(self.actuator_model, bool):
+            raise ConfigError(f"{p}.actuator_model: expected true, false or null, got {self.actuator_model!r}")
+        ActuatorDynamics.from_config(self.flap_lag, self.flap_delay_steps, prefix=f"{p}.")
         self._check_adapt()
 
     def _check_adapt(self) -> None:
@@ -199,7 +210,7 @@ class MPCSettings:
     @classmethod
     def from_options(cls, options: Mapping[str, Any], path: str = "volterra_mpc", *, dt: float,
                      flap_limit: float = math.radians(15.0), flap_rate_limit: float | None = None,
-                     base_dir: str = ".") -> "MPCSettings":
+                     base_dir: str = ".", flap_lag: float = 0.0, flap_delay_steps: int = 0) -> "MPCSettings":
         """Settings from a scenario's controller options (keys :data:`OPTION_KEYS`; ``kernels`` required).
 
         ``dt`` (s), ``flap_limit`` (rad; infinite: 90 deg) and ``flap_rate_limit`` (rad/s or None) come
@@ -212,9 +223,16 @@ class MPCSettings:
                 if isinstance(opts["kernels"], str) and opts["kernels"] else None
             opts["kernels"] = directory or resolve_file(opts["kernels"], f"{path}.kernels", base_dir)
         limit = flap_limit if math.isfinite(flap_limit) else math.radians(90.0)
-        return cls(**opts, dt=dt, flap_limit=limit, flap_rate_limit=flap_rate_limit, path=path)
+        return cls(**opts, dt=dt, flap_limit=limit, flap_rate_limit=flap_rate_limit, path=path, flap_lag=flap_lag,
+                   flap_delay_steps=flap_delay_steps)
 
     # ------------------------------------------------------------------ derived sizes
+    @property
+    def actuated(self) -> bool:
+        """Whether the prediction goes through the servo's lag and delay (``actuator_model``, and the plant has
+        either)."""
+        return self.actuator_model is not False and (self.flap_lag > 0.0 or self.flap_delay_steps > 0)
+
     @property
     def horizon_steps(self) -> int:
         """Cost horizon in steps, N."""

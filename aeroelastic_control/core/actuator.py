@@ -6,8 +6,11 @@ their own answers, so that what they plan and what the plant gets cannot differ 
 
 from __future__ import annotations
 
+import collections
 import math
 from dataclasses import dataclass
+
+import numpy as np
 
 from aeroelastic_control.core.errors import ConfigError, short_repr
 from aeroelastic_control.core.validation import positive
@@ -122,3 +125,132 @@ class Actuator:
         beta = limit_flap(self.command, self.applied, self.limits.flap_limit, self.limits.flap_rate_limit, dt)
         self.applied = beta
         return beta
+
+
+MAX_DELAY_STEPS = 1000
+"""Longest transport delay, steps."""
+
+
+@dataclass(frozen=True)
+class ActuatorDynamics:
+    """The flap servo's dynamics besides its limits (docs/actuator.md): a transport delay, then the limits,
+    then a first-order lag.
+
+    The chain, per step k of ``dt``: the command of step ``k - delay_steps`` (0 before the first) goes
+    through :func:`limit_flap` (saturation, and the rate limit against the limited command of the step
+    before: the servo's reference ``r_k``, held over the step); the flap then follows ``r_k`` through the
+    lag ``tau beta' = r_k - beta``, integrated exactly within the step. With the defaults (no lag, no
+    delay) the flap is ``r_k`` held over the step: the actuator of :class:`Actuator` exactly.
+
+    Attributes
+    ----------
+    lag_s:
+        Time constant ``tau`` of the first-order lag, s (>= 0; 0 = none).
+    delay_steps:
+        Transport delay, whole steps (>= 0; 0 = none).
+    """
+
+    lag_s: float = 0.0
+    delay_steps: int = 0
+
+    def __post_init__(self) -> None:
+        lag = self.lag_s
+        if isinstance(lag, bool) or not isinstance(lag, (int, float)) or not math.isfinite(lag) or lag < 0.0:
+            raise ConfigError(f"flap_lag_s: must be a finite number >= 0 s, got {short_repr(lag)}")
+        delay = self.delay_steps
+        if isinstance(delay, bool) or not isinstance(delay, int) or not 0 <= delay <= MAX_DELAY_STEPS:
+            raise ConfigError(f"flap_delay_steps: must be a whole number of steps 0..{MAX_DELAY_STEPS}, "
+                              f"got {short_repr(delay)}")
+        object.__setattr__(self, "lag_s", float(lag))
+
+    @classmethod
+    def from_config(cls, lag_s: object = 0.0, delay_steps: object = 0, *, prefix: str = "") -> "ActuatorDynamics":
+        """Dynamics from configuration values; a :class:`ConfigError` names ``<prefix>flap_lag_s`` or
+        ``<prefix>flap_delay_steps``. A delay given as a float with a whole value (``2.0``) is accepted."""
+        if isinstance(delay_steps, float) and delay_steps.is_integer():
+            delay_steps = int(delay_steps)
+        try:
+            return cls(lag_s, delay_steps)  # type: ignore[arg-type]
+        except ConfigError as exc:
+            raise ConfigError(f"{prefix}{exc}") from None
+
+    @property
+    def ideal(self) -> bool:
+        """True with neither lag nor delay (the flap is the limited command, held over the step)."""
+        return self.lag_s == 0.0 and self.delay_steps == 0
+
+    def lag_factors(self, dt: float) -> tuple[float, float]:
+        """``(a, c)`` of the exact lag over one step ``dt`` with the reference held: the flap at the end is
+        ``r + a (beta_0 - r)`` and its step average ``r + c (beta_0 - r)``; ``a = exp(-dt/tau)``,
+        ``c = (tau/dt)(1 - a)``; ``(0, 0)`` without a lag."""
+        if self.lag_s == 0.0:
+            return 0.0, 0.0
+        a = math.exp(-dt / self.lag_s)
+        return a, (self.lag_s / dt) * (-math.expm1(-dt / self.lag_s))
+
+    def average_weights(self, dt: float, steps: int) -> tuple[np.ndarray, np.ndarray]:
+        """The step-average flap of steps ``0..steps-1`` as a linear map of the servo references and the lag's
+        starting flap: ``avg = W @ r + w0 * beta_0`` (``W`` lower-triangular Toeplitz, shape (steps, steps);
+        ``w0`` shape (steps,)). No delay here (shift ``r`` for that)."""
+        a, c = self.lag_factors(dt)
+        j = np.arange(steps)
+        col = np.where(j == 0, 1.0 - c, c * (1.0 - a) * a ** np.maximum(j - 1, 0))
+        lag = j[:, None] - j[None, :]
+        W = np.where(lag >= 0, col[np.maximum(lag, 0)], 0.0)
+        return W, c * a ** j
+
+
+#: Largest difference between a recovered servo reference and the command expected, rad, still taken as that
+#: command (the recovery divides by 1 - c and loses a few ulps).
+MATCH_RAD = 1e-9
+
+
+class ServoTracker:
+    """The servo's state as a controller sees it: its pending commands, its reference and its lagged flap.
+
+    Parameters
+    ----------
+    dynamics:
+        The servo's lag and delay.
+    dt:
+        Step, s.
+    """
+
+    def __init__(self, dynamics: ActuatorDynamics, dt: float) -> None:
+        self.dynamics = dynamics
+        self._a, self._c = dynamics.lag_factors(dt)
+        self.reset()
+
+    def reset(self) -> None:
+        """At rest: flap 0, nothing pending (zeros in the delay line, as the simulator starts)."""
+        self.pending: collections.deque[float] = collections.deque([0.0] * self.dynamics.delay_steps)
+        self.reference = 0.0
+        """The servo's reference over the last step, rad."""
+        self.flap = 0.0
+        """The lagged flap now, rad."""
+        self.issued: float | None = None  # the command of the last update, not yet observed
+
+    @property
+    def anchor(self) -> float:
+        """The command the next one is rate-limited against and the plan starts from, rad: the last command
+        sent (the newest pending one), or the servo's reference without a delay."""
+        return self.pending[-1] if self.pending else self.reference
+
+    def commanded(self, command: float) -> None:
+        """The controller answered ``command`` (rad)."""
+        self.issued = float(command)
+
+    def applied(self, average: float) -> bool:
+        """The simulator reports ``average`` (rad), the flap's average over the last step; returns whether the
+        servo followed this controller's commands (False in hot standby, or when the servo limited them)."""
+        c = self._c
+        reference = (average - c * self.flap) / (1.0 - c)
+        self.pending.append(self.issued if self.issued is not None else self.anchor)
+        expected = self.pending.popleft()
+        followed = abs(reference - expected) <= MATCH_RAD
+        if followed:
+            reference = expected  # exactly what the simulator computed from it
+        self.reference = reference
+        self.flap = reference + self._a * (self.flap - reference)
+        self.issued = None
+        return followed

@@ -236,6 +236,10 @@ class ControllerContext:
         e.g. ``"controllers.lqr"``.
     base_dir:
         Directory that relative file names in options are resolved against.
+    flap_lag:
+        The servo's first-order lag time constant, s (0: none; docs/actuator.md).
+    flap_delay_steps:
+        The flap command's transport delay, whole steps (0: none).
     """
 
     plant: Any
@@ -244,3 +248,5 @@ class ControllerContext:
     flap_rate_limit: float | None
     path: str
     base_dir: str = "."
+    flap_lag: float = 0.0
+    flap_delay_steps: int = 0

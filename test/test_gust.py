@@ -161,14 +161,11 @@ def test_bad_gust_preview_option_names_the_key():
         Scenario.from_dict(doc, base_dir=os.path.dirname(GUST_1COS))
 
 
-def _peak_and_rmse(path: str, active: str, *overrides: str) -> tuple[float, float, object]:
+def _peak_and_rmse(path: str, active: str) -> tuple[float, float, object]:
     doc = load_document(path)
     doc["controllers"] = {active: doc["controllers"][active]}  # no hot standby: only what is measured
     doc["active"] = active
-    scenario = Scenario.from_dict(doc, base_dir=os.path.dirname(path))
-    for o in overrides:
-        scenario = load_scenario(path, [o])
-    run = run_in_process(scenario)
+    run = run_in_process(Scenario.from_dict(doc, base_dir=os.path.dirname(path)))
     assert run.status == "completed"
     return float(np.max(np.abs(np.degrees(run.states[:, 1])))), run.pitch_rmse_deg, run
 
@@ -188,6 +185,14 @@ def test_in_process_dryden_run_is_reproducible_to_the_bit():
     runs = [run_in_process(Scenario.from_dict(doc, base_dir=os.path.dirname(DRYDEN))) for _ in range(2)]
     assert np.array_equal(runs[0].states, runs[1].states) and np.array_equal(runs[0].gust, runs[1].gust)
     assert np.std(runs[0].gust) > 0.1  # turbulence, not still air
+
+
+def test_mpc_beats_the_lqr_in_dryden_turbulence_over_60_s():
+    # The acceptance: 60 s of sigma_w = 0.5 m/s, L_w = 10 m at 12.5 m/s, the same seed for both.
+    _, rmse_mpc, _ = _peak_and_rmse(DRYDEN, "volterra_mpc")
+    _, rmse_lqr, _ = _peak_and_rmse(DRYDEN, "lqr")
+    _, rmse_preview, _ = _peak_and_rmse(DRYDEN, "volterra_mpc_preview")
+    assert rmse_mpc <= rmse_lqr and rmse_preview < rmse_mpc
 
 
 def test_bag_of_an_in_process_gust_run_holds_the_gust(tmp_path):

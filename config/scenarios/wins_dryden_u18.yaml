@@ -3,7 +3,10 @@
 # bit (in process and in lockstep ROS runs alike).
 # Controllers: the envelope's Volterra MPC (the shipped kernel schedule, 18 m/s entry: horizon 0.48 s, terminal cost),
 # the same with gust preview (the turbulence ahead known, as from a lidar), and the demo's LQR (discrete LQI).
-# Measured figures: see docs/gust.md (FIGURES).
+# Measured (in process): pitch RMSE / peak |pitch| / CE, deg: volterra_mpc 0.3416 / 1.1956 / 2.7932,
+# volterra_mpc_preview 0.0056 / 0.1711 / 2.1338, lqr 0.3689 / 1.2582 / 2.1211.
+# Command: aeroelastic run config/scenarios/wins_dryden_u18.yaml --set active=<controller> --json (RMSE, CE);
+# peak |pitch| and every controller: the command of docs/gust.md, Measured.
 name: wins_dryden_u18
 plant: {airspeed: 18, nonlinear: true, params: {}, dt: 0.01, flap_limit_deg: 15, flap_rate_limit_deg_s: null}
 initial_state: {plunge: 0.0, pitch_deg: 0.0, plunge_rate: 0.0, pitch_rate_deg_s: 0.0}

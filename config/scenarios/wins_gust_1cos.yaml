@@ -1,8 +1,11 @@
 # Where MPC wins: a 1-cosine vertical gust (W = 1 m/s, H = 5 m: 0.8 s long at 12.5 m/s) from rest at the
 # flutter speed, nonlinear plant, regulating the pitch to 0 (docs/gust.md).
-# The Volterra MPC (the demo's identified linear kernels, re-solved every step) without and with gust
+# The Volterra MPC (the demo's identified linear kernels, re-solved every step, w_flap 2) without and with gust
 # preview (the known gust ahead in its prediction), and the LQR (discrete LQI) of the demo.
-# Measured figures: see docs/gust.md (FIGURES).
+# Measured (in process): pitch RMSE / peak |pitch| / CE, deg: volterra_mpc 0.0793 / 0.3103 / 1.2542,
+# volterra_mpc_preview 0.0439 / 0.1740 / 1.1438 (peak 44 % lower), lqr 0.1037 / 0.3598 / 1.2716.
+# Command: aeroelastic run config/scenarios/wins_gust_1cos.yaml --set active=<controller> --json (RMSE, CE);
+# peak |pitch| and every controller: the command of docs/gust.md, Measured.
 name: wins_gust_1cos
 plant: {airspeed: 12.5, nonlinear: true, params: {}, dt: 0.01, flap_limit_deg: 15, flap_rate_limit_deg_s: null}
 initial_state: {plunge: 0.0, pitch_deg: 0.0, plunge_rate: 0.0, pitch_rate_deg_s: 0.0}

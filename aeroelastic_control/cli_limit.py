@@ -60,18 +60,19 @@ def cmd_limit(args: argparse.Namespace) -> int:
     # Imported here: `aeroelastic` imports every subcommand module at start.
     from aeroelastic_control.cli_core import check_output_file
     from aeroelastic_control.core.run_status import dumps
-    from aeroelastic_control.physical_limit import LimitSettings, problem_from_scenario, solve_limit
+    from aeroelastic_control.physical_limit import LimitSettings, limit_of_scenario, problem_from_scenario
     from aeroelastic_control.scenario import load_scenario
 
     settings = LimitSettings(max_iterations=_iterations(args.max_iterations))
-    problem = problem_from_scenario(load_scenario(args.scenario, args.overrides))
+    scenario = load_scenario(args.scenario, args.overrides)
+    problem = problem_from_scenario(scenario)
     if args.csv:
         check_output_file(args.csv, "--csv")
 
     def progress(message: str) -> None:
         print(f"limit: {message.strip()}", file=sys.stderr, flush=True)
 
-    result = solve_limit(problem, settings, progress=progress)
+    result = limit_of_scenario(scenario, settings, progress=progress)
     out = result.to_json()
     if args.json:
         print(dumps(out))

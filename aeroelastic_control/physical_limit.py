@@ -17,9 +17,16 @@ on the residuals with a Levenberg-Marquardt damping of the step. At each
 iteration the trajectory of the current flap is simulated exactly, the RK4
 step is differentiated exactly (its tangent, stage by stage, batched over the
 steps), and the QP in the step and the state deviations (multiple-shooting
-form: sparse, banded) is solved by OSQP with the box and rate constraints. A
-step is kept only when the exactly simulated cost falls; otherwise the damping
-grows and the QP is solved again. The RMSE returned is that of the simulator
+form: sparse, banded) is solved by OSQP with the box and rate constraints. The
+trial runs along the step are stabilised, as in iLQR: the planned flap plus an
+LQR correction ``-K (x_k - planned x_k)``, applied through the actuator's limits
+(above the flutter speed an open-loop step leaves its linearisation along the
+unstable mode). A step is kept only when the exactly simulated cost falls;
+otherwise the damping grows and the QP is solved again. Starts: zero flap, or
+where it diverges an LQR run, or under a rate limit the rate-free optimum
+tracked by the LQR; :func:`limit_of_scenario` falls back to a run of the
+scenario's own controller (30 m/s with a 100 deg/s rate limit has none that
+stays bounded: refused). The RMSE returned is that of the simulator
 run of the returned flap sequence, so it is a metric of a real run, not of the
 model the QP used.
 
@@ -36,7 +43,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
@@ -285,8 +292,8 @@ class _StepQP:
         return sp.csc_matrix((np.concatenate(vals), (self._rows, self._cols)), shape=(self._m, self.nx + n))
 
     def solve(self, flap: np.ndarray, residual: np.ndarray, Ak: np.ndarray, Bk: np.ndarray,
-              damping: float) -> np.ndarray | None:
-        """The flap step, or None when OSQP finds no solution."""
+              damping: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """The flap step (N,) and the state step it predicts (N + 1, 4), or None when OSQP finds no solution."""
         n, nx, problem = self.n, self.nx, self.problem
         # Cost: sum over samples 1..N of (res_k + d alpha_k)^2, plus damping |du|^2 (sample 0 is fixed).
         diag = np.zeros(nx + n)
@@ -312,7 +319,8 @@ class _StepQP:
         result = self.solver.solve(raise_error=False)
         if result.info.status not in ("solved", "solved inaccurate") or result.x is None:
             return None
-        return np.asarray(result.x[nx:], dtype=float)
+        dx = np.vstack([np.zeros((1, 4)), np.asarray(result.x[:nx], dtype=float).reshape(n, 4)])
+        return np.asarray(result.x[nx:], dtype=float), dx
 
 
 def _admissible(problem: LimitProblem, flap: np.ndarray) -> np.ndarray:
@@ -336,22 +344,21 @@ def solve_limit(problem: LimitProblem, settings: LimitSettings = LimitSettings()
     ``initial_flap`` (rad, shape (N,)) is the start, moved onto the actuator's limits; zero flap by default.
     """
     t0 = time.perf_counter()
-    n = problem.steps
-    flap = np.zeros(n) if initial_flap is None else _admissible(problem, np.array(initial_flap, dtype=float))
-    states = simulate(problem, flap)
+    flap, states = _start(problem, initial_flap, progress)
     cost = _cost(problem, states)
     damping = settings.damping
     qp = _StepQP(problem, settings.osqp_eps)
+    gain_matrix = _feedback_gain(problem)
     converged = False
     iterations = 0
     while iterations < settings.max_iterations:
         iterations += 1
         Ak, Bk = step_jacobians(problem, states, flap)
-        du = qp.solve(flap, states[:, 1] - problem.reference, Ak, Bk, damping)
-        if du is None:
+        step = qp.solve(flap, states[:, 1] - problem.reference, Ak, Bk, damping)
+        if step is None:
             damping *= 10.0
             continue
-        trial, trial_states, trial_cost = _line_search(problem, flap, du, cost)
+        trial, trial_states, trial_cost = _line_search(problem, flap, states, step, cost, gain_matrix)
         if trial is None:
             damping *= 10.0
             progress(f"  iteration {iterations}: no descent along the step, damping {damping:.1e}")
@@ -370,20 +377,116 @@ def solve_limit(problem: LimitProblem, settings: LimitSettings = LimitSettings()
                        iterations, converged, time.perf_counter() - t0)
 
 
+def _start(problem: LimitProblem, initial_flap: np.ndarray | None,
+           progress: Progress) -> tuple[np.ndarray, np.ndarray]:
+    """The first flap sequence and its run: ``initial_flap``; else zero flap; where zero flap diverges (above
+    the flutter speed), an LQR run about zero (:func:`_feedback_rollout`); where that diverges too under a
+    flap-rate limit, the rate-free optimum tracked by the same LQR through the rate limit."""
+    if initial_flap is not None:
+        flap = _admissible(problem, np.array(initial_flap, dtype=float))
+        return flap, simulate(problem, flap)
+    flap = np.zeros(problem.steps)
+    try:
+        states = simulate(problem, flap)
+        if np.all(np.isfinite(states)) and np.max(np.abs(states[:, 1])) < START_PITCH_BOUND:
+            return flap, states
+    except RuntimeError:
+        pass
+    progress("  zero flap diverges: starting from an LQR run")
+    gain = _feedback_gain(problem)
+    plan = np.zeros((problem.steps + 1, 4))
+    try:
+        return _feedback_rollout(problem, flap, plan, gain)
+    except RuntimeError:
+        if problem.limits.flap_rate_limit is None:
+            raise NoStartError("no admissible start: zero flap and an LQR run diverge") from None
+    progress("  the LQR run diverges under the rate limit: starting from the rate-free optimum")
+    free = replace(problem, limits=ActuatorLimits(problem.limits.flap_limit, None))
+    optimum = solve_limit(free, progress=progress)
+    try:
+        return _feedback_rollout(problem, optimum.flap, optimum.states, gain)
+    except RuntimeError:
+        raise NoStartError("no admissible start: zero flap, an LQR run and the rate-free optimum tracked by it "
+                           "all diverge") from None
+
+
+class NoStartError(RuntimeError):
+    """Every start :func:`solve_limit` tries diverges (far above the flutter speed, under tight limits); give it
+    ``initial_flap`` (e.g. a controller's run: :func:`limit_of_scenario`)."""
+
+
+def limit_of_scenario(scenario: "Scenario", settings: LimitSettings = LimitSettings(), *,
+                      progress: Progress = _quiet) -> LimitResult:
+    """The limit of a scenario's case (:func:`problem_from_scenario`); where no start of :func:`solve_limit`
+    stays bounded, the applied flap of the scenario's own active controller (run in process) is the start.
+    :class:`ConfigError` (key ``plant``) when that run diverges too."""
+    problem = problem_from_scenario(scenario)
+    try:
+        return solve_limit(problem, settings, progress=progress)
+    except NoStartError:
+        pass
+    from aeroelastic_control.runner import run_in_process
+
+    progress(f"  every start diverges: starting from a run of the scenario's controller {scenario.active!r}")
+    run = run_in_process(scenario)
+    if run.diverged_at_s is not None or run.flap.size != problem.steps:
+        raise ConfigError(f"plant: no admissible start for the physical limit: zero flap, an LQR run and the "
+                          f"scenario's controller {scenario.active!r} all diverge") from None
+    return solve_limit(problem, settings, progress=progress, initial_flap=run.flap)
+
+
+START_PITCH_BOUND = math.radians(60.0)
+"""A zero-flap run whose |pitch| passes this (rad) is no start: its linearisation is far from any optimum."""
+
+
 STEP_FRACTIONS = (1.0, 0.5, 0.25, 0.125)
 """Fractions of the QP's step tried in turn; the first that lowers the exactly simulated cost is kept (the
 current and the stepped flap are both admissible, so every fraction between is too)."""
 
 
-def _line_search(problem: LimitProblem, flap: np.ndarray, du: np.ndarray,
-                 cost: float) -> tuple[np.ndarray | None, np.ndarray | None, float]:
+def _line_search(problem: LimitProblem, flap: np.ndarray, states: np.ndarray, step: tuple[np.ndarray, np.ndarray],
+                 cost: float, gain: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None, float]:
+    du, dx = step
     for fraction in STEP_FRACTIONS:
-        trial = _admissible(problem, flap + fraction * du)
-        trial_states = simulate(problem, trial)
+        try:
+            trial, trial_states = _feedback_rollout(problem, flap + fraction * du, states + fraction * dx, gain)
+        except RuntimeError:  # the trial run diverged (above the flutter speed): a shorter step
+            continue
         trial_cost = _cost(problem, trial_states)
         if trial_cost < cost:
             return trial, trial_states, trial_cost
     return None, None, cost
+
+
+def _feedback_gain(problem: LimitProblem) -> np.ndarray:
+    """The state-feedback gain (1, 4) of the trial runs: the LQR of :func:`stabilising_flap`."""
+    from lqr_baseline.design import QMax, bryson_weights, lqr_discretised
+
+    Q, R = bryson_weights(1, QMax(plunge=0.01, pitch_deg=1.0, plunge_rate=1.0, pitch_rate_deg_s=10.0), 5.0)
+    return lqr_discretised(problem.plant.A, problem.plant.B, Q, R, problem.dt).K
+
+
+def _feedback_rollout(problem: LimitProblem, plan_flap: np.ndarray, plan_states: np.ndarray,
+                      gain: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The run of the planned flap corrected by ``-gain (x_k - planned x_k)`` and applied through the actuator's
+    limits (a stabilised rollout, as in iLQR: on an unstable plant an open-loop step that the linearisation
+    predicts well still diverges from it along the unstable mode). Returns the applied flap and the states."""
+    from aeroelastic_control.core.actuator import limit_flap
+
+    limits = problem.limits
+    gust = {} if problem.disturbance is None else {"disturbance": problem.disturbance}
+    sim = Simulator(problem.plant, dt=problem.dt, substeps=problem.substeps, limits=limits,
+                    initial_state=problem.x0, pitch_stop_deg=1e9, **gust)
+    flap, states, applied = np.empty(plan_flap.size), np.empty_like(plan_states), 0.0
+    states[0] = sim.state
+    k_row = gain[0]
+    for k in range(plan_flap.size):
+        command = plan_flap[k] - float(k_row @ (states[k] - plan_states[k]))
+        applied = limit_flap(command, applied, limits.flap_limit, limits.flap_rate_limit, problem.dt)
+        flap[k] = applied
+        sim.step(applied)
+        states[k + 1] = sim.state
+    return flap, states
 
 
 def _cost(problem: LimitProblem, states: np.ndarray) -> float:

@@ -178,6 +178,19 @@ def test_preview_cuts_the_peak_pitch_of_a_one_minus_cosine_gust():
     assert np.max(run.gust) == pytest.approx(1.0, abs=1e-3)  # W, sampled every 10 ms near the peak
 
 
+def test_preview_enters_the_exact_order_2_expansion_too():
+    # Orders 2-3 take the Gauss-Newton path: the gust response goes into the expansion's order-1 part.
+    doc = load_document(GUST_1COS)
+    mpc = {**doc["controllers"]["volterra_mpc_preview"], "kernels": "exact", "order": 2}
+    peaks = {}
+    for preview in (False, True):
+        doc["controllers"], doc["active"] = {"mpc": {**mpc, "gust_preview": preview}}, "mpc"
+        run = run_in_process(Scenario.from_dict(doc, base_dir=os.path.dirname(GUST_1COS)))
+        assert run.status == "completed"
+        peaks[preview] = float(np.max(np.abs(run.states[:, 1])))
+    assert peaks[True] <= 0.7 * peaks[False]
+
+
 def test_in_process_dryden_run_is_reproducible_to_the_bit():
     doc = load_document(DRYDEN)
     doc["controllers"] = {"lqr": doc["controllers"]["lqr"]}

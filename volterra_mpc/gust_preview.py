@@ -84,7 +84,11 @@ def with_offset(ctx: Any, offset: np.ndarray) -> Any:
 
     The exact expansion's context (its free response ``free``, samples 0..N, feeds the orders 2-3 terms)
     and the kernel model's (``free_response``, samples 1..N) take it in their free response; any other
-    context gets it added to its prediction."""
+    context gets it added to its prediction, or to that of the context it wraps (``inner``: the servo model's)."""
+    inner = getattr(ctx, "inner", None)
+    if inner is not None and hasattr(inner, "evaluate"):
+        ctx.inner = with_offset(inner, offset)
+        return ctx
     free = getattr(ctx, "free", None)
     if isinstance(free, np.ndarray) and free.shape == (2, offset.shape[1] + 1):
         ctx.free = free.copy()
@@ -105,6 +109,8 @@ class PreviewModel:
         self.offset: np.ndarray | None = None
 
     def __getattr__(self, name: str) -> Any:
+        if name == "inner":  # not set yet (a copy being built): no recursion
+            raise AttributeError(name)
         return getattr(self.inner, name)
 
     def prepare(self, x0: np.ndarray) -> Any:

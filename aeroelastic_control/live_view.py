@@ -64,6 +64,8 @@ class LiveViewSettings:
     """Messages the server buffers per client; a slow client loses the oldest first (SDK backlog)."""
     status_period_s: float = 1.0
     """Period of the live view's own /diagnostics status and /live/live_view message, s."""
+    nice: int = 10
+    """Niceness added to the node's process at start (0-19): under CPU contention the loop's processes go first."""
     flap_limit_deg: float = 0.0
     """Flap saturation drawn on /live/flap, deg (0: unknown, not drawn)."""
 
@@ -78,6 +80,8 @@ class LiveViewSettings:
                 raise ConfigError(f"live_view.{name}: must be a finite number >= 0, got {value!r}")
         if not isinstance(self.client_backlog, int) or self.client_backlog < 1:
             raise ConfigError(f"live_view.client_backlog: must be an integer >= 1, got {self.client_backlog!r}")
+        if not isinstance(self.nice, int) or not 0 <= self.nice <= 19:
+            raise ConfigError(f"live_view.nice: must be an integer in 0..19, got {self.nice!r}")
         if not (isinstance(self.status_period_s, (int, float)) and self.status_period_s > 0):
             raise ConfigError(f"live_view.status_period_s: must be > 0 s, got {self.status_period_s!r}")
 
@@ -139,7 +143,7 @@ SCHEMAS: dict[str, tuple[str, dict[str, Any]]] = {
         phase=_STR, step=_INT, deadline_misses=_INT, airspeed_m_s=_NUM)),
     LIVE_SELF: ("aeroelastic.LiveViewStatus", _obj({
         "received": _INT, "forwarded": _INT, "throttled": _INT, "missed_states": _INT, "rejected": _INT,
-        "clients": _INT})),
+        "unwatched": _INT, "clients": _INT})),
 }
 """Channel -> (schema name, JSON schema) of every fixed channel; ``/live/controllers/<name>`` use
 :data:`CONTROLLER_SCHEMA` and ``/live/log`` the SDK's ``foxglove.Log``."""
@@ -150,6 +154,14 @@ CONTROLLER_SCHEMA = ("aeroelastic.LiveController", _stamped(
 LATCHED_TOPICS = frozenset({contract.PITCH_REF_TOPIC, contract.ACTIVE_CONTROLLER_TOPIC, contract.AIRSPEED_TOPIC,
                             GUST_TOPIC})
 """Topics whose every message is forwarded (a value that holds until the next one)."""
+TOPIC_CHANNELS: dict[str, tuple[str, ...]] = {
+    contract.STATE_TOPIC: (contract.STATE_TOPIC, LIVE_STATE),
+    contract.FLAP_CMD_TOPIC: (contract.FLAP_CMD_TOPIC, LIVE_FLAP_COMMAND),
+    contract.FLAP_APPLIED_TOPIC: (contract.FLAP_APPLIED_TOPIC, LIVE_FLAP_APPLIED),
+    contract.DIAGNOSTICS_TOPIC: (contract.DIAGNOSTICS_TOPIC, LIVE_SIMULATOR, LIVE_CONTROLLER_PREFIX),
+}
+"""Sample-stream topic -> the channels made from it (a prefix: every channel under it). A message of a stream
+no client watches is counted as ``unwatched`` and not decoded at all (the node's idle cost is a stamp read)."""
 SUBSCRIBED_TOPICS = (contract.STATE_TOPIC, contract.FLAP_CMD_TOPIC, contract.FLAP_APPLIED_TOPIC,
                      contract.PITCH_REF_TOPIC, contract.ACTIVE_CONTROLLER_TOPIC, contract.AIRSPEED_TOPIC,
                      GUST_TOPIC, contract.DIAGNOSTICS_TOPIC)
@@ -235,7 +247,7 @@ class LiveView:
         self.active: str | None = None
         self.dt_ns: int | None = None
         self._last_state_ns: int | None = None
-        self.received = self.forwarded = self.throttled = self.missed_states = self.rejected = 0
+        self.received = self.forwarded = self.throttled = self.missed_states = self.rejected = self.unwatched = 0
         self.clients = 0
         self._current_topic = ""
         self._handlers: dict[str, Callable[[Any], list[tuple[str, dict[str, Any]]]]] = {
@@ -266,15 +278,23 @@ class LiveView:
         if not decoded.ok:
             self.rejected += 1
             return [(contract.STATE_TOPIC, joint_state_json(msg))]
-        self._count_gap(decoded.stamp_ns)
         h, alpha, hdot, alphadot = (float(v) for v in decoded.value)
         derived = dict(_stamp_fields(decoded.stamp_ns), pitch_rad=alpha, pitch_deg=math.degrees(alpha), plunge_m=h,
                        plunge_mm=1e3 * h, pitch_rate_rad_s=alphadot, pitch_rate_deg_s=math.degrees(alphadot),
                        plunge_rate_m_s=hdot, pitch_ref_rad=self.pitch_ref, pitch_ref_deg=_deg(self.pitch_ref))
         return [(contract.STATE_TOPIC, joint_state_json(msg)), (LIVE_STATE, derived)]
 
-    def _count_gap(self, stamp_ns: int) -> None:
-        """States missed between two received ones, from the step (the smallest stamp difference seen)."""
+    def on_unwatched(self) -> None:
+        """A message of a sample stream no client watches (:data:`TOPIC_CHANNELS`): counted, not decoded."""
+        self.received += 1
+        self.unwatched += 1
+
+    def on_state_stamp(self, stamp_ns: int | None) -> None:
+        """Every state received, decoded or not (the node calls it for each): counts the states missed between
+        two received ones, from the step (the smallest stamp difference seen)."""
+        if stamp_ns is None:
+            self.rejected += 1
+            return
         last, self._last_state_ns = self._last_state_ns, stamp_ns
         if last is None or stamp_ns <= last:
             return  # first state, or a reset (stamps start again)
@@ -349,4 +369,5 @@ class LiveView:
     def counters(self) -> dict[str, int]:
         """The live view's own counters (its /diagnostics status and ``/live/live_view``)."""
         return {"received": self.received, "forwarded": self.forwarded, "throttled": self.throttled,
-                "missed_states": self.missed_states, "rejected": self.rejected, "clients": self.clients}
+                "missed_states": self.missed_states, "rejected": self.rejected, "unwatched": self.unwatched,
+                "clients": self.clients}

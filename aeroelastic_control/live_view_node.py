@@ -7,13 +7,16 @@ states) and reliable transient-local readers for the latched values, hands each 
 SDK's server: a client that cannot keep up loses the oldest messages of its backlog, a client that
 disconnects changes nothing here). Publishes its own counters as the ``live_view`` status on
 /diagnostics and on ``/live/live_view``. Parameters: ``host`` (127.0.0.1), ``port`` (8765),
-``max_rate_hz``, ``client_backlog``, ``status_period_s``, ``flap_limit_deg``. A port in use is one line
+``max_rate_hz``, ``client_backlog``, ``status_period_s``, ``flap_limit_deg``, ``nice``. A sample stream no
+client is subscribed to is not decoded (raw subscriptions; only the state stamps are read, for the
+missed-state count), and the process runs at a lower priority (``nice``, default 10). A port in use is one line
 naming it, exit 2 (docs/live_view.md).
 """
 
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 from typing import Any
@@ -24,11 +27,13 @@ from foxglove.channels import LogChannel
 from foxglove.messages import Log, LogLevel, Timestamp
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 
 from aeroelastic_control import interfaces as ifc
 from aeroelastic_control import live_view as lv
+from aeroelastic_control.cdr import header_stamp_ns
 from aeroelastic_control.core import contract
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.node_main import spin_node
@@ -81,6 +86,7 @@ def settings_from_parameters(node: Node) -> lv.LiveViewSettings:
         max_rate_hz=float(_param(node, "max_rate_hz", defaults.max_rate_hz)),
         client_backlog=_param(node, "client_backlog", defaults.client_backlog),
         status_period_s=float(_param(node, "status_period_s", defaults.status_period_s)),
+        nice=_param(node, "nice", defaults.nice),
         flap_limit_deg=float(_param(node, "flap_limit_deg", defaults.flap_limit_deg)))
 
 
@@ -98,16 +104,20 @@ class LiveViewNode(Node):
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
         self.settings = settings_from_parameters(self)
+        if self.settings.nice:
+            os.nice(self.settings.nice)  # under CPU contention the loop's processes run first
         self.view = lv.LiveView(self.settings)
         self.listener = _Listener()
         self.server = start_server(self.settings, self.listener)
         # Every fixed channel is advertised at once, so a client can subscribe before the run starts.
         self.channels: dict[str, Any] = {name: self._channel(name) for name in lv.SCHEMAS}
         self.log_channel = LogChannel(lv.LIVE_LOG)
-        self._subs = [self.create_subscription(msgtype, topic, lambda m, t=topic: self._on_message(t, m),
-                                               reader_qos(topic)) for topic, msgtype in MSG_TYPES.items()]
+        # Raw subscriptions: a stream no client watches costs a stamp read, not a Python message.
+        self._subs = [self.create_subscription(msgtype, topic, lambda data, t=topic: self._on_raw(t, data),
+                                               reader_qos(topic), raw=True) for topic, msgtype in MSG_TYPES.items()]
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS_TOPIC, ifc.DIAGNOSTICS_QOS)
         self.create_timer(self.settings.status_period_s, self._publish_status)
+        self.create_timer(1.0, self._discover_controllers)
         self.get_logger().info(f"serving the live view on ws://{self.settings.host}:{self.server.port}")
 
     def _channel(self, name: str) -> Any:
@@ -115,6 +125,29 @@ class LiveViewNode(Node):
         return foxglove.Channel(name, schema=foxglove.Schema(name=schema_name, encoding="jsonschema",
                                                              data=json.dumps(schema).encode()),
                                 message_encoding="json")
+
+    def _watched(self, topic: str) -> bool:
+        """Whether a client is subscribed to a channel made from ``topic`` (latched topics: always)."""
+        names = lv.TOPIC_CHANNELS.get(topic)
+        if names is None:
+            return True
+        return any(ch.has_sinks() for name, ch in self.channels.items() if name in names or
+                   (name.startswith(lv.LIVE_CONTROLLER_PREFIX) and lv.LIVE_CONTROLLER_PREFIX in names))
+
+    def _on_raw(self, topic: str, data: bytes) -> None:
+        if topic == contract.STATE_TOPIC:
+            self.view.on_state_stamp(header_stamp_ns(data))
+        if not self._watched(topic):
+            self.view.on_unwatched()
+            return
+        self._on_message(topic, deserialize_message(data, MSG_TYPES[topic]))
+
+    def _discover_controllers(self) -> None:
+        """A channel per controller of the graph (its candidate topic), advertised before its first report."""
+        for topic, _ in self.get_topic_names_and_types():
+            name = contract.controller_of_cmd_topic(topic)
+            if name is not None and lv.LIVE_CONTROLLER_PREFIX + name not in self.channels:
+                self.channels[lv.LIVE_CONTROLLER_PREFIX + name] = self._channel(lv.LIVE_CONTROLLER_PREFIX + name)
 
     def _on_message(self, topic: str, msg: Any) -> None:
         for channel, payload in self.view.on_message(topic, msg, time.monotonic()):

@@ -102,7 +102,7 @@ def test_sample_streams_are_thinned_to_the_rate_cap_and_latched_values_never():
 def test_states_the_reader_never_got_are_counted_from_the_stamp_gaps():
     view = lv.LiveView(lv.LiveViewSettings(max_rate_hz=0))
     for k in (0, 1, 2, 5, 6, 10, 0, 1):  # 3-4 and 7-9 missing; then a reset (stamps start again)
-        view.on_message(contract.STATE_TOPIC, ifc.state_to_msg([0, 0, 0, 0], k * 10 * MS), 0.0)
+        view.on_state_stamp(k * 10 * MS)
     assert view.counters()["missed_states"] == 2 + 3
     assert view.counters()["rejected"] == 0
 
@@ -144,7 +144,7 @@ def test_every_payload_fits_the_json_schema_its_channel_advertises():
 def test_settings_errors_name_the_key():
     for kwargs, key in (({"port": 0}, "live_view.port"), ({"port": 70000}, "live_view.port"),
                         ({"max_rate_hz": -1.0}, "live_view.max_rate_hz"), ({"host": ""}, "live_view.host"),
-                        ({"client_backlog": 0}, "live_view.client_backlog")):
+                        ({"client_backlog": 0}, "live_view.client_backlog"), ({"nice": 20}, "live_view.nice")):
         with pytest.raises(ConfigError, match=rf"^{key}: "):
             lv.LiveViewSettings(**kwargs)
 
@@ -234,7 +234,9 @@ class FoxgloveClient:
                     self.subscribe(set())
             elif opcode == websocket.ABNF.OPCODE_BINARY and data[0] == 1:  # message data
                 sid, _log_time = struct.unpack_from("<IQ", data, 1)
-                self.messages.setdefault(self.subscriptions[sid], []).append(json.loads(data[13:]))
+                topic = self.subscriptions[sid]
+                payload = json.loads(data[13:]) if self.channels[topic]["encoding"] == "json" else data[13:]
+                self.messages.setdefault(topic, []).append(payload)
 
 
 def free_port() -> int:

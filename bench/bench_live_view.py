@@ -1,0 +1,93 @@
+"""Benchmark: does the live view change the realtime deadline-miss count? (issue 17)
+
+A script, not a timed test: it prints figures and asserts nothing.
+
+The realtime measurement of ``bench/bench_stack.py`` (the demo scenario, one controller active for the
+whole run, the MPC with its real-time solve budget; the simulator's deadline misses from its last
+/diagnostics status in the bag), run three ways one after the other: without the live view, with the live
+view and no client, and with the live view and a Foxglove-protocol client subscribed to every channel.
+Deadline misses depend on the machine's load: compare runs made back to back, and repeat (``--repeat``).
+
+Usage::
+
+    .venv/bin/python bench/bench_live_view.py [--realtime-s 30] [--controller volterra_mpc] [--repeat 1]
+"""
+
+from __future__ import annotations
+
+import argparse
+import socket
+import sys
+import tempfile
+import threading
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO / "test"))
+sys.path.insert(0, str(REPO / "bench"))
+
+import conftest  # noqa: E402,F401  (a free ROS domain and localhost discovery, as the tests use)
+
+from bench_stack import DEMO, sim_counters  # noqa: E402
+from test_live_view import FoxgloveClient  # noqa: E402
+
+from aeroelastic_control.analysis import analyze_bag  # noqa: E402
+from aeroelastic_control.ros_runner import run_ros  # noqa: E402
+
+
+class EveryChannelClient(FoxgloveClient):
+    """Subscribes to every channel the server advertises, as a Foxglove app showing all panels would."""
+
+    def subscribe(self, topics: set[str]) -> None:
+        super().subscribe(set(self.channels))
+
+
+def free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def one_run(controller: str, seconds: float, out: Path, mode: str) -> dict[str, float]:
+    overrides = [f"active={controller}", "switches=[]", f"duration={seconds}", "timing=realtime",
+                 "controllers.volterra_mpc.time_limit=0.008"]
+    port = free_port() if mode != "off" else None
+    client: list[EveryChannelClient] = []
+    received = threading.Thread()
+    if mode == "client":
+        def connect() -> None:
+            client.append(EveryChannelClient(port))
+            client[0].receive()
+        received = threading.Thread(target=connect, daemon=True)
+        received.start()
+    run_ros(str(DEMO), overrides, out=str(out), log=lambda s: None, live_port=port)
+    if received.is_alive() or client:
+        received.join(30)
+    run = analyze_bag(out)
+    counters = sim_counters(out)
+    got = sum(len(v) for v in client[0].messages.values()) if client else 0
+    return {"deadline_misses": int(counters.get("deadline_misses", -1)), "steps": run.steps,
+            "pitch_rmse_deg": run.pitch_rmse_deg, "client_messages": got}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--realtime-s", type=float, default=30.0, help="simulated seconds per realtime run")
+    parser.add_argument("--controller", default="volterra_mpc", choices=("volterra_mpc", "lqr"))
+    parser.add_argument("--repeat", type=int, default=1, help="rounds of the three runs")
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        print(f"realtime demo, {args.controller} active, {args.realtime_s:.0f} s per run (bags in {tmp})")
+        for i in range(args.repeat):
+            for mode in ("off", "server", "client"):
+                r = one_run(args.controller, args.realtime_s, Path(tmp) / f"rt_{mode}_{i}", mode)
+                label = {"off": "no live view", "server": "live view, no client",
+                         "client": "live view + client"}[mode]
+                print(f"round {i + 1} {label:22s}: {r['deadline_misses']} deadline misses of {r['steps']} steps, "
+                      f"pitch RMSE {r['pitch_rmse_deg']:.4f} deg"
+                      + (f", {r['client_messages']} messages to the client" if mode == "client" else ""), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -21,6 +21,7 @@ from aeroelastic_control.scenario import load_scenario
 from aeroelastic_sim.integrator import Simulator
 from aeroelastic_sim.model import AeroelasticPlant, PlantParameters
 from aeroelastic_sim.sim_config import SimNodeConfig
+from aeroelastic_sim.stepper import PeerCounts, PublishApplied, PublishState, Stepper
 from volterra_mpc.actuated import ActuatedModel
 from volterra_mpc.models import plan_interpolation
 from volterra_mpc.settings import MPCSettings
@@ -109,6 +110,22 @@ def test_the_sim_node_builds_the_scenario_servo():
     assert sim.dynamics == ActuatorDynamics(0.03, 3) == load_scenario(str(LAG), ["plant.flap_delay_steps=3"]).plant.dynamics
     assert SimNodeConfig.from_parameters({"flap_lag_s": 0.02, "flap_delay_steps": 1}).dynamics == \
         ActuatorDynamics(0.02, 1)
+
+
+def test_the_sim_node_stepper_replays_the_in_process_run_to_the_bit():
+    # The sim node's state machine, driven with the in-process run's commands as the mux would forward them,
+    # publishes that run's applied flaps (the step averages) and states, servo and all.
+    overrides = ["plant.flap_delay_steps=2", "active=lqr", "duration=3.0"]
+    run = run_in_process(load_scenario(str(LAG), overrides))
+    config = SimNodeConfig.from_parameters({"scenario": str(LAG), "scenario_overrides": overrides, "run_id": "r1"})
+    stepper = Stepper(config.stepper_settings(), config.make_simulator(), now=0.0)
+    actions = stepper.on_peers(PeerCounts(), 0.0)
+    applied, states = [], [a.state for a in actions if isinstance(a, PublishState)]
+    for k, command in enumerate(run.command):
+        actions = stepper.on_command("r1/flap_mux", stepper.current_ns, float(command), "", 1.0 + k)
+        applied += [a.flap for a in actions if isinstance(a, PublishApplied)]
+        states += [a.state for a in actions if isinstance(a, PublishState)]
+    assert np.array_equal(np.array(applied), run.flap) and np.array_equal(np.array(states), run.states)
 
 
 @pytest.mark.parametrize("override, message", [

@@ -521,7 +521,8 @@ def validate(options: Mapping[str, Any], context: ControllerContext) -> MPCSetti
     Keys (:data:`volterra_mpc.settings.OPTION_KEYS`, defaults and units in :class:`MPCSettings`):
     ``kernels`` (file, schedule directory, or ``exact`` for the plant's own expansion; required), ``order``,
     ``horizon``, ``control_horizon``, ``node_spacing``, ``w_pitch``, ``w_flap``, ``w_plunge``, ``first_node``,
-    ``pad_to``, ``integral``, ``terminal_cost``, ``time_limit``.
+    ``pad_to``, ``integral``, ``terminal_cost``, ``time_limit``, ``adapt``, ``gust_preview``, ``actuator_model``
+    (predict through the plant's servo lag and delay: docs/actuator.md).
     """
     settings = settings_from_context(options, context)
     check_kernels(settings)

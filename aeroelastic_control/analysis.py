@@ -371,7 +371,8 @@ def plot_run(run: BagRun | RunResult, path: str | os.PathLike[str], *, title: st
 
 
 def compare_metrics(a: Mapping[str, Any], b: Mapping[str, Any], *, tol: float = 1e-9,
-                    keys: Sequence[str] = ("pitch_rmse_deg", "control_effort_deg", "steps", "rejected_inputs")
+                    keys: Sequence[str] = ("pitch_rmse_deg", "control_effort_deg", "peak_pitch_deg",
+                                           "suppressed", "steps", "rejected_inputs")
                     ) -> list[str]:
     """Differences between two metrics dicts (``run --json`` vs ``analyze --json``) beyond ``tol``, as sentences.
 

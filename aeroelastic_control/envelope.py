@@ -48,6 +48,7 @@ from aeroelastic_control.plotting import pyplot, save_figure
 from aeroelastic_control.process_pool import run_pool
 from aeroelastic_control.runner import OPEN_LOOP, run_in_process
 from aeroelastic_control.scenario import Scenario, load_document
+from aeroelastic_sim.metrics import SUPPRESSED_PITCH_DEG, SUPPRESSED_WINDOW_S, tail_error_deg
 from aeroelastic_sim.model import flutter_speed
 from volterra_mpc.schedule import INDEX_FILE, KernelSchedule, resolve_directory
 
@@ -55,10 +56,6 @@ from volterra_mpc.schedule import INDEX_FILE, KernelSchedule, resolve_directory
 CONTROLLERS = ("volterra_mpc", "lqr")
 #: Table and legend names of the controllers and the open loop.
 LABELS = {"volterra_mpc": "Volterra MPC", "lqr": "LQR (demo LQI)", OPEN_LOOP: "open loop"}
-#: Flutter counts as suppressed when |pitch| stays below this over the last :data:`SUPPRESSED_WINDOW_S`, deg.
-SUPPRESSED_PITCH_DEG = 0.05
-#: Window at the end of a run over which suppression is judged, s.
-SUPPRESSED_WINDOW_S = 2.0
 #: The shipped kernel schedule (relative to the package root).
 SHIPPED_SCHEDULE = os.path.join("config", "kernels", "schedule")
 #: Scenario whose ``controllers.lqr`` is the envelope's LQR (the demo's discrete LQI).
@@ -266,12 +263,6 @@ class PointResult:
         return {**asdict(self), "diverged": self.diverged}
 
 
-def tail_max_pitch(t: np.ndarray, pitch_deg: np.ndarray, duration: float, dt: float = DT) -> float:
-    """Largest |pitch| over the samples of the last :data:`SUPPRESSED_WINDOW_S` of a run of ``duration``, deg."""
-    tail = t >= duration - SUPPRESSED_WINDOW_S - 0.5 * dt
-    return float(np.max(np.abs(pitch_deg[tail]))) if np.any(tail) else math.inf
-
-
 def run_point(point: EnvelopePoint) -> PointResult:
     """Run one point in this process; a point that cannot run is returned as ``failed``.
 
@@ -286,9 +277,7 @@ def run_point(point: EnvelopePoint) -> PointResult:
                            wall_s=time.perf_counter() - start)
     if run.interrupted:
         raise KeyboardInterrupt
-    duration = float(point.doc["duration"])
-    pitch = np.degrees(run.states[:, 1])
-    tail = tail_max_pitch(run.t, pitch, duration) if run.status == COMPLETED else math.inf
+    tail = tail_error_deg(run.t, run.states[:, 1]) if run.status == COMPLETED else math.inf
     solve = run.active_solve_times() * 1e3 if point.controller != OPEN_LOOP else np.zeros(0)
     solve = solve[np.isfinite(solve)]
     options = point.doc["controllers"].get(point.controller, {})

@@ -39,7 +39,7 @@ from aeroelastic_control.core.controller import AirspeedFollower
 from aeroelastic_control.core.run_status import COMPLETED, DIVERGED, FAILED, HEALTH_KEYS, INTERRUPTED
 from aeroelastic_control.scenario import Scenario
 from aeroelastic_sim.integrator import Simulator
-from aeroelastic_sim.metrics import control_effort_deg, pitch_rmse_deg, solve_time_stats_ms
+from aeroelastic_sim.metrics import control_effort_deg, peak_pitch_deg, pitch_rmse_deg, solve_time_stats_ms, suppressed
 
 OPEN_LOOP = "open_loop"
 """Name used for stretches with no active controller (flap 0)."""
@@ -167,6 +167,8 @@ class TrajectoryMetrics:
         return {
             "pitch_rmse_deg": self.pitch_rmse_deg,
             "control_effort_deg": self.control_effort_deg,
+            "peak_pitch_deg": peak_pitch_deg(self.states[:, 1]),
+            "suppressed": suppressed(self.t, self.states[:, 1], self.reference, completed=self.status == COMPLETED),
             "steps": self.steps,
             "wall_s": self.wall_s,
             "solve_time_ms": solve_time_stats_ms(self.active_solve_times()),

@@ -34,6 +34,8 @@ NODES = [
     "live_view = aeroelastic_control.live_view_node:main",
 ]
 
+CAMPAIGN = ["dask[distributed]>=2024.1", "pyarrow>=14"]
+
 setup(
     name=package_name,
     version="0.1.0",
@@ -54,7 +56,10 @@ setup(
         # ROS 2 install provides them instead. foxglove-sdk: the live view's WebSocket server.
         "ros": ["ros-rclpy[fastrtps]", "ros-std-msgs", "ros-sensor-msgs", "ros-rosgraph-msgs",
                 "ros-diagnostic-msgs", "ros-std-srvs", "foxglove-sdk>=0.30,<1"],
-        "test": ["pytest>=7", "control>=0.10", "rosbags>=0.10", "websocket-client>=1.6"],
+        # Campaigns (aeroelastic campaign): Dask for the workers, pyarrow for results.parquet. Install it on
+        # every Dask worker too: pip install '.[campaign]'.
+        "campaign": CAMPAIGN,
+        "test": ["pytest>=7", "control>=0.10", "rosbags>=0.10", "websocket-client>=1.6", *CAMPAIGN],
     },
     zip_safe=True,
     maintainer="aeroelastic_control developers",

@@ -26,6 +26,7 @@ SUBCOMMAND_MODULES = (
     "aeroelastic_control.cli_report",
     "aeroelastic_control.cli_envelope",
     "aeroelastic_control.cli_limit",
+    "aeroelastic_control.cli_campaign",
 )
 
 

@@ -25,7 +25,7 @@ Function-local imports (inside a function or class body) are the exception, and 
   it (or above the run of imports it belongs to). ``noqa``/``type:``/``pragma`` comments are not reasons.
 * And it is one of:
 
-  - an optional dependency (:data:`OPTIONAL`: matplotlib, ROS packages, mcap, rosbags,
+  - an optional dependency (:data:`OPTIONAL`: matplotlib, ROS packages, mcap, rosbags, dask, pyarrow,
     ament_index_python): the package works without it until the function runs (offline analysis without
     ROS, no figure without matplotlib);
   - a project module that pulls one of those in when imported (its module-level imports reach one):
@@ -81,7 +81,7 @@ ROS_PACKAGES = ("rclpy", "rosidl_parser", "rosidl_runtime_py", "rosbag2_py", "bu
 """Top-level names of ROS packages besides the message packages (``*_msgs``, ``*_srvs``)."""
 
 
-OPTIONAL = ("matplotlib", "mcap", "rosbags", "ament_index_python")
+OPTIONAL = ("matplotlib", "mcap", "rosbags", "ament_index_python", "dask", "pyarrow")
 """Optional dependencies besides ROS (see the module docstring)."""
 COMMAND_LINE = ("aeroelastic_control.cli", "aeroelastic_control.cli_*", "lqr_baseline.cli", "volterra_mpc.cli")
 """Command-line modules: their subcommands may import the project modules they run inside the function."""

@@ -1,0 +1,308 @@
+"""The campaign engine: every run a pure function of its scenario document, on Dask or in this process.
+
+:func:`run_row` turns one task (a point's scenario document) into one row: the point's index and run id,
+a column per axis (its dotted key), a column per metric (named as in ``run --json``, nested keys dotted),
+``status`` (``completed``, ``diverged``, ``failed``) and ``error`` (the exception of a run that raised, or
+where the plant diverged). A run that raises is a ``failed`` row with its error, never lost or retried.
+
+:func:`run_tasks` runs tasks in this process (``jobs == 1``, no scheduler) or on Dask: a
+``dask.distributed.LocalCluster`` of ``jobs`` worker processes (one thread each, ``OPENBLAS_NUM_THREADS=1``),
+or the running cluster at ``scheduler`` (``tcp://host:8786``). A worker that dies mid-run has its runs
+rescheduled by Dask; a run that keeps killing workers comes back as a ``failed`` row (``KilledWorker``).
+Rows are handed to ``on_row`` as they finish, in any order; :func:`sorted_rows` puts them in point order,
+so the result is the same on one worker or many.
+
+Results on disk (:class:`Journal`): ``DIR/journal.jsonl``, one JSON row per line, appended and flushed as
+each run finishes (Ctrl-C, or a killed process, loses no finished run; a torn last line is ignored), and
+``DIR/results.parquet``, the journal's rows of the campaign in point order, written at the end (and on
+Ctrl-C, with what is done). ``--resume`` reads the journal and skips the run ids it holds.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass
+from typing import Any, Callable, Iterable, Mapping, Sequence, TextIO
+
+from aeroelastic_control.core.run_status import COMPLETED, DIVERGED, FAILED, INTERRUPTED
+from aeroelastic_control.runner import run_in_process
+from aeroelastic_control.scenario import Scenario
+
+#: The files of a campaign's output directory.
+JOURNAL, RESULTS = "journal.jsonl", "results.parquet"
+#: Environment of the local cluster's workers: one BLAS thread each (the runs are the parallelism).
+WORKER_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+@dataclass(frozen=True)
+class RunTask:
+    """Everything one run needs (picklable): the point, its scenario document, the metrics to keep."""
+
+    index: int
+    run_id: str
+    overrides: tuple[tuple[str, Any], ...]
+    doc: dict
+    base_dir: str
+    metrics: tuple[str, ...]
+
+
+def tasks_of(spec: Any, points: Iterable[Any] | None = None) -> list[RunTask]:
+    """The tasks of a :class:`~aeroelastic_control.campaign.CampaignSpec` (all its points, or ``points``)."""
+    return [RunTask(p.index, p.run_id, p.overrides, spec.document(p), spec.base_dir, spec.metrics)
+            for p in (spec.points() if points is None else points)]
+
+
+def flatten(value: Any, prefix: str = "") -> dict[str, Any]:
+    """Nested dicts and lists as one dict with dotted keys (list items by index)."""
+    if isinstance(value, Mapping):
+        items: Iterable[tuple[Any, Any]] = value.items()
+    elif isinstance(value, (list, tuple)):
+        items = enumerate(value)
+    else:
+        return {prefix: value}
+    out: dict[str, Any] = {}
+    for k, v in items:
+        out.update(flatten(v, f"{prefix}.{k}" if prefix else str(k)))
+    if not out and prefix:
+        out[prefix] = None
+    return out
+
+
+def _row(task: RunTask, status: str, error: str = "", metrics: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    row: dict[str, Any] = {"point": task.index, "run_id": task.run_id}
+    row.update({key: value for key, value in task.overrides})
+    row.update({m: (metrics or {}).get(m) for m in task.metrics})
+    row.update(status=status, error=error)
+    return row
+
+
+def run_row(task: RunTask) -> dict[str, Any]:
+    """One run of the campaign, in this process: its row (see the module docstring). Never raises for a bad run.
+
+    A run cut short by Ctrl-C comes back with status ``interrupted``: not a result (it is not kept).
+    """
+    try:
+        run = run_in_process(Scenario.from_dict(task.doc, base_dir=task.base_dir))
+    except Exception as exc:  # a run that cannot run is a failed row with its reason
+        return _row(task, FAILED, f"{type(exc).__name__}: {' '.join(str(exc).split())}")
+    error = f"plant diverged at {run.diverged_at_s:.2f} s" if run.status == DIVERGED else ""
+    return _row(task, run.status, error, flatten(run.to_json()))
+
+
+def failed_row(task: RunTask, exc: BaseException) -> dict[str, Any]:
+    """The row of a run whose worker failed it (e.g. ``KilledWorker``)."""
+    return _row(task, FAILED, f"{type(exc).__name__}: {' '.join(str(exc).split())}")
+
+
+def sorted_rows(rows: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """Rows in point order, one per run id (the first kept)."""
+    seen: dict[str, dict[str, Any]] = {}
+    for row in rows:
+        seen.setdefault(row["run_id"], dict(row))
+    return sorted(seen.values(), key=lambda r: r["point"])
+
+
+# --------------------------------------------------------------------------- running
+def run_tasks(tasks: Sequence[RunTask], on_row: Callable[[dict[str, Any]], None], *, jobs: int = 1,
+              scheduler: str | None = None) -> bool:
+    """Run ``tasks``, each row to ``on_row`` as it finishes; False when Ctrl-C cut it short."""
+    if not tasks:
+        return True
+    if scheduler is None and jobs <= 1:
+        try:
+            for task in tasks:
+                row = run_row(task)
+                if row["status"] == INTERRUPTED:
+                    return False
+                on_row(row)
+        except KeyboardInterrupt:
+            return False
+        return True
+    return _run_on_dask(tasks, on_row, jobs, scheduler)
+
+
+def _run_on_dask(tasks: Sequence[RunTask], on_row: Callable[[dict[str, Any]], None], jobs: int,
+                 scheduler: str | None) -> bool:
+    # dask is an optional dependency (the campaign extra): only a parallel or remote campaign needs it.
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    cluster = client = None
+    futures: list[Any] = []
+    try:
+        if scheduler is None:
+            cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, dashboard_address=None,
+                                   silence_logs=logging.ERROR, env=dict(WORKER_ENV))
+            client = Client(cluster)
+        else:
+            client = Client(scheduler, timeout="20s")
+        by_key = {}
+        for task in tasks:
+            future = client.submit(run_row, task, key=f"aeroelastic-run-{task.run_id}", pure=False)
+            by_key[future.key] = task
+            futures.append(future)
+        for future in as_completed(futures):
+            task = by_key[future.key]
+            try:
+                row = future.result()
+            except Exception as exc:  # the worker failed the run (KilledWorker ...): a failed row, not lost
+                row = failed_row(task, exc)
+            if row["status"] != INTERRUPTED:
+                on_row(row)
+    except KeyboardInterrupt:
+        return False
+    finally:
+        if client is not None:
+            try:
+                client.cancel(futures)
+            except Exception:  # shutting down after Ctrl-C: the rows done are journaled already
+                pass
+            client.close()
+        if cluster is not None:
+            cluster.close()
+    return True
+
+
+# --------------------------------------------------------------------------- the output directory
+class Journal:
+    """The append-only journal of a campaign's rows (``DIR/journal.jsonl``), flushed row by row."""
+
+    def __init__(self, out_dir: str) -> None:
+        self.path = os.path.join(out_dir, JOURNAL)
+
+    def rows(self) -> list[dict[str, Any]]:
+        """The rows written so far (a torn last line, from a killed process, is skipped)."""
+        if not os.path.isfile(self.path):
+            return []
+        out = []
+        with open(self.path, encoding="utf-8") as fh:
+            for line in fh:
+                try:
+                    row = json.loads(line)
+                except json.JSONDecodeError:
+                    continue
+                if isinstance(row, dict) and "run_id" in row:
+                    out.append(row)
+        return out
+
+    def append(self, row: Mapping[str, Any]) -> None:
+        with open(self.path, "a", encoding="utf-8") as fh:
+            fh.write(json.dumps(row) + "\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+
+
+def _column_type(values: Sequence[Any]) -> Any:
+    # pyarrow is an optional dependency (the campaign extra): only writing the Parquet file needs it.
+    import pyarrow as pa
+
+    present = [v for v in values if v is not None]
+    if not present:
+        return pa.null()
+    if all(isinstance(v, bool) for v in present):
+        return pa.bool_()
+    if all(isinstance(v, int) and not isinstance(v, bool) for v in present):
+        return pa.int64()
+    if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in present):
+        return pa.float64()
+    return pa.string()
+
+
+def write_parquet(rows: Sequence[Mapping[str, Any]], columns: Sequence[str], path: str) -> None:
+    """``rows`` as a Parquet file, one column per name in ``columns`` (types inferred: bool, int64, float64,
+    else text; a value of a text column that is not text is written as JSON)."""
+    # pyarrow is an optional dependency (the campaign extra), as above.
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    arrays = {}
+    for name in columns:
+        values = [row.get(name) for row in rows]
+        kind = _column_type(values)
+        if kind == pa.float64():
+            values = [None if v is None else float(v) for v in values]
+        elif kind == pa.string():
+            values = [v if v is None or isinstance(v, str) else json.dumps(v) for v in values]
+        arrays[name] = pa.array(values, type=kind)
+    pq.write_table(pa.table(arrays) if arrays else pa.table({}), path)
+
+
+def read_parquet_rows(path: str) -> list[dict[str, Any]]:
+    """The rows of a results file, as dicts (for comparisons and tests)."""
+    # pyarrow is an optional dependency (the campaign extra), as above.
+    import pyarrow.parquet as pq
+
+    return pq.read_table(path).to_pylist()
+
+
+def same_rows(a: Sequence[Mapping[str, Any]], b: Sequence[Mapping[str, Any]], ignore: Callable[[str], bool]) -> bool:
+    """Whether two row lists are equal to the bit, NaN equal to NaN, columns for which ``ignore`` is true skipped."""
+    if len(a) != len(b):
+        return False
+    for x, y in zip(a, b):
+        keys = [k for k in x if not ignore(k)]
+        if sorted(keys) != sorted(k for k in y if not ignore(k)):
+            return False
+        for k in keys:
+            u, v = x[k], y[k]
+            if isinstance(u, float) and isinstance(v, float) and math.isnan(u) and math.isnan(v):
+                continue
+            if u != v or type(u) is not type(v):
+                return False
+    return True
+
+
+# --------------------------------------------------------------------------- progress
+class Progress:
+    """A progress line on stderr: runs done of the total, failed, elapsed, estimated time left."""
+
+    def __init__(self, total: int, already: int = 0, stream: TextIO | None = None, every_s: float = 0.5) -> None:
+        self.total, self.done, self.failed, self.new = total, already, 0, 0
+        self.stream = stream if stream is not None else sys.stderr
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.every_s = every_s if self.tty else max(every_s, 5.0)
+        self.start = self.first = time.perf_counter()
+        self.last = -math.inf
+
+    def row(self, row: Mapping[str, Any]) -> None:
+        if self.new == 0:  # the estimate counts from the first run done (not the cluster's start-up)
+            self.first = time.perf_counter()
+        self.done += 1
+        self.new += 1
+        self.failed += row.get("status") not in (COMPLETED, DIVERGED)
+        now = time.perf_counter()
+        if now - self.last >= self.every_s or self.done == self.total:
+            self.last = now
+            self.show(now)
+
+    def line(self, now: float | None = None) -> str:
+        now = now or time.perf_counter()
+        elapsed = now - self.start
+        left = self.total - self.done
+        eta = (now - self.first) / (self.new - 1) * left if self.new > 1 else math.nan
+        width = 24
+        fill = int(width * self.done / self.total) if self.total else width
+        eta_text = "—" if not math.isfinite(eta) else _duration(eta)
+        return (f"campaign [{'#' * fill}{'.' * (width - fill)}] {self.done}/{self.total} runs, {self.failed} failed, "
+                f"{_duration(elapsed)} elapsed, ETA {eta_text}")
+
+    def show(self, now: float | None = None) -> None:
+        end = "\r" if self.tty and self.done < self.total else "\n"
+        print(("\r" if self.tty else "") + self.line(now), end=end, file=self.stream, flush=True)
+
+    def close(self) -> None:
+        if self.tty and self.done < self.total:
+            print(file=self.stream, flush=True)
+
+
+def _duration(seconds: float) -> str:
+    seconds = max(0.0, seconds)
+    if seconds < 60:
+        return f"{seconds:.0f} s"
+    minutes, sec = divmod(int(round(seconds)), 60)
+    hours, minutes = divmod(minutes, 60)
+    return f"{hours}h{minutes:02d}m" if hours else f"{minutes}m{sec:02d}s"

@@ -103,7 +103,13 @@ def cmd_envelope(args: argparse.Namespace) -> int:
         print(f"envelope: {message}", file=sys.stderr, flush=True)
 
     result = run_envelope(settings, jobs, progress)
-    limits = reference_limits(settings, ENVELOPE_PHYSICAL_LIMIT_DEG)
+    limits = reference_limits(settings, ENVELOPE_PHYSICAL_LIMIT_DEG)  # the points that hold for these conditions
+    if limits and not result.interrupted:  # computed now (aeroelastic limit); a point it cannot reach stays quoted
+        from aeroelastic_control.report.limits import envelope_limits  # as above: only this subcommand
+
+        rate = settings.flap_rate_limit_deg_s
+        computed = envelope_limits([rate], jobs, progress, airspeeds=list(settings.airspeeds))[rate]
+        limits = {u: v for u, v in {**limits, **computed}.items() if u in computed or u in limits}
     lines = envelope_markdown(result, limits)
     command = "aeroelastic envelope " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["envelope"] else ""
     figure = draw_envelope_figure(result, limits, os.path.join(out, FIGURE)) if result.points else None

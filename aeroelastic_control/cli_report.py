@@ -32,7 +32,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("--jobs", type=_jobs, default=1, metavar="N", help="parallel processes (default 1)")
     p.add_argument("--only", nargs="+", metavar="TABLE", default=None,
                    help="only these sections: thesis table numbers (e.g. 5.9 5.18), open-loop, kernels, beyond, "
-                        "envelope")
+                        "envelope, wins")
     p.add_argument("--no-figures", action="store_true", help="write the Markdown only (no PNGs)")
     p.set_defaults(func=cmd_report)
 

@@ -299,6 +299,9 @@ class EnvelopeResult:
     interrupted: bool = False
     wall_s: float = 0.0
     jobs: int = 1
+    physical_limits: dict[float, float] | None = None
+    """Physical limits computed for these runs' conditions (``aeroelastic limit``), deg by airspeed; None when
+    not computed (then the quoted reference points apply)."""
 
     @property
     def names(self) -> list[str]:

@@ -50,11 +50,13 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from aeroelastic_control.core.actuator import ActuatorLimits
+from aeroelastic_control.core.actuator import ActuatorLimits, limit_flap
 from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_control.runner import run_in_process
 from aeroelastic_sim.integrator import Simulator
 from aeroelastic_sim.metrics import control_effort_deg, pitch_rmse_deg
 from aeroelastic_sim.model import AeroelasticPlant
+from lqr_baseline.design import QMax, bryson_weights, lqr_discretised
 
 if TYPE_CHECKING:  # the scenario is only read by problem_from_scenario
     from aeroelastic_control.scenario import Scenario
@@ -425,8 +427,6 @@ def limit_of_scenario(scenario: "Scenario", settings: LimitSettings = LimitSetti
         return solve_limit(problem, settings, progress=progress)
     except NoStartError:
         pass
-    from aeroelastic_control.runner import run_in_process
-
     progress(f"  every start diverges: starting from a run of the scenario's controller {scenario.active!r}")
     run = run_in_process(scenario)
     if run.diverged_at_s is not None or run.flap.size != problem.steps:
@@ -460,8 +460,6 @@ def _line_search(problem: LimitProblem, flap: np.ndarray, states: np.ndarray, st
 
 def _feedback_gain(problem: LimitProblem) -> np.ndarray:
     """The state-feedback gain (1, 4) of the trial runs: the LQR of :func:`stabilising_flap`."""
-    from lqr_baseline.design import QMax, bryson_weights, lqr_discretised
-
     Q, R = bryson_weights(1, QMax(plunge=0.01, pitch_deg=1.0, plunge_rate=1.0, pitch_rate_deg_s=10.0), 5.0)
     return lqr_discretised(problem.plant.A, problem.plant.B, Q, R, problem.dt).K
 
@@ -471,8 +469,6 @@ def _feedback_rollout(problem: LimitProblem, plan_flap: np.ndarray, plan_states:
     """The run of the planned flap corrected by ``-gain (x_k - planned x_k)`` and applied through the actuator's
     limits (a stabilised rollout, as in iLQR: on an unstable plant an open-loop step that the linearisation
     predicts well still diverges from it along the unstable mode). Returns the applied flap and the states."""
-    from aeroelastic_control.core.actuator import limit_flap
-
     limits = problem.limits
     gust = {} if problem.disturbance is None else {"disturbance": problem.disturbance}
     sim = Simulator(problem.plant, dt=problem.dt, substeps=problem.substeps, limits=limits,

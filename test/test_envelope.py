@@ -180,7 +180,15 @@ def test_cli_writes_table_json_and_figure(tmp_path, capsys) -> None:
     for p in doc["points"]:
         assert p["suppressed"] == (p["status"] == "completed" and p["tail_max_pitch_deg"] < SUPPRESSED_PITCH_DEG)
         assert p["diverged"] == (p["status"] == "diverged")
-    assert doc["physical_limit_deg"] == {str(u): v for u, v in LIMITS.items()}
+    # The limit points at the airspeeds run are computed (aeroelastic limit): the quoted values within 0.5 % (their
+    # three printed digits and a local optimum a little off); the others stay quoted.
+    limits = doc["physical_limit_deg"]
+    assert set(limits) == {str(u) for u in LIMITS}
+    for u, v in LIMITS.items():
+        if u in (12.5, 30.0):
+            assert limits[str(u)] != v and abs(limits[str(u)] - v) <= 0.005 * v
+        else:
+            assert limits[str(u)] == v
     assert (out / "envelope.png").stat().st_size > 10_000
     text = (out / "envelope.md").read_text(encoding="utf-8")
     assert "| 12.5 |" in text and "| 30 |" in text and "![pitch RMSE against airspeed](envelope.png)" in text

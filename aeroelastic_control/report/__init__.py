@@ -36,6 +36,8 @@ Modules, one role each:
 * :mod:`~aeroelastic_control.report.markdown`: the Markdown.
 * :mod:`~aeroelastic_control.report.figures`: the PNGs.
 * :mod:`~aeroelastic_control.report.flight_envelope`: "Beyond the thesis: the flight envelope".
+* :mod:`~aeroelastic_control.report.limits`: the physical limits, computed once per run (``aeroelastic limit``).
+* :mod:`~aeroelastic_control.report.where_mpc_wins`: "Where MPC wins" (the ``wins_*.yaml`` cases).
 """
 
 from __future__ import annotations
@@ -54,6 +56,9 @@ from aeroelastic_control.report.conventions import (FAIR_LQR_R_PITCH_DEG, FAIR_L
 from aeroelastic_control.report.describe import describe_doc, describe_lqr, describe_mpc
 from aeroelastic_control.report.figures import FigureJob, draw_figure, draw_figures, figure_jobs
 from aeroelastic_control.report.flight_envelope import EnvelopeResult, run_envelopes
+from aeroelastic_control.report.limits import report_limits
+from aeroelastic_control.report.where_mpc_wins import SECTION_ID as WINS_ID
+from aeroelastic_control.report.where_mpc_wins import WinsResult, run_wins
 from aeroelastic_control.report.markdown import headline_markdown, report_markdown, timing_markdown
 from aeroelastic_control.report.plan import Plan, Row, Section
 
@@ -70,6 +75,10 @@ class Report:
     path: str | None
     envelopes: dict[str, EnvelopeResult] = field(default_factory=dict)
     """The flight envelopes (``envelope``, ``envelope_rate``) when that section was selected."""
+    limits: dict[str, float] = field(default_factory=dict)
+    """The four cases' physical limits computed by this run (when "Beyond the thesis" was selected), deg."""
+    wins: WinsResult | None = None
+    """"Where MPC wins" when that section was selected."""
 
 
 def known_tables() -> list[str]:
@@ -100,7 +109,7 @@ def build_report(out_dir: str | None = "docs/report", *, jobs: int = 1, only: Se
     jobs:
         Parallel processes (1 runs everything in this process).
     only:
-        Section ids (thesis table numbers, ``open-loop``, ``kernels``, ``beyond``, ``envelope``); all when None
+        Section ids (thesis table numbers, ``open-loop``, ``kernels``, ``beyond``, ``envelope``, ``wins``); all when None
         or empty.
     figures:
         Draw the PNGs; the Markdown (with its image links) is the same either way.
@@ -117,8 +126,13 @@ def build_report(out_dir: str | None = "docs/report", *, jobs: int = 1, only: Se
     if progress:
         progress(f"running {len(cases)} cases with {jobs} process{'es' if jobs > 1 else ''}")
     results = run_cases(cases, jobs, progress)
-    envelopes = run_envelopes(jobs, progress) if any(s.id == "envelope" for s in sections) else {}
-    markdown = report_markdown(plan, sections, results, only=only, envelopes=envelopes)
+    ids = {s.id for s in sections}
+    envelopes = run_envelopes(jobs, progress) if "envelope" in ids else {}
+    limits = report_limits(jobs, progress) if "beyond" in ids else None
+    wins = run_wins(jobs, progress) if WINS_ID in ids else None
+    if wins is not None and wins.interrupted:
+        raise KeyboardInterrupt
+    markdown = report_markdown(plan, sections, results, only=only, envelopes=envelopes, limits=limits, wins=wins)
     if figures and out_dir is not None:
         draw_figures(figure_jobs(sections, results, cases, out_dir, envelopes), jobs, progress)
     wall = time.perf_counter() - start
@@ -131,7 +145,7 @@ def build_report(out_dir: str | None = "docs/report", *, jobs: int = 1, only: Se
             fh.write(full)
         if progress:
             progress(f"wrote {path} in {wall:.1f} s")
-    return Report(markdown, full, results, wall, path, envelopes)
+    return Report(markdown, full, results, wall, path, envelopes, limits or {}, wins)
 
 
 def compared_part(text: str) -> str:

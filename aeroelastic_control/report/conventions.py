@@ -19,7 +19,9 @@ MPC_TIME_LIMIT_S = 1.0
 #: Tolerance on pitch RMSE, deg, within which a thesis row counts as reproduced.
 REPRODUCE_TOL_DEG = 0.03
 
-#: Physical limits (docs/metrics.md): whole-run optimal control on the exact plant, |beta| <= 15 deg, deg.
+#: Physical limits (docs/metrics.md): whole-run optimal control on the exact plant, |beta| <= 15 deg, deg. Quoted:
+#: the report computes them each run (report/limits.py, ``aeroelastic limit``) and prints the computed values; these
+#: are the fallback of a caller that computes none and what the computation reproduces (to the printed digits).
 PHYSICAL_LIMIT_DEG = {"u6_regulator": 0.526, "u6_tracking": 0.135, "u12p5_regulator": 0.529,
                       "u12p5_tracking": 0.117}
 
@@ -33,7 +35,9 @@ FAIR_LQR_TRACKING = ("feedforward", "integral")
 #: limit). Provenance: computed earlier in this project (issue 12) as PHYSICAL_LIMIT_DEG is (docs/metrics.md):
 #: whole-run optimal control on the exact nonlinear plant, |beta| <= 15 deg, 5 deg initial pitch, reference 0,
 #: 10 s at dt 0.01 s, with the RMSE metric itself as the cost; nothing can do better on those runs. 6 and 12.5 m/s
-#: are the thesis cases' regulator limits above.
+#: are the thesis cases' regulator limits above. Quoted as PHYSICAL_LIMIT_DEG is: the report and ``aeroelastic
+#: envelope`` compute the points (report/limits.py); a point the computation cannot reach (30 m/s under the rate
+#: limit: no start stays bounded) keeps its quoted value, and the report says so.
 ENVELOPE_PHYSICAL_LIMIT_DEG: dict[float | None, dict[float, float]] = {
     None: {6.0: PHYSICAL_LIMIT_DEG["u6_regulator"], 12.5: PHYSICAL_LIMIT_DEG["u12p5_regulator"], 18.0: 0.551,
            25.0: 0.604, 30.0: 0.670, 40.0: 0.959},

@@ -21,6 +21,7 @@ from aeroelastic_control.envelope import (LABELS, EnvelopeResult, EnvelopeSettin
                                           reference_limits, run_envelope, summary_lines)
 from aeroelastic_control.report.cases import Progress
 from aeroelastic_control.report.conventions import ENVELOPE_PHYSICAL_LIMIT_DEG
+from aeroelastic_control.report.limits import envelope_limits
 
 #: The rate limit of the second envelope, deg/s (the one the reference points have).
 RATE_LIMIT_DEG_S = 100.0
@@ -42,19 +43,37 @@ Envelopes = Mapping[str, EnvelopeResult]
 
 
 def run_envelopes(jobs: int, progress: Progress | None) -> dict[str, EnvelopeResult]:
-    """Run the envelopes of :func:`envelope_settings` (each in ``jobs`` processes)."""
+    """Run the envelopes of :func:`envelope_settings` (each in ``jobs`` processes), then compute their physical
+    limits (:func:`aeroelastic_control.report.limits.envelope_limits`, in the same number of processes)."""
     out = {}
     for name, settings in envelope_settings().items():
         result = run_envelope(settings, jobs, (lambda m, n=name: progress(f"{n} {m}")) if progress else None)
         if result.interrupted:
             raise KeyboardInterrupt
         out[name] = result
+    computed = envelope_limits([r.settings.flap_rate_limit_deg_s for r in out.values()], jobs, progress)
+    for result in out.values():
+        result.physical_limits = computed.get(result.settings.flap_rate_limit_deg_s, {})
     return out
 
 
 def limits_of(result: EnvelopeResult) -> dict[float, float]:
-    """The physical-limit points that hold for ``result``'s runs."""
-    return reference_limits(result.settings, ENVELOPE_PHYSICAL_LIMIT_DEG)
+    """The physical-limit points that hold for ``result``'s runs: computed ones over the quoted reference points
+    (a point the computation cannot reach keeps its quoted value: :func:`quoted_only`)."""
+    return {**reference_limits(result.settings, ENVELOPE_PHYSICAL_LIMIT_DEG), **(result.physical_limits or {})}
+
+
+def quoted_only(result: EnvelopeResult) -> list[float]:
+    """Airspeeds whose limit point is quoted, not computed in this run."""
+    return sorted(set(reference_limits(result.settings, ENVELOPE_PHYSICAL_LIMIT_DEG)) - set(result.physical_limits or {}))
+
+
+def _quoted_note(result: EnvelopeResult) -> list[str]:
+    quoted = quoted_only(result)
+    if not quoted:
+        return []
+    return [f"The limit at {', '.join(f'{u:g}' for u in quoted)} m/s is quoted (computed in issue 12): `aeroelastic "
+            "limit` finds no start there that stays bounded (zero flap, an LQR run and the MPC all diverge).", ""]
 
 
 def _ratio(rmse: float | None, limit: float) -> str:
@@ -90,15 +109,15 @@ def envelope_markdown(envelopes: Envelopes) -> list[str]:
              "between the neighbouring entries, the nearest entry's horizon and node spacing), beside the demo's LQR (discrete LQI, designed at each airspeed) "
              "and the open loop: `aeroelastic envelope --jobs 2 --out DIR` "
              "([envelope.md](../envelope.md)). The physical limits are whole-run optimal control on the exact "
-             "nonlinear plant with the RMSE itself as the cost, as in [metrics.md](../metrics.md), computed for this "
-             "project at the airspeeds shown (`aeroelastic_control/report/conventions.py`).", "",
+             "nonlinear plant with the RMSE itself as the cost, as in [metrics.md](../metrics.md), computed by this "
+             "report at the airspeeds shown (`aeroelastic limit`, `aeroelastic_control/report/limits.py`).", "",
              conditions(main.settings), ""]
     lines += envelope_table(main, limits_of(main), solve_times=False)
     lines += ["", "Highest airspeed at which each suppresses flutter:", ""] + summary_lines(main) + [""]
     lines += ["Against the physical limit:", ""] + against_limit_lines(main) + [""]
     lines += [f"With a {RATE_LIMIT_DEG_S:g} deg/s flap-rate limit (the physical limits are those of the rate-limited "
               "plant):", "", conditions(rate.settings), ""]
-    lines += against_limit_lines(rate) + [""]
+    lines += against_limit_lines(rate) + [""] + _quoted_note(rate) + _quoted_note(main)
     lines += envelope_table(rate, limits_of(rate), solve_times=False) + [""]
     lines += [f"![pitch RMSE against airspeed]({FIGURE})", "",
               f"*{FIGURE}: pitch RMSE against airspeed, one line per controller, the open loop and the physical "

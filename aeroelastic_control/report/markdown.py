@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 import os
-from typing import Any, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -23,6 +23,8 @@ from aeroelastic_control.report.conventions import (FAIR_LQR_R_PITCH_DEG, PHYSIC
                                                     TIMING_MARKER)
 from aeroelastic_control.report.describe import describe_doc, short_number
 from aeroelastic_control.report.flight_envelope import Envelopes, envelope_markdown, envelope_timing_markdown
+from aeroelastic_control.report.where_mpc_wins import SECTION_ID as WINS_ID
+from aeroelastic_control.report.where_mpc_wins import WinsResult, wins_markdown
 from aeroelastic_control.report.plan import Plan, Row, Section
 from volterra_mpc.kernels import KernelSet
 
@@ -154,8 +156,10 @@ def _rmse_and_effort(res: CaseResult) -> str:
     return f"{format_value(res.pitch_rmse_deg)} / {format_value(res.control_effort_deg)}"
 
 
-def best_markdown(results: Results, plan: Plan) -> list[str]:
-    """Our best MPC beside the thesis's final design, the best LQR and the physical limit."""
+def best_markdown(results: Results, plan: Plan, limits: Mapping[str, float] | None = None) -> list[str]:
+    """Our best MPC beside the thesis's final design, the best LQR and the physical limit (``limits``: computed,
+    by case; the quoted :data:`PHYSICAL_LIMIT_DEG` where None or missing)."""
+    limits = {**PHYSICAL_LIMIT_DEG, **(limits or {})}
     lines = ["| case | thesis final design | thesis RMSE / CE | ours of it | our best MPC | best LQR (grid) | "
              "physical limit |",
              "|---|---|---|---|---|---|---:|"]
@@ -165,7 +169,7 @@ def best_markdown(results: Results, plan: Plan) -> list[str]:
         lines.append(f"| {title} | {final_label} | {format_value(final_rmse)} / {format_value(final_effort)} | "
                      f"{_rmse_and_effort(results[final_key])} | {_rmse_and_effort(results[f'best:{name}'])} | "
                      f"{_rmse_and_effort(results[f'fair_lqr:{name}'])} | "
-                     f"{format_value(PHYSICAL_LIMIT_DEG[name])} |")
+                     f"{format_value(limits[name])} |")
     return lines
 
 
@@ -177,13 +181,13 @@ def _configurations_and_figure(intro: str, designs: list[tuple[str, dict[str, An
     return lines + ["", f"![{alt}]({figure})", "", f"*{figure}: {caption}.*", ""]
 
 
-def _best_designs_part(results: Results, plan: Plan) -> list[str]:
+def _best_designs_part(results: Results, plan: Plan, limits: Mapping[str, float] | None) -> list[str]:
     lines = ["## Beyond the thesis", "",
              "Our own designs on the same four cases (nonlinear plant, same metric, same ±15 deg flap limit, no "
              "rate limit), beside the thesis's final designs (our run of them, identified kernels) and the physical "
              "limit of [metrics.md](../metrics.md) (whole-run optimal control on the exact plant with the RMSE "
              "itself as cost: nothing can do better). Values are pitch RMSE / control effort, deg.", ""]
-    return lines + best_markdown(results, plan)
+    return lines + best_markdown(results, plan, limits)
 
 
 def _tracking_part(results: Results, plan: Plan) -> list[str]:
@@ -226,12 +230,13 @@ def _fair_lqr_line(name: str, title: str, results: Results) -> str:
             f"{format_delta(mpc.pitch_rmse_deg, lqr.pitch_rmse_deg)} | {dlqr} |")
 
 
-def _fair_lqr_conclusion(results: Results) -> list[str]:
+def _fair_lqr_conclusion(results: Results, limits: Mapping[str, float] | None = None) -> list[str]:
     names = thesis.CASE_TITLES
+    limits = {**PHYSICAL_LIMIT_DEG, **(limits or {})}
     wins = sum(1 for n in names if round(results[f"best:{n}"].pitch_rmse_deg, 3)
                < round(results[f"fair_lqr:{n}"].pitch_rmse_deg, 3))
-    gap_mpc = max(results[f"best:{n}"].pitch_rmse_deg - PHYSICAL_LIMIT_DEG[n] for n in names)
-    gap_lqr = max(results[f"fair_lqr:{n}"].pitch_rmse_deg - PHYSICAL_LIMIT_DEG[n] for n in names)
+    gap_mpc = max(results[f"best:{n}"].pitch_rmse_deg - limits[n] for n in names)
+    gap_lqr = max(results[f"fair_lqr:{n}"].pitch_rmse_deg - limits[n] for n in names)
     lines = ["", f"Under one metric, our best MPC has the lower pitch RMSE on {wins} of the 4 cases. Over the four "
              f"cases our best MPC is at most {gap_mpc:.3f} deg above the physical limit and the best LQR at most "
              f"{gap_lqr:.3f} deg above it."]
@@ -244,7 +249,7 @@ def _fair_lqr_conclusion(results: Results) -> list[str]:
     return lines + [""]
 
 
-def _fair_lqr_part(results: Results) -> list[str]:
+def _fair_lqr_part(results: Results, limits: Mapping[str, float] | None = None) -> list[str]:
     grid = ", ".join(short_number(r) for r in FAIR_LQR_R_PITCH_DEG)
     lines = ["### The fair LQR comparison", "",
              "The thesis concluded that MPC beats LQR, but its LQR numbers were not computed with the metric of its "
@@ -257,7 +262,7 @@ def _fair_lqr_part(results: Results) -> list[str]:
              "DLQR, ours (thesis) |",
              "|---|---|---:|---:|---:|---:|---:|---|"]
     lines += [_fair_lqr_line(name, title, results) for name, title in thesis.CASE_TITLES.items()]
-    return lines + _fair_lqr_conclusion(results)
+    return lines + _fair_lqr_conclusion(results, limits)
 
 
 def validation_lines() -> list[str]:
@@ -316,10 +321,11 @@ def _kernel_order_part(results: Results, plan: Plan) -> list[str]:
         "order 1 (solid) and order 2 (dashed) kernels in the same MPC designs")
 
 
-def beyond_markdown(results: Results, plan: Plan) -> list[str]:
-    """The "Beyond the thesis" chapter: best designs, tracking quality, the fair LQR comparison, kernel order."""
-    return (_best_designs_part(results, plan) + _tracking_part(results, plan) + _fair_lqr_part(results)
-            + _kernel_order_part(results, plan))
+def beyond_markdown(results: Results, plan: Plan, limits: Mapping[str, float] | None = None) -> list[str]:
+    """The "Beyond the thesis" chapter: best designs, tracking quality, the fair LQR comparison, kernel order
+    (``limits``: the four cases' computed physical limits)."""
+    return (_best_designs_part(results, plan, limits) + _tracking_part(results, plan)
+            + _fair_lqr_part(results, limits) + _kernel_order_part(results, plan))
 
 
 # --------------------------------------------------------------------------- the document
@@ -347,7 +353,7 @@ def _preamble(only: Sequence[str] | None) -> list[str]:
     return lines
 
 
-def _headline_part(results: Results, plan: Plan, ids: set[str]) -> list[str]:
+def _headline_part(results: Results, plan: Plan, ids: set[str], limits: Mapping[str, float] | None) -> list[str]:
     lines = ["## Headline: the final designs (Tables 5.18-5.22)", ""]
     lines += headline_lines(results, plan)
     lines += ["", "Table 5.21's w 90/10 row (quoted by 5.22) does not reproduce: 0.407 deg is below the physical "
@@ -356,22 +362,27 @@ def _headline_part(results: Results, plan: Plan, ids: set[str]) -> list[str]:
               "6 m/s open-loop gap is the one noted in [plant.md](../plant.md).", ""]
     if "beyond" in ids:
         lines += ["Our best designs (see Beyond the thesis), pitch RMSE / CE in deg:", ""]
-        lines += best_markdown(results, plan)
+        lines += best_markdown(results, plan, limits)
         lines.append("")
     return lines
 
 
 def report_markdown(plan: Plan, sections: Sequence[Section], results: Results, *,
-                    only: Sequence[str] | None = None, envelopes: Envelopes | None = None) -> str:
-    """The compared (deterministic) part of the report (``envelopes``: the flight envelope, when selected)."""
+                    only: Sequence[str] | None = None, envelopes: Envelopes | None = None,
+                    limits: Mapping[str, float] | None = None, wins: WinsResult | None = None) -> str:
+    """The compared (deterministic) part of the report (``envelopes``: the flight envelope, ``limits``: the four
+    cases' computed physical limits, ``wins``: "Where MPC wins", when selected)."""
     lines = _preamble(only)
     ids = {s.id for s in sections}
     if set(thesis.HEADLINE_TABLES) <= ids:
-        lines += _headline_part(results, plan, ids)
+        lines += _headline_part(results, plan, ids, limits)
     current = None
     for s in sections:
         if s.id == "beyond":
-            lines += beyond_markdown(results, plan)
+            lines += beyond_markdown(results, plan, limits)
+            continue
+        if s.id == WINS_ID:
+            lines += wins_markdown(wins) if wins is not None else []
             continue
         if s.id == "envelope":
             lines += envelope_markdown(envelopes or {})

@@ -1,0 +1,38 @@
+# Where MPC wins: flap rate limit 100 deg/s at the flutter speed 12.5 m/s, nonlinear plant, from 5 deg pitch, reference 0, 10 s
+# (the demo's plant and controllers, issue 13's table: demo_switch.yaml --set switches=[]
+# --set reference.0.pitch_deg=0 --set controllers.volterra_mpc.integral=null --set plant.flap_rate_limit_deg_s=100).
+# Every controller of the case is defined; `active` picks the one that flies (`--set active=NAME`):
+#   volterra_mpc  the demo's Volterra MPC (identified linear kernels, re-solved every step), no integral action
+#   lqr           the demo's discrete LQI
+# Measured, deg (aeroelastic run config/scenarios/wins_rate100.yaml --set active=NAME; aeroelastic limit FILE):
+#   volterra_mpc RMSE 0.566 (CE 1.009), 1.008 x the limit; lqr diverges (pitch past the stop at 1.91 s);
+#   physical limit 0.561 (0.5614).
+name: wins_rate100
+plant: {airspeed: 12.5, nonlinear: true, params: {}, dt: 0.01, flap_limit_deg: 15, flap_rate_limit_deg_s: 100}
+initial_state: {plunge: 0.0, pitch_deg: 5.0, plunge_rate: 0.0, pitch_rate_deg_s: 0.0}
+duration: 10.0
+reference: [{t: 0.0, pitch_deg: 0.0}]
+controllers:
+  volterra_mpc:
+    type: volterra_mpc
+    kernels: config/kernels/u12p5_order1.npz
+    order: 1
+    horizon: 2.0
+    control_horizon: 0.01
+    node_spacing: 0.05
+    w_pitch: 100
+    w_flap: 0
+    first_node: free
+    integral: null
+    time_limit: 0.5
+  lqr:
+    type: lqr
+    design: discrete
+    q_method: 1
+    qmax: {plunge: 0.01, pitch_deg: 1.0, plunge_rate: 1.0, pitch_rate_deg_s: 10.0}
+    r_pitch_deg: 5.0
+    tracking: integral
+active: volterra_mpc
+switches: []
+fallback: lqr
+timing: lockstep

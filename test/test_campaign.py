@@ -1,0 +1,287 @@
+"""Campaigns (``aeroelastic campaign``, issue 16): the file, the axes, the engine on one worker or many, Dask.
+
+Rows are checked against independent runs of the same scenario with the same keys set by ``--set``
+(:func:`aeroelastic_control.scenario.load_scenario`), and against each other to the bit: a run is a pure
+function of its scenario document, so the worker count, an interruption and a worker killed mid-campaign
+must not change a single deterministic value (the wall-clock columns, ``wall_s`` and ``solve_time_ms.*``,
+are measured and skipped). Runs are 1-2 s of simulated time to keep each test short.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from aeroelastic_control.campaign import campaign_from_dict, expand_axis, is_wall_clock
+from aeroelastic_control.campaign_engine import JOURNAL, RESULTS, read_parquet_rows, same_rows
+from aeroelastic_control.campaign_output import run_campaign
+from aeroelastic_control.cli import main
+from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_control.core.paths import package_root
+from aeroelastic_control.runner import run_in_process
+from aeroelastic_control.scenario import load_scenario
+from aeroelastic_sim.metrics import SUPPRESSED_PITCH_DEG, peak_pitch_deg, suppressed
+
+ROOT = package_root()
+BASE = os.path.join(ROOT, "config", "scenarios", "u12p5_regulator_best.yaml")
+BIN = os.path.join(os.path.dirname(sys.executable), "aeroelastic")
+ENV = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
+
+
+def write_spec(path, **doc) -> str:
+    doc = {"scenario": BASE, "set": {"duration": 1.0}, **doc}
+    path.write_text(json.dumps(doc), encoding="utf-8")  # JSON is YAML
+    return str(path)
+
+
+SMALL = {"axes": {"controllers.mpc.horizon": [0.5, 1.0], "initial_state.pitch_deg": {"range": [1, 3, 1]}},
+         "metrics": ["pitch_rmse_deg", "control_effort_deg", "peak_pitch_deg", "suppressed", "steps",
+                     "solve_time_ms.median", "segments.0.pitch_rmse_deg"],
+         "plots": [{"y": "pitch_rmse_deg", "x": "controllers.mpc.horizon", "lines": "initial_state.pitch_deg"},
+                   {"type": "heatmap", "value": "peak_pitch_deg", "x": "controllers.mpc.horizon",
+                    "y": "initial_state.pitch_deg"}]}
+
+
+# --------------------------------------------------------------------------- the file
+@pytest.mark.parametrize("axes, metrics, key", [
+    ({"controllers.mpc.horizn": [1.0]}, None, "axes.controllers.mpc.horizn"),
+    ({"plant.params.k_alpha9x": [1.0]}, None, "axes.plant.params.k_alpha9x"),
+    ({"controllers.mpc.horizon": []}, None, "axes.controllers.mpc.horizon"),
+    ({"initial_state.pitch_deg": {"range": [1, 5, 0]}}, None, "axes.initial_state.pitch_deg.range"),
+    ({"initial_state.pitch_deg": {"range": [5, 1, 1]}}, None, "axes.initial_state.pitch_deg"),
+    ({"initial_state.pitch_deg": [1]}, ["pitch_rmse_deg", "pitch_rmse"], "metrics.1"),
+    ({"initial_state.pitch_deg": [1]}, ["solve_time_ms.mean"], "metrics.0"),
+])
+def test_bad_spec_is_one_line_naming_the_key_exit_2_before_any_run(tmp_path, capsys, axes, metrics, key):
+    extra = {"metrics": metrics} if metrics else {}
+    spec = write_spec(tmp_path / "bad.yaml", axes=axes, **extra)
+    out = tmp_path / "out"
+    assert main(["campaign", spec, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert err.startswith(f"aeroelastic campaign: error: {key}:"), err
+    assert not (out / JOURNAL).exists()  # nothing ran
+
+
+def test_bad_spec_from_the_real_command_line(tmp_path):
+    spec = write_spec(tmp_path / "bad.yaml", axes={"initial_state.pitch_deg": {"range": [1, 5, 0]}})
+    proc = subprocess.run([BIN, "campaign", spec, "--out", str(tmp_path / "o")], capture_output=True, text=True,
+                          env=ENV, timeout=120)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == [
+        "aeroelastic campaign: error: axes.initial_state.pitch_deg.range: step must not be 0"]
+
+
+def test_axis_expansion():
+    assert expand_axis("k", {"range": [1, 5, 1]}) == (1, 2, 3, 4, 5)  # stop included
+    assert expand_axis("k", {"range": [0.1, 0.3, 0.1]}) == (0.1, 0.2, 0.3)  # no 0.30000000000000004
+    assert expand_axis("k", {"range": [2, 0, -0.5]}) == (2.0, 1.5, 1.0, 0.5, 0.0)
+    assert expand_axis("k", ["a", "b"]) == ("a", "b")
+    draws = expand_axis("k", {"uniform": [11, 17], "draws": 10, "seed": 1})
+    assert draws == tuple(np.random.default_rng(1).uniform(11, 17, 10))  # the documented generator and seed
+    assert all(11 <= v <= 17 for v in draws) and len(set(draws)) == 10
+    assert expand_axis("k", {"normal": [2.0, 0.1], "draws": 3, "seed": 4}) == tuple(
+        np.random.default_rng(4).normal(2.0, 0.1, 3))
+    with pytest.raises(ConfigError, match=r"^axes\.k\.seed: missing required key"):
+        expand_axis("k", {"uniform": [0, 1], "draws": 2})
+
+
+def test_combine_product_zip_and_groups(tmp_path):
+    axes = {"initial_state.pitch_deg": [1, 2, 3], "controllers.mpc.horizon": [0.5, 1.0, 2.0],
+            "controllers.mpc.w_flap": [0, 1]}
+    product = campaign_from_dict({"scenario": BASE, "axes": axes}, str(tmp_path / "c.yaml"))
+    points = product.points()
+    assert len(points) == 18  # 3 x 3 x 2, the last axis fastest
+    assert [dict(p.overrides)["controllers.mpc.w_flap"] for p in points[:4]] == [0, 1, 0, 1]
+    assert len({p.run_id for p in points}) == 18
+    grouped = campaign_from_dict({"scenario": BASE, "axes": axes, "combine": [
+        ["initial_state.pitch_deg", "controllers.mpc.horizon"], ["controllers.mpc.w_flap"]]}, str(tmp_path / "c.yaml"))
+    pairs = {(dict(p.overrides)["initial_state.pitch_deg"], dict(p.overrides)["controllers.mpc.horizon"])
+             for p in grouped.points()}
+    assert pairs == {(1, 0.5), (2, 1.0), (3, 2.0)} and len(grouped.points()) == 6
+    with pytest.raises(ConfigError, match=r"^combine: zipped axes need equal lengths"):
+        campaign_from_dict({"scenario": BASE, "axes": axes, "combine": "zip"}, str(tmp_path / "c.yaml"))
+    # The run id is stable: the same file gives the same ids, another base document other ids.
+    again = campaign_from_dict({"scenario": BASE, "axes": axes}, str(tmp_path / "c.yaml"))
+    assert [p.run_id for p in again.points()] == [p.run_id for p in points]
+    other = campaign_from_dict({"scenario": BASE, "axes": axes, "set": {"duration": 2.0}}, str(tmp_path / "c.yaml"))
+    assert not {p.run_id for p in other.points()} & {p.run_id for p in points}
+
+
+# --------------------------------------------------------------------------- shared metrics
+def test_peak_pitch_and_suppressed_against_the_arrays():
+    run = run_in_process(load_scenario(BASE, ["duration=4.0"]))
+    out = run.to_json()
+    pitch_deg = np.degrees(run.states[:, 1])
+    assert out["peak_pitch_deg"] == pytest.approx(np.max(np.abs(pitch_deg)), rel=1e-12)
+    last = pitch_deg[run.t >= 4.0 - 2.0 - 0.005]  # the last 2 s of samples, 201 of them
+    assert last.size == 201
+    assert out["suppressed"] == bool(np.max(np.abs(last)) < SUPPRESSED_PITCH_DEG)
+    t = np.arange(401) * 0.01
+    ref = np.radians(1.0)
+    settled = np.where(t < 2.0, np.radians(3.0), ref + np.radians(0.04))  # within 0.05 deg of 1 deg at the end
+    assert suppressed(t, settled, ref) and not suppressed(t, settled, ref, completed=False)
+    assert not suppressed(t, settled + np.where(t >= 2.0, np.radians(0.02), 0.0), ref)  # 0.06 deg off
+    assert peak_pitch_deg(settled) == pytest.approx(3.0)
+
+
+# --------------------------------------------------------------------------- the engine
+def independent_rows(spec_path) -> dict:
+    """Each point of SMALL run on its own through load_scenario --set (not through the engine)."""
+    out = {}
+    for horizon in (0.5, 1.0):
+        for pitch in (1, 2, 3):
+            run = run_in_process(load_scenario(BASE, ["duration=1.0", f"controllers.mpc.horizon={horizon}",
+                                                      f"initial_state.pitch_deg={pitch}"]))
+            out[(horizon, pitch)] = run.to_json()
+    return out
+
+
+def test_one_worker_and_two_give_the_same_rows(tmp_path):
+    spec = campaign_from_dict({"scenario": BASE, "set": {"duration": 1.0}, **SMALL}, str(tmp_path / "s.yaml"))
+    one = run_campaign(spec, str(tmp_path / "one"), jobs=1)
+    two = run_campaign(spec, str(tmp_path / "two"), jobs=2)
+    assert one.complete and two.complete and one.ran == two.ran == 6
+    a, b = read_parquet_rows(str(tmp_path / "one" / RESULTS)), read_parquet_rows(str(tmp_path / "two" / RESULTS))
+    assert same_rows(a, b, is_wall_clock)
+    assert [r["point"] for r in a] == list(range(6))
+    expected = independent_rows(spec)
+    for row in a:
+        ref = expected[(row["controllers.mpc.horizon"], row["initial_state.pitch_deg"])]
+        assert row["status"] == "completed" and row["error"] == ""
+        for key in ("pitch_rmse_deg", "control_effort_deg", "peak_pitch_deg", "suppressed", "steps"):
+            assert row[key] == ref[key]  # the same pure function of the same document: to the bit
+        assert row["segments.0.pitch_rmse_deg"] == ref["segments"][0]["pitch_rmse_deg"]
+        assert row["solve_time_ms.median"] > 0
+    summary = (tmp_path / "one" / "summary.md").read_text(encoding="utf-8")
+    assert "Runs: 6 of 6 (complete" in summary
+    assert len(list((tmp_path / "one").glob("plot*.png"))) == 2
+
+
+def test_failed_and_diverged_runs_are_rows_with_their_error(tmp_path):
+    # The open loop at 18 m/s (above the flutter speed) diverges. Each value is valid alone; a 20 deg start with
+    # a 10 deg stop is refused when that point's scenario is built: a failed row with its error, not lost.
+    spec = campaign_from_dict({"scenario": BASE, "set": {"duration": 2.0, "active": None, "plant.airspeed": 18},
+                               "axes": {"initial_state.pitch_deg": [5, 20], "plant.pitch_stop_deg": [45, 10]}},
+                              str(tmp_path / "s.yaml"))
+    outcome = run_campaign(spec, str(tmp_path / "o"), jobs=1)
+    rows = {(r["initial_state.pitch_deg"], r["plant.pitch_stop_deg"]): r for r in outcome.rows}
+    assert len(rows) == 4 and outcome.complete
+    assert rows[(20, 10)]["status"] == "failed"
+    assert rows[(20, 10)]["error"].startswith("ConfigError: initial_state.pitch_deg:")
+    assert rows[(20, 10)]["pitch_rmse_deg"] is None
+    for (pitch, stop), row in rows.items():
+        if (pitch, stop) == (20, 10):
+            continue
+        ref = run_in_process(load_scenario(BASE, ["duration=2.0", "active=", "plant.airspeed=18",
+                                                  f"initial_state.pitch_deg={pitch}", f"plant.pitch_stop_deg={stop}"]))
+        assert ref.status == "diverged"  # the independent run: the open loop above flutter
+        assert row["status"] == "diverged" and row["error"] == f"plant diverged at {ref.diverged_at_s:.2f} s"
+        assert row["pitch_rmse_deg"] == ref.pitch_rmse_deg
+
+
+def test_existing_output_needs_resume(tmp_path, capsys):
+    spec = write_spec(tmp_path / "s.yaml", axes={"initial_state.pitch_deg": [1]})
+    out = str(tmp_path / "o")
+    assert main(["campaign", spec, "--out", out]) == 0
+    assert main(["campaign", spec, "--out", out]) == 2
+    assert "--resume" in capsys.readouterr().err
+    assert main(["campaign", spec, "--out", out, "--resume"]) == 0
+
+
+def test_resume_after_ctrl_c_runs_only_the_rest(tmp_path):
+    doc = {"axes": {"initial_state.pitch_deg": {"range": [1, 4, 1]}, "controllers.mpc.horizon": [1.0, 2.0, 4.0],
+                    "controllers.mpc.w_flap": [0, 1]}, "metrics": ["pitch_rmse_deg", "peak_pitch_deg", "suppressed"]}
+    spec = write_spec(tmp_path / "s.yaml", **doc)
+    out = tmp_path / "o"
+    proc = subprocess.Popen([BIN, "campaign", spec, "--out", str(out)], env=ENV, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    journal = out / JOURNAL
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None:
+        if journal.exists() and len(journal.read_text(encoding="utf-8").splitlines()) >= 3:
+            break
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGINT)  # a real Ctrl-C: the run under way is dropped, the finished ones stay
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    first = [json.loads(line)["run_id"] for line in journal.read_text(encoding="utf-8").splitlines()]
+    assert 3 <= len(first) < 24
+    assert len(read_parquet_rows(str(out / RESULTS))) == len(first)  # what finished is written
+    assert main(["campaign", spec, "--out", str(out), "--resume"]) == 0
+    ids = [json.loads(line)["run_id"] for line in journal.read_text(encoding="utf-8").splitlines()]
+    assert len(ids) == 24 and len(set(ids)) == 24 and ids[:len(first)] == first  # nothing ran twice
+    whole = tmp_path / "whole"
+    assert main(["campaign", spec, "--out", str(whole)]) == 0
+    assert same_rows(read_parquet_rows(str(out / RESULTS)), read_parquet_rows(str(whole / RESULTS)), is_wall_clock)
+
+
+# --------------------------------------------------------------------------- a real Dask cluster
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def start(args: list[str]) -> subprocess.Popen:
+    return subprocess.Popen(args, env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+
+
+def wait_for_workers(address: str, n: int, timeout: float = 120.0) -> None:
+    from dask.distributed import Client  # the campaign extra
+
+    with Client(address, timeout="60s") as client:
+        client.wait_for_workers(n, timeout=timeout)
+
+
+@pytest.mark.slow
+def test_dask_scheduler_and_workers_same_rows_and_a_killed_worker_loses_nothing(tmp_path):
+    dask = os.path.join(os.path.dirname(sys.executable), "dask")
+    port = free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    procs = [start([dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"])]
+    try:
+        for _ in range(2):
+            procs.append(start([dask, "worker", address, "--nthreads", "1", "--nworkers", "1", "--no-nanny",
+                                "--no-dashboard", "--host", "127.0.0.1"]))
+        wait_for_workers(address, 2)
+        doc = {"axes": {"initial_state.pitch_deg": {"range": [1, 4, 1]}, "controllers.mpc.horizon": [1.0, 2.0, 4.0],
+                        "controllers.mpc.w_flap": [0, 1]},
+               "metrics": ["pitch_rmse_deg", "control_effort_deg", "peak_pitch_deg", "suppressed"]}
+        spec = write_spec(tmp_path / "s.yaml", **{**doc, "set": {"duration": 2.0}})
+        out = tmp_path / "remote"
+        cli = subprocess.Popen([BIN, "campaign", spec, "--out", str(out), "--scheduler", address], env=ENV,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        journal = out / JOURNAL
+        deadline = time.monotonic() + 180
+        while time.monotonic() < deadline and cli.poll() is None:
+            if journal.exists() and len(journal.read_text(encoding="utf-8").splitlines()) >= 2:
+                break
+            time.sleep(0.02)
+        assert cli.poll() is None  # mid-campaign
+        procs[1].kill()  # one worker dies mid-campaign: Dask reschedules its runs on the other
+        _, err = cli.communicate(timeout=300)
+        assert cli.returncode == 0, err
+        remote = read_parquet_rows(str(out / RESULTS))
+        assert len(remote) == 24 and all(r["status"] == "completed" for r in remote)
+        assert main(["campaign", spec, "--out", str(tmp_path / "local")]) == 0
+        assert same_rows(remote, read_parquet_rows(str(tmp_path / "local" / RESULTS)), is_wall_clock)
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+        for p in procs:
+            try:
+                p.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                p.kill()

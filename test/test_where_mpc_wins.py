@@ -36,15 +36,18 @@ def test_the_mpc_is_within_2_percent_of_the_physical_limit(wins, case):
 
 
 def test_the_lqr_is_worse_on_both_and_diverges_under_the_rate_limit(wins):
-    # The table: the demo's LQI is 18 % off at 3 deg and diverges at 100 deg/s (pitch beyond the stop).
+    # The table: the demo's LQI is 18 % off at 3 deg and diverges at 100 deg/s (pitch beyond the stop);
+    # the anti-windup LQI (the servo in its design) does not diverge, and stays above the limit.
     assert wins.run("wins_flap3", "lqr").pitch_rmse_deg > 1.1 * wins.limits["wins_flap3"].pitch_rmse_deg
     assert wins.run("wins_rate100", "lqr").status.startswith("diverged at ")
+    aw = wins.run("wins_rate100", "lqr_aw")
+    assert aw.status == "completed" and aw.pitch_rmse_deg > wins.limits["wins_rate100"].pitch_rmse_deg
 
 
 def test_the_section_prints_every_run_with_its_ratio_to_the_limit(wins):
     lines = wins_markdown(wins)
     rows = [line for line in lines if line.startswith("| ") and not line.startswith("| case")]
-    assert len(rows) == len(wins.runs) == 4
+    assert len(rows) == len(wins.runs) == 6  # 2 cases x (volterra_mpc, lqr, lqr_aw)
     mpc_row = next(line for line in rows if "`wins_rate100`" in line)
     cells = [c.strip() for c in mpc_row.strip("|").split("|")]
     run = wins.run("wins_rate100", "volterra_mpc")

@@ -24,6 +24,7 @@ from aeroelastic_control.physical_limit import limit_of_scenario
 from aeroelastic_control.process_pool import run_pool
 from aeroelastic_control.runner import run_in_process
 from aeroelastic_control.scenario import load_document, load_scenario
+from aeroelastic_sim.metrics import peak_pitch_deg
 
 Progress = Callable[[str], None]
 
@@ -103,10 +104,10 @@ def run_one(item: tuple[str, str]) -> RunRow:
         result = run_in_process(scenario)
     except (ConfigError, ValueError, OSError, RuntimeError) as exc:
         return RunRow(case, controller, status=f"not run: {exc}")
-    finite = result.states[:, 1][: _samples(result)]
+    pitch = result.states[:, 1][: _samples(result)]
     status = "completed" if result.status == "completed" else (
         f"diverged at {result.diverged_at_s:.2f} s" if result.diverged_at_s is not None else result.status)
-    return RunRow(case, controller, result.pitch_rmse_deg, math.degrees(float(abs(finite).max())),
+    return RunRow(case, controller, result.pitch_rmse_deg, peak_pitch_deg(pitch),
                   result.control_effort_deg, status)
 
 

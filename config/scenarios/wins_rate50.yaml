@@ -4,8 +4,10 @@
 # Every controller of the case is defined; `active` picks the one that flies (`--set active=NAME`):
 #   volterra_mpc  the demo's Volterra MPC (identified linear kernels, re-solved every step), no integral action
 #   lqr           the demo's discrete LQI
+#   lqr_aw        the LQI with the servo in its design (anti_windup: actuator_state, docs/actuator.md)
 # Measured, deg (aeroelastic run config/scenarios/wins_rate50.yaml --set active=NAME; aeroelastic limit FILE):
-#   volterra_mpc RMSE 0.579 (CE 0.762), 1.003 x the limit; lqr diverges (at 5.26 s); physical limit 0.577 (0.5774).
+#   volterra_mpc RMSE 0.579 (CE 0.762), 1.003 x the limit; lqr diverges (at 5.26 s); lqr_aw 0.700 (CE 0.516);
+#   physical limit 0.577 (0.5774).
 name: wins_rate50
 plant: {airspeed: 12.5, nonlinear: true, params: {}, dt: 0.01, flap_limit_deg: 15, flap_rate_limit_deg_s: 50}
 initial_state: {plunge: 0.0, pitch_deg: 5.0, plunge_rate: 0.0, pitch_rate_deg_s: 0.0}
@@ -24,13 +26,16 @@ controllers:
     first_node: free
     integral: null
     time_limit: 0.5
-  lqr:
+  lqr: &lqr
     type: lqr
     design: discrete
     q_method: 1
     qmax: {plunge: 0.01, pitch_deg: 1.0, plunge_rate: 1.0, pitch_rate_deg_s: 10.0}
     r_pitch_deg: 5.0
     tracking: integral
+  lqr_aw:
+    <<: *lqr
+    anti_windup: actuator_state
 active: volterra_mpc
 switches: []
 fallback: lqr

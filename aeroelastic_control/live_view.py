@@ -143,7 +143,7 @@ SCHEMAS: dict[str, tuple[str, dict[str, Any]]] = {
         phase=_STR, step=_INT, deadline_misses=_INT, airspeed_m_s=_NUM)),
     LIVE_SELF: ("aeroelastic.LiveViewStatus", _obj({
         "received": _INT, "forwarded": _INT, "throttled": _INT, "missed_states": _INT, "rejected": _INT,
-        "unwatched": _INT, "clients": _INT})),
+        "streams": _INT, "clients": _INT})),
 }
 """Channel -> (schema name, JSON schema) of every fixed channel; ``/live/controllers/<name>`` use
 :data:`CONTROLLER_SCHEMA` and ``/live/log`` the SDK's ``foxglove.Log``."""
@@ -160,8 +160,8 @@ TOPIC_CHANNELS: dict[str, tuple[str, ...]] = {
     contract.FLAP_APPLIED_TOPIC: (contract.FLAP_APPLIED_TOPIC, LIVE_FLAP_APPLIED),
     contract.DIAGNOSTICS_TOPIC: (contract.DIAGNOSTICS_TOPIC, LIVE_SIMULATOR, LIVE_CONTROLLER_PREFIX),
 }
-"""Sample-stream topic -> the channels made from it (a prefix: every channel under it). A message of a stream
-no client watches is counted as ``unwatched`` and not decoded at all (the node's idle cost is a stamp read)."""
+"""Sample-stream topic -> the channels made from it (a prefix: every channel under it). The node subscribes to
+a stream only while a client is subscribed to one of its channels (``streams``: how many it has open)."""
 SUBSCRIBED_TOPICS = (contract.STATE_TOPIC, contract.FLAP_CMD_TOPIC, contract.FLAP_APPLIED_TOPIC,
                      contract.PITCH_REF_TOPIC, contract.ACTIVE_CONTROLLER_TOPIC, contract.AIRSPEED_TOPIC,
                      GUST_TOPIC, contract.DIAGNOSTICS_TOPIC)
@@ -247,7 +247,7 @@ class LiveView:
         self.active: str | None = None
         self.dt_ns: int | None = None
         self._last_state_ns: int | None = None
-        self.received = self.forwarded = self.throttled = self.missed_states = self.rejected = self.unwatched = 0
+        self.received = self.forwarded = self.throttled = self.missed_states = self.rejected = self.streams = 0
         self.clients = 0
         self._current_topic = ""
         self._handlers: dict[str, Callable[[Any], list[tuple[str, dict[str, Any]]]]] = {
@@ -284,10 +284,9 @@ class LiveView:
                        plunge_rate_m_s=hdot, pitch_ref_rad=self.pitch_ref, pitch_ref_deg=_deg(self.pitch_ref))
         return [(contract.STATE_TOPIC, joint_state_json(msg)), (LIVE_STATE, derived)]
 
-    def on_unwatched(self) -> None:
-        """A message of a sample stream no client watches (:data:`TOPIC_CHANNELS`): counted, not decoded."""
-        self.received += 1
-        self.unwatched += 1
+    def restart_state_gaps(self) -> None:
+        """The next state starts the missed-state count afresh (the node was not subscribed before it)."""
+        self._last_state_ns = None
 
     def on_state_stamp(self, stamp_ns: int | None) -> None:
         """Every state received, decoded or not (the node calls it for each): counts the states missed between
@@ -369,5 +368,5 @@ class LiveView:
     def counters(self) -> dict[str, int]:
         """The live view's own counters (its /diagnostics status and ``/live/live_view``)."""
         return {"received": self.received, "forwarded": self.forwarded, "throttled": self.throttled,
-                "missed_states": self.missed_states, "rejected": self.rejected, "unwatched": self.unwatched,
+                "missed_states": self.missed_states, "rejected": self.rejected, "streams": self.streams,
                 "clients": self.clients}

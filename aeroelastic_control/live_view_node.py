@@ -7,9 +7,9 @@ states) and reliable transient-local readers for the latched values, hands each 
 SDK's server: a client that cannot keep up loses the oldest messages of its backlog, a client that
 disconnects changes nothing here). Publishes its own counters as the ``live_view`` status on
 /diagnostics and on ``/live/live_view``. Parameters: ``host`` (127.0.0.1), ``port`` (8765),
-``max_rate_hz``, ``client_backlog``, ``status_period_s``, ``flap_limit_deg``, ``nice``. A sample stream no
-client is subscribed to is not decoded (raw subscriptions; only the state stamps are read, for the
-missed-state count), and the process runs at a lower priority (``nice``, default 10). A port in use is one line
+``max_rate_hz``, ``client_backlog``, ``status_period_s``, ``flap_limit_deg``, ``nice``. The node subscribes
+to a sample stream only while a client watches a channel made from it (no viewer, no cost but the latched
+values), and runs at a lower priority (``nice``, default 10). A port in use is one line
 naming it, exit 2 (docs/live_view.md).
 """
 
@@ -112,12 +112,14 @@ class LiveViewNode(Node):
         # Every fixed channel is advertised at once, so a client can subscribe before the run starts.
         self.channels: dict[str, Any] = {name: self._channel(name) for name in lv.SCHEMAS}
         self.log_channel = LogChannel(lv.LIVE_LOG)
-        # Raw subscriptions: a stream no client watches costs a stamp read, not a Python message.
-        self._subs = [self.create_subscription(msgtype, topic, lambda data, t=topic: self._on_raw(t, data),
-                                               reader_qos(topic), raw=True) for topic, msgtype in MSG_TYPES.items()]
+        # The latched values always; a sample stream only while a client watches it (_follow_clients).
+        self._subs: dict[str, Any] = {}
+        for topic in lv.LATCHED_TOPICS:
+            self._subscribe(topic)
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS_TOPIC, ifc.DIAGNOSTICS_QOS)
         self.create_timer(self.settings.status_period_s, self._publish_status)
         self.create_timer(1.0, self._discover_controllers)
+        self.create_timer(0.1, self._follow_clients)
         self.get_logger().info(f"serving the live view on ws://{self.settings.host}:{self.server.port}")
 
     def _channel(self, name: str) -> Any:
@@ -134,12 +136,26 @@ class LiveViewNode(Node):
         return any(ch.has_sinks() for name, ch in self.channels.items() if name in names or
                    (name.startswith(lv.LIVE_CONTROLLER_PREFIX) and lv.LIVE_CONTROLLER_PREFIX in names))
 
+    def _subscribe(self, topic: str) -> None:
+        self._subs[topic] = self.create_subscription(MSG_TYPES[topic], topic, lambda data: self._on_raw(topic, data),
+                                                     reader_qos(topic), raw=True)
+
+    def _follow_clients(self) -> None:
+        """Subscribe to a sample stream while a client watches a channel made from it, and only then: with no
+        viewer the node receives (and costs) nothing but the latched values."""
+        for topic in lv.TOPIC_CHANNELS:
+            watched = self._watched(topic)
+            if watched and topic not in self._subs:
+                if topic == contract.STATE_TOPIC:
+                    self.view.restart_state_gaps()  # the unwatched time is not a gap
+                self._subscribe(topic)
+            elif not watched and topic in self._subs:
+                self.destroy_subscription(self._subs.pop(topic))
+        self.view.streams = sum(topic in self._subs for topic in lv.TOPIC_CHANNELS)
+
     def _on_raw(self, topic: str, data: bytes) -> None:
         if topic == contract.STATE_TOPIC:
             self.view.on_state_stamp(header_stamp_ns(data))
-        if not self._watched(topic):
-            self.view.on_unwatched()
-            return
         self._on_message(topic, deserialize_message(data, MSG_TYPES[topic]))
 
     def _discover_controllers(self) -> None:

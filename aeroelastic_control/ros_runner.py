@@ -508,9 +508,8 @@ class RunnerNode(Node):
                 missing.append(contract.MUX_NODE)
             if self.count_subscribers(contract.FLAP_APPLIED_TOPIC) < len(controllers) + 1:
                 missing.append("recorder")
-            if any(p.name == LIVE_VIEW_NODE for p in procs) and \
-                    self.count_subscribers(contract.STATE_TOPIC) < len(controllers) + 4:
-                missing.append(LIVE_VIEW_NODE)  # controllers, mux, recorder, this node and the live view
+            if any(p.name == LIVE_VIEW_NODE for p in procs) and LIVE_VIEW_NODE not in self.get_node_names():
+                missing.append(LIVE_VIEW_NODE)  # up before the run starts, so that a viewer sees it whole
             if not missing and self.mux_params.services_are_ready():
                 return
             for p in procs:

@@ -16,10 +16,12 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import os
 import socket
 import sys
 import tempfile
 import threading
+import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
@@ -29,6 +31,7 @@ sys.path.insert(0, str(REPO / "bench"))
 import conftest  # noqa: E402,F401  (a free ROS domain and localhost discovery, as the tests use)
 
 from bench_stack import DEMO, sim_counters  # noqa: E402
+from stack_helpers import pids_with  # noqa: E402
 from test_live_view import FoxgloveClient  # noqa: E402
 
 from aeroelastic_control.analysis import analyze_bag  # noqa: E402
@@ -48,6 +51,26 @@ def free_port() -> int:
         return sock.getsockname()[1]
 
 
+class CpuWatch:
+    """CPU seconds (user + system) of the run's live_view process, last seen before it exits."""
+
+    def __init__(self, marker: str) -> None:
+        self.marker, self.cpu_s, self.done = marker, 0.0, False
+        self.thread = threading.Thread(target=self._poll, daemon=True)
+        self.thread.start()
+
+    def _poll(self) -> None:
+        tick = os.sysconf("SC_CLK_TCK")
+        while not self.done:
+            for pid in pids_with("__node:=live_view", self.marker):
+                try:
+                    fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+                    self.cpu_s = max(self.cpu_s, (int(fields[11]) + int(fields[12])) / tick)
+                except (OSError, IndexError):
+                    pass
+            time.sleep(0.2)
+
+
 def one_run(controller: str, seconds: float, out: Path, mode: str) -> dict[str, float]:
     overrides = [f"active={controller}", "switches=[]", f"duration={seconds}", "timing=realtime",
                  "controllers.volterra_mpc.time_limit=0.008"]
@@ -60,14 +83,16 @@ def one_run(controller: str, seconds: float, out: Path, mode: str) -> dict[str, 
             client[0].receive()
         received = threading.Thread(target=connect, daemon=True)
         received.start()
+    watch = CpuWatch(f"port:={port}")
     run_ros(str(DEMO), overrides, out=str(out), log=lambda s: None, live_port=port)
+    watch.done = True
     if received.is_alive() or client:
         received.join(30)
     run = analyze_bag(out)
     counters = sim_counters(out)
     got = sum(len(v) for v in client[0].messages.values()) if client else 0
     return {"deadline_misses": int(counters.get("deadline_misses", -1)), "steps": run.steps,
-            "pitch_rmse_deg": run.pitch_rmse_deg, "client_messages": got}
+            "pitch_rmse_deg": run.pitch_rmse_deg, "client_messages": got, "live_view_cpu_s": watch.cpu_s}
 
 
 def main() -> int:
@@ -85,6 +110,7 @@ def main() -> int:
                          "client": "live view + client"}[mode]
                 print(f"round {i + 1} {label:22s}: {r['deadline_misses']} deadline misses of {r['steps']} steps, "
                       f"pitch RMSE {r['pitch_rmse_deg']:.4f} deg"
+                      + (f", live view CPU {r['live_view_cpu_s']:.1f} s" if mode != "off" else "")
                       + (f", {r['client_messages']} messages to the client" if mode == "client" else ""), flush=True)
     return 0
 

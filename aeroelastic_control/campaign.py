@@ -299,13 +299,15 @@ def resolve_scenario(value: Any, spec_dir: str) -> str:
     raise ConfigError(f"scenario: file not found: {value}")
 
 
-def _check_axis_values(base: dict, axis: Axis, base_dir: str) -> None:
-    """Every value of ``axis`` applied alone to the base must make a valid scenario (errors name the axis)."""
-    for value in axis.values:
+def _check_axis_values(base: dict, group: Sequence[Axis], base_dir: str) -> None:
+    """Every value of a group's axes (zipped values together) applied to the base must make a valid scenario
+    (errors name the axis: the first of the group)."""
+    for values in zip(*(axis.values for axis in group)):
         try:
-            Scenario.from_dict(point_document(base, [(axis.key, value)]), base_dir=base_dir)
+            Scenario.from_dict(point_document(base, [(a.key, v) for a, v in zip(group, values)]), base_dir=base_dir)
         except ConfigError as exc:
-            raise ConfigError(f"axes.{axis.key}: {short_repr(value)}: {exc}") from None
+            shown = short_repr(values[0]) if len(group) == 1 else short_repr(list(values))
+            raise ConfigError(f"axes.{group[0].key}: {shown}: {exc}") from None
 
 
 def campaign_from_dict(data: Any, path: str = "campaign.yaml") -> CampaignSpec:
@@ -325,10 +327,10 @@ def campaign_from_dict(data: Any, path: str = "campaign.yaml") -> CampaignSpec:
     if not isinstance(section, Mapping) or not section:
         raise ConfigError(f"axes: expected a mapping of dotted scenario keys to values, got {short_repr(section)}")
     axes = tuple(Axis(str(key), expand_axis(str(key), spec)) for key, spec in section.items())
-    for axis in axes:
-        _check_axis_values(base, axis, os.path.dirname(scenario))
     by_key = {a.key: a for a in axes}
     groups = _groups(doc.get("combine"), [a.key for a in axes], by_key)
+    for group in groups:
+        _check_axis_values(base, [by_key[k] for k in group], os.path.dirname(scenario))
     count = 1
     for g in groups:
         count *= len(by_key[g[0]].values)

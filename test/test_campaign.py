@@ -37,8 +37,13 @@ BIN = os.path.join(os.path.dirname(sys.executable), "aeroelastic")
 ENV = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
 
 
+# The MPC's solve budget is wall-clock (by default a share of the step): under load it could bind and change
+# a run. A budget of 1 s never binds, so that every run is a pure function of its document (as in the envelope).
+FIXED = {"duration": 1.0, "controllers.mpc.time_limit": 1.0}
+
+
 def write_spec(path, **doc) -> str:
-    doc = {"scenario": BASE, "set": {"duration": 1.0}, **doc}
+    doc = {"scenario": BASE, "set": FIXED, **doc}
     path.write_text(json.dumps(doc), encoding="utf-8")  # JSON is YAML
     return str(path)
 
@@ -140,14 +145,15 @@ def independent_rows(spec_path) -> dict:
     out = {}
     for horizon in (0.5, 1.0):
         for pitch in (1, 2, 3):
-            run = run_in_process(load_scenario(BASE, ["duration=1.0", f"controllers.mpc.horizon={horizon}",
+            run = run_in_process(load_scenario(BASE, ["duration=1.0", "controllers.mpc.time_limit=1.0",
+                                                      f"controllers.mpc.horizon={horizon}",
                                                       f"initial_state.pitch_deg={pitch}"]))
             out[(horizon, pitch)] = run.to_json()
     return out
 
 
 def test_one_worker_and_two_give_the_same_rows(tmp_path):
-    spec = campaign_from_dict({"scenario": BASE, "set": {"duration": 1.0}, **SMALL}, str(tmp_path / "s.yaml"))
+    spec = campaign_from_dict({"scenario": BASE, "set": FIXED, **SMALL}, str(tmp_path / "s.yaml"))
     one = run_campaign(spec, str(tmp_path / "one"), jobs=1)
     two = run_campaign(spec, str(tmp_path / "two"), jobs=2)
     assert one.complete and two.complete and one.ran == two.ran == 6
@@ -258,7 +264,7 @@ def test_dask_scheduler_and_workers_same_rows_and_a_killed_worker_loses_nothing(
         doc = {"axes": {"initial_state.pitch_deg": {"range": [1, 4, 1]}, "controllers.mpc.horizon": [1.0, 2.0, 4.0],
                         "controllers.mpc.w_flap": [0, 1]},
                "metrics": ["pitch_rmse_deg", "control_effort_deg", "peak_pitch_deg", "suppressed"]}
-        spec = write_spec(tmp_path / "s.yaml", **{**doc, "set": {"duration": 2.0}})
+        spec = write_spec(tmp_path / "s.yaml", **{**doc, "set": {**FIXED, "duration": 2.0}})
         out = tmp_path / "remote"
         cli = subprocess.Popen([BIN, "campaign", spec, "--out", str(out), "--scheduler", address], env=ENV,
                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)

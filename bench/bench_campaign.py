@@ -1,0 +1,82 @@
+"""Benchmark of ``aeroelastic campaign``: 1,000 in-process runs with ``--jobs 1`` and ``--jobs 2``.
+
+Run: ``OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/bench_campaign.py [--duration 1.0] [--out DIR]`` (a
+script, not a timed test).
+
+The campaign: the 12.5 m/s regulator (``config/scenarios/u12p5_regulator_best.yaml``), horizon (5) x node
+spacing (4) x w_flap (5) x initial pitch (10) = 1,000 runs, each ``--duration`` s long (default 1 s: 1,000 x
+10 s takes too long for one bench run on a shared 2-core machine). Both campaigns are run through the command
+line (``--jobs 1``: in this process, no cluster; ``--jobs 2``: a local Dask cluster of two workers, its start-up
+included); prints the wall time of each, the speed-up and whether the two ``results.parquet`` files are equal
+row for row (every column but the wall-clock ones, ``wall_s`` and ``solve_time_ms.*``). Wall-clock figures:
+they depend on the machine and its load.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from aeroelastic_control.campaign import is_wall_clock  # noqa: E402
+from aeroelastic_control.campaign_engine import RESULTS, read_parquet_rows, same_rows  # noqa: E402
+
+AXES = {
+    "controllers.mpc.horizon": [0.5, 1.0, 1.5, 2.0, 3.0],
+    "controllers.mpc.node_spacing": [0.05, 0.1, 0.25, 0.5],
+    "controllers.mpc.w_flap": [0, 0.1, 1, 10, 100],
+    "initial_state.pitch_deg": {"range": [0.5, 5.0, 0.5]},
+}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--duration", type=float, default=1.0, help="simulated seconds per run (default 1)")
+    parser.add_argument("--out", default=None, help="keep the two output directories here")
+    args = parser.parse_args()
+    work = args.out or tempfile.mkdtemp(prefix="bench_campaign_")
+    os.makedirs(work, exist_ok=True)
+    spec = os.path.join(work, "bench.yaml")
+    with open(spec, "w", encoding="utf-8") as fh:
+        json.dump({"name": "bench_campaign", "scenario": str(ROOT / "config/scenarios/u12p5_regulator_best.yaml"),
+                   # A solve budget that never binds: the default is wall-clock (a share of the step), which
+                   # under load would make runs depend on the machine's load instead of their document.
+                   "set": {"duration": args.duration, "controllers.mpc.time_limit": 1.0}, "axes": AXES,
+                   "metrics": ["pitch_rmse_deg", "control_effort_deg", "peak_pitch_deg", "suppressed",
+                               "solve_time_ms.median"]}, fh)
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
+    exe = os.path.join(os.path.dirname(sys.executable), "aeroelastic")
+    print(f"# aeroelastic campaign: 1,000 runs of {args.duration:g} s (12.5 m/s regulator, horizon x node spacing "
+          f"x w_flap x initial pitch); {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs")
+    wall = {}
+    for jobs in (1, 2):
+        out = os.path.join(work, f"jobs{jobs}")
+        shutil.rmtree(out, ignore_errors=True)
+        start = time.perf_counter()
+        subprocess.run([exe, "campaign", spec, "--out", out, "--jobs", str(jobs)], env=env, check=True,
+                       stderr=subprocess.DEVNULL)
+        wall[jobs] = time.perf_counter() - start
+        rows = read_parquet_rows(os.path.join(out, RESULTS))
+        statuses = {s: sum(r["status"] == s for r in rows) for s in sorted({r["status"] for r in rows})}
+        print(f"--jobs {jobs}: {wall[jobs]:7.1f} s wall ({len(rows)} rows: {statuses})")
+    equal = same_rows(read_parquet_rows(os.path.join(work, "jobs1", RESULTS)),
+                      read_parquet_rows(os.path.join(work, "jobs2", RESULTS)), is_wall_clock)
+    print(f"speed-up --jobs 2 over --jobs 1: {wall[1] / wall[2]:.2f} (target >= 1.8)")
+    print(f"results.parquet equal row for row (wall-clock columns skipped): {'yes' if equal else 'NO'}")
+    if not args.out:
+        shutil.rmtree(work, ignore_errors=True)
+    return 0 if equal else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -26,7 +26,7 @@
   <exec_depend>python3-osqp</exec_depend>
   <exec_depend>python3-mcap</exec_depend>
   <!-- the live view's Foxglove WebSocket server (pip: foxglove-sdk) -->
-  <exec_depend>foxglove-sdk-pip</exec_depend>
+  <exec_depend>python3-foxglove-sdk-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-websocket</test_depend>

@@ -58,7 +58,7 @@ class LiveViewSettings:
     """Interface the WebSocket server binds to; localhost unless told otherwise."""
     port: int = DEFAULT_PORT
     """TCP port of the WebSocket server (1-65535)."""
-    max_rate_hz: float = 200.0
+    max_rate_hz: float = 50.0
     """Highest rate per sample-stream channel, Hz (wall time); 0 forwards every message."""
     client_backlog: int = 1024
     """Messages the server buffers per client; a slow client loses the oldest first (SDK backlog)."""
@@ -226,11 +226,12 @@ class _Throttle:
     interval_s: float
     last: dict[str, float] = field(default_factory=dict)
 
-    def allow(self, channel: str, now_s: float) -> bool:
-        if self.interval_s <= 0:
-            return True
+    def would_allow(self, channel: str, now_s: float) -> bool:
         last = self.last.get(channel)
-        if last is not None and now_s - last < self.interval_s:
+        return self.interval_s <= 0 or last is None or now_s - last >= self.interval_s
+
+    def allow(self, channel: str, now_s: float) -> bool:
+        if not self.would_allow(channel, now_s):
             return False
         self.last[channel] = now_s
         return True
@@ -256,6 +257,18 @@ class LiveView:
             contract.PITCH_REF_TOPIC: self._pitch_ref, contract.ACTIVE_CONTROLLER_TOPIC: self._active,
             contract.AIRSPEED_TOPIC: self._float, GUST_TOPIC: self._float,
             contract.DIAGNOSTICS_TOPIC: self._diagnostics}
+
+    def admit(self, topic: str, now_s: float) -> bool:
+        """Whether a message of ``topic`` at ``now_s`` is worth decoding: False (the message counted as received,
+        its channels as throttled) when every channel of a state or flap stream would be thinned now."""
+        names = TOPIC_CHANNELS.get(topic)
+        if topic == contract.DIAGNOSTICS_TOPIC or names is None:
+            return True  # one /diagnostics message feeds a different channel per status: decide per channel
+        if any(self._throttle.would_allow(name, now_s) for name in names):
+            return True
+        self.received += 1
+        self.throttled += len(names)
+        return False
 
     def on_message(self, topic: str, msg: Any, now_s: float) -> list[tuple[str, dict[str, Any]]]:
         """The ``(channel, payload)`` pairs to log for ``msg`` received on ``topic`` at wall time ``now_s``."""

@@ -156,7 +156,8 @@ class LiveViewNode(Node):
     def _on_raw(self, topic: str, data: bytes) -> None:
         if topic == contract.STATE_TOPIC:
             self.view.on_state_stamp(header_stamp_ns(data))
-        self._on_message(topic, deserialize_message(data, MSG_TYPES[topic]))
+        if self.view.admit(topic, time.monotonic()):  # a thinned sample is not even decoded
+            self._on_message(topic, deserialize_message(data, MSG_TYPES[topic]))
 
     def _discover_controllers(self) -> None:
         """A channel per controller of the graph (its candidate topic), advertised before its first report."""

@@ -99,6 +99,16 @@ def test_sample_streams_are_thinned_to_the_rate_cap_and_latched_values_never():
     assert counts["missed_states"] == 0  # thinned here, not missed by the reader
 
 
+def test_a_sample_the_rate_cap_would_drop_on_every_channel_is_not_decoded():
+    view = lv.LiveView(lv.LiveViewSettings(max_rate_hz=100.0))
+    assert view.admit(contract.STATE_TOPIC, 0.0)
+    view.on_message(contract.STATE_TOPIC, ifc.state_to_msg([0, 0, 0, 0], 0), 0.0)
+    assert not view.admit(contract.STATE_TOPIC, 0.005)  # both state channels within their 10 ms
+    assert view.counters()["throttled"] == 2 and view.counters()["received"] == 2
+    assert view.admit(contract.STATE_TOPIC, 0.010) and view.admit(contract.DIAGNOSTICS_TOPIC, 0.005)
+    assert view.admit(contract.PITCH_REF_TOPIC, 0.005)  # latched values always
+
+
 def test_states_the_reader_never_got_are_counted_from_the_stamp_gaps():
     view = lv.LiveView(lv.LiveViewSettings(max_rate_hz=0))
     for k in (0, 1, 2, 5, 6, 10, 0, 1):  # 3-4 and 7-9 missing; then a reset (stamps start again)
@@ -251,7 +261,9 @@ def _stamp(header: dict) -> int:
 
 @pytest.mark.slow
 def test_live_demo_serves_what_the_bag_records_and_a_client_dropping_out_changes_nothing(tmp_path):
-    scenario = demo_variant(tmp_path / "live.yaml", duration=2.0, switches=[{"t": 1.0, "controller": "lqr"}])
+    # 600 steps: a lockstep run races at several hundred steps a second, and the view thins each channel to
+    # 50 Hz of wall time, so a shorter run may give fewer than the 50 messages asked for.
+    scenario = demo_variant(tmp_path / "live.yaml", duration=6.0, switches=[{"t": 3.0, "controller": "lqr"}])
     port = free_port()
     proc = start_ros_run(scenario, tmp_path / "bag", "--live", "--live-port", str(port))
     topics = {contract.STATE_TOPIC, lv.LIVE_STATE, contract.FLAP_APPLIED_TOPIC, lv.LIVE_FLAP_APPLIED}
@@ -269,7 +281,7 @@ def test_live_demo_serves_what_the_bag_records_and_a_client_dropping_out_changes
     stdout, stderr = proc.communicate(timeout=300)
     reader.join(30)
     assert proc.returncode == 0, stderr
-    assert len(quitter.messages[contract.STATE_TOPIC]) >= 20  # it did drop out mid-stream
+    assert len(quitter.messages[contract.STATE_TOPIC]) >= 20, quitter.messages.keys()  # it dropped out mid-stream
     # The run is the in-process run (lockstep) to 1e-9, live view, viewer and dropped client notwithstanding.
     out = json.loads(stdout)
     reference = run_in_process(load_scenario(str(scenario))).to_json()
@@ -282,7 +294,8 @@ def test_live_demo_serves_what_the_bag_records_and_a_client_dropping_out_changes
                 for t in (contract.STATE_TOPIC, contract.FLAP_APPLIED_TOPIC)}
     states, live_states = viewer.messages[contract.STATE_TOPIC], viewer.messages[lv.LIVE_STATE]
     applied, live_applied = viewer.messages[contract.FLAP_APPLIED_TOPIC], viewer.messages[lv.LIVE_FLAP_APPLIED]
-    assert min(len(states), len(live_states), len(applied), len(live_applied)) >= 50
+    counts = [len(states), len(live_states), len(applied), len(live_applied)]
+    assert min(counts) >= 50, counts
     # Matched by stamp: the mirror carries the recorded doubles exactly (JSON keeps a double's shortest repr),
     # the display channels the same values in degrees (rel 1e-15: one rounding of the product).
     for msg in states:

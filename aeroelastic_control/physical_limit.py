@@ -459,7 +459,8 @@ def _line_search(problem: LimitProblem, flap: np.ndarray, states: np.ndarray, st
 
 
 def _feedback_gain(problem: LimitProblem) -> np.ndarray:
-    """The state-feedback gain (1, 4) of the trial runs: the LQR of :func:`stabilising_flap`."""
+    """The state-feedback gain (1, 4) of the starts and the trial runs: a discrete LQR at the problem's airspeed with
+    the demo's Bryson weights (method 1, R_pitch 5 deg)."""
     Q, R = bryson_weights(1, QMax(plunge=0.01, pitch_deg=1.0, plunge_rate=1.0, pitch_rate_deg_s=10.0), 5.0)
     return lqr_discretised(problem.plant.A, problem.plant.B, Q, R, problem.dt).K
 

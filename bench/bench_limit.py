@@ -3,8 +3,10 @@
 Run: ``OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/bench_limit.py [--repeat 3]`` (a script, not a timed test).
 
 For each case (12.5 m/s regulator from 5 deg over 10 s: flap limit 15, 3 and 2 deg, rate limit 100, 50 and
-25 deg/s; 6 m/s tracking 1 deg over 8 s; a 1-cosine gust at 12.5 m/s from rest) the best of ``--repeat``
-solves of :func:`aeroelastic_control.physical_limit.solve_limit`, its iterations and the limit. Wall-clock
+25 deg/s; 6 m/s tracking 1 deg over 8 s; a 1-cosine gust at 12.5 m/s from rest; above the flutter speed 18 m/s,
+and 25 m/s under 100 deg/s, whose start is the scenario's MPC run) the best of ``--repeat`` solves of
+:func:`aeroelastic_control.physical_limit.limit_of_scenario`, its iterations and the limit (the wall time is
+the solver's; the MPC run of a start is not in it). Wall-clock
 figures: they depend on the machine and its load.
 """
 
@@ -18,7 +20,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from aeroelastic_control.physical_limit import problem_from_scenario, solve_limit  # noqa: E402
+from aeroelastic_control.physical_limit import limit_of_scenario  # noqa: E402
 from aeroelastic_control.scenario import load_scenario  # noqa: E402
 
 REGULATOR = "config/scenarios/u12p5_regulator_best.yaml"
@@ -32,6 +34,8 @@ CASES = [
     ("rate 25 deg/s", REGULATOR, ["plant.flap_rate_limit_deg_s=25"]),
     ("6 m/s tracking", "config/scenarios/u6_tracking_best.yaml", []),
     ("1-cosine gust, flap 3 deg", REGULATOR, GUST + ["plant.flap_limit_deg=3"]),
+    ("18 m/s", "config/scenarios/envelope_u18_regulator.yaml", []),
+    ("25 m/s, rate 100 deg/s", "config/scenarios/envelope_u25_regulator.yaml", ["plant.flap_rate_limit_deg_s=100"]),
 ]
 
 
@@ -44,12 +48,8 @@ def main(argv: list[str] | None = None) -> int:
           f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')})")
     print(f"{'case':<28}{'limit deg':>10}{'iterations':>12}{'wall s':>9}")
     for label, path, sets in CASES:
-        try:
-            problem = problem_from_scenario(load_scenario(path, sets))
-        except Exception as exc:  # e.g. the gust case before the disturbance exists
-            print(f"{label:<28}  skipped: {exc}")
-            continue
-        results = [solve_limit(problem) for _ in range(args.repeat)]
+        scenario = load_scenario(path, sets)
+        results = [limit_of_scenario(scenario) for _ in range(args.repeat)]
         best = min(results, key=lambda r: r.wall_s)
         print(f"{label:<28}{best.pitch_rmse_deg:>10.4f}{best.iterations:>12d}{best.wall_s:>9.2f}"
               + ("" if best.converged else "  (not converged)"))

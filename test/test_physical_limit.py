@@ -15,8 +15,8 @@ import pytest
 
 from aeroelastic_control.cli import main
 from aeroelastic_control.core.errors import ConfigError
-from aeroelastic_control.physical_limit import (LimitProblem, problem_from_scenario, simulate, solve_limit,
-                                                step_jacobians)
+from aeroelastic_control.physical_limit import (LimitProblem, limit_of_scenario, problem_from_scenario, simulate,
+                                                solve_limit, step_jacobians)
 from aeroelastic_control.scenario import load_scenario
 from aeroelastic_sim.integrator import rk4_step
 from aeroelastic_sim.metrics import pitch_rmse_deg
@@ -134,3 +134,17 @@ def test_bad_input_is_one_line_exit_2(capsys, args, start):
     assert main(["limit", *args]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith(f"aeroelastic limit: error: {start}")
+
+
+def test_a_case_without_a_bounded_start_is_refused_in_one_line(capsys):
+    # 30 m/s under 100 deg/s: zero flap, the LQR run, the rate-free optimum tracked under the rate limit and the
+    # scenario's own MPC all diverge; the command says so rather than print a figure that is no limit.
+    code = main(["limit", "config/scenarios/envelope_u30_regulator.yaml", "--set", "plant.flap_rate_limit_deg_s=100"])
+    err = capsys.readouterr().err.splitlines()
+    assert code == 2 and err[-1].startswith("aeroelastic limit: error: plant: no admissible start")
+
+
+def test_above_the_flutter_speed_the_limit_starts_from_a_stabilised_run():
+    # 18 m/s: zero flap diverges; the envelope's quoted limit 0.551 (computed in issue 12) within 0.5 %.
+    result = limit_of_scenario(load_scenario("config/scenarios/envelope_u18_regulator.yaml"))
+    assert result.converged and abs(result.pitch_rmse_deg - 0.551) <= 0.005 * 0.551

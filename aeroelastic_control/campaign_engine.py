@@ -5,10 +5,13 @@ a column per axis (its dotted key), a column per metric (named as in ``run --jso
 ``status`` (``completed``, ``diverged``, ``failed``) and ``error`` (the exception of a run that raised, or
 where the plant diverged). A run that raises is a ``failed`` row with its error, never lost or retried.
 
-:func:`run_tasks` runs tasks in this process (``jobs == 1``, no scheduler) or on Dask: a
+:func:`map_items` is the one engine of the studies (campaigns, the report's cases and figures, the flight
+envelope): a function over items in this process (``jobs == 1``, no scheduler) or on Dask: a
 ``dask.distributed.LocalCluster`` of ``jobs`` worker processes (one thread each, ``OPENBLAS_NUM_THREADS=1``),
 or the running cluster at ``scheduler`` (``tcp://host:8786``). A worker that dies mid-run has its runs
 rescheduled by Dask; a run that keeps killing workers comes back as a ``failed`` row (``KilledWorker``).
+The local cluster is kept for the rest of the process (the report maps several times) and closed at exit.
+:func:`run_tasks` maps :func:`run_row` over a campaign's tasks.
 Rows are handed to ``on_row`` as they finish, in any order; :func:`sorted_rows` puts them in point order,
 so the result is the same on one worker or many.
 
@@ -20,14 +23,15 @@ Ctrl-C, with what is done). ``--resume`` reads the journal and skips the run ids
 
 from __future__ import annotations
 
+import atexit
 import json
 import logging
 import math
 import os
 import sys
 import time
-from dataclasses import dataclass
-from typing import Any, Callable, Iterable, Mapping, Sequence, TextIO
+from dataclasses import dataclass, field
+from typing import Any, Callable, Generic, Iterable, Mapping, Sequence, TextIO, TypeVar
 
 from aeroelastic_control.core.run_status import COMPLETED, DIVERGED, FAILED, INTERRUPTED
 from aeroelastic_control.runner import run_in_process
@@ -37,6 +41,9 @@ from aeroelastic_control.scenario import Scenario
 JOURNAL, RESULTS = "journal.jsonl", "results.parquet"
 #: Environment of the local cluster's workers: one BLAS thread each (the runs are the parallelism).
 WORKER_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+T = TypeVar("T")
+R = TypeVar("R")
 
 
 @dataclass(frozen=True)
@@ -108,63 +115,131 @@ def sorted_rows(rows: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
 
 
 # --------------------------------------------------------------------------- running
+@dataclass
+class MapResult(Generic[R]):
+    """What :func:`map_items` finished: results in the order they finished, and whether Ctrl-C cut it short."""
+
+    results: list[R] = field(default_factory=list)
+    interrupted: bool = False
+
+
+def map_items(func: Callable[[T], R], items: Sequence[T], jobs: int = 1,
+              on_done: Callable[[R], None] | None = None, *, scheduler: str | None = None,
+              on_error: Callable[[T, BaseException], R] | None = None) -> MapResult[R]:
+    """``func`` over ``items``: in this process (``jobs <= 1`` and no ``scheduler``), else on Dask.
+
+    The one engine of the studies (campaigns, the report, the envelope). ``func`` is a module-level function
+    (pickled by reference) of a picklable item; items are submitted in the order given (callers put the
+    longest first) and each result goes to ``on_done`` as it finishes. An exception of ``func`` (or a worker
+    that died too often: ``KilledWorker``) goes to ``on_error(item, exc)`` for a result standing in for it,
+    or propagates when there is none. Ctrl-C stops it: the results finished are kept, the rest cancelled,
+    ``interrupted`` set.
+    """
+    out: MapResult[R] = MapResult()
+
+    def done(result: R) -> None:
+        out.results.append(result)
+        if on_done is not None:
+            on_done(result)
+
+    if scheduler is None and jobs <= 1:
+        try:
+            for item in items:
+                try:
+                    result = func(item)
+                except Exception as exc:
+                    if on_error is None:
+                        raise
+                    result = on_error(item, exc)
+                done(result)
+        except KeyboardInterrupt:
+            out.interrupted = True
+        return out
+    out.interrupted = not _map_on_dask(func, items, done, jobs, scheduler, on_error)
+    return out
+
+
+#: Local clusters of this process by worker count, kept for the next study (the report maps several times).
+_LOCAL: dict[int, Any] = {}
+
+
+def _client(jobs: int, scheduler: str | None) -> tuple[Any, bool]:
+    """A Dask client: of the running cluster at ``scheduler`` (to be closed after use), or of this process's
+    local cluster of ``jobs`` workers (kept)."""
+    # dask is an optional dependency (the campaign extra): only a parallel or remote study needs it.
+    from dask.distributed import Client, LocalCluster
+
+    if scheduler is not None:
+        return Client(scheduler, timeout="20s"), True
+    if jobs not in _LOCAL:
+        cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, dashboard_address=None,
+                               silence_logs=logging.ERROR, env=dict(WORKER_ENV))
+        _LOCAL[jobs] = (cluster, Client(cluster))
+        atexit.register(_close_local, jobs)
+    return _LOCAL[jobs][1], False
+
+
+def _close_local(jobs: int) -> None:
+    cluster, client = _LOCAL.pop(jobs, (None, None))
+    if client is not None:
+        client.close()
+        cluster.close()
+
+
+def _map_on_dask(func: Callable[[T], R], items: Sequence[T], done: Callable[[R], None], jobs: int,
+                 scheduler: str | None, on_error: Callable[[T, BaseException], R] | None) -> bool:
+    """:func:`map_items` on Dask; False when Ctrl-C cut it short."""
+    # dask is an optional dependency (the campaign extra), as above.
+    from dask.distributed import as_completed
+
+    client, remote = _client(jobs, scheduler)
+    futures: list[Any] = []
+    finished = False
+    try:
+        by_key = {}
+        for item in items:
+            future = client.submit(func, item, pure=False)
+            by_key[future.key] = item
+            futures.append(future)
+        for future in as_completed(futures):
+            try:
+                result = future.result()
+            except Exception as exc:  # the run raised, or its worker died too often (KilledWorker)
+                if on_error is None:
+                    raise
+                result = on_error(by_key[future.key], exc)
+            done(result)
+        finished = True
+    except KeyboardInterrupt:
+        pass
+    finally:
+        try:
+            client.cancel(futures)
+        except Exception:  # shutting down after Ctrl-C or an error: what finished is kept already
+            pass
+        if remote:
+            client.close()
+        elif not finished:
+            _close_local(jobs)  # a cluster cut short is not reused
+    return finished
+
+
 def run_tasks(tasks: Sequence[RunTask], on_row: Callable[[dict[str, Any]], None], *, jobs: int = 1,
               scheduler: str | None = None) -> bool:
     """Run ``tasks``, each row to ``on_row`` as it finishes; False when Ctrl-C cut it short."""
+    interrupted = False
+
+    def row_done(row: dict[str, Any]) -> None:
+        nonlocal interrupted
+        if row["status"] == INTERRUPTED:  # Ctrl-C inside a run in this process: not a result, and the end
+            interrupted = True
+            raise KeyboardInterrupt
+        on_row(row)
+
     if not tasks:
         return True
-    if scheduler is None and jobs <= 1:
-        try:
-            for task in tasks:
-                row = run_row(task)
-                if row["status"] == INTERRUPTED:
-                    return False
-                on_row(row)
-        except KeyboardInterrupt:
-            return False
-        return True
-    return _run_on_dask(tasks, on_row, jobs, scheduler)
-
-
-def _run_on_dask(tasks: Sequence[RunTask], on_row: Callable[[dict[str, Any]], None], jobs: int,
-                 scheduler: str | None) -> bool:
-    # dask is an optional dependency (the campaign extra): only a parallel or remote campaign needs it.
-    from dask.distributed import Client, LocalCluster, as_completed
-
-    cluster = client = None
-    futures: list[Any] = []
-    try:
-        if scheduler is None:
-            cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, dashboard_address=None,
-                                   silence_logs=logging.ERROR, env=dict(WORKER_ENV))
-            client = Client(cluster)
-        else:
-            client = Client(scheduler, timeout="20s")
-        by_key = {}
-        for task in tasks:
-            future = client.submit(run_row, task, key=f"aeroelastic-run-{task.run_id}", pure=False)
-            by_key[future.key] = task
-            futures.append(future)
-        for future in as_completed(futures):
-            task = by_key[future.key]
-            try:
-                row = future.result()
-            except Exception as exc:  # the worker failed the run (KilledWorker ...): a failed row, not lost
-                row = failed_row(task, exc)
-            if row["status"] != INTERRUPTED:
-                on_row(row)
-    except KeyboardInterrupt:
-        return False
-    finally:
-        if client is not None:
-            try:
-                client.cancel(futures)
-            except Exception:  # shutting down after Ctrl-C: the rows done are journaled already
-                pass
-            client.close()
-        if cluster is not None:
-            cluster.close()
-    return True
+    result = map_items(run_row, tasks, jobs, row_done, scheduler=scheduler, on_error=failed_row)
+    return not (result.interrupted or interrupted)
 
 
 # --------------------------------------------------------------------------- the output directory

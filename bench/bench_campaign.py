@@ -8,7 +8,8 @@ spacing (4) x w_flap (5) x initial pitch (10) = 1,000 runs, each ``--duration`` 
 10 s takes too long for one bench run on a shared 2-core machine). Both campaigns are run through the command
 line (``--jobs 1``: in this process, no cluster; ``--jobs 2``: a local Dask cluster of two workers, its start-up
 included); prints the wall time of each, the speed-up and whether the two ``results.parquet`` files are equal
-row for row (every column but the wall-clock ones, ``wall_s`` and ``solve_time_ms.*``). Wall-clock figures:
+row for row (every column but the wall-clock ones, ``wall_s`` and ``solve_time_ms.*``), and how much CPU two
+busy processes get beside one right now (the ceiling of any speed-up on a shared machine). Wall-clock figures:
 they depend on the machine and its load.
 """
 
@@ -37,6 +38,31 @@ AXES = {
     "controllers.mpc.w_flap": [0, 0.1, 1, 10, 100],
     "initial_state.pitch_deg": {"range": [0.5, 5.0, 0.5]},
 }
+
+
+def _busy(seconds: float) -> None:
+    start = time.process_time()
+    while time.process_time() - start < seconds:
+        pass
+
+
+def cpu_capacity(seconds: float = 1.0) -> float:
+    """How many times the CPU of one process two processes get right now (2.0 on an idle 2-core machine):
+    ``seconds`` of busy CPU in one process, then in each of two at once, wall time compared."""
+    from multiprocessing import get_context
+
+    start = time.perf_counter()
+    _busy(seconds)
+    one = time.perf_counter() - start
+    ctx = get_context("spawn")
+    procs = [ctx.Process(target=_busy, args=(seconds,)) for _ in range(2)]
+    start = time.perf_counter()
+    for p in procs:
+        p.start()
+    for p in procs:
+        p.join()
+    two = time.perf_counter() - start
+    return 2 * one / two
 
 
 def main() -> int:
@@ -72,6 +98,8 @@ def main() -> int:
     equal = same_rows(read_parquet_rows(os.path.join(work, "jobs1", RESULTS)),
                       read_parquet_rows(os.path.join(work, "jobs2", RESULTS)), is_wall_clock)
     print(f"speed-up --jobs 2 over --jobs 1: {wall[1] / wall[2]:.2f} (target >= 1.8)")
+    print(f"CPU two processes get now, in units of one process's (2.00 when the machine is idle): "
+          f"{cpu_capacity():.2f}")
     print(f"results.parquet equal row for row (wall-clock columns skipped): {'yes' if equal else 'NO'}")
     if not args.out:
         shutil.rmtree(work, ignore_errors=True)

@@ -17,7 +17,7 @@ Channels (docs/live_view.md):
   ``foxglove.Log`` schema, built by the node) and ``/live/live_view`` (this view's own counters).
 
 Every channel has a JSON schema (:data:`SCHEMAS`). Sample streams are thinned to ``max_rate_hz`` per
-channel (wall time; 0 = every message); latched topics (reference, active controller, airspeed, gust)
+channel (wall time; 0 = every message); latched topics (reference, active controller, airspeed)
 are never thinned. What is thinned, and every state the node's best-effort reader never received (a gap
 in the state stamps on the step grid), is counted in :meth:`LiveView.counters`.
 """
@@ -66,6 +66,9 @@ class LiveViewSettings:
     """Period of the live view's own /diagnostics status and /live/live_view message, s."""
     nice: int = 10
     """Niceness added to the node's process at start (0-19): under CPU contention the loop's processes go first."""
+    idle_priority: bool = False
+    """Run the node in the idle scheduling class (Linux SCHED_IDLE): a CPU only when nothing else wants one (it
+    falls behind and drops instead). Off by default: one loaded lockstep run stalled with it (docs/live_view.md)."""
     flap_limit_deg: float = 0.0
     """Flap saturation drawn on /live/flap, deg (0: unknown, not drawn)."""
 
@@ -80,6 +83,8 @@ class LiveViewSettings:
                 raise ConfigError(f"live_view.{name}: must be a finite number >= 0, got {value!r}")
         if not isinstance(self.client_backlog, int) or self.client_backlog < 1:
             raise ConfigError(f"live_view.client_backlog: must be an integer >= 1, got {self.client_backlog!r}")
+        if not isinstance(self.idle_priority, bool):
+            raise ConfigError(f"live_view.idle_priority: must be true or false, got {self.idle_priority!r}")
         if not isinstance(self.nice, int) or not 0 <= self.nice <= 19:
             raise ConfigError(f"live_view.nice: must be an integer in 0..19, got {self.nice!r}")
         if not (isinstance(self.status_period_s, (int, float)) and self.status_period_s > 0):
@@ -151,14 +156,17 @@ SCHEMAS: dict[str, tuple[str, dict[str, Any]]] = {
 CONTROLLER_SCHEMA = ("aeroelastic.LiveController", _stamped(
     controller=_STR, solve_time_ms=_NUM, status=_STR, iterations=_NUM, command_deg=_NUM, level=_INT))
 
-LATCHED_TOPICS = frozenset({contract.PITCH_REF_TOPIC, contract.ACTIVE_CONTROLLER_TOPIC, contract.AIRSPEED_TOPIC,
-                            GUST_TOPIC})
-"""Topics whose every message is forwarded (a value that holds until the next one)."""
+LATCHED_TOPICS = frozenset(t for t in (contract.PITCH_REF_TOPIC, contract.ACTIVE_CONTROLLER_TOPIC,
+                                        contract.AIRSPEED_TOPIC, GUST_TOPIC)
+                           if (contract.offered_qos(t) or contract.LATCHED_QOS).durability == "transient_local")
+"""Topics whose every message is forwarded (a value that holds until the next one): the transient-local ones
+of the contract (the gust is a sample stream, one value per step)."""
 TOPIC_CHANNELS: dict[str, tuple[str, ...]] = {
     contract.STATE_TOPIC: (contract.STATE_TOPIC, LIVE_STATE),
     contract.FLAP_CMD_TOPIC: (contract.FLAP_CMD_TOPIC, LIVE_FLAP_COMMAND),
     contract.FLAP_APPLIED_TOPIC: (contract.FLAP_APPLIED_TOPIC, LIVE_FLAP_APPLIED),
     contract.DIAGNOSTICS_TOPIC: (contract.DIAGNOSTICS_TOPIC, LIVE_SIMULATOR, LIVE_CONTROLLER_PREFIX),
+    **({} if GUST_TOPIC in LATCHED_TOPICS else {GUST_TOPIC: (GUST_TOPIC,)}),
 }
 """Sample-stream topic -> the channels made from it (a prefix: every channel under it). The node subscribes to
 a stream only while a client is subscribed to one of its channels (``streams``: how many it has open)."""

@@ -63,9 +63,11 @@ class _Listener(foxglove.ServerListener):
 
     def __init__(self) -> None:
         self.subscriptions: dict[int, set[int]] = {}
+        self.new_subscription = False
 
     def on_subscribe(self, client: Any, channel: Any) -> None:
         self.subscriptions.setdefault(client.id, set()).add(channel.id)
+        self.new_subscription = True
 
     def on_unsubscribe(self, client: Any, channel: Any) -> None:
         channels = self.subscriptions.get(client.id, set())
@@ -86,7 +88,7 @@ def settings_from_parameters(node: Node) -> lv.LiveViewSettings:
         max_rate_hz=float(_param(node, "max_rate_hz", defaults.max_rate_hz)),
         client_backlog=_param(node, "client_backlog", defaults.client_backlog),
         status_period_s=float(_param(node, "status_period_s", defaults.status_period_s)),
-        nice=_param(node, "nice", defaults.nice),
+        nice=_param(node, "nice", defaults.nice), idle_priority=_param(node, "idle_priority", defaults.idle_priority),
         flap_limit_deg=float(_param(node, "flap_limit_deg", defaults.flap_limit_deg)))
 
 
@@ -106,6 +108,8 @@ class LiveViewNode(Node):
         self.settings = settings_from_parameters(self)
         if self.settings.nice:
             os.nice(self.settings.nice)  # under CPU contention the loop's processes run first
+        if self.settings.idle_priority and hasattr(os, "SCHED_IDLE"):
+            os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))  # a CPU only when nothing else wants it
         self.view = lv.LiveView(self.settings)
         self.listener = _Listener()
         self.server = start_server(self.settings, self.listener)
@@ -114,6 +118,7 @@ class LiveViewNode(Node):
         self.log_channel = LogChannel(lv.LIVE_LOG)
         # The latched values always; a sample stream only while a client watches it (_follow_clients).
         self._subs: dict[str, Any] = {}
+        self._latched: dict[str, dict[str, Any]] = {}
         for topic in lv.LATCHED_TOPICS:
             self._subscribe(topic)
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS_TOPIC, ifc.DIAGNOSTICS_QOS)
@@ -152,6 +157,10 @@ class LiveViewNode(Node):
             elif not watched and topic in self._subs:
                 self.destroy_subscription(self._subs.pop(topic))
         self.view.streams = sum(topic in self._subs for topic in lv.TOPIC_CHANNELS)
+        if self.listener.new_subscription:  # a late joiner gets the current reference, controller, airspeed
+            self.listener.new_subscription = False
+            for channel, payload in self._latched.items():
+                self.channels[channel].log(payload)
 
     def _on_raw(self, topic: str, data: bytes) -> None:
         if topic == contract.STATE_TOPIC:
@@ -173,6 +182,8 @@ class LiveViewNode(Node):
                 self.log_channel.log(Log(timestamp=Timestamp(sec=now // 10**9, nsec=now % 10**9),
                                          level=LogLevel.Info, message=payload["message"], name=payload["name"]))
                 continue
+            if channel in lv.LATCHED_TOPICS:
+                self._latched[channel] = payload
             target = self.channels.get(channel)
             if target is None:  # a controller seen for the first time: its channel is advertised now
                 target = self.channels[channel] = self._channel(channel)

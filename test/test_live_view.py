@@ -266,7 +266,8 @@ def test_live_demo_serves_what_the_bag_records_and_a_client_dropping_out_changes
     scenario = demo_variant(tmp_path / "live.yaml", duration=6.0, switches=[{"t": 3.0, "controller": "lqr"}])
     port = free_port()
     proc = start_ros_run(scenario, tmp_path / "bag", "--live", "--live-port", str(port))
-    topics = {contract.STATE_TOPIC, lv.LIVE_STATE, contract.FLAP_APPLIED_TOPIC, lv.LIVE_FLAP_APPLIED}
+    topics = {contract.STATE_TOPIC, lv.LIVE_STATE, contract.FLAP_APPLIED_TOPIC, lv.LIVE_FLAP_APPLIED,
+              contract.PITCH_REF_TOPIC, contract.ACTIVE_CONTROLLER_TOPIC}
     viewer = FoxgloveClient(port)
     assert viewer.ws.subprotocol in FoxgloveClient.SUBPROTOCOLS
     viewer.subscribe(topics)
@@ -294,6 +295,10 @@ def test_live_demo_serves_what_the_bag_records_and_a_client_dropping_out_changes
                 for t in (contract.STATE_TOPIC, contract.FLAP_APPLIED_TOPIC)}
     states, live_states = viewer.messages[contract.STATE_TOPIC], viewer.messages[lv.LIVE_STATE]
     applied, live_applied = viewer.messages[contract.FLAP_APPLIED_TOPIC], viewer.messages[lv.LIVE_FLAP_APPLIED]
+    # The latched values reach the viewer whenever it joined: the scenario's 1 deg, then the switch to the LQR.
+    assert {m["data"] for m in viewer.messages[contract.PITCH_REF_TOPIC]} == {math.radians(1.0)}
+    active = [m["data"].split()[0] for m in viewer.messages[contract.ACTIVE_CONTROLLER_TOPIC]]
+    assert [a for i, a in enumerate(active) if i == 0 or a != active[i - 1]] == ["volterra_mpc", "lqr"], active
     counts = [len(states), len(live_states), len(applied), len(live_applied)]
     assert min(counts) >= 50, counts
     # Matched by stamp: the mirror carries the recorded doubles exactly (JSON keeps a double's shortest repr),

@@ -60,7 +60,8 @@ setup(
         # Campaigns (aeroelastic campaign): Dask for the workers, pyarrow for results.parquet. Install it on
         # every Dask worker too: pip install '.[campaign]'.
         "campaign": CAMPAIGN,
-        "test": ["pytest>=7", "control>=0.10", "rosbags>=0.10", "websocket-client>=1.6", *CAMPAIGN],
+        # pytest-xdist: `make test` runs the in-process tests on both cores (the ROS end-to-end ones after, alone).
+        "test": ["pytest>=7", "pytest-xdist>=3", "control>=0.10", "rosbags>=0.10", "websocket-client>=1.6", *CAMPAIGN],
     },
     zip_safe=True,
     maintainer="aeroelastic_control developers",

@@ -61,7 +61,7 @@ setup(
         # every Dask worker too: pip install '.[campaign]'.
         "campaign": CAMPAIGN,
         # pytest-xdist: `make test` runs the in-process tests on both cores (the ROS end-to-end ones after, alone).
-        "test": ["pytest>=7", "pytest-xdist>=3", "control>=0.10", "rosbags>=0.10", "websocket-client>=1.6", *CAMPAIGN],
+        "test": ["pytest>=7", "pytest-xdist>=3", "pytest-rerunfailures>=14", "control>=0.10", "rosbags>=0.10", "websocket-client>=1.6", *CAMPAIGN],
     },
     zip_safe=True,
     maintainer="aeroelastic_control developers",

@@ -314,7 +314,7 @@ class _StepQP:
         l, u = np.concatenate(lower), np.concatenate(upper)
         if self.solver is None:
             self.solver = osqp.OSQP()
-            self.solver.setup(P, q, A, l, u, eps_abs=self.eps, eps_rel=self.eps, max_iter=100_000, polish=True,
+            self.solver.setup(P, q, A, l, u, eps_abs=self.eps, eps_rel=self.eps, max_iter=100_000, polishing=True,
                               verbose=False)
         else:
             self.solver.update(q=q, l=l, u=u, Px=P.data, Ax=A.data)

@@ -68,17 +68,17 @@ def run_campaign(spec: CampaignSpec, out_dir: str, *, jobs: int = 1, scheduler: 
     done = {r["run_id"]: r for r in previous if r["run_id"] in index}
     todo = [p for p in points if p.run_id not in done]
     progress = Progress(len(points), len(done), stream)
-    new_rows: list[dict[str, Any]] = []
-
     def on_row(row: dict[str, Any]) -> None:
         journal.append(row)
-        new_rows.append(row)
         progress.row(row)
 
     finished = run_tasks(tasks_of(spec, todo), on_row, jobs=jobs, scheduler=scheduler)
     progress.close()
-    rows = [dict(r, point=index[r["run_id"]]) for r in (*done.values(), *new_rows)]
-    outcome = CampaignOutcome(sorted_rows(rows), len(points), len(new_rows), not finished,
+    # The journal is the record: a Ctrl-C between journaling a row and noting it here must not leave the
+    # row out of results.parquet (or in it twice).
+    journaled = {r["run_id"]: r for r in journal.rows() if r["run_id"] in index}
+    rows = [dict(r, point=index[run_id]) for run_id, r in journaled.items()]
+    outcome = CampaignOutcome(sorted_rows(rows), len(points), len(journaled) - len(done), not finished,
                               time.perf_counter() - start)
     results = os.path.join(out_dir, RESULTS)
     write_parquet(outcome.rows, columns_of(spec), results)

@@ -42,8 +42,7 @@ import numpy as np
 
 from aeroelastic_control.core import safe_yaml
 from aeroelastic_control.core.errors import ConfigError, short_repr
-from aeroelastic_control.core.paths import package_root
-from aeroelastic_control.core.validation import check_keys, integer, number, sequence
+from aeroelastic_control.core.validation import check_keys, integer, number, resolve_file, sequence
 from aeroelastic_control.scenario import Scenario, apply_override, load_document
 
 _TOP_KEYS = ("name", "description", "scenario", "set", "axes", "combine", "metrics", "plots")
@@ -288,15 +287,8 @@ def _plot(item: Any, i: int, axes: Sequence[str], metrics: Sequence[str]) -> Plo
 # --------------------------------------------------------------------------- the file
 def resolve_scenario(value: Any, spec_dir: str) -> str:
     """The base scenario file: relative names against the campaign file's directory, the working directory,
-    then the package root."""
-    if not isinstance(value, str) or not value:
-        raise ConfigError(f"scenario: expected a scenario file name, got {short_repr(value)}")
-    candidates = [value] if os.path.isabs(value) else [os.path.join(spec_dir, value), value,
-                                                        os.path.join(package_root(), value)]
-    for cand in candidates:
-        if os.path.isfile(cand):
-            return os.path.abspath(cand)
-    raise ConfigError(f"scenario: file not found: {value}")
+    then the package root (:func:`~aeroelastic_control.core.validation.resolve_file`)."""
+    return resolve_file(value, "scenario", spec_dir)
 
 
 def _check_axis_values(base: dict, group: Sequence[Axis], base_dir: str) -> None:

@@ -15,7 +15,8 @@ import argparse
 import sys
 from typing import Any
 
-from aeroelastic_control.core.errors import ConfigError, short_repr
+from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_control.core.validation import positive_int_text
 
 
 def register(subparsers: Any) -> None:
@@ -35,23 +36,13 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=cmd_campaign)
 
 
-def _jobs(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if value < 1:
-        raise ConfigError(f"--jobs: must be a positive integer, got {short_repr(text)}")
-    return value
-
-
 def cmd_campaign(args: argparse.Namespace) -> int:
     """Run the campaign; 130 when Ctrl-C cut it short."""
     # Imported here: `aeroelastic` imports every subcommand module at start; a campaign pulls in the whole stack.
     from aeroelastic_control.campaign import load_campaign
     from aeroelastic_control.campaign_output import run_campaign
 
-    jobs = _jobs(args.jobs)
+    jobs = positive_int_text(args.jobs, "--jobs")
     if args.scheduler is not None and not str(args.scheduler).strip():
         raise ConfigError("--scheduler: empty address (expected e.g. tcp://127.0.0.1:8786)")
     spec = load_campaign(args.spec)

@@ -15,6 +15,7 @@ import sys
 from typing import Any
 
 from aeroelastic_control.core.errors import ConfigError, short_repr
+from aeroelastic_control.core.validation import positive_int_text
 
 #: The files written into ``--out``.
 MARKDOWN, JSON, FIGURE = "envelope.md", "envelope.json", "envelope.png"
@@ -54,16 +55,6 @@ def _number(text: str | None, flag: str) -> float | None:
         raise ConfigError(f"{flag}: expected a number, got {short_repr(text)}") from None
 
 
-def _jobs(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if value < 1:
-        raise ConfigError(f"--jobs: must be a positive integer, got {short_repr(text)}")
-    return value
-
-
 def settings_of(args: argparse.Namespace) -> Any:
     """The :class:`~aeroelastic_control.envelope.EnvelopeSettings` of the command line (validated)."""
     # Imported here: `aeroelastic` imports every subcommand module at start; the study pulls in the whole stack.
@@ -95,7 +86,7 @@ def cmd_envelope(args: argparse.Namespace) -> int:
                                               run_envelope)
     from aeroelastic_control.report.conventions import ENVELOPE_PHYSICAL_LIMIT_DEG
 
-    jobs = _jobs(args.jobs)
+    jobs = positive_int_text(args.jobs, "--jobs")
     settings = settings_of(args)
     out = _out_dir(args.out)
 

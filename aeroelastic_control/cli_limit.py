@@ -16,7 +16,7 @@ import math
 import sys
 from typing import Any
 
-from aeroelastic_control.core.errors import ConfigError, short_repr
+from aeroelastic_control.core.validation import positive_int_text
 
 
 def register(subparsers: Any) -> None:
@@ -33,16 +33,6 @@ def register(subparsers: Any) -> None:
     p.add_argument("--json", action="store_true", help="print JSON (with the optimal flap) instead of a table")
     p.add_argument("--csv", default=None, metavar="OUT.csv", help="write the optimal run as CSV")
     p.set_defaults(func=cmd_limit)
-
-
-def _iterations(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if value < 1:
-        raise ConfigError(f"--max-iterations: must be a positive integer, got {short_repr(text)}")
-    return value
 
 
 def write_csv(path: str, problem: Any, result: Any) -> None:
@@ -63,7 +53,7 @@ def cmd_limit(args: argparse.Namespace) -> int:
     from aeroelastic_control.physical_limit import LimitSettings, limit_of_scenario, problem_from_scenario
     from aeroelastic_control.scenario import load_scenario
 
-    settings = LimitSettings(max_iterations=_iterations(args.max_iterations))
+    settings = LimitSettings(max_iterations=positive_int_text(args.max_iterations, "--max-iterations"))
     scenario = load_scenario(args.scenario, args.overrides)
     problem = problem_from_scenario(scenario)
     if args.csv:

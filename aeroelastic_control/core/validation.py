@@ -106,3 +106,15 @@ def positive(value: Any, name: str, unit: str = "") -> float:
     if not math.isfinite(v) or v <= 0.0:
         raise ConfigError(f"{name} must be finite and > 0{' ' + unit if unit else ''}, got {short_repr(value)}")
     return v
+
+
+def positive_int_text(text: str, name: str) -> int:
+    """A command-line value that must be an integer >= 1 (``--jobs``, ``--max-iterations``);
+    :class:`ConfigError` naming ``name`` otherwise."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise ConfigError(f"{name}: must be a positive integer, got {short_repr(text)}")
+    return value

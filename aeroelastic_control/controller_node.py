@@ -158,6 +158,7 @@ class ControllerNode(Node):
         self._declare("scenario_overrides", [""])
         self._declare("applied_wait_s", 0.2)
         self._declare("min_command_subscribers", 1)
+        self._declare("peer_nodes", [""])
         self._declare("run_id", "")
         for key, value in PLANT_PARAMETERS.items():
             self._declare(key, value)
@@ -181,6 +182,11 @@ class ControllerNode(Node):
         self.rejected_reference = 0
         self.not_ok = 0
         self._last_warn: dict[str, float] = {}
+        peers = self.get_parameter("peer_nodes").value
+        if isinstance(peers, str) or not isinstance(peers, (list, tuple)) or \
+                any(not isinstance(name, str) for name in peers):
+            raise ConfigError(f"parameter 'peer_nodes' must be a list of node names, got {peers!r}")
+        self._readers_matched = False
         self.cmd_pub = self.create_publisher(JointState, contract.controller_cmd_topic(self.controller_name),
                                              ifc.COMMAND_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS_TOPIC, ifc.DIAGNOSTICS_QOS)
@@ -320,8 +326,14 @@ class ControllerNode(Node):
         """Answer what the core can answer now (see :meth:`StandbyCore.answers`) and publish it."""
         # An answer published before its readers (the mux, a recorder) are matched is lost on a
         # volatile topic; hold it until they are (the timer retries).
-        if self.cmd_pub.get_subscription_count() < self.get_parameter("min_command_subscribers").value:
-            return
+        if not self._readers_matched:
+            # Only the named peers count (another node reading the topic must not open the gate early);
+            # once they are matched the gate stays open.
+            peers = [name for name in self.get_parameter("peer_nodes").value if name]
+            if ifc.matched_subscribers(self, self.cmd_pub, peers) < \
+                    self.get_parameter("min_command_subscribers").value:
+                return
+            self._readers_matched = True
         for answer in self.core.answers(force):
             self._publish(answer)
 

@@ -59,6 +59,24 @@ def offered_qos_profile(topic: str) -> QoSProfile:
 
 # --------------------------------------------------------------------------- stamps
 
+def matched_subscribers(node: Any, publisher: Any, peers: Sequence[str]) -> int:
+    """Subscribers matched with ``publisher`` that belong to the nodes ``peers`` (:func:`contract.peers_matched`)."""
+    matched = publisher.get_subscription_count()
+    if not peers:
+        return matched
+    infos = node.get_subscriptions_info_by_topic(publisher.topic_name)
+    return contract.peers_matched(matched, [info.node_name for info in infos], peers)
+
+
+def matched_publishers(node: Any, subscription: Any, peers: Sequence[str]) -> int:
+    """Publishers matched with ``subscription`` that belong to the nodes ``peers`` (:func:`contract.peers_matched`)."""
+    matched = subscription.get_publisher_count()
+    if not peers:
+        return matched
+    infos = node.get_publishers_info_by_topic(subscription.topic_name)
+    return contract.peers_matched(matched, [info.node_name for info in infos], peers)
+
+
 def ns_to_stamp(ns: int) -> Time:
     """builtin_interfaces/Time for a non-negative time in integer nanoseconds."""
     if ns < 0:

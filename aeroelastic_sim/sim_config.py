@@ -74,6 +74,9 @@ PARAMETERS: dict[str, ParameterSpec] = {
                                               "(integer >= 0; a recorder, to get every tick)"),
     "min_command_publishers": ParameterSpec(1, "Start only when this many /aeroelastic/flap_cmd publishers "
                                                "are matched (integer >= 0)"),
+    "peer_nodes": ParameterSpec([""], "Node names whose endpoints count toward the min_* peers (empty "
+                                      "strings are ignored; none: every matched endpoint counts), so that "
+                                      "another node joining does not start the run before a peer is matched"),
     "start_timeout_s": ParameterSpec(0.0, "Wall time to wait for those peers, s; 0 waits forever, otherwise "
                                           "the node starts anyway after it with a warning"),
     "diagnostics_period_s": ParameterSpec(1.0, "Wall-time period of /diagnostics, s (> 0)"),
@@ -158,6 +161,8 @@ class SimNodeConfig:
     min_clock_subscribers: int
     start_timeout_s: float
     diagnostics_period_s: float
+    peer_nodes: tuple[str, ...] = ()
+    """Nodes whose endpoints count toward the ``min_*`` peers (empty: every matched endpoint)."""
     plant_params: PlantParameters | None = None
     """Full plant parameters from a scenario file (None: SPEC defaults, linear if not ``nonlinear``)."""
     hold_at_steps: frozenset[int] = frozenset()
@@ -196,6 +201,10 @@ class SimNodeConfig:
         if isinstance(holds, (str, bytes)) or not isinstance(holds, Sequence) or \
                 any(isinstance(k, bool) or not isinstance(k, int) for k in holds):
             raise ConfigError(f"parameter 'hold_at_steps' must be a list of integers, got {holds!r}")
+        peers = merged["peer_nodes"]
+        if isinstance(peers, (str, bytes)) or not isinstance(peers, Sequence) or \
+                any(not isinstance(name, str) for name in peers):
+            raise ConfigError(f"parameter 'peer_nodes' must be a list of node names, got {peers!r}")
         plant = _plant_values(merged)
         clock = plant.pop("clock")
         timing = merged["timing"]
@@ -219,7 +228,7 @@ class SimNodeConfig:
                    min_command_publishers=_integer(merged, "min_command_publishers", 0),
                    min_applied_subscribers=_integer(merged, "min_applied_subscribers", 0),
                    min_clock_subscribers=_integer(merged, "min_clock_subscribers", 0),
-                   start_timeout_s=start_timeout,
+                   start_timeout_s=start_timeout, peer_nodes=tuple(name for name in peers if name),
                    diagnostics_period_s=check_timeout(merged["diagnostics_period_s"], "diagnostics_period_s"),
                    plant_params=plant_params, hold_at_steps=frozenset(int(k) for k in holds if k >= 0),
                    hold_timeout_s=check_timeout(merged["hold_timeout_s"], "hold_timeout_s"),

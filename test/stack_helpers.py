@@ -103,6 +103,16 @@ def log_dirs(tmpdir: Path) -> list[Path]:
     return sorted(tmpdir.glob("aeroelastic_run_logs_*"))
 
 
+def spin_until(executor, condition, timeout: float, what: str, proc: subprocess.Popen | None = None) -> None:
+    """Spin ``executor`` until ``condition()``; fail naming ``what`` after ``timeout`` s or when ``proc`` has ended."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline or (proc is not None and proc.poll() is not None):
+            pytest.fail(f"{what}: not seen within {timeout} s"
+                        + (f" (run exit code {proc.poll()})" if proc is not None else ""))
+        executor.spin_once(timeout_sec=0.02)
+
+
 @contextmanager
 def peer(name: str = "test_peer"):
     """An rclpy node and its executor in this test process (the session's isolated ROS domain)."""

@@ -260,9 +260,6 @@ def _stamp(header: dict) -> int:
 
 
 @pytest.mark.slow
-# Known flaky (one fresh-clone run of 2026-12-16: the runner stalled 30 s before the switch at step 300 with the
-# live view serving two clients, cause not found yet): one rerun, so that a second failure still fails.
-@pytest.mark.flaky(reruns=1)
 def test_live_demo_serves_what_the_bag_records_and_a_client_dropping_out_changes_nothing(tmp_path):
     # 600 steps: a lockstep run races at several hundred steps a second, and the view thins each channel to
     # 50 Hz of wall time, so a shorter run may give fewer than the 50 messages asked for.

@@ -16,7 +16,6 @@ import math
 import os
 import re
 import signal
-import subprocess
 import time
 from pathlib import Path
 
@@ -29,21 +28,13 @@ from aeroelastic_control.core import contract
 from aeroelastic_control.core.timebase import StepClock
 from aeroelastic_control.runner import run_in_process
 from aeroelastic_control.scenario import load_scenario
-from stack_helpers import demo_variant, kill_node, peer, pids_with, start_ros_run, wait_for_bag_bytes
+from stack_helpers import demo_variant, kill_node, peer, pids_with, spin_until, start_ros_run, wait_for_bag_bytes
 
 pytestmark = pytest.mark.slow
 
 STEP = StepClock.from_seconds(0.01)
 
 
-
-
-def spin_until(executor, cond, timeout: float, what: str, proc: subprocess.Popen) -> None:
-    deadline = time.monotonic() + timeout
-    while not cond():
-        if time.monotonic() > deadline or proc.poll() is not None:
-            pytest.fail(f"{what}: not seen within {timeout} s (run exit code {proc.poll()})")
-        executor.spin_once(timeout_sec=0.02)
 
 
 def leftovers(scenario: Path) -> None:
@@ -156,22 +147,19 @@ def test_dead_standby_switch_refused_then_dead_active_means_hold_then_zero_flap(
     assert np.max(np.abs(states[:501] - reference.states[:501])) <= 1e-9
 
 
-# Known flaky, cause not found: in about one fresh-clone run in four the bag's trajectory differs from the
-# in-process one from state 1 on (the flap answered for state 0 is another), with strays sent only after step 100,
-# so it is not the rogue's repeat of step 0. One rerun, so that a second failure still fails, until it is found.
-@pytest.mark.flaky(reruns=1)
 def test_rogue_commands_and_stray_states_change_nothing_and_are_counted(tmp_path):
     from sensor_msgs.msg import JointState
 
     scenario = demo_variant(tmp_path / "rogue.yaml")
     bag = tmp_path / "bag"
-    proc = start_ros_run(scenario, bag)
     sent = {"commands": 0, "strays": 0}
     try:
-        wait_for_bag_bytes(bag, proc, 20_000)
         seen: list[tuple[int, str]] = []
         with peer("rogue") as (node, executor):
-            # Joins once the run is going, so that it takes no part in the start-up handshake.
+            # The rogue is there before the run starts: the start-up gates (the simulator's peers, each
+            # controller's command readers) count only the run's own nodes, so its reader and writer must
+            # not open them before the mux, a controller or the recorder is matched (that lost state 0's
+            # answer once in four runs, when a rogue that joined during the start-up stood in for the mux).
             cmd_pub = node.create_publisher(JointState, contract.FLAP_CMD_TOPIC, ifc.COMMAND_QOS)
             state_pub = node.create_publisher(JointState, contract.STATE_TOPIC, ifc.STATE_QOS)
 
@@ -186,10 +174,11 @@ def test_rogue_commands_and_stray_states_change_nothing_and_are_counted(tmp_path
                 sent["commands"] += 1
 
             node.create_subscription(JointState, contract.STATE_TOPIC, on_state, ifc.reader_qos(ifc.STATE_QOS))
+            proc = start_ros_run(scenario, bag)
             # The mux, both controllers, the recorder and the runner read states: wait until they read ours.
-            # Strays go out only well after step 0: a slow start-up can fill the bag's first bytes before the
-            # first state, and a "repeat" of step 0 that reached a controller before the real state 0 would be
-            # taken for it (the gate takes the first sample of a step), which is not what this test is about.
+            # Strays go out only well after step 0: a "repeat" of step 0 that reached a controller before the
+            # real state 0 would be taken for it (the gate takes the first sample of a step), which is not what
+            # this test is about.
             spin_until(executor, lambda: seen and seen[-1][0] >= 100 and state_pub.get_subscription_count() >= 6,
                        60, "state readers", proc)
             frame = seen[-1][1]
@@ -210,14 +199,15 @@ def test_rogue_commands_and_stray_states_change_nothing_and_are_counted(tmp_path
     run_id = frame.split("/")[0]
     assert sent["commands"] > 100
 
-    # The trajectory is the in-process one: the rogue neither drove the plant nor reset a controller.
+    # No step went unanswered (a start-up gate opened by the rogue would lose the mux's first answer) ...
+    sim = last_status(bag, contract.sim_status_name())
+    assert sim["phase"] == "finished" and sim["misses"] == "0" and sim["run_id"] == run_id, sim
+    # ... the trajectory is the in-process one: the rogue neither drove the plant nor reset a controller ...
     steps, states = sim_states(bag, f"{run_id}/0")
     assert steps == list(range(1001))
     reference = run_in_process(load_scenario(str(scenario)))
     assert np.max(np.abs(states - reference.states)) <= 1e-9
     # ... and each rogue message was counted where it was refused.
-    sim = last_status(bag, contract.sim_status_name())
-    assert sim["phase"] == "finished" and sim["misses"] == "0" and sim["run_id"] == run_id
     # The rogue answers from its own queue: on a loaded machine it lags the run by up to ~20 states (measured
     # with two busy loops beside the run), and what it sends after the simulator's final status is not counted
     # there. 50 (5 %) is that lag with margin; a counter that missed rogue commands would fall far below.

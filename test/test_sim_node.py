@@ -12,6 +12,7 @@ import json
 import math
 import re
 import signal
+import time
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +25,7 @@ from aeroelastic_control.core.timebase import seconds_to_ns, StepClock
 from aeroelastic_sim import stepper
 from aeroelastic_sim.sim_config import SimNodeConfig, validate_runtime_change
 from ros_driver import flap_law
+from stack_helpers import peer, spin_until
 
 TEST_DIR = Path(__file__).resolve().parent
 DRIVER = TEST_DIR / "ros_driver.py"
@@ -123,6 +125,20 @@ def test_state_and_flap_round_trip_and_rejections():
     bad_state.velocity = [0.0]
     assert "velocity must have 2 values" in contract.state_from_msg(bad_state).reason
     assert "joint names must be" in contract.flap_from_msg(ifc.state_to_msg(x, 0)).reason
+
+
+def test_only_the_named_peers_count_toward_the_start_gate():
+    # Five endpoints matched, two of them ours in the graph: a third matched one may be a peer the
+    # graph has not shown yet, but the count must not take a stranger for it.
+    graph = ["recorder_node", "/flap_mux", "ros2cli", "live_view", "live_view"]
+    assert contract.peers_matched(5, graph, ["recorder_node", "flap_mux", "aeroelastic_run"]) == 2
+    assert contract.peers_matched(3, graph, ["recorder_node", "flap_mux"]) == 0  # strangers matched first
+    assert contract.peers_matched(4, graph[:3], ["recorder_node", "flap_mux"]) == 2
+    assert contract.peers_matched(1, graph[:2], ["recorder_node", "flap_mux"]) == 1  # one not matched yet
+    assert contract.peers_matched(5, graph, []) == 5  # no peers named: every matched endpoint counts
+    assert SimNodeConfig.from_parameters({"peer_nodes": ["", "ros_driver"]}).peer_nodes == ("ros_driver",)
+    with pytest.raises(ConfigError, match="peer_nodes"):
+        SimNodeConfig.from_parameters({"peer_nodes": "ros_driver"})
 
 
 def test_diagnostics_helper_keeps_values_exact():
@@ -372,6 +388,31 @@ def test_realtime_paces_by_wall_clock_and_counts_deadline_misses(ros_process):
     m = re.search(r"finished: 100 steps .* in ([0-9.]+) s wall .* deadline misses 100", sim.output)
     assert m, sim.output
     assert 0.9 <= float(m.group(1)) <= 5.0
+
+
+@pytest.mark.slow
+def test_a_node_outside_peer_nodes_does_not_start_the_run(ros_process, tmp_path):
+    """A bystander reading states and writing commands leaves the run waiting; the named peer starts it."""
+    from sensor_msgs.msg import JointState  # rclpy's message types only in the end-to-end tests
+
+    sim = ros_process("sim_node", *sim_args(duration_s=0.2, exit_on_finish=True, lockstep_timeout_s=5.0,
+                                            peer_nodes="[ros_driver]"), name="sim_node")
+    with peer("bystander") as (node, executor):
+        received: list = []
+        node.create_subscription(JointState, contract.STATE_TOPIC, received.append, ifc.reader_qos(ifc.STATE_QOS))
+        cmd = node.create_publisher(JointState, contract.FLAP_CMD_TOPIC, ifc.COMMAND_QOS)
+        # Both of the bystander's endpoints matched with the simulator: a gate that counted them would open.
+        spin_until(executor, lambda: cmd.get_subscription_count() >= 1
+                   and node.count_publishers(contract.STATE_TOPIC) >= 1, 30, "the simulator's endpoints")
+        deadline = time.monotonic() + 2.0
+        while time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        assert received == [], "the simulator started for a node that is not one of its peers"
+        result = drive(ros_process, tmp_path, [{"drive": 20}])
+    assert sim.wait(15) == 0, sim.output
+    stamps, states = states_of(result)
+    assert stamps.tolist() == [k * DT_NS for k in range(21)]
+    assert np.max(np.abs(states - reference(20)[0])) <= 1e-9
 
 
 ZERO_GAIN = "0,0,0,0"

@@ -25,7 +25,7 @@ from aeroelastic_control.core.timebase import StepClock
 from aeroelastic_sim.model import AeroelasticPlant
 from lqr_baseline.controller import from_options as lqr_from_options
 
-from stack_helpers import CLI, DEMO, ROOT, demo_variant, peer, pids_with, start_ros_run, wait_for_bag_bytes
+from stack_helpers import CLI, DEMO, ROOT, demo_variant, peer, pids_with, spin_until, start_ros_run, wait_for_bag_bytes
 
 PARAMS = ROOT / "config" / "params"
 
@@ -65,14 +65,6 @@ def test_launch_file_starts_installed_executables_with_existing_parameter_files(
 
 
 # --------------------------------------------------------------------------- helpers
-
-
-def spin_until(executor, condition, timeout: float, what: str) -> None:
-    deadline = time.monotonic() + timeout
-    while not condition():
-        if time.monotonic() > deadline:
-            pytest.fail(f"timed out waiting for {what}")
-        executor.spin_once(timeout_sec=0.02)
 
 
 def call(executor, future, timeout: float = 10.0):

@@ -248,6 +248,26 @@ def controller_node_name(controller_type: str) -> str:
     return f"{controller_type}{CONTROLLER_NODE_SUFFIX}"
 
 
+def peers_matched(matched: int, endpoint_nodes: Sequence[str], peers: Sequence[str]) -> int:
+    """How many of a topic's matched endpoints belong to the named peer nodes.
+
+    A start-up gate that counted every matched endpoint would open for any node that happens to join
+    (``ros2 topic echo``, a live view, a rogue writer) while one of the run's own peers is still
+    missing, and the peer would lose the first samples of a volatile topic. ``matched`` is the
+    endpoint's own count of matched peers (``get_subscription_count``), ``endpoint_nodes`` the node
+    names of the topic's endpoints in the ROS graph, and ``peers`` the nodes to count (empty: count
+    every matched endpoint, the gate of a node started alone). The result is at most the graph's
+    endpoints of the peers and discounts every endpoint of another node, so that it never counts a
+    peer that is not matched yet in place of one that is.
+    """
+    if not peers:
+        return matched
+    wanted = {p.strip("/") for p in peers}
+    names = [n.strip("/") for n in endpoint_nodes]
+    ours = sum(n in wanted for n in names)
+    return max(0, min(ours, matched - (len(names) - ours)))
+
+
 # --------------------------------------------------------------------------- diagnostics: status names, levels
 
 SIM_STATUS_SUFFIX = ": simulator"

@@ -1,0 +1,149 @@
+"""What a ``--ros`` run starts: its node processes, in order, with their parameters.
+
+:func:`plan_nodes` turns a scenario into the list of :class:`NodeProcess` (recorder, controllers, mux,
+live view, simulator) that :mod:`aeroelastic_control.ros_runner` starts, watches and stops. Every node
+gets the scenario file and its overrides, the run id, and the start-up gates it needs: how many readers
+(or writers) it waits for and which nodes count (``peer_nodes``: only the run's own).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import yaml
+
+from aeroelastic_control.core import contract
+from aeroelastic_control.core.registry import CONTROLLER_TYPES
+from aeroelastic_control.live_view import LIVE_VIEW_NODE
+from aeroelastic_control.scenario import Scenario
+
+SIM_MODULE = "aeroelastic_sim.node"
+MUX_MODULE = "aeroelastic_control.mux_node"
+RECORDER_MODULE = "aeroelastic_control.recorder_node"
+LIVE_VIEW_MODULE = "aeroelastic_control.live_view_node"
+GUARD_MODULE = "aeroelastic_control.child_process"
+
+
+@dataclass
+class NodeProcess:
+    """One child process and its log file."""
+
+    name: str
+    argv: list[str]
+    log_path: str
+    essential: bool
+    proc: subprocess.Popen | None = None
+    _log: Any = None
+
+    def start(self, env: dict[str, str]) -> None:
+        self._log = open(self.log_path, "w", encoding="utf-8")
+        # A new process group: Ctrl-C in the terminal reaches the runner only,
+        # which then stops the children in order (recorder last to lose data).
+        self.proc = subprocess.Popen(self.argv, stdout=self._log, stderr=subprocess.STDOUT, env=env,
+                                     stdin=subprocess.DEVNULL, start_new_session=True)
+
+    def alive(self) -> bool:
+        return self.proc is not None and self.proc.poll() is None
+
+    def died(self) -> bool:
+        """Started, and no longer running."""
+        return self.proc is not None and self.proc.poll() is not None
+
+    def stop(self, timeout: float = 5.0) -> int | None:
+        """SIGINT, then SIGKILL after ``timeout`` s; returns the exit code."""
+        if self.proc is None:
+            return None
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5.0)
+        if self._log is not None:
+            self._log.close()
+            self._log = None
+        return self.proc.returncode
+
+    def tail(self, lines: int = 8) -> str:
+        try:
+            with open(self.log_path, encoding="utf-8", errors="replace") as fh:
+                return "".join(fh.readlines()[-lines:])
+        except OSError:
+            return ""
+
+
+def controller_process(controller: str) -> str:
+    """Node (and process) name of scenario controller ``controller`` in a run: ``<name>_controller``."""
+    return f"{controller}_controller"
+
+
+def ros_args(params: dict[str, Any]) -> list[str]:
+    """``--ros-args -p name:=value ...`` for plain parameter values (YAML syntax)."""
+    out = ["--ros-args"]
+    for name, value in params.items():
+        text = yaml.safe_dump(value, default_flow_style=True, width=10_000).strip()
+        if text.endswith("\n..."):
+            text = text[: -4].strip()
+        if text.endswith("..."):
+            text = text[:-3].strip()
+        out += ["-p", f"{name}:={text}"]
+    return out
+
+
+def event_steps(scenario: Scenario) -> list[int]:
+    """Steps (> 0) at which a switch or a reference change takes effect."""
+    steps = {scenario.step_of(s.t) for s in scenario.switches}
+    steps |= {scenario.step_of(t) for t, _ in scenario.reference}
+    return sorted(k for k in steps if 0 < k < scenario.steps)
+
+
+def fallback_of(scenario: Scenario) -> str:
+    """The mux's fallback: the scenario's ``fallback``, else ``lqr`` if defined, else the active controller."""
+    if scenario.fallback is not None:
+        return scenario.fallback
+    return "lqr" if "lqr" in scenario.controllers else scenario.active  # type: ignore[return-value]
+
+
+def plan_nodes(scenario: Scenario, scenario_path: str, overrides: Sequence[str], out: str, log_dir: str,
+               run_id: str, live_port: int | None = None) -> list[NodeProcess]:
+    """The run's processes in start order: recorder, controllers, mux, live view (not essential), simulator."""
+    common = {"scenario": scenario_path, "scenario_overrides": list(overrides) or [""]}
+    holds = event_steps(scenario) if scenario.timing == "lockstep" else []
+    n_controllers = len(scenario.controllers)
+    procs: list[NodeProcess] = []
+
+    def add(name: str, module: str, params: dict[str, Any], essential: bool) -> None:
+        argv = [sys.executable, "-m", GUARD_MODULE, module] + ros_args(params) + ["-r", f"__node:={name}"]
+        procs.append(NodeProcess(name, argv, os.path.join(log_dir, f"{name}.log"), essential))
+
+    add(contract.RECORDER_NODE, RECORDER_MODULE,
+        {"output": out, "expected_controllers": list(scenario.controllers)}, True)
+    # Candidates go to the mux, the recorder and this runner (which waits for a standby to catch up before
+    # switching to it): answer once all three are matched. The start-up gates count only the run's own nodes
+    # (peer_nodes): another reader or writer (a live view, `ros2 topic echo`) must not open one early.
+    candidate_readers = [contract.RECORDER_NODE, contract.MUX_NODE, contract.RUNNER_NODE]
+    for name, options in scenario.controllers.items():
+        add(controller_process(name), CONTROLLER_TYPES[options["type"]].node_module,
+            dict(common, controller_name=name, min_command_subscribers=len(candidate_readers),
+                 peer_nodes=candidate_readers, run_id=run_id), False)
+    add(contract.MUX_NODE, MUX_MODULE,
+        {"controllers": list(scenario.controllers), contract.MUX_ACTIVE_PARAMETER: scenario.active,
+         "fallback_controller": fallback_of(scenario), "run_id": run_id, "dt": scenario.plant.dt,
+         "max_steps": scenario.steps}, True)
+    if live_port is not None:
+        add(LIVE_VIEW_NODE, LIVE_VIEW_MODULE,
+            {"port": live_port, "flap_limit_deg": float(scenario.plant.flap_limit_deg)}, False)
+    # Readers of states: every controller, the mux, the recorder and this runner; of the applied flap: the same
+    # but the mux. The peers: those nodes (the live view is not waited for).
+    peers = candidate_readers + [controller_process(name) for name in scenario.controllers]
+    add(contract.SIM_NODE, SIM_MODULE,
+        dict(common, min_state_subscribers=n_controllers + 3, min_command_publishers=1,
+             min_applied_subscribers=n_controllers + 2, min_clock_subscribers=1, exit_on_finish=True,
+             hold_at_steps=holds or [-1], run_id=run_id, peer_nodes=peers), True)
+    return procs

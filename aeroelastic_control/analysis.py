@@ -91,6 +91,12 @@ Airspeed
     ``/aeroelastic/airspeed`` received during the run, in order of reception; in a bag without that
     topic, the ``airspeed_m_s`` values of the simulator's statuses.
 
+Latency
+    ``latency_ms`` (p50, p99, max: state k received -> the mux's command for
+    step k received, by the recorder) and ``hops_ms`` (the chain hop by hop),
+    from the header stamps and receive times (:mod:`aeroelastic_control.run_latency`);
+    ``deadline_misses`` is the simulator's count (0 in lockstep).
+
 Solve times and statuses
     A status with ``solve_time_ms`` (and ``status``; ``nan`` or an empty
     value when no solve happened) reports one solve of one controller: the
@@ -114,6 +120,7 @@ import numpy as np
 from aeroelastic_control import plotting
 from aeroelastic_control import run_labels as labels
 from aeroelastic_control import run_rebuild as rebuild
+from aeroelastic_control.run_latency import RunLatency, run_latency
 from aeroelastic_control.bag_reader import Bag, read_bag
 from aeroelastic_control.core import contract
 from aeroelastic_control.core.errors import DataError
@@ -176,6 +183,8 @@ class BagRun(TrajectoryMetrics):
     airspeeds: list[float] = field(default_factory=list)
     """Airspeeds the simulator published on ``/aeroelastic/airspeed`` during the run (m/s, each change, in
     order), or in bags without that topic the distinct airspeeds its diagnostics reported; empty if neither."""
+    latency: RunLatency | None = None
+    """The loop's latencies per step from the receive times (:mod:`aeroelastic_control.run_latency`)."""
 
     @property
     def exit_code(self) -> int:
@@ -221,6 +230,7 @@ class BagRun(TrajectoryMetrics):
             "missing_samples": self.missing_samples,
             "fallbacks": self.fallbacks,
             "fallback_events": [e.to_json() for e in self.fallback_events],
+            **(self.latency or RunLatency(np.zeros(0))).to_json(),
             "bag": str(self.path),
             "bag_problems": list(self.problems),
         }
@@ -265,6 +275,7 @@ def analyze_bag(source: str | os.PathLike[str] | Bag) -> BagRun:
     active = labels.active_controller(msgs, diags, grid, n, logs, commands.values, run, problems)
     events = labels.fallback_events(msgs, diags, grid, n, logs, run)
     solve_times, statuses = labels.solve_reports(diags, grid, n)
+    latency = run_latency(msgs, grid, run, n, active, *rebuild.sender_filters(msgs, run))
     status, diverged_at = _status(health, n, missing, bag.lost_messages, problems)
     return BagRun(
         path=bag.path, t=np.array([grid.time(k) for k in range(n + 1)]),
@@ -278,7 +289,7 @@ def analyze_bag(source: str | os.PathLike[str] | Bag) -> BagRun:
         stray_states=run.stray, resets=run.resets,
         malformed_messages=run.malformed + applied.malformed + commands.malformed + bad_diags,
         lost_messages=bag.lost_messages, missing_samples=missing, dt_s=grid.dt_ns / 1e9,
-        airspeeds=_airspeeds(msgs, run) or list(health.airspeeds))
+        airspeeds=_airspeeds(msgs, run) or list(health.airspeeds), latency=latency)
 
 
 def _airspeeds(msgs: list[Any], run: rebuild.RunStates) -> list[float]:

@@ -88,7 +88,9 @@ failed), ``timing``, ``t_sim_s``, ``step``, the counters of
 ``misses``, ``rejected_inputs``, ``foreign_commands``, ``deadline_misses``,
 ``stale``, ``resets``), ``diverged_at_s`` (empty unless diverged),
 ``run_id``, ``epoch``, ``reason`` (why it failed), ``airspeed_m_s``,
-``flap_applied_rad``.
+``flap_applied_rad``, and the loop's latency (wall time from publishing a state
+to receiving the mux's answer to it): ``latency_p50_ms``, ``latency_p99_ms``,
+``latency_max_ms``, ``latency_samples``, ``latency_histogram_ms`` (docs/realtime.md).
 
 Parameters are listed in :data:`aeroelastic_sim.sim_config.PARAMETERS` (with units); a ``scenario``
 file, when given, supplies the plant (with its airspeed profile, if any: step k is taken at the

@@ -35,6 +35,7 @@ from enum import Enum
 from typing import Any, Union
 
 from aeroelastic_control.core import contract
+from aeroelastic_control.core.latency import LatencyHistogram
 from aeroelastic_control.core.timebase import StepClock
 from aeroelastic_sim.integrator import Simulator
 
@@ -316,6 +317,9 @@ class Stepper:
         self.command = 0.0
         """The last valid command, rad: what is held on a miss or a rejected answer."""
         self._answered = False  # realtime: the answer to the current state has arrived
+        self.latency = LatencyHistogram()
+        """Wall time from publishing each state to receiving the mux's valid answer to it, ms (all epochs)."""
+        self._state_wall = now  # wall time of the event that published the current state
         self._published_airspeed: float | None = None  # the last PublishAirspeed's value
         self._created_wall = now
         self._started_wall = now
@@ -339,7 +343,7 @@ class Stepper:
         self.phase = Phase.RUNNING
         self._started_wall = now
         return [StopTimer(Timer.PEER_POLL), self._step_timer(), Log("info", "peers matched, started"),
-                *self._publish_state()]
+                *self._publish_state(now)]
 
     # ------------------------------------------------------------------ stepping
     @property
@@ -377,6 +381,8 @@ class Stepper:
         else:
             return []  # stale
         if stamp_ns == self.current_ns:
+            if verdict == CURRENT and not self._answered:
+                self.latency.add((now - self._state_wall) * 1e3)
             if realtime:
                 self._answered = True
             else:
@@ -423,7 +429,7 @@ class Stepper:
 
     def _release(self, now: float) -> list[Action]:
         """Publish the current state and go on (or finish after the run's last step)."""
-        actions: list[Action] = self._publish_state()
+        actions: list[Action] = self._publish_state(now)
         n_steps = self.settings.n_steps
         if n_steps is not None and self.sim.step_index >= n_steps:
             actions += self._finish(Phase.FINISHED, now)
@@ -431,9 +437,10 @@ class Stepper:
             actions.append(self._step_timer())  # the timeout counts from the publication of the new state
         return actions
 
-    def _publish_state(self) -> list[Action]:
+    def _publish_state(self, now: float) -> list[Action]:
         """The current state, after the airspeed of its step when that is new (see :class:`PublishAirspeed`)."""
         self._answered = False
+        self._state_wall = now
         state = PublishState(self.sim.step_index, self.current_ns, tuple(self.sim.state), self.frame_id)
         gust = [] if self.sim.disturbance is None else [PublishGust(self.sim.step_index, self.sim.gust)]
         return [*self._airspeed_news(), *gust, state]
@@ -499,7 +506,7 @@ class Stepper:
         if self.phase is Phase.RUNNING:
             self._started_wall = now
             self._published_airspeed = None  # consumers restart on the new epoch: tell them again
-            actions += [self._step_timer(), *self._publish_state()]
+            actions += [self._step_timer(), *self._publish_state(now)]
         message = f"restarted from the initial state {list(self.sim.state)} at t = 0"
         return Reply(True, message, actions + [Log("info", message)])
 
@@ -546,7 +553,14 @@ class Stepper:
                 contract.KEY_DIVERGED_AT: self.sim.diverged_at_s if self.phase is Phase.DIVERGED else None,
                 contract.KEY_RUN_ID: self.settings.run_id, contract.KEY_EPOCH: self.epoch,
                 contract.KEY_REASON: self.failure, contract.KEY_AIRSPEED: self.sim.plant.airspeed,
-                contract.KEY_FLAP_APPLIED: self.sim.actuator.applied}
+                contract.KEY_FLAP_APPLIED: self.sim.actuator.applied, **self.latency_values()}
+
+    def latency_values(self) -> dict[str, Any]:
+        """The latency keys of the diagnostics status (see :attr:`latency`; percentiles to ``BIN_MS``)."""
+        stats = self.latency.stats()
+        return {contract.KEY_LATENCY_P50: stats.p50, contract.KEY_LATENCY_P99: stats.p99,
+                contract.KEY_LATENCY_MAX: stats.max, contract.KEY_LATENCY_SAMPLES: stats.count,
+                contract.KEY_LATENCY_HISTOGRAM: self.latency.text()}
 
     def _warn(self, kind: str, now: float, text: str) -> list[Action]:
         """A warning, at most once a second per kind (a broken controller must not flood the log)."""

@@ -15,14 +15,23 @@ active for the whole run (no switch), the whole stack runs as ROS processes
   had not arrived), from its last /diagnostics status in the bag. The MPC
   runs with its real-time solve budget (0.8 dt) here.
 
+Each run also prints the loop's latency (docs/realtime.md): from the bag, state k
+received -> the mux's command k received (p50 / p99 / max and a histogram) and
+hop by hop (state -> each controller's candidate, candidate -> mux, command ->
+applied); from the simulator's diagnostics, its own state published -> answer
+received. ``--compose`` runs the stack in one process (``stack_container``),
+``--busy`` starts a CPU-bound Python loop beside it for the whole benchmark.
+
 Usage::
 
-    .venv/bin/python bench/bench_stack.py [--lockstep-s 10] [--realtime-s 60]
+    .venv/bin/python bench/bench_stack.py [--lockstep-s 10] [--realtime-s 60] [--compose] [--busy]
+        [--controllers volterra_mpc lqr] [--modes lockstep realtime]
 """
 
 from __future__ import annotations
 
 import argparse
+import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -35,6 +44,7 @@ import conftest  # noqa: E402,F401  (a free ROS domain and localhost discovery, 
 from aeroelastic_control.analysis import analyze_bag  # noqa: E402
 from aeroelastic_control.bag_reader import read_bag  # noqa: E402
 from aeroelastic_control.core import contract  # noqa: E402
+from aeroelastic_control.core.latency import display_counts, display_text  # noqa: E402
 from aeroelastic_control.ros_runner import run_ros  # noqa: E402
 
 DEMO = REPO / "config" / "scenarios" / "demo_switch.yaml"
@@ -51,34 +61,71 @@ def sim_counters(bag: Path) -> dict[str, str]:
     return last
 
 
-def one_run(controller: str, timing: str, seconds: float, out: Path) -> dict[str, float]:
+def one_run(controller: str, timing: str, seconds: float, out: Path, compose: bool = False) -> dict:
     overrides = [f"active={controller}", "switches=[]", f"duration={seconds}", f"timing={timing}"]
     if timing == "realtime":
         overrides.append("controllers.volterra_mpc.time_limit=0.008")
-    ros = run_ros(str(DEMO), overrides, out=str(out), log=lambda s: None)
+    ros = run_ros(str(DEMO), overrides, out=str(out), log=lambda s: None, **({"compose": True} if compose else {}))
     run = analyze_bag(out)
     counters = sim_counters(out)
     return {"rt_factor": seconds / run.wall_s if run.wall_s > 0 else float("nan"),
             "deadline_misses": int(counters.get("deadline_misses", -1)),
             "misses": int(counters.get("misses", -1)), "steps": run.steps,
-            "pitch_rmse_deg": run.pitch_rmse_deg, "startup_and_total_wall_s": ros.wall_s}
+            "pitch_rmse_deg": run.pitch_rmse_deg, "startup_and_total_wall_s": ros.wall_s,
+            "run": run, "sim": counters}
+
+
+def print_latency(r: dict) -> None:
+    """The bag's latency (p50/p99/max, histogram), its hops, and the simulator's own figures."""
+    out = r["run"].to_json()
+    lat = out["latency_ms"]
+    print(f"    state -> command (bag): p50 {lat['p50']:.3f} p99 {lat['p99']:.3f} max {lat['max']:.3f} ms; "
+          f"histogram {display_text(display_counts(r['run'].latency.state_to_command))}")
+    hops = ", ".join(f"{name} {h['p50']:.3f}/{h['p99']:.3f}/{h['max']:.3f}" for name, h in out["hops_ms"].items())
+    print(f"    hops p50/p99/max ms: {hops}")
+    sim = r["sim"]
+    if "latency_p99_ms" in sim:
+        p50, p99, top = (float(sim[k]) for k in ("latency_p50_ms", "latency_p99_ms", "latency_max_ms"))
+        print(f"    simulator (state published -> answer received): p50 {p50:.2f} p99 {p99:.2f} max {top:.3f} ms; "
+              f"histogram {sim['latency_histogram_ms']}")
+
+
+def load() -> str:
+    with open("/proc/loadavg", encoding="ascii") as fh:
+        return fh.read().strip()
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--lockstep-s", type=float, default=10.0, help="simulated seconds per lockstep run")
     parser.add_argument("--realtime-s", type=float, default=60.0, help="simulated seconds per realtime run")
+    parser.add_argument("--compose", action="store_true", help="all nodes in one process (stack_container)")
+    parser.add_argument("--busy", action="store_true", help="a CPU-bound process running beside the stack")
+    parser.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS)
+    parser.add_argument("--modes", nargs="+", default=["lockstep", "realtime"], choices=["lockstep", "realtime"])
     args = parser.parse_args()
-    with tempfile.TemporaryDirectory() as tmp:
-        print(f"ROS 2 stack, demo scenario, one controller active for the whole run (bags in {tmp})")
-        for controller in CONTROLLERS:
-            r = one_run(controller, "lockstep", args.lockstep_s, Path(tmp) / f"lock_{controller}")
-            print(f"lockstep  {controller:13s} {args.lockstep_s:5.0f} s simulated: real-time factor "
-                  f"{r['rt_factor']:6.2f} ({r['steps']} steps, {r['misses']} lockstep timeouts)", flush=True)
-        for controller in CONTROLLERS:
-            r = one_run(controller, "realtime", args.realtime_s, Path(tmp) / f"rt_{controller}")
-            print(f"realtime  {controller:13s} {args.realtime_s:5.0f} s: {r['deadline_misses']} deadline misses "
-                  f"of {r['steps']} steps, pitch RMSE {r['pitch_rmse_deg']:.4f} deg", flush=True)
+    busy = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if args.busy else None
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            print(f"ROS 2 stack, demo scenario, one controller active for the whole run, "
+                  f"{'composed (one process)' if args.compose else 'one process per node'}"
+                  f"{', one CPU-bound process beside it' if busy else ''} (bags in {tmp}); load {load()}")
+            for timing in args.modes:
+                for controller in args.controllers:
+                    seconds = args.lockstep_s if timing == "lockstep" else args.realtime_s
+                    r = one_run(controller, timing, seconds, Path(tmp) / f"{timing}_{controller}", args.compose)
+                    if timing == "lockstep":
+                        print(f"lockstep  {controller:13s} {seconds:5.0f} s simulated: real-time factor "
+                              f"{r['rt_factor']:6.2f} ({r['steps']} steps, {r['misses']} lockstep timeouts)")
+                    else:
+                        print(f"realtime  {controller:13s} {seconds:5.0f} s: {r['deadline_misses']} deadline misses "
+                              f"of {r['steps']} steps, pitch RMSE {r['pitch_rmse_deg']:.4f} deg")
+                    print_latency(r)
+                    print(f"    load {load()}", flush=True)
+    finally:
+        if busy is not None:
+            busy.kill()
+            busy.wait()
     return 0
 
 

@@ -276,6 +276,8 @@ def test_status_values_carry_the_diagnostics_keys():
     values = stepper.status().values
     assert list(values) == ["phase", "timing", "t_sim_s", "step", "steps", "total_steps", "misses",
                             "rejected_inputs", "foreign_commands", "deadline_misses", "stale", "resets",
-                            "diverged_at_s", "run_id", "epoch", "reason", "airspeed_m_s", "flap_applied_rad"]
+                            "diverged_at_s", "run_id", "epoch", "reason", "airspeed_m_s", "flap_applied_rad",
+                            "latency_p50_ms", "latency_p99_ms", "latency_max_ms", "latency_samples",
+                            "latency_histogram_ms"]
     assert values["run_id"] == "run1" and values["diverged_at_s"] is None and stepper.status().level is contract.OK
     assert [p.value for p in Phase] == ["waiting", "running", "holding", "finished", "diverged", "failed"]

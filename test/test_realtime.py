@@ -1,0 +1,160 @@
+"""Realtime counters in process: the loop's latency from a bag's stamps and receive times, the simulator's own
+latency histogram and deadline misses (docs/realtime.md).
+
+The bag is synthetic (written with :class:`BagWriter`, receive times chosen here), so every expected figure is
+an independent calculation: numpy's ``inverted_cdf`` percentiles (the nearest-rank definition) of the delays
+this test put in.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from aeroelastic_control import interfaces as ifc
+from aeroelastic_control.analysis import analyze_bag
+from aeroelastic_control.bag_writer import BagWriter
+from aeroelastic_control.cli import main
+from aeroelastic_control.core import contract
+from aeroelastic_control.core.latency import BIN_MS, LatencyHistogram, display_counts, latency_stats, nearest_rank
+from aeroelastic_control.core.timebase import StepClock
+from aeroelastic_sim.integrator import Simulator
+from aeroelastic_sim.model import AeroelasticPlant, PlantParameters
+from aeroelastic_sim.stepper import PeerCounts, Stepper, StepperSettings
+
+T0 = 1_765_000_000_000_000_000
+DT = 10_000_000
+N = 400
+RUN = "r1"
+US = 1_000
+
+
+def exact(delays_ms: np.ndarray) -> dict[str, float]:
+    """Nearest-rank percentiles computed by numpy, not by the code under test."""
+    return {"p50": float(np.percentile(delays_ms, 50, method="inverted_cdf")),
+            "p99": float(np.percentile(delays_ms, 99, method="inverted_cdf")), "max": float(delays_ms.max())}
+
+
+@pytest.fixture(scope="module")
+def realtime_bag(tmp_path_factory) -> tuple[Path, dict[str, np.ndarray]]:
+    """A 4 s realtime run of two controllers in hot standby: random hop delays (integer µs, so the ns receive
+    times hold them exactly), the flap applied at the next tick, 7 deadline misses in the final status."""
+    rng = np.random.default_rng(15)
+    to_mpc = rng.integers(300, 2500, N + 1) * US  # state -> candidate: receipt, the solve, publication
+    to_lqr = rng.integers(150, 900, N + 1) * US
+    to_mux = rng.integers(80, 600, N + 1) * US  # the active candidate -> the forwarded command
+    to_mux[37] = 9_000 * US  # one slow step: the max and no percentile below p99
+    sim, mux = contract.sim_frame_id(RUN, 0), contract.mux_frame_id(RUN)
+    path = tmp_path_factory.mktemp("rt") / "bag"
+    with BagWriter(path) as bag:
+        bag.write(contract.PITCH_REF_TOPIC, ifc.pitch_ref_msg(0.0), log_time_ns=T0 - 5 * US)
+        start = ifc.diagnostic_status(contract.MUX_STATUS, "mpc", {
+            contract.KEY_ACTIVE_CONTROLLER: "mpc", contract.KEY_ACTIVE_SINCE: 0, contract.KEY_EVENT: contract.EVENT_START})
+        bag.write(contract.DIAGNOSTICS_TOPIC, ifc.diagnostic_array([start], 0), log_time_ns=T0 - 4 * US)
+        for k in range(N + 1):
+            stamp, tick = k * DT, T0 + k * DT + int(rng.integers(0, 200)) * US
+            bag.write(contract.STATE_TOPIC, ifc.state_to_msg((0.0, 0.0, 0.0, 0.0), stamp, sim), log_time_ns=tick)
+            bag.write(contract.controller_cmd_topic("lqr"), ifc.flap_to_msg(0.0, stamp, sim),
+                      log_time_ns=tick + to_lqr[k])
+            bag.write(contract.controller_cmd_topic("mpc"), ifc.flap_to_msg(0.0, stamp, sim),
+                      log_time_ns=tick + to_mpc[k])
+            bag.write(contract.FLAP_CMD_TOPIC, ifc.flap_to_msg(0.0, stamp, mux),
+                      log_time_ns=tick + to_mpc[k] + to_mux[k])
+            if k < N:  # applied at the next tick, with that tick's state
+                bag.write(contract.FLAP_APPLIED_TOPIC, ifc.flap_to_msg(0.0, stamp, sim), log_time_ns=T0 + (k + 1) * DT)
+        final = ifc.diagnostic_status(contract.sim_status_name(), "finished", {
+            contract.KEY_PHASE: contract.PHASE_FINISHED, contract.KEY_TIMING: "realtime", contract.KEY_STEPS: N,
+            contract.KEY_MISSES: 0, contract.KEY_DEADLINE_MISSES: 7, contract.KEY_RUN_ID: RUN})
+        bag.write(contract.DIAGNOSTICS_TOPIC, ifc.diagnostic_array([final], N * DT), log_time_ns=T0 + N * DT + DT)
+    ms = lambda a: a[:N] / 1e6  # noqa: E731  (steps 0..N-1: those whose flap was applied)
+    return path, {"latency": ms(to_mpc + to_mux), "state_to_mpc": ms(to_mpc), "state_to_lqr": ms(to_lqr),
+                  "candidate_to_mux": ms(to_mux)}
+
+
+def test_nearest_rank_is_a_measured_value():
+    # 1..100 ms: the median is the 50th smallest, p99 the 99th (by hand from the definition).
+    values = [float(v) for v in range(1, 101)]
+    assert nearest_rank(values, 50) == 50.0 and nearest_rank(values, 99) == 99.0 and nearest_rank(values, 100) == 100.0
+    assert nearest_rank([4.0], 99) == 4.0 and math.isnan(nearest_rank([], 50))
+    stats = latency_stats([3.0, float("nan"), 1.0, 2.0])
+    assert (stats.p50, stats.p99, stats.max, stats.count) == (2.0, 3.0, 3.0, 3)
+
+
+def test_latency_from_the_bag_equals_the_delays_put_in(realtime_bag):
+    path, delays = realtime_bag
+    run = analyze_bag(path)
+    assert run.steps == N and run.problems == []
+    out = run.to_json()
+    # Receive times are integer ns and the delays integer µs: the percentiles agree to rounding only.
+    assert out["latency_ms"] == pytest.approx(exact(delays["latency"]), abs=1e-9)
+    assert out["latency_ms"]["max"] == pytest.approx(9.0 + delays["state_to_mpc"][37], abs=1e-9)
+    for hop in ("state_to_mpc", "state_to_lqr", "candidate_to_mux"):
+        assert out["hops_ms"][hop] == pytest.approx(exact(delays[hop]), abs=1e-9), hop
+    # In realtime the flap is applied at the next tick: command -> applied is the margin left in the period.
+    margin = out["hops_ms"]["command_to_applied"]
+    assert 0 < margin["p50"] < 10.0 and margin["max"] < 10.0
+    assert out["deadline_misses"] == 7 and isinstance(out["deadline_misses"], int)
+
+
+def test_analyze_json_carries_the_counters(realtime_bag, capsys):
+    path, delays = realtime_bag
+    assert main(["analyze", str(path), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["deadline_misses"] == 7
+    assert set(out["latency_ms"]) == {"p50", "p99", "max"}
+    assert out["latency_ms"]["p99"] == pytest.approx(exact(delays["latency"])["p99"], abs=1e-9)
+
+
+def test_histogram_percentiles_within_one_bin_of_the_exact_ones():
+    rng = np.random.default_rng(3)
+    values = np.concatenate([rng.gamma(2.0, 0.6, 5000), [37.5, 80.0]])  # ms; one beyond the fine bins
+    hist = LatencyHistogram()
+    for v in values:
+        hist.add(float(v))
+    stats, want = hist.stats(), exact(values)
+    # The fine bins are BIN_MS wide and report their upper edge: never below the exact value, at most a bin above.
+    for key in ("p50", "p99"):
+        assert want[key] <= getattr(stats, key) <= want[key] + BIN_MS + 1e-12, key
+    assert stats.max == 80.0 and stats.count == len(values)
+    assert hist.coarse == display_counts(values) and sum(hist.coarse) == len(values)
+
+
+def stepper(timing: str) -> Stepper:
+    sim = Simulator(AeroelasticPlant(12.5, PlantParameters()), dt=0.01, initial_state=(0.0, 0.01, 0.0, 0.0))
+    return Stepper(StepperSettings(clock=StepClock(DT), run_id=RUN, timing=timing, n_steps=50), sim, now=0.0)
+
+
+def test_simulator_times_each_state_to_its_answer_and_counts_missed_ticks():
+    s = stepper("realtime")
+    s.on_peers(PeerCounts(), 0.0)  # state 0 published at t = 0
+    delays_ms = []
+    for k in range(20):
+        tick = k * 0.01
+        if k % 5 != 4:  # every fifth state goes unanswered: a deadline miss at the next tick
+            delay = 0.00045 + 0.0001 * k  # 0.45 ms to 2.25 ms, off the bin edges
+            s.on_command(contract.mux_frame_id(RUN), s.current_ns, 0.0, "", tick + delay)
+            s.on_command(contract.mux_frame_id(RUN), s.current_ns, 0.0, "", tick + 0.009)  # a repeat: not timed
+            delays_ms.append(delay * 1e3)
+        s.on_tick(tick + 0.01)
+    values = s.status().values
+    assert values["deadline_misses"] == 4 and values["latency_samples"] == 16
+    want = exact(np.array(delays_ms))
+    # To one fine bin above (1e-9: the tick times here and there differ in the last bits).
+    assert want["p50"] - 1e-9 <= values["latency_p50_ms"] <= want["p50"] + BIN_MS + 1e-9
+    assert want["p99"] - 1e-9 <= values["latency_p99_ms"] <= want["p99"] + BIN_MS + 1e-9
+    assert values["latency_max_ms"] == pytest.approx(want["max"], abs=1e-9)
+    assert values["latency_histogram_ms"].startswith("<0.5:1 0.5-1:4 1-2:8 2-3:3 3-5:0 ")  # counted by hand
+
+
+def test_lockstep_times_the_answer_and_never_misses_a_deadline():
+    s = stepper("lockstep")
+    s.on_peers(PeerCounts(), 0.0)
+    for k in range(10):  # each answer 2 ms after its state; the next state is published on its arrival
+        s.on_command(contract.mux_frame_id(RUN), s.current_ns, 0.0, "", 0.002 * (k + 1))
+    values = s.status().values
+    assert values["deadline_misses"] == 0 and values["latency_samples"] == 10
+    assert values["latency_max_ms"] == pytest.approx(2.0, abs=1e-9)

@@ -330,7 +330,7 @@ class ControllerNode(Node):
             # Only the named peers count (another node reading the topic must not open the gate early);
             # once they are matched the gate stays open.
             peers = [name for name in self.get_parameter("peer_nodes").value if name]
-            if ifc.matched_subscribers(self, self.cmd_pub, peers) < \
+            if ifc.matched_peers(self, self.cmd_pub, peers) < \
                     self.get_parameter("min_command_subscribers").value:
                 return
             self._readers_matched = True

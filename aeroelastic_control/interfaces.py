@@ -59,22 +59,18 @@ def offered_qos_profile(topic: str) -> QoSProfile:
 
 # --------------------------------------------------------------------------- stamps
 
-def matched_subscribers(node: Any, publisher: Any, peers: Sequence[str]) -> int:
-    """Subscribers matched with ``publisher`` that belong to the nodes ``peers`` (:func:`contract.peers_matched`)."""
-    matched = publisher.get_subscription_count()
+def matched_peers(node: Any, endpoint: Any, peers: Sequence[str]) -> int:
+    """Endpoints matched with ``endpoint`` that belong to the nodes ``peers`` (:func:`contract.peers_matched`).
+
+    For a publisher its subscribers, for a subscription its publishers; ``node`` is the one that owns it.
+    """
+    if hasattr(endpoint, "get_subscription_count"):  # a publisher
+        matched, graph = endpoint.get_subscription_count(), node.get_subscriptions_info_by_topic
+    else:
+        matched, graph = endpoint.get_publisher_count(), node.get_publishers_info_by_topic
     if not peers:
         return matched
-    infos = node.get_subscriptions_info_by_topic(publisher.topic_name)
-    return contract.peers_matched(matched, [info.node_name for info in infos], peers)
-
-
-def matched_publishers(node: Any, subscription: Any, peers: Sequence[str]) -> int:
-    """Publishers matched with ``subscription`` that belong to the nodes ``peers`` (:func:`contract.peers_matched`)."""
-    matched = subscription.get_publisher_count()
-    if not peers:
-        return matched
-    infos = node.get_publishers_info_by_topic(subscription.topic_name)
-    return contract.peers_matched(matched, [info.node_name for info in infos], peers)
+    return contract.peers_matched(matched, [info.node_name for info in graph(endpoint.topic_name)], peers)
 
 
 def ns_to_stamp(ns: int) -> Time:

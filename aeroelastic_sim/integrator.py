@@ -20,7 +20,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from aeroelastic_control.core.actuator import Actuator, ActuatorDynamics, ActuatorLimits
+from aeroelastic_control.core.actuator import Actuator, ActuatorDynamics, ActuatorLimits, finite_command
 from aeroelastic_control.core.errors import ConfigError, short_repr
 from aeroelastic_control.core.run_status import DEFAULT_PITCH_STOP_DEG
 from aeroelastic_control.core.validation import positive
@@ -124,21 +124,9 @@ def as_state(x: Sequence[float] | np.ndarray, name: str = "state") -> State:
 
 
 def rk4_step(f: Callable[[State, float], State], x: State, beta: float, dt: float, substeps: int) -> State:
-    """Advance ``x`` by ``dt`` seconds with ``beta`` held, RK4 on ``substeps`` sub-steps."""
-    h = dt / substeps
-    h2 = 0.5 * h
-    h6 = h / 6.0
-    x0, x1, x2, x3 = x
-    for _ in range(substeps):
-        k1 = f((x0, x1, x2, x3), beta)
-        k2 = f((x0 + h2 * k1[0], x1 + h2 * k1[1], x2 + h2 * k1[2], x3 + h2 * k1[3]), beta)
-        k3 = f((x0 + h2 * k2[0], x1 + h2 * k2[1], x2 + h2 * k2[2], x3 + h2 * k2[3]), beta)
-        k4 = f((x0 + h * k3[0], x1 + h * k3[1], x2 + h * k3[2], x3 + h * k3[3]), beta)
-        x0 += h6 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
-        x1 += h6 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
-        x2 += h6 * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
-        x3 += h6 * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])
-    return (x0, x1, x2, x3)
+    """Advance ``x`` by ``dt`` seconds with ``beta`` held, RK4 on ``substeps`` sub-steps (no lag: the flap is
+    ``beta`` at every stage, so this is :func:`rk4_step_lagged` from ``beta`` to ``beta``, bit for bit)."""
+    return rk4_step_lagged(f, x, beta, beta, math.inf, dt, substeps)
 
 
 def rk4_step_lagged(f: Callable[[State, float], State], x: State, reference: float, flap: float, lag_s: float,
@@ -151,10 +139,12 @@ def rk4_step_lagged(f: Callable[[State, float], State], x: State, reference: flo
     h6 = h / 6.0
     gap = flap - reference
     x0, x1, x2, x3 = x
+    b1 = b2 = b4 = reference  # the flap at the stages once it has reached the reference (or without a lag)
     for i in range(substeps):
-        b1 = reference + gap * math.exp(-(i * h) / lag_s)
-        b2 = reference + gap * math.exp(-(i * h + h2) / lag_s)
-        b4 = reference + gap * math.exp(-((i + 1) * h) / lag_s)
+        if gap:
+            b1 = reference + gap * math.exp(-(i * h) / lag_s)
+            b2 = reference + gap * math.exp(-(i * h + h2) / lag_s)
+            b4 = reference + gap * math.exp(-((i + 1) * h) / lag_s)
         k1 = f((x0, x1, x2, x3), b1)
         k2 = f((x0 + h2 * k1[0], x1 + h2 * k1[1], x2 + h2 * k1[2], x3 + h2 * k1[3]), b2)
         k3 = f((x0 + h2 * k2[0], x1 + h2 * k2[1], x2 + h2 * k2[2], x3 + h2 * k2[3]), b2)
@@ -323,11 +313,8 @@ class Simulator:
 
     def _step_through_dynamics(self, command: float) -> tuple[float, State]:
         """One step through delay, limits and lag: ``(the flap's average over the step, the next state)``."""
-        try:
-            value = float(command)
-        except (TypeError, ValueError):
-            value = math.nan
-        if math.isfinite(value):
+        value = finite_command(command)
+        if value is not None:
             self._input = value
         else:
             self.actuator.rejected += 1

@@ -207,10 +207,10 @@ class SimNode(Node):
     # ------------------------------------------------------------------ events
     def _poll_peers(self) -> None:
         peers = self.config.peer_nodes  # only the run's own nodes count (a node joining must not start it)
-        matched = PeerCounts(state_subscribers=ifc.matched_subscribers(self, self._state_pub, peers),
-                             command_publishers=ifc.matched_publishers(self, self._cmd_sub, peers),
-                             applied_subscribers=ifc.matched_subscribers(self, self._applied_pub, peers),
-                             clock_subscribers=ifc.matched_subscribers(self, self._clock_pub, peers))
+        matched = PeerCounts(state_subscribers=ifc.matched_peers(self, self._state_pub, peers),
+                             command_publishers=ifc.matched_peers(self, self._cmd_sub, peers),
+                             applied_subscribers=ifc.matched_peers(self, self._applied_pub, peers),
+                             clock_subscribers=ifc.matched_peers(self, self._clock_pub, peers))
         self._carry_out(self.stepper.on_peers(matched, time.monotonic()))
 
     def _on_command(self, msg: JointState) -> None:

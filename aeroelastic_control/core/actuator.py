@@ -16,6 +16,15 @@ from aeroelastic_control.core.errors import ConfigError, short_repr
 from aeroelastic_control.core.validation import positive
 
 
+def finite_command(command: object) -> float | None:
+    """A flap command as a float, or None when it is not a finite number (the actuator then holds)."""
+    try:
+        value = float(command)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return None
+    return value if math.isfinite(value) else None
+
+
 def flap_bounds(applied: float, flap_limit: float, flap_rate_limit: float | None = None,
                 dt: float = 0.0) -> tuple[float, float]:
     """Interval ``(low, high)`` the next flap may take, rad.
@@ -114,11 +123,8 @@ class Actuator:
 
     def apply(self, command: float, dt: float) -> float:
         """Flap actually applied over the next ``dt`` seconds for a commanded ``command`` rad."""
-        try:
-            value = float(command)
-        except (TypeError, ValueError):
-            value = math.nan
-        if math.isfinite(value):
+        value = finite_command(command)
+        if value is not None:
             self.command = value
         else:
             self.rejected += 1

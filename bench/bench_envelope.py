@@ -7,7 +7,7 @@ Runs the default envelope (the Volterra MPC on the shipped kernel schedule, the 
 loop, every integer airspeed 6-40 m/s, 10 s regulator runs) in process through
 :func:`aeroelastic_control.envelope.run_envelope`, as the command does, and prints its wall time, the run
 time per point, and the MPC's median solve time per airspeed (the largest of them against the 1 ms
-target of issue 12). Wall-clock figures: they depend on the machine and its load.
+target of the envelope study, docs/envelope.md). Wall-clock figures: they depend on the machine and its load.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from aeroelastic_control.envelope import EnvelopeSettings, parse_airspeeds, run_envelope  # noqa: E402
 
-#: The solve-time target of issue 12, ms (median per airspeed).
+#: The envelope study's solve-time target, ms (median per airspeed).
 MEDIAN_SOLVE_TARGET_MS = 1.0
 
 

@@ -1,4 +1,4 @@
-"""Benchmark: does the live view change the realtime deadline-miss count? (issue 17)
+"""Benchmark: does the live view change the realtime deadline-miss count? (docs/live_view.md)
 
 A script, not a timed test: it prints figures and asserts nothing.
 

@@ -1,4 +1,4 @@
-"""Closed-loop identification (issue 12 item 1): the plant's kernels from data taken while a controller holds it.
+"""Closed-loop identification: the plant's kernels from data taken while a controller holds it.
 
 Checked against physics and independent calculations, not against pinned outputs:
 
@@ -7,7 +7,7 @@ Checked against physics and independent calculations, not against pinned outputs
   bias without noise;
 * on the nonlinear plant the order-1 kernels differ from that expansion by about the spring's nonlinearity
   at the excitation amplitude, and predict held-out closed-loop inputs (fresh seeds, windows from measured
-  states) with pitch NMSE <= 1e-2 at 18, 25 and 30 m/s (issue 12's acceptance); order 2 does better;
+  states) with pitch NMSE <= 1e-2 at 18, 25 and 30 m/s (the envelope study's target, docs/identification.md); order 2 does better;
 * open-loop identification above the flutter speed exits 2 with one line pointing to ``--closed-loop``;
 * a bag recorded in closed loop (an LQR tracking a random-step reference, no added excitation) gives kernels
   that predict as well.
@@ -78,7 +78,7 @@ def test_order1_closed_loop_sets_predict_held_out_inputs(order1_sets, airspeed):
     held_out = result.report["held_out"]
     assert set(held_out) == {"draws", "chirp"}
     for kind, figures in held_out.items():
-        # Issue 12's acceptance: pitch NMSE <= 1e-2 over windows (the MPC's horizon, default memory) from
+        # The target: pitch NMSE <= 1e-2 over windows (the MPC's horizon, default memory) from
         # measured states, fresh excitation seeds, same peak (1 deg) as training.
         assert figures["nmse"] <= 1e-2, (airspeed, kind, figures)
         assert figures["windows"] >= 2 * 20

@@ -145,6 +145,6 @@ def test_a_case_without_a_bounded_start_is_refused_in_one_line(capsys):
 
 
 def test_above_the_flutter_speed_the_limit_starts_from_a_stabilised_run():
-    # 18 m/s: zero flap diverges; the envelope's quoted limit 0.551 (computed in issue 12) within 0.5 %.
+    # 18 m/s: zero flap diverges; the envelope's quoted limit 0.551 (computed earlier in this project) within 0.5 %.
     result = limit_of_scenario(load_scenario("config/scenarios/envelope_u18_regulator.yaml"))
     assert result.converged and abs(result.pitch_rmse_deg - 0.551) <= 0.005 * 0.551

@@ -287,7 +287,7 @@ def test_the_riccati_terminal_cost_keeps_30_m_s_within_5_percent_of_the_physical
     limit = ENVELOPE_PHYSICAL_LIMIT_DEG[None][30.0]  # whole-run optimum on the nonlinear plant: nothing does better
     with_terminal = closed_loop(30.0, 1.0)
     without = closed_loop(30.0, None)
-    # The acceptance tolerance of issue 12 (1.05 x the limit); the limit itself bounds it from below (it is
+    # The envelope study's tolerance (1.05 x the limit, docs/envelope.md); the limit itself bounds it from below (it is
     # computed to 3 digits, hence the 0.5e-3 below it).
     assert limit - 0.5e-3 <= with_terminal[0] <= 1.05 * limit and with_terminal[2] == 0
     # The terminal cost gives the last nodes the curvature the pitch cost alone leaves them (w_flap = 0): OSQP
@@ -307,7 +307,7 @@ def test_40_m_s_on_a_schedule_is_within_25_percent_of_the_physical_limit(tmp_pat
                               "controllers.mpc.time_limit=1.0"])
     res = run_in_process(sc)
     limit = ENVELOPE_PHYSICAL_LIMIT_DEG[None][40.0]
-    # Issue 12's acceptance at 40 m/s: <= 1.25 x the limit (measured 1.137; exact QP solves of the same
+    # The envelope study's target at 40 m/s: <= 1.25 x the limit (measured 1.137; exact QP solves of the same
     # formulation give 1.133-1.137 at any horizon 0.3-0.8 s, the rest is the order-1 model's mismatch).
     assert res.status == "completed" and res.not_ok_steps() == {"mpc": 0}
     assert limit - 0.5e-3 <= res.pitch_rmse_deg <= 1.25 * limit

@@ -1,4 +1,4 @@
-""""Where MPC wins" (issue 13, item 4): the acceptance on actuator limits, against the computed physical limit.
+""""Where MPC wins" (docs/where_mpc_wins.md): the targets on actuator limits, against the computed physical limit.
 
 At the flutter speed (12.5 m/s, 5 deg initial pitch, reference 0, 10 s) with the flap limited to 3 deg or its rate
 to 100 deg/s, the Volterra MPC must come within 2 % of the physical limit (the issue's acceptance: 1.02 x), and

@@ -32,7 +32,7 @@ FAIR_LQR_TRACKING = ("feedforward", "integral")
 
 #: Physical-limit reference points of the flight envelope (``aeroelastic envelope`` and the report's "Beyond the
 #: thesis: the flight envelope"): pitch RMSE, deg, by airspeed (m/s), per flap-rate limit (deg/s; None: no rate
-#: limit). Provenance: computed earlier in this project (issue 12) as PHYSICAL_LIMIT_DEG is (docs/metrics.md):
+#: limit). Provenance: computed earlier in this project as PHYSICAL_LIMIT_DEG is (docs/metrics.md):
 #: whole-run optimal control on the exact nonlinear plant, |beta| <= 15 deg, 5 deg initial pitch, reference 0,
 #: 10 s at dt 0.01 s, with the RMSE metric itself as the cost; nothing can do better on those runs. 6 and 12.5 m/s
 #: are the thesis cases' regulator limits above. Quoted as PHYSICAL_LIMIT_DEG is: the report and ``aeroelastic

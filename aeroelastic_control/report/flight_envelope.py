@@ -72,7 +72,7 @@ def _quoted_note(result: EnvelopeResult) -> list[str]:
     quoted = quoted_only(result)
     if not quoted:
         return []
-    return [f"The limit at {', '.join(f'{u:g}' for u in quoted)} m/s is quoted (computed in issue 12): `aeroelastic "
+    return [f"The limit at {', '.join(f'{u:g}' for u in quoted)} m/s is quoted (computed earlier in this project): `aeroelastic "
             "limit` finds no start there that stays bounded (zero flap, an LQR run and the MPC all diverge).", ""]
 
 

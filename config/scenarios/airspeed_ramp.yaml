@@ -4,7 +4,7 @@
 # /aeroelastic/airspeed; every controller follows it (set_airspeed before it answers the state of step k):
 # the Volterra MPC (on the shipped kernel schedule) interpolates its kernels between the entries around the
 # airspeed, the LQR (the demo's discrete LQI, in hot standby and the fallback) its gain between designs 0.1 m/s
-# apart. Acceptance (issue 12): the loop never diverges and
+# apart. What it must do (docs/envelope.md): the loop never diverges and
 # |pitch - reference| <= 0.5 deg after the first 2 s; the bag of its --ros run analyses per segment.
 # Measured (in process and --ros, equal to 1e-9; `aeroelastic analyze` on the bag gives the same): completed,
 # pitch RMSE 0.1706 deg, |pitch - reference| <= 0.017 deg after the first 2 s, the flap at its 15 deg limit only

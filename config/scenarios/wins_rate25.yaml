@@ -1,5 +1,5 @@
 # Where MPC wins: flap rate limit 25 deg/s at the flutter speed 12.5 m/s, nonlinear plant, from 5 deg pitch, reference 0, 10 s
-# (the demo's plant and controllers, issue 13's table: demo_switch.yaml --set switches=[]
+# (the demo's plant and controllers, the table of docs/where_mpc_wins.md: demo_switch.yaml --set switches=[]
 # --set reference.0.pitch_deg=0 --set controllers.volterra_mpc.integral=null --set plant.flap_rate_limit_deg_s=25).
 # Every controller of the case is defined; `active` picks the one that flies (`--set active=NAME`):
 #   volterra_mpc  the demo's Volterra MPC (identified linear kernels, re-solved every step), no integral action

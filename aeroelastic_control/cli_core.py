@@ -96,6 +96,12 @@ def print_metrics(metrics: dict[str, Any], out=sys.stdout) -> None:
     if "status" in metrics:
         at = metrics.get("diverged_at_s")
         print(f"status          {metrics['status']}{f' at t = {at:g} s' if at is not None else ''}", file=out)
+    estimation = metrics.get("estimation")
+    if estimation:
+        print(f"estimate RMSE   pitch rate {_fmt(estimation['pitch_rate_rmse_deg_s'])} deg/s, pitch "
+              f"{_fmt(estimation['pitch_rmse_deg'])} deg", file=out)
+        if estimation.get("held_steps"):
+            print(f"estimator held  {estimation['held_steps']} steps (measurement not finite)", file=out)
     for key in HEALTH_KEYS[2:]:
         if metrics.get(key):
             print(f"{key.replace('_', ' '):<16}{metrics[key]}", file=out)

@@ -38,6 +38,7 @@ from aeroelastic_control.core import run_status
 from aeroelastic_control.core.controller import AirspeedFollower
 from aeroelastic_control.core.run_status import COMPLETED, DIVERGED, FAILED, HEALTH_KEYS, INTERRUPTED
 from aeroelastic_control.scenario import Scenario
+from aeroelastic_sim.estimator import estimation_json
 from aeroelastic_sim.integrator import Simulator
 from aeroelastic_sim.metrics import control_effort_deg, peak_pitch_deg, pitch_rmse_deg, solve_time_stats_ms, suppressed
 
@@ -126,6 +127,10 @@ class TrajectoryMetrics:
     stale_answers: int = 0
     airspeeds: Sequence[float] = ()
     """The airspeeds of the run, m/s, distinct and in order (the first at t = 0, the last at the end)."""
+    estimates: np.ndarray | None = None
+    """The state estimate each step's controllers were offered, (n, 4) SI (None: the run had no sensor)."""
+    estimator_held: int = 0
+    """Steps whose measurement the estimator could not use (not finite)."""
 
     @property
     def exit_code(self) -> int:
@@ -179,6 +184,9 @@ class TrajectoryMetrics:
             "airspeed_m_s": ({"start": float(self.airspeeds[0]), "end": float(self.airspeeds[-1])}
                              if len(self.airspeeds) else None),
             **self.health_json(),
+            **({} if self.estimates is None else
+               {"estimation": estimation_json(self.states[: len(self.estimates)], self.estimates,
+                                              self.estimator_held)}),
         }
 
     def write_trajectory_csv(self, path: str) -> None:
@@ -218,6 +226,11 @@ class RunResult(TrajectoryMetrics):
     simulator reports last)."""
     gust: np.ndarray | None = None
     """Vertical gust velocity at each sample, m/s, (n+1,) (None: still air)."""
+    measurements: np.ndarray | None = None
+    """The sensor's measurement at each step, (n, 2) (plunge m, pitch rad) (None: no sensor)."""
+    estimates: np.ndarray | None = None
+    """The state estimate of each step, (n, 4) SI (None: no sensor)."""
+    estimator_held: int = 0
 
     def __post_init__(self) -> None:
         if not self.status:
@@ -262,6 +275,7 @@ def run_in_process(scenario: Scenario, *, progress: Callable[[int, int], None] |
                     dynamics=plant.dynamics)
     controllers = scenario.build_controllers()
     followers = {name: AirspeedFollower(plant.airspeed) for name in controllers}
+    feed = StateFeed(scenario, scenario.steps)
     x0 = np.array(scenario.initial_state)
     for controller in controllers.values():
         controller.reset(x0, 0.0)
@@ -283,7 +297,8 @@ def run_in_process(scenario: Scenario, *, progress: Callable[[int, int], None] |
             trace.airspeed(sim.airspeed)
             for name, controller in controllers.items():
                 followers[name].tell(controller, sim.airspeed)  # the airspeed of step k, before state k's answer
-            commands = {name: trace.solved(name, k, controller, controller.update(t, sim.state, reference))
+            given = feed.states(k, sim.state, sim.airspeed)
+            commands = {name: trace.solved(name, k, controller, controller.update(t, given[name], reference))
                         for name, controller in controllers.items()}
             active = schedule[k]
             command = commands[active] if active is not None else 0.0
@@ -294,6 +309,7 @@ def run_in_process(scenario: Scenario, *, progress: Callable[[int, int], None] |
                 break
             for controller in controllers.values():
                 controller.observe_applied(trace.flap[k])
+            feed.applied(trace.flap[k])
             trace.states[k + 1] = sim.state
             if progress is not None and (k + 1) % every == 0:
                 progress(k + 1, n)
@@ -308,7 +324,46 @@ def run_in_process(scenario: Scenario, *, progress: Callable[[int, int], None] |
     return RunResult(**trace.first(done), t=np.arange(done + 1) * plant.dt, active=active_names,
                      rejected_inputs=sim.rejected, wall_s=wall, interrupted=interrupted, scenario=scenario,
                      diverged_at_s=sim.diverged_at_s, airspeeds=trace.airspeeds,
-                     gust=trace.gust[: done + 1].copy() if sim.disturbance is not None else None)
+                     gust=trace.gust[: done + 1].copy() if sim.disturbance is not None else None,
+                     **feed.first(done))
+
+
+class StateFeed:
+    """What each controller of a run is given at step k: the true state, or the state estimate
+    (``state_source``). With a sensor, every step's state is measured and the estimator updated, whether
+    or not a controller uses the estimate (its errors are reported either way)."""
+
+    def __init__(self, scenario: Scenario, n: int) -> None:
+        self.sources = dict(scenario.state_sources)
+        self.sensor = scenario.build_sensor()
+        self.estimator = scenario.build_estimator()
+        self.follower = AirspeedFollower(scenario.plant.airspeed)
+        on = self.estimator is not None
+        self.measurements = np.full((n, 2), np.nan) if on else None
+        self.estimates = np.full((n, 4), np.nan) if on else None
+
+    def states(self, k: int, state: Any, airspeed: float) -> dict[str, Any]:
+        """name -> the state controller ``name`` is given at step ``k`` (``airspeed``: that of step k)."""
+        if self.estimator is None:
+            return dict.fromkeys(self.sources, state)
+        self.follower.tell(self.estimator, airspeed)
+        y = self.sensor.measure(state)
+        estimate = self.estimator.update(y)
+        self.measurements[k] = y
+        self.estimates[k] = estimate
+        return {name: (estimate if source == "estimate" else state) for name, source in self.sources.items()}
+
+    def applied(self, flap: float) -> None:
+        """The flap applied over the step (the estimator predicts with it)."""
+        if self.estimator is not None:
+            self.estimator.observe_applied(flap)
+
+    def first(self, steps: int) -> dict[str, Any]:
+        """The result's estimation arrays of the first ``steps`` steps (none without a sensor)."""
+        if self.estimator is None:
+            return {}
+        return dict(measurements=self.measurements[:steps].copy(), estimates=self.estimates[:steps].copy(),
+                    estimator_held=self.estimator.held)
 
 
 class _Trace:

@@ -23,6 +23,16 @@ Keys (a contract other tools rely on: keys may be added, never renamed)::
         # {type: one_minus_cosine, w_m_s: 1.0, gradient_m: 5.0, t_start: 0.0}
         # {type: dryden, sigma_m_s: 0.5, length_m: 10.0, seed: 0}
     description: ""
+    sensor: null                              # pitch and plunge encoders (docs/estimation.md):
+        # {pitch_noise_deg: 0.05, plunge_noise_m: 1.0e-4, pitch_quantisation_deg: null,
+        #  plunge_quantisation_m: null, delay_steps: 0, seed: 1}
+    estimator: null                           # the Kalman filter's noise model (only with a sensor):
+        # {process_noise_moment_n_m: 0.05, process_noise_gust_m_s: 0, process_noise: null,
+        #  measurement_noise: null, initial_covariance: null}
+
+Every controller may say ``state_source: true | estimate`` (default ``estimate`` when the scenario has a
+``sensor`` section, else ``true``): whether it is given the true state or the state estimate of the
+Kalman filter fed by the sensor (:mod:`aeroelastic_sim.estimator`; LQR + estimate is the LQG baseline).
 
 An airspeed profile is followed by the simulator step by step: step k (from t_k = k dt to t_k + dt) is
 taken at the profile's airspeed at t_k (:meth:`Scenario.airspeed_at_step`), and every controller with a
@@ -56,7 +66,9 @@ from aeroelastic_control.core.run_status import DEFAULT_PITCH_STOP_DEG
 from aeroelastic_control.core.validation import boolean, check_keys, choice, number, sequence
 from aeroelastic_sim.gust import Disturbance, GustSignal, disturbance_from_options
 from aeroelastic_sim.integrator import AirspeedProfile, MAX_PROFILE_POINTS
+from aeroelastic_sim.estimator import EstimatorSettings, KalmanEstimator
 from aeroelastic_sim.model import AeroelasticPlant, PlantParameters
+from aeroelastic_sim.sensor import Sensor, SensorSettings
 from aeroelastic_sim.stepper import TIMING_MODES
 
 MAX_STEPS = 10_000_000
@@ -66,10 +78,12 @@ MAX_SCENARIO_BYTES = 16 * 1024 * 1024
 _NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 _RUN_NAME_RE = re.compile(r"^[A-Za-z0-9_.-]{1,100}$")
 _TOP_KEYS = ("plant", "initial_state", "duration", "reference", "controllers", "active", "switches", "timing",
-             "fallback", "name", "description", "disturbance")
+             "fallback", "name", "description", "disturbance", "sensor", "estimator")
 _PLANT_KEYS = ("airspeed", "nonlinear", "params", "dt", "flap_limit_deg", "flap_rate_limit_deg_s", "pitch_stop_deg",
                "flap_lag_s", "flap_delay_steps")
 _STATE_KEYS = ("plunge", "pitch_deg", "plunge_rate", "pitch_rate_deg_s")
+#: Values of a controller's ``state_source`` option: the true state, or the Kalman filter's estimate.
+STATE_SOURCES = ("true", "estimate")
 
 
 # --------------------------------------------------------------------------- the scenario
@@ -147,6 +161,27 @@ class Scenario:
     prediction); ``aeroelastic run`` prints them to stderr."""
     disturbance: Disturbance | None = None
     """The vertical gust of the run (``disturbance``; None: still air)."""
+    sensor: SensorSettings | None = None
+    """The encoders (``sensor``; None: the controllers read the true state)."""
+    estimator_settings: EstimatorSettings | None = None
+    """The Kalman filter's settings (``estimator``; None without a sensor)."""
+    state_sources: Mapping[str, str] = field(default_factory=dict, compare=False)
+    """name -> ``true`` or ``estimate``: the state each controller is given."""
+
+    def build_sensor(self) -> Sensor | None:
+        """A fresh sensor of the run (None without a ``sensor`` section)."""
+        return None if self.sensor is None else Sensor(self.sensor)
+
+    def build_estimator(self) -> KalmanEstimator | None:
+        """A fresh state estimator for the plant at t = 0 (None without a ``sensor`` section)."""
+        if self.estimator_settings is None:
+            return None
+        return KalmanEstimator(self.plant.plant, self.plant.dt, self.estimator_settings)
+
+    @property
+    def uses_estimate(self) -> bool:
+        """True when some controller is given the state estimate."""
+        return any(source == "estimate" for source in self.state_sources.values())
 
     def gust_signal(self) -> GustSignal | None:
         """The run's gust over time (a fresh signal, the same bits each time; None: still air). The 1-cosine
@@ -242,6 +277,10 @@ class Scenario:
         object.__setattr__(scenario, "disturbance", disturbance_from_options(doc.get("disturbance")))
         object.__setattr__(scenario, "controller_settings", settings)
         object.__setattr__(scenario, "warnings", notes)
+        sensor, estimator = _sensor_and_estimator(doc)
+        object.__setattr__(scenario, "sensor", sensor)
+        object.__setattr__(scenario, "estimator_settings", estimator)
+        object.__setattr__(scenario, "state_sources", _state_sources(controllers, sensor is not None))
         return scenario
 
 
@@ -301,6 +340,30 @@ def _switches(section: Any, duration: float, controllers: Mapping[str, Any]) -> 
     return tuple(switches)
 
 
+def _sensor_and_estimator(doc: Mapping[str, Any]) -> tuple[SensorSettings | None, EstimatorSettings | None]:
+    """The ``sensor`` and ``estimator`` sections (an estimator needs a sensor)."""
+    if doc.get("sensor") is None:
+        if doc.get("estimator") is not None:
+            raise ConfigError("estimator: needs a sensor section (the filter estimates from the measurements)")
+        return None, None
+    sensor = SensorSettings.from_options(doc["sensor"], "sensor")
+    return sensor, EstimatorSettings.from_options(doc.get("estimator"), sensor, "estimator")
+
+
+def _state_sources(controllers: Mapping[str, Mapping[str, Any]], has_sensor: bool) -> dict[str, str]:
+    """Each controller's ``state_source`` (default ``estimate`` with a sensor, ``true`` without)."""
+    out = {}
+    for name, options in controllers.items():
+        source = options.get("state_source", "estimate" if has_sensor else "true")
+        source = "true" if source is True else source  # YAML reads a bare true as the boolean
+        choice(source, f"controllers.{name}.state_source", STATE_SOURCES)
+        if source == "estimate" and not has_sensor:
+            raise ConfigError(f"controllers.{name}.state_source: 'estimate' needs a sensor section (nothing "
+                              "is measured to estimate from)")
+        out[name] = source
+    return out
+
+
 def _run_name(doc: Mapping[str, Any]) -> tuple[str, str]:
     """``name`` (a plain name: it names the run's bag directory) and ``description``."""
     name = doc.get("name", "") or ""
@@ -323,7 +386,7 @@ def _controller_settings(scenario: Scenario) -> tuple[dict[str, Any], tuple[str,
         where, context = f"controllers.{name}.type", scenario.context(name)
         ctype = options["type"]
         settings[name] = controller_entry(ctype, "validate", where)(
-            {k: v for k, v in options.items() if k != "type"}, context)
+            {k: v for k, v in options.items() if k not in ("type", "state_source")}, context)
         warn = controller_entry(ctype, "config_warnings", where, required=False)
         notes += [f"controllers.{name}: {w}" for w in (warn(settings[name], context) if warn else ())]
     return settings, tuple(notes)

@@ -53,17 +53,17 @@ PACKAGES = ("aeroelastic_control", "aeroelastic_sim", "lqr_baseline", "volterra_
 LAYERS: dict[int, tuple[str, ...]] = {
     0: ("aeroelastic_control", "aeroelastic_control.core", "aeroelastic_control.core.*"),
     1: ("aeroelastic_sim", "aeroelastic_sim.model", "aeroelastic_sim.integrator", "aeroelastic_sim.metrics",
-        "aeroelastic_sim.gust"),
+        "aeroelastic_sim.gust", "aeroelastic_sim.sensor"),
     2: ("lqr_baseline", "lqr_baseline.design", "lqr_baseline.settings", "lqr_baseline.controller",
         "lqr_baseline.actuator_lqr",
         "volterra_mpc", "volterra_mpc.basis", "volterra_mpc.kernels", "volterra_mpc.identification",
         "volterra_mpc.identification_*", "volterra_mpc.predictor", "volterra_mpc.optimizer",
         "volterra_mpc.models", "volterra_mpc.settings", "volterra_mpc.conditioning", "volterra_mpc.controller",
         "volterra_mpc.adaptation", "volterra_mpc.actuated",
-        "volterra_mpc.schedule", "volterra_mpc.gust_preview",
+        "volterra_mpc.schedule", "volterra_mpc.gust_preview", "volterra_mpc.offset_free",
         "aeroelastic_control.mux", "aeroelastic_control.standby", "aeroelastic_control.open_loop",
         "aeroelastic_control.live_view",
-        "aeroelastic_sim.stepper"),
+        "aeroelastic_sim.stepper", "aeroelastic_sim.estimator"),
 }
 """Modules of layers 0-2 (exact names or ``fnmatch`` patterns); package ``__init__`` modules are named by
 the package and sit in the lowest layer of their package (they import nothing)."""

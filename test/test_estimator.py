@@ -1,0 +1,209 @@
+"""The Kalman filter (aeroelastic_sim.estimator) and the loops it closes (LQG, MPC on the estimate).
+
+The filter's covariance is checked against the empirical error covariance of the real simulator (the RK4
+integrator, not the filter's model) on the linear plant driven by a white step-held gust, and against the
+steady-state Riccati solution computed independently (scipy); the loops against the same controllers on the
+true state.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+import pytest
+from scipy.linalg import expm, solve_discrete_are
+
+from aeroelastic_control.core.paths import package_root
+from aeroelastic_control.runner import run_in_process
+from aeroelastic_control.scenario import Scenario, load_document, load_scenario
+from aeroelastic_sim.estimator import HELD, NOT_STARTED, OK, EstimatorSettings, KalmanEstimator, discrete_model
+from aeroelastic_sim.integrator import Simulator
+from aeroelastic_sim.model import AeroelasticPlant, PlantParameters
+from aeroelastic_sim.sensor import Sensor, SensorSettings
+
+DT = 0.01
+LINEAR = AeroelasticPlant(10.0, PlantParameters().linear())  # below the flutter speed: stable in open loop
+SENSOR = dict(pitch_noise_deg=0.05, plunge_noise_m=1e-4)
+GUST_SIGMA = 0.5
+"""m/s, the white gust of the covariance test (the filter is told exactly this)."""
+SCENARIOS = os.path.join(package_root(), "config", "scenarios")
+NOISY = {"pitch_noise_deg": 0.05, "plunge_noise_m": 1.0e-4, "seed": 1}
+
+
+class WhiteGust:
+    """A vertical gust held over each step, independent Gaussian values: white process noise through G."""
+
+    def __init__(self, sigma: float, seed: int, n: int) -> None:
+        self.values = sigma * np.random.default_rng(seed).standard_normal(n + 1)
+
+    def at(self, t: float) -> float:
+        return float(self.values[int(round(t / DT))])
+
+    def step_values(self, k: int, offsets) -> list[float]:
+        return [float(self.values[k])] * len(offsets)
+
+
+def _filter(sensor: SensorSettings, **options) -> KalmanEstimator:
+    return KalmanEstimator(LINEAR, DT, EstimatorSettings.from_options(options, sensor))
+
+
+def _errors(seed: int, steps: int) -> tuple[np.ndarray, KalmanEstimator]:
+    """Estimation errors of one run of the linear plant in a white gust, and the filter at its end."""
+    sim = Simulator(LINEAR, dt=DT, initial_state=(0.0, 0.0, 0.0, 0.0))
+    sim.disturbance = WhiteGust(GUST_SIGMA, 1000 + seed, steps)
+    settings = SensorSettings(**SENSOR, seed=seed)
+    sensor, kf = Sensor(settings), _filter(settings, process_noise_moment_n_m=0.0, process_noise_gust_m_s=GUST_SIGMA)
+    errors = np.empty((steps, 4))
+    for k in range(steps):
+        errors[k] = kf.update(sensor.measure(sim.state)) - np.array(sim.state)
+        kf.observe_applied(0.0)
+        sim.step(0.0)
+    return errors, kf
+
+
+@pytest.fixture(scope="module")
+def ten_seeds() -> tuple[np.ndarray, np.ndarray]:
+    runs = [_errors(seed, 800) for seed in range(10)]
+    errors = np.concatenate([e[200:] for e, _ in runs])  # after the start (P has converged by 2 s)
+    return errors, runs[-1][1].covariance
+
+
+def test_covariance_matches_the_empirical_one_over_10_seeds(ten_seeds) -> None:
+    errors, P = ten_seeds
+    empirical = errors.T @ errors / len(errors)
+    assert np.all(np.abs(errors.mean(axis=0)) < 0.1 * np.sqrt(np.diag(P)))  # unbiased
+    # 10 x 600 correlated samples: measured spread of the ratio per seed about 6 %, pooled about 2-3 %;
+    # a wrong discretisation or noise model moves it by far more than 10 %.
+    ratio = np.diag(empirical) / np.diag(P)
+    assert np.all(np.abs(ratio - 1.0) < 0.10), ratio
+    corr = lambda m: m[1, 3] / math.sqrt(m[1, 1] * m[3, 3])  # noqa: E731 - pitch/pitch-rate correlation
+    assert corr(empirical) == pytest.approx(corr(P), abs=0.05)
+
+
+def test_steady_state_covariance_is_the_riccati_solution(ten_seeds) -> None:
+    _, P = ten_seeds
+    A, B, G = LINEAR.A, LINEAR.B, LINEAR.G
+    Ad = expm(A * DT)
+    big = np.zeros((5, 5))
+    big[:4, :4], big[:4, 4:] = A * DT, G * DT
+    Gd = expm(big)[:4, 4]
+    C = np.eye(4)[:2]
+    R = np.diag([1e-8, math.radians(0.05) ** 2])
+    prior = solve_discrete_are(Ad.T, C.T, np.outer(Gd, Gd) * GUST_SIGMA ** 2, R)
+    posterior = prior - prior @ C.T @ np.linalg.solve(C @ prior @ C.T + R, C @ prior)
+    assert np.allclose(P, posterior, rtol=1e-6, atol=1e-14)
+    model = discrete_model(LINEAR, DT, EstimatorSettings())
+    assert np.allclose(model.Ad, Ad, rtol=1e-12, atol=1e-14)
+    assert np.allclose(model.Bd, np.linalg.solve(A, Ad - np.eye(4)) @ B.ravel(), rtol=1e-9)  # A^-1 (Ad - I) B
+
+
+def test_the_model_is_the_simulators_one_step() -> None:
+    """Ad x + Bd u equals a step of the RK4 simulator on the linear plant (to its truncation error)."""
+    model = discrete_model(LINEAR, DT, EstimatorSettings())
+    x0 = np.array([0.003, math.radians(4.0), -0.05, math.radians(30.0)])
+    sim = Simulator(LINEAR, dt=DT, initial_state=x0)
+    sim.step(math.radians(3.0))
+    assert np.allclose(model.Ad @ x0 + model.Bd * math.radians(3.0), sim.state, rtol=1e-7, atol=1e-10)
+
+
+def test_a_delay_is_predicted_through_the_flaps_applied() -> None:
+    """With a 3-step delay and nearly no noise, the estimate is the current state, not the delayed one."""
+    settings = SensorSettings(pitch_noise_deg=1e-6, plunge_noise_m=1e-9, delay_steps=3)
+    sensor, kf = Sensor(settings), _filter(settings, process_noise_moment_n_m=1e-6)
+    sim = Simulator(LINEAR, dt=DT, initial_state=(0.0, math.radians(3.0), 0.0, 0.0))
+    worst, shift, pitch = 0.0, 0.0, []
+    for k in range(300):
+        flap = math.radians(5.0 * math.sin(0.2 * k))
+        estimate = kf.update(sensor.measure(sim.state))
+        pitch.append(sim.state[1])
+        if k >= 100:
+            worst = max(worst, abs(estimate[1] - pitch[k]))
+            shift = max(shift, abs(pitch[k - 3] - pitch[k]))  # what a filter ignoring the delay would be off by
+        kf.observe_applied(sim.step(flap))
+    assert worst < 1e-3 * shift, (worst, shift)
+
+
+def test_non_finite_measurement_holds_the_estimate_and_says_so() -> None:
+    settings = SensorSettings(**SENSOR)
+    kf = _filter(settings)
+    nothing = kf.update((math.nan, math.nan))
+    assert kf.status == NOT_STARTED and np.all(np.isnan(nothing))
+    for _ in range(50):  # converged: the covariance of a corrected estimate
+        kf.update((0.001, 0.05))
+        kf.observe_applied(0.02)
+    assert kf.status == OK
+    before, spread = kf.estimate.copy(), np.diag(kf.covariance)
+    model = discrete_model(LINEAR, DT, kf.settings)
+    held = kf.update((0.001, math.inf))
+    assert kf.status == HELD and kf.held == 2
+    assert np.allclose(held, model.Ad @ before + model.Bd * 0.02, rtol=1e-12)  # the prediction, uncorrected
+    assert np.all(np.diag(kf.covariance) > spread)  # uncorrected: less certain of every state
+    kf.observe_applied(math.nan)  # a non-finite flap: the last finite one is kept
+    kf.update((0.001, 0.05))
+    assert kf.status == OK and np.all(np.isfinite(kf.estimate))
+
+
+def test_set_airspeed_switches_the_model() -> None:
+    settings = SensorSettings(**SENSOR)
+    fast = KalmanEstimator(LINEAR.at_airspeed(14.0), DT, EstimatorSettings.from_options({}, settings))
+    switched = _filter(settings)
+    switched.set_airspeed(14.0)
+    for kf in (fast, switched):
+        for k in range(20):
+            kf.update((0.0001 * k, 0.01 * math.cos(k)))
+            kf.observe_applied(0.01)
+    assert np.array_equal(fast.estimate, switched.estimate)
+    assert not np.allclose(_filter(settings).update((0.0, 0.01)), [np.nan] * 4, equal_nan=True)
+
+
+def regulator_case(**changes) -> Scenario:
+    """The 12.5 m/s regulator case (u12p5_regulator_best.yaml: 5 deg, 10 s) with 0.05 deg / 0.1 mm encoders:
+    its MPC (offline solve budget, so that the runs are deterministic) and the demo's LQI, each on the estimate
+    and on the true state."""
+    doc = load_document(os.path.join(SCENARIOS, "u12p5_regulator_best.yaml"))
+    mpc = {**doc["controllers"]["mpc"], "time_limit": 1.0}
+    lqi = load_document(os.path.join(SCENARIOS, "demo_switch.yaml"))["controllers"]["lqr"]
+    doc["controllers"] = {"mpc": mpc, "mpc_true": {**mpc, "state_source": True}, "lqg": dict(lqi),
+                          "lqr": {**lqi, "state_source": True}}
+    doc["sensor"] = dict(NOISY)
+    doc.update(changes)
+    return Scenario.from_dict(doc, base_dir=SCENARIOS)
+
+
+@pytest.fixture(scope="module")
+def regulator_runs() -> dict:
+    """The 12.5 m/s regulator case with 0.05 deg noise: each controller on the estimate and on the true state."""
+    return {name: run_in_process(regulator_case(active=name)) for name in ("lqg", "lqr", "mpc", "mpc_true")}
+
+
+@pytest.mark.parametrize("estimated, true", [("lqg", "lqr"), ("mpc", "mpc_true")])
+def test_loops_on_the_estimate_stay_within_20_percent_of_full_state(regulator_runs, estimated, true) -> None:
+    on_estimate, on_state = regulator_runs[estimated].to_json(), regulator_runs[true].to_json()
+    assert on_estimate["status"] == on_state["status"] == "completed"
+    assert on_estimate["pitch_rmse_deg"] <= 1.2 * on_state["pitch_rmse_deg"], (on_estimate["pitch_rmse_deg"],
+                                                                            on_state["pitch_rmse_deg"])
+
+
+def test_estimated_pitch_rate_rmse_is_reported_and_informative(regulator_runs) -> None:
+    result = regulator_runs["lqg"]
+    report = result.to_json()["estimation"]
+    error = result.estimates[:, 3] - result.states[:-1, 3]
+    assert report["pitch_rate_rmse_deg_s"] == pytest.approx(math.degrees(math.sqrt(np.mean(error ** 2))))
+    again = run_in_process(regulator_case(active="lqg", duration=0.5))
+    assert np.array_equal(again.estimates, result.estimates[:50])  # deterministic: the sensor's seed
+    # The filter's steady-state covariance does not depend on the data: run it on anything until converged.
+    kf = result.scenario.build_estimator()
+    for _ in range(300):
+        kf.update((0.0, 0.0))
+        kf.observe_applied(0.0)
+    stated = math.degrees(math.sqrt(kf.covariance[3, 3]))
+    # Not overconfident on the nonlinear plant (its process noise covers the spring the model leaves out),
+    # and far below the noise of a rate differenced from the pitch readings (0.05 deg sqrt 2 / dt = 7 deg/s).
+    assert report["pitch_rate_rmse_deg_s"] <= stated, (report, stated)
+    assert report["pitch_rate_rmse_deg_s"] < 0.15 * 0.05 * math.sqrt(2) / DT
+    assert report["pitch_rmse_deg"] < 0.05  # the filter averages the encoder's noise down
+    assert report["held_steps"] == 0 and report["steps"] == result.scenario.steps
+    plain = load_scenario(os.path.join(SCENARIOS, "u12p5_regulator_best.yaml"), ["duration=0.1"])
+    assert "estimation" not in run_in_process(plain).to_json()  # no sensor: the run's JSON as before

@@ -120,15 +120,15 @@ def run_best(name):
 @pytest.mark.skipif(not HAVE_KERNELS, reason="kernel files missing")
 def test_best_12p5_tracking_beats_the_thesis():
     result, pitch, _ = run_best("u12p5_tracking_best.yaml")
-    assert result.pitch_rmse_deg <= 0.15           # measured 0.126 (physical limit 0.117)
+    assert result.pitch_rmse_deg <= 0.15           # measured 0.119 (physical limit 0.117; test_offset_free)
     assert np.ptp(pitch[-201:]) <= 0.02            # no sustained oscillation (thesis: +-0.2 deg)
 
 
 @pytest.mark.skipif(not HAVE_KERNELS, reason="kernel files missing")
 def test_best_6_tracking_has_no_offset():
     result, _, err = run_best("u6_tracking_best.yaml")
-    assert abs(np.mean(err[-101:])) <= 0.005       # measured 0.0000
-    assert result.pitch_rmse_deg <= 0.17           # measured 0.147 (physical limit 0.135)
+    assert abs(np.mean(err[-101:])) <= 0.005       # measured -0.0001 (offset_free; test_offset_free)
+    assert result.pitch_rmse_deg <= 0.17           # measured 0.136 (physical limit 0.135)
 
 
 @pytest.mark.skipif(not HAVE_KERNELS, reason="kernel files missing")

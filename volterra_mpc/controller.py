@@ -27,6 +27,11 @@ Beyond the thesis:
   optimiser is shifted by the integral of the measured tracking error times
   this gain (1/s), so that model error (the nonlinear spring, a wrong
   k_alpha2) leaves no steady offset. The shift is bounded (anti-windup).
+* ``offset_free``: offset-free tracking by a disturbance state (a constant
+  plunge force and pitch moment) estimated from the model's own prediction
+  error over a short window and held over the horizon in the prediction
+  (:mod:`volterra_mpc.offset_free`); unlike ``integral`` it does not wind
+  up while the pitch is on its way, so the transient is the nominal one.
 * ``terminal_cost``: a factor on ``(x_N - x_ref)' P (x_N - x_ref)`` with P
   the discrete Riccati solution of the linearised plant for the same
   weights; the terminal state is reconstructed from the last three
@@ -70,6 +75,7 @@ from volterra_mpc.conditioning import prediction_warnings
 from volterra_mpc.gust_preview import GustPreviewer
 from volterra_mpc.models import (KernelVolterraModel, PredictionModel, check_kernels, kernel_mismatch_warning,
                                   plan_interpolation, prediction_model, scheduled_kernels)
+from volterra_mpc.offset_free import DisturbanceEstimator, DisturbanceResponse, with_disturbance
 from volterra_mpc.optimizer import NodalProblem, Solution
 from volterra_mpc.predictor import PredictionContext
 from volterra_mpc.schedule import REBUILD_AIRSPEED_M_S, KernelSchedule, ScheduleEntry, Selection
@@ -140,6 +146,9 @@ class VolterraMPC(BaseController):
         #: The servo's state (pending commands, lagged flap) when predicting through it (``actuator_model``).
         self.servo = ServoTracker(ActuatorDynamics(settings.flap_lag, settings.flap_delay_steps), settings.dt) \
             if settings.actuated else None
+        #: The disturbance state of the offset-free tracking (``offset_free``; None: off).
+        self.disturbance = None if settings.offset_free is None else DisturbanceEstimator(
+            settings.offset_free, settings.dt, settings.offset_free.window_steps(settings.dt, settings.horizon_steps))
         self._configure(settings, model)
         self._reset(np.zeros(4), 0.0)
 
@@ -173,6 +182,9 @@ class VolterraMPC(BaseController):
         if model.order == 1 and self.servo is None:  # through the servo: the generic path (its known input)
             with np.errstate(over="ignore", invalid="ignore"):  # absurd kernels: reported by config_warnings
                 self._linear = self._linear_prediction()
+        if self.disturbance is not None:
+            self.disturbance.follow(model, settings, self.plant, prediction_model,
+                                    DisturbanceResponse(self.plant, settings.dt, settings.horizon_steps))
 
     def set_airspeed(self, airspeed: float) -> None:
         """Follow the plant's airspeed (m/s; called when it changes, at most once per step).
@@ -321,6 +333,8 @@ class VolterraMPC(BaseController):
         self.failures = 0
         if getattr(self, "servo", None) is not None:
             self.servo.reset()
+        if self.disturbance is not None:
+            self.disturbance.reset()
         if self.adapter is not None:  # a new run starts from the nominal kernels
             adapted = self.adapter.updates > 0
             self.adapter.reset()
@@ -351,6 +365,8 @@ class VolterraMPC(BaseController):
         if self.model.order == 1 and self.servo is None:
             with np.errstate(over="ignore", invalid="ignore"):
                 self._linear = self._linear_prediction()
+        if self.disturbance is not None:
+            self.disturbance.follow(self.model, self.settings, self.plant, prediction_model)
 
     def _terminal_reference(self, ref_rad: float) -> np.ndarray:
         """Steady state (mm, deg, mm/s, deg/s) of the pitch reference, for the terminal cost."""
@@ -377,15 +393,20 @@ class VolterraMPC(BaseController):
         warm = self._shifted_plan_nodes()
         terminal_ref = self._terminal_reference(ref_rad)
         lin = self._linear
+        offset = None if self.disturbance is None else self.disturbance.offset(self.settings.horizon_steps)
         if lin is not None:
             pitch = lin.pitch_at_rest + lin.pitch_per_state @ x
             plunge = lin.plunge_at_rest + lin.plunge_per_state @ x
+            if offset is not None:
+                pitch, plunge = pitch + offset[0] * DEG, plunge + offset[1] * MM
             zero = np.zeros(self.settings.n_nodes)
             a, _ = self._residual_and_jacobian(pitch, plunge, lin.d_pitch, lin.d_plunge, zero, ref_deg, terminal_ref)
             return self.problem.solve_qp(lin.hessian, 2.0 * (lin.residual_jacobian.T @ a), applied, warm=warm)
         if self.servo is not None:
             self.model.set_actuator_state(self.servo.pending, self.servo.flap)  # type: ignore[attr-defined]
         ctx = self.model.prepare(x)
+        if offset is not None:
+            ctx = with_disturbance(ctx, offset)
 
         def residual(nodes_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             p, h, d_pitch, d_plunge = self._outputs(ctx, nodes_deg)
@@ -459,6 +480,8 @@ class VolterraMPC(BaseController):
             self._previewer.apply(self, t)
         self._adapt(state)
         self._integrate_error(ref_deg, state)
+        if self.disturbance is not None:
+            self.disturbance.observe(t, state, self.applied)
         status, iterations = "ok", 0
         detail: dict[str, Any] = {"solved": False}
         if self._plan is None or self._plan_step >= self.settings.control_steps or self._solve_failed:
@@ -467,6 +490,8 @@ class VolterraMPC(BaseController):
         detail["kernel_airspeed_m_s"] = self.kernel_airspeed
         if self.adapter is not None:
             detail.update(self.adapter.diagnostics())
+        if self.disturbance is not None:
+            detail.update(self.disturbance.diagnostics())
         if self._plan is None:
             u = self.applied
         else:
@@ -521,8 +546,8 @@ def validate(options: Mapping[str, Any], context: ControllerContext) -> MPCSetti
     Keys (:data:`volterra_mpc.settings.OPTION_KEYS`, defaults and units in :class:`MPCSettings`):
     ``kernels`` (file, schedule directory, or ``exact`` for the plant's own expansion; required), ``order``,
     ``horizon``, ``control_horizon``, ``node_spacing``, ``w_pitch``, ``w_flap``, ``w_plunge``, ``first_node``,
-    ``pad_to``, ``integral``, ``terminal_cost``, ``time_limit``, ``adapt``, ``gust_preview``, ``actuator_model``
-    (predict through the plant's servo lag and delay: docs/actuator.md).
+    ``pad_to``, ``integral``, ``offset_free`` (docs/offset_free.md), ``terminal_cost``, ``time_limit``, ``adapt``,
+    ``gust_preview``, ``actuator_model`` (predict through the plant's servo lag and delay: docs/actuator.md).
     """
     settings = settings_from_context(options, context)
     check_kernels(settings)

@@ -24,6 +24,7 @@ from aeroelastic_control.core.actuator import ActuatorDynamics
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.validation import boolean, check_keys, choice, integer, number, resolve_file
 from volterra_mpc.adaptation import AdaptSettings
+from volterra_mpc.offset_free import OffsetFreeSettings
 from volterra_mpc.optimizer import SolverSettings
 from volterra_mpc.schedule import KernelSchedule, ScheduleEntry, is_schedule, resolve_directory
 
@@ -81,6 +82,10 @@ class MPCSettings:
     """Memory the kernels are padded to, s, or None (no padding)."""
     integral: float | None = None
     """Gain of the offset-free tracking (reference shift per integrated error), 1/s, or None (off)."""
+    offset_free: OffsetFreeSettings | None = None
+    """Offset-free tracking by a disturbance state estimated from the prediction error
+    (:class:`volterra_mpc.offset_free.OffsetFreeSettings`; the option is true for the defaults or a mapping
+    of its keys), or None / false (off)."""
     terminal_cost: float | None = None
     """Factor on the Riccati terminal cost (dimensionless, >= 0), or None (no terminal cost)."""
     time_limit: float | None = None
@@ -167,6 +172,10 @@ class MPCSettings:
             raise ConfigError(f"{p}.actuator_model: expected true, false or null, got {self.actuator_model!r}")
         ActuatorDynamics.from_config(self.flap_lag, self.flap_delay_steps, prefix=f"{p}.")
         self._check_adapt()
+        self._set("offset_free", OffsetFreeSettings.from_option(self.offset_free, f"{p}.offset_free"))
+        if self.offset_free is not None and self.gust_preview:
+            raise ConfigError(f"{p}.offset_free: not combined with gust_preview (the known gust would be "
+                              "estimated as a disturbance too and counted twice)")
 
     def _check_adapt(self) -> None:
         """``adapt``: None, :class:`AdaptSettings`, or the option's mapping (validated into one)."""
@@ -202,6 +211,8 @@ class MPCSettings:
         if c > n:
             raise ConfigError(f"{p}.control_horizon: {self.control_horizon} s exceeds the horizon "
                               f"({self.horizon} s)")
+        if self.offset_free is not None:
+            self.offset_free.window_steps(dt, n)
         if self.first_node == "hold" and c == 1:
             raise ConfigError(f"{p}.first_node: 'hold' with control_horizon = dt would pin every command to the "
                               "flap already applied; use first_node: free to re-solve every step")

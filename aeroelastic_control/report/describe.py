@@ -9,6 +9,7 @@ from __future__ import annotations
 from typing import Any
 
 from aeroelastic_control.report.conventions import FLAP_LIMIT_DEG, MPC_TIME_LIMIT_S
+from volterra_mpc.offset_free import OffsetFreeSettings
 from volterra_mpc.settings import MPCSettings
 
 
@@ -51,6 +52,10 @@ def describe_mpc(opts: dict[str, Any]) -> str:
                f"w_β {short_number(opts.get('w_flap', MPCSettings.w_flap))}")
     padding = f"kernels padded to {short_number(pad)} s" if pad else "kernels not padded"
     integral_action = f"integral action {short_number(integral)} /s" if integral else "no integral action"
+    offset_free = OffsetFreeSettings.from_option(opts.get("offset_free"), "offset_free")
+    if offset_free is not None:
+        integral_action += (f", offset-free by a disturbance estimate (time constant "
+                            f"{short_number(offset_free.time_constant)} s, window {short_number(offset_free.window)} s)")
     terminal_cost = f"terminal cost ×{short_number(terminal)}" if terminal else "no terminal cost"
     budget = short_number(opts.get("time_limit", MPC_TIME_LIMIT_S))
     return (f"Volterra MPC, order {order} ({model}) from {source}; {horizons}, {weights}, "

@@ -31,6 +31,7 @@ NODES = [
     *controller_console_scripts(),
     "flap_mux = aeroelastic_control.mux_node:main",
     "recorder_node = aeroelastic_control.recorder_node:main",
+    "state_estimator = aeroelastic_control.estimator_node:main",
     "live_view = aeroelastic_control.live_view_node:main",
 ]
 

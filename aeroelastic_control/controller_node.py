@@ -19,6 +19,12 @@ Topics
     ``stray_applied``, ``epoch``, ``airspeed_m_s`` (the airspeed last told to the controller);
     the keys :mod:`aeroelastic_control.analysis` reads).
 
+State source
+    parameter ``state_source``: ``true`` reads ``/aeroelastic/state``, ``estimate`` the state estimator's
+    ``/aeroelastic/state_estimate`` instead (same format, stamps and frame_ids); empty (the default): the
+    scenario's ``state_source`` of this controller (``estimate`` when the scenario has a ``sensor``). Fixed
+    while the node runs.
+
 Which states count
     Only the simulator's, as :class:`aeroelastic_control.standby.StateGate`
     rules: decoded, on the step grid (and within the scenario's run when a
@@ -161,6 +167,7 @@ class ControllerNode(Node):
         self._declare("peer_nodes", [""])
         self._declare("run_id", "")
         for key, value in PLANT_PARAMETERS.items():
+        self._declare("state_source", "")
             self._declare(key, value)
         self.controller_name = self.get_parameter("controller_name").value
         contract.controller_cmd_topic(self.controller_name)  # validates the name
@@ -169,6 +176,7 @@ class ControllerNode(Node):
             raise ConfigError(f"parameter 'run_id' must be a string, got {run_id!r}")
         controller, self.scenario = self._build(self._current_parameters())
         clock = StepClock.from_seconds(self.scenario.plant.dt)
+        self.state_source = self._state_source()
         # The run's length is known only from a scenario file (a parameter-built one is a single step).
         max_step = self.scenario.steps if self.get_parameter("scenario").value else None
         self.follower = AirspeedFollower(self.scenario.plant.airspeed)
@@ -197,7 +205,9 @@ class ControllerNode(Node):
         # Deep reader histories: a standby controller that falls behind catches up, it never skips a state.
         self.create_subscription(JointState, contract.FLAP_APPLIED_TOPIC, self._on_applied,
                                  ifc.reader_qos(ifc.STATE_QOS))
-        self.create_subscription(JointState, contract.STATE_TOPIC, self._on_state, ifc.reader_qos(ifc.STATE_QOS))
+        # The true state, or the state estimator's estimate of it (same format, stamps and frame_ids).
+        state_topic = contract.STATE_ESTIMATE_TOPIC if self.state_source == "estimate" else contract.STATE_TOPIC
+        self.create_subscription(JointState, state_topic, self._on_state, ifc.reader_qos(ifc.STATE_QOS))
         self.create_timer(0.01, self._on_timer)
         self.get_logger().info(f"{ctype} controller '{self.controller_name}' ready, publishing on "
                                f"{contract.controller_cmd_topic(self.controller_name)}")
@@ -240,11 +250,22 @@ class ControllerNode(Node):
         return scenario.build_controller(name), scenario
 
     def _on_set_parameters(self, changes: list[Parameter]) -> SetParametersResult:
+    def _state_source(self) -> str:
+        """Parameter ``state_source`` (``true`` or ``estimate``); empty: the scenario's for this controller."""
+        value = self.get_parameter("state_source").value
+        if value == "" or value is None:
+            entry = self.get_parameter("scenario_controller").value or self.controller_name
+            return self.scenario.state_sources.get(entry, "true")
+        value = "true" if value is True else value
+        if value not in ("true", "estimate"):
+            raise ConfigError(f"parameter 'state_source' must be true or estimate, got {value!r}")
+        return value
+
         params = self._current_parameters()
         for p in changes:
             params[p.name] = p.value
         names = {p.name for p in changes}
-        fixed = sorted(names & {"controller_name", "dt", "run_id"})
+        fixed = sorted(names & {"controller_name", "dt", "run_id", "state_source"})
         if fixed:
             return SetParametersResult(successful=False,
                                        reason=f"{', '.join(fixed)} cannot change while the node runs")

@@ -99,6 +99,16 @@ def state_to_msg(x: Sequence[float] | np.ndarray, stamp_ns: int, frame_id: str =
     return msg
 
 
+def measurement_to_msg(y: Sequence[float], stamp_ns: int, frame_id: str = "") -> JointState:
+    """JointState for a measurement ``y = [h, alpha]`` (m, rad; positions only) at ``stamp_ns``."""
+    msg = JointState()
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.header.frame_id = frame_id
+    msg.name = list(contract.STATE_JOINTS)
+    msg.position = [float(y[0]), float(y[1])]
+    return msg
+
+
 def flap_to_msg(beta: float, stamp_ns: int, frame_id: str = "") -> JointState:
     """JointState for a flap angle ``beta`` (rad) stamped ``stamp_ns`` (a command: the state it answers)."""
     msg = JointState()

@@ -48,6 +48,8 @@ STACK_TOPICS: dict[str, type] = {
     contract.ACTIVE_CONTROLLER_TOPIC: String,
     contract.AIRSPEED_TOPIC: Float64,
     contract.GUST_TOPIC: Float64,
+    contract.MEASUREMENT_TOPIC: JointState,
+    contract.STATE_ESTIMATE_TOPIC: JointState,
     contract.CLOCK_TOPIC: Clock,
     contract.DIAGNOSTICS_TOPIC: DiagnosticArray,
 }

@@ -26,6 +26,7 @@ SIM_MODULE = "aeroelastic_sim.node"
 MUX_MODULE = "aeroelastic_control.mux_node"
 RECORDER_MODULE = "aeroelastic_control.recorder_node"
 LIVE_VIEW_MODULE = "aeroelastic_control.live_view_node"
+ESTIMATOR_MODULE = "aeroelastic_control.estimator_node"
 GUARD_MODULE = "aeroelastic_control.child_process"
 
 
@@ -112,7 +113,8 @@ def fallback_of(scenario: Scenario) -> str:
 
 def plan_nodes(scenario: Scenario, scenario_path: str, overrides: Sequence[str], out: str, log_dir: str,
                run_id: str, live_port: int | None = None) -> list[NodeProcess]:
-    """The run's processes in start order: recorder, controllers, mux, live view (not essential), simulator."""
+    """The run's processes in start order: recorder, state estimator (with a sensor), controllers, mux, live
+    view (not essential), simulator."""
     common = {"scenario": scenario_path, "scenario_overrides": list(overrides) or [""]}
     holds = event_steps(scenario) if scenario.timing == "lockstep" else []
     n_controllers = len(scenario.controllers)
@@ -128,6 +130,12 @@ def plan_nodes(scenario: Scenario, scenario_path: str, overrides: Sequence[str],
     # switching to it): answer once all three are matched. The start-up gates count only the run's own nodes
     # (peer_nodes): another reader or writer (a live view, `ros2 topic echo`) must not open one early.
     candidate_readers = [contract.RECORDER_NODE, contract.MUX_NODE, contract.RUNNER_NODE]
+    on_estimate = [controller_process(n) for n in scenario.controllers if scenario.state_sources.get(n) == "estimate"]
+    if scenario.sensor is not None:
+        # The estimate goes to the recorder and to the controllers that read it (state_source: estimate).
+        readers = [contract.RECORDER_NODE, *on_estimate]
+        add(contract.ESTIMATOR_NODE, ESTIMATOR_MODULE,
+            dict(common, run_id=run_id, min_estimate_subscribers=len(readers), peer_nodes=readers), True)
     for name, options in scenario.controllers.items():
         add(controller_process(name), CONTROLLER_TYPES[options["type"]].node_module,
             dict(common, controller_name=name, min_command_subscribers=len(candidate_readers),
@@ -141,9 +149,15 @@ def plan_nodes(scenario: Scenario, scenario_path: str, overrides: Sequence[str],
             {"port": live_port, "flap_limit_deg": float(scenario.plant.flap_limit_deg)}, False)
     # Readers of states: every controller, the mux, the recorder and this runner; of the applied flap: the same
     # but the mux. The peers: those nodes (the live view is not waited for).
+    # With a sensor: the controllers on the estimate read no state; the estimator reads the measurement (as
+    # does the recorder) and the applied flap.
     peers = candidate_readers + [controller_process(name) for name in scenario.controllers]
+    sensing = {}
+    if scenario.sensor is not None:
+        peers.append(contract.ESTIMATOR_NODE)
+        sensing = {"min_measurement_subscribers": 2}
     add(contract.SIM_NODE, SIM_MODULE,
-        dict(common, min_state_subscribers=n_controllers + 3, min_command_publishers=1,
-             min_applied_subscribers=n_controllers + 2, min_clock_subscribers=1, exit_on_finish=True,
-             hold_at_steps=holds or [-1], run_id=run_id, peer_nodes=peers), True)
+        dict(common, min_state_subscribers=n_controllers - len(on_estimate) + 3, min_command_publishers=1,
+             min_applied_subscribers=n_controllers + 2 + (scenario.sensor is not None), min_clock_subscribers=1,
+             exit_on_finish=True, hold_at_steps=holds or [-1], run_id=run_id, peer_nodes=peers, **sensing), True)
     return procs

@@ -16,8 +16,9 @@ Topics (docs/ros_interface.md, names and QoS from :mod:`aeroelastic_control.inte
   airspeed profile) and at once on a runtime change of ``airspeed``),
   ``/aeroelastic/gust`` (std_msgs/Float64, m/s: with a scenario's
   ``disturbance``, the vertical gust at the time of each state, just before
-  it) and ``/diagnostics`` (status ``"sim_node: simulator"``, about once a
-  second and once more at the end);
+  it), ``/aeroelastic/measurement`` (with a scenario's ``sensor``: the encoders' reading of each state,
+  positions only, same stamp and frame_id, just before it) and ``/diagnostics`` (status
+  ``"sim_node: simulator"``, about once a second and once more at the end);
 * subscribes ``/aeroelastic/flap_cmd`` (stamp = the state it answers) and
   applies only the flap mux's commands for this run (frame_id
   ``"<run_id>/flap_mux"``); anything else there is rejected and counted
@@ -127,7 +128,8 @@ from aeroelastic_control.core.timebase import NS_PER_S
 from aeroelastic_control.node_main import spin_node
 from aeroelastic_sim.sim_config import PARAMETERS, SCENARIO_REPLACES, SimNodeConfig, validate_runtime_change
 from aeroelastic_sim.stepper import (Action, Finish, Log, PeerCounts, Phase, PublishAirspeed, PublishApplied,
-                                     PublishGust, PublishState, StartTimer, Stepper, StopTimer, Timer)
+                                     PublishGust, PublishMeasurement, PublishState, StartTimer, Stepper, StopTimer,
+                                     Timer)
 
 NODE_NAME = contract.SIM_NODE
 PEER_POLL_S = 0.01
@@ -145,7 +147,8 @@ class SimNode(Node):
             raise ConfigError("parameter 'use_sim_time' must be false: sim_node is the source of /clock")
         self.config = SimNodeConfig.from_parameters(values)
         """The start-up configuration (runtime changes go to the stepper)."""
-        self.stepper = Stepper(self.config.stepper_settings(), self.config.make_simulator(), time.monotonic())
+        self.stepper = Stepper(self.config.stepper_settings(), self.config.make_simulator(), time.monotonic(),
+                               sensor=self.config.make_sensor())
         self.done = Future()
         """Completed with the final :class:`Phase` when the run is over and ``exit_on_finish`` is set."""
 
@@ -154,6 +157,7 @@ class SimNode(Node):
         self._clock_pub = self.create_publisher(Clock, contract.CLOCK_TOPIC, ifc.CLOCK_QOS)
         self._airspeed_pub = self.create_publisher(Float64, contract.AIRSPEED_TOPIC, ifc.LATCHED_QOS)
         self._gust_pub = self.create_publisher(Float64, contract.GUST_TOPIC, ifc.STATE_QOS)
+        self._measurement_pub = self.create_publisher(JointState, contract.MEASUREMENT_TOPIC, ifc.STATE_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS_TOPIC, ifc.DIAGNOSTICS_QOS)
         self._cmd_sub = self.create_subscription(JointState, contract.FLAP_CMD_TOPIC, self._on_command,
                                                  ifc.COMMAND_QOS)
@@ -210,7 +214,8 @@ class SimNode(Node):
         matched = PeerCounts(state_subscribers=ifc.matched_peers(self, self._state_pub, peers),
                              command_publishers=ifc.matched_peers(self, self._cmd_sub, peers),
                              applied_subscribers=ifc.matched_peers(self, self._applied_pub, peers),
-                             clock_subscribers=ifc.matched_peers(self, self._clock_pub, peers))
+                             clock_subscribers=ifc.matched_peers(self, self._clock_pub, peers),
+                             measurement_subscribers=ifc.matched_peers(self, self._measurement_pub, peers))
         self._carry_out(self.stepper.on_peers(matched, time.monotonic()))
 
     def _on_command(self, msg: JointState) -> None:
@@ -270,6 +275,9 @@ class SimNode(Node):
                 self._airspeed_pub.publish(ifc.airspeed_msg(action.airspeed))
             elif isinstance(action, PublishGust):
                 self._gust_pub.publish(ifc.gust_msg(action.gust))
+            elif isinstance(action, PublishMeasurement):
+                self._measurement_pub.publish(ifc.measurement_to_msg(action.measurement, action.stamp_ns,
+                                                                     action.frame_id))
             elif isinstance(action, StartTimer):
                 timer = self._wall_timers[action.timer]
                 period_ns = int(float(action.period_s) * NS_PER_S)
@@ -297,7 +305,7 @@ class SimNode(Node):
         if self.config.exit_on_finish:
             # Reliable delivery of the last samples before the process goes away.
             for pub in (self._state_pub, self._applied_pub, self._clock_pub, self._airspeed_pub, self._gust_pub,
-                        self._diag_pub):
+                        self._measurement_pub, self._diag_pub):
                 pub.wait_for_all_acked(Duration(seconds=1.0))
             self.done.set_result(phase)
 

@@ -22,6 +22,7 @@ from aeroelastic_control.scenario import load_scenario
 from aeroelastic_sim.gust import GustSignal
 from aeroelastic_sim.integrator import AirspeedProfile, Simulator, as_state
 from aeroelastic_sim.model import AeroelasticPlant, PlantParameters, check_airspeed
+from aeroelastic_sim.sensor import Sensor, SensorSettings
 from aeroelastic_sim.stepper import TIMING_MODES, PeerCounts, StepperSettings
 
 _RUN_ID = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
@@ -70,6 +71,9 @@ PARAMETERS: dict[str, ParameterSpec] = {
                                                 "subscribers are matched (integer >= 0): its publisher matches "
                                                 "on its own, and a lost first sample would stall hot-standby "
                                                 "controllers and leave a hole in a recording"),
+    "min_measurement_subscribers": ParameterSpec(0, "Start only when this many /aeroelastic/measurement "
+                                                    "subscribers are matched (integer >= 0; the state "
+                                                    "estimator, when the scenario has a sensor)"),
     "min_clock_subscribers": ParameterSpec(0, "Start only when this many /clock subscribers are matched "
                                               "(integer >= 0; a recorder, to get every tick)"),
     "min_command_publishers": ParameterSpec(1, "Start only when this many /aeroelastic/flap_cmd publishers "
@@ -179,6 +183,9 @@ class SimNodeConfig:
     """The scenario's airspeed profile (None: ``airspeed`` throughout)."""
     disturbance: GustSignal | None = None
     """The scenario's vertical gust (``disturbance``, :mod:`aeroelastic_sim.gust`; None: still air)."""
+    sensor: SensorSettings | None = None
+    """The scenario's encoders (``sensor``; None: no /aeroelastic/measurement)."""
+    min_measurement_subscribers: int = 0
 
     @classmethod
     def from_parameters(cls, values: Mapping[str, Any]) -> "SimNodeConfig":
@@ -233,19 +240,25 @@ class SimNodeConfig:
                    plant_params=plant_params, hold_at_steps=frozenset(int(k) for k in holds if k >= 0),
                    hold_timeout_s=check_timeout(merged["hold_timeout_s"], "hold_timeout_s"),
                    run_id=run_id or new_run_id(), airspeed_profile=profile,
-                   disturbance=merged.get("disturbance"))
+                   disturbance=merged.get("disturbance"), sensor=merged.get("sensor"),
+                   min_measurement_subscribers=_integer(merged, "min_measurement_subscribers", 0))
 
     def stepper_settings(self) -> StepperSettings:
         """How the node steps (:class:`~aeroelastic_sim.stepper.Stepper`)."""
         peers = PeerCounts(state_subscribers=self.min_state_subscribers,
                            command_publishers=self.min_command_publishers,
                            applied_subscribers=self.min_applied_subscribers,
-                           clock_subscribers=self.min_clock_subscribers)
+                           clock_subscribers=self.min_clock_subscribers,
+                           measurement_subscribers=self.min_measurement_subscribers)
         return StepperSettings(clock=self.clock, run_id=self.run_id, timing=self.timing,
                                lockstep_timeout_s=self.lockstep_timeout_s, n_steps=self.n_steps,
                                hold_at_steps=self.hold_at_steps, hold_timeout_s=self.hold_timeout_s,
                                min_peers=peers, start_timeout_s=self.start_timeout_s,
                                diagnostics_period_s=self.diagnostics_period_s)
+
+    def make_sensor(self) -> Sensor | None:
+        """The scenario's encoders, freshly seeded (None without a sensor section)."""
+        return None if self.sensor is None else Sensor(self.sensor)
 
     def make_simulator(self) -> Simulator:
         """The in-process simulator this node wraps (same plant, step, limits, initial state)."""
@@ -344,6 +357,7 @@ def _from_scenario(values: dict[str, Any]) -> tuple[dict[str, Any], PlantParamet
                # The scenario's own step count (round(duration / dt)), so both runners agree.
                duration_s=sc.steps * sc.plant.dt, timing=sc.timing)
     out["disturbance"] = sc.gust_signal()  # not a parameter: the gust comes from a scenario only
+    out["sensor"] = sc.sensor  # nor the sensor
     return out, sc.plant.params, sc.plant.airspeed_profile
 
 

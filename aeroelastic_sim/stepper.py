@@ -38,6 +38,7 @@ from aeroelastic_control.core import contract
 from aeroelastic_control.core.latency import LatencyHistogram
 from aeroelastic_control.core.timebase import StepClock
 from aeroelastic_sim.integrator import Simulator
+from aeroelastic_sim.sensor import Sensor
 
 TIMING_MODES = ("lockstep", "realtime")
 
@@ -180,6 +181,17 @@ class PublishGust:
 
 
 @dataclass(frozen=True)
+class PublishMeasurement:
+    """Publish the sensor's measurement of state ``step`` (plunge m, pitch rad), with its stamp and frame_id,
+    just before that state (only when the simulator has a sensor)."""
+
+    step: int
+    stamp_ns: int
+    measurement: tuple[float, float]
+    frame_id: str
+
+
+@dataclass(frozen=True)
 class PublishApplied:
     """Publish the flap held over step ``step`` (stamp of that step), rad."""
 
@@ -217,7 +229,8 @@ class Finish:
     phase: Phase
 
 
-Action = Union[PublishState, PublishApplied, PublishAirspeed, PublishGust, StartTimer, StopTimer, Log, Finish]
+Action = Union[PublishState, PublishApplied, PublishAirspeed, PublishGust, PublishMeasurement, StartTimer, StopTimer,
+               Log, Finish]
 
 
 @dataclass(frozen=True)
@@ -247,13 +260,15 @@ class PeerCounts:
     command_publishers: int = 1
     applied_subscribers: int = 0
     clock_subscribers: int = 0
+    measurement_subscribers: int = 0
 
     def covers(self, needed: "PeerCounts") -> bool:
         """True when every count reaches the one in ``needed``."""
         return (self.state_subscribers >= needed.state_subscribers
                 and self.command_publishers >= needed.command_publishers
                 and self.applied_subscribers >= needed.applied_subscribers
-                and self.clock_subscribers >= needed.clock_subscribers)
+                and self.clock_subscribers >= needed.clock_subscribers
+                and self.measurement_subscribers >= needed.measurement_subscribers)
 
 
 @dataclass(frozen=True)
@@ -305,9 +320,11 @@ class Stepper:
         Wall time at construction, s (any monotonic clock; the start timeout counts from it).
     """
 
-    def __init__(self, settings: StepperSettings, sim: Simulator, now: float) -> None:
+    def __init__(self, settings: StepperSettings, sim: Simulator, now: float, sensor: Sensor | None = None) -> None:
         self.settings = settings
         self.sim = sim
+        self.sensor = sensor
+        """The encoders (None: no measurement is published); each state published is measured once."""
         self.counters = SimCounters()
         self.phase = Phase.WAITING
         self.epoch = 0
@@ -443,6 +460,9 @@ class Stepper:
         self._state_wall = now
         state = PublishState(self.sim.step_index, self.current_ns, tuple(self.sim.state), self.frame_id)
         gust = [] if self.sim.disturbance is None else [PublishGust(self.sim.step_index, self.sim.gust)]
+        if self.sensor is not None:
+            gust.append(PublishMeasurement(self.sim.step_index, self.current_ns, self.sensor.measure(self.sim.state),
+                                           self.frame_id))
         return [*self._airspeed_news(), *gust, state]
 
     def _airspeed_news(self) -> list[Action]:
@@ -494,6 +514,8 @@ class Stepper:
         (phase waiting) the run only moves to the new epoch.
         """
         self.sim.reset()
+        if self.sensor is not None:
+            self.sensor.reset()
         self.command = 0.0
         self.counters.steps = 0
         self.counters.resets += 1

@@ -207,3 +207,49 @@ def test_estimated_pitch_rate_rmse_is_reported_and_informative(regulator_runs) -
     assert report["held_steps"] == 0 and report["steps"] == result.scenario.steps
     plain = load_scenario(os.path.join(SCENARIOS, "u12p5_regulator_best.yaml"), ["duration=0.1"])
     assert "estimation" not in run_in_process(plain).to_json()  # no sensor: the run's JSON as before
+
+
+@pytest.mark.slow
+def test_lockstep_ros_run_equals_the_in_process_one_and_records_both_topics(tmp_path) -> None:
+    """``run --ros`` with a sensor: the simulator publishes the measurement, state_estimator the estimate, the
+    LQG reads it and the LQR the true state (hot standby, switch at 0.5 s); to 1e-9 the in-process run."""
+    import json
+    import subprocess
+
+    from aeroelastic_control.analysis import compare_metrics
+    from aeroelastic_control.bag_reader import read_bag
+    from aeroelastic_control.core import contract
+    from aeroelastic_control.core.timebase import StepClock
+    from stack_helpers import CLI, ROOT
+
+    doc = load_document(os.path.join(SCENARIOS, "demo_switch.yaml"))
+    lqi = doc["controllers"]["lqr"]
+    doc.update(name="sensor_stack", duration=1.0, sensor=dict(NOISY, delay_steps=1), active="lqr",
+               controllers={"lqg": dict(lqi), "lqr": {**lqi, "state_source": True}}, fallback="lqr",
+               switches=[{"t": 0.5, "controller": "lqg"}])
+    path = tmp_path / "sensor.yaml"
+    path.write_text(json.dumps(doc))
+    bag = tmp_path / "bag"
+    proc = subprocess.run(CLI + ["run", str(path), "--ros", "--out", str(bag), "--json"], capture_output=True,
+                          text=True, cwd=ROOT, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    out = json.loads(proc.stdout)
+    assert out["exit_codes"][contract.ESTIMATOR_NODE] == 0 and out["status"] == "completed"
+    reference = run_in_process(load_scenario(str(path)))
+    untimed = lambda metrics: {k: v for k, v in metrics.items() if k != "solve_time_ms"}  # noqa: E731 - wall clock
+    assert compare_metrics(untimed(out), untimed(reference.to_json()), tol=1e-9) == []
+    assert [s["controller"] for s in out["segments"]] == ["lqr", "lqg"]
+    data = read_bag(bag, topics=[contract.MEASUREMENT_TOPIC, contract.STATE_ESTIMATE_TOPIC, contract.STATE_TOPIC])
+    assert data.problems == []
+    clock, by_topic = StepClock.from_seconds(0.01), {}
+    for m in data.messages:
+        by_topic.setdefault(m.topic, []).append(m.message)
+    n = reference.steps
+    for topic in (contract.MEASUREMENT_TOPIC, contract.STATE_ESTIMATE_TOPIC):  # every state measured, estimated
+        assert [clock.step_of(m.header.stamp) for m in by_topic[topic]] == list(range(n + 1)), topic
+    measured = np.array([list(m.position) for m in by_topic[contract.MEASUREMENT_TOPIC]])[:n]
+    estimated = np.array([[*m.position, *m.velocity] for m in by_topic[contract.STATE_ESTIMATE_TOPIC]])[:n]
+    states = np.array([[*m.position, *m.velocity] for m in by_topic[contract.STATE_TOPIC]])
+    assert np.allclose(measured, reference.measurements, rtol=0, atol=1e-9)
+    assert np.allclose(estimated, reference.estimates, rtol=0, atol=1e-9)
+    assert np.allclose(states, reference.states, rtol=0, atol=1e-9)

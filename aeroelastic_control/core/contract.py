@@ -53,6 +53,13 @@ published at the start, before each state whose step has a new airspeed, and at 
 GUST_TOPIC = "/aeroelastic/gust"
 """std_msgs/Float64 from the simulator, m/s: the vertical gust velocity (> 0 up) at the time of the state that
 follows, published just before each state when the run has a ``disturbance`` (a stream like the state)."""
+MEASUREMENT_TOPIC = "/aeroelastic/measurement"
+"""sensor_msgs/JointState from the simulator when the scenario has a ``sensor``: names [plunge, pitch], position
+[h, alpha] as the encoders read them (noise, resolution, delay), no velocity; stamp and frame_id of the state."""
+STATE_ESTIMATE_TOPIC = "/aeroelastic/state_estimate"
+"""sensor_msgs/JointState from the state estimator, in the state's format (names [plunge, pitch], position and
+velocity, the stamp and frame_id of the measurement it answers): what controllers with ``state_source:
+estimate`` read instead of the state."""
 CLOCK_TOPIC = "/clock"
 """rosgraph_msgs/Clock from the simulator: simulation time."""
 DIAGNOSTICS_TOPIC = "/diagnostics"
@@ -152,7 +159,7 @@ deep history so that a recorder never loses the per-step solve reports."""
 
 def offered_qos(topic: str) -> QosSpec | None:
     """The QoS the stack's publishers offer on ``topic``, or None if the topic is not the stack's."""
-    if topic in (STATE_TOPIC, FLAP_APPLIED_TOPIC, GUST_TOPIC):
+    if topic in (STATE_TOPIC, FLAP_APPLIED_TOPIC, GUST_TOPIC, MEASUREMENT_TOPIC, STATE_ESTIMATE_TOPIC):
         return STATE_QOS
     if topic == FLAP_CMD_TOPIC or controller_of_cmd_topic(topic) is not None:
         return COMMAND_QOS
@@ -229,6 +236,8 @@ MUX_ACTIVE_PARAMETER = "active_controller"
 """The mux's parameter naming the controller whose commands it forwards (set it to switch)."""
 RECORDER_NODE = "recorder_node"
 """Name of the recorder node."""
+ESTIMATOR_NODE = "state_estimator"
+"""Name of the state estimator node (and of its DiagnosticStatus)."""
 REPLAY_NODE = "aeroelastic_replay"
 """Name of the node ``aeroelastic replay`` publishes from."""
 RUNNER_NODE = "aeroelastic_run"
@@ -382,6 +391,17 @@ KEY_STRAY_APPLIED = "stray_applied"
 
 # The recorder's status (RECORDER_STATUS)
 KEY_STATE_MESSAGES = "state_messages"
+# The state estimator's status (ESTIMATOR_NODE), once per estimate (besides KEY_STAMP, KEY_STATUS, KEY_STEPS,
+# KEY_REJECTED, KEY_STRAY_STATES, KEY_EPOCH, KEY_AIRSPEED)
+KEY_ESTIMATE_STD = "estimate_std"
+"""Standard deviations of the estimate (the filter's covariance diagonal, square-rooted), SI, space-separated:
+``"<h m> <alpha rad> <hdot m/s> <alphadot rad/s>"``."""
+KEY_COVARIANCE = "covariance"
+"""The filter's error covariance, 16 values row by row, SI, space-separated."""
+KEY_UPDATE_TIME = "update_time_ms"
+KEY_ESTIMATOR_HELD = "held_measurements"
+"""Measurements so far that were not finite (the estimate held at the prediction)."""
+
 KEY_BAG = "bag"
 
 
@@ -488,6 +508,23 @@ def state_from_msg(msg: Any) -> Decoded[np.ndarray]:
 
 def flap_from_msg(msg: Any) -> Decoded[float]:
     """Decode a flap command or flap-applied message (sensor_msgs/JointState) into ``beta`` (rad).
+def measurement_from_msg(msg: Any) -> Decoded[np.ndarray]:
+    """Decode a measurement (sensor_msgs/JointState: ``plunge`` and ``pitch``, one position each) into ``[h,
+    alpha]`` (SI), shape (2,). Velocity and effort must be empty. Non-finite positions are kept (a sensor's
+    dropout: the estimator holds its estimate on them), so every step's measurement reaches it."""
+    stamp = stamp_to_ns(msg.header.stamp)
+    index, reason = _order(msg.name, STATE_JOINTS, "measurement")
+    if index is None:
+        return Decoded(None, stamp, reason)
+    if len(msg.position) != len(STATE_JOINTS):
+        return Decoded(None, stamp, f"measurement: position must have {len(STATE_JOINTS)} values (one per name), "
+                                    f"got {len(msg.position)}")
+    for field in ("velocity", "effort"):
+        if len(getattr(msg, field)):
+            return Decoded(None, stamp, f"measurement: {field} must be empty (positions only)")
+    return Decoded(np.array([float(msg.position[i]) for i in index]), stamp)
+
+
 
     The name must be exactly ``[flap]`` with one finite position; velocity
     and effort, if present, must have one value each and are ignored.

@@ -1,0 +1,208 @@
+"""``state_estimator``: the Kalman filter as a ROS 2 node (thin adapter around :mod:`aeroelastic_sim.estimator`).
+
+The filter is the scenario's (:meth:`Scenario.build_estimator`: the ``sensor`` and ``estimator`` sections),
+the same object the in-process runner uses, driven in the same order: before the estimate of step k it is
+told the flap applied over step k-1 (``observe_applied``) and the airspeed of step k (``set_airspeed``, when
+it changes), then updated with the measurement of step k. The ordering and the gating are the controller
+node's (:class:`aeroelastic_control.standby.StandbyCore` with a :class:`~aeroelastic_control.standby.StateGate`
+on the measurements' frame_id ``"<run_id>/<epoch>"``: a new epoch restarts the filter), so a lockstep run
+equals the in-process one.
+
+Topics
+    subscribes ``/aeroelastic/measurement`` (the simulator's encoders), ``/aeroelastic/flap_applied`` and
+    ``/aeroelastic/airspeed`` (latched; only a value the scenario never gives overrides the scenario's
+    airspeed of each step, as in the controller node); publishes ``/aeroelastic/state_estimate`` (the state
+    message's format, stamp and frame_id of the measurement it answers: what controllers with
+    ``state_source: estimate`` read) and ``/diagnostics`` once per estimate (status ``state_estimator``,
+    keys ``stamp_ns``, ``status`` (``ok``, ``held_non_finite_measurement``, ``no_finite_measurement_yet``),
+    ``estimate_std``, ``covariance``, ``update_time_ms``, ``held_measurements``, ``steps``,
+    ``rejected_inputs``, ``stray_states``, ``epoch``, ``airspeed_m_s``).
+
+Parameters
+    ``scenario`` (required: a scenario file with a ``sensor`` section) and ``scenario_overrides``,
+    ``run_id`` (the simulator run to follow; empty: the first valid measurement's),
+    ``min_estimate_subscribers`` (publish only once this many readers of the estimate are matched; default
+    1), ``peer_nodes`` (the nodes that count for it; empty: any), ``applied_wait_s`` (estimate a measurement
+    without the previous applied flap after this wall time, s; default 0.2). A scenario without a sensor
+    section, like any bad parameter, is refused at start with one line naming it (exit code 2).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from typing import Any, Sequence
+
+import numpy as np
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+from diagnostic_msgs.msg import DiagnosticArray
+
+from aeroelastic_control import interfaces as ifc
+from aeroelastic_control.core import contract
+from aeroelastic_control.core.controller import AirspeedFollower, AirspeedSchedule, SolveInfo
+from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_control.core.timebase import StepClock
+from aeroelastic_control.node_main import spin_node
+from aeroelastic_control.scenario import load_scenario
+from aeroelastic_control.standby import Answer, StandbyCore, StateGate
+from aeroelastic_sim.estimator import OK, KalmanEstimator
+
+NODE_NAME = contract.ESTIMATOR_NODE
+
+
+class FilterStep:
+    """The filter behind the controller interface :class:`StandbyCore` drives: the 'state' it is offered is
+    the measurement, its answer the estimate (:attr:`estimate`; ``update`` returns 0, no flap)."""
+
+    def __init__(self, estimator: KalmanEstimator) -> None:
+        self.estimator = estimator
+        self.estimate = np.full(4, np.nan)
+        self._last = SolveInfo()
+
+    @property
+    def last_solve(self) -> SolveInfo:
+        return self._last
+
+    def reset(self, measurement: Any, t: float = 0.0) -> None:
+        self.estimator.reset()
+
+    def observe_applied(self, flap: float) -> None:
+        self.estimator.observe_applied(flap)
+
+    def update(self, t: float, measurement: Any, reference: float) -> float:
+        self.estimate = self.estimator.update(measurement)
+        self._last = SolveInfo(self.estimator.last_update_s, self.estimator.status)
+        return 0.0
+
+
+class StateEstimatorNode(Node):
+    """The state estimator node (see the module docstring)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **kwargs)  # kwargs: rclpy Node options (a container gives cli_args)
+        scenario_file = self._parameter("scenario", "")
+        overrides = [o for o in self._parameter("scenario_overrides", [""]) if o]
+        run_id = self._parameter("run_id", "")
+        self._peers = [n for n in self._parameter("peer_nodes", [""]) if n]
+        self._min_readers = self._parameter("min_estimate_subscribers", 1)
+        self._applied_wait = self._parameter("applied_wait_s", 0.2)
+        if not isinstance(scenario_file, str) or not scenario_file:
+            raise ConfigError("parameter 'scenario': a scenario file with a sensor section is required")
+        if not isinstance(run_id, str):
+            raise ConfigError(f"parameter 'run_id' must be a string, got {run_id!r}")
+        if isinstance(self._min_readers, bool) or not isinstance(self._min_readers, int) or self._min_readers < 0:
+            raise ConfigError(f"parameter 'min_estimate_subscribers' must be an integer >= 0, got "
+                              f"{self._min_readers!r}")
+        try:
+            scenario = load_scenario(scenario_file, overrides)
+        except ConfigError as exc:
+            raise ConfigError(f"parameter 'scenario' ({scenario_file}): {exc}") from None
+        estimator = scenario.build_estimator()
+        if estimator is None:
+            raise ConfigError(f"parameter 'scenario': {scenario_file} has no sensor section (nothing to estimate "
+                              "from)")
+        self.scenario = scenario
+        self.step = FilterStep(estimator)
+        self.follower = AirspeedFollower(scenario.plant.airspeed)
+        self.airspeed = AirspeedSchedule(scenario.airspeed_at_step, scenario.gives_airspeed)
+        gate = StateGate(StepClock.from_seconds(scenario.plant.dt).dt_ns, run_id=run_id, max_step=scenario.steps)
+        self.core = StandbyCore(self.step, gate, before_update=self._tell_airspeed)
+        self._readers_matched = False
+        self.rejected_airspeed = 0
+        self._last_warn: dict[str, float] = {}
+        self.estimate_pub = self.create_publisher(JointState, contract.STATE_ESTIMATE_TOPIC, ifc.STATE_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS_TOPIC, ifc.DIAGNOSTICS_QOS)
+        self.create_subscription(Float64, contract.AIRSPEED_TOPIC, self._on_airspeed, ifc.LATCHED_QOS)
+        self.create_subscription(JointState, contract.FLAP_APPLIED_TOPIC, self._on_applied,
+                                 ifc.reader_qos(ifc.STATE_QOS))
+        self.create_subscription(JointState, contract.MEASUREMENT_TOPIC, self._on_measurement,
+                                 ifc.reader_qos(ifc.STATE_QOS))
+        self.create_timer(0.01, self._on_timer)
+        self.get_logger().info(f"estimating from {contract.MEASUREMENT_TOPIC} ({scenario_file}), publishing on "
+                               f"{contract.STATE_ESTIMATE_TOPIC}")
+
+    def _parameter(self, name: str, default: Any) -> Any:
+        return self.declare_parameter(name, default).value
+
+    @property
+    def rejected(self) -> int:
+        return self.core.rejected + self.rejected_airspeed
+
+    # ------------------------------------------------------------------ inputs
+    def _on_airspeed(self, msg: Float64) -> None:
+        decoded = contract.airspeed_from_msg(msg)
+        if not decoded.ok:
+            self.rejected_airspeed += 1
+            self._warn("airspeed", f"rejected airspeed: {decoded.reason}")
+            return
+        self.airspeed.offer(decoded.value)
+
+    def _tell_airspeed(self, step: FilterStep, pending: Any) -> None:
+        self.follower.tell(step.estimator, self.airspeed.at_step(pending.step))
+
+    def _on_applied(self, msg: JointState) -> None:
+        decoded = contract.flap_from_msg(msg)
+        frame = contract.parse_sim_frame_id(msg.header.frame_id)
+        if self.core.offer_applied(frame, decoded.stamp_ns, decoded.value if decoded.ok else None):
+            self._answer(force=False)
+
+    def _on_measurement(self, msg: JointState) -> None:
+        decoded = contract.measurement_from_msg(msg)
+        verdict = self.core.offer_state(contract.parse_sim_frame_id(msg.header.frame_id), decoded.stamp_ns,
+                                        decoded.value, decoded.reason, time.monotonic(), 0.0)
+        if not verdict.accepted:
+            self._warn("stray", f"ignored measurement (frame_id {msg.header.frame_id!r}): {verdict.reason}")
+            return
+        self._answer(force=False)
+
+    def _on_timer(self) -> None:
+        since = self.core.waiting_since()
+        if since is not None and time.monotonic() - since > self._applied_wait:
+            self._answer(force=True)
+
+    def _warn(self, key: str, text: str) -> None:
+        now = time.monotonic()
+        if now - self._last_warn.get(key, -math.inf) >= 1.0:
+            self._last_warn[key] = now
+            self.get_logger().warn(text)
+
+    # ------------------------------------------------------------------ the estimate
+    def _answer(self, force: bool) -> None:
+        # An estimate published before its readers (the controllers on it, the recorder) are matched is lost
+        # on a volatile topic: hold the measurements until they are (the timer retries).
+        if not self._readers_matched:
+            if ifc.matched_peers(self, self.estimate_pub, self._peers) < self._min_readers:
+                return
+            self._readers_matched = True
+        for answer in self.core.answers(force):
+            self._publish(answer)
+
+    def _publish(self, answer: Answer) -> None:
+        estimate = self.step.estimate
+        frame = contract.sim_frame_id(self.core.gate.run_id or "", answer.state.epoch)
+        self.estimate_pub.publish(ifc.state_to_msg(estimate, answer.stamp_ns, frame))
+        kf = self.step.estimator
+        covariance = kf.covariance
+        info = answer.info
+        values = {contract.KEY_STAMP: answer.stamp_ns, contract.KEY_STATUS: info.status,
+                  contract.KEY_ESTIMATE_STD: " ".join(repr(float(v)) for v in np.sqrt(np.abs(np.diag(covariance)))),
+                  contract.KEY_COVARIANCE: " ".join(repr(float(v)) for v in covariance.ravel()),
+                  contract.KEY_UPDATE_TIME: (info.time_s or 0.0) * 1e3, contract.KEY_ESTIMATOR_HELD: kf.held,
+                  contract.KEY_STEPS: self.core.steps, contract.KEY_REJECTED: self.rejected,
+                  contract.KEY_STRAY_STATES: self.core.stray_states, contract.KEY_EPOCH: answer.state.epoch,
+                  contract.KEY_AIRSPEED: self.follower.airspeed}
+        level = contract.OK if info.status == OK else contract.WARN
+        status = ifc.diagnostic_status(NODE_NAME, info.status, values, level=level)
+        self.diag_pub.publish(ifc.diagnostic_array([status], answer.stamp_ns))
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Run ``state_estimator``; returns the exit code (0; 2 for a bad parameter or argument)."""
+    return spin_node(StateEstimatorNode, NODE_NAME, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -166,8 +166,8 @@ class ControllerNode(Node):
         self._declare("min_command_subscribers", 1)
         self._declare("peer_nodes", [""])
         self._declare("run_id", "")
-        for key, value in PLANT_PARAMETERS.items():
         self._declare("state_source", "")
+        for key, value in PLANT_PARAMETERS.items():
             self._declare(key, value)
         self.controller_name = self.get_parameter("controller_name").value
         contract.controller_cmd_topic(self.controller_name)  # validates the name
@@ -175,8 +175,8 @@ class ControllerNode(Node):
         if not isinstance(run_id, str):
             raise ConfigError(f"parameter 'run_id' must be a string, got {run_id!r}")
         controller, self.scenario = self._build(self._current_parameters())
-        clock = StepClock.from_seconds(self.scenario.plant.dt)
         self.state_source = self._state_source()
+        clock = StepClock.from_seconds(self.scenario.plant.dt)
         # The run's length is known only from a scenario file (a parameter-built one is a single step).
         max_step = self.scenario.steps if self.get_parameter("scenario").value else None
         self.follower = AirspeedFollower(self.scenario.plant.airspeed)
@@ -249,7 +249,6 @@ class ControllerNode(Node):
         scenario = scenario_for(self.ctype, name, plant, options)
         return scenario.build_controller(name), scenario
 
-    def _on_set_parameters(self, changes: list[Parameter]) -> SetParametersResult:
     def _state_source(self) -> str:
         """Parameter ``state_source`` (``true`` or ``estimate``); empty: the scenario's for this controller."""
         value = self.get_parameter("state_source").value
@@ -261,6 +260,7 @@ class ControllerNode(Node):
             raise ConfigError(f"parameter 'state_source' must be true or estimate, got {value!r}")
         return value
 
+    def _on_set_parameters(self, changes: list[Parameter]) -> SetParametersResult:
         params = self._current_parameters()
         for p in changes:
             params[p.name] = p.value

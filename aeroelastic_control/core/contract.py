@@ -389,8 +389,6 @@ KEY_NOT_OK = "not_ok"
 KEY_COMMAND = "command_rad"
 KEY_STRAY_APPLIED = "stray_applied"
 
-# The recorder's status (RECORDER_STATUS)
-KEY_STATE_MESSAGES = "state_messages"
 # The state estimator's status (ESTIMATOR_NODE), once per estimate (besides KEY_STAMP, KEY_STATUS, KEY_STEPS,
 # KEY_REJECTED, KEY_STRAY_STATES, KEY_EPOCH, KEY_AIRSPEED)
 KEY_ESTIMATE_STD = "estimate_std"
@@ -402,6 +400,8 @@ KEY_UPDATE_TIME = "update_time_ms"
 KEY_ESTIMATOR_HELD = "held_measurements"
 """Measurements so far that were not finite (the estimate held at the prediction)."""
 
+# The recorder's status (RECORDER_STATUS)
+KEY_STATE_MESSAGES = "state_messages"
 KEY_BAG = "bag"
 
 
@@ -506,8 +506,6 @@ def state_from_msg(msg: Any) -> Decoded[np.ndarray]:
     return Decoded(np.array([h, alpha, hdot, alphadot]), stamp)
 
 
-def flap_from_msg(msg: Any) -> Decoded[float]:
-    """Decode a flap command or flap-applied message (sensor_msgs/JointState) into ``beta`` (rad).
 def measurement_from_msg(msg: Any) -> Decoded[np.ndarray]:
     """Decode a measurement (sensor_msgs/JointState: ``plunge`` and ``pitch``, one position each) into ``[h,
     alpha]`` (SI), shape (2,). Velocity and effort must be empty. Non-finite positions are kept (a sensor's
@@ -525,6 +523,8 @@ def measurement_from_msg(msg: Any) -> Decoded[np.ndarray]:
     return Decoded(np.array([float(msg.position[i]) for i in index]), stamp)
 
 
+def flap_from_msg(msg: Any) -> Decoded[float]:
+    """Decode a flap command or flap-applied message (sensor_msgs/JointState) into ``beta`` (rad).
 
     The name must be exactly ``[flap]`` with one finite position; velocity
     and effort, if present, must have one value each and are ignored.

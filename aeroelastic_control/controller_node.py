@@ -12,7 +12,10 @@ Topics
     ``/controllers/<controller_name>/flap_cmd`` stamped with the state it
     answers (and that state's frame_id, ``"<run_id>/<epoch>"``, so the mux
     can tell an answer to a state before a reset from one after it), and
-    ``/diagnostics`` once per answered state (status name
+    ``/diagnostics`` at ``diagnostics_rate_hz`` (default 10 Hz; <= 0: once per
+    answered state), each status holding the answers since the last one in its
+    batch keys (:mod:`aeroelastic_control.core.report_batch`; the batch of the
+    scenario's final state goes out at once), and the latest answer's keys (status name
     ``controllers/<controller_name>``, keys ``stamp_ns``, ``solve_time_ms``,
     ``status``, ``pitch_ref_rad`` (the reference this answer used), ``iterations``,
     ``rejected_inputs``, ``steps``, ``not_ok``, ``command_rad``, ``stray_states``,
@@ -96,6 +99,7 @@ from aeroelastic_control import interfaces as ifc
 from aeroelastic_control.core import contract
 from aeroelastic_control.core.controller import AirspeedFollower, AirspeedSchedule, Controller
 from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_control.core.report_batch import DEFAULT_RATE_HZ, ReportBatch
 from aeroelastic_control.core.timebase import StepClock
 from aeroelastic_control.node_main import spin_node
 from aeroelastic_control.scenario import Scenario, load_scenario
@@ -154,9 +158,10 @@ def scenario_for(ctype: str, name: str, plant: Mapping[str, Any], options: Mappi
 class ControllerNode(Node):
     """Generic controller node (see module docstring)."""
 
-    def __init__(self, ctype: str, default_name: str) -> None:
+    def __init__(self, ctype: str, default_name: str, **kwargs: Any) -> None:
+        # kwargs: further rclpy Node options (stack_container gives each node its cli_args)
         super().__init__(contract.controller_node_name(default_name), allow_undeclared_parameters=True,
-                         automatically_declare_parameters_from_overrides=True)
+                         automatically_declare_parameters_from_overrides=True, **kwargs)
         self.ctype = ctype
         self._declare("controller_name", default_name)
         self._declare("scenario", "")
@@ -165,6 +170,7 @@ class ControllerNode(Node):
         self._declare("applied_wait_s", 0.2)
         self._declare("min_command_subscribers", 1)
         self._declare("peer_nodes", [""])
+        self._declare("diagnostics_rate_hz", DEFAULT_RATE_HZ)
         self._declare("run_id", "")
         self._declare("state_source", "")
         for key, value in PLANT_PARAMETERS.items():
@@ -198,6 +204,16 @@ class ControllerNode(Node):
         self.cmd_pub = self.create_publisher(JointState, contract.controller_cmd_topic(self.controller_name),
                                              ifc.COMMAND_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS_TOPIC, ifc.DIAGNOSTICS_QOS)
+        rate = self.get_parameter("diagnostics_rate_hz").value
+        if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not math.isfinite(rate):
+            raise ConfigError(f"parameter 'diagnostics_rate_hz' must be a number of Hz (<= 0: every answer), "
+                              f"got {rate!r}")
+        self._batch = ReportBatch() if rate > 0 else None
+        self._report: tuple[str, dict[str, Any], bytes, int] | None = None  # the latest answer's status
+        self._batch_warn = False  # an answer of the batch was not ok
+        self._max_step = max_step
+        if rate > 0:
+            self.create_timer(1.0 / rate, self._flush_reports)
         # The reference first: when a new reference and a state are ready in the same wake-up,
         # the executor takes subscriptions in creation order, and the state must see the new reference.
         self.create_subscription(Float64, contract.PITCH_REF_TOPIC, self._on_reference, ifc.LATCHED_QOS)
@@ -265,7 +281,7 @@ class ControllerNode(Node):
         for p in changes:
             params[p.name] = p.value
         names = {p.name for p in changes}
-        fixed = sorted(names & {"controller_name", "dt", "run_id", "state_source"})
+        fixed = sorted(names & {"controller_name", "dt", "run_id", "state_source", "diagnostics_rate_hz"})
         if fixed:
             return SetParametersResult(successful=False,
                                        reason=f"{', '.join(fixed)} cannot change while the node runs")
@@ -373,9 +389,26 @@ class ControllerNode(Node):
                   contract.KEY_COMMAND: answer.beta, contract.KEY_STRAY_STATES: self.core.stray_states,
                   contract.KEY_STRAY_APPLIED: self.core.stray_applied, contract.KEY_EPOCH: answer.state.epoch,
                   contract.KEY_AIRSPEED: self.follower.airspeed}
-        status = ifc.diagnostic_status(contract.controller_status_name(self.controller_name), info.status, values,
-                                       level=level)
-        self.diag_pub.publish(ifc.diagnostic_array([status], answer.stamp_ns))
+        if self._batch is None:
+            status = ifc.diagnostic_status(contract.controller_status_name(self.controller_name), info.status,
+                                           values, level=level)
+            self.diag_pub.publish(ifc.diagnostic_array([status], answer.stamp_ns))
+            return
+        self._report, self._batch_warn = (info.status, values, level, answer.stamp_ns), self._batch_warn or not info.ok
+        full = self._batch.add(values)
+        if full or (self._max_step is not None and answer.state.step >= self._max_step):
+            self._flush_reports()
+
+    def _flush_reports(self) -> None:
+        """Publish the answers batched since the last status (nothing when there are none)."""
+        if self._batch is None or not len(self._batch) or self._report is None:
+            return
+        message, values, level, stamp = self._report
+        level = contract.WARN if self._batch_warn else level
+        status = ifc.diagnostic_status(contract.controller_status_name(self.controller_name), message,
+                                       {**values, **self._batch.take()}, level=level)
+        self._batch_warn = False
+        self.diag_pub.publish(ifc.diagnostic_array([status], stamp))
 
 
 def run(ctype: str, default_name: str, args: list[str] | None = None) -> int:

@@ -30,6 +30,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from aeroelastic_control.core import contract
+from aeroelastic_control.core.report_batch import expand
 from aeroelastic_control.run_rebuild import Grid, RunStates
 
 UNKNOWN = "unknown"
@@ -82,7 +83,10 @@ class Diag:
 
 
 def diagnostics(messages: list[Any], run: RunStates) -> tuple[list[Diag], int]:
-    """Statuses received during the analysed epoch, in file order, and the number of undecodable arrays."""
+    """Statuses received during the analysed epoch, in file order, and the number of undecodable arrays.
+
+    A status batching several answers (:mod:`aeroelastic_control.core.report_batch`) comes out as one
+    :class:`Diag` per answer, in order."""
     out: list[Diag] = []
     bad = 0
     for m in messages:
@@ -93,7 +97,8 @@ def diagnostics(messages: list[Any], run: RunStates) -> tuple[list[Diag], int]:
             continue
         stamp = contract.stamp_to_ns(m.message.header.stamp)
         for status in m.message.status:
-            out.append(Diag(m.log_time_ns, stamp, status.name, status.message, contract.diagnostic_values(status)))
+            for values in expand(contract.diagnostic_values(status)):
+                out.append(Diag(m.log_time_ns, stamp, status.name, status.message, values))
     return out, bad
 
 

@@ -21,6 +21,7 @@ from aeroelastic_control.bag_writer import BagWriter
 from aeroelastic_control.cli import main
 from aeroelastic_control.core import contract
 from aeroelastic_control.core.latency import BIN_MS, LatencyHistogram, display_counts, latency_stats, nearest_rank
+from aeroelastic_control.core.report_batch import BATCH_KEYS, MAX_BATCH, ReportBatch, expand
 from aeroelastic_control.core.timebase import StepClock
 from aeroelastic_sim.integrator import Simulator
 from aeroelastic_sim.model import AeroelasticPlant, PlantParameters
@@ -49,6 +50,9 @@ def realtime_bag(tmp_path_factory) -> tuple[Path, dict[str, np.ndarray]]:
     to_mux = rng.integers(80, 600, N + 1) * US  # the active candidate -> the forwarded command
     to_mux[37] = 9_000 * US  # one slow step: the max and no percentile below p99
     sim, mux = contract.sim_frame_id(RUN, 0), contract.mux_frame_id(RUN)
+    reference = np.radians(0.5 * (np.arange(N + 1) // 50))  # a reference step every 0.5 s, only in the reports
+    solve_ms = rng.uniform(0.2, 0.6, N + 1)
+    batch = ReportBatch()
     path = tmp_path_factory.mktemp("rt") / "bag"
     with BagWriter(path) as bag:
         bag.write(contract.PITCH_REF_TOPIC, ifc.pitch_ref_msg(0.0), log_time_ns=T0 - 5 * US)
@@ -64,6 +68,15 @@ def realtime_bag(tmp_path_factory) -> tuple[Path, dict[str, np.ndarray]]:
                       log_time_ns=tick + to_mpc[k])
             bag.write(contract.FLAP_CMD_TOPIC, ifc.flap_to_msg(0.0, stamp, mux),
                       log_time_ns=tick + to_mpc[k] + to_mux[k])
+            # The MPC's reports at 10 Hz, as the controller node batches them (and at once for the final state).
+            values = {contract.KEY_STAMP: stamp, contract.KEY_SOLVE_TIME: float(solve_ms[k]),
+                      contract.KEY_STATUS: "solved", contract.KEY_REFERENCE: float(reference[k])}
+            batch.add(values)
+            if k % 10 == 9 or k == N:
+                status = ifc.diagnostic_status(contract.controller_status_name("mpc"), "solved",
+                                               {**values, **batch.take()})
+                bag.write(contract.DIAGNOSTICS_TOPIC, ifc.diagnostic_array([status], stamp),
+                          log_time_ns=tick + to_mpc[k] + 1)
             if k < N:  # applied at the next tick, with that tick's state
                 bag.write(contract.FLAP_APPLIED_TOPIC, ifc.flap_to_msg(0.0, stamp, sim), log_time_ns=T0 + (k + 1) * DT)
         final = ifc.diagnostic_status(contract.sim_status_name(), "finished", {
@@ -72,7 +85,7 @@ def realtime_bag(tmp_path_factory) -> tuple[Path, dict[str, np.ndarray]]:
         bag.write(contract.DIAGNOSTICS_TOPIC, ifc.diagnostic_array([final], N * DT), log_time_ns=T0 + N * DT + DT)
     ms = lambda a: a[:N] / 1e6  # noqa: E731  (steps 0..N-1: those whose flap was applied)
     return path, {"latency": ms(to_mpc + to_mux), "state_to_mpc": ms(to_mpc), "state_to_lqr": ms(to_lqr),
-                  "candidate_to_mux": ms(to_mux)}
+                  "candidate_to_mux": ms(to_mux), "reference": reference, "solve_ms": solve_ms[:N]}
 
 
 def test_nearest_rank_is_a_measured_value():
@@ -158,3 +171,35 @@ def test_lockstep_times_the_answer_and_never_misses_a_deadline():
     values = s.status().values
     assert values["deadline_misses"] == 0 and values["latency_samples"] == 10
     assert values["latency_max_ms"] == pytest.approx(2.0, abs=1e-9)
+
+
+# --------------------------------------------------------------------------- diagnostics at 10 Hz
+def test_batched_reports_give_the_analysis_every_answer_exactly(realtime_bag):
+    path, written = realtime_bag
+    run = analyze_bag(path)
+    # One status per 10 answers, yet the exact per-answer records: the reference (found nowhere else in the
+    # bag but in the reports) bit for bit, the solve times to the rounding of their ms -> s conversion.
+    assert np.array_equal(run.reference, written["reference"])
+    np.testing.assert_allclose(run.solve_times["mpc"] * 1e3, written["solve_ms"], rtol=1e-15, atol=0)
+    assert run.statuses["mpc"] == ["solved"] * N
+
+
+def test_a_batch_expands_to_its_answers_in_order():
+    batch = ReportBatch()
+    records = [{contract.KEY_STAMP: 10 * k, contract.KEY_SOLVE_TIME: 0.1 + k / 3, contract.KEY_STATUS: "solved inaccurate",
+                contract.KEY_REFERENCE: -k / 7} for k in range(MAX_BATCH)]
+    full = [batch.add(r) for r in records]
+    assert full == [False] * (MAX_BATCH - 1) + [True]  # a full batch is published whatever the rate
+    values = {contract.KEY_STEPS: "50", **{k: str(v) for k, v in records[-1].items()},
+              **batch.take()}
+    answers = expand(values)
+    assert len(answers) == MAX_BATCH and len(batch) == 0
+    for got, want in zip(answers, records):
+        # repr of a float reads back as the same float: exact, whatever the digits
+        assert int(got[contract.KEY_STAMP]) == want[contract.KEY_STAMP]
+        assert float(got[contract.KEY_SOLVE_TIME]) == want[contract.KEY_SOLVE_TIME]
+        assert float(got[contract.KEY_REFERENCE]) == want[contract.KEY_REFERENCE]
+        assert got[contract.KEY_STATUS] == "solved inaccurate" and got[contract.KEY_STEPS] == "50"
+        assert not set(BATCH_KEYS.values()) & set(got)
+    unbatched = {contract.KEY_STAMP: "5", contract.KEY_STATUS: "ok"}
+    assert expand(unbatched) == [unbatched]

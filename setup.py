@@ -32,6 +32,7 @@ NODES = [
     "flap_mux = aeroelastic_control.mux_node:main",
     "recorder_node = aeroelastic_control.recorder_node:main",
     "state_estimator = aeroelastic_control.estimator_node:main",
+    "stack_container = aeroelastic_control.stack_container:main",
     "live_view = aeroelastic_control.live_view_node:main",
 ]
 

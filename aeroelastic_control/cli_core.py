@@ -35,6 +35,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="run every node as its own ROS 2 process over DDS, record a bag and analyse it")
     r.add_argument("--out", metavar="BAGDIR", help="with --ros: bag directory to create (default runs/<name>_<time>)")
     r.add_argument("--plot", metavar="OUT.png", help="with --ros: also write the analysis plot")
+    r.add_argument("--compose", action="store_true",
+                   help="with --ros: every node in one process on one executor (stack_container; docs/realtime.md)")
     r.add_argument("--live", action="store_true",
                    help="with --ros: serve the run live to Foxglove (ws://127.0.0.1:8765; docs/live_view.md)")
     r.add_argument("--live-port", type=int, metavar="N", help="with --live: the WebSocket port (default 8765)")
@@ -130,6 +132,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise ConfigError("--ros and --in-process exclude each other")
     if (args.out or args.plot) and not args.ros:
         raise ConfigError("--out and --plot need --ros (an in-process run records no bag)")
+    if args.compose and not args.ros:
+        raise ConfigError("--compose needs --ros (it composes the ROS nodes into one process)")
     if args.live and not args.ros:
         raise ConfigError("--live needs --ros (the live view subscribes to the ROS topics)")
     if args.live_port is not None and not args.live:

@@ -80,8 +80,8 @@ def _gate_from(dt: Any, max_steps: Any, run_id: Any) -> StateGate:
 class FlapMuxNode(Node):
     """The flap mux node (see the module docstring); the selection logic is :class:`MuxCore`."""
 
-    def __init__(self) -> None:
-        super().__init__(NODE_NAME)
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **kwargs)  # kwargs: rclpy Node options (stack_container gives cli_args)
         self.declare_parameter("controllers", ["volterra_mpc", "lqr"])
         self.declare_parameter("active_controller", "lqr")
         self.declare_parameter("fallback_controller", "lqr")

@@ -63,8 +63,8 @@ def qos_for(topic: str) -> QoSProfile:
 
 
 class RecorderNode(Node):
-    def __init__(self, output: str | None = None, topics: list[str] | None = None) -> None:
-        super().__init__(NODE_NAME)
+    def __init__(self, output: str | None = None, topics: list[str] | None = None, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **kwargs)  # kwargs: rclpy Node options (stack_container gives cli_args)
         self.declare_parameter("output", output or time.strftime("rosbag2_%Y_%m_%d-%H_%M_%S"))
         self.declare_parameter("expected_controllers", [""])
         self.declare_parameter("topics", topics or [""])

@@ -29,6 +29,12 @@ Lockstep determinism
     a warning, with the mux's reason; the run goes on with the controller in
     charge.
 
+Composed
+    With ``compose`` (``aeroelastic run --ros --compose``) the same nodes, with the same parameters,
+    run in one ``stack_container`` process on one executor (:mod:`aeroelastic_control.stack_container`);
+    the runner starts it at once (the simulator inside waits for its peers as always) and, since the
+    container outlives the simulator, takes the simulator's final status as the end of the run.
+
 Shutdown
     When the simulator has run ``duration`` it exits by itself; the runner
     then stops the recorder with SIGINT (which closes the bag cleanly) and
@@ -46,6 +52,7 @@ Shutdown
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import signal
@@ -72,11 +79,13 @@ from aeroelastic_control.core import contract
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.timebase import StepClock
 from aeroelastic_control.live_view import DEFAULT_HOST, LIVE_VIEW_NODE, check_port_free
-from aeroelastic_control.run_plan import NodeProcess, controller_process, event_steps, plan_nodes
+from aeroelastic_control.run_plan import GUARD_MODULE, NodeProcess, controller_process, event_steps, plan_nodes
 from aeroelastic_control.scenario import Scenario, load_scenario
 from aeroelastic_control.standby import StateGate
 from aeroelastic_sim.sim_config import new_run_id
 
+CONTAINER_MODULE = "aeroelastic_control.stack_container"
+SIM_OVER = (contract.PHASE_FINISHED, contract.PHASE_DIVERGED, contract.PHASE_FAILED)
 LOG_DIR_PREFIX = "aeroelastic_run_logs_"
 """Prefix of the temporary directory holding the nodes' logs of one run."""
 
@@ -140,13 +149,15 @@ class RosRun:
 
 def run_ros(scenario_path: str, overrides: Sequence[str] = (), *, out: str | None = None,
             progress: Callable[[int, int], None] | None = None, start_timeout_s: float = 60.0,
-            log: Callable[[str], None] = lambda s: print(s, file=sys.stderr), live_port: int | None = None) -> RosRun:
+            log: Callable[[str], None] = lambda s: print(s, file=sys.stderr), live_port: int | None = None,
+            compose: bool = False) -> RosRun:
     """Run a scenario file as ROS processes and record it; returns where the bag is and how it went.
 
     Raises :class:`ConfigError` for a bad scenario or ``--out`` (before anything starts), and
     :class:`RunFailed` when the run could not go on (an essential node died, start-up failed), after
     every node has been stopped and the bag closed; its ``run`` is the :class:`RosRun` so far, with
     :attr:`RosRun.failure` set. ``live_port``: also start the ``live_view`` node serving on that port.
+    ``compose``: every node but the live view in one ``stack_container`` process (:func:`composed`).
     """
     scenario = load_scenario(scenario_path, overrides)
     if scenario.active is None or not scenario.controllers:
@@ -159,6 +170,8 @@ def run_ros(scenario_path: str, overrides: Sequence[str] = (), *, out: str | Non
     run_id = new_run_id()
     log_dir = tempfile.mkdtemp(prefix=LOG_DIR_PREFIX)
     procs = plan_nodes(scenario, scenario_path, overrides, out, log_dir, run_id, live_port)
+    if compose:
+        procs = composed(procs, log_dir)
     warnings: list[str] = []
 
     def warn(message: str) -> None:
@@ -210,15 +223,31 @@ class StopFlag:
         self.signum = signum
 
 
+def composed(procs: list[NodeProcess], log_dir: str) -> list[NodeProcess]:
+    """``--compose``: the planned nodes in one ``stack_container`` process, which comes last (it holds the
+    simulator), given them as its plan file; a live view stays a process of its own (it lowers its own
+    priority, which must not slow the loop)."""
+    inside = [p for p in procs if p.name != LIVE_VIEW_NODE]
+    path = os.path.join(log_dir, f"{contract.STACK_CONTAINER}.json")
+    with open(path, "w", encoding="utf-8") as fh:  # argv: python -m GUARD MODULE --ros-args ...
+        json.dump([{"name": p.name, "module": p.argv[3], "args": p.argv[4:]} for p in inside], fh, indent=1)
+    argv = [sys.executable, "-m", GUARD_MODULE, CONTAINER_MODULE, "--plan", path]
+    container = NodeProcess(contract.STACK_CONTAINER, argv, os.path.join(log_dir, f"{contract.STACK_CONTAINER}.log"),
+                            True)
+    return [p for p in procs if p.name == LIVE_VIEW_NODE] + [container]
+
+
 def start_nodes(runner: "RunnerNode", procs: list[NodeProcess], timeout: float) -> None:
-    """Start every node, the simulator last, once the others are connected."""
+    """Start every node, the simulator last, once the others are connected (composed: all at once)."""
     env = dict(os.environ, **{PARENT_PID_ENV: str(os.getpid())})
     runner.procs = procs
     runner.publish_reference(runner.scenario.reference_at(0.0))
-    for p in procs[:-1]:
+    together = procs[-1].name == contract.STACK_CONTAINER  # the simulator is in it: it waits for its peers
+    for p in procs if together else procs[:-1]:
         p.start(env)
     runner.wait_until_ready(list(runner.scenario.controllers), timeout, procs)
-    procs[-1].start(env)
+    if not together:
+        procs[-1].start(env)
 
 
 def follow_run(runner: "RunnerNode", procs: list[NodeProcess], progress: Callable[[int, int], None] | None,
@@ -246,9 +275,12 @@ def follow_run(runner: "RunnerNode", procs: list[NodeProcess], progress: Callabl
         if progress is not None and runner.last_state_step != last_reported:
             last_reported = runner.last_state_step
             progress(max(last_reported, 0), scenario.steps)
-        if sim.died():
-            if sim.proc.returncode != 0:
-                raise RunFailed(f"sim_node died (exit code {sim.proc.returncode}):\n{sim.tail()}")
+        # A composed run's container outlives the simulator: its final status ends the run.
+        if sim.died() or (sim.name == contract.STACK_CONTAINER and runner.sim_phase in SIM_OVER):
+            if sim.died() and sim.proc.returncode != 0:
+                raise RunFailed(f"{sim.name} died (exit code {sim.proc.returncode}):\n{sim.tail()}")
+            if not sim.died() and runner.sim_phase == contract.PHASE_FAILED:
+                raise RunFailed(f"sim_node stopped the run as failed: {runner.sim_reason}")
             return
 
 
@@ -298,6 +330,9 @@ class RunnerNode(Node):
         self.states_seen = 0
         """States of this run received here."""
         self.diagnostics_seen = 0
+        self.sim_phase: str | None = None
+        """The phase of the simulator's last status received (its reason in :attr:`sim_reason`)."""
+        self.sim_reason = ""
         """/diagnostics messages received here (the recorder's reports included)."""
         self.gate = StateGate(self.clock.dt_ns, run_id=run_id, max_step=scenario.steps)
         self._stray_applied = 0
@@ -362,6 +397,10 @@ class RunnerNode(Node):
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         self.diagnostics_seen += 1
         for status in msg.status:
+            if status.name == contract.sim_status_name():
+                values = contract.diagnostic_values(status)
+                if values.get(contract.KEY_RUN_ID) == self.run_id:  # this run's simulator only
+                    self.sim_phase, self.sim_reason = values.get(contract.KEY_PHASE), values.get(contract.KEY_REASON)
             if status.name == contract.RECORDER_STATUS:
                 values = contract.diagnostic_values(status)
                 self.recorded_states = int(values.get(contract.KEY_STATE_MESSAGES, 0) or 0)

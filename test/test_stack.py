@@ -41,7 +41,7 @@ def run_ros(scenario: Path, bag: Path, *extra: str, timeout: float = 240.0) -> t
     return proc, out
 
 
-def test_demo_through_ros_equals_the_in_process_run(demo_run):
+def test_demo_through_ros_equals_the_in_process_run(demo_run, tmp_path):
     bag, out, _ = demo_run
     reference = run_in_process(load_scenario(str(DEMO))).to_json()
     assert out["steps"] == reference["steps"] == 1000
@@ -61,6 +61,24 @@ def test_demo_through_ros_equals_the_in_process_run(demo_run):
     proc = subprocess.run(CLI + ["analyze", str(bag), "--json"], capture_output=True, text=True, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr
     assert compare_metrics(without_timing(json.loads(proc.stdout)), without_timing(reference), tol=1e-9) == []
+    # Composed (--compose: every node in one stack_container process, one executor): the same loop, to 1e-9 too;
+    # 2 s with the switch at 1 s, so that this costs a few seconds.
+    short = demo_variant(tmp_path / "short.yaml", duration=2.0, switches=[{"t": 1.0, "controller": "lqr"}])
+    proc, composed = run_ros(short, tmp_path / "composed", "--compose")
+    assert proc.returncode == 0, proc.stderr
+    expected = run_in_process(load_scenario(str(short))).to_json()
+    assert composed["exit_codes"] == {contract.STACK_CONTAINER: 0} and composed["status"] == "completed"
+    assert compare_metrics(without_timing(composed), without_timing(expected), tol=1e-9) == []
+    assert [s["controller"] for s in composed["segments"]] == ["volterra_mpc", "lqr"]
+    assert composed["deadline_misses"] == 0 and set(composed["latency_ms"]) == {"p50", "p99", "max"}
+    # The recorder kept every message: one per step on each stepped topic (the final state answered too).
+    meta = yaml.safe_load((tmp_path / "composed" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
+    n = composed["steps"]
+    assert n == 200 and counts[contract.FLAP_APPLIED_TOPIC] == n
+    for topic in (contract.STATE_TOPIC, contract.FLAP_CMD_TOPIC, contract.controller_cmd_topic("lqr"),
+                  contract.controller_cmd_topic("volterra_mpc")):
+        assert counts[topic] == n + 1, topic
 
 
 def test_demo_switch_happens_at_the_scheduled_step(demo_run):

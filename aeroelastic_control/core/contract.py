@@ -242,6 +242,8 @@ REPLAY_NODE = "aeroelastic_replay"
 """Name of the node ``aeroelastic replay`` publishes from."""
 RUNNER_NODE = "aeroelastic_run"
 """Name of the node ``aeroelastic run --ros`` drives a run with."""
+STACK_CONTAINER = "stack_container"
+"""Name of the process (and executable) holding every node of a composed run (``run --ros --compose``)."""
 
 
 def service_name(node: str, service: str) -> str:

@@ -1,0 +1,116 @@
+"""``stack_container``: every node of the stack in one process, on one executor (a ROS 2 component container).
+
+``aeroelastic run --ros --compose`` starts this instead of one process per node: the same nodes (simulator,
+controllers in hot standby, flap mux, recorder), built from the same parameters, with the same names, topics,
+parameters and services, so the node contract does not change for a user (``ros2 param set /flap_mux
+active_controller lqr`` still switches at runtime). What changes is the transport between them: no process
+hop, no context switch between four Python interpreters on a shared machine. The separate-process mode stays
+for distributing the nodes over machines.
+
+Usage::
+
+    stack_container --plan PLAN.json [--ros-args ...]
+
+``PLAN.json`` lists the nodes in start order, each ``{"name": ..., "module": ..., "args": [...]}``: the node
+module (``aeroelastic_sim.node``, a controller node module of :data:`CONTROLLER_TYPES`,
+``aeroelastic_control.mux_node``, ``aeroelastic_control.recorder_node``) and its ``--ros-args`` (``-p`` and
+``-r __node:=<name>``), exactly what the separate-process mode passes on each node's command line
+(:func:`aeroelastic_control.ros_runner.composed` writes it). The executor is rclpy's single-threaded one (its
+experimental ``EventsExecutor`` was tried: with it the simulator's run never started). The process runs until
+SIGINT or SIGTERM, even once the simulator has finished (the recorder takes the last samples; the runner
+stops it after), then closes the bag; the exit code is 1 if the simulator's run failed, 2 for a bad plan or
+parameter, else 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any, Sequence
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+
+from aeroelastic_control.controller_node import ControllerNode
+from aeroelastic_control.core import contract
+from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_control.core.registry import CONTROLLER_TYPES
+from aeroelastic_control.mux_node import FlapMuxNode
+from aeroelastic_control.recorder_node import RecorderNode
+from aeroelastic_control.run_plan import MUX_MODULE, RECORDER_MODULE, SIM_MODULE
+from aeroelastic_sim.node import SimNode
+from aeroelastic_sim.stepper import Phase
+
+NODE_NAME = contract.STACK_CONTAINER
+
+
+def build_node(entry: dict[str, Any]) -> Node:
+    """One node of the plan, with its own ``--ros-args`` (ConfigError for a module that is no node of the stack)."""
+    module, args = entry.get("module"), list(entry.get("args") or [])
+    if module == SIM_MODULE:
+        return SimNode(cli_args=args)
+    if module == MUX_MODULE:
+        return FlapMuxNode(cli_args=args)
+    if module == RECORDER_MODULE:
+        return RecorderNode(cli_args=args)
+    for ctype, entry_type in CONTROLLER_TYPES.items():
+        if entry_type.node_module == module:
+            return ControllerNode(ctype, ctype, cli_args=args)
+    raise ConfigError(f"--plan: {entry.get('name')!r}: module {module!r} is not a node of the stack")
+
+
+def read_plan(path: str) -> list[dict[str, Any]]:
+    try:
+        with open(path, encoding="utf-8") as fh:
+            plan = json.load(fh)
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"--plan: cannot read {path}: {getattr(exc, 'strerror', None) or exc}") from None
+    if not isinstance(plan, list) or not all(isinstance(e, dict) for e in plan):
+        raise ConfigError(f"--plan: {path} must hold a list of nodes ({{name, module, args}})")
+    return plan
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Run the plan's nodes in this process until SIGINT/SIGTERM; returns the exit code."""
+    argv = list(sys.argv[1:] if args is None else args)
+    ros_part = argv[argv.index("--ros-args"):] if "--ros-args" in argv else []
+    parser = argparse.ArgumentParser(prog=NODE_NAME, description=__doc__.splitlines()[0])
+    parser.add_argument("--plan", required=True, help="JSON list of the nodes: name, module, --ros-args")
+    options = parser.parse_args(argv[:len(argv) - len(ros_part)])
+    try:
+        plan = read_plan(options.plan)
+    except ConfigError as exc:
+        print(f"{NODE_NAME}: error: {exc}", file=sys.stderr)
+        return 2
+    rclpy.init(args=[NODE_NAME, *ros_part])
+    nodes: list[Node] = []
+    code = 0
+    try:
+        try:
+            for entry in plan:
+                nodes.append(build_node(entry))
+        except ConfigError as exc:
+            print(f"{NODE_NAME}: error: {exc}", file=sys.stderr)
+            return 2
+        executor = SingleThreadedExecutor()
+        for node in nodes:
+            executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        for node in nodes:
+            if isinstance(node, SimNode) and node.done.done() and node.done.result() is Phase.FAILED:
+                code = 1
+            if isinstance(node, RecorderNode):
+                node.close()
+                print(f"{NODE_NAME}: bag closed: {node.bag.path}", file=sys.stderr)
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

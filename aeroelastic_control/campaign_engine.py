@@ -33,6 +33,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Generic, Iterable, Mapping, Sequence, TextIO, TypeVar
 
+from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.run_status import COMPLETED, DIVERGED, FAILED, INTERRUPTED
 from aeroelastic_control.runner import run_in_process
 from aeroelastic_control.scenario import Scenario
@@ -117,7 +118,8 @@ def sorted_rows(rows: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
 # --------------------------------------------------------------------------- running
 @dataclass
 class MapResult(Generic[R]):
-    """What :func:`map_items` finished: results in the order they finished, and whether Ctrl-C cut it short."""
+    """What :func:`map_items` finished: the results in the order of their items (whatever order they finished
+    in, so the same on one worker or many), and whether Ctrl-C cut it short (then only the items finished)."""
 
     results: list[R] = field(default_factory=list)
     interrupted: bool = False
@@ -128,35 +130,54 @@ def map_items(func: Callable[[T], R], items: Sequence[T], jobs: int = 1,
               on_error: Callable[[T, BaseException], R] | None = None) -> MapResult[R]:
     """``func`` over ``items``: in this process (``jobs <= 1`` and no ``scheduler``), else on Dask.
 
-    The one engine of the studies (campaigns, the report, the envelope). ``func`` is a module-level function
-    (pickled by reference) of a picklable item; items are submitted in the order given (callers put the
-    longest first) and each result goes to ``on_done`` as it finishes. An exception of ``func`` (or a worker
-    that died too often: ``KilledWorker``) goes to ``on_error(item, exc)`` for a result standing in for it,
-    or propagates when there is none. Ctrl-C stops it: the results finished are kept, the rest cancelled,
-    ``interrupted`` set.
+    The one engine of the studies (campaigns, the report, the envelope, the kernel schedule). ``func`` is a
+    module-level function (pickled by reference) of a picklable item; items are submitted in the order given
+    (callers put the longest first) and each result goes to ``on_done`` as it finishes (in any order);
+    ``results`` holds them in the order of ``items``. An exception of ``func`` (or a worker that died too
+    often: ``KilledWorker``) goes to ``on_error(item, exc)`` for a result standing in for it, or propagates
+    when there is none. Ctrl-C stops it: the results finished are kept, the rest cancelled, ``interrupted``
+    set. Without Dask installed only ``jobs == 1`` runs (:class:`NeedsDask` otherwise, before any item).
     """
-    out: MapResult[R] = MapResult()
+    finished: dict[int, R] = {}
 
-    def done(result: R) -> None:
-        out.results.append(result)
+    def done(index: int, result: R) -> None:
+        finished[index] = result
         if on_done is not None:
             on_done(result)
 
+    interrupted = False
     if scheduler is None and jobs <= 1:
         try:
-            for item in items:
+            for index, item in enumerate(items):
                 try:
                     result = func(item)
                 except Exception as exc:
                     if on_error is None:
                         raise
                     result = on_error(item, exc)
-                done(result)
+                done(index, result)
         except KeyboardInterrupt:
-            out.interrupted = True
-        return out
-    out.interrupted = not _map_on_dask(func, items, done, jobs, scheduler, on_error)
-    return out
+            interrupted = True
+    else:
+        interrupted = not _map_on_dask(func, items, done, jobs, scheduler, on_error)
+    return MapResult([finished[i] for i in sorted(finished)], interrupted)
+
+
+class NeedsDask(ConfigError):
+    """``--jobs N > 1`` or ``--scheduler`` without Dask installed (the ``campaign`` extra)."""
+
+
+def require_dask(jobs: int, scheduler: str | None = None) -> None:
+    """Raise :class:`NeedsDask` (one line naming the flag) when ``jobs``/``scheduler`` need Dask and it is
+    not installed; callers check before their first run."""
+    if scheduler is None and jobs <= 1:
+        return
+    try:
+        import dask.distributed  # an optional dependency (the campaign extra): probing for it is the point
+    except ImportError:
+        flag = "--jobs" if scheduler is None else "--scheduler"
+        raise NeedsDask(f"{flag}: more than one worker runs on Dask, which is not installed: "
+                        "pip install '.[campaign]' (or use --jobs 1)") from None
 
 
 #: Local clusters of this process by worker count, kept for the next study (the report maps several times).
@@ -172,7 +193,7 @@ def _client(jobs: int, scheduler: str | None) -> tuple[Any, bool]:
     if scheduler is not None:
         return Client(scheduler, timeout="20s"), True
     if jobs not in _LOCAL:
-        cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, dashboard_address=None,
+        cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, dashboard_address=":0",
                                silence_logs=logging.ERROR, env=dict(WORKER_ENV))
         _LOCAL[jobs] = (cluster, Client(cluster))
         atexit.register(_close_local, jobs)
@@ -186,9 +207,10 @@ def _close_local(jobs: int) -> None:
         cluster.close()
 
 
-def _map_on_dask(func: Callable[[T], R], items: Sequence[T], done: Callable[[R], None], jobs: int,
+def _map_on_dask(func: Callable[[T], R], items: Sequence[T], done: Callable[[int, R], None], jobs: int,
                  scheduler: str | None, on_error: Callable[[T, BaseException], R] | None) -> bool:
-    """:func:`map_items` on Dask; False when Ctrl-C cut it short."""
+    """:func:`map_items` on Dask (``done(index of the item, result)``); False when Ctrl-C cut it short."""
+    require_dask(jobs, scheduler)
     # dask is an optional dependency (the campaign extra), as above.
     from dask.distributed import as_completed
 
@@ -197,18 +219,19 @@ def _map_on_dask(func: Callable[[T], R], items: Sequence[T], done: Callable[[R],
     finished = False
     try:
         by_key = {}
-        for item in items:
+        for index, item in enumerate(items):
             future = client.submit(func, item, pure=False)
-            by_key[future.key] = item
+            by_key[future.key] = index
             futures.append(future)
         for future in as_completed(futures):
+            index = by_key[future.key]
             try:
                 result = future.result()
             except Exception as exc:  # the run raised, or its worker died too often (KilledWorker)
                 if on_error is None:
                     raise
-                result = on_error(by_key[future.key], exc)
-            done(result)
+                result = on_error(items[index], exc)
+            done(index, result)
         finished = True
     except KeyboardInterrupt:
         pass

@@ -40,7 +40,8 @@ def register(subparsers: Any) -> None:
     p.add_argument("--kernels", default=None, metavar="SCHEDULE",
                    help="the MPC's kernels: a schedule directory with index.yaml, or exact "
                         "(default the shipped config/kernels/schedule)")
-    p.add_argument("--jobs", default="1", metavar="N", help="parallel processes (default 1)")
+    p.add_argument("--jobs", default="1", metavar="N",
+                   help="worker processes (default 1: in this process; N > 1: a local Dask cluster of N workers)")
     p.add_argument("--out", default=None, metavar="DIR", help="output directory (created if missing); required")
     p.add_argument("--json", action="store_true", help="print the JSON instead of the Markdown table")
     p.set_defaults(func=cmd_envelope)
@@ -81,12 +82,14 @@ def _out_dir(out: str | None) -> str:
 def cmd_envelope(args: argparse.Namespace) -> int:
     """Run the envelope and write its files; 130 when Ctrl-C cut it short (what was done is written)."""
     # Imported here, as above: only this subcommand needs the study, the report's conventions and the JSON writer.
+    from aeroelastic_control.campaign_engine import require_dask
     from aeroelastic_control.core.run_status import dumps
     from aeroelastic_control.envelope import (draw_envelope_figure, envelope_markdown, reference_limits,
                                               run_envelope)
     from aeroelastic_control.report.conventions import ENVELOPE_PHYSICAL_LIMIT_DEG
 
     jobs = positive_int_text(args.jobs, "--jobs")
+    require_dask(jobs)
     settings = settings_of(args)
     out = _out_dir(args.out)
 

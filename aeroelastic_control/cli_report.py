@@ -29,7 +29,8 @@ def register(subparsers: Any) -> None:
                     "open-loop references and our own best designs in process, and write DIR/README.md with the "
                     "thesis's numbers beside ours, plus PNG figures. Progress goes to stderr.")
     p.add_argument("--out", default="docs/report", metavar="DIR", help="output directory (default docs/report)")
-    p.add_argument("--jobs", type=_jobs, default=1, metavar="N", help="parallel processes (default 1)")
+    p.add_argument("--jobs", type=_jobs, default=1, metavar="N",
+                   help="worker processes (default 1: in this process; N > 1: a local Dask cluster of N workers)")
     p.add_argument("--only", nargs="+", metavar="TABLE", default=None,
                    help="only these sections: thesis table numbers (e.g. 5.9 5.18), open-loop, kernels, beyond, "
                         "envelope, wins")

@@ -21,8 +21,8 @@ The controllers (:data:`CONTROLLERS`):
   :data:`LQR_SOURCE` (read from that file, so that it is written once),
   designed at the run's airspeed.
 
-The points fan out over the one process pool of the studies
-(:func:`aeroelastic_control.process_pool.run_pool`); Ctrl-C keeps the points
+The points fan out over the one engine of the studies
+(:func:`aeroelastic_control.campaign_engine.map_items`); Ctrl-C keeps the points
 that are done. :func:`envelope_markdown` and :func:`draw_envelope_figure`
 render a result beside the physical-limit reference points, which the caller
 passes in (``aeroelastic_control.report.conventions`` holds them with their
@@ -40,12 +40,12 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
+from aeroelastic_control.campaign_engine import map_items
 from aeroelastic_control.core.errors import ConfigError, short_repr
 from aeroelastic_control.core.paths import package_root
 from aeroelastic_control.core.run_status import COMPLETED, DIVERGED, FAILED
 from aeroelastic_control.core.validation import boolean, number
 from aeroelastic_control.plotting import pyplot, save_figure
-from aeroelastic_control.process_pool import run_pool
 from aeroelastic_control.runner import OPEN_LOOP, run_in_process
 from aeroelastic_control.scenario import Scenario, load_document
 from aeroelastic_sim.metrics import SUPPRESSED_PITCH_DEG, SUPPRESSED_WINDOW_S, tail_error_deg
@@ -361,7 +361,7 @@ def run_envelope(settings: EnvelopeSettings, jobs: int = 1,
             progress(f"[{count:3d}/{n}] {res.controller} at {res.airspeed:g} m/s: RMSE "
                      f"{res.pitch_rmse_deg:.3f} deg, {mark} ({res.wall_s:.1f} s){error}")
 
-    pooled = run_pool(run_point, order, jobs, done)
+    pooled = map_items(run_point, order, jobs, done)
     rank = {name: i for i, name in enumerate([OPEN_LOOP, *CONTROLLERS])}
     finished = sorted(pooled.results, key=lambda p: (rank[p.controller], p.airspeed))
     return EnvelopeResult(settings, finished, interrupted=pooled.interrupted, wall_s=time.perf_counter() - start,

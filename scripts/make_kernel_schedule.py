@@ -29,9 +29,9 @@ from typing import Any
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
+from aeroelastic_control.campaign_engine import map_items  # noqa: E402
 from aeroelastic_control.core.paths import package_root  # noqa: E402
 from aeroelastic_control.envelope import EnvelopeSettings, point_document  # noqa: E402
-from aeroelastic_control.process_pool import run_pool  # noqa: E402
 from aeroelastic_control.scenario import Scenario  # noqa: E402
 from volterra_mpc.identification_closed_loop import closed_loop_config, identify_closed_loop  # noqa: E402
 
@@ -92,7 +92,7 @@ def write_index(out_dir: str) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out-dir", default=os.path.join(package_root(), "config", "kernels", "schedule"))
-    parser.add_argument("--jobs", type=int, default=1, help="parallel processes (default 1)")
+    parser.add_argument("--jobs", type=int, default=1, help="worker processes (default 1: in this process)")
     parser.add_argument("--only", nargs="*", type=float, default=None, metavar="U",
                         help=f"only these airspeeds (of {', '.join(f'{u:g}' for u in AIRSPEEDS)})")
     args = parser.parse_args(argv)
@@ -109,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
 
     # The fastest airspeeds first: their records are the costliest to fit (the LQR works hardest there).
     jobs = [(u, args.out_dir) for u in sorted(wanted, reverse=True)]
-    pooled = run_pool(identify_entry, jobs, args.jobs, done)
+    pooled = map_items(identify_entry, jobs, args.jobs, done)  # --jobs > 1: a local Dask cluster
     index = write_index(args.out_dir)
     print(f"wrote {index} ({len(pooled.results)} entries identified in {time.perf_counter() - t0:.0f} s)",
           file=sys.stderr)

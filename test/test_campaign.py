@@ -21,12 +21,15 @@ import time
 import numpy as np
 import pytest
 
-from aeroelastic_control.campaign import campaign_from_dict, expand_axis, is_wall_clock
-from aeroelastic_control.campaign_engine import JOURNAL, RESULTS, read_parquet_rows, same_rows
+from aeroelastic_control.campaign import campaign_from_dict, expand_axis, is_wall_clock, load_campaign
+from aeroelastic_control.campaign_engine import (JOURNAL, RESULTS, map_items, read_parquet_rows, run_row, same_rows,
+                                                 tasks_of)
 from aeroelastic_control.campaign_output import run_campaign
 from aeroelastic_control.cli import main
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.paths import package_root
+from aeroelastic_control.report import Plan, run_case
+from aeroelastic_control.report.campaign_file import CAMPAIGN_FILE, campaign_text, report_runs, run_name
 from aeroelastic_control.runner import run_in_process
 from aeroelastic_control.scenario import load_scenario
 from aeroelastic_sim.metrics import SUPPRESSED_PITCH_DEG, peak_pitch_deg, suppressed
@@ -229,6 +232,81 @@ def test_resume_after_ctrl_c_runs_only_the_rest(tmp_path):
     whole = tmp_path / "whole"
     assert main(["campaign", spec, "--out", str(whole)]) == 0
     assert same_rows(read_parquet_rows(str(out / RESULTS)), read_parquet_rows(str(whole / RESULTS)), is_wall_clock)
+
+
+# --------------------------------------------------------------------------- map_items, the engine of every study
+def slow_square(x: int) -> int:
+    """x squared, the first items slowest (so that on two workers they finish after later ones); 3 raises."""
+    time.sleep(0.03 * max(0, 4 - x))
+    if x == 3:
+        raise ValueError("three")
+    return x * x
+
+
+def as_failure(x: int, exc: BaseException) -> str:
+    return f"{x}: {type(exc).__name__}: {exc}"
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_map_items_results_in_item_order_and_a_failure_recorded_with_its_error(jobs):
+    # The report, the envelope and the kernel schedule take results as map_items returns them: in item order,
+    # whatever order they finished in (on_done sees that order), on one worker or many.
+    items = list(range(8))
+    seen = []
+    out = map_items(slow_square, items, jobs, seen.append, on_error=as_failure)
+    expected = [x * x if x != 3 else "3: ValueError: three" for x in items]
+    assert out.results == expected and not out.interrupted
+    assert sorted(seen, key=str) == sorted(expected, key=str)  # each result handed over once, as it finished
+    if jobs == 1:
+        assert seen == expected
+        with pytest.raises(ValueError, match="three"):  # no on_error: the exception is the caller's
+            map_items(slow_square, items, jobs)
+
+
+def test_map_items_keeps_what_finished_on_ctrl_c():
+    # A real SIGINT in this process while two workers run: what finished is returned (in item order) with
+    # interrupted set, no traceback; the rest is cancelled. (Last of the in-process tests: a cluster cut short
+    # by Ctrl-C is closed, the next parallel study starts a new one.)
+    seen = []
+
+    def interrupt_after_first(result: int) -> None:
+        seen.append(result)
+        if len(seen) == 1:
+            os.kill(os.getpid(), signal.SIGINT)
+
+    items = [5 + i for i in range(40)]  # no sleep (x >= 4): only Ctrl-C keeps the list from finishing
+    out = map_items(slow_square, items, 2, interrupt_after_first)
+    assert out.interrupted and 1 <= len(out.results) < len(items)
+    squares = [x * x for x in items]
+    assert out.results == [r for r in squares if r in out.results]  # a subsequence, in item order
+    serial = map_items(slow_square, [1, 2], 1)
+    assert serial.results == [1, 4] and not serial.interrupted
+
+
+# --------------------------------------------------------------------------- the report's cases as a campaign
+def test_thesis_report_campaign_is_the_reports_runs():
+    """config/campaigns/thesis_report.yaml is up to date with the report's plan; through the campaign machinery
+    (axes zipped over the base, the --set mechanism) each point's document is its case's, and a row equals the
+    report's own run of that case to the bit (test/test_report.py pins those runs' digits)."""
+    path = os.path.join(ROOT, CAMPAIGN_FILE)
+    runs = report_runs()
+    with open(path, encoding="utf-8") as fh:
+        assert fh.read() == campaign_text(runs), "regenerate: python -m aeroelastic_control.report.campaign_file"
+    spec = load_campaign(path)
+    points = spec.points()
+    assert len(points) == len(runs) > 250  # every table row, open loop, best designs, orders, 4 grids of 22
+    for (name, doc), point in zip(runs, points):
+        assert spec.document(point) == {**doc, "name": name, "switches": []}  # switches [] is none, as absent
+    plan = Plan()
+    cases = {run_name(c.key): c for c in plan.cases_for(plan.select(None))}
+    wanted = ("open_loop-12.5-nonlinear", "lqr-5.7-2", "mpc-5.15-tracking_TH2-files", "mpc-4.17-dTD0.5-exact")
+    tasks = {t.doc["name"]: t for t in tasks_of(spec, [p for p, (n, _) in zip(points, runs) if n in wanted])}
+    assert sorted(tasks) == sorted(wanted)
+    for name, task in tasks.items():
+        row, ref = run_row(task), run_case(cases[name])
+        assert ref.ok and row["status"] == "completed" and row["error"] == ""
+        assert (row["pitch_rmse_deg"], row["control_effort_deg"]) == (ref.pitch_rmse_deg, ref.control_effort_deg)
+        assert row["not_ok_steps.mpc"] == (ref.not_ok_steps if name.startswith("mpc") else None)
 
 
 # --------------------------------------------------------------------------- a real Dask cluster

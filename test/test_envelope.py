@@ -6,8 +6,8 @@ Volterra MPC on the shipped schedule (not ``exact``) must suppress flutter at ev
 6-40 m/s and stay within 1.05 x the physical limit at 18, 25 and 30 m/s and within 1.25 x at 40 m/s (the
 limit: whole-run optimal control on the exact nonlinear plant, the RMSE itself as the cost, so that
 nothing can go below it); with a 100 deg/s flap-rate limit within 1.10 x at 12.5, 18 and 25 m/s. The pieces
-(airspeed parsing, settings, suppression, the schedule's designs, the pool's Ctrl-C, the command line) are
-checked on their own, fast.
+(airspeed parsing, settings, suppression, the schedule's designs, the command line) are checked on their
+own, fast (the engine's Ctrl-C: test/test_campaign.py).
 """
 
 from __future__ import annotations
@@ -15,7 +15,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import signal
 
 import numpy as np
 import pytest
@@ -27,7 +26,6 @@ from aeroelastic_control.envelope import (SHIPPED_SCHEDULE, SUPPRESSED_PITCH_DEG
                                           EnvelopeSettings, envelope_points, envelope_table, parse_airspeeds,
                                           point_document, reference_limits, run_envelope, run_point,
                                           scheduled_design)
-from aeroelastic_control.process_pool import run_pool
 from aeroelastic_control.report.conventions import ENVELOPE_PHYSICAL_LIMIT_DEG
 from aeroelastic_control.runner import OPEN_LOOP, run_in_process
 from aeroelastic_control.scenario import Scenario, load_scenario
@@ -132,26 +130,6 @@ def test_a_diverged_run_is_reported_as_such_never_as_suppressed() -> None:
     res = run_point(envelope_points(EnvelopeSettings(kernels="exact", airspeeds=(30.0,)))[0])
     assert res.status == "diverged" and res.diverged and not res.suppressed
     assert 0.0 < res.diverged_at_s < 10.0 and res.median_solve_ms is None
-
-
-def _slow_square(x: int) -> int:
-    return x * x
-
-
-def test_pool_keeps_what_is_done_on_ctrl_c() -> None:
-    """Ctrl-C in this process: the results that finished are returned, ``interrupted`` set, no traceback."""
-    seen = []
-
-    def interrupt_after_first(result: int) -> None:
-        seen.append(result)
-        if len(seen) == 1:
-            os.kill(os.getpid(), signal.SIGINT)
-
-    pooled = run_pool(_slow_square, list(range(40)), jobs=2, on_done=interrupt_after_first)
-    assert pooled.interrupted and 1 <= len(pooled.results) < 40
-    assert all(r in {x * x for x in range(40)} for r in pooled.results)
-    serial = run_pool(_slow_square, [1, 2, 3], jobs=1)
-    assert serial.results == [1, 4, 9] and not serial.interrupted
 
 
 @pytest.mark.parametrize("args, flag", [(["--airspeeds", "6:x:9"], "--airspeeds"),

@@ -23,8 +23,11 @@ deterministic (the regression test ``test/test_report.py`` regenerates it
 and requires it to equal the committed ``docs/report/README.md``);
 everything below it (wall-clock solve times, run times) is not compared.
 
-Cases run in parallel processes (``jobs``); figures are drawn in the same
-pool after the runs. Progress goes to stderr.
+Cases, limits and figures run through the campaign engine
+(:func:`aeroelastic_control.campaign_engine.map_items`, as ``aeroelastic campaign`` and
+the envelope do): in this process with ``jobs == 1``, else on a local Dask cluster
+of ``jobs`` worker processes (started once, kept for every step). The cases are also
+a campaign file, ``config/campaigns/thesis_report.yaml``. Progress goes to stderr.
 
 Modules, one role each:
 
@@ -47,6 +50,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Sequence
 
+from aeroelastic_control.campaign_engine import require_dask
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.report.cases import (Case, CaseResult, Progress, fair_lqr_grid, run_case, run_cases,
                                               stderr_progress)
@@ -89,6 +93,7 @@ def known_tables() -> list[str]:
 def _check_jobs(jobs: int) -> None:
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise ConfigError(f"--jobs: must be a positive integer, got {jobs!r}")
+    require_dask(jobs)
 
 
 def _make_out_dir(out_dir: str) -> None:

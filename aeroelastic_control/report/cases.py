@@ -5,7 +5,9 @@ A :class:`Case` names one run: a row of a thesis MPC table
 (:mod:`lqr_baseline.study`), a scenario document, or the fair-comparison LQR
 grid on a scenario document. :func:`run_case` runs one and returns a
 picklable :class:`CaseResult`, never raising; :func:`run_cases` runs many,
-longest first, in a process pool. :func:`run_mpc_row` runs a thesis MPC row
+longest first, through the campaign engine
+(:func:`~aeroelastic_control.campaign_engine.map_items`: in this process, or on a local Dask cluster of
+``jobs`` workers). :func:`run_mpc_row` runs a thesis MPC row
 on its own (ours beside the thesis's numbers, for the reproduction tests).
 """
 
@@ -19,8 +21,8 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from aeroelastic_control.campaign_engine import map_items
 from aeroelastic_control.core.paths import package_root
-from aeroelastic_control.process_pool import run_pool
 from aeroelastic_control.report.conventions import FAIR_LQR_R_PITCH_DEG, FAIR_LQR_TRACKING, FLAP_LIMIT_DEG
 from aeroelastic_control.runner import RunResult, run_in_process
 from aeroelastic_control.scenario import Scenario
@@ -111,18 +113,28 @@ def result_of(key: str, run: RunResult, wall: float, chosen: dict[str, Any] | No
         chosen=chosen)
 
 
-def case_scenario(case: Case) -> Scenario:
-    """The scenario of a case of kind ``mpc_row``, ``lqr_row`` or ``doc``."""
+def case_document(case: Case) -> dict[str, Any]:
+    """The scenario document of a case of kind ``mpc_row``, ``lqr_row`` or ``doc`` (file names relative to the
+    package root)."""
     if case.kind == "mpc_row":
         key, kernels = case.ref.split("|")
-        return Scenario.from_dict(tables.row(key).scenario_dict(kernels), base_dir=package_root())
+        return tables.row(key).scenario_dict(kernels)
     if case.kind == "lqr_row":
         table, row = case.ref.split(":")
-        thesis_row = THESIS_TABLES[table][int(row) - 1]
-        return Scenario.from_dict(thesis_row.scenario_dict(flap_limit_deg=FLAP_LIMIT_DEG))
+        return THESIS_TABLES[table][int(row) - 1].scenario_dict(flap_limit_deg=FLAP_LIMIT_DEG)
     if case.kind == "doc":
-        return Scenario.from_dict(case.doc, base_dir=package_root())
+        return dict(case.doc or {})
     raise ValueError(f"unknown case kind {case.kind!r}")  # a programming error, reported as the case's error
+
+
+def case_scenario(case: Case) -> Scenario:
+    """The scenario of a case of kind ``mpc_row``, ``lqr_row`` or ``doc``."""
+    return Scenario.from_dict(case_document(case), base_dir=package_root())
+
+
+def grid_documents(case: Case) -> list[tuple[dict[str, Any], dict[str, Any]]]:
+    """``(controller options, scenario document)`` of every point of an ``lqr_grid`` case, in grid order."""
+    return [(options, {**dict(case.doc or {}), "controllers": {"lqr": options}}) for options in fair_lqr_grid()]
 
 
 def run_case(case: Case) -> CaseResult:
@@ -151,9 +163,7 @@ def run_lqr_grid(case: Case, start: float) -> CaseResult:
     """
     best: tuple[float, RunResult, dict[str, Any]] | None = None
     errors = []
-    for options in fair_lqr_grid():
-        doc = dict(case.doc)
-        doc["controllers"] = {"lqr": options}
+    for options, doc in grid_documents(case):
         try:
             run = run_in_process(Scenario.from_dict(doc, base_dir=package_root()))
         except Exception as exc:  # one grid point that cannot run does not sink the grid
@@ -170,10 +180,10 @@ def run_lqr_grid(case: Case, start: float) -> CaseResult:
 
 def run_cases(cases: Sequence[Case], jobs: int = 1, progress: Progress | None = stderr_progress
               ) -> dict[str, CaseResult]:
-    """Run cases (longest first), in ``jobs`` processes when ``jobs > 1``; results by key.
+    """Run cases (longest first), on ``jobs`` worker processes when ``jobs > 1``; results by key.
 
-    Ctrl-C raises ``KeyboardInterrupt`` once the cases under way have finished
-    (:func:`~aeroelastic_control.process_pool.run_pool`).
+    Ctrl-C raises ``KeyboardInterrupt`` (:func:`~aeroelastic_control.campaign_engine.map_items`: the cases
+    not finished are cancelled).
     """
     order = sorted(cases, key=lambda c: -c.cost)
     results: dict[str, CaseResult] = {}
@@ -185,7 +195,7 @@ def run_cases(cases: Sequence[Case], jobs: int = 1, progress: Progress | None = 
             status = "" if res.ok else f"  FAILED: {res.error}"
             progress(f"[{len(results):3d}/{n}] {res.key} ({res.wall_s:.1f} s){status}")
 
-    if run_pool(run_case, order, jobs, done).interrupted:
+    if map_items(run_case, order, jobs, done).interrupted:
         raise KeyboardInterrupt
     return results
 

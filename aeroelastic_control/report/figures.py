@@ -1,4 +1,4 @@
-"""The report's figures: one picklable :class:`FigureJob` per PNG, drawn in a process pool.
+"""The report's figures: one picklable :class:`FigureJob` per PNG, drawn through the campaign engine.
 
 :func:`figure_jobs` lists the figures of the selected sections (a pitch and
 flap plot per thesis table, the open-loop responses, the kernels, our
@@ -19,11 +19,11 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from aeroelastic_control.campaign_engine import map_items
 from aeroelastic_control.core.paths import package_root
 from aeroelastic_control.envelope import draw_envelope_figure
 from aeroelastic_control.plotting import (finish_trajectory_axes, plot_flap, plot_pitch, plot_reference, pyplot,
                                           save_figure, trajectory_figure)
-from aeroelastic_control.process_pool import run_pool
 from aeroelastic_control.report import thesis
 from aeroelastic_control.report.cases import Case, CaseResult, Progress, solve_time_groups, stderr_progress
 from aeroelastic_control.report.flight_envelope import FIGURE as ENVELOPE_FIGURE
@@ -191,7 +191,7 @@ def draw_figure(job: FigureJob) -> str:
 
 
 def draw_figures(figures: Sequence[FigureJob], jobs: int = 1, progress: Progress | None = stderr_progress) -> None:
-    """Draw figures, in ``jobs`` processes when ``jobs > 1``."""
+    """Draw figures, on ``jobs`` worker processes when ``jobs > 1`` (the campaign engine's ``map_items``)."""
     n = len(figures)
     count = 0
 
@@ -201,7 +201,7 @@ def draw_figures(figures: Sequence[FigureJob], jobs: int = 1, progress: Progress
         if progress:
             progress(f"figure {count}/{n} {os.path.basename(path)}")
 
-    if run_pool(draw_figure, figures, jobs, done).interrupted:
+    if map_items(draw_figure, figures, jobs, done).interrupted:
         raise KeyboardInterrupt
 
 

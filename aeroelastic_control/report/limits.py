@@ -13,10 +13,10 @@ from __future__ import annotations
 import os
 from typing import Callable, Mapping
 
+from aeroelastic_control.campaign_engine import map_items
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.paths import package_root
 from aeroelastic_control.physical_limit import limit_of_scenario
-from aeroelastic_control.process_pool import run_pool
 from aeroelastic_control.scenario import load_scenario
 
 Progress = Callable[[str], None]
@@ -72,7 +72,7 @@ def compute_limits(items: Mapping[object, CaseSpec], jobs: int = 1,
             key, value, why = row
             progress(f"physical limit {key}: " + (f"{value:.4f} deg" if value is not None else f"none ({why})"))
 
-    pool = run_pool(limit_job, list(items.items()), jobs, done)
+    pool = map_items(limit_job, list(items.items()), jobs, done)
     if pool.interrupted:
         raise KeyboardInterrupt
     return {key: value for key, value, _ in pool.results if value is not None}

@@ -18,10 +18,10 @@ import re
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
+from aeroelastic_control.campaign_engine import map_items
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.paths import package_root
 from aeroelastic_control.physical_limit import limit_of_scenario
-from aeroelastic_control.process_pool import run_pool
 from aeroelastic_control.runner import run_in_process
 from aeroelastic_control.scenario import load_document, load_scenario
 from aeroelastic_sim.metrics import peak_pitch_deg
@@ -155,7 +155,7 @@ def run_wins(jobs: int = 1, progress: Progress | None = None, files: list[str] |
             what = f"{row.case} {row.controller}" if isinstance(row, RunRow) else f"{row.case} limit"
             progress(f"wins: {what} done")
 
-    pool = run_pool(_job, items, jobs, done)
+    pool = map_items(_job, items, jobs, done)
     out = WinsResult(titles={_case_name(p): _title(p) for p in files}, interrupted=pool.interrupted)
     for row in pool.results:
         if isinstance(row, LimitRow):

@@ -158,16 +158,16 @@ def test_set_airspeed_switches_the_model() -> None:
     assert not np.allclose(_filter(settings).update((0.0, 0.01)), [np.nan] * 4, equal_nan=True)
 
 
-def regulator_case(**changes) -> Scenario:
-    """The 12.5 m/s regulator case (u12p5_regulator_best.yaml: 5 deg, 10 s) with 0.05 deg / 0.1 mm encoders:
-    its MPC (offline solve budget, so that the runs are deterministic) and the demo's LQI, each on the estimate
-    and on the true state."""
+def regulator_case(name: str, **changes) -> Scenario:
+    """The 12.5 m/s regulator case (u12p5_regulator_best.yaml: 5 deg, 10 s) with 0.05 deg / 0.1 mm encoders,
+    flown by controller ``name`` alone: its MPC (offline solve budget, so that the runs are deterministic) or
+    the demo's LQI, on the estimate (``mpc``, ``lqg``) or on the true state (``mpc_true``, ``lqr``)."""
     doc = load_document(os.path.join(SCENARIOS, "u12p5_regulator_best.yaml"))
     mpc = {**doc["controllers"]["mpc"], "time_limit": 1.0}
     lqi = load_document(os.path.join(SCENARIOS, "demo_switch.yaml"))["controllers"]["lqr"]
-    doc["controllers"] = {"mpc": mpc, "mpc_true": {**mpc, "state_source": True}, "lqg": dict(lqi),
-                          "lqr": {**lqi, "state_source": True}}
-    doc["sensor"] = dict(NOISY)
+    controllers = {"mpc": mpc, "mpc_true": {**mpc, "state_source": True}, "lqg": dict(lqi),
+                   "lqr": {**lqi, "state_source": True}}
+    doc.update(controllers={name: controllers[name]}, active=name, sensor=dict(NOISY))
     doc.update(changes)
     return Scenario.from_dict(doc, base_dir=SCENARIOS)
 
@@ -175,7 +175,7 @@ def regulator_case(**changes) -> Scenario:
 @pytest.fixture(scope="module")
 def regulator_runs() -> dict:
     """The 12.5 m/s regulator case with 0.05 deg noise: each controller on the estimate and on the true state."""
-    return {name: run_in_process(regulator_case(active=name)) for name in ("lqg", "lqr", "mpc", "mpc_true")}
+    return {name: run_in_process(regulator_case(name)) for name in ("lqg", "lqr", "mpc", "mpc_true")}
 
 
 @pytest.mark.parametrize("estimated, true", [("lqg", "lqr"), ("mpc", "mpc_true")])
@@ -191,7 +191,7 @@ def test_estimated_pitch_rate_rmse_is_reported_and_informative(regulator_runs) -
     report = result.to_json()["estimation"]
     error = result.estimates[:, 3] - result.states[:-1, 3]
     assert report["pitch_rate_rmse_deg_s"] == pytest.approx(math.degrees(math.sqrt(np.mean(error ** 2))))
-    again = run_in_process(regulator_case(active="lqg", duration=0.5))
+    again = run_in_process(regulator_case("lqg", duration=0.5))
     assert np.array_equal(again.estimates, result.estimates[:50])  # deterministic: the sensor's seed
     # The filter's steady-state covariance does not depend on the data: run it on anything until converged.
     kf = result.scenario.build_estimator()
@@ -253,3 +253,16 @@ def test_lockstep_ros_run_equals_the_in_process_one_and_records_both_topics(tmp_
     assert np.allclose(measured, reference.measurements, rtol=0, atol=1e-9)
     assert np.allclose(estimated, reference.estimates, rtol=0, atol=1e-9)
     assert np.allclose(states, reference.states, rtol=0, atol=1e-9)
+
+
+def test_the_studys_cases_fly_alone_as_in_hot_standby() -> None:
+    """The report flies each controller of a wins case alone: the same run, to the bit, as with the case's other
+    controllers (two MPCs among them) in hot standby on the same estimator (2 s of the 12.5 m/s case)."""
+    from aeroelastic_control.report.where_mpc_wins import flown_alone
+
+    path = os.path.join("config", "scenarios", "wins_sensor_u12p5.yaml")
+    alone = dict(flown_alone(path, "lqg").raw, duration=2.0)
+    together = run_in_process(load_scenario(os.path.join(package_root(), path), ["active=lqg", "duration=2.0"]))
+    single = run_in_process(Scenario.from_dict(alone, base_dir=SCENARIOS))
+    assert list(together.scenario.controllers) == ["mpc", "mpc_true", "lqg", "lqr"]
+    assert np.array_equal(single.states, together.states) and np.array_equal(single.estimates, together.estimates)

@@ -1,11 +1,13 @@
 """The report's "Where MPC wins": every study case, every controller, beside the physical limit.
 
 The cases are the scenario files ``config/scenarios/wins_*.yaml`` (actuator limits, servo lag and delay,
-gusts: issue 13); each defines every controller of its case, and each controller flies a run of its own
-(``--set active=NAME --set switches=[]``, in process). Per run: pitch RMSE, peak |pitch|, control effort
+gusts, noisy sensors); each defines every controller of its case, and each controller flies a run of its own
+(``--set active=NAME --set switches=[]``, in process, the file's other controllers left out: in hot standby
+they would change nothing but the cost). Per run: pitch RMSE, peak |pitch|, control effort
 (docs/metrics.md), and how it ended. Per deterministic case (no Dryden turbulence) the physical limit of
 :mod:`aeroelastic_control.physical_limit` (``aeroelastic limit``), computed here in the same process pool;
-a case the limit does not model (a servo lag or delay) shows why instead. Everything is deterministic (every
+a case the limit does not model (a servo lag or delay) shows why instead, and the limit of a case with a
+``sensor`` (exact state) is a lower bound for the loops through the sensor. Everything is deterministic (every
 MPC of the files has an offline solve budget), so the section is part of the compared report.
 """
 
@@ -23,14 +25,14 @@ from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.paths import package_root
 from aeroelastic_control.physical_limit import limit_of_scenario
 from aeroelastic_control.runner import run_in_process
-from aeroelastic_control.scenario import load_document, load_scenario
+from aeroelastic_control.scenario import Scenario, load_document, load_scenario
 from aeroelastic_sim.metrics import peak_pitch_deg
 
 Progress = Callable[[str], None]
 
 #: Section id (``aeroelastic report --only wins``).
 SECTION_ID = "wins"
-TITLE = "Where MPC wins: actuator limits and dynamics, gusts"
+TITLE = "Where MPC wins: actuator limits and dynamics, gusts, noisy sensors"
 PATTERN = os.path.join("config", "scenarios", "wins_*.yaml")
 
 
@@ -95,13 +97,26 @@ def _controllers(path: str) -> list[str]:
     return list((doc.get("controllers") or {}).keys())
 
 
+def flown_alone(path: str, controller: str) -> Scenario:
+    """The case of ``path`` flown by ``controller`` alone (``active``, no switches): the file's other
+    controllers would only fly in hot standby, which changes nothing of the run but its cost."""
+    full = os.path.join(str(package_root()), path)
+    doc = load_document(full)
+    controllers = doc.get("controllers") or {}
+    if controller not in controllers:
+        raise ConfigError(f"active: unknown controller {controller!r} (controllers: {', '.join(controllers)})")
+    doc.update(controllers={controller: controllers[controller]}, active=controller, switches=[])
+    if doc.get("fallback") not in (None, controller):
+        doc["fallback"] = None
+    return Scenario.from_dict(doc, base_dir=os.path.dirname(full))
+
+
 def run_one(item: tuple[str, str]) -> RunRow:
     """A pool job: one controller (``item = (path, controller)``) flying its case in process."""
     path, controller = item
     case = _case_name(path)
     try:
-        scenario = load_scenario(os.path.join(str(package_root()), path), [f"active={controller}", "switches=[]"])
-        result = run_in_process(scenario)
+        result = run_in_process(flown_alone(path, controller))
     except (ConfigError, ValueError, OSError, RuntimeError) as exc:
         return RunRow(case, controller, status=f"not run: {exc}")
     pitch = result.states[:, 1][: _samples(result)]
@@ -129,6 +144,7 @@ def limit_one(path: str) -> LimitRow:
                                      ["plant.flap_lag_s=0", "plant.flap_delay_steps=0"])
         if type(getattr(scenario, "disturbance", None)).__name__ == "Dryden":
             return LimitRow(case, note="random turbulence: no deterministic limit")
+        sensed = scenario.sensor is not None
         result = limit_of_scenario(scenario)
     except ConfigError as exc:
         return LimitRow(case, note=str(exc).split(": ", 1)[-1])
@@ -136,6 +152,8 @@ def limit_one(path: str) -> LimitRow:
         return LimitRow(case, note=f"not computed: {exc}")
     if not result.converged:
         return LimitRow(case, note=f"not converged (<= {result.pitch_rmse_deg:.3f})")
+    if sensed:  # the limit knows the exact state: a lower bound for a loop through noisy sensors
+        return LimitRow(case, result.pitch_rmse_deg, "exact state: a lower bound", True)
     return LimitRow(case, result.pitch_rmse_deg, "ideal actuator: a lower bound" if ideal else "", ideal)
 
 
@@ -197,7 +215,9 @@ def wins_markdown(result: WinsResult) -> list[str]:
              "Every case of `config/scenarios/wins_*.yaml`, every controller its file defines, each flying the "
              "whole run (`aeroelastic run FILE --set active=NAME`), beside the case's physical limit "
              "(`aeroelastic limit FILE`: whole-run optimal control of the exact plant with the same flap and rate "
-             "limits and the known gust; the best RMSE any controller could reach). Pitch RMSE, peak |pitch| and "
+             "limits and the known gust, from the exact state; the best RMSE any controller could reach). In the noisy-"
+             "sensor cases the controllers read either the Kalman filter's estimate from the encoders (`mpc`, "
+             "`lqg`) or the true state (`mpc_true`, `lqr`; docs/estimation.md). Pitch RMSE, peak |pitch| and "
              "control effort (RMS flap) in deg; \"x limit\" is the pitch RMSE over the limit.", "",
              "| case | controller | pitch RMSE | peak \\|pitch\\| | control effort | x limit | physical limit | run |",
              "|---|---|---:|---:|---:|---:|---:|---|"]

@@ -1,0 +1,50 @@
+# Where MPC wins: noisy encoders (pitch and plunge only, 0.05 deg / 0.1 mm) at 6 m/s, below the flutter speed
+# Nonlinear plant, from 5 deg pitch, reference 0, 10 s. The controllers on the state estimate take the Kalman
+# filter's (docs/estimation.md); every controller of the case is defined, `active` picks the one that flies
+# (`--set active=NAME`).
+#   mpc       the Volterra MPC of u6_regulator_best.yaml on the state estimate
+#   mpc_true  the same MPC on the true state
+#   lqg       the demo's discrete LQI on the state estimate (LQR + Kalman filter: LQG)
+#   lqr       the same LQI on the true state
+# Measured (aeroelastic run config/scenarios/wins_sensor_u6.yaml --set active=NAME; all completed), pitch RMSE
+# and control effort in deg; the physical limit (exact state, ideal sensor) 0.526 deg:
+#   mpc       0.528, CE 2.532     mpc_true  0.528, CE 1.945
+#   lqg       0.584, CE 1.461     lqr       0.590, CE 1.327
+#   estimated pitch rate RMSE 0.573 deg/s (mpc) to 0.580 deg/s (lqr)
+name: wins_sensor_u6
+plant: {airspeed: 6.0, nonlinear: true, params: {}, dt: 0.01, flap_limit_deg: 15, flap_rate_limit_deg_s: null}
+initial_state: {plunge: 0.0, pitch_deg: 5.0, plunge_rate: 0.0, pitch_rate_deg_s: 0.0}
+duration: 10.0
+reference: [{t: 0.0, pitch_deg: 0.0}]
+sensor: {pitch_noise_deg: 0.05, plunge_noise_m: 1.0e-4, pitch_quantisation_deg: null, delay_steps: 0, seed: 1}
+controllers:
+  mpc: &mpc
+    type: volterra_mpc
+    kernels: ../kernels/u6_order1.npz
+    order: 1
+    horizon: 4.0
+    control_horizon: 0.01
+    node_spacing: 0.1
+    w_pitch: 100
+    w_flap: 0
+    first_node: free
+    integral: null
+    time_limit: 1.0
+    state_source: estimate
+  mpc_true:
+    <<: *mpc
+    state_source: true
+  lqg: &lqr
+    type: lqr
+    design: discrete
+    q_method: 1
+    qmax: {plunge: 0.01, pitch_deg: 1.0, plunge_rate: 1.0, pitch_rate_deg_s: 10.0}
+    r_pitch_deg: 5.0
+    tracking: integral
+    state_source: estimate
+  lqr:
+    <<: *lqr
+    state_source: true
+active: mpc
+switches: []
+timing: lockstep

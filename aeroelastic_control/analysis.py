@@ -277,7 +277,7 @@ def analyze_bag(source: str | os.PathLike[str] | Bag) -> BagRun:
     solve_times, statuses = labels.solve_reports(diags, grid, n)
     latency = run_latency(msgs, grid, run, n, active, *rebuild.sender_filters(msgs, run))
     status, diverged_at = _status(health, n, missing, bag.lost_messages, problems)
-    return BagRun(
+    result = BagRun(
         path=bag.path, t=np.array([grid.time(k) for k in range(n + 1)]),
         states=np.array([grid.states[k].x if k in grid.states else nan4 for k in range(n + 1)]),
         flap=rebuild.finite_or_nan(applied.values, n), command=rebuild.finite_or_nan(commands.values, n),
@@ -290,6 +290,9 @@ def analyze_bag(source: str | os.PathLike[str] | Bag) -> BagRun:
         malformed_messages=run.malformed + applied.malformed + commands.malformed + bad_diags,
         lost_messages=bag.lost_messages, missing_samples=missing, dt_s=grid.dt_ns / 1e9,
         airspeeds=_airspeeds(msgs, run) or list(health.airspeeds), latency=latency)
+    result.estimates = rebuild.estimates_by_step(msgs, grid, run, n)  # with a sensor: the run's estimation
+    result.estimator_held = rebuild.estimator_held(diags)
+    return result
 
 
 def _airspeeds(msgs: list[Any], run: rebuild.RunStates) -> list[float]:

@@ -262,3 +262,31 @@ def log_times(grid: Grid, n: int) -> np.ndarray:
 
 def finite_or_nan(values: dict[int, float], n: int) -> np.ndarray:
     return np.array([values.get(k, math.nan) for k in range(n)])
+
+
+def estimates_by_step(messages: list[Any], grid: Grid, run: RunStates, n: int) -> np.ndarray | None:
+    """The state estimator's estimate of each step ``0..n-1`` of the analysed run, (n, 4) SI (NaN where none
+    or not finite), matched by stamp; None when the bag holds no estimate of the run."""
+    found: dict[int, np.ndarray] = {}
+    for m in messages:
+        if m.topic != contract.STATE_ESTIMATE_TOPIC or m.message is None:
+            continue
+        if contract.parse_sim_frame_id(m.message.header.frame_id) != (run.run_id, run.epoch):
+            continue
+        decoded = contract.state_from_msg(m.message)
+        k = grid.step_of(decoded.stamp_ns)
+        if k is not None and 0 <= k < n and k not in found:
+            found[k] = decoded.value if decoded.ok else np.full(4, math.nan)
+    if not found:
+        return None
+    return np.array([found.get(k, np.full(4, math.nan)) for k in range(n)])
+
+
+def estimator_held(diags: Iterable[Any]) -> int:
+    """The state estimator's count of non-finite measurements (the largest it reported; 0 if none did)."""
+    held = 0
+    for d in diags:
+        if d.name == contract.ESTIMATOR_NODE:
+            text = d.values.get(contract.KEY_ESTIMATOR_HELD, "")
+            held = max(held, int(text)) if text.isdigit() else held
+    return held

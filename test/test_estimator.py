@@ -239,6 +239,8 @@ def test_lockstep_ros_run_equals_the_in_process_one_and_records_both_topics(tmp_
     untimed = lambda metrics: {k: v for k, v in metrics.items() if k != "solve_time_ms"}  # noqa: E731 - wall clock
     assert compare_metrics(untimed(out), untimed(reference.to_json()), tol=1e-9) == []
     assert [s["controller"] for s in out["segments"]] == ["lqr", "lqg"]
+    # The estimation figures of the run come back from the bag too (run --ros analyses the bag it recorded).
+    assert out["estimation"] == pytest.approx(reference.to_json()["estimation"], rel=1e-9, abs=1e-12)
     data = read_bag(bag, topics=[contract.MEASUREMENT_TOPIC, contract.STATE_ESTIMATE_TOPIC, contract.STATE_TOPIC])
     assert data.problems == []
     clock, by_topic = StepClock.from_seconds(0.01), {}

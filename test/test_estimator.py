@@ -215,6 +215,7 @@ def test_lockstep_ros_run_equals_the_in_process_one_and_records_both_topics(tmp_
     LQG reads it and the LQR the true state (hot standby, switch at 0.5 s); to 1e-9 the in-process run."""
     import json
     import subprocess
+    import sys
 
     from aeroelastic_control.analysis import compare_metrics
     from aeroelastic_control.bag_reader import read_bag
@@ -255,6 +256,12 @@ def test_lockstep_ros_run_equals_the_in_process_one_and_records_both_topics(tmp_
     assert np.allclose(measured, reference.measurements, rtol=0, atol=1e-9)
     assert np.allclose(estimated, reference.estimates, rtol=0, atol=1e-9)
     assert np.allclose(states, reference.states, rtol=0, atol=1e-9)
+    # The node refuses a scenario without a sensor: one line naming the parameter, exit code 2.
+    refused = subprocess.run([sys.executable, "-m", "aeroelastic_control.estimator_node", "--ros-args", "-p",
+                              f"scenario:={os.path.join(SCENARIOS, 'demo_switch.yaml')}"], capture_output=True,
+                             text=True, timeout=60)
+    assert refused.returncode == 2 and len(refused.stderr.strip().splitlines()) == 1, refused.stderr
+    assert "parameter 'scenario'" in refused.stderr and "has no sensor section" in refused.stderr
 
 
 def test_the_studys_cases_fly_alone_as_in_hot_standby() -> None:

@@ -13,7 +13,9 @@ Topics
     ``/aeroelastic/airspeed`` (latched; only a value the scenario never gives overrides the scenario's
     airspeed of each step, as in the controller node); publishes ``/aeroelastic/state_estimate`` (the state
     message's format, stamp and frame_id of the measurement it answers: what controllers with
-    ``state_source: estimate`` read) and ``/diagnostics`` once per estimate (status ``state_estimator``,
+    ``state_source: estimate`` read) and ``/diagnostics`` at ``diagnostics_rate_hz`` (default 10 Hz; <= 0: once
+    per estimate), the latest estimate's status, and the one of the run's final step at once (status
+    ``state_estimator``,
     keys ``stamp_ns``, ``status`` (``ok``, ``held_non_finite_measurement``, ``no_finite_measurement_yet``),
     ``estimate_std``, ``covariance``, ``update_time_ms``, ``held_measurements``, ``steps``,
     ``rejected_inputs``, ``stray_states``, ``epoch``, ``airspeed_m_s``).
@@ -23,7 +25,8 @@ Parameters
     ``run_id`` (the simulator run to follow; empty: the first valid measurement's),
     ``min_estimate_subscribers`` (publish only once this many readers of the estimate are matched; default
     1), ``peer_nodes`` (the nodes that count for it; empty: any), ``applied_wait_s`` (estimate a measurement
-    without the previous applied flap after this wall time, s; default 0.2). A scenario without a sensor
+    without the previous applied flap after this wall time, s; default 0.2), ``diagnostics_rate_hz``. A
+    scenario without a sensor
     section, like any bad parameter, is refused at start with one line naming it (exit code 2).
 """
 
@@ -44,6 +47,7 @@ from aeroelastic_control import interfaces as ifc
 from aeroelastic_control.core import contract
 from aeroelastic_control.core.controller import AirspeedFollower, AirspeedSchedule, SolveInfo
 from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_control.core.report_batch import DEFAULT_RATE_HZ
 from aeroelastic_control.core.timebase import StepClock
 from aeroelastic_control.node_main import spin_node
 from aeroelastic_control.scenario import load_scenario
@@ -89,6 +93,10 @@ class StateEstimatorNode(Node):
         self._peers = [n for n in self._parameter("peer_nodes", [""]) if n]
         self._min_readers = self._parameter("min_estimate_subscribers", 1)
         self._applied_wait = self._parameter("applied_wait_s", 0.2)
+        rate = self._parameter("diagnostics_rate_hz", DEFAULT_RATE_HZ)
+        if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not math.isfinite(rate):
+            raise ConfigError(f"parameter 'diagnostics_rate_hz' must be a number of Hz (<= 0: every estimate), "
+                              f"got {rate!r}")
         if not isinstance(scenario_file, str) or not scenario_file:
             raise ConfigError("parameter 'scenario': a scenario file with a sensor section is required")
         if not isinstance(run_id, str):
@@ -121,6 +129,10 @@ class StateEstimatorNode(Node):
         self.create_subscription(JointState, contract.MEASUREMENT_TOPIC, self._on_measurement,
                                  ifc.reader_qos(ifc.STATE_QOS))
         self.create_timer(0.01, self._on_timer)
+        self._every = rate <= 0
+        self._report: tuple[Any, int] | None = None  # the latest estimate's status, not published yet
+        if not self._every:
+            self.create_timer(1.0 / rate, self._flush_report)
         self.get_logger().info(f"estimating from {contract.MEASUREMENT_TOPIC} ({scenario_file}), publishing on "
                                f"{contract.STATE_ESTIMATE_TOPIC}")
 
@@ -195,8 +207,16 @@ class StateEstimatorNode(Node):
                   contract.KEY_STRAY_STATES: self.core.stray_states, contract.KEY_EPOCH: answer.state.epoch,
                   contract.KEY_AIRSPEED: self.follower.airspeed}
         level = contract.OK if info.status == OK else contract.WARN
-        status = ifc.diagnostic_status(NODE_NAME, info.status, values, level=level)
-        self.diag_pub.publish(ifc.diagnostic_array([status], answer.stamp_ns))
+        self._report = (ifc.diagnostic_status(NODE_NAME, info.status, values, level=level), answer.stamp_ns)
+        if self._every or answer.state.step >= self.scenario.steps:
+            self._flush_report()
+
+    def _flush_report(self) -> None:
+        """Publish the latest estimate's status, if there is one not published yet."""
+        if self._report is not None:
+            status, stamp_ns = self._report
+            self._report = None
+            self.diag_pub.publish(ifc.diagnostic_array([status], stamp_ns))
 
 
 def main(args: Sequence[str] | None = None) -> int:

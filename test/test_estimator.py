@@ -242,7 +242,8 @@ def test_lockstep_ros_run_equals_the_in_process_one_and_records_both_topics(tmp_
     assert [s["controller"] for s in out["segments"]] == ["lqr", "lqg"]
     # The estimation figures of the run come back from the bag too (run --ros analyses the bag it recorded).
     assert out["estimation"] == pytest.approx(reference.to_json()["estimation"], rel=1e-9, abs=1e-12)
-    data = read_bag(bag, topics=[contract.MEASUREMENT_TOPIC, contract.STATE_ESTIMATE_TOPIC, contract.STATE_TOPIC])
+    data = read_bag(bag, topics=[contract.MEASUREMENT_TOPIC, contract.STATE_ESTIMATE_TOPIC, contract.STATE_TOPIC,
+                                 contract.DIAGNOSTICS_TOPIC])
     assert data.problems == []
     clock, by_topic = StepClock.from_seconds(0.01), {}
     for m in data.messages:
@@ -256,6 +257,12 @@ def test_lockstep_ros_run_equals_the_in_process_one_and_records_both_topics(tmp_
     assert np.allclose(measured, reference.measurements, rtol=0, atol=1e-9)
     assert np.allclose(estimated, reference.estimates, rtol=0, atol=1e-9)
     assert np.allclose(states, reference.states, rtol=0, atol=1e-9)
+    # The covariance in the estimator's diagnostics: the final step's status, the filter's P of that step.
+    final = [contract.diagnostic_values(st) for m in by_topic[contract.DIAGNOSTICS_TOPIC] for st in m.status
+             if st.name == contract.ESTIMATOR_NODE][-1]
+    assert int(final[contract.KEY_STAMP]) == n * clock.dt_ns and int(final[contract.KEY_STEPS]) == n + 1
+    covariance = np.array([float(v) for v in final[contract.KEY_COVARIANCE].split()]).reshape(4, 4)
+    assert np.allclose(covariance, covariance.T) and np.all(np.linalg.eigvalsh(covariance) > 0)
     # The node refuses a scenario without a sensor: one line naming the parameter, exit code 2.
     refused = subprocess.run([sys.executable, "-m", "aeroelastic_control.estimator_node", "--ros-args", "-p",
                               f"scenario:={os.path.join(SCENARIOS, 'demo_switch.yaml')}"], capture_output=True,

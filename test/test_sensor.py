@@ -13,8 +13,12 @@ import pytest
 
 from aeroelastic_control.cli import main
 from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_control.core.timebase import StepClock
 from aeroelastic_control.scenario import Scenario
+from aeroelastic_sim.integrator import Simulator
+from aeroelastic_sim.model import AeroelasticPlant
 from aeroelastic_sim.sensor import Sensor, SensorSettings
+from aeroelastic_sim.stepper import PeerCounts, PublishMeasurement, PublishState, Stepper, StepperSettings
 
 LQR = {"type": "lqr", "design": "discrete"}
 
@@ -124,3 +128,30 @@ def test_state_source_defaults_to_the_estimate_with_a_sensor_and_true_without() 
     # the defaults of the section are those of the settings
     assert with_sensor.sensor == SensorSettings()
     assert with_sensor.estimator_settings.measurement_noise[1, 1] == pytest.approx(math.radians(0.05) ** 2)
+
+
+def test_the_simulator_stepper_measures_each_state_it_publishes_and_replays_after_a_reset() -> None:
+    """sim_node's stepping core: a measurement (the sensor's reading, the state's stamp and frame_id) just before
+    each state; the start waits for the measurement's readers; a reset re-seeds the sensor."""
+    settings = SensorSettings(seed=4)
+    needed = PeerCounts(state_subscribers=1, command_publishers=1, measurement_subscribers=2)
+    stepper = Stepper(StepperSettings(clock=StepClock(10_000_000), run_id="r", min_peers=needed),
+                      Simulator(AeroelasticPlant(12.5), dt=0.01, initial_state=(0.0, 0.05, 0.0, 0.0)), 0.0,
+                      sensor=Sensor(settings))
+    assert stepper.on_peers(PeerCounts(state_subscribers=1, command_publishers=1, measurement_subscribers=1), 0.1) == []
+
+    def published(actions: list) -> list:
+        kinds = [a for a in actions if isinstance(a, (PublishMeasurement, PublishState))]
+        assert [type(a) for a in kinds] == [PublishMeasurement, PublishState]
+        measurement, state = kinds
+        assert (measurement.step, measurement.stamp_ns, measurement.frame_id) == (state.step, state.stamp_ns,
+                                                                                   state.frame_id)
+        return [measurement.measurement, state.state]
+
+    first = [published(stepper.on_peers(needed, 0.2))]
+    for k in range(3):
+        first.append(published(stepper.on_command("r/flap_mux", stepper.current_ns, 0.01, "", 0.3 + k)))
+    reference = Sensor(settings)
+    assert [m for m, _ in first] == [reference.measure(x) for _, x in first]  # one reading per state, in order
+    again = published(stepper.reset(1.0).actions)
+    assert again[0] == first[0][0] and again[1] == first[0][1]  # re-seeded: the first reading again

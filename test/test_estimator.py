@@ -282,3 +282,26 @@ def test_the_studys_cases_fly_alone_as_in_hot_standby() -> None:
     single = run_in_process(Scenario.from_dict(alone, base_dir=SCENARIOS))
     assert list(together.scenario.controllers) == ["mpc", "mpc_true", "lqg", "lqr"]
     assert np.array_equal(single.states, together.states) and np.array_equal(single.estimates, together.estimates)
+
+
+def test_a_ros_run_with_a_sensor_starts_the_estimator_and_counts_its_readers(tmp_path) -> None:
+    """The run plan: the estimator before the controllers, waiting for the recorder and the controllers on the
+    estimate; the simulator waiting for the state's readers (those on the true state), the measurement's
+    (estimator and recorder) and the applied flap's (every controller, the recorder, the runner, the estimator)."""
+    from aeroelastic_control.run_plan import controller_process, plan_nodes
+
+    def params(proc) -> dict[str, str]:
+        args = proc.argv[proc.argv.index("--ros-args") + 1:]
+        return dict(a.split(":=", 1) for a in args[1::2] if ":=" in a)
+
+    sensed = plan_nodes(regulator_case("lqg"), "x.yaml", [], str(tmp_path / "bag"), str(tmp_path), "r1")
+    names = [p.name for p in sensed]
+    assert names[:3] == ["recorder_node", "state_estimator", controller_process("lqg")] and names[-1] == "sim_node"
+    estimator, sim = params(sensed[1]), params(sensed[-1])
+    assert estimator["min_estimate_subscribers"] == "2" and controller_process("lqg") in estimator["peer_nodes"]
+    assert (sim["min_state_subscribers"], sim["min_measurement_subscribers"], sim["min_applied_subscribers"]) == \
+        ("3", "2", "4")
+    plain = plan_nodes(load_scenario(os.path.join(SCENARIOS, "demo_switch.yaml")), "x.yaml", [],
+                       str(tmp_path / "bag2"), str(tmp_path), "r2")
+    assert "state_estimator" not in [p.name for p in plain]
+    assert "min_measurement_subscribers" not in params(plain[-1]) and params(plain[-1])["min_state_subscribers"] == "5"

@@ -336,7 +336,7 @@ class Stepper:
         self._answered = False  # realtime: the answer to the current state has arrived
         self.latency = LatencyHistogram()
         """Wall time from publishing each state to receiving the mux's valid answer to it, ms (all epochs)."""
-        self._state_wall = now  # wall time of the event that published the current state
+        self._published: dict[int, float] = {}  # stamp -> wall time of the recent states not yet answered
         self._published_airspeed: float | None = None  # the last PublishAirspeed's value
         self._created_wall = now
         self._started_wall = now
@@ -395,11 +395,12 @@ class Stepper:
         elif verdict in (CURRENT, LATE):
             # A late answer (realtime) is still the controller's newest word: held from the next tick.
             self.command = float(value)  # type: ignore[arg-type]
+            published = self._published.pop(stamp_ns, None)  # the first answer to a state is timed, late or not
+            if published is not None:
+                self.latency.add((now - published) * 1e3)
         else:
             return []  # stale
         if stamp_ns == self.current_ns:
-            if verdict == CURRENT and not self._answered:
-                self.latency.add((now - self._state_wall) * 1e3)
             if realtime:
                 self._answered = True
             else:
@@ -457,7 +458,9 @@ class Stepper:
     def _publish_state(self, now: float) -> list[Action]:
         """The current state, after the airspeed of its step when that is new (see :class:`PublishAirspeed`)."""
         self._answered = False
-        self._state_wall = now
+        self._published[self.current_ns] = now
+        if len(self._published) > 100:  # states never answered (1 s at 100 Hz) are not timed
+            del self._published[min(self._published)]
         state = PublishState(self.sim.step_index, self.current_ns, tuple(self.sim.state), self.frame_id)
         gust = [] if self.sim.disturbance is None else [PublishGust(self.sim.step_index, self.sim.gust)]
         if self.sensor is not None:
@@ -517,6 +520,7 @@ class Stepper:
         if self.sensor is not None:
             self.sensor.reset()
         self.command = 0.0
+        self._published.clear()  # the new epoch's stamps start again at 0
         self.counters.steps = 0
         self.counters.resets += 1
         self.epoch += 1

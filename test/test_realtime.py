@@ -147,20 +147,24 @@ def test_simulator_times_each_state_to_its_answer_and_counts_missed_ticks():
     delays_ms = []
     for k in range(20):
         tick = k * 0.01
-        if k % 5 != 4:  # every fifth state goes unanswered: a deadline miss at the next tick
+        stamp = s.current_ns
+        if k % 5 != 4:
             delay = 0.00045 + 0.0001 * k  # 0.45 ms to 2.25 ms, off the bin edges
-            s.on_command(contract.mux_frame_id(RUN), s.current_ns, 0.0, "", tick + delay)
-            s.on_command(contract.mux_frame_id(RUN), s.current_ns, 0.0, "", tick + 0.009)  # a repeat: not timed
+            s.on_command(contract.mux_frame_id(RUN), stamp, 0.0, "", tick + delay)
+            s.on_command(contract.mux_frame_id(RUN), stamp, 0.0, "", tick + 0.009)  # a repeat: not timed
             delays_ms.append(delay * 1e3)
         s.on_tick(tick + 0.01)
+        if k % 5 == 4:  # every fifth answer comes 12.5 ms late: a deadline miss, and timed all the same
+            s.on_command(contract.mux_frame_id(RUN), stamp, 0.0, "", tick + 0.0125)
+            delays_ms.append(12.5)
     values = s.status().values
-    assert values["deadline_misses"] == 4 and values["latency_samples"] == 16
+    assert values["deadline_misses"] == 4 and values["latency_samples"] == 20
     want = exact(np.array(delays_ms))
     # To one fine bin above (1e-9: the tick times here and there differ in the last bits).
     assert want["p50"] - 1e-9 <= values["latency_p50_ms"] <= want["p50"] + BIN_MS + 1e-9
     assert want["p99"] - 1e-9 <= values["latency_p99_ms"] <= want["p99"] + BIN_MS + 1e-9
     assert values["latency_max_ms"] == pytest.approx(want["max"], abs=1e-9)
-    assert values["latency_histogram_ms"].startswith("<0.5:1 0.5-1:4 1-2:8 2-3:3 3-5:0 ")  # counted by hand
+    assert values["latency_histogram_ms"] == "<0.5:1 0.5-1:4 1-2:8 2-3:3 3-5:0 5-10:0 10-20:4 >=20:0"  # by hand
 
 
 def test_lockstep_times_the_answer_and_never_misses_a_deadline():

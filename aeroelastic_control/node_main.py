@@ -8,11 +8,15 @@ from the node's constructor) prints one line naming it and returns 2, without
 a traceback; so do arguments rcl refuses (``rclpy.init`` fails before any
 node exists, e.g. ``-p initial_state:=[0, 0.1]`` mixes an integer and a
 double). ``on_exit`` runs before the node is destroyed (the recorder closes
-its bag there).
+its bag there). Once the node is built, everything allocated so far (modules,
+the controller's matrices and solver, the node) is moved out of the garbage
+collector's reach (:func:`settle_garbage`), so that a full collection in the
+100 Hz loop does not walk it.
 """
 
 from __future__ import annotations
 
+import gc
 import sys
 from typing import Callable, Sequence, TypeVar
 
@@ -24,6 +28,13 @@ from rclpy.task import Future
 from aeroelastic_control.core.errors import ConfigError
 
 N = TypeVar("N", bound=Node)
+
+
+def settle_garbage() -> None:
+    """Collect once, then freeze what survives (``gc.freeze``): start-up objects live as long as the process,
+    and a full collection during the run then walks only what the run allocated (shorter pauses)."""
+    gc.collect()
+    gc.freeze()
 
 
 def spin_node(make_node: Callable[[], N], name: str, args: Sequence[str] | None = None, *,
@@ -60,6 +71,7 @@ def spin_node(make_node: Callable[[], N], name: str, args: Sequence[str] | None 
         except ConfigError as exc:
             print(f"{name}: error: {exc}", file=sys.stderr)
             return 2
+        settle_garbage()
         if until is None:
             rclpy.spin(node)
         else:

@@ -1,11 +1,12 @@
-"""``stack_container``: every node of the stack in one process, on one executor (a ROS 2 component container).
+"""``stack_container``: nodes of the stack in one process, on one executor (a ROS 2 component container).
 
-``aeroelastic run --ros --compose`` starts this instead of one process per node: the same nodes (simulator,
-controllers in hot standby, flap mux, recorder), built from the same parameters, with the same names, topics,
-parameters and services, so the node contract does not change for a user (``ros2 param set /flap_mux
-active_controller lqr`` still switches at runtime). What changes is the transport between them: no process
-hop, no context switch between four Python interpreters on a shared machine. The separate-process mode stays
-for distributing the nodes over machines.
+``aeroelastic run --ros --compose`` starts this instead of one process per node of the loop: the same nodes
+(simulator, controllers in hot standby, flap mux; the recorder and a live view, not in the loop, stay
+processes of their own), built from the same parameters, with the same names, topics, parameters and
+services, so the node contract does not change for a user (``ros2 param set /flap_mux active_controller lqr``
+still switches at runtime). What changes is the transport between them: no process hop, no context switch
+between Python interpreters; but also one core and one scheduler share for all of them (docs/realtime.md has
+the measurement). The separate-process mode stays for distributing the nodes over machines.
 
 Usage::
 
@@ -38,6 +39,7 @@ from aeroelastic_control.core import contract
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.registry import CONTROLLER_TYPES
 from aeroelastic_control.mux_node import FlapMuxNode
+from aeroelastic_control.node_main import settle_garbage
 from aeroelastic_control.recorder_node import RecorderNode
 from aeroelastic_control.run_plan import MUX_MODULE, RECORDER_MODULE, SIM_MODULE
 from aeroelastic_sim.node import SimNode
@@ -94,6 +96,7 @@ def main(args: Sequence[str] | None = None) -> int:
         except ConfigError as exc:
             print(f"{NODE_NAME}: error: {exc}", file=sys.stderr)
             return 2
+        settle_garbage()
         executor = SingleThreadedExecutor()
         for node in nodes:
             executor.add_node(node)

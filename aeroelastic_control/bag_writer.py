@@ -230,10 +230,13 @@ class BagWriter:
                               publish_time_ns=publish_time_ns)
 
     def write_serialized(self, topic: str, data: bytes, *, log_time_ns: int | None = None,
-                         publish_time_ns: int | None = None) -> None:
+                         publish_time_ns: int | None = None, exact: bool = False) -> None:
         """Append already CDR-serialised ``data`` (e.g. from a ``raw=True`` subscription) to a registered topic.
 
-        Times as in :meth:`write`; the header stamp is read from the CDR bytes.
+        Times as in :meth:`write`; the header stamp is read from the CDR bytes. ``exact``: ``data`` is a
+        payload as received from the wire, which ends with its last field (at most 3 bytes of alignment
+        padding): written as it is, without walking the type's definition to cut it (that walk costs tens
+        of microseconds per message, which a recorder at 100 Hz on a shared machine cannot spare).
         """
         with self._lock:
             self._check_open()
@@ -244,7 +247,7 @@ class BagWriter:
             if publish_time_ns is None:
                 stamp = header_stamp_ns(data) if ch.layout.header_first else None
                 publish_time_ns = log_time if stamp is None or stamp < 0 else stamp
-            payload = _exact_payload(data, ch.layout)
+            payload = bytes(data) if exact else _exact_payload(data, ch.layout)
             ch.count += 1
             self._writer.add_message(channel_id=ch.id, log_time=log_time, data=payload,
                                      publish_time=int(publish_time_ns), sequence=ch.count)

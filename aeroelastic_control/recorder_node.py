@@ -1,7 +1,7 @@
 """``recorder_node`` (and ``aeroelastic record``): the stack's topics into a rosbag2-style MCAP bag.
 
 Subscribes, with raw (serialised) callbacks so nothing is decoded and
-re-encoded, to every topic of docs/ros_interface.md (``/aeroelastic/*``, ``/clock``,
+re-encoded (the payloads are written as received; only the header stamp is read), to every topic of docs/ros_interface.md (``/aeroelastic/*``, ``/clock``,
 ``/diagnostics``) and to ``/controllers/<name>/flap_cmd`` for the names in
 ``expected_controllers`` and for any such topic that appears later (the
 graph is polled every 0.5 s). Each topic is registered with the QoS profile
@@ -98,7 +98,7 @@ class RecorderNode(Node):
                                                      qos_for(topic), raw=True)
 
     def _on_message(self, topic: str, data: bytes) -> None:
-        self.bag.write_serialized(topic, data)
+        self.bag.write_serialized(topic, data, exact=True)  # as received: nothing decoded, nothing cut
         self.counts[topic] += 1
 
     def _discover(self) -> None:

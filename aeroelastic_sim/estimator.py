@@ -137,6 +137,18 @@ class DiscreteModel:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "_AdT", np.ascontiguousarray(self.Ad.T))
+        object.__setattr__(self, "_ahead", {})
+
+    def ahead(self, steps: int) -> tuple[np.ndarray, np.ndarray]:
+        """``(Ad^d, M)`` for ``d = steps``: ``x_k = Ad^d x_{k-d} + M [u_{k-d}, ..., u_{k-1}]`` (cached)."""
+        found = self._ahead.get(steps)
+        if found is None:
+            powers = [np.eye(4)]
+            for _ in range(steps):
+                powers.append(self.Ad @ powers[-1])
+            M = np.column_stack([powers[steps - 1 - i] @ self.Bd for i in range(steps)])
+            found = self._ahead[steps] = (powers[steps], M)
+        return found
 
 
 def discrete_model(plant: AeroelasticPlant, dt: float, settings: EstimatorSettings) -> DiscreteModel:
@@ -278,12 +290,10 @@ class KalmanEstimator:
 
     def _ahead(self, steps: int) -> np.ndarray:
         """The estimate at the measured time carried ``steps`` steps ahead through the last flaps applied."""
-        x = self._x
-        if steps:
-            m = self._model
-            for flap in list(self._flaps)[-steps:]:
-                x = m.Ad @ x + m.Bd * flap
-        return x
+        if not steps:
+            return self._x
+        power, M = self._model.ahead(steps)
+        return power @ self._x + M @ np.array(list(self._flaps)[-steps:])
 
 
 def _finite_pair(measurement: Sequence[float]) -> np.ndarray | None:

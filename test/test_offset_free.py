@@ -166,6 +166,26 @@ def test_the_tracking_designs_are_within_3_percent_of_the_physical_limit(trackin
     assert result.pitch_rmse_deg >= 0.995 * PHYSICAL_LIMIT_DEG[case]  # nothing beats the limit (0.5 %: quoted)
 
 
+# --------------------------------------------------------------------------- on the state estimate
+def test_on_the_kalman_filters_estimate_most_of_the_offset_goes():
+    # The controller is given the Kalman filter's estimate from noisy encoders (0.05 deg / 0.1 mm): the
+    # disturbance state sees only that. The filter's own linear model misses the spring's moment too, so its
+    # estimate is biased at the steady state (docs/offset_free.md) and part of the offset stays: measured over
+    # seeds 1-3, -0.008 to -0.009 deg against -0.034 to -0.035 deg nominal (0.25 x). Bound 0.4 x; the mean is
+    # over the last 6 s of 12 s, where the noise's share of it is about 0.002 deg.
+    path = os.path.join(SCENARIOS, "u12p5_tracking_best.yaml")
+    sets = [f"controllers.mpc.time_limit={MPC_TIME_LIMIT_S}", "duration=12",
+            "sensor={pitch_noise_deg: 0.05, plunge_noise_m: 1.0e-4, seed: 1}"]
+    offsets = []
+    for option in ("true", "false"):
+        scenario = load_scenario(path, sets + [f"controllers.mpc.offset_free={option}"])
+        assert scenario.state_sources["mpc"] == "estimate"  # the default with a sensor
+        result = run_in_process(scenario)
+        offsets.append(float(np.mean(np.degrees(result.states[-601:, 1] - result.reference[-601:]))))
+    with_option, nominal = offsets
+    assert abs(nominal) > 0.02 and abs(with_option) <= 0.4 * abs(nominal)
+
+
 # --------------------------------------------------------------------------- bad input
 @pytest.mark.parametrize("value, match", [
     ("yes", r"controllers\.mpc\.offset_free: expected true, false or a mapping"),

@@ -42,6 +42,8 @@ from aeroelastic_control.scenario import Scenario
 JOURNAL, RESULTS = "journal.jsonl", "results.parquet"
 #: Environment of the local cluster's workers: one BLAS thread each (the runs are the parallelism).
 WORKER_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+#: Dask's setting of the allocator's trim threshold in the workers it starts (see :func:`_client`).
+NANNY_MALLOC_KEY = "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_"
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -188,13 +190,18 @@ def _client(jobs: int, scheduler: str | None) -> tuple[Any, bool]:
     """A Dask client: of the running cluster at ``scheduler`` (to be closed after use), or of this process's
     local cluster of ``jobs`` workers (kept)."""
     # dask is an optional dependency (the campaign extra): only a parallel or remote study needs it.
+    import dask
     from dask.distributed import Client, LocalCluster
 
     if scheduler is not None:
         return Client(scheduler, timeout="20s"), True
     if jobs not in _LOCAL:
-        cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, dashboard_address=":0",
-                               silence_logs=logging.ERROR, env=dict(WORKER_ENV))
+        # Dask's nanny starts its workers with MALLOC_TRIM_THRESHOLD_=65536 (freed memory goes back to the
+        # system at once): measured, that doubles the CPU time of a run here (numpy's many small temporaries,
+        # mapped and unmapped again and again). The workers keep glibc's own, dynamic threshold instead.
+        with dask.config.set({NANNY_MALLOC_KEY: None}):
+            cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, dashboard_address=":0",
+                                   silence_logs=logging.ERROR, env=dict(WORKER_ENV))
         _LOCAL[jobs] = (cluster, Client(cluster))
         atexit.register(_close_local, jobs)
     return _LOCAL[jobs][1], False

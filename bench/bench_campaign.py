@@ -10,7 +10,9 @@ line (``--jobs 1``: in this process, no cluster; ``--jobs 2``: a local Dask clus
 included); prints the wall time of each, the speed-up and whether the two ``results.parquet`` files are equal
 row for row (every column but the wall-clock ones, ``wall_s`` and ``solve_time_ms.*``), and how much CPU two
 busy processes get beside one right now (the ceiling of any speed-up on a shared machine). Wall-clock figures:
-they depend on the machine and its load.
+they depend on the machine and its load, so each run also prints the load average before and after it and the
+CPU time of its processes (the campaign command and its Dask workers): twice the CPU time of ``--jobs 1`` over
+that of ``--jobs 2`` is the speed-up two idle cores would give (the work splits evenly over 1,000 short runs).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import argparse
 import json
 import os
 import platform
+import resource
 import shutil
 import subprocess
 import sys
@@ -44,6 +47,22 @@ def _busy(seconds: float) -> None:
     start = time.process_time()
     while time.process_time() - start < seconds:
         pass
+
+
+def load_average() -> str:
+    """The 1, 5 and 15 min load averages (``/proc/loadavg``; "?" where there is none)."""
+    try:
+        with open("/proc/loadavg", encoding="ascii") as fh:
+            return "/".join(fh.read().split()[:3])
+    except OSError:
+        return "?"
+
+
+def children_cpu_s() -> float:
+    """User + system CPU seconds of every finished child process and their waited-for descendants (the
+    campaign command and its Dask workers)."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
 
 
 def cpu_capacity(seconds: float = 1.0) -> float:
@@ -84,20 +103,27 @@ def main() -> int:
     exe = os.path.join(os.path.dirname(sys.executable), "aeroelastic")
     print(f"# aeroelastic campaign: 1,000 runs of {args.duration:g} s (12.5 m/s regulator, horizon x node spacing "
           f"x w_flap x initial pitch); {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs")
-    wall = {}
+    wall, cpu = {}, {}
     for jobs in (1, 2):
         out = os.path.join(work, f"jobs{jobs}")
         shutil.rmtree(out, ignore_errors=True)
+        load_before, cpu_before = load_average(), children_cpu_s()
         start = time.perf_counter()
         subprocess.run([exe, "campaign", spec, "--out", out, "--jobs", str(jobs)], env=env, check=True,
                        stderr=subprocess.DEVNULL)
         wall[jobs] = time.perf_counter() - start
+        cpu[jobs] = children_cpu_s() - cpu_before
         rows = read_parquet_rows(os.path.join(out, RESULTS))
         statuses = {s: sum(r["status"] == s for r in rows) for s in sorted({r["status"] for r in rows})}
-        print(f"--jobs {jobs}: {wall[jobs]:7.1f} s wall ({len(rows)} rows: {statuses})")
+        print(f"--jobs {jobs}: {wall[jobs]:7.1f} s wall, {cpu[jobs]:7.1f} s CPU ({len(rows)} rows: {statuses}); "
+              f"load average {load_before} before, {load_average()} after")
     equal = same_rows(read_parquet_rows(os.path.join(work, "jobs1", RESULTS)),
                       read_parquet_rows(os.path.join(work, "jobs2", RESULTS)), is_wall_clock)
     print(f"speed-up --jobs 2 over --jobs 1: {wall[1] / wall[2]:.2f} (target >= 1.8)")
+    # With two cores of its own, --jobs 2 would take half its CPU time (the runs split evenly, 1,000 short ones):
+    # the speed-up the work itself allows, Dask's overhead included, whatever else the machine runs.
+    print(f"CPU --jobs 2 / --jobs 1: {cpu[2] / cpu[1]:.2f}; speed-up with two idle cores (2 x CPU 1 / CPU 2): "
+          f"{2 * cpu[1] / cpu[2]:.2f}")
     print(f"CPU two processes get now, in units of one process's (2.00 when the machine is idle): "
           f"{cpu_capacity():.2f}")
     print(f"results.parquet equal row for row (wall-clock columns skipped): {'yes' if equal else 'NO'}")

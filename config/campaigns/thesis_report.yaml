@@ -1603,7 +1603,7 @@ axes:
     - {"lqr": {"type": "lqr", "design": "discrete", "q_method": 2, "qmax": {"pitch_deg": 1.0}, "r_pitch_deg": 500.0, "tracking": "integral"}}
     - {"lqr": {"type": "lqr", "design": "discrete", "q_method": 2, "qmax": {"pitch_deg": 1.0}, "r_pitch_deg": 1000.0, "tracking": "integral"}}
     - {"lqr": {"type": "lqr", "design": "discrete", "q_method": 2, "qmax": {"pitch_deg": 1.0}, "r_pitch_deg": 2000.0, "tracking": "integral"}}
-    - {"mpc": {"type": "volterra_mpc", "kernels": "config/kernels/u6_order3.npz", "order": 3, "horizon": 2.0, "control_horizon": 0.01, "node_spacing": 0.05, "w_pitch": 100, "w_flap": 0, "first_node": "free", "pad_to": null, "integral": 2.0, "terminal_cost": null, "time_limit": 1.0}}
+    - {"mpc": {"type": "volterra_mpc", "kernels": "config/kernels/u6_order3.npz", "order": 3, "horizon": 2.0, "control_horizon": 0.01, "node_spacing": 0.05, "w_pitch": 100, "w_flap": 0, "first_node": "free", "pad_to": null, "integral": null, "offset_free": true, "terminal_cost": null, "time_limit": 1.0}}
     - {"lqr": {"type": "lqr", "design": "discrete", "q_method": 2, "qmax": {"pitch_deg": 1.0}, "r_pitch_deg": 1.0, "tracking": "feedforward"}}
     - {"lqr": {"type": "lqr", "design": "discrete", "q_method": 2, "qmax": {"pitch_deg": 1.0}, "r_pitch_deg": 2.0, "tracking": "feedforward"}}
     - {"lqr": {"type": "lqr", "design": "discrete", "q_method": 2, "qmax": {"pitch_deg": 1.0}, "r_pitch_deg": 5.0, "tracking": "feedforward"}}
@@ -1649,7 +1649,7 @@ axes:
     - {"lqr": {"type": "lqr", "design": "discrete", "q_method": 2, "qmax": {"pitch_deg": 1.0}, "r_pitch_deg": 500.0, "tracking": "integral"}}
     - {"lqr": {"type": "lqr", "design": "discrete", "q_method": 2, "qmax": {"pitch_deg": 1.0}, "r_pitch_deg": 1000.0, "tracking": "integral"}}
     - {"lqr": {"type": "lqr", "design": "discrete", "q_method": 2, "qmax": {"pitch_deg": 1.0}, "r_pitch_deg": 2000.0, "tracking": "integral"}}
-    - {"mpc": {"type": "volterra_mpc", "kernels": "config/kernels/u12p5_order1.npz", "order": 1, "horizon": 2.0, "control_horizon": 0.01, "node_spacing": 0.05, "w_pitch": 100, "w_flap": 0, "first_node": "free", "pad_to": null, "integral": 2.0, "terminal_cost": null, "time_limit": 1.0}}
+    - {"mpc": {"type": "volterra_mpc", "kernels": "config/kernels/u12p5_order1.npz", "order": 1, "horizon": 2.0, "control_horizon": 0.01, "node_spacing": 0.05, "w_pitch": 100, "w_flap": 0, "first_node": "free", "pad_to": null, "integral": null, "offset_free": true, "terminal_cost": null, "time_limit": 1.0}}
     - {"lqr": {"type": "lqr", "design": "discrete", "q_method": 2, "qmax": {"pitch_deg": 1.0}, "r_pitch_deg": 1.0, "tracking": "feedforward"}}
     - {"lqr": {"type": "lqr", "design": "discrete", "q_method": 2, "qmax": {"pitch_deg": 1.0}, "r_pitch_deg": 2.0, "tracking": "feedforward"}}
     - {"lqr": {"type": "lqr", "design": "discrete", "q_method": 2, "qmax": {"pitch_deg": 1.0}, "r_pitch_deg": 5.0, "tracking": "feedforward"}}
@@ -1674,8 +1674,8 @@ axes:
     - {"lqr": {"type": "lqr", "design": "discrete", "q_method": 2, "qmax": {"pitch_deg": 1.0}, "r_pitch_deg": 2000.0, "tracking": "integral"}}
     - {"mpc": {"type": "volterra_mpc", "kernels": "config/kernels/u12p5_order1.npz", "order": 1, "horizon": 4.0, "control_horizon": 0.01, "node_spacing": 0.1, "w_pitch": 100, "w_flap": 0, "first_node": "free", "pad_to": null, "integral": null, "terminal_cost": null, "time_limit": 1.0}}
     - {"mpc": {"type": "volterra_mpc", "kernels": "config/kernels/u12p5_order2.npz", "order": 2, "horizon": 4.0, "control_horizon": 0.01, "node_spacing": 0.1, "w_pitch": 100, "w_flap": 0, "first_node": "free", "pad_to": null, "integral": null, "terminal_cost": null, "time_limit": 1.0}}
-    - {"mpc": {"type": "volterra_mpc", "kernels": "config/kernels/u12p5_order1.npz", "order": 1, "horizon": 2.0, "control_horizon": 0.01, "node_spacing": 0.05, "w_pitch": 100, "w_flap": 0, "first_node": "free", "pad_to": null, "integral": 2.0, "terminal_cost": null, "time_limit": 1.0}}
-    - {"mpc": {"type": "volterra_mpc", "kernels": "config/kernels/u12p5_order2.npz", "order": 2, "horizon": 2.0, "control_horizon": 0.01, "node_spacing": 0.05, "w_pitch": 100, "w_flap": 0, "first_node": "free", "pad_to": null, "integral": 2.0, "terminal_cost": null, "time_limit": 1.0}}
+    - {"mpc": {"type": "volterra_mpc", "kernels": "config/kernels/u12p5_order1.npz", "order": 1, "horizon": 2.0, "control_horizon": 0.01, "node_spacing": 0.05, "w_pitch": 100, "w_flap": 0, "first_node": "free", "pad_to": null, "integral": null, "offset_free": true, "terminal_cost": null, "time_limit": 1.0}}
+    - {"mpc": {"type": "volterra_mpc", "kernels": "config/kernels/u12p5_order2.npz", "order": 2, "horizon": 2.0, "control_horizon": 0.01, "node_spacing": 0.05, "w_pitch": 100, "w_flap": 0, "first_node": "free", "pad_to": null, "integral": null, "offset_free": true, "terminal_cost": null, "time_limit": 1.0}}
     - {"mpc": {"type": "volterra_mpc", "kernels": "config/kernels/u12p5_order1.npz", "order": 1, "horizon": 4.0, "control_horizon": 2.0, "node_spacing": 0.1, "w_pitch": 90, "w_flap": 10, "first_node": "hold", "pad_to": null, "integral": null, "terminal_cost": null, "time_limit": 1.0}}
     - {"mpc": {"type": "volterra_mpc", "kernels": "config/kernels/u12p5_order2.npz", "order": 2, "horizon": 4.0, "control_horizon": 2.0, "node_spacing": 0.1, "w_pitch": 90, "w_flap": 10, "first_node": "hold", "pad_to": null, "integral": null, "terminal_cost": null, "time_limit": 1.0}}
     - {"mpc": {"type": "volterra_mpc", "kernels": "config/kernels/u12p5_order1.npz", "order": 1, "horizon": 4.0, "control_horizon": 2.0, "node_spacing": 0.1, "w_pitch": 100, "w_flap": 0, "first_node": "hold", "pad_to": null, "integral": null, "terminal_cost": null, "time_limit": 1.0}}

@@ -150,14 +150,17 @@ class RosRun:
 def run_ros(scenario_path: str, overrides: Sequence[str] = (), *, out: str | None = None,
             progress: Callable[[int, int], None] | None = None, start_timeout_s: float = 60.0,
             log: Callable[[str], None] = lambda s: print(s, file=sys.stderr), live_port: int | None = None,
-            compose: bool = False) -> RosRun:
+            compose: bool = False, rt_priority: int | None = None) -> RosRun:
     """Run a scenario file as ROS processes and record it; returns where the bag is and how it went.
 
     Raises :class:`ConfigError` for a bad scenario or ``--out`` (before anything starts), and
     :class:`RunFailed` when the run could not go on (an essential node died, start-up failed), after
     every node has been stopped and the bag closed; its ``run`` is the :class:`RosRun` so far, with
     :attr:`RosRun.failure` set. ``live_port``: also start the ``live_view`` node serving on that port.
-    ``compose``: every node but the live view in one ``stack_container`` process (:func:`composed`).
+    ``compose``: the loop's nodes in one ``stack_container`` process (:func:`composed`). ``rt_priority``
+    (1..99): run the loop's processes (simulator, controllers, mux, or the container) under the real-time
+    scheduling policy SCHED_FIFO at that priority, where permitted (a warning where not); for realtime runs
+    on a loaded machine (docs/realtime.md).
     """
     scenario = load_scenario(scenario_path, overrides)
     if scenario.active is None or not scenario.controllers:
@@ -188,7 +191,7 @@ def run_ros(scenario_path: str, overrides: Sequence[str] = (), *, out: str | Non
     rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
     runner = RunnerNode(scenario, run_id, stop, warn)
     try:
-        start_nodes(runner, procs, start_timeout_s)
+        start_nodes(runner, procs, start_timeout_s, rt_priority)
         follow_run(runner, procs, progress, warn)
         # Let the recorder take the last samples before it is stopped.
         runner.wait_for_recorder(3.0)
@@ -224,20 +227,23 @@ class StopFlag:
 
 
 def composed(procs: list[NodeProcess], log_dir: str) -> list[NodeProcess]:
-    """``--compose``: the planned nodes in one ``stack_container`` process, which comes last (it holds the
-    simulator), given them as its plan file; a live view stays a process of its own (it lowers its own
-    priority, which must not slow the loop)."""
-    inside = [p for p in procs if p.name != LIVE_VIEW_NODE]
+    """``--compose``: the loop's nodes (simulator, controllers, mux) in one ``stack_container`` process, which
+    comes last (it holds the simulator), given them as its plan file. The recorder and a live view stay
+    processes of their own: they are not in the loop, and on one executor each of their callbacks (the
+    recorder takes every message of every topic) would delay the loop's."""
+    outside = (LIVE_VIEW_NODE, contract.RECORDER_NODE)
+    inside = [p for p in procs if p.name not in outside]
     path = os.path.join(log_dir, f"{contract.STACK_CONTAINER}.json")
     with open(path, "w", encoding="utf-8") as fh:  # argv: python -m GUARD MODULE --ros-args ...
         json.dump([{"name": p.name, "module": p.argv[3], "args": p.argv[4:]} for p in inside], fh, indent=1)
     argv = [sys.executable, "-m", GUARD_MODULE, CONTAINER_MODULE, "--plan", path]
     container = NodeProcess(contract.STACK_CONTAINER, argv, os.path.join(log_dir, f"{contract.STACK_CONTAINER}.log"),
                             True)
-    return [p for p in procs if p.name == LIVE_VIEW_NODE] + [container]
+    return [p for p in procs if p.name in outside] + [container]
 
 
-def start_nodes(runner: "RunnerNode", procs: list[NodeProcess], timeout: float) -> None:
+def start_nodes(runner: "RunnerNode", procs: list[NodeProcess], timeout: float,
+                rt_priority: int | None = None) -> None:
     """Start every node, the simulator last, once the others are connected (composed: all at once)."""
     env = dict(os.environ, **{PARENT_PID_ENV: str(os.getpid())})
     runner.procs = procs
@@ -245,9 +251,22 @@ def start_nodes(runner: "RunnerNode", procs: list[NodeProcess], timeout: float) 
     together = procs[-1].name == contract.STACK_CONTAINER  # the simulator is in it: it waits for its peers
     for p in procs if together else procs[:-1]:
         p.start(env)
+        raise_priority(p, rt_priority, runner.warn)
     runner.wait_until_ready(list(runner.scenario.controllers), timeout, procs)
     if not together:
         procs[-1].start(env)
+        raise_priority(procs[-1], rt_priority, runner.warn)
+
+
+def raise_priority(p: NodeProcess, rt_priority: int | None, warn: Callable[[str], None]) -> None:
+    """SCHED_FIFO at ``rt_priority`` for a process of the loop, just started (its threads, created later,
+    inherit it); the recorder and the live view, not in the loop, keep the normal policy."""
+    if rt_priority is None or p.proc is None or p.name in (contract.RECORDER_NODE, LIVE_VIEW_NODE):
+        return
+    try:
+        os.sched_setscheduler(p.proc.pid, os.SCHED_FIFO, os.sched_param(int(rt_priority)))
+    except (OSError, AttributeError, ValueError) as exc:
+        warn(f"{p.name}: real-time priority {rt_priority} not permitted here ({exc}); normal scheduling")
 
 
 def follow_run(runner: "RunnerNode", procs: list[NodeProcess], progress: Callable[[int, int], None] | None,
@@ -330,6 +349,8 @@ class RunnerNode(Node):
         self.states_seen = 0
         """States of this run received here."""
         self.diagnostics_seen = 0
+        self.recorded_answers = 0
+        """The fewest messages the recorder has of the answer topics (:meth:`_answer_topics`)."""
         self.sim_phase: str | None = None
         """The phase of the simulator's last status received (its reason in :attr:`sim_reason`)."""
         self.sim_reason = ""
@@ -406,6 +427,13 @@ class RunnerNode(Node):
                 self.recorded_states = int(values.get(contract.KEY_STATE_MESSAGES, 0) or 0)
                 self.recorded_diagnostics = int(values.get(contract.recorded_count_key(contract.DIAGNOSTICS_TOPIC), 0)
                                                 or 0)
+                self.recorded_answers = min(int(values.get(contract.recorded_count_key(t), 0) or 0)
+                                            for t in self._answer_topics())
+
+    def _answer_topics(self) -> list[str]:
+        """The mux's commands and the candidates of every controller still running: one message per state."""
+        return [contract.FLAP_CMD_TOPIC] + [contract.controller_cmd_topic(name) for name in self.scenario.controllers
+                                            if controller_process(name) not in self.dead]
 
     def publish_reference(self, value: float) -> None:
         self.ref_pub.publish(ifc.pitch_ref_msg(value))
@@ -496,7 +524,9 @@ class RunnerNode(Node):
 
     def wait_for_recorder(self, stall_s: float) -> None:
         """Until the recorder has every state and every /diagnostics message this node has received
-        (the simulator's final report among them), or its counts have not moved for ``stall_s`` s.
+        (the simulator's final report among them) and as many answers (commands, and the candidates of
+        every controller still running) as states, or its counts have not moved for ``stall_s`` s (a
+        composed run ends at the simulator's final report, before the answer to its last state is in).
 
         A recorder behind a fast lockstep run catches up from its reader history; what it has
         not taken when it is stopped would be lost.
@@ -505,9 +535,11 @@ class RunnerNode(Node):
             self.spin_once(0.02)
         states, diagnostics = self.states_seen, self.diagnostics_seen
         last, since = None, time.monotonic()
-        while self.recorded_states < states or self.recorded_diagnostics < diagnostics:
+        while self.recorded_states < states or self.recorded_diagnostics < diagnostics or \
+                self.recorded_answers < states:
             self.spin_once(0.05)
-            counts = (self.recorded_states, self.recorded_diagnostics)
+            # Progress toward the targets only: the recorder's own reports keep its /diagnostics count moving.
+            counts = (self.recorded_states, min(self.recorded_diagnostics, diagnostics), self.recorded_answers)
             if counts != last:
                 last, since = counts, time.monotonic()
             elif time.monotonic() - since > stall_s:

@@ -20,17 +20,24 @@ received -> the mux's command k received (p50 / p99 / max and a histogram) and
 hop by hop (state -> each controller's candidate, candidate -> mux, command ->
 applied); from the simulator's diagnostics, its own state published -> answer
 received. ``--compose`` runs the stack in one process (``stack_container``),
-``--busy`` starts a CPU-bound Python loop beside it for the whole benchmark.
+``--both`` runs it both ways, run by run, ``--before DIR`` also runs another
+checkout of the repository (an earlier commit, from ``git archive``) before
+each run of this one, so that the stacks compared share the machine's load
+(this machine is shared: compare the figures of one invocation, as ratios);
+``--priority N`` adds each stack with the loop's processes under SCHED_FIFO at
+priority N (where permitted); ``--busy`` starts a CPU-bound Python loop beside
+the stack for the whole benchmark.
 
 Usage::
 
-    .venv/bin/python bench/bench_stack.py [--lockstep-s 10] [--realtime-s 60] [--compose] [--busy]
-        [--controllers volterra_mpc lqr] [--modes lockstep realtime]
+    .venv/bin/python bench/bench_stack.py [--lockstep-s 10] [--realtime-s 60] [--compose | --both]
+        [--before DIR] [--priority N] [--busy] [--controllers volterra_mpc lqr] [--modes lockstep realtime]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import sys
 import tempfile
@@ -45,7 +52,6 @@ from aeroelastic_control.analysis import analyze_bag  # noqa: E402
 from aeroelastic_control.bag_reader import read_bag  # noqa: E402
 from aeroelastic_control.core import contract  # noqa: E402
 from aeroelastic_control.core.latency import display_counts, display_text  # noqa: E402
-from aeroelastic_control.ros_runner import run_ros  # noqa: E402
 
 DEMO = REPO / "config" / "scenarios" / "demo_switch.yaml"
 CONTROLLERS = ("volterra_mpc", "lqr")
@@ -61,18 +67,26 @@ def sim_counters(bag: Path) -> dict[str, str]:
     return last
 
 
-def one_run(controller: str, timing: str, seconds: float, out: Path, compose: bool = False) -> dict:
+def one_run(controller: str, timing: str, seconds: float, out: Path, compose: bool = False,
+            tree: Path = REPO, priority: int | None = None) -> dict:
+    """One run of the demo with ``controller`` active, the stack from ``tree`` (this repository or another
+    checkout of it, put first on PYTHONPATH of a child process); its bag analysed by this checkout's code."""
     overrides = [f"active={controller}", "switches=[]", f"duration={seconds}", f"timing={timing}"]
     if timing == "realtime":
         overrides.append("controllers.volterra_mpc.time_limit=0.008")
-    ros = run_ros(str(DEMO), overrides, out=str(out), log=lambda s: None, **({"compose": True} if compose else {}))
+    code = ("import sys; from aeroelastic_control.ros_runner import run_ros; "
+            f"run_ros({str(DEMO)!r}, {overrides!r}, out={str(out)!r}, log=lambda s: None"
+            f"{', compose=True' if compose else ''}{f', rt_priority={priority}' if priority else ''})")
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tree)] + os.environ.get("PYTHONPATH", "").split(os.pathsep)))
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tree, env=env, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise SystemExit(f"run failed ({tree}, {controller}, {timing}):\n{proc.stderr[-2000:]}")
     run = analyze_bag(out)
     counters = sim_counters(out)
     return {"rt_factor": seconds / run.wall_s if run.wall_s > 0 else float("nan"),
             "deadline_misses": int(counters.get("deadline_misses", -1)),
             "misses": int(counters.get("misses", -1)), "steps": run.steps,
-            "pitch_rmse_deg": run.pitch_rmse_deg, "startup_and_total_wall_s": ros.wall_s,
-            "run": run, "sim": counters}
+            "pitch_rmse_deg": run.pitch_rmse_deg, "run": run, "sim": counters}
 
 
 def print_latency(r: dict) -> None:
@@ -95,33 +109,65 @@ def load() -> str:
         return fh.read().strip()
 
 
+def variants(args: argparse.Namespace) -> list[tuple[str, bool, Path, int | None]]:
+    """(label, composed, tree, priority) of each stack compared: interleaved run by run, so that they share the
+    machine's load."""
+    out: list[tuple[str, bool, Path, int | None]] = [("composed" if args.compose else "separate", args.compose,
+                                                      REPO, None)]
+    if args.both:
+        out = [("separate", False, REPO, None), ("composed", True, REPO, None)]
+    if args.priority is not None:
+        out += [(f"{label}+rt", compose, tree, args.priority) for label, compose, tree, _ in out]
+    if args.before is not None:
+        out.insert(0, ("before", False, args.before.resolve(), None))
+    return out
+
+
+def report(label: str, controller: str, timing: str, seconds: float, r: dict, first: dict | None) -> None:
+    ratio = ""
+    if first is not None and timing == "lockstep":
+        ratio = f", x{r['rt_factor'] / first['rt_factor']:.2f} of the first"
+    if timing == "lockstep":
+        print(f"lockstep  {controller:13s} {label:9s} {seconds:5.0f} s simulated: real-time factor "
+              f"{r['rt_factor']:6.2f} ({r['steps']} steps, {r['misses']} lockstep timeouts{ratio})")
+    else:
+        print(f"realtime  {controller:13s} {label:9s} {seconds:5.0f} s: {r['deadline_misses']} deadline misses "
+              f"of {r['steps']} steps, pitch RMSE {r['pitch_rmse_deg']:.4f} deg")
+    print_latency(r)
+    print(f"    load {load()}", flush=True)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--lockstep-s", type=float, default=10.0, help="simulated seconds per lockstep run")
     parser.add_argument("--realtime-s", type=float, default=60.0, help="simulated seconds per realtime run")
     parser.add_argument("--compose", action="store_true", help="all nodes in one process (stack_container)")
+    parser.add_argument("--both", action="store_true", help="separate processes and composed, run by run")
+    parser.add_argument("--before", type=Path, metavar="DIR",
+                        help="also another checkout of the repository (e.g. git archive of an earlier commit), "
+                             "run by run before this one: a comparison under the same load")
+    parser.add_argument("--priority", type=int, metavar="N",
+                        help="also each stack with the loop's processes at SCHED_FIFO priority N (run_ros rt_priority)")
     parser.add_argument("--busy", action="store_true", help="a CPU-bound process running beside the stack")
     parser.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS)
     parser.add_argument("--modes", nargs="+", default=["lockstep", "realtime"], choices=["lockstep", "realtime"])
     args = parser.parse_args()
     busy = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if args.busy else None
+    stacks = variants(args)
     try:
         with tempfile.TemporaryDirectory() as tmp:
-            print(f"ROS 2 stack, demo scenario, one controller active for the whole run, "
-                  f"{'composed (one process)' if args.compose else 'one process per node'}"
-                  f"{', one CPU-bound process beside it' if busy else ''} (bags in {tmp}); load {load()}")
+            print(f"ROS 2 stack, demo scenario, one controller active for the whole run; stacks: "
+                  f"{', '.join(f'{label} ({tree})' for label, _, tree, _ in stacks)}"
+                  f"{'; one CPU-bound process beside it' if busy else ''} (bags in {tmp}); load {load()}")
             for timing in args.modes:
+                seconds = args.lockstep_s if timing == "lockstep" else args.realtime_s
                 for controller in args.controllers:
-                    seconds = args.lockstep_s if timing == "lockstep" else args.realtime_s
-                    r = one_run(controller, timing, seconds, Path(tmp) / f"{timing}_{controller}", args.compose)
-                    if timing == "lockstep":
-                        print(f"lockstep  {controller:13s} {seconds:5.0f} s simulated: real-time factor "
-                              f"{r['rt_factor']:6.2f} ({r['steps']} steps, {r['misses']} lockstep timeouts)")
-                    else:
-                        print(f"realtime  {controller:13s} {seconds:5.0f} s: {r['deadline_misses']} deadline misses "
-                              f"of {r['steps']} steps, pitch RMSE {r['pitch_rmse_deg']:.4f} deg")
-                    print_latency(r)
-                    print(f"    load {load()}", flush=True)
+                    first = None
+                    for label, compose, tree, priority in stacks:
+                        r = one_run(controller, timing, seconds, Path(tmp) / f"{timing}_{controller}_{label}",
+                                    compose, tree, priority)
+                        report(label, controller, timing, seconds, r, first)
+                        first = first or r
     finally:
         if busy is not None:
             busy.kill()

@@ -207,3 +207,12 @@ def test_a_batch_expands_to_its_answers_in_order():
         assert not set(BATCH_KEYS.values()) & set(got)
     unbatched = {contract.KEY_STAMP: "5", contract.KEY_STATUS: "ok"}
     assert expand(unbatched) == [unbatched]
+
+
+def test_the_run_options_of_the_realtime_loop_need_ros(capsys):
+    demo = str(Path(__file__).resolve().parent.parent / "config" / "scenarios" / "demo_switch.yaml")
+    for extra, message in ((["--compose"], "--compose needs --ros"), (["--rt-priority", "20"], "--rt-priority needs"),
+                           (["--ros", "--rt-priority", "100"], "--rt-priority: must be a SCHED_FIFO priority")):
+        assert main(["run", demo, *extra]) == 2, extra
+        err = capsys.readouterr().err
+        assert message in err and len(err.strip().splitlines()) == 1, err

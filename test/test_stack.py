@@ -61,13 +61,15 @@ def test_demo_through_ros_equals_the_in_process_run(demo_run, tmp_path):
     proc = subprocess.run(CLI + ["analyze", str(bag), "--json"], capture_output=True, text=True, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr
     assert compare_metrics(without_timing(json.loads(proc.stdout)), without_timing(reference), tol=1e-9) == []
-    # Composed (--compose: every node in one stack_container process, one executor): the same loop, to 1e-9 too;
+    # Composed (--compose: the loop's nodes in one stack_container process, one executor): the same, to 1e-9 too;
     # 2 s with the switch at 1 s, so that this costs a few seconds.
     short = demo_variant(tmp_path / "short.yaml", duration=2.0, switches=[{"t": 1.0, "controller": "lqr"}])
     proc, composed = run_ros(short, tmp_path / "composed", "--compose")
     assert proc.returncode == 0, proc.stderr
     expected = run_in_process(load_scenario(str(short))).to_json()
-    assert composed["exit_codes"] == {contract.STACK_CONTAINER: 0} and composed["status"] == "completed"
+    # The loop in the container; the recorder, not in the loop, stays a process of its own.
+    assert composed["exit_codes"] == {contract.STACK_CONTAINER: 0, contract.RECORDER_NODE: 0}
+    assert composed["status"] == "completed"
     assert compare_metrics(without_timing(composed), without_timing(expected), tol=1e-9) == []
     assert [s["controller"] for s in composed["segments"]] == ["volterra_mpc", "lqr"]
     assert composed["deadline_misses"] == 0 and set(composed["latency_ms"]) == {"p50", "p99", "max"}

@@ -57,7 +57,8 @@ def realtime_bag(tmp_path_factory) -> tuple[Path, dict[str, np.ndarray]]:
     with BagWriter(path) as bag:
         bag.write(contract.PITCH_REF_TOPIC, ifc.pitch_ref_msg(0.0), log_time_ns=T0 - 5 * US)
         start = ifc.diagnostic_status(contract.MUX_STATUS, "mpc", {
-            contract.KEY_ACTIVE_CONTROLLER: "mpc", contract.KEY_ACTIVE_SINCE: 0, contract.KEY_EVENT: contract.EVENT_START})
+            contract.KEY_ACTIVE_CONTROLLER: "mpc", contract.KEY_ACTIVE_SINCE: 0,
+            contract.KEY_EVENT: contract.EVENT_START})
         bag.write(contract.DIAGNOSTICS_TOPIC, ifc.diagnostic_array([start], 0), log_time_ns=T0 - 4 * US)
         for k in range(N + 1):
             stamp, tick = k * DT, T0 + k * DT + int(rng.integers(0, 200)) * US
@@ -190,8 +191,8 @@ def test_batched_reports_give_the_analysis_every_answer_exactly(realtime_bag):
 
 def test_a_batch_expands_to_its_answers_in_order():
     batch = ReportBatch()
-    records = [{contract.KEY_STAMP: 10 * k, contract.KEY_SOLVE_TIME: 0.1 + k / 3, contract.KEY_STATUS: "solved inaccurate",
-                contract.KEY_REFERENCE: -k / 7} for k in range(MAX_BATCH)]
+    records = [{contract.KEY_STAMP: 10 * k, contract.KEY_SOLVE_TIME: 0.1 + k / 3,
+                contract.KEY_STATUS: "solved inaccurate", contract.KEY_REFERENCE: -k / 7} for k in range(MAX_BATCH)]
     full = [batch.add(r) for r in records]
     assert full == [False] * (MAX_BATCH - 1) + [True]  # a full batch is published whatever the rate
     values = {contract.KEY_STEPS: "50", **{k: str(v) for k, v in records[-1].items()},

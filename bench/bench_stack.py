@@ -117,7 +117,8 @@ def variants(args: argparse.Namespace) -> list[tuple[str, bool, Path, int | None
     if args.both:
         out = [("separate", False, REPO, None), ("composed", True, REPO, None)]
     if args.priority is not None:
-        out += [(f"{label}+rt", compose, tree, args.priority) for label, compose, tree, _ in out]
+        rt = [(f"{label}+rt", compose, tree, args.priority) for label, compose, tree, _ in out]
+        out = rt if args.rt_only else out + rt
     if args.before is not None:
         out.insert(0, ("before", False, args.before.resolve(), None))
     return out
@@ -148,6 +149,7 @@ def main() -> int:
                              "run by run before this one: a comparison under the same load")
     parser.add_argument("--priority", type=int, metavar="N",
                         help="also each stack with the loop's processes at SCHED_FIFO priority N (run_ros rt_priority)")
+    parser.add_argument("--rt-only", action="store_true", help="with --priority: only the stacks at that priority")
     parser.add_argument("--busy", action="store_true", help="a CPU-bound process running beside the stack")
     parser.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS)
     parser.add_argument("--modes", nargs="+", default=["lockstep", "realtime"], choices=["lockstep", "realtime"])

@@ -1,4 +1,4 @@
-"""Campaigns (``aeroelastic campaign``, issue 16): the file, the axes, the engine on one worker or many, Dask.
+"""Campaigns (``aeroelastic campaign``, docs/campaigns.md): the file, the axes, the engine on one worker or many, Dask.
 
 Rows are checked against independent runs of the same scenario with the same keys set by ``--set``
 (:func:`aeroelastic_control.scenario.load_scenario`), and against each other to the bit: a run is a pure

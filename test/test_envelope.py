@@ -1,7 +1,7 @@
 """The flight envelope (``aeroelastic envelope``, :mod:`aeroelastic_control.envelope`), its shipped kernel
 schedule and its scenarios.
 
-The acceptance figures of issue 12 are checked against the physical limit, not against pinned results: the
+The envelope study's targets (docs/envelope.md) are checked against the physical limit, not against pinned results: the
 Volterra MPC on the shipped schedule (not ``exact``) must suppress flutter at every integer airspeed
 6-40 m/s and stay within 1.05 x the physical limit at 18, 25 and 30 m/s and within 1.25 x at 40 m/s (the
 limit: whole-run optimal control on the exact nonlinear plant, the RMSE itself as the cost, so that
@@ -207,7 +207,7 @@ def _mpc_envelope(airspeeds, rate=None):
 
 
 def test_mpc_on_the_shipped_schedule_within_the_factor_of_the_physical_limit() -> None:
-    """Issue 12: <= 1.05 x the physical limit at 18, 25, 30 m/s, <= 1.25 x at 40 m/s, flutter suppressed."""
+    """The targets: <= 1.05 x the physical limit at 18, 25, 30 m/s, <= 1.25 x at 40 m/s, flutter suppressed."""
     factors = {18.0: 1.05, 25.0: 1.05, 30.0: 1.05, 40.0: 1.25}
     result = _mpc_envelope(factors)
     for airspeed, factor in factors.items():
@@ -219,7 +219,7 @@ def test_mpc_on_the_shipped_schedule_within_the_factor_of_the_physical_limit() -
 
 
 def test_mpc_with_a_rate_limit_within_the_factor_of_the_physical_limit() -> None:
-    """Issue 12: 100 deg/s flap rate: <= 1.10 x the limit at 12.5, 18, 25 m/s; 30 m/s shown beside 1.421."""
+    """The targets with a 100 deg/s flap rate: <= 1.10 x the limit at 12.5, 18, 25 m/s; 30 m/s shown beside 1.421."""
     result = _mpc_envelope((12.5, 18.0, 25.0, 30.0), rate=100.0)
     for airspeed in (12.5, 18.0, 25.0):
         p = result.point("volterra_mpc", airspeed)

@@ -5,7 +5,7 @@ gusts, noisy sensors); each defines every controller of its case, and each contr
 (``--set active=NAME --set switches=[]``, in process, the file's other controllers left out: in hot standby
 they would change nothing but the cost). Per run: pitch RMSE, peak |pitch|, control effort
 (docs/metrics.md), and how it ended. Per deterministic case (no Dryden turbulence) the physical limit of
-:mod:`aeroelastic_control.physical_limit` (``aeroelastic limit``), computed here in the same process pool;
+:mod:`aeroelastic_control.physical_limit` (``aeroelastic limit``), computed here through the same campaign engine;
 a case the limit does not model (a servo lag or delay) shows why instead, and the limit of a case with a
 ``sensor`` (exact state) is a lower bound for the loops through the sensor. Everything is deterministic (every
 MPC of the files has an offline solve budget), so the section is part of the compared report.

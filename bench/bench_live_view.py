@@ -10,7 +10,7 @@ Deadline misses depend on the machine's load: compare runs made back to back, an
 
 Usage::
 
-    .venv/bin/python bench/bench_live_view.py [--realtime-s 30] [--controller volterra_mpc] [--repeat 1]
+    .venv/bin/python bench/bench_live_view.py [--realtime-s 30] [--controller volterra_mpc] [--repeat 1] [--rt-priority 20]
 """
 
 from __future__ import annotations
@@ -71,7 +71,7 @@ class CpuWatch:
             time.sleep(0.2)
 
 
-def one_run(controller: str, seconds: float, out: Path, mode: str) -> dict[str, float]:
+def one_run(controller: str, seconds: float, out: Path, mode: str, rt_priority: int | None = None) -> dict[str, float]:
     overrides = [f"active={controller}", "switches=[]", f"duration={seconds}", "timing=realtime",
                  "controllers.volterra_mpc.time_limit=0.008"]
     port = free_port() if mode != "off" else None
@@ -84,7 +84,7 @@ def one_run(controller: str, seconds: float, out: Path, mode: str) -> dict[str, 
         received = threading.Thread(target=connect, daemon=True)
         received.start()
     watch = CpuWatch(f"port:={port}")
-    run_ros(str(DEMO), overrides, out=str(out), log=lambda s: None, live_port=port)
+    run_ros(str(DEMO), overrides, out=str(out), log=lambda s: None, live_port=port, rt_priority=rt_priority)
     watch.done = True
     if received.is_alive() or client:
         received.join(30)
@@ -100,12 +100,17 @@ def main() -> int:
     parser.add_argument("--realtime-s", type=float, default=30.0, help="simulated seconds per realtime run")
     parser.add_argument("--controller", default="volterra_mpc", choices=("volterra_mpc", "lqr"))
     parser.add_argument("--repeat", type=int, default=1, help="rounds of the three runs")
+    parser.add_argument("--rt-priority", type=int, default=None, metavar="N",
+                        help="run the loop's processes under SCHED_FIFO at N (run --ros --rt-priority; the live "
+                             "view stays at its own lowered priority)")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
-        print(f"realtime demo, {args.controller} active, {args.realtime_s:.0f} s per run (bags in {tmp})")
+        prio = f", loop at SCHED_FIFO {args.rt_priority}" if args.rt_priority else ""
+        print(f"realtime demo, {args.controller} active, {args.realtime_s:.0f} s per run{prio} (bags in {tmp}); "
+              f"load {os.getloadavg()[0]:.1f}")
         for i in range(args.repeat):
             for mode in ("off", "server", "client"):
-                r = one_run(args.controller, args.realtime_s, Path(tmp) / f"rt_{mode}_{i}", mode)
+                r = one_run(args.controller, args.realtime_s, Path(tmp) / f"rt_{mode}_{i}", mode, args.rt_priority)
                 label = {"off": "no live view", "server": "live view, no client",
                          "client": "live view + client"}[mode]
                 print(f"round {i + 1} {label:22s}: {r['deadline_misses']} deadline misses of {r['steps']} steps, "

@@ -129,7 +129,7 @@ class MapResult(Generic[R]):
 
 def map_items(func: Callable[[T], R], items: Sequence[T], jobs: int = 1,
               on_done: Callable[[R], None] | None = None, *, scheduler: str | None = None,
-              on_error: Callable[[T, BaseException], R] | None = None) -> MapResult[R]:
+              on_error: Callable[[T, BaseException], R] | None = None, batch: int | None = 1) -> MapResult[R]:
     """``func`` over ``items``: in this process (``jobs <= 1`` and no ``scheduler``), else on Dask.
 
     The one engine of the studies (campaigns, the report, the envelope, the kernel schedule). ``func`` is a
@@ -139,6 +139,8 @@ def map_items(func: Callable[[T], R], items: Sequence[T], jobs: int = 1,
     often: ``KilledWorker``) goes to ``on_error(item, exc)`` for a result standing in for it, or propagates
     when there is none. Ctrl-C stops it: the results finished are kept, the rest cancelled, ``interrupted``
     set. Without Dask installed only ``jobs == 1`` runs (:class:`NeedsDask` otherwise, before any item).
+    ``batch``: items per Dask task (None: about 16 tasks per worker, at most :data:`MAX_BATCH` items each),
+    for many short items, whose per-task cost would otherwise eat the speed-up; results stay per item.
     """
     finished: dict[int, R] = {}
 
@@ -161,7 +163,7 @@ def map_items(func: Callable[[T], R], items: Sequence[T], jobs: int = 1,
         except KeyboardInterrupt:
             interrupted = True
     else:
-        interrupted = not _map_on_dask(func, items, done, jobs, scheduler, on_error)
+        interrupted = not _map_on_dask(func, items, done, jobs, scheduler, on_error, batch)
     return MapResult([finished[i] for i in sorted(finished)], interrupted)
 
 
@@ -214,31 +216,57 @@ def _close_local(jobs: int) -> None:
         cluster.close()
 
 
+#: The most items one Dask task carries when :func:`map_items` sizes its batches itself.
+MAX_BATCH = 10
+
+
+def run_batch(func: Callable[[T], R], batch: Sequence[T]) -> list[tuple[bool, Any]]:
+    """One Dask task: ``func`` over ``batch`` in order, each as ``(True, result)`` or ``(False, exception)``."""
+    out: list[tuple[bool, Any]] = []
+    for item in batch:
+        try:
+            out.append((True, func(item)))
+        except Exception as exc:  # recorded for the item; the batch goes on
+            out.append((False, exc))
+    return out
+
+
 def _map_on_dask(func: Callable[[T], R], items: Sequence[T], done: Callable[[int, R], None], jobs: int,
-                 scheduler: str | None, on_error: Callable[[T, BaseException], R] | None) -> bool:
+                 scheduler: str | None, on_error: Callable[[T, BaseException], R] | None,
+                 batch: int | None) -> bool:
     """:func:`map_items` on Dask (``done(index of the item, result)``); False when Ctrl-C cut it short."""
     require_dask(jobs, scheduler)
     # dask is an optional dependency (the campaign extra), as above.
     from dask.distributed import as_completed
 
     client, remote = _client(jobs, scheduler)
+    if batch is None:
+        workers = max(1, sum(client.nthreads().values()))
+        batch = max(1, min(MAX_BATCH, len(items) // (16 * workers)))
     futures: list[Any] = []
     finished = False
+
+    def settle(index: int, ok: bool, value: Any) -> None:
+        if not ok:  # the item raised, or its worker died too often (KilledWorker)
+            if on_error is None:
+                raise value
+            value = on_error(items[index], value)
+        done(index, value)
+
     try:
         by_key = {}
-        for index, item in enumerate(items):
-            future = client.submit(func, item, pure=False)
-            by_key[future.key] = index
+        for start in range(0, len(items), batch):
+            future = client.submit(run_batch, func, list(items[start:start + batch]), pure=False)
+            by_key[future.key] = start
             futures.append(future)
         for future in as_completed(futures):
-            index = by_key[future.key]
+            start = by_key[future.key]
             try:
-                result = future.result()
-            except Exception as exc:  # the run raised, or its worker died too often (KilledWorker)
-                if on_error is None:
-                    raise
-                result = on_error(items[index], exc)
-            done(index, result)
+                outcomes = future.result()
+            except Exception as exc:  # the whole task failed (its worker died too often: KilledWorker)
+                outcomes = [(False, exc)] * len(items[start:start + batch])
+            for offset, (ok, value) in enumerate(outcomes):
+                settle(start + offset, ok, value)
         finished = True
     except KeyboardInterrupt:
         pass
@@ -268,7 +296,8 @@ def run_tasks(tasks: Sequence[RunTask], on_row: Callable[[dict[str, Any]], None]
 
     if not tasks:
         return True
-    result = map_items(run_row, tasks, jobs, row_done, scheduler=scheduler, on_error=failed_row)
+    # Many short runs: batched Dask tasks (the rows still come one by one, each journaled as it is settled).
+    result = map_items(run_row, tasks, jobs, row_done, scheduler=scheduler, on_error=failed_row, batch=None)
     return not (result.interrupted or interrupted)
 
 

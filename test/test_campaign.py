@@ -247,13 +247,14 @@ def as_failure(x: int, exc: BaseException) -> str:
     return f"{x}: {type(exc).__name__}: {exc}"
 
 
-@pytest.mark.parametrize("jobs", [1, 2])
-def test_map_items_results_in_item_order_and_a_failure_recorded_with_its_error(jobs):
+@pytest.mark.parametrize("jobs, batch", [(1, 1), (2, 1), (2, 3)])
+def test_map_items_results_in_item_order_and_a_failure_recorded_with_its_error(jobs, batch):
     # The report, the envelope and the kernel schedule take results as map_items returns them: in item order,
-    # whatever order they finished in (on_done sees that order), on one worker or many.
+    # whatever order they finished in (on_done sees that order), on one worker or many; in batches of three
+    # items a task (the campaigns' many short runs), the failure of item 3 is its own and its batch goes on.
     items = list(range(8))
     seen = []
-    out = map_items(slow_square, items, jobs, seen.append, on_error=as_failure)
+    out = map_items(slow_square, items, jobs, seen.append, on_error=as_failure, batch=batch)
     expected = [x * x if x != 3 else "3: ValueError: three" for x in items]
     assert out.results == expected and not out.interrupted
     assert sorted(seen, key=str) == sorted(expected, key=str)  # each result handed over once, as it finished

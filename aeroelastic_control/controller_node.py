@@ -100,7 +100,7 @@ from aeroelastic_control.core import contract
 from aeroelastic_control.core.controller import AirspeedFollower, AirspeedSchedule, Controller
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.report_batch import DEFAULT_RATE_HZ, ReportBatch
-from aeroelastic_control.core.timebase import StepClock
+from aeroelastic_control.core.timebase import StepClock, Throttle
 from aeroelastic_control.node_main import spin_node
 from aeroelastic_control.scenario import Scenario, load_scenario
 from aeroelastic_control.standby import Answer, StandbyCore, StateGate
@@ -195,7 +195,7 @@ class ControllerNode(Node):
         self.reference = 0.0
         self.rejected_reference = 0
         self.not_ok = 0
-        self._last_warn: dict[str, float] = {}
+        self._warnings = Throttle()
         peers = self.get_parameter("peer_nodes").value
         if isinstance(peers, str) or not isinstance(peers, (list, tuple)) or \
                 any(not isinstance(name, str) for name in peers):
@@ -353,9 +353,7 @@ class ControllerNode(Node):
 
     def _warn(self, key: str, text: str) -> None:
         """Log a warning at most once a second per kind (a flood of stray messages must not flood the log)."""
-        now = time.monotonic()
-        if now - self._last_warn.get(key, -math.inf) >= 1.0:
-            self._last_warn[key] = now
+        if self._warnings.allows(key, time.monotonic()):
             self.get_logger().warn(text)
 
     # ------------------------------------------------------------------ the control step

@@ -48,7 +48,7 @@ from aeroelastic_control.core import contract
 from aeroelastic_control.core.controller import AirspeedFollower, AirspeedSchedule, SolveInfo
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.report_batch import DEFAULT_RATE_HZ
-from aeroelastic_control.core.timebase import StepClock
+from aeroelastic_control.core.timebase import StepClock, Throttle
 from aeroelastic_control.node_main import spin_node
 from aeroelastic_control.scenario import load_scenario
 from aeroelastic_control.standby import Answer, StandbyCore, StateGate
@@ -120,7 +120,7 @@ class StateEstimatorNode(Node):
         self.core = StandbyCore(self.step, gate, before_update=self._tell_airspeed)
         self._readers_matched = False
         self.rejected_airspeed = 0
-        self._last_warn: dict[str, float] = {}
+        self._warnings = Throttle()
         self.estimate_pub = self.create_publisher(JointState, contract.STATE_ESTIMATE_TOPIC, ifc.STATE_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS_TOPIC, ifc.DIAGNOSTICS_QOS)
         self.create_subscription(Float64, contract.AIRSPEED_TOPIC, self._on_airspeed, ifc.LATCHED_QOS)
@@ -176,9 +176,8 @@ class StateEstimatorNode(Node):
             self._answer(force=True)
 
     def _warn(self, key: str, text: str) -> None:
-        now = time.monotonic()
-        if now - self._last_warn.get(key, -math.inf) >= 1.0:
-            self._last_warn[key] = now
+        """Log a warning at most once a second per kind (a flood of stray messages must not flood the log)."""
+        if self._warnings.allows(key, time.monotonic()):
             self.get_logger().warn(text)
 
     # ------------------------------------------------------------------ the estimate

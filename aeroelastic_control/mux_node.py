@@ -57,7 +57,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from aeroelastic_control import interfaces as ifc
 from aeroelastic_control.core import contract
 from aeroelastic_control.core.errors import ConfigError
-from aeroelastic_control.core.timebase import seconds_to_ns
+from aeroelastic_control.core.timebase import seconds_to_ns, Throttle
 from aeroelastic_control.mux import MuxCore, MuxEvent
 from aeroelastic_control.node_main import spin_node
 from aeroelastic_control.standby import StateGate
@@ -103,7 +103,7 @@ class FlapMuxNode(Node):
         self._published_events = 0
         self._published_refusals = 0
         self._last_stamp = 0
-        self._last_warn: dict[str, float] = {}
+        self._warnings = Throttle()
         self.cmd_pub = self.create_publisher(JointState, contract.FLAP_CMD_TOPIC, ifc.COMMAND_QOS)
         self.active_pub = self.create_publisher(String, contract.ACTIVE_CONTROLLER_TOPIC, ifc.LATCHED_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS_TOPIC, ifc.DIAGNOSTICS_QOS)
@@ -165,10 +165,8 @@ class FlapMuxNode(Node):
         self._forward(self.core.on_tick(time.monotonic()))
 
     def _warn(self, key: str, text: str) -> None:
-        """Log a warning at most once a second per kind."""
-        now = time.monotonic()
-        if now - self._last_warn.get(key, -math.inf) >= 1.0:
-            self._last_warn[key] = now
+        """Log a warning at most once a second per kind (a flood of stray messages must not flood the log)."""
+        if self._warnings.allows(key, time.monotonic()):
             self.get_logger().warn(text)
 
     def _status_values(self, event: MuxEvent | None) -> dict[str, Any]:

@@ -38,10 +38,11 @@ from aeroelastic_control.controller_node import ControllerNode
 from aeroelastic_control.core import contract
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.registry import CONTROLLER_TYPES
+from aeroelastic_control.estimator_node import StateEstimatorNode
 from aeroelastic_control.mux_node import FlapMuxNode
 from aeroelastic_control.node_main import settle_garbage
 from aeroelastic_control.recorder_node import RecorderNode
-from aeroelastic_control.run_plan import MUX_MODULE, RECORDER_MODULE, SIM_MODULE
+from aeroelastic_control.run_plan import ESTIMATOR_MODULE, MUX_MODULE, RECORDER_MODULE, SIM_MODULE
 from aeroelastic_sim.node import SimNode
 from aeroelastic_sim.stepper import Phase
 
@@ -57,6 +58,8 @@ def build_node(entry: dict[str, Any]) -> Node:
         return FlapMuxNode(cli_args=args)
     if module == RECORDER_MODULE:
         return RecorderNode(cli_args=args)
+    if module == ESTIMATOR_MODULE:
+        return StateEstimatorNode(cli_args=args)
     for ctype, entry_type in CONTROLLER_TYPES.items():
         if entry_type.node_module == module:
             return ControllerNode(ctype, ctype, cli_args=args)

@@ -36,7 +36,7 @@ from typing import Any, Union
 
 from aeroelastic_control.core import contract
 from aeroelastic_control.core.latency import LatencyHistogram
-from aeroelastic_control.core.timebase import StepClock
+from aeroelastic_control.core.timebase import StepClock, Throttle
 from aeroelastic_sim.integrator import Simulator
 from aeroelastic_sim.sensor import Sensor
 
@@ -340,7 +340,7 @@ class Stepper:
         self._published_airspeed: float | None = None  # the last PublishAirspeed's value
         self._created_wall = now
         self._started_wall = now
-        self._last_warning: dict[str, float] = {}
+        self._warnings = Throttle()
 
     # ------------------------------------------------------------------ start-up
     def on_peers(self, matched: PeerCounts, now: float) -> list[Action]:
@@ -590,7 +590,4 @@ class Stepper:
 
     def _warn(self, kind: str, now: float, text: str) -> list[Action]:
         """A warning, at most once a second per kind (a broken controller must not flood the log)."""
-        if now - self._last_warning.get(kind, -math.inf) < 1.0:
-            return []
-        self._last_warning[kind] = now
-        return [Log("warning", text)]
+        return [Log("warning", text)] if self._warnings.allows(kind, now) else []

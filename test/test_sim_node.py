@@ -21,7 +21,7 @@ import pytest
 from aeroelastic_control import interfaces as ifc
 from aeroelastic_control.core import contract
 from aeroelastic_control.core.errors import ConfigError
-from aeroelastic_control.core.timebase import seconds_to_ns, StepClock
+from aeroelastic_control.core.timebase import seconds_to_ns, StepClock, Throttle
 from aeroelastic_sim import stepper
 from aeroelastic_sim.sim_config import SimNodeConfig, validate_runtime_change
 from ros_driver import flap_law
@@ -99,6 +99,14 @@ def test_stamps_are_exact_multiples_of_dt():
         clock.steps_in(0.015)
     with pytest.raises(ConfigError, match="dt must be finite"):
         seconds_to_ns(math.nan)
+
+
+def test_throttle_lets_one_warning_a_period_through_per_kind():
+    # The nodes' and the stepper's warnings: at most one a second per kind, the kinds independent.
+    t = Throttle(1.0)
+    assert [t.allows("stray", now) for now in (0.0, 0.5, 0.99, 1.0, 1.5, 2.1)] == [True, False, False, True,
+                                                                                False, True]
+    assert t.allows("malformed", 0.5) and not t.allows("malformed", 1.2)
 
 
 def test_state_and_flap_round_trip_and_rejections():

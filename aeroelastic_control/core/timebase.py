@@ -107,3 +107,21 @@ class StepClock:
         if d_ns % self.dt_ns:
             raise ConfigError(f"{name} must be a whole number of steps of {self.dt} s, got {duration!r}")
         return d_ns // self.dt_ns
+
+
+class Throttle:
+    """At most one event per ``period_s`` of wall time per kind (a flood of stray messages must not flood a log).
+
+    ``allows(kind, now)`` says whether an event of ``kind`` may pass at ``now`` (s, any monotonic clock; the
+    caller gives it, so a pure core stays testable) and, if so, counts it as the last one.
+    """
+
+    def __init__(self, period_s: float = 1.0) -> None:
+        self.period_s = period_s
+        self._last: dict[str, float] = {}
+
+    def allows(self, kind: str, now: float) -> bool:
+        if now - self._last.get(kind, -math.inf) < self.period_s:
+            return False
+        self._last[kind] = now
+        return True

@@ -39,6 +39,7 @@ from typing import Any, Sequence
 import numpy as np
 from scipy.linalg import expm
 
+from aeroelastic_control.core.controller import finite_vector
 from aeroelastic_control.core.errors import ConfigError, short_repr
 from aeroelastic_control.core.validation import check_keys, number
 from aeroelastic_sim.model import AeroelasticPlant
@@ -242,7 +243,7 @@ class KalmanEstimator:
     def update(self, measurement: Sequence[float]) -> np.ndarray:
         """The estimate of the current state from ``measurement`` = (plunge m, pitch rad), SI (a copy)."""
         start = time.perf_counter()
-        y = _finite_pair(measurement)
+        y = finite_vector(measurement, 2)  # plunge and pitch, or None
         k, d = self._k, self.settings.delay_steps
         self._k += 1
         if not self._started:
@@ -294,16 +295,6 @@ class KalmanEstimator:
             return self._x
         power, M = self._model.ahead(steps)
         return power @ self._x + M @ np.array(list(self._flaps)[-steps:])
-
-
-def _finite_pair(measurement: Sequence[float]) -> np.ndarray | None:
-    try:
-        y = np.asarray(measurement, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        return None
-    if y.shape != (2,) or not np.all(np.isfinite(y)):
-        return None
-    return y
 
 
 def estimation_json(states: np.ndarray, estimates: np.ndarray, held: int = 0) -> dict[str, Any]:

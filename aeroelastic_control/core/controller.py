@@ -147,19 +147,24 @@ class AirspeedSchedule:
         return self.override if self.override is not None else self._at_step(k)
 
 
+def finite_vector(values: Sequence[float] | np.ndarray, n: int) -> np.ndarray | None:
+    """``values`` as a float array of ``n``, or None when they are malformed or not all finite."""
+    try:
+        arr = np.asarray(values, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        return None
+    if arr.shape != (n,) or not np.all(np.isfinite(arr)):
+        return None
+    return arr
+
+
 def check_state(state: Sequence[float] | np.ndarray) -> np.ndarray | None:
     """The state as a float array of 4, or None when it is malformed or not finite.
 
     Controllers use this to turn bad measurements into a held safe command
     with status ``"invalid_state"`` rather than an exception in the loop.
     """
-    try:
-        arr = np.asarray(state, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        return None
-    if arr.shape != (4,) or not np.all(np.isfinite(arr)):
-        return None
-    return arr
+    return finite_vector(state, 4)
 
 
 class BaseController:

@@ -59,6 +59,12 @@ os.environ.pop("ROS_STATIC_PEERS", None)
 os.environ.pop("ROS_LOCALHOST_ONLY", None)  # deprecated; would conflict with the range above
 os.environ["PYTHONUNBUFFERED"] = "1"  # child logs reach their files as they happen
 os.environ["RCUTILS_COLORIZED_OUTPUT"] = "0"
+# A shell starts a background job (`make test &`) with SIGINT ignored, and an ignored signal stays ignored
+# in every child it execs: the Ctrl-C tests would then test nothing but that. A handled signal is reset to
+# the default in an exec'd child, so handling it here gives the tests and their processes Ctrl-C as a
+# terminal has it, however the suite was started.
+if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 if str(TEST_DIR) not in sys.path:
     sys.path.insert(0, str(TEST_DIR))  # so tests can import test/ros_driver.py helpers

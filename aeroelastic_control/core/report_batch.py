@@ -5,7 +5,7 @@ the solver status and the pitch reference used (exactly, race-free). Publishing 
 answer costs a DDS message, a serialisation and a callback in every reader of /diagnostics per step; at
 ``diagnostics_rate_hz`` (10 Hz by default) the node instead publishes one status holding the latest answer's
 keys, as before, plus the answers since the last status in the batch keys (:data:`BATCH_KEYS`), values joined
-by :data:`SEP`, floats as ``repr`` (exact). :func:`expand` turns such a status back into one key-value dict per
+by :data:`SEP`, written as every diagnostics value is (:func:`contract.format_value`: floats exact). :func:`expand` turns such a status back into one key-value dict per
 answer, which is what the analysis reads. No ROS here.
 """
 
@@ -32,10 +32,6 @@ MAX_BATCH = 50
 """A batch is published once it holds this many answers, whatever the rate (bounded message size)."""
 
 
-def _text(value: Any) -> str:
-    return repr(value) if isinstance(value, float) else str(value)
-
-
 class ReportBatch:
     """The answers not yet reported: :meth:`add` each, :meth:`take` the batch keys when publishing."""
 
@@ -52,7 +48,7 @@ class ReportBatch:
 
     def take(self) -> dict[str, str]:
         """The batch keys of the answers added since the last call, and empty the batch."""
-        out = {batch: SEP.join(_text(r.get(key, "")) for r in self.records) for key, batch in BATCH_KEYS.items()}
+        out = {batch: SEP.join(contract.format_value(r.get(key, "")) for r in self.records) for key, batch in BATCH_KEYS.items()}
         self.records = []
         return out
 

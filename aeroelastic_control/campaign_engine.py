@@ -99,13 +99,13 @@ def run_row(task: RunTask) -> dict[str, Any]:
     try:
         run = run_in_process(Scenario.from_dict(task.doc, base_dir=task.base_dir))
     except Exception as exc:  # a run that cannot run is a failed row with its reason
-        return _row(task, FAILED, f"{type(exc).__name__}: {' '.join(str(exc).split())}")
+        return failed_row(task, exc)
     error = f"plant diverged at {run.diverged_at_s:.2f} s" if run.status == DIVERGED else ""
     return _row(task, run.status, error, flatten(run.to_json()))
 
 
 def failed_row(task: RunTask, exc: BaseException) -> dict[str, Any]:
-    """The row of a run whose worker failed it (e.g. ``KilledWorker``)."""
+    """The row of a run that raised, or whose worker failed it (e.g. ``KilledWorker``)."""
     return _row(task, FAILED, f"{type(exc).__name__}: {' '.join(str(exc).split())}")
 
 

@@ -103,7 +103,7 @@ def cmd_envelope(args: argparse.Namespace) -> int:
 
         rate = settings.flap_rate_limit_deg_s
         computed = envelope_limits([rate], jobs, progress, airspeeds=list(settings.airspeeds))[rate]
-        limits = {u: v for u, v in {**limits, **computed}.items() if u in computed or u in limits}
+        limits = {**limits, **computed}
     lines = envelope_markdown(result, limits)
     command = "aeroelastic envelope " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["envelope"] else ""
     figure = draw_envelope_figure(result, limits, os.path.join(out, FIGURE)) if result.points else None

@@ -119,18 +119,12 @@ def run_one(item: tuple[str, str]) -> RunRow:
         result = run_in_process(flown_alone(path, controller))
     except (ConfigError, ValueError, OSError, RuntimeError) as exc:
         return RunRow(case, controller, status=f"not run: {exc}")
-    pitch = result.states[:, 1][: _samples(result)]
+    # The run's states stop at a divergence already (the metrics' own range).
+    pitch = result.states[:, 1]
     status = "completed" if result.status == "completed" else (
         f"diverged at {result.diverged_at_s:.2f} s" if result.diverged_at_s is not None else result.status)
     return RunRow(case, controller, result.pitch_rmse_deg, peak_pitch_deg(pitch),
                   result.control_effort_deg, status)
-
-
-def _samples(result: Any) -> int:
-    """Samples before divergence (the metrics' own range)."""
-    if result.diverged_at_s is None:
-        return result.states.shape[0]
-    return max(1, int(round(result.diverged_at_s / result.scenario.plant.dt)))
 
 
 def limit_one(path: str) -> LimitRow:
@@ -180,9 +174,7 @@ def run_wins(jobs: int = 1, progress: Progress | None = None, files: list[str] |
             out.limits[row.case] = row
         else:
             out.runs.append(row)
-    order = {(_case_name(p), c): i for i, (_, (p, c)) in enumerate(it for it in items if it[0] == "run")}
-    out.runs.sort(key=lambda r: order.get((r.case, r.controller), 0))
-    return out
+    return out  # map_items gives the results in item order: the runs are in case and controller order
 
 
 #: A limit below this (deg) prints as 0.000 and has no ratio: the flap can cancel the case's gust.

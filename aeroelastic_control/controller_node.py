@@ -101,6 +101,7 @@ from aeroelastic_control.core.controller import AirspeedFollower, AirspeedSchedu
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.report_batch import DEFAULT_RATE_HZ, ReportBatch
 from aeroelastic_control.core.timebase import StepClock, Throttle
+from aeroelastic_control.core.validation import node_names, rate_hz
 from aeroelastic_control.node_main import spin_node
 from aeroelastic_control.scenario import Scenario, load_scenario
 from aeroelastic_control.standby import Answer, StandbyCore, StateGate
@@ -196,18 +197,12 @@ class ControllerNode(Node):
         self.rejected_reference = 0
         self.not_ok = 0
         self._warnings = Throttle()
-        peers = self.get_parameter("peer_nodes").value
-        if isinstance(peers, str) or not isinstance(peers, (list, tuple)) or \
-                any(not isinstance(name, str) for name in peers):
-            raise ConfigError(f"parameter 'peer_nodes' must be a list of node names, got {peers!r}")
+        self._peers = node_names(self.get_parameter("peer_nodes").value, "peer_nodes")
         self._readers_matched = False
         self.cmd_pub = self.create_publisher(JointState, contract.controller_cmd_topic(self.controller_name),
                                              ifc.COMMAND_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS_TOPIC, ifc.DIAGNOSTICS_QOS)
-        rate = self.get_parameter("diagnostics_rate_hz").value
-        if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not math.isfinite(rate):
-            raise ConfigError(f"parameter 'diagnostics_rate_hz' must be a number of Hz (<= 0: every answer), "
-                              f"got {rate!r}")
+        rate = rate_hz(self.get_parameter("diagnostics_rate_hz").value, "diagnostics_rate_hz", "every answer")
         self._batch = ReportBatch() if rate > 0 else None
         self._report: tuple[str, dict[str, Any], bytes, int] | None = None  # the latest answer's status
         self._batch_warn = False  # an answer of the batch was not ok
@@ -364,8 +359,7 @@ class ControllerNode(Node):
         if not self._readers_matched:
             # Only the named peers count (another node reading the topic must not open the gate early);
             # once they are matched the gate stays open.
-            peers = [name for name in self.get_parameter("peer_nodes").value if name]
-            if ifc.matched_peers(self, self.cmd_pub, peers) < \
+            if ifc.matched_peers(self, self.cmd_pub, self._peers) < \
                     self.get_parameter("min_command_subscribers").value:
                 return
             self._readers_matched = True

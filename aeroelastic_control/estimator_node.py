@@ -32,7 +32,6 @@ Parameters
 
 from __future__ import annotations
 
-import math
 import sys
 import time
 from typing import Any, Sequence
@@ -49,6 +48,7 @@ from aeroelastic_control.core.controller import AirspeedFollower, AirspeedSchedu
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.report_batch import DEFAULT_RATE_HZ
 from aeroelastic_control.core.timebase import StepClock, Throttle
+from aeroelastic_control.core.validation import node_names, rate_hz
 from aeroelastic_control.node_main import spin_node
 from aeroelastic_control.scenario import load_scenario
 from aeroelastic_control.standby import Answer, StandbyCore, StateGate
@@ -90,13 +90,11 @@ class StateEstimatorNode(Node):
         scenario_file = self._parameter("scenario", "")
         overrides = [o for o in self._parameter("scenario_overrides", [""]) if o]
         run_id = self._parameter("run_id", "")
-        self._peers = [n for n in self._parameter("peer_nodes", [""]) if n]
+        self._peers = node_names(self._parameter("peer_nodes", [""]), "peer_nodes")
         self._min_readers = self._parameter("min_estimate_subscribers", 1)
         self._applied_wait = self._parameter("applied_wait_s", 0.2)
-        rate = self._parameter("diagnostics_rate_hz", DEFAULT_RATE_HZ)
-        if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not math.isfinite(rate):
-            raise ConfigError(f"parameter 'diagnostics_rate_hz' must be a number of Hz (<= 0: every estimate), "
-                              f"got {rate!r}")
+        rate = rate_hz(self._parameter("diagnostics_rate_hz", DEFAULT_RATE_HZ), "diagnostics_rate_hz",
+                       "every estimate")
         if not isinstance(scenario_file, str) or not scenario_file:
             raise ConfigError("parameter 'scenario': a scenario file with a sensor section is required")
         if not isinstance(run_id, str):

@@ -18,6 +18,7 @@ from aeroelastic_control.core.actuator import ActuatorDynamics, ActuatorLimits
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.run_status import DEFAULT_PITCH_STOP_DEG
 from aeroelastic_control.core.timebase import StepClock, seconds_to_ns
+from aeroelastic_control.core.validation import node_names
 from aeroelastic_control.scenario import load_scenario
 from aeroelastic_sim.gust import GustSignal
 from aeroelastic_sim.integrator import AirspeedProfile, Simulator, as_state
@@ -208,10 +209,7 @@ class SimNodeConfig:
         if isinstance(holds, (str, bytes)) or not isinstance(holds, Sequence) or \
                 any(isinstance(k, bool) or not isinstance(k, int) for k in holds):
             raise ConfigError(f"parameter 'hold_at_steps' must be a list of integers, got {holds!r}")
-        peers = merged["peer_nodes"]
-        if isinstance(peers, (str, bytes)) or not isinstance(peers, Sequence) or \
-                any(not isinstance(name, str) for name in peers):
-            raise ConfigError(f"parameter 'peer_nodes' must be a list of node names, got {peers!r}")
+        peers = node_names(merged["peer_nodes"], "peer_nodes")
         plant = _plant_values(merged)
         clock = plant.pop("clock")
         timing = merged["timing"]
@@ -235,7 +233,7 @@ class SimNodeConfig:
                    min_command_publishers=_integer(merged, "min_command_publishers", 0),
                    min_applied_subscribers=_integer(merged, "min_applied_subscribers", 0),
                    min_clock_subscribers=_integer(merged, "min_clock_subscribers", 0),
-                   start_timeout_s=start_timeout, peer_nodes=tuple(name for name in peers if name),
+                   start_timeout_s=start_timeout, peer_nodes=peers,
                    diagnostics_period_s=check_timeout(merged["diagnostics_period_s"], "diagnostics_period_s"),
                    plant_params=plant_params, hold_at_steps=frozenset(int(k) for k in holds if k >= 0),
                    hold_timeout_s=check_timeout(merged["hold_timeout_s"], "hold_timeout_s"),

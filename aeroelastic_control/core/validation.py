@@ -118,3 +118,19 @@ def positive_int_text(text: str, name: str) -> int:
     if value < 1:
         raise ConfigError(f"{name}: must be a positive integer, got {short_repr(text)}")
     return value
+
+
+def node_names(value: Any, name: str) -> tuple[str, ...]:
+    """A node parameter's list of node names, empty strings dropped (a ROS string array cannot be empty, so
+    ``[""]`` stands for none); ConfigError naming the parameter ``name`` for anything else."""
+    if isinstance(value, (str, bytes)) or not isinstance(value, Sequence) or \
+            any(not isinstance(v, str) for v in value):
+        raise ConfigError(f"parameter '{name}' must be a list of node names, got {value!r}")
+    return tuple(v for v in value if v)
+
+
+def rate_hz(value: Any, name: str, zero_means: str) -> float:
+    """A node parameter's rate in Hz (any finite number; ``<= 0`` means ``zero_means``); ConfigError otherwise."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ConfigError(f"parameter '{name}' must be a number of Hz (<= 0: {zero_means}), got {value!r}")
+    return float(value)

@@ -85,6 +85,8 @@ from aeroelastic_control.standby import StateGate
 from aeroelastic_sim.sim_config import new_run_id
 
 CONTAINER_MODULE = "aeroelastic_control.stack_container"
+OUTSIDE_THE_LOOP = (contract.RECORDER_NODE, LIVE_VIEW_NODE)
+"""Nodes not in the control loop: processes of their own under --compose, normal priority under --rt-priority."""
 SIM_OVER = (contract.PHASE_FINISHED, contract.PHASE_DIVERGED, contract.PHASE_FAILED)
 LOG_DIR_PREFIX = "aeroelastic_run_logs_"
 """Prefix of the temporary directory holding the nodes' logs of one run."""
@@ -231,15 +233,14 @@ def composed(procs: list[NodeProcess], log_dir: str) -> list[NodeProcess]:
     comes last (it holds the simulator), given them as its plan file. The recorder and a live view stay
     processes of their own: they are not in the loop, and on one executor each of their callbacks (the
     recorder takes every message of every topic) would delay the loop's."""
-    outside = (LIVE_VIEW_NODE, contract.RECORDER_NODE)
-    inside = [p for p in procs if p.name not in outside]
+    inside = [p for p in procs if p.name not in OUTSIDE_THE_LOOP]
     path = os.path.join(log_dir, f"{contract.STACK_CONTAINER}.json")
     with open(path, "w", encoding="utf-8") as fh:  # argv: python -m GUARD MODULE --ros-args ...
         json.dump([{"name": p.name, "module": p.argv[3], "args": p.argv[4:]} for p in inside], fh, indent=1)
     argv = [sys.executable, "-m", GUARD_MODULE, CONTAINER_MODULE, "--plan", path]
     container = NodeProcess(contract.STACK_CONTAINER, argv, os.path.join(log_dir, f"{contract.STACK_CONTAINER}.log"),
                             True)
-    return [p for p in procs if p.name in outside] + [container]
+    return [p for p in procs if p.name in OUTSIDE_THE_LOOP] + [container]
 
 
 def start_nodes(runner: "RunnerNode", procs: list[NodeProcess], timeout: float,
@@ -261,7 +262,7 @@ def start_nodes(runner: "RunnerNode", procs: list[NodeProcess], timeout: float,
 def raise_priority(p: NodeProcess, rt_priority: int | None, warn: Callable[[str], None]) -> None:
     """SCHED_FIFO at ``rt_priority`` for a process of the loop, just started (its threads, created later,
     inherit it); the recorder and the live view, not in the loop, keep the normal policy."""
-    if rt_priority is None or p.proc is None or p.name in (contract.RECORDER_NODE, LIVE_VIEW_NODE):
+    if rt_priority is None or p.proc is None or p.name in OUTSIDE_THE_LOOP:
         return
     try:
         os.sched_setscheduler(p.proc.pid, os.SCHED_FIFO, os.sched_param(int(rt_priority)))

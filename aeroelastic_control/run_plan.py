@@ -117,7 +117,6 @@ def plan_nodes(scenario: Scenario, scenario_path: str, overrides: Sequence[str],
     view (not essential), simulator."""
     common = {"scenario": scenario_path, "scenario_overrides": list(overrides) or [""]}
     holds = event_steps(scenario) if scenario.timing == "lockstep" else []
-    n_controllers = len(scenario.controllers)
     procs: list[NodeProcess] = []
 
     def add(name: str, module: str, params: dict[str, Any], essential: bool) -> None:
@@ -147,17 +146,20 @@ def plan_nodes(scenario: Scenario, scenario_path: str, overrides: Sequence[str],
     if live_port is not None:
         add(LIVE_VIEW_NODE, LIVE_VIEW_MODULE,
             {"port": live_port, "flap_limit_deg": float(scenario.plant.flap_limit_deg)}, False)
-    # Readers of states: every controller, the mux, the recorder and this runner; of the applied flap: the same
-    # but the mux. The peers: those nodes (the live view is not waited for).
-    # With a sensor: the controllers on the estimate read no state; the estimator reads the measurement (as
-    # does the recorder) and the applied flap.
-    peers = candidate_readers + [controller_process(name) for name in scenario.controllers]
+    # The simulator's readers, named: of states every controller not on the estimate, the mux, the recorder and
+    # this runner; of the applied flap every controller, the recorder, this runner and the estimator; of the
+    # measurement the estimator and the recorder. The peers: those nodes (the live view is not waited for).
+    controllers = [controller_process(name) for name in scenario.controllers]
+    state_readers = [c for c in controllers if c not in on_estimate] + candidate_readers
+    applied_readers = controllers + [contract.RECORDER_NODE, contract.RUNNER_NODE]
     sensing = {}
     if scenario.sensor is not None:
-        peers.append(contract.ESTIMATOR_NODE)
-        sensing = {"min_measurement_subscribers": 2}
+        applied_readers.append(contract.ESTIMATOR_NODE)
+        measurement_readers = [contract.ESTIMATOR_NODE, contract.RECORDER_NODE]
+        sensing = {"min_measurement_subscribers": len(measurement_readers)}
+    peers = candidate_readers + controllers + ([contract.ESTIMATOR_NODE] if scenario.sensor is not None else [])
     add(contract.SIM_NODE, SIM_MODULE,
-        dict(common, min_state_subscribers=n_controllers - len(on_estimate) + 3, min_command_publishers=1,
-             min_applied_subscribers=n_controllers + 2 + (scenario.sensor is not None), min_clock_subscribers=1,
+        dict(common, min_state_subscribers=len(state_readers), min_command_publishers=1,
+             min_applied_subscribers=len(applied_readers), min_clock_subscribers=1,
              exit_on_finish=True, hold_at_steps=holds or [-1], run_id=run_id, peer_nodes=peers, **sensing), True)
     return procs

@@ -178,11 +178,6 @@ class Scenario:
             return None
         return KalmanEstimator(self.plant.plant, self.plant.dt, self.estimator_settings)
 
-    @property
-    def uses_estimate(self) -> bool:
-        """True when some controller is given the state estimate."""
-        return any(source == "estimate" for source in self.state_sources.values())
-
     def gust_signal(self) -> GustSignal | None:
         """The run's gust over time (a fresh signal, the same bits each time; None: still air). The 1-cosine
         gust is crossed at the airspeed at its start, the Dryden filter is that of the airspeed at t = 0."""

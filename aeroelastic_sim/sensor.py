@@ -26,9 +26,6 @@ import numpy as np
 from aeroelastic_control.core.errors import ConfigError, short_repr
 from aeroelastic_control.core.validation import check_keys, integer, number
 
-#: Names of the measured quantities, in order, with their SI units.
-MEASUREMENT_NAMES = ("plunge", "pitch")
-MEASUREMENT_UNITS = ("m", "rad")
 _BLOCK = 512
 """Steps of noise drawn at a time (the same numbers as one draw per step would give, in the same order)."""
 MAX_DELAY_STEPS = 1000
@@ -71,10 +68,6 @@ class SensorSettings:
         keys = tuple(f.name for f in fields(cls) if f.name != "path")
         options = check_keys(section, path, keys)
         return cls(**dict(options), path=path)
-
-    def to_options(self) -> dict[str, Any]:
-        """The section as a plain mapping (the keys of :meth:`from_options`)."""
-        return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "path"}
 
     @property
     def variances(self) -> tuple[float, float]:

@@ -72,10 +72,10 @@ from aeroelastic_control.core.errors import ConfigError
 from volterra_mpc.actuated import model_for
 from volterra_mpc.adaptation import KernelAdapter
 from volterra_mpc.conditioning import prediction_warnings
-from volterra_mpc.gust_preview import GustPreviewer
+from volterra_mpc.gust_preview import GustPreviewer, with_offset
 from volterra_mpc.models import (KernelVolterraModel, PredictionModel, check_kernels, kernel_mismatch_warning,
                                   plan_interpolation, prediction_model, scheduled_kernels)
-from volterra_mpc.offset_free import DisturbanceEstimator, DisturbanceResponse, with_disturbance
+from volterra_mpc.offset_free import DisturbanceEstimator, DisturbanceResponse
 from volterra_mpc.optimizer import NodalProblem, Solution
 from volterra_mpc.predictor import PredictionContext
 from volterra_mpc.schedule import REBUILD_AIRSPEED_M_S, KernelSchedule, ScheduleEntry, Selection
@@ -406,7 +406,7 @@ class VolterraMPC(BaseController):
             self.model.set_actuator_state(self.servo.pending, self.servo.flap)  # type: ignore[attr-defined]
         ctx = self.model.prepare(x)
         if offset is not None:
-            ctx = with_disturbance(ctx, offset)
+            ctx = with_offset(ctx, offset)  # the disturbance's response, added as the gust preview adds the gust's
 
         def residual(nodes_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             p, h, d_pitch, d_plunge = self._outputs(ctx, nodes_deg)

@@ -218,7 +218,7 @@ class DisturbanceEstimator:
         flaps = np.array([u for _, u in self._window] + [self._window[-1][1]])
         measured = np.array([[s[1], s[0]] for s, _ in list(self._window)[1:]] + [[state[1], state[0]]]).T
         assert self.response is not None and self._solve_map is not None
-        ctx = with_disturbance(self.model.prepare(start), self.response.offset(self.estimate, w))
+        ctx = with_offset(self.model.prepare(start), self.response.offset(self.estimate, w))
         with np.errstate(over="ignore", invalid="ignore"):
             p = ctx.evaluate(flaps)
             error = (measured - np.vstack([p.pitch, p.plunge])) * OUTPUT_SCALE[:, None]
@@ -236,8 +236,3 @@ class DisturbanceEstimator:
         """The estimate and the last innovation, for the controller's status detail."""
         return {"disturbance_force_n": float(self.estimate[0]), "disturbance_moment_nm": float(self.estimate[1]),
                 "disturbance_innovation_rms": self.innovation_rms}
-
-
-def with_disturbance(ctx: Any, offset: np.ndarray) -> Any:
-    """``ctx`` with the disturbance's response ``offset`` (2, N) added (as the gust preview adds the gust's)."""
-    return with_offset(ctx, offset)

@@ -78,7 +78,11 @@ class FilterStep:
 
     def update(self, t: float, measurement: Any, reference: float) -> float:
         self.estimate = self.estimator.update(measurement)
-        self._last = SolveInfo(self.estimator.last_update_s, self.estimator.status)
+        # The answer carries its own estimate and covariance: several pending measurements can be answered
+        # in one go (the oldest forced), and each must go out with what the filter had after it.
+        self._last = SolveInfo(self.estimator.last_update_s, self.estimator.status, detail={
+            "estimate": np.array(self.estimate, dtype=float), "covariance": np.array(self.estimator.covariance),
+            "held": self.estimator.held})
         return 0.0
 
 
@@ -190,16 +194,15 @@ class StateEstimatorNode(Node):
             self._publish(answer)
 
     def _publish(self, answer: Answer) -> None:
-        estimate = self.step.estimate
+        info = answer.info
+        estimate, covariance = info.detail["estimate"], info.detail["covariance"]
         frame = contract.sim_frame_id(self.core.gate.run_id or "", answer.state.epoch)
         self.estimate_pub.publish(ifc.state_to_msg(estimate, answer.stamp_ns, frame))
-        kf = self.step.estimator
-        covariance = kf.covariance
-        info = answer.info
         values = {contract.KEY_STAMP: answer.stamp_ns, contract.KEY_STATUS: info.status,
                   contract.KEY_ESTIMATE_STD: " ".join(repr(float(v)) for v in np.sqrt(np.abs(np.diag(covariance)))),
                   contract.KEY_COVARIANCE: " ".join(repr(float(v)) for v in covariance.ravel()),
-                  contract.KEY_UPDATE_TIME: (info.time_s or 0.0) * 1e3, contract.KEY_ESTIMATOR_HELD: kf.held,
+                  contract.KEY_UPDATE_TIME: (info.time_s or 0.0) * 1e3,
+                  contract.KEY_ESTIMATOR_HELD: info.detail["held"],
                   contract.KEY_STEPS: self.core.steps, contract.KEY_REJECTED: self.rejected,
                   contract.KEY_STRAY_STATES: self.core.stray_states, contract.KEY_EPOCH: answer.state.epoch,
                   contract.KEY_AIRSPEED: self.follower.airspeed}

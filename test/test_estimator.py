@@ -9,6 +9,7 @@ true state.
 from __future__ import annotations
 
 import math
+import time
 import os
 
 import numpy as np
@@ -305,3 +306,55 @@ def test_a_ros_run_with_a_sensor_starts_the_estimator_and_counts_its_readers(tmp
                        str(tmp_path / "bag2"), str(tmp_path), "r2")
     assert "state_estimator" not in [p.name for p in plain]
     assert "min_measurement_subscribers" not in params(plain[-1]) and params(plain[-1])["min_state_subscribers"] == "5"
+
+
+def test_the_estimator_node_publishes_each_answers_own_estimate() -> None:
+    """When several measurements are answered in one go (the flap applied before the second arrives late), each
+    estimate goes out with what the filter had after that measurement, not the latest one twice: the node in
+    this process, its estimates read back by a subscription, against the same filter run by hand."""
+    import rclpy
+    from sensor_msgs.msg import JointState
+
+    from aeroelastic_control import interfaces as ifc
+    from aeroelastic_control.core import contract
+    from aeroelastic_control.estimator_node import StateEstimatorNode
+
+    path = os.path.join(SCENARIOS, "wins_sensor_u12p5.yaml")
+    context = rclpy.context.Context()
+    rclpy.init(context=context)
+    try:
+        node = StateEstimatorNode(context=context, cli_args=["--ros-args", "-p", f"scenario:={path}", "-p",
+                                                             "run_id:=r1", "-p", "min_estimate_subscribers:=0"])
+        reader = rclpy.create_node("estimate_reader", context=context)
+        got: list[tuple[int, np.ndarray]] = []
+        reader.create_subscription(JointState, contract.STATE_ESTIMATE_TOPIC, lambda m: got.append(
+            (contract.stamp_to_ns(m.header.stamp), np.array([*m.position, *m.velocity]))), ifc.STATE_QOS)
+        executor = rclpy.executors.SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        executor.add_node(reader)
+        deadline = time.monotonic() + 20
+        while node.estimate_pub.get_subscription_count() < 1:
+            assert time.monotonic() < deadline, "the reader never matched"
+            executor.spin_once(timeout_sec=0.05)
+        dt_ns = node.core.gate.dt_ns
+        frame = ("r1", 0)
+        measurements = [np.array([0.001, 0.02]), np.array([0.0012, 0.018])]
+        for k, y in enumerate(measurements):  # queued, not answered yet: the flap applied over step 0 is missing
+            node.core.offer_state(frame, k * dt_ns, y, None, time.monotonic(), 0.0)
+        node.core.offer_applied(frame, 0, 0.01)
+        node._answer(force=False)  # both answered in one call
+        while len(got) < 2:
+            assert time.monotonic() < deadline, f"estimates received: {len(got)}"
+            executor.spin_once(timeout_sec=0.05)
+        by_hand = load_scenario(path).build_estimator()
+        first = by_hand.update(measurements[0])
+        by_hand.observe_applied(0.01)
+        second = by_hand.update(measurements[1])
+        assert [stamp for stamp, _ in got] == [0, dt_ns]
+        assert np.allclose(got[0][1], first, rtol=0, atol=1e-12) and np.allclose(got[1][1], second, rtol=0, atol=1e-12)
+        assert not np.allclose(first, second)
+        executor.shutdown()
+        node.destroy_node()
+        reader.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)

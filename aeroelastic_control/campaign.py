@@ -16,7 +16,7 @@ A campaign file (YAML)::
       - {type: heatmap, value: pitch_rmse_deg, x: controllers.mpc.horizon, y: initial_state.pitch_deg}
 
 Every axis key is a dotted scenario key, applied with the ``--set`` mechanism
-(:func:`aeroelastic_control.scenario.apply_override`); every value of every axis is validated against the
+(:func:`aeroelastic_control.scenario.set_key`); every value of every axis is validated against the
 base scenario when the file is read, so that a bad key or value fails (one line naming ``axes.<key>``)
 before any run starts. ``combine``: ``product`` crosses the axes (the last one varies fastest), ``zip``
 pairs them (equal lengths), a list of groups zips the axes within each group and crosses the groups.
@@ -43,7 +43,7 @@ import numpy as np
 from aeroelastic_control.core import safe_yaml
 from aeroelastic_control.core.errors import ConfigError, short_repr
 from aeroelastic_control.core.validation import check_keys, integer, number, resolve_file, sequence
-from aeroelastic_control.scenario import Scenario, apply_override, load_document
+from aeroelastic_control.scenario import Scenario, load_document, set_key
 
 _TOP_KEYS = ("name", "description", "scenario", "set", "axes", "combine", "metrics", "plots")
 #: Most points one campaign may have.
@@ -154,11 +154,21 @@ def _canonical(value: Any) -> str:
 
 
 def point_document(base: Mapping[str, Any], overrides: Sequence[tuple[str, Any]]) -> dict:
-    """``base`` (copied) with each ``(dotted key, value)`` applied through the ``--set`` mechanism."""
+    """``base`` (copied) with each ``(dotted key, value)`` set as ``--set key=value`` would set it."""
     doc = copy.deepcopy(dict(base))
     for key, value in overrides:
-        apply_override(doc, f"{key}={json.dumps(value, allow_nan=False)}")
+        set_key(doc, key, _as_document_value(value))
     return doc
+
+
+def _as_document_value(value: Any) -> Any:
+    """An axis value as a parsed scenario file holds it: lists for tuples, copied (never shared between
+    documents)."""
+    if isinstance(value, (list, tuple)):
+        return [_as_document_value(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _as_document_value(v) for k, v in value.items()}
+    return value
 
 
 def check_metric(name: Any, path: str) -> str:
@@ -296,7 +306,8 @@ def _check_axis_values(base: dict, group: Sequence[Axis], base_dir: str) -> None
     (errors name the axis: the first of the group)."""
     for values in zip(*(axis.values for axis in group)):
         try:
-            Scenario.from_dict(point_document(base, [(a.key, v) for a, v in zip(group, values)]), base_dir=base_dir)
+            Scenario.from_dict(point_document(base, [(a.key, v) for a, v in zip(group, values)]), base_dir=base_dir,
+                               warnings=False)
         except ConfigError as exc:
             shown = short_repr(values[0]) if len(group) == 1 else short_repr(list(values))
             raise ConfigError(f"axes.{group[0].key}: {shown}: {exc}") from None

@@ -24,6 +24,7 @@ Ctrl-C, with what is done). ``--resume`` reads the journal and skips the run ids
 from __future__ import annotations
 
 import atexit
+import importlib
 import json
 import logging
 import math
@@ -34,6 +35,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Generic, Iterable, Mapping, Sequence, TextIO, TypeVar
 
 from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_control.core.registry import CONTROLLER_TYPES
 from aeroelastic_control.core.run_status import COMPLETED, DIVERGED, FAILED, INTERRUPTED
 from aeroelastic_control.runner import run_in_process
 from aeroelastic_control.scenario import Scenario
@@ -42,8 +44,21 @@ from aeroelastic_control.scenario import Scenario
 JOURNAL, RESULTS = "journal.jsonl", "results.parquet"
 #: Environment of the local cluster's workers: one BLAS thread each (the runs are the parallelism).
 WORKER_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-#: Dask's setting of the allocator's trim threshold in the workers it starts (see :func:`_client`).
-NANNY_MALLOC_KEY = "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_"
+#: Dask settings of the local cluster's workers, each measured on a campaign's short runs (a run's CPU time
+#: in a worker against the same run in a plain process; bench/bench_campaign.py):
+LOCAL_WORKER_CONFIG = {
+    # Dask's nanny starts its workers with MALLOC_TRIM_THRESHOLD_=65536 (freed memory goes back to the system
+    # at once): that doubles a run's CPU time (numpy's many small temporaries, mapped and unmapped again and
+    # again). The workers keep glibc's own, dynamic threshold instead.
+    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+    # The worker's statistical profiler samples every thread's stack every 10 ms (+6 % CPU per run), and
+    # its event loop's 20 ms tick and 0.1-0.5 s monitors take the GIL from the run (+3 %): none of them is
+    # needed by a study, which has no dashboard to show them on.
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -139,8 +154,8 @@ def map_items(func: Callable[[T], R], items: Sequence[T], jobs: int = 1,
     often: ``KilledWorker``) goes to ``on_error(item, exc)`` for a result standing in for it, or propagates
     when there is none. Ctrl-C stops it: the results finished are kept, the rest cancelled, ``interrupted``
     set. Without Dask installed only ``jobs == 1`` runs (:class:`NeedsDask` otherwise, before any item).
-    ``batch``: items per Dask task (None: about 16 tasks per worker, at most :data:`MAX_BATCH` items each),
-    for many short items, whose per-task cost would otherwise eat the speed-up; results stay per item.
+    ``batch``: items per Dask task (None: guided sizes, :func:`batch_spans`), for many short items, whose
+    per-task cost would otherwise eat the speed-up; results stay per item.
     """
     finished: dict[int, R] = {}
 
@@ -198,10 +213,7 @@ def _client(jobs: int, scheduler: str | None) -> tuple[Any, bool]:
     if scheduler is not None:
         return Client(scheduler, timeout="20s"), True
     if jobs not in _LOCAL:
-        # Dask's nanny starts its workers with MALLOC_TRIM_THRESHOLD_=65536 (freed memory goes back to the
-        # system at once): measured, that doubles the CPU time of a run here (numpy's many small temporaries,
-        # mapped and unmapped again and again). The workers keep glibc's own, dynamic threshold instead.
-        with dask.config.set({NANNY_MALLOC_KEY: None}):
+        with dask.config.set(LOCAL_WORKER_CONFIG):
             cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, dashboard_address=":0",
                                    silence_logs=logging.ERROR, env=dict(WORKER_ENV))
         _LOCAL[jobs] = (cluster, Client(cluster))
@@ -209,8 +221,34 @@ def _client(jobs: int, scheduler: str | None) -> tuple[Any, bool]:
     return _LOCAL[jobs][1], False
 
 
+def import_run_modules() -> None:
+    """Import what a run needs (this module and every controller type's module), as a worker's first run
+    would."""
+    for entry in CONTROLLER_TYPES.values():
+        importlib.import_module(entry.module)
+
+
+#: The import tasks :func:`start_workers` submitted, by worker count.
+_WARMING: dict[int, list[Any]] = {}
+
+
+def start_workers(jobs: int, scheduler: str | None = None) -> None:
+    """Start the local cluster of ``jobs`` workers now (nothing for ``jobs <= 1`` or a running ``scheduler``)
+    and have each worker import the run modules in the background, while this process goes on checking its
+    study: a worker's imports (about 1.5 s) then overlap this process's checks instead of delaying the first
+    runs. :func:`map_items` later uses the same cluster. Raises :class:`NeedsDask` as :func:`require_dask`."""
+    require_dask(jobs, scheduler)
+    if scheduler is not None or jobs <= 1:
+        return
+    client, _ = _client(jobs, None)
+    # One task per worker, bound to it; the futures are kept (a released future is cancelled).
+    _WARMING[jobs] = [client.submit(import_run_modules, workers=[address], allow_other_workers=False, pure=False)
+                      for address in client.scheduler_info()["workers"]]
+
+
 def _close_local(jobs: int) -> None:
     cluster, client = _LOCAL.pop(jobs, (None, None))
+    _WARMING.pop(jobs, None)
     if client is not None:
         client.close()
         cluster.close()
@@ -218,6 +256,20 @@ def _close_local(jobs: int) -> None:
 
 #: The most items one Dask task carries when :func:`map_items` sizes its batches itself.
 MAX_BATCH = 10
+
+
+def batch_spans(n: int, workers: int, batch: int | None) -> list[tuple[int, int]]:
+    """The ``(start, stop)`` item spans of the Dask tasks: ``batch`` items each, or with ``batch=None`` guided
+    sizes: a quarter of the remaining items per worker, at most :data:`MAX_BATCH` and at least 1, so the
+    tasks shrink toward the end and no worker is left with a long batch while the other idles (the tail
+    of a campaign whose last runs are its longest)."""
+    spans: list[tuple[int, int]] = []
+    start = 0
+    while start < n:
+        size = batch if batch is not None else max(1, min(MAX_BATCH, (n - start) // (4 * workers)))
+        spans.append((start, min(n, start + size)))
+        start += size
+    return spans
 
 
 def run_batch(func: Callable[[T], R], batch: Sequence[T]) -> list[tuple[bool, Any]]:
@@ -240,9 +292,7 @@ def _map_on_dask(func: Callable[[T], R], items: Sequence[T], done: Callable[[int
     from dask.distributed import as_completed
 
     client, remote = _client(jobs, scheduler)
-    if batch is None:
-        workers = max(1, sum(client.nthreads().values()))
-        batch = max(1, min(MAX_BATCH, len(items) // (16 * workers)))
+    spans = batch_spans(len(items), max(1, sum(client.nthreads().values())), batch)
     futures: list[Any] = []
     finished = False
 
@@ -255,16 +305,16 @@ def _map_on_dask(func: Callable[[T], R], items: Sequence[T], done: Callable[[int
 
     try:
         by_key = {}
-        for start in range(0, len(items), batch):
-            future = client.submit(run_batch, func, list(items[start:start + batch]), pure=False)
-            by_key[future.key] = start
+        for start, stop in spans:
+            future = client.submit(run_batch, func, list(items[start:stop]), pure=False)
+            by_key[future.key] = (start, stop)
             futures.append(future)
         for future in as_completed(futures):
-            start = by_key[future.key]
+            start, stop = by_key[future.key]
             try:
                 outcomes = future.result()
             except Exception as exc:  # the whole task failed (its worker died too often: KilledWorker)
-                outcomes = [(False, exc)] * len(items[start:start + batch])
+                outcomes = [(False, exc)] * (stop - start)
             for offset, (ok, value) in enumerate(outcomes):
                 settle(start + offset, ok, value)
         finished = True

@@ -40,13 +40,13 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     """Run the campaign; 130 when Ctrl-C cut it short."""
     # Imported here: `aeroelastic` imports every subcommand module at start; a campaign pulls in the whole stack.
     from aeroelastic_control.campaign import load_campaign
-    from aeroelastic_control.campaign_engine import require_dask
+    from aeroelastic_control.campaign_engine import start_workers
     from aeroelastic_control.campaign_output import run_campaign
 
     jobs = positive_int_text(args.jobs, "--jobs")
     if args.scheduler is not None and not str(args.scheduler).strip():
         raise ConfigError("--scheduler: empty address (expected e.g. tcp://127.0.0.1:8786)")
-    require_dask(jobs, args.scheduler)
+    start_workers(jobs, args.scheduler)  # the workers import while the campaign file is checked
     spec = load_campaign(args.spec)
     command = "aeroelastic " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["campaign"] else ""
     outcome = run_campaign(spec, args.out, jobs=jobs, scheduler=args.scheduler, resume=args.resume, command=command)

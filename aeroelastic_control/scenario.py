@@ -253,8 +253,9 @@ class Scenario:
         return {name: self.build_controller(name) for name in self.controllers}
 
     @classmethod
-    def from_dict(cls, data: Any, base_dir: str = ".") -> "Scenario":
-        """Validate a scenario document (see module docstring) and build it."""
+    def from_dict(cls, data: Any, base_dir: str = ".", *, warnings: bool = True) -> "Scenario":
+        """Validate a scenario document (see module docstring) and build it; ``warnings=False`` skips working
+        out the controllers' warnings (a document only checked, never run: they cost a prediction model)."""
         doc = check_keys(data, "", _TOP_KEYS)
         plant = _plant_config(doc.get("plant"))
         x0 = _initial_state(doc.get("initial_state"), plant.pitch_stop_deg)
@@ -268,7 +269,7 @@ class Scenario:
         name, description = _run_name(doc)
         scenario = cls(plant, x0, duration, reference, controllers, active, switches, timing, fallback, name,
                        description, os.path.abspath(base_dir), copy.deepcopy(dict(doc)))
-        settings, notes = _controller_settings(scenario)
+        settings, notes = _controller_settings(scenario, warnings)
         object.__setattr__(scenario, "disturbance", disturbance_from_options(doc.get("disturbance")))
         object.__setattr__(scenario, "controller_settings", settings)
         object.__setattr__(scenario, "warnings", notes)
@@ -372,9 +373,9 @@ def _run_name(doc: Mapping[str, Any]) -> tuple[str, str]:
     return name, description
 
 
-def _controller_settings(scenario: Scenario) -> tuple[dict[str, Any], tuple[str, ...]]:
-    """Every controller's validated settings (refused before a run, not mid-run; nothing is built) and what
-    the settings already tell will go wrong (one line each)."""
+def _controller_settings(scenario: Scenario, warnings: bool = True) -> tuple[dict[str, Any], tuple[str, ...]]:
+    """Every controller's validated settings (refused before a run, not mid-run; nothing is built) and, with
+    ``warnings``, what the settings already tell will go wrong (one line each)."""
     settings: dict[str, Any] = {}
     notes: list[str] = []
     for name, options in scenario.controllers.items():
@@ -382,7 +383,7 @@ def _controller_settings(scenario: Scenario) -> tuple[dict[str, Any], tuple[str,
         ctype = options["type"]
         settings[name] = controller_entry(ctype, "validate", where)(
             {k: v for k, v in options.items() if k not in ("type", "state_source")}, context)
-        warn = controller_entry(ctype, "config_warnings", where, required=False)
+        warn = controller_entry(ctype, "config_warnings", where, required=False) if warnings else None
         notes += [f"controllers.{name}: {w}" for w in (warn(settings[name], context) if warn else ())]
     return settings, tuple(notes)
 
@@ -476,10 +477,15 @@ def apply_override(doc: dict, assignment: str) -> None:
     if "=" not in assignment:
         raise ConfigError(f"--set {short_repr(assignment)}: expected dotted.key=value")
     key, text = assignment.split("=", 1)
-    parts = key.strip().split(".")
-    if not key.strip() or any(not part for part in parts):
+    if not key.strip() or any(not part for part in key.strip().split(".")):
         raise ConfigError(f"--set {short_repr(assignment)}: empty key")
-    value = safe_yaml.load(text, f"--set {key}: value") if text.strip() else None
+    set_key(doc, key, safe_yaml.load(text, f"--set {key}: value") if text.strip() else None)
+
+
+def set_key(doc: dict, key: str, value: Any) -> None:
+    """Set the dotted ``key`` of ``doc`` to ``value`` in place (list items by index; missing mappings made),
+    as ``--set key=value`` does with the value already parsed; errors name ``--set key``."""
+    parts = key.strip().split(".")
     node: Any = doc
     for depth, part in enumerate(parts):
         here = ".".join(parts[: depth + 1])

@@ -43,10 +43,14 @@ AXES = {
 }
 
 
-def _busy(seconds: float) -> None:
-    start = time.process_time()
+def _busy(seconds: float, barrier=None, out=None) -> None:
+    if barrier is not None:
+        barrier.wait()  # both processes started (an interpreter's start-up is not part of the figure)
+    wall, start = time.perf_counter(), time.process_time()
     while time.process_time() - start < seconds:
         pass
+    if out is not None:
+        out.put(time.perf_counter() - wall)
 
 
 def load_average() -> str:
@@ -65,22 +69,23 @@ def children_cpu_s() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
-def cpu_capacity(seconds: float = 1.0) -> float:
+def cpu_capacity(seconds: float = 2.0) -> float:
     """How many times the CPU of one process two processes get right now (2.0 on an idle 2-core machine):
-    ``seconds`` of busy CPU in one process, then in each of two at once, wall time compared."""
+    ``seconds`` of busy CPU in one process, then in each of two at once (timed from a barrier, so that their
+    interpreters' start-up is not counted), wall times compared."""
     from multiprocessing import get_context
 
     start = time.perf_counter()
     _busy(seconds)
     one = time.perf_counter() - start
     ctx = get_context("spawn")
-    procs = [ctx.Process(target=_busy, args=(seconds,)) for _ in range(2)]
-    start = time.perf_counter()
+    barrier, out = ctx.Barrier(2), ctx.Queue()
+    procs = [ctx.Process(target=_busy, args=(seconds, barrier, out)) for _ in range(2)]
     for p in procs:
         p.start()
+    two = max(out.get() for _ in procs)
     for p in procs:
         p.join()
-    two = time.perf_counter() - start
     return 2 * one / two
 
 

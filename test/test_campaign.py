@@ -22,8 +22,8 @@ import numpy as np
 import pytest
 
 from aeroelastic_control.campaign import campaign_from_dict, expand_axis, is_wall_clock, load_campaign
-from aeroelastic_control.campaign_engine import (JOURNAL, RESULTS, map_items, read_parquet_rows, run_row, same_rows,
-                                                 tasks_of)
+from aeroelastic_control.campaign_engine import (JOURNAL, MAX_BATCH, RESULTS, batch_spans, map_items, read_parquet_rows,
+                                                 run_row, same_rows, start_workers, tasks_of)
 from aeroelastic_control.campaign_output import run_campaign
 from aeroelastic_control.cli import main
 from aeroelastic_control.core.errors import ConfigError
@@ -31,7 +31,7 @@ from aeroelastic_control.core.paths import package_root
 from aeroelastic_control.report import Plan, run_case
 from aeroelastic_control.report.campaign_file import CAMPAIGN_FILE, campaign_text, report_runs, run_name
 from aeroelastic_control.runner import run_in_process
-from aeroelastic_control.scenario import load_scenario
+from aeroelastic_control.scenario import Scenario, apply_override, load_document, load_scenario
 from aeroelastic_sim.metrics import SUPPRESSED_PITCH_DEG, peak_pitch_deg, suppressed
 
 ROOT = package_root()
@@ -123,6 +123,25 @@ def test_combine_product_zip_and_groups(tmp_path):
     assert [p.run_id for p in again.points()] == [p.run_id for p in points]
     other = campaign_from_dict({"scenario": BASE, "axes": axes, "set": {"duration": 2.0}}, str(tmp_path / "c.yaml"))
     assert not {p.run_id for p in other.points()} & {p.run_id for p in points}
+
+
+def test_a_points_document_is_what_set_on_the_command_line_gives(tmp_path):
+    # The axis values are set as parsed values (no text round trip): the same document as `--set key=<JSON>`,
+    # tuples as lists, and no document shares a list with another.
+    axes = {"initial_state.pitch_deg": [1, 2.5], "controllers.mpc.horizon": [0.5],
+            "controllers.mpc.w_flap": [1e-05], "reference": [[{"t": 0.0, "pitch_deg": 1.0}]]}
+    spec = campaign_from_dict({"scenario": BASE, "axes": axes}, str(tmp_path / "c.yaml"))
+    docs = [spec.document(p) for p in spec.points()]
+    for point, doc in zip(spec.points(), docs):
+        by_text = load_document(BASE)
+        for key, value in point.overrides:
+            apply_override(by_text, f"{key}={json.dumps(value)}")
+        assert doc == by_text
+    assert docs[0]["reference"] is not docs[1]["reference"]
+    # Checked without the controllers' warnings (they cost a prediction model): the same settings.
+    checked = Scenario.from_dict(docs[0], base_dir=os.path.dirname(BASE), warnings=False)
+    full = Scenario.from_dict(docs[0], base_dir=os.path.dirname(BASE))
+    assert checked.controller_settings == full.controller_settings and checked.warnings == ()
 
 
 # --------------------------------------------------------------------------- shared metrics
@@ -262,6 +281,31 @@ def test_map_items_results_in_item_order_and_a_failure_recorded_with_its_error(j
         assert seen == expected
         with pytest.raises(ValueError, match="three"):  # no on_error: the exception is the caller's
             map_items(slow_square, items, jobs)
+
+
+def test_guided_batches_cover_the_items_once_and_shrink_toward_the_end():
+    spans = batch_spans(1000, 2, None)
+    sizes = [b - a for a, b in spans]
+    assert spans[0][0] == 0 and spans[-1][1] == 1000 and all(a[1] == b[0] for a, b in zip(spans, spans[1:]))
+    assert max(sizes) == MAX_BATCH and sizes == sorted(sizes, reverse=True)
+    assert sizes[-8:] == [1] * 8  # the last runs one by one: no long batch left to one worker at the end
+    assert batch_spans(7, 2, 3) == [(0, 3), (3, 6), (6, 7)] and batch_spans(0, 2, None) == []
+
+
+def test_started_workers_have_imported_the_run_modules():
+    # start_workers lets the local cluster's workers import while the campaign is checked; map_items then
+    # runs on the same cluster.
+    start_workers(1)  # no cluster for one job
+    start_workers(2)
+    from aeroelastic_control.campaign_engine import _LOCAL, _WARMING
+
+    client = _LOCAL[2][1]
+    for future in _WARMING[2]:
+        future.result(timeout=60)
+    imported = client.run(lambda: all(m in sys.modules for m in ("volterra_mpc.controller", "lqr_baseline.controller",
+                                                                 "aeroelastic_control.campaign_engine")))
+    assert len(imported) == 2 and all(imported.values())
+    assert map_items(slow_square, [4, 5], 2).results == [16, 25] and _LOCAL[2][1] is client
 
 
 def test_map_items_keeps_what_finished_on_ctrl_c():

@@ -37,6 +37,17 @@ def settle_garbage() -> None:
     gc.freeze()
 
 
+def init_ros(name: str, args: Sequence[str] | None) -> bool:
+    """``rclpy.init(args=args)``; False, after one line on stderr starting with ``name``, when rcl refuses the
+    arguments (no node exists yet: the caller exits with 2)."""
+    try:
+        rclpy.init(args=args)
+    except RuntimeError as exc:
+        print(f"{name}: error: {str(exc).splitlines()[0]}", file=sys.stderr)
+        return False
+    return True
+
+
 def spin_node(make_node: Callable[[], N], name: str, args: Sequence[str] | None = None, *,
               on_exit: Callable[[N], None] | None = None, until: Callable[[N], Future] | None = None,
               exit_code: Callable[[N], int] | None = None) -> int:
@@ -58,10 +69,7 @@ def spin_node(make_node: Callable[[], N], name: str, args: Sequence[str] | None 
     exit_code:
         The exit code once the spin ended normally (default 0); a shutdown by signal is 0.
     """
-    try:
-        rclpy.init(args=args)
-    except RuntimeError as exc:  # rcl refused the arguments; no node exists yet
-        print(f"{name}: error: {str(exc).splitlines()[0]}", file=sys.stderr)
+    if not init_ros(name, args):
         return 2
     node: N | None = None
     code = 0

@@ -40,7 +40,7 @@ from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.registry import CONTROLLER_TYPES
 from aeroelastic_control.estimator_node import StateEstimatorNode
 from aeroelastic_control.mux_node import FlapMuxNode
-from aeroelastic_control.node_main import settle_garbage
+from aeroelastic_control.node_main import init_ros, settle_garbage
 from aeroelastic_control.recorder_node import RecorderNode
 from aeroelastic_control.run_plan import ESTIMATOR_MODULE, MUX_MODULE, RECORDER_MODULE, SIM_MODULE
 from aeroelastic_sim.node import SimNode
@@ -89,7 +89,8 @@ def main(args: Sequence[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"{NODE_NAME}: error: {exc}", file=sys.stderr)
         return 2
-    rclpy.init(args=[NODE_NAME, *ros_part])
+    if not init_ros(NODE_NAME, [NODE_NAME, *ros_part]):
+        return 2
     nodes: list[Node] = []
     code = 0
     try:

@@ -26,12 +26,12 @@ from __future__ import annotations
 
 import math
 import socket
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Callable
 
 from aeroelastic_control.core import contract
 from aeroelastic_control.core.errors import ConfigError
-from aeroelastic_control.core.timebase import NS_PER_S
+from aeroelastic_control.core.timebase import NS_PER_S, Throttle
 
 GUST_TOPIC = getattr(contract, "GUST_TOPIC", "/aeroelastic/gust")
 """std_msgs/Float64, m/s: the gust velocity, when the simulator publishes one."""
@@ -229,21 +229,6 @@ def _deg(rad: float | None) -> float | None:
 
 # --------------------------------------------------------------------------- the view
 
-@dataclass
-class _Throttle:
-    interval_s: float
-    last: dict[str, float] = field(default_factory=dict)
-
-    def would_allow(self, channel: str, now_s: float) -> bool:
-        last = self.last.get(channel)
-        return self.interval_s <= 0 or last is None or now_s - last >= self.interval_s
-
-    def allow(self, channel: str, now_s: float) -> bool:
-        if not self.would_allow(channel, now_s):
-            return False
-        self.last[channel] = now_s
-        return True
-
 
 class LiveView:
     """Turns the stack's messages into Foxglove payloads; counts what it receives, forwards and drops."""
@@ -251,7 +236,7 @@ class LiveView:
     def __init__(self, settings: LiveViewSettings | None = None) -> None:
         self.settings = settings or LiveViewSettings()
         rate = self.settings.max_rate_hz
-        self._throttle = _Throttle(1.0 / rate if rate > 0 else 0.0)
+        self._throttle = Throttle(1.0 / rate if rate > 0 else 0.0)
         self.pitch_ref: float | None = None
         self.active: str | None = None
         self.dt_ns: int | None = None
@@ -287,7 +272,7 @@ class LiveView:
         self._current_topic = topic
         out: list[tuple[str, dict[str, Any]]] = []
         for channel, payload in handler(msg):
-            if channel in LATCHED_TOPICS or channel == LIVE_LOG or self._throttle.allow(channel, now_s):
+            if channel in LATCHED_TOPICS or channel == LIVE_LOG or self._throttle.allows(channel, now_s):
                 out.append((channel, payload))
             else:
                 self.throttled += 1

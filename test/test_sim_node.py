@@ -107,6 +107,11 @@ def test_throttle_lets_one_warning_a_period_through_per_kind():
     assert [t.allows("stray", now) for now in (0.0, 0.5, 0.99, 1.0, 1.5, 2.1)] == [True, False, False, True,
                                                                                 False, True]
     assert t.allows("malformed", 0.5) and not t.allows("malformed", 1.2)
+    # would_allow peeks without counting (the live view asks for several channels before it sends one).
+    assert t.would_allow("stray", 3.1) and t.would_allow("stray", 3.1) and t.allows("stray", 3.1)
+    assert not t.would_allow("stray", 3.5)
+    every = Throttle(0.0)  # a period <= 0 lets everything through
+    assert all(every.allows("k", 1.0) for _ in range(3))
 
 
 def test_state_and_flap_round_trip_and_rejections():

@@ -120,8 +120,12 @@ class Throttle:
         self.period_s = period_s
         self._last: dict[str, float] = {}
 
+    def would_allow(self, kind: str, now: float) -> bool:
+        """Whether an event of ``kind`` may pass at ``now``, without counting it (a period <= 0 passes all)."""
+        return now - self._last.get(kind, -math.inf) >= self.period_s
+
     def allows(self, kind: str, now: float) -> bool:
-        if now - self._last.get(kind, -math.inf) < self.period_s:
+        if not self.would_allow(kind, now):
             return False
         self._last[kind] = now
         return True

@@ -62,12 +62,11 @@ import numpy as np
 import scipy.linalg
 
 from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_control.core.units import DEG, MM
 from aeroelastic_control.core.validation import check_keys, integer, number
 from volterra_mpc.kernels import KernelSet
 from volterra_mpc.predictor import term_values
 
-DEG = 180.0 / math.pi
-MM = 1000.0
 #: Output scales: pitch (rad -> deg) and plunge (m -> mm), the MPC cost's units; outputs in
 #: :data:`volterra_mpc.kernels.OUTPUTS` order.
 OUTPUT_SCALE = np.array([DEG, MM])

@@ -69,6 +69,7 @@ import scipy.linalg
 from aeroelastic_control.core.actuator import ActuatorDynamics, ServoTracker, limit_flap
 from aeroelastic_control.core.controller import BaseController, ControllerContext
 from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_control.core.units import DEG, MM, RAD
 from volterra_mpc.actuated import model_for
 from volterra_mpc.adaptation import KernelAdapter
 from volterra_mpc.conditioning import prediction_warnings
@@ -81,9 +82,6 @@ from volterra_mpc.predictor import PredictionContext
 from volterra_mpc.schedule import REBUILD_AIRSPEED_M_S, KernelSchedule, ScheduleEntry, Selection
 from volterra_mpc.settings import MPCSettings
 
-DEG = 180.0 / math.pi
-RAD = math.pi / 180.0
-MM = 1000.0
 #: Bound on the integral's reference shift, deg (anti-windup).
 INTEGRAL_LIMIT_DEG = 5.0
 

@@ -22,10 +22,9 @@ from typing import Any, Callable
 import numpy as np
 import scipy.linalg
 
+from aeroelastic_control.core.units import DEG, MM
 from volterra_mpc.predictor import Prediction
 
-DEG = 180.0 / np.pi
-MM = 1000.0
 #: Airspeed change (m/s) past which the gust response is rebuilt for the controller's plant.
 REBUILD_M_S = 0.05
 

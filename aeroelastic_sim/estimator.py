@@ -37,12 +37,11 @@ from dataclasses import dataclass, fields
 from typing import Any, Sequence
 
 import numpy as np
-from scipy.linalg import expm
 
 from aeroelastic_control.core.controller import finite_vector
 from aeroelastic_control.core.errors import ConfigError, short_repr
 from aeroelastic_control.core.validation import check_keys, number
-from aeroelastic_sim.model import AeroelasticPlant
+from aeroelastic_sim.model import AeroelasticPlant, load_input, zoh
 from aeroelastic_sim.sensor import SensorSettings
 
 #: Statuses of :attr:`KalmanEstimator.status`.
@@ -154,15 +153,9 @@ class DiscreteModel:
 
 def discrete_model(plant: AeroelasticPlant, dt: float, settings: EstimatorSettings) -> DiscreteModel:
     """The exact ZOH discretisation at ``dt`` of ``plant``'s linearisation, with its process noise."""
-    moment = np.zeros((4, 1))
-    mass = np.array([[plant.params.m, plant.params.m * plant.params.b * plant.params.x_alpha],
-                     [plant.params.m * plant.params.b * plant.params.x_alpha, plant.params.I_alpha]])
-    moment[2:4, 0] = np.linalg.solve(mass, [0.0, 1.0])  # acceleration per N m of pitch moment
-    inputs = np.hstack([plant.B, moment, plant.G])
-    big = np.zeros((7, 7))
-    big[:4, :4], big[:4, 4:] = plant.A * dt, inputs * dt
-    phi = expm(big)
-    Ad, Bd, Nd, Gd = phi[:4, :4], phi[:4, 4], phi[:4, 5], phi[:4, 6]
+    moment = load_input(plant.params)[:, 1:]  # state derivative per N m of pitch moment
+    Ad, inputs = zoh(plant.A, np.hstack([plant.B, moment, plant.G]), dt)
+    Bd, Nd, Gd = inputs[:, 0], inputs[:, 1], inputs[:, 2]
     if settings.process_noise is not None:
         Qd = np.array(settings.process_noise)
     else:

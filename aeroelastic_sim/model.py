@@ -26,6 +26,7 @@ from dataclasses import dataclass, field, fields, replace
 from typing import Any, Mapping
 
 import numpy as np
+import scipy.linalg
 
 from aeroelastic_control.core.errors import ConfigError, short_repr
 
@@ -206,6 +207,26 @@ def _fixed_parts(p: PlantParameters) -> tuple[np.ndarray, np.ndarray, np.ndarray
     for array in (minv, stiff, damp):
         array.setflags(write=False)
     return (minv, stiff, damp, (float(nonlinear_column[0]), float(nonlinear_column[1])), tuple(p.k_alpha[1:]))
+
+
+def load_input(p: PlantParameters) -> np.ndarray:
+    """``E`` (4 x 2): the state derivative per N of plunge force and per N m of pitch moment, ``[0; M^-1]``
+    (``M`` the mass matrix): how an external load (a disturbance, a modelling error) enters the plant."""
+    E = np.zeros((4, 2))
+    E[2:, :] = _fixed_parts(p)[0]
+    return E
+
+
+def zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-order-hold discretisation ``(Ad, Bd)`` of ``x' = A x + B u`` at step ``dt`` (s): the block matrix
+    exponential ``expm([[A, B], [0, 0]] dt)``, exact for inputs held over the step (as the simulator holds the
+    flap). ``B`` may have several columns (flap, loads, gust). No checks: callers pass validated arrays."""
+    A, B = np.asarray(A, dtype=float), np.asarray(B, dtype=float)
+    n, m = B.shape
+    block = np.zeros((n + m, n + m))
+    block[:n, :n], block[:n, n:] = A, B
+    e = scipy.linalg.expm(block * dt)
+    return e[:n, :n], e[:n, n:]
 
 
 @dataclass(frozen=True)

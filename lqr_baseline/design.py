@@ -34,7 +34,6 @@ Every user mistake raises :class:`ConfigError` naming the parameter.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any, Literal, Sequence
 
@@ -43,10 +42,9 @@ import scipy.linalg
 from scipy.integrate import solve_ivp
 
 from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_control.core.units import DEG
 from aeroelastic_control.core.validation import positive
-
-#: Degrees per radian; the factor between the documented (deg) and SI weights.
-DEG = 180.0 / math.pi
+from aeroelastic_sim.model import zoh as plant_zoh
 
 DesignKind = Literal["continuous", "discrete", "fixed_horizon"]
 DESIGN_KINDS: tuple[str, ...] = ("continuous", "discrete", "fixed_horizon")
@@ -313,19 +311,11 @@ def lqr(A: Any, B: Any, Q: Any, R: Any) -> LQRDesign:
 
 
 def zoh(A: Any, B: Any, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Zero-order-hold discretisation ``(Ad, Bd)`` at step ``dt`` (s).
-
-    Uses the block matrix exponential ``expm([[A, B], [0, 0]] dt)``, exact for
-    a flap held constant over the step, as the simulator applies it.
-    """
+    """Zero-order-hold discretisation ``(Ad, Bd)`` at step ``dt`` (s), checked
+    (:func:`aeroelastic_sim.model.zoh`: exact for a flap held constant over the
+    step, as the simulator applies it)."""
     a, b = check_system(A, B)
-    step = positive(dt, "dt")
-    n, m = b.shape
-    block = np.zeros((n + m, n + m))
-    block[:n, :n] = a
-    block[:n, n:] = b
-    e = scipy.linalg.expm(block * step)
-    return e[:n, :n], e[:n, n:]
+    return plant_zoh(a, b, positive(dt, "dt"))
 
 
 def dlqr(Ad: Any, Bd: Any, Q: Any, R: Any, *, dt: float | None = None) -> LQRDesign:

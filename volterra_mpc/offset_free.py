@@ -43,14 +43,13 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping
 
 import numpy as np
-import scipy.linalg
 
 from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_control.core.units import DEG, MM
 from aeroelastic_control.core.validation import check_keys, number
+from aeroelastic_sim.model import load_input, zoh
 from volterra_mpc.gust_preview import with_offset
 
-DEG = 180.0 / math.pi
-MM = 1000.0
 #: Output scales of the least-squares fit: pitch rad -> deg, plunge m -> mm (the MPC cost's units).
 OUTPUT_SCALE = np.array([DEG, MM])
 
@@ -100,15 +99,6 @@ class OffsetFreeSettings:
 OFFSET_FREE_KEYS: tuple[str, ...] = ("time_constant", "window")
 
 
-def disturbance_input(plant: Any) -> np.ndarray:
-    """``E`` (4 x 2): state derivative per N of plunge force and per N m of pitch moment (``[0; mass^-1]``)."""
-    p = plant.params
-    mass = np.array([[p.m, p.m * p.b * p.x_alpha], [p.m * p.b * p.x_alpha, p.I_alpha]])
-    E = np.zeros((4, 2))
-    E[2:, :] = np.linalg.inv(mass)
-    return E
-
-
 class DisturbanceResponse:
     """``R`` (2, N, 2): pitch (rad) and plunge (m) at samples 1..N per unit of each disturbance held from rest.
 
@@ -116,11 +106,7 @@ class DisturbanceResponse:
     """
 
     def __init__(self, plant: Any, dt: float, steps: int) -> None:
-        E = disturbance_input(plant)
-        M = np.zeros((6, 6))
-        M[:4, :4], M[:4, 4:] = np.asarray(plant.A, float), E
-        expm = scipy.linalg.expm(M * dt)
-        Ad, Ed = expm[:4, :4], expm[:4, 4:]
+        Ad, Ed = zoh(plant.A, load_input(plant.params), dt)  # per N of plunge force, per N m of pitch moment
         x = np.zeros((4, 2))
         R = np.empty((2, int(steps), 2))
         for n in range(int(steps)):

@@ -113,7 +113,7 @@ import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -263,7 +263,8 @@ def analyze_bag(source: str | os.PathLike[str] | Bag) -> BagRun:
     grid = rebuild.step_grid(run, problems)
     diags, bad_diags = labels.diagnostics(msgs, run)
     health = labels.health(diags)
-    applied, commands = _flaps(msgs, grid, run, problems)
+    filters = rebuild.sender_filters(msgs, run)  # (applied flaps, commands): the run's simulator's and mux's only
+    applied, commands = _flaps(msgs, grid, run, filters, problems)
     n, missing = _run_extent(grid, applied, health, problems)
     foreign = applied.foreign + commands.foreign
     if foreign:
@@ -275,7 +276,7 @@ def analyze_bag(source: str | os.PathLike[str] | Bag) -> BagRun:
     active = labels.active_controller(msgs, diags, grid, n, logs, commands.values, run, problems)
     events = labels.fallback_events(msgs, diags, grid, n, logs, run)
     solve_times, statuses = labels.solve_reports(diags, grid, n)
-    latency = run_latency(msgs, grid, run, n, active, *rebuild.sender_filters(msgs, run))
+    latency = run_latency(msgs, grid, run, n, active, *filters)
     status, diverged_at = _status(health, n, missing, bag.lost_messages, problems)
     result = BagRun(
         path=bag.path, t=np.array([grid.time(k) for k in range(n + 1)]),
@@ -306,10 +307,11 @@ def _airspeeds(msgs: list[Any], run: rebuild.RunStates) -> list[float]:
     return out
 
 
-def _flaps(msgs: list[Any], grid: rebuild.Grid, run: rebuild.RunStates,
+def _flaps(msgs: list[Any], grid: rebuild.Grid, run: rebuild.RunStates, filters: tuple[Callable[[str], bool], ...],
            problems: list[str]) -> tuple[rebuild.Flaps, rebuild.Flaps]:
-    """The applied flaps and the mux's forwarded commands by step (the commands stand in for absent flaps)."""
-    accept_applied, accept_command = rebuild.sender_filters(msgs, run)
+    """The applied flaps and the mux's forwarded commands by step (the commands stand in for absent flaps), each
+    from its sender (``filters``: :func:`~aeroelastic_control.run_rebuild.sender_filters`)."""
+    accept_applied, accept_command = filters
     applied = rebuild.flaps_by_step(msgs, contract.FLAP_APPLIED_TOPIC, grid, accept_applied, run.belongs)
     commands = rebuild.flaps_by_step(msgs, contract.FLAP_CMD_TOPIC, grid, accept_command, run.belongs,
                                      last_wins=run.resets > 0)

@@ -26,7 +26,6 @@ linear), and the pending commands are the controller's own last ``d`` commands.
 
 from __future__ import annotations
 
-import collections
 from typing import Any
 
 import numpy as np

@@ -17,6 +17,7 @@ from aeroelastic_control.campaign_engine import map_items
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.paths import package_root
 from aeroelastic_control.physical_limit import limit_of_scenario
+from aeroelastic_control.report.conventions import ENVELOPE_PHYSICAL_LIMIT_DEG
 from aeroelastic_control.scenario import load_scenario
 
 Progress = Callable[[str], None]
@@ -44,9 +45,7 @@ def _envelope_case(airspeed: float, rate: float | None) -> CaseSpec:
 
 
 ENVELOPE_CASES: dict[float | None, dict[float, CaseSpec]] = {
-    None: {u: _envelope_case(u, None) for u in (6.0, 12.5, 18.0, 25.0, 30.0, 40.0)},
-    100.0: {u: _envelope_case(u, 100.0) for u in (12.5, 18.0, 25.0, 30.0)},
-}
+    rate: {u: _envelope_case(u, rate) for u in points} for rate, points in ENVELOPE_PHYSICAL_LIMIT_DEG.items()}
 """The envelope's physical-limit points (those of
 :data:`~aeroelastic_control.report.conventions.ENVELOPE_PHYSICAL_LIMIT_DEG`)."""
 

@@ -1,11 +1,12 @@
 """Benchmark of ``aeroelastic campaign``: 1,000 in-process runs with ``--jobs 1`` and ``--jobs 2``.
 
-Run: ``OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/bench_campaign.py [--duration 1.0] [--out DIR]`` (a
-script, not a timed test).
+Run: ``OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/bench_campaign.py [--duration 10] [--out DIR]`` (a
+script, not a timed test; about 8 minutes on an idle 2-core machine, 1.5 with ``--duration 1``).
 
 The campaign: the 12.5 m/s regulator (``config/scenarios/u12p5_regulator_best.yaml``), horizon (5) x node
-spacing (4) x w_flap (5) x initial pitch (10) = 1,000 runs, each ``--duration`` s long (default 1 s: 1,000 x
-10 s takes too long for one bench run on a shared 2-core machine). Both campaigns are run through the command
+spacing (4) x w_flap (5) x initial pitch (10) = 1,000 runs, each ``--duration`` s long (default 10 s, the
+scenario's own length; ``--duration 1`` is a quick check, in which the command's fixed start-up and end weigh
+ten times more against the runs). Both campaigns are run through the command
 line (``--jobs 1``: in this process, no cluster; ``--jobs 2``: a local Dask cluster of two workers, its start-up
 included); prints the wall time of each, the speed-up and whether the two ``results.parquet`` files are equal
 row for row (every column but the wall-clock ones, ``wall_s`` and ``solve_time_ms.*``), and how much CPU two
@@ -91,7 +92,7 @@ def cpu_capacity(seconds: float = 2.0) -> float:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--duration", type=float, default=1.0, help="simulated seconds per run (default 1)")
+    parser.add_argument("--duration", type=float, default=10.0, help="simulated seconds per run (default 10)")
     parser.add_argument("--out", default=None, help="keep the two output directories here")
     args = parser.parse_args()
     work = args.out or tempfile.mkdtemp(prefix="bench_campaign_")

@@ -222,8 +222,8 @@ def _client(jobs: int, scheduler: str | None) -> tuple[Any, bool]:
 
 
 def import_run_modules() -> None:
-    """Import what a run needs (this module and every controller type's module), as a worker's first run
-    would."""
+    """Import what a run needs, as a worker's first run would: every controller type's module (this module,
+    and with it the runner and the scenarios, comes with the task itself)."""
     for entry in CONTROLLER_TYPES.values():
         importlib.import_module(entry.module)
 

@@ -219,11 +219,10 @@ def test_the_run_options_of_the_realtime_loop_need_ros(capsys):
         assert message in err and len(err.strip().splitlines()) == 1, err
 
 
-def test_stack_container_refuses_bad_input_in_one_line(tmp_path):
+def test_stack_container_refuses_bad_input_in_one_line(tmp_path, capsys):
     # A plan that is no list, a module that is no node of the stack, and --ros-args rcl refuses (a list mixing
     # an integer and a double): each one line naming it, exit code 2, no traceback, as every node's main().
-    import subprocess
-    import sys
+    from aeroelastic_control import stack_container
 
     bad_plan, plan = tmp_path / "bad.json", tmp_path / "plan.json"
     bad_plan.write_text('{"name": "x"}')
@@ -232,9 +231,7 @@ def test_stack_container_refuses_bad_input_in_one_line(tmp_path):
              (["--plan", str(plan)], "is not a node of the stack"),
              (["--plan", str(plan), "--ros-args", "-p", "initial_state:=[0, 0.1]"], "stack_container: error:"))
     for args, message in cases:
-        proc = subprocess.run([sys.executable, "-m", "aeroelastic_control.stack_container", *args],
-                              capture_output=True, text=True, timeout=60)
-        assert proc.returncode == 2 and message in proc.stderr, (args, proc.stderr)
-        ours = [line for line in proc.stderr.splitlines() if not line.startswith("[ERROR] ")]  # rcl logs its own
-        assert len(ours) == 1 and ours[0].startswith("stack_container: error:"), proc.stderr
-        assert "Traceback" not in proc.stderr, proc.stderr
+        assert stack_container.main(args) == 2, args
+        err = capsys.readouterr().err
+        assert message in err and len(err.strip().splitlines()) == 1, (args, err)
+        assert err.startswith("stack_container: error:") and "Traceback" not in err, err

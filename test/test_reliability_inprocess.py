@@ -368,7 +368,7 @@ def test_ctrl_c_stops_an_in_process_run_with_status_interrupted():
         assert b"% (" in seen, seen
         proc.send_signal(signal.SIGINT)
         try:
-            out, _ = proc.communicate(timeout=30)
+            out, _ = proc.communicate(timeout=5)  # a run stops within a step of the signal (ms)
         except subprocess.TimeoutExpired:
             # A Ctrl-C that lands in the last instants of an OSQP solve is consumed by OSQP's own
             # SIGINT listener (a known limitation); a user presses again.

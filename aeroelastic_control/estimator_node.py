@@ -59,11 +59,11 @@ NODE_NAME = contract.ESTIMATOR_NODE
 
 class FilterStep:
     """The filter behind the controller interface :class:`StandbyCore` drives: the 'state' it is offered is
-    the measurement, its answer the estimate (:attr:`estimate`; ``update`` returns 0, no flap)."""
+    the measurement, its answer the estimate (in the answer's ``SolveInfo.detail``: ``estimate``,
+    ``covariance``, ``held``; ``update`` returns 0, no flap)."""
 
     def __init__(self, estimator: KalmanEstimator) -> None:
         self.estimator = estimator
-        self.estimate = np.full(4, np.nan)
         self._last = SolveInfo()
 
     @property
@@ -77,12 +77,11 @@ class FilterStep:
         self.estimator.observe_applied(flap)
 
     def update(self, t: float, measurement: Any, reference: float) -> float:
-        self.estimate = self.estimator.update(measurement)
+        estimate = self.estimator.update(measurement)
         # The answer carries its own estimate and covariance: several pending measurements can be answered
         # in one go (the oldest forced), and each must go out with what the filter had after it.
         self._last = SolveInfo(self.estimator.last_update_s, self.estimator.status, detail={
-            "estimate": np.array(self.estimate, dtype=float), "covariance": np.array(self.estimator.covariance),
-            "held": self.estimator.held})
+            "estimate": estimate, "covariance": self.estimator.covariance, "held": self.estimator.held})  # copies
         return 0.0
 
 

@@ -152,12 +152,13 @@ def plan_nodes(scenario: Scenario, scenario_path: str, overrides: Sequence[str],
     controllers = [controller_process(name) for name in scenario.controllers]
     state_readers = [c for c in controllers if c not in on_estimate] + candidate_readers
     applied_readers = controllers + [contract.RECORDER_NODE, contract.RUNNER_NODE]
+    peers = candidate_readers + controllers
     sensing = {}
     if scenario.sensor is not None:
         applied_readers.append(contract.ESTIMATOR_NODE)
+        peers.append(contract.ESTIMATOR_NODE)
         measurement_readers = [contract.ESTIMATOR_NODE, contract.RECORDER_NODE]
         sensing = {"min_measurement_subscribers": len(measurement_readers)}
-    peers = candidate_readers + controllers + ([contract.ESTIMATOR_NODE] if scenario.sensor is not None else [])
     add(contract.SIM_NODE, SIM_MODULE,
         dict(common, min_state_subscribers=len(state_readers), min_command_publishers=1,
              min_applied_subscribers=len(applied_readers), min_clock_subscribers=1,

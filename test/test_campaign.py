@@ -10,7 +10,6 @@ are measured and skipped). Runs are 1-2 s of simulated time to keep each test sh
 from __future__ import annotations
 
 import json
-import math
 import os
 import signal
 import socket

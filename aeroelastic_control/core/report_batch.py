@@ -5,8 +5,9 @@ the solver status and the pitch reference used (exactly, race-free). Publishing 
 answer costs a DDS message, a serialisation and a callback in every reader of /diagnostics per step; at
 ``diagnostics_rate_hz`` (10 Hz by default) the node instead publishes one status holding the latest answer's
 keys, as before, plus the answers since the last status in the batch keys (:data:`BATCH_KEYS`), values joined
-by :data:`SEP`, written as every diagnostics value is (:func:`contract.format_value`: floats exact). :func:`expand` turns such a status back into one key-value dict per
-answer, which is what the analysis reads. No ROS here.
+by :data:`SEP`, written as every diagnostics value is (:func:`contract.format_value`: floats exact).
+:func:`expand` turns such a status back into one key-value dict per answer, which is what the analysis reads.
+No ROS here.
 """
 
 from __future__ import annotations
@@ -48,7 +49,8 @@ class ReportBatch:
 
     def take(self) -> dict[str, str]:
         """The batch keys of the answers added since the last call, and empty the batch."""
-        out = {batch: SEP.join(contract.format_value(r.get(key, "")) for r in self.records) for key, batch in BATCH_KEYS.items()}
+        out = {batch: SEP.join(contract.format_value(r.get(key, "")) for r in self.records)
+               for key, batch in BATCH_KEYS.items()}
         self.records = []
         return out
 

@@ -10,7 +10,7 @@ both; the offline tools only the contract.
 
 from __future__ import annotations
 
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -58,6 +58,42 @@ def offered_qos_profile(topic: str) -> QoSProfile:
 
 
 # --------------------------------------------------------------------------- stamps
+
+TAKE_AT_ONCE = 100
+"""Most messages a callback of :func:`subscribe_draining` takes at once (then the executor's other work)."""
+
+
+def take_pending(subscription: Any) -> Iterator[Any]:
+    """The messages already waiting in ``subscription``'s reader history (at most :data:`TAKE_AT_ONCE`),
+    taken now, as its callback would get them (serialised for a raw subscription)."""
+    for _ in range(TAKE_AT_ONCE):
+        with subscription.handle:
+            taken = subscription.handle.take_message(subscription.msg_type, subscription.raw)
+        if taken is None:
+            return
+        yield taken[0]
+
+
+def subscribe_draining(node: Any, msg_type: type, topic: str, callback: Callable[[Any], None], qos: QoSProfile,
+                       raw: bool = False) -> Any:
+    """``node.create_subscription`` whose callback, after the message the executor took, also handles those
+    already waiting behind it (:func:`take_pending`), in order.
+
+    rclpy's executor takes one message per subscription per turn, and a turn (rebuilding the wait set of
+    every entity of the node) costs more than a message: a reader of every step (the recorder, the
+    runner) that falls behind in a burst, as in a fast lockstep run, catches up in one turn instead of one
+    turn a message.
+    """
+    subscription: list[Any] = []
+
+    def on_message(msg: Any) -> None:
+        callback(msg)
+        for more in take_pending(subscription[0]):
+            callback(more)
+
+    subscription.append(node.create_subscription(msg_type, topic, on_message, qos, raw=raw))
+    return subscription[0]
+
 
 def matched_peers(node: Any, endpoint: Any, peers: Sequence[str]) -> int:
     """Endpoints matched with ``endpoint`` that belong to the nodes ``peers`` (:func:`contract.peers_matched`).

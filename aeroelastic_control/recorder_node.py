@@ -94,12 +94,14 @@ class RecorderNode(Node):
             return
         self.bag.add_topic(topic, msgtype, qos=contract.offered_qos(topic) or contract.COMMAND_QOS)
         self.counts[topic] = 0
-        self._subs[topic] = self.create_subscription(msgtype, topic, lambda data, t=topic: self._on_message(t, data),
-                                                     qos_for(topic), raw=True)
+        self._subs[topic] = ifc.subscribe_draining(self, msgtype, topic,
+                                                   lambda data, t=topic: self._on_message(t, data), qos_for(topic),
+                                                   raw=True)
 
     def _on_message(self, topic: str, data: bytes) -> None:
         self.bag.write_serialized(topic, data, exact=True)  # as received: nothing decoded, nothing cut
         self.counts[topic] += 1
+
 
     def _discover(self) -> None:
         for topic, types in self.get_topic_names_and_types():

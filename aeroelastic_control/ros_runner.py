@@ -364,14 +364,15 @@ class RunnerNode(Node):
         """Per controller, the last step it answered (its candidates of this run)."""
         self._done_realtime: set[int] = set()
         self.ref_pub = self.create_publisher(Float64, contract.PITCH_REF_TOPIC, ifc.LATCHED_QOS)
-        self.create_subscription(JointState, contract.STATE_TOPIC, self._on_state, ifc.STATE_QOS)
-        self.create_subscription(JointState, contract.FLAP_APPLIED_TOPIC, self._on_applied, ifc.STATE_QOS)
+        # The topics of every step: drained in bursts (a fast lockstep run outpaces this node).
+        ifc.subscribe_draining(self, JointState, contract.STATE_TOPIC, self._on_state, ifc.STATE_QOS)
+        ifc.subscribe_draining(self, JointState, contract.FLAP_APPLIED_TOPIC, self._on_applied, ifc.STATE_QOS)
         self.create_subscription(DiagnosticArray, contract.DIAGNOSTICS_TOPIC, self._on_diagnostics,
                                  ifc.DIAGNOSTICS_QOS)
         for name in scenario.controllers:
-            self.create_subscription(JointState, contract.controller_cmd_topic(name),
-                                     lambda msg, name=name: self._on_candidate(name, msg),
-                                     ifc.reader_qos(ifc.COMMAND_QOS))
+            ifc.subscribe_draining(self, JointState, contract.controller_cmd_topic(name),
+                                   lambda msg, name=name: self._on_candidate(name, msg),
+                                   ifc.reader_qos(ifc.COMMAND_QOS))
         self.mux_params = AsyncParameterClient(self, contract.MUX_NODE)
         self.resume = self.create_client(Trigger,
                                          contract.service_name(contract.SIM_NODE, contract.SIM_RESUME_SERVICE))

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from typing import Any, Sequence
 
@@ -39,6 +40,7 @@ from aeroelastic_control.core import contract
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.registry import CONTROLLER_TYPES
 from aeroelastic_control.estimator_node import StateEstimatorNode
+from aeroelastic_control.intra_process import IntraProcessBus, drop_default_event_handlers, prepare
 from aeroelastic_control.mux_node import FlapMuxNode
 from aeroelastic_control.node_main import init_ros, settle_garbage
 from aeroelastic_control.recorder_node import RecorderNode
@@ -53,7 +55,7 @@ def build_node(entry: dict[str, Any]) -> Node:
     """One node of the plan, with its own ``--ros-args`` (ConfigError for a module that is no node of the stack)."""
     module, args = entry.get("module"), list(entry.get("args") or [])
     if module == SIM_MODULE:
-        return SimNode(cli_args=args)
+        return SimNode(cli_args=args, ack_on_finish=False)  # the container outlives the run
     if module == MUX_MODULE:
         return FlapMuxNode(cli_args=args)
     if module == RECORDER_MODULE:
@@ -83,13 +85,27 @@ def main(args: Sequence[str] | None = None) -> int:
     ros_part = argv[argv.index("--ros-args"):] if "--ros-args" in argv else []
     parser = argparse.ArgumentParser(prog=NODE_NAME, description=__doc__.splitlines()[0])
     parser.add_argument("--plan", required=True, help="JSON list of the nodes: name, module, --ros-args")
+    parser.add_argument("--no-intra-process", action="store_true",
+                        help="every message between the nodes through DDS (no intra-process delivery)")
     options = parser.parse_args(argv[:len(argv) - len(ros_part)])
     try:
         plan = read_plan(options.plan)
     except ConfigError as exc:
         print(f"{NODE_NAME}: error: {exc}", file=sys.stderr)
         return 2
-    if not init_ros(NODE_NAME, [NODE_NAME, *ros_part]):
+    profile, why_not = (None, "--no-intra-process") if options.no_intra_process else \
+        prepare(rclpy.utilities.get_rmw_implementation_identifier())
+    try:
+        return spin_plan(plan, ros_part, why_not if profile is None else None)
+    finally:
+        if profile is not None:
+            os.remove(profile)
+
+
+def spin_plan(plan: list[dict[str, Any]], ros_args: list[str], no_intra_process: str | None) -> int:
+    """Build the plan's nodes, connect them in process (unless ``no_intra_process`` says why not), spin until
+    shutdown; returns the exit code."""
+    if not init_ros(NODE_NAME, [NODE_NAME, *ros_args]):
         return 2
     nodes: list[Node] = []
     code = 0
@@ -100,6 +116,14 @@ def main(args: Sequence[str] | None = None) -> int:
         except ConfigError as exc:
             print(f"{NODE_NAME}: error: {exc}", file=sys.stderr)
             return 2
+        if no_intra_process is None:
+            topics = IntraProcessBus(nodes).topics
+            dropped = drop_default_event_handlers(nodes)
+            print(f"{NODE_NAME}: intra-process delivery on {len(topics)} topics: {' '.join(topics)}; "
+                  f"{dropped} default QoS event handlers dropped", file=sys.stderr)
+        else:
+            print(f"{NODE_NAME}: no intra-process delivery ({no_intra_process}): every message through DDS",
+                  file=sys.stderr)
         settle_garbage()
         executor = SingleThreadedExecutor()
         for node in nodes:

@@ -140,8 +140,12 @@ short against the ~0.5 s a peer process needs to start."""
 class SimNode(Node):
     """The simulator node; see the module docstring for the contract."""
 
-    def __init__(self, **kwargs: Any) -> None:
+    def __init__(self, *, ack_on_finish: bool = True, **kwargs: Any) -> None:
+        """``ack_on_finish``: at the end of the run, wait (up to 1 s a topic) until every reader has the last
+        samples, for a process that exits then; a container, which outlives the run, passes False (the
+        wait would hold up its other nodes' answers to the last state)."""
         super().__init__(NODE_NAME, **kwargs)
+        self._ack_on_finish = ack_on_finish
         values = self._declare_parameters()
         if self.get_parameter("use_sim_time").value:
             raise ConfigError("parameter 'use_sim_time' must be false: sim_node is the source of /clock")
@@ -303,10 +307,10 @@ class SimNode(Node):
     def _finish(self, phase: Phase) -> None:
         self._publish_diagnostics()
         if self.config.exit_on_finish:
-            # Reliable delivery of the last samples before the process goes away.
-            for pub in (self._state_pub, self._applied_pub, self._clock_pub, self._airspeed_pub, self._gust_pub,
-                        self._measurement_pub, self._diag_pub):
-                pub.wait_for_all_acked(Duration(seconds=1.0))
+            if self._ack_on_finish:  # reliable delivery of the last samples before the process goes away
+                for pub in (self._state_pub, self._applied_pub, self._clock_pub, self._airspeed_pub,
+                            self._gust_pub, self._measurement_pub, self._diag_pub):
+                    pub.wait_for_all_acked(Duration(seconds=1.0))
             self.done.set_result(phase)
 
     def _publish_diagnostics(self) -> None:

@@ -69,7 +69,11 @@ def test_demo_through_ros_equals_the_in_process_run(demo_run, tmp_path):
     expected = run_in_process(load_scenario(str(short))).to_json()
     # The loop in the container; the recorder, not in the loop, stays a process of its own.
     assert composed["exit_codes"] == {contract.STACK_CONTAINER: 0, contract.RECORDER_NODE: 0}
-    assert composed["status"] == "completed"
+    assert composed["status"] == "completed" and composed["warnings"] == []
+    # Inside the container the nodes talk in process (intra_process): each message once, so no answer is
+    # stale, no state a repeat, nothing held or missed.
+    assert {k: composed[k] for k in HEALTH_KEYS[2:]} == dict.fromkeys(HEALTH_KEYS[2:], 0)
+    assert composed["stray_states"] == 0 and composed["rejected_inputs"] == 0
     assert compare_metrics(without_timing(composed), without_timing(expected), tol=1e-9) == []
     assert [s["controller"] for s in composed["segments"]] == ["volterra_mpc", "lqr"]
     assert composed["deadline_misses"] == 0 and set(composed["latency_ms"]) == {"p50", "p99", "max"}

@@ -1,0 +1,212 @@
+"""Intra-process delivery between the nodes of one ``stack_container`` (rclpy has none of its own).
+
+rclcpp's component containers hand a message from a publisher to a subscription of the same process
+without DDS; rclpy does not, so in a container every message between two of its nodes was serialised,
+written to DDS, woken up for by the executor, taken and deserialised again, at about 0.2-1 ms of Python a
+hop (docs/realtime.md). :class:`IntraProcessBus` does what rclcpp's intra-process manager does, for the
+nodes of one container:
+
+* a publisher whose topic has subscriptions in the container still publishes on DDS (the recorder, the
+  runner and a live view are other processes and get every message as before), and it queues the *same
+  message object* for each local subscription of that topic (a raw subscription gets it
+  serialised); the messages of the stack are built for each publication and never changed after it;
+* the queue is drained by the executor, from a guard condition the bus triggers: in publication order
+  (one queue, so a callback that publishes appends behind what is already queued and nothing recurses),
+  for at most :data:`DRAIN_BUDGET_S` of wall time at a time, so timers, services and DDS messages from
+  outside (``ros2 param set``, a reference, the runner's resume) still get the executor between drains;
+* the DDS participant ignores its own endpoints (Fast DDS's ``fastdds.ignore_local_endpoints``, set by
+  :func:`prepare`), so a local subscription does not receive the DDS copy of a local message as well;
+  counts of matched endpoints (``get_subscription_count``, ``get_publisher_count``) add the local ones, so
+  the nodes' peer matching (the simulator waits for its peers, a controller for its mux) is unchanged. The
+  graph (``get_*_info_by_topic``) lists local endpoints either way.
+
+Delivery is exactly once, in order, without loss (the queue has no depth limit; the stack's nodes answer
+each message in a few milliseconds at most), whatever the QoS: the stack's QoS are compatible by design.
+Without Fast DDS (another RMW), or when the user gives Fast DDS a profile file of their own, the property
+cannot be set and :func:`prepare` says so: the container then runs on DDS alone, as before.
+"""
+
+from __future__ import annotations
+
+import collections
+import os
+import tempfile
+import time
+from typing import Any, Callable, Iterable
+
+from rclpy.node import Node
+from rclpy.serialization import serialize_message
+
+from aeroelastic_control.interfaces import take_pending
+
+PROFILE_ENV = "FASTDDS_DEFAULT_PROFILES_FILE"
+"""Fast DDS reads its default profiles from this file when the participant is created (at ``rclpy.init``)."""
+LEGACY_PROFILE_ENV = "FASTRTPS_DEFAULT_PROFILES_FILE"
+FAST_DDS_RMWS = ("rmw_fastrtps_cpp", "rmw_fastrtps_dynamic_cpp")
+PROFILE_XML = """<?xml version="1.0" encoding="UTF-8" ?>
+<dds xmlns="http://www.eprosima.com">
+  <profiles>
+    <participant profile_name="aeroelastic_stack_container" is_default_profile="true">
+      <rtps>
+        <propertiesPolicy>
+          <properties>
+            <property><name>fastdds.ignore_local_endpoints</name><value>true</value></property>
+          </properties>
+        </propertiesPolicy>
+      </rtps>
+    </participant>
+  </profiles>
+</dds>
+"""
+"""The participant profile of a container with intra-process delivery: it does not match its own endpoints."""
+DRAIN_BUDGET_S = 0.005
+"""Longest drain of the queue at a time, s: half a 100 Hz period, so nothing else waits longer for the
+executor (in lockstep the loop would otherwise run inside one drain for the whole run)."""
+
+
+def prepare(rmw: str) -> tuple[str | None, str]:
+    """Before ``rclpy.init``: set up the participant for intra-process delivery under the RMW ``rmw``.
+
+    Returns ``(profile_path, why_not)``: the profile file written (remove it once the process ends; None
+    when intra-process delivery is not possible here) and, when it is not, the reason, for the log.
+    """
+    if rmw not in FAST_DDS_RMWS:
+        return None, f"the RMW is {rmw}, not Fast DDS"
+    for name in (PROFILE_ENV, LEGACY_PROFILE_ENV):
+        if os.environ.get(name):
+            return None, f"{name} is set (a Fast DDS profile of your own)"
+    fd, path = tempfile.mkstemp(prefix="aeroelastic_container_", suffix=".xml")
+    with os.fdopen(fd, "w", encoding="utf-8") as fh:
+        fh.write(PROFILE_XML)
+    os.environ[PROFILE_ENV] = path
+    return path, ""
+
+
+class IntraProcessBus:
+    """Local delivery between ``nodes`` (built, not yet spinning), for every topic that has both a
+    publisher and a subscription among them; see the module docstring.
+
+    ``clock`` is the wall clock of the drain budget (a parameter for the tests).
+    """
+
+    def __init__(self, nodes: Iterable[Node], clock: Callable[[], float] = time.monotonic) -> None:
+        nodes = list(nodes)
+        subscriptions: dict[str, list[Any]] = collections.defaultdict(list)
+        for node in nodes:
+            for sub in node.subscriptions:
+                subscriptions[sub.topic_name].append(sub)
+        publishers = [pub for node in nodes for pub in node.publishers if pub.topic_name in subscriptions]
+        self._queue: collections.deque[tuple[Callable[[Any], None], Any]] = collections.deque()
+        self._clock = clock
+        self._busy = False
+        """In a drain or in a callback of the executor's that drains when it returns."""
+        self.delivered = 0
+        """Messages handed to local subscriptions so far."""
+        self.topics = sorted({pub.topic_name for pub in publishers})
+        """The topics delivered in process."""
+        self._guard = nodes[0].create_guard_condition(self.drain) if publishers else None
+        self._subscriptions = [sub for node in nodes for sub in node.subscriptions]
+        """In the executor's order (node by node, each in creation order), for :meth:`_take_from_outside`."""
+        local_publishers = collections.Counter(pub.topic_name for pub in publishers)
+        for pub in publishers:
+            self._wrap_publisher(pub, subscriptions[pub.topic_name])
+        for topic, subs in subscriptions.items():
+            for sub in subs:
+                self._wrap_subscription(sub, local_publishers[topic])
+        if publishers:
+            for node in nodes:
+                for entity in (*node.timers, *node.services, *node.subscriptions):
+                    entity.callback = self._then_drain(entity.callback)
+
+    def _wrap_publisher(self, pub: Any, subscriptions: list[Any]) -> None:
+        dds_publish, dds_count = pub.publish, pub.get_subscription_count
+
+        def publish(msg: Any) -> None:
+            dds_publish(msg)  # first: it refuses a message of the wrong type
+            for sub in subscriptions:  # of the same type (a participant refuses another type on a topic)
+                self._queue.append((sub.callback, serialize_message(msg) if sub.raw else msg))
+            if not self._busy:
+                self._guard.trigger()
+
+        pub.publish = publish
+        pub.get_subscription_count = lambda: dds_count() + len(subscriptions)
+
+    @staticmethod
+    def _wrap_subscription(sub: Any, local_publishers: int) -> None:
+        if local_publishers:
+            dds_count = sub.get_publisher_count
+            sub.get_publisher_count = lambda: dds_count() + local_publishers
+
+    def _then_drain(self, callback: Callable[..., Any]) -> Callable[..., Any]:
+        """``callback`` for the executor: what it publishes is delivered as soon as it returns, in the same
+        turn of the executor, not one turn (a rebuilt wait set, ~0.3 ms) later through the guard condition.
+        Called from a drain (a local delivery), it is just called."""
+        def run(*args: Any) -> Any:
+            if self._busy:
+                return callback(*args)
+            self._busy = True
+            try:
+                return callback(*args)
+            finally:
+                self._busy = False
+                self.drain()
+
+        return run
+
+    def _take_from_outside(self) -> None:
+        """Queue, ahead of what the nodes publish next, the messages from outside the container already
+        waiting in the nodes' DDS readers, subscription by subscription in the executor's order.
+
+        What arrived first is handled first, as on DDS alone: the runner publishes a new reference (and
+        waits until it is acknowledged), then calls the simulator's ``~/resume``; the state that call
+        publishes must reach the controllers after that reference, not before it (a lockstep run equals
+        the in-process one only so).
+        """
+        for sub in self._subscriptions:
+            for msg in take_pending(sub):
+                self._queue.append((sub.callback, msg))
+
+    def drain(self) -> None:
+        """Deliver what came from outside (:meth:`_take_from_outside`), then the queued messages in order, for
+        at most :data:`DRAIN_BUDGET_S`; if some are left, trigger the guard condition again (the executor
+        comes back after the rest of its work)."""
+        self._busy = True
+        deadline = self._clock() + DRAIN_BUDGET_S
+        try:
+            if self._queue:
+                local, self._queue = self._queue, collections.deque()
+                self._take_from_outside()
+                self._queue.extend(local)
+            while self._queue:
+                callback, msg = self._queue.popleft()
+                self.delivered += 1
+                callback(msg)
+                if self._clock() > deadline:
+                    break
+        finally:
+            self._busy = False
+            if self._queue:
+                self._guard.trigger()
+
+    @property
+    def pending(self) -> int:
+        """Messages queued and not yet delivered."""
+        return len(self._queue)
+
+
+def drop_default_event_handlers(nodes: Iterable[Node]) -> int:
+    """Remove rclpy's default QoS event handlers (incompatible QoS, incompatible type: two per publisher
+    and subscription, which only log) from ``nodes``; returns how many.
+
+    rclpy's executor visits every waitable of every node at every turn: in a container of the stack's
+    nodes these were 2/3 of them, and a turn took 0.64 ms instead of 0.27 ms (measured with 4 nodes).
+    """
+    dropped = 0
+    for node in nodes:
+        for endpoint in (*node.publishers, *node.subscriptions):
+            for handler in endpoint.event_handlers:
+                node.remove_waitable(handler)
+                handler.destroy()
+                dropped += 1
+            endpoint.event_handlers = []
+    return dropped

@@ -6,14 +6,24 @@ written to DDS, woken up for by the executor, taken and deserialised again, at a
 hop (docs/realtime.md). :class:`IntraProcessBus` does what rclcpp's intra-process manager does, for the
 nodes of one container:
 
-* a publisher whose topic has subscriptions in the container still publishes on DDS (the recorder, the
-  runner and a live view are other processes and get every message as before), and it queues the *same
-  message object* for each local subscription of that topic (a raw subscription gets it
-  serialised); the messages of the stack are built for each publication and never changed after it;
-* the queue is drained by the executor, from a guard condition the bus triggers: in publication order
-  (one queue, so a callback that publishes appends behind what is already queued and nothing recurses),
-  for at most :data:`DRAIN_BUDGET_S` of wall time at a time, so timers, services and DDS messages from
-  outside (``ros2 param set``, a reference, the runner's resume) still get the executor between drains;
+* a publisher whose topic has subscriptions in the container queues the *same message object* for each
+  of them (a raw subscription gets it serialised); the messages of the stack are built for each
+  publication and never changed after it;
+* every publisher of the container still publishes on DDS (the recorder, the runner and a live view are
+  other processes and get every message as before), in publication order, but at the end of the drain:
+  a DDS publication to readers in other processes costs 0.02-0.3 ms (it wakes them), and the loop's
+  answer no longer waits for the recorder's copies (a tick's state, flap and clock took 0.4-0.6 ms to
+  publish, p99 1-2 ms);
+* the queue is drained as soon as the executor's callback that published returns (or, for a message
+  published elsewhere, from a guard condition the bus triggers), in publication order (a callback that
+  publishes appends behind what is queued, so nothing recurses), for at most :data:`DRAIN_BUDGET_S` of
+  wall time at a time, so timers, services and DDS messages from outside (``ros2 param set``, a
+  reference, the runner's resume) still get the executor between drains. Two refinements of the order,
+  neither of which changes the order of the messages a node receives: the readers of one message are
+  served quickest first (by what a delivery to each has cost lately: the mux and a controller of a few
+  microseconds before a Volterra MPC in hot standby), and messages of the ``first`` topics (the loop's
+  answer path) before anything else queued; messages from outside already waiting are delivered before
+  the container's own (arrival order);
 * the DDS participant ignores its own endpoints (Fast DDS's ``fastdds.ignore_local_endpoints``, set by
   :func:`prepare`), so a local subscription does not receive the DDS copy of a local message as well;
   counts of matched endpoints (``get_subscription_count``, ``get_publisher_count``) add the local ones, so
@@ -59,6 +69,8 @@ PROFILE_XML = """<?xml version="1.0" encoding="UTF-8" ?>
 </dds>
 """
 """The participant profile of a container with intra-process delivery: it does not match its own endpoints."""
+COST_WEIGHT = 0.1
+"""Weight of the latest delivery in a subscription's cost (a moving average over about ten messages)."""
 DRAIN_BUDGET_S = 0.005
 """Longest drain of the queue at a time, s: half a 100 Hz period, so nothing else waits longer for the
 executor (in lockstep the loop would otherwise run inside one drain for the whole run)."""
@@ -86,45 +98,58 @@ class IntraProcessBus:
     """Local delivery between ``nodes`` (built, not yet spinning), for every topic that has both a
     publisher and a subscription among them; see the module docstring.
 
-    ``clock`` is the wall clock of the drain budget (a parameter for the tests).
+    ``first(topic)``: messages of that topic are delivered before any other message queued (the answer path
+    of a loop: a controller's command reaches the mux, and the mux's the simulator, before a controller in
+    hot standby takes the state). ``clock`` is the wall clock of the drain budget (a parameter for the
+    tests).
     """
 
-    def __init__(self, nodes: Iterable[Node], clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(self, nodes: Iterable[Node], first: Callable[[str], bool] = lambda topic: False,
+                 clock: Callable[[], float] = time.monotonic) -> None:
         nodes = list(nodes)
         subscriptions: dict[str, list[Any]] = collections.defaultdict(list)
         for node in nodes:
             for sub in node.subscriptions:
                 subscriptions[sub.topic_name].append(sub)
-        publishers = [pub for node in nodes for pub in node.publishers if pub.topic_name in subscriptions]
-        self._queue: collections.deque[tuple[Callable[[Any], None], Any]] = collections.deque()
+        publishers = [pub for node in nodes for pub in node.publishers]
+        self._first: collections.deque[tuple[Any, Any]] = collections.deque()
+        self._queue: collections.deque[tuple[Any, Any]] = collections.deque()
+        """The (subscription, message) to deliver: :attr:`_first` (the ``first`` topics), then this, in order."""
+        self._cost = {sub: 0.0 for subs in subscriptions.values() for sub in subs}
+        """Wall time a delivery to each subscription has taken lately, s (moving average, :data:`COST_WEIGHT`)."""
         self._clock = clock
         self._busy = False
         """In a drain or in a callback of the executor's that drains when it returns."""
         self.delivered = 0
         """Messages handed to local subscriptions so far."""
-        self.topics = sorted({pub.topic_name for pub in publishers})
+        self._outgoing: list[tuple[Callable[[Any], None], Any]] = []
+        """DDS publications waiting for the end of the drain: (the publisher's own publish, message)."""
+        self.topics = sorted({pub.topic_name for pub in publishers if pub.topic_name in subscriptions})
         """The topics delivered in process."""
-        self._guard = nodes[0].create_guard_condition(self.drain) if publishers else None
+        self._guard = nodes[0].create_guard_condition(self.drain)
         self._subscriptions = [sub for node in nodes for sub in node.subscriptions]
-        """In the executor's order (node by node, each in creation order), for :meth:`_take_from_outside`."""
+        """In the executor's order (node by node, each in creation order), for :meth:`_from_outside`."""
         local_publishers = collections.Counter(pub.topic_name for pub in publishers)
         for pub in publishers:
-            self._wrap_publisher(pub, subscriptions[pub.topic_name])
+            queue = self._first if first(pub.topic_name) else self._queue
+            self._wrap_publisher(pub, subscriptions.get(pub.topic_name, []), queue)
         for topic, subs in subscriptions.items():
             for sub in subs:
                 self._wrap_subscription(sub, local_publishers[topic])
-        if publishers:
-            for node in nodes:
-                for entity in (*node.timers, *node.services, *node.subscriptions):
-                    entity.callback = self._then_drain(entity.callback)
+        for node in nodes:
+            for entity in (*node.timers, *node.services, *node.subscriptions):
+                entity.callback = self._then_drain(entity.callback)
 
-    def _wrap_publisher(self, pub: Any, subscriptions: list[Any]) -> None:
-        dds_publish, dds_count = pub.publish, pub.get_subscription_count
+    def _wrap_publisher(self, pub: Any, subscriptions: list[Any], queue: collections.deque) -> None:
+        dds_publish, dds_count, msg_type = pub.publish, pub.get_subscription_count, pub.msg_type
 
         def publish(msg: Any) -> None:
-            dds_publish(msg)  # first: it refuses a message of the wrong type
-            for sub in subscriptions:  # of the same type (a participant refuses another type on a topic)
-                self._queue.append((sub.callback, serialize_message(msg) if sub.raw else msg))
+            if not isinstance(msg, (msg_type, bytes)):
+                dds_publish(msg)  # rclpy's own TypeError, now
+            self._outgoing.append((dds_publish, msg))
+            # Of the same type (a participant refuses another type on a topic); the quickest reader first.
+            for sub in sorted(subscriptions, key=self._cost.__getitem__):
+                queue.append((sub, serialize_message(msg) if sub.raw else msg))
             if not self._busy:
                 self._guard.trigger()
 
@@ -153,45 +178,49 @@ class IntraProcessBus:
 
         return run
 
-    def _take_from_outside(self) -> None:
-        """Queue, ahead of what the nodes publish next, the messages from outside the container already
-        waiting in the nodes' DDS readers, subscription by subscription in the executor's order.
+    def _from_outside(self) -> list[tuple[Any, Any]]:
+        """The messages from outside the container already waiting in the nodes' DDS readers, taken now,
+        subscription by subscription in the executor's order (to be delivered before what is queued).
 
         What arrived first is handled first, as on DDS alone: the runner publishes a new reference (and
         waits until it is acknowledged), then calls the simulator's ``~/resume``; the state that call
         publishes must reach the controllers after that reference, not before it (a lockstep run equals
         the in-process one only so).
         """
-        for sub in self._subscriptions:
-            for msg in take_pending(sub):
-                self._queue.append((sub.callback, msg))
+        return [(sub, msg) for sub in self._subscriptions for msg in take_pending(sub)]
 
     def drain(self) -> None:
-        """Deliver what came from outside (:meth:`_take_from_outside`), then the queued messages in order, for
-        at most :data:`DRAIN_BUDGET_S`; if some are left, trigger the guard condition again (the executor
-        comes back after the rest of its work)."""
+        """Deliver what came from outside (:meth:`_from_outside`), then the queued messages in order, for
+        at most :data:`DRAIN_BUDGET_S`; then publish on DDS what the nodes published meanwhile, in order; if
+        messages are left, trigger the guard condition again (the executor comes back after the rest of its
+        work)."""
         self._busy = True
         deadline = self._clock() + DRAIN_BUDGET_S
         try:
-            if self._queue:
-                local, self._queue = self._queue, collections.deque()
-                self._take_from_outside()
-                self._queue.extend(local)
-            while self._queue:
-                callback, msg = self._queue.popleft()
+            if self.pending:
+                self._queue.extendleft(reversed(self._from_outside()))
+            while self.pending:
+                sub, msg = (self._first or self._queue).popleft()
                 self.delivered += 1
-                callback(msg)
-                if self._clock() > deadline:
+                start = self._clock()
+                sub.callback(msg)
+                now = self._clock()
+                if sub in self._cost:
+                    self._cost[sub] += COST_WEIGHT * (now - start - self._cost[sub])
+                if now > deadline:
                     break
         finally:
             self._busy = False
-            if self._queue:
+            outgoing, self._outgoing = self._outgoing, []
+            for dds_publish, msg in outgoing:
+                dds_publish(msg)
+            if self.pending:
                 self._guard.trigger()
 
     @property
     def pending(self) -> int:
         """Messages queued and not yet delivered."""
-        return len(self._queue)
+        return len(self._first) + len(self._queue)
 
 
 def drop_default_event_handlers(nodes: Iterable[Node]) -> int:

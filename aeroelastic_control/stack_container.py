@@ -117,7 +117,7 @@ def spin_plan(plan: list[dict[str, Any]], ros_args: list[str], no_intra_process:
             print(f"{NODE_NAME}: error: {exc}", file=sys.stderr)
             return 2
         if no_intra_process is None:
-            topics = IntraProcessBus(nodes).topics
+            topics = IntraProcessBus(nodes, first=contract.is_answer_topic).topics
             dropped = drop_default_event_handlers(nodes)
             print(f"{NODE_NAME}: intra-process delivery on {len(topics)} topics: {' '.join(topics)}; "
                   f"{dropped} default QoS event handlers dropped", file=sys.stderr)

@@ -236,3 +236,22 @@ def test_a_message_from_outside_already_waiting_comes_before_what_a_callback_pub
     executor.shutdown()
     for node in (outside, node_a, node_b):
         node.destroy_node()
+
+
+def test_the_answer_path_goes_first(ros_context):
+    # A state for two controllers (one slow, in hot standby); the fast one's answer reaches the mux
+    # before the slow one takes the state: the `first` topics are delivered before anything queued.
+    nodes = [rclpy.create_node(f"first_{k}", context=ros_context) for k in range(3)]
+    log: list[str] = []
+    state_pub = nodes[0].create_publisher(Float64, "/first_state", BEST_EFFORT)
+    answer_pub = nodes[1].create_publisher(Float64, "/first_answer", BEST_EFFORT)
+    nodes[1].create_subscription(Float64, "/first_state",
+                                 lambda m: (log.append("fast"), answer_pub.publish(Float64())), 10)
+    nodes[2].create_subscription(Float64, "/first_state", lambda m: log.append("standby"), 10)
+    nodes[0].create_subscription(Float64, "/first_answer", lambda m: log.append("mux"), 10)
+    bus = IntraProcessBus(nodes, first=lambda topic: topic == "/first_answer")
+    state_pub.publish(Float64())
+    bus.drain()
+    assert log == ["fast", "mux", "standby"]
+    for node in nodes:
+        node.destroy_node()

@@ -92,6 +92,12 @@ def controller_of_cmd_topic(topic: str) -> str | None:
     return None
 
 
+def is_answer_topic(topic: str) -> bool:
+    """A topic of the loop's answer path: a controller's ``/controllers/<name>/flap_cmd`` or the mux's
+    ``/aeroelastic/flap_cmd`` (what the plant waits for; a container delivers these first)."""
+    return topic == FLAP_CMD_TOPIC or controller_of_cmd_topic(topic) is not None
+
+
 # --------------------------------------------------------------------------- QoS
 
 STREAM_DEPTH = 10_000

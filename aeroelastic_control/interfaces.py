@@ -57,7 +57,7 @@ def offered_qos_profile(topic: str) -> QoSProfile:
     return qos_profile(contract.offered_qos(topic) or contract.COMMAND_QOS)
 
 
-# --------------------------------------------------------------------------- stamps
+# --------------------------------------------------------------------------- subscriptions
 
 TAKE_AT_ONCE = 100
 """Most messages a callback of :func:`subscribe_draining` takes at once (then the executor's other work)."""
@@ -94,6 +94,8 @@ def subscribe_draining(node: Any, msg_type: type, topic: str, callback: Callable
     subscription.append(node.create_subscription(msg_type, topic, on_message, qos, raw=raw))
     return subscription[0]
 
+
+# --------------------------------------------------------------------------- stamps
 
 def matched_peers(node: Any, endpoint: Any, peers: Sequence[str]) -> int:
     """Endpoints matched with ``endpoint`` that belong to the nodes ``peers`` (:func:`contract.peers_matched`).

@@ -102,7 +102,6 @@ class RecorderNode(Node):
         self.bag.write_serialized(topic, data, exact=True)  # as received: nothing decoded, nothing cut
         self.counts[topic] += 1
 
-
     def _discover(self) -> None:
         for topic, types in self.get_topic_names_and_types():
             if contract.controller_of_cmd_topic(topic) is not None and "sensor_msgs/msg/JointState" in types:

@@ -4,13 +4,20 @@
 (simulator, controllers in hot standby, flap mux; the recorder and a live view, not in the loop, stay
 processes of their own), built from the same parameters, with the same names, topics, parameters and
 services, so the node contract does not change for a user (``ros2 param set /flap_mux active_controller lqr``
-still switches at runtime). What changes is the transport between them: no process hop, no context switch
-between Python interpreters; but also one core and one scheduler share for all of them (docs/realtime.md has
-the measurement). The separate-process mode stays for distributing the nodes over machines.
+still switches at runtime). What changes is the transport between them: messages from node to node are
+handed over in process (:mod:`aeroelastic_control.intra_process`: no serialisation, no DDS, the loop's answer
+path first, every message still published on DDS for the processes outside, after the loop's answer), and
+rclpy's default QoS event handlers, which only log and slow every turn of the executor, are dropped
+(docs/realtime.md has the measurements). The separate-process mode stays for distributing the nodes over
+machines.
 
 Usage::
 
-    stack_container --plan PLAN.json [--ros-args ...]
+    stack_container --plan PLAN.json [--no-intra-process] [--ros-args ...]
+
+``--no-intra-process``: every message between the nodes through DDS, and the event handlers kept (the
+container as it was before intra-process delivery; also what happens, with a line in the log saying why,
+under an RMW other than Fast DDS or with a Fast DDS profile file of your own).
 
 ``PLAN.json`` lists the nodes in start order, each ``{"name": ..., "module": ..., "args": [...]}``: the node
 module (``aeroelastic_sim.node``, a controller node module of :data:`CONTROLLER_TYPES`,

@@ -1,11 +1,13 @@
 """Intra-process delivery between the nodes of a container (aeroelastic_control.intra_process).
 
-Real rclpy nodes on a real executor, in a fresh interpreter each (Fast DDS reads its participant profile
-once per process, when the first participant is made, so a test process that already made one could not
-check it): every message is delivered exactly once, in order, without the DDS copy a participant that
-matched its own endpoints would add; raw subscriptions get the serialised message; matched counts add
-the local endpoints; a process outside the container still gets everything over DDS. The drain's
-budget is checked in process with a clock the test moves.
+Real rclpy nodes on a real executor. The end-to-end check runs in a fresh interpreter (Fast DDS reads its
+participant profile once per process, when the first participant is made, so a test process that already
+made one could not check it): every message is delivered exactly once, in order, without the DDS copy a
+participant that matched its own endpoints would add; raw subscriptions get the serialised message;
+matched counts add the local endpoints; a process outside the container still gets everything over DDS.
+The order rules (same turn, outside first, answer path first) and the drain's budget (with a clock the test
+moves) are checked in process, where the publishers offer best-effort QoS to reliable subscriptions so that
+DDS does not deliver them too.
 """
 
 from __future__ import annotations
@@ -256,3 +258,23 @@ def test_the_answer_path_goes_first(ros_context):
     assert log == ["fast", "mux", "standby"]
     for node in nodes:
         node.destroy_node()
+
+
+def test_a_draining_subscription_takes_a_burst_in_one_turn(ros_context):
+    # interfaces.subscribe_draining (the recorder's and the runner's readers): 30 messages waiting, one
+    # turn of the executor handles them all, in order.
+    from aeroelastic_control.interfaces import subscribe_draining
+
+    node = rclpy.create_node("draining", context=ros_context)
+    got: list[float] = []
+    pub = node.create_publisher(Float64, "/burst", 100)
+    subscribe_draining(node, Float64, "/burst", lambda m: got.append(m.data), rclpy.qos.QoSProfile(depth=100))
+    executor = rclpy.executors.SingleThreadedExecutor(context=ros_context)
+    executor.add_node(node)
+    for k in range(30):
+        pub.publish(Float64(data=float(k)))
+    time.sleep(0.3)
+    executor.spin_once(timeout_sec=1.0)
+    assert got == [float(k) for k in range(30)]
+    executor.shutdown()
+    node.destroy_node()

@@ -79,8 +79,8 @@ executor (in lockstep the loop would otherwise run inside one drain for the whol
 def prepare(rmw: str) -> tuple[str | None, str]:
     """Before ``rclpy.init``: set up the participant for intra-process delivery under the RMW ``rmw``.
 
-    Returns ``(profile_path, why_not)``: the profile file written (remove it once the process ends; None
-    when intra-process delivery is not possible here) and, when it is not, the reason, for the log.
+    Returns ``(profile_path, why_not)``: the profile file written (:func:`release` it when the container is
+    done; None when intra-process delivery is not possible here) and, when it is not, the reason, for the log.
     """
     if rmw not in FAST_DDS_RMWS:
         return None, f"the RMW is {rmw}, not Fast DDS"
@@ -92,6 +92,14 @@ def prepare(rmw: str) -> tuple[str | None, str]:
         fh.write(PROFILE_XML)
     os.environ[PROFILE_ENV] = path
     return path, ""
+
+
+def release(profile: str) -> None:
+    """Undo :func:`prepare` once the container is done: remove the profile file and the variable naming it
+    (a process that goes on, e.g. a test calling the container's ``main``, must not hand it to its children)."""
+    os.remove(profile)
+    if os.environ.get(PROFILE_ENV) == profile:
+        del os.environ[PROFILE_ENV]
 
 
 class IntraProcessBus:

@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from typing import Any, Sequence
 
@@ -47,7 +46,7 @@ from aeroelastic_control.core import contract
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.registry import CONTROLLER_TYPES
 from aeroelastic_control.estimator_node import StateEstimatorNode
-from aeroelastic_control.intra_process import IntraProcessBus, drop_default_event_handlers, prepare
+from aeroelastic_control.intra_process import IntraProcessBus, drop_default_event_handlers, prepare, release
 from aeroelastic_control.mux_node import FlapMuxNode
 from aeroelastic_control.node_main import init_ros, settle_garbage
 from aeroelastic_control.recorder_node import RecorderNode
@@ -106,7 +105,7 @@ def main(args: Sequence[str] | None = None) -> int:
         return spin_plan(plan, ros_part, why_not if profile is None else None)
     finally:
         if profile is not None:
-            os.remove(profile)
+            release(profile)
 
 
 def spin_plan(plan: list[dict[str, Any]], ros_args: list[str], no_intra_process: str | None) -> int:

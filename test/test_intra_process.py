@@ -133,8 +133,8 @@ def test_no_bus_under_another_rmw_or_a_profile_of_ones_own(monkeypatch):
         assert why_not == "" and os.environ[intra_process.PROFILE_ENV] == path
         assert "fastdds.ignore_local_endpoints" in Path(path).read_text()
     finally:
-        os.remove(path)
-        del os.environ[intra_process.PROFILE_ENV]  # set by prepare(), not by monkeypatch: no child may see it
+        intra_process.release(path)
+    assert not os.path.exists(path) and intra_process.PROFILE_ENV not in os.environ  # no later child sees it
 
 
 BEST_EFFORT = rclpy.qos.QoSProfile(depth=10, reliability=rclpy.qos.ReliabilityPolicy.BEST_EFFORT)

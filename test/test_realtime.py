@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -235,3 +236,5 @@ def test_stack_container_refuses_bad_input_in_one_line(tmp_path, capsys):
         err = capsys.readouterr().err
         assert message in err and len(err.strip().splitlines()) == 1, (args, err)
         assert err.startswith("stack_container: error:") and "Traceback" not in err, err
+    # Nothing of the container's Fast DDS profile is left in this process for its later children.
+    assert "FASTDDS_DEFAULT_PROFILES_FILE" not in os.environ

@@ -45,7 +45,7 @@ import time
 from typing import Any, Callable, Iterable
 
 from rclpy.node import Node
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 
 from aeroelastic_control.interfaces import take_pending
 
@@ -104,7 +104,8 @@ def release(profile: str) -> None:
 
 class IntraProcessBus:
     """Local delivery between ``nodes`` (built, not yet spinning), for every topic that has both a
-    publisher and a subscription among them; see the module docstring.
+    publisher and a subscription among them, and the DDS publications of all of them after each drain; see
+    the module docstring.
 
     ``first(topic)``: messages of that topic are delivered before any other message queued (the answer path
     of a loop: a controller's command reaches the mux, and the mux's the simulator, before a controller in
@@ -123,8 +124,7 @@ class IntraProcessBus:
         self._first: collections.deque[tuple[Any, Any]] = collections.deque()
         self._queue: collections.deque[tuple[Any, Any]] = collections.deque()
         """The (subscription, message) to deliver: :attr:`_first` (the ``first`` topics), then this, in order."""
-        self._cost = {sub: 0.0 for subs in subscriptions.values() for sub in subs}
-        """Wall time a delivery to each subscription has taken lately, s (moving average, :data:`COST_WEIGHT`)."""
+
         self._clock = clock
         self._busy = False
         """In a drain or in a callback of the executor's that drains when it returns."""
@@ -137,6 +137,8 @@ class IntraProcessBus:
         self._guard = nodes[0].create_guard_condition(self.drain)
         self._subscriptions = [sub for node in nodes for sub in node.subscriptions]
         """In the executor's order (node by node, each in creation order), for :meth:`_from_outside`."""
+        self._cost = dict.fromkeys(self._subscriptions, 0.0)
+        """Wall time a delivery to each subscription has taken lately, s (moving average, :data:`COST_WEIGHT`)."""
         local_publishers = collections.Counter(pub.topic_name for pub in publishers)
         for pub in publishers:
             queue = self._first if first(pub.topic_name) else self._queue
@@ -152,12 +154,18 @@ class IntraProcessBus:
         dds_publish, dds_count, msg_type = pub.publish, pub.get_subscription_count, pub.msg_type
 
         def publish(msg: Any) -> None:
-            if not isinstance(msg, (msg_type, bytes)):
+            if isinstance(msg, bytes):  # published serialised (rclpy allows it)
+                typed, raw = deserialize_message(msg, msg_type), msg
+            elif isinstance(msg, msg_type):
+                typed, raw = msg, None
+            else:
                 dds_publish(msg)  # rclpy's own TypeError, now
             self._outgoing.append((dds_publish, msg))
             # Of the same type (a participant refuses another type on a topic); the quickest reader first.
             for sub in sorted(subscriptions, key=self._cost.__getitem__):
-                queue.append((sub, serialize_message(msg) if sub.raw else msg))
+                if sub.raw and raw is None:
+                    raw = serialize_message(typed)
+                queue.append((sub, raw if sub.raw else typed))
             if not self._busy:
                 self._guard.trigger()
 
@@ -213,8 +221,7 @@ class IntraProcessBus:
                 start = self._clock()
                 sub.callback(msg)
                 now = self._clock()
-                if sub in self._cost:
-                    self._cost[sub] += COST_WEIGHT * (now - start - self._cost[sub])
+                self._cost[sub] += COST_WEIGHT * (now - start - self._cost[sub])
                 if now > deadline:
                     break
         finally:

@@ -35,7 +35,7 @@ PING_PONG = textwrap.dedent("""
     import json, sys, time
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
-    from rclpy.serialization import deserialize_message
+    from rclpy.serialization import deserialize_message, serialize_message
     from std_msgs.msg import Float64
     from aeroelastic_control.intra_process import IntraProcessBus, prepare
 
@@ -68,8 +68,8 @@ PING_PONG = textwrap.dedent("""
     t0 = time.monotonic()   # DDS matching of the outside listener
     while pong_pub.get_subscription_count() < 1 + outside and time.monotonic() - t0 < 20:
         executor.spin_once(0.05)
-    for k in range(n):
-        ping_pub.publish(Float64(data=float(k)))
+    for k in range(n):  # the last one published serialised, as rclpy allows
+        ping_pub.publish(Float64(data=float(k)) if k < n - 1 else serialize_message(Float64(data=float(k))))
     t0 = time.monotonic()
     while time.monotonic() - t0 < 1.5:
         executor.spin_once(0.05)

@@ -210,7 +210,8 @@ def test_a_message_from_outside_already_waiting_comes_before_what_a_callback_pub
     # publishes the state is a timer of the node with the reference's subscription (rclpy runs a node's
     # timers before its subscriptions), so without that rule the state would come first.
     outside = rclpy.create_node("order_outside", context=ros_context)  # not on the bus: DDS
-    node_a, node_b = rclpy.create_node("order_a", context=ros_context), rclpy.create_node("order_b", context=ros_context)
+    node_a = rclpy.create_node("order_a", context=ros_context)
+    node_b = rclpy.create_node("order_b", context=ros_context)
     log: list[str] = []
     armed = [False]
     state_pub = node_a.create_publisher(Float64, "/order_state", BEST_EFFORT)

@@ -25,6 +25,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from aeroelastic_control.core.latency import latency_stats  # noqa: E402 - after the path
+
 PING, PONG = "bench_hop/state", "bench_hop/command"
 
 
@@ -34,13 +36,14 @@ def pong() -> None:
     from sensor_msgs.msg import JointState
 
     from aeroelastic_control import interfaces as ifc
+    from aeroelastic_control.core.contract import stamp_to_ns
 
     rclpy.init()
     node = rclpy.create_node("bench_hop_pong")
     out = node.create_publisher(JointState, PONG, ifc.COMMAND_QOS)
 
     def answer(msg: JointState) -> None:
-        out.publish(ifc.flap_to_msg(0.001, msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec))
+        out.publish(ifc.flap_to_msg(0.001, stamp_to_ns(msg.header.stamp)))
 
     node.create_subscription(JointState, PING, answer, ifc.STATE_QOS)
     try:
@@ -98,18 +101,19 @@ def main() -> int:
     os.environ["ROS_DOMAIN_ID"] = str(args.domain)
     peer = subprocess.Popen([sys.executable, __file__, "--role", "pong"], env=dict(os.environ))
     try:
-        times = sorted(ping(args.n))
+        times = ping(args.n)
     finally:
         peer.terminate()
         peer.wait(timeout=10)
     if not times:
         print("bench_rclpy_hop: no round trip completed")
         return 1
-    ms = [1e3 * t for t in times]
-    p50, p99 = ms[(len(ms) - 1) // 2], ms[min(len(ms) - 1, -(-99 * len(ms) // 100) - 1)]
-    print(f"# rclpy round trip between two processes (JointState, the stack's QoS), {len(ms)} round trips; "
+    stats = latency_stats(1e3 * t for t in times)  # nearest-rank percentiles, as the stack's latency figures
+    p50 = stats.p50
+    print(f"# rclpy round trip between two processes (JointState, the stack's QoS), {stats.count} round trips; "
           f"load average {'/'.join(open('/proc/loadavg').read().split()[:3])}")
-    print(f"round trip: median {p50:.3f} ms, p99 {p99:.3f} ms, max {ms[-1]:.3f} ms; one hop: median {p50 / 2:.3f} ms")
+    print(f"round trip: median {p50:.3f} ms, p99 {stats.p99:.3f} ms, max {stats.max:.3f} ms; "
+          f"one hop: median {p50 / 2:.3f} ms")
     print(f"a lockstep step of three such hops: {1.5 * p50:.2f} ms, i.e. at most {10 / (1.5 * p50):.1f}x real time "
           "at 100 Hz with nothing else to do")
     return 0

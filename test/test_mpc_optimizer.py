@@ -133,6 +133,66 @@ def test_workspace_is_built_once_and_updated():
         np.testing.assert_allclose(sol.z, ref, atol=2e-4)
 
 
+def test_workspace_updates_only_what_changed_yet_solves_each_problem():
+    # The workspace keeps Px, the bounds and the time limit it holds and sends OSQP only what changed:
+    # each solve must still be that of its own problem (SLSQP reference, as above), whichever changed.
+    n = 6
+    prob = NodalProblem(n, 10.0, node_step=2.0, first_step=0.7, hold=False)
+    H1, g1 = random_problem(n, seed=1)
+    H2, g2 = random_problem(n, seed=2)
+    for H, g, applied, limit in [(H1, g1, 0.0, None), (H1, g2, 0.0, 0.5), (H2, g2, 0.0, 0.5), (H2, g1, 1.0, 0.5),
+                                 (H1, g1, 1.0, None), (H1, g2, -0.5, None)]:
+        sol = prob.solve_qp(H, g, applied, time_limit=limit)
+        ref = reference_solution(H, g, 10.0, 2.0, first=0.7, applied=applied)
+        np.testing.assert_allclose(sol.z, ref, atol=2e-4)
+    # The Hessian is compared by value: one changed in place is a new Hessian.
+    H = H1 + np.eye(n)
+    prob.solve_qp(H, g1, 0.0)
+    H[:] = H2
+    np.testing.assert_allclose(prob.solve_qp(H, g1, 0.0).z, reference_solution(H2, g1, 10.0, 2.0, first=0.7),
+                               atol=2e-4)
+
+
+def test_a_changed_time_limit_reaches_the_workspace():
+    n = 40
+    H, g = random_problem(n, seed=6, ridge=1e-6)
+    prob = NodalProblem(n, 1.0, node_step=0.05, hold=False, settings=SolverSettings(eps_abs=1e-12, eps_rel=1e-12,
+                                                                                      max_iter=100000))
+    assert prob.solve_qp(H, g, 0.0, time_limit=10.0).status == "ok"
+    assert prob.solve_qp(H, g + 1.0, 0.0, time_limit=1e-5).status == "time_limit_reached"
+    assert prob.solve_qp(H, g, 0.0, time_limit=10.0).status == "ok"
+
+
+@pytest.mark.parametrize("hold", [True, False])
+def test_unconstrained_sensitivity_is_the_minimisers_slope(hold):
+    # Far from every bound the minimiser is affine in the gradient: the difference of two tight solves
+    # (OSQP to 1e-10, so that its error is far below the 1e-6 compared) gives the slope independently.
+    n = 8
+    H, g = random_problem(n, seed=4)
+    dg = np.random.default_rng(9).normal(size=n)
+    prob = NodalProblem(n, 1e6, hold=hold, settings=SolverSettings(eps_abs=1e-10, eps_rel=1e-10, time_limit=10.0))
+    dz = prob.unconstrained_sensitivity(H, dg)
+    p = 0.1
+    slope = (prob.solve_qp(H, g + p * dg, 0.3).z - prob.solve_qp(H, g, 0.3).z) / p
+    np.testing.assert_allclose(dz, slope, atol=1e-6)
+    assert (dz[0] == 0.0) == hold  # a pinned node does not move
+
+
+def test_interior_means_no_constraint_within_the_margin():
+    prob = NodalProblem(4, 10.0, node_step=2.0, first_step=0.5, hold=False)
+    z = np.array([0.2, 1.0, 2.5, 4.0])
+    assert prob.interior(z, 0.0, 0.01)
+    assert not prob.interior(z, 0.0, 0.31)                              # the first step (0.2 of 0.5)
+    assert prob.interior(z, 0.3, 0.01)                                   # the first step from another applied
+    assert not prob.interior(np.array([0.2, 1.0, 2.995, 4.0]), 0.0, 0.01)  # a rate between nodes (1.995 of 2)
+    assert not prob.interior(np.array([0.2, np.nan, 2.5, 4.0]), 0.0, 0.01)
+    box = NodalProblem(4, 10.0, hold=False)
+    assert box.interior(np.array([8.0, 9.0, 9.98, 9.0]), 0.0, 0.01)
+    assert not box.interior(np.array([8.0, 9.0, 9.995, 9.0]), 0.0, 0.01)   # the bound (9.995 of 10)
+    held = NodalProblem(4, 10.0, hold=True)
+    assert held.interior(np.array([10.0, 1.0, 2.0, 3.0]), 10.0, 0.01)  # a pinned node is no constraint
+
+
 # --------------------------------------------------------------------------- Gauss-Newton
 def test_gauss_newton_on_a_linear_residual_is_the_qp():
     n = 7

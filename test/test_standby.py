@@ -11,6 +11,7 @@ import pytest
 from aeroelastic_control.core.paths import package_root
 from aeroelastic_control.runner import run_in_process
 from aeroelastic_control.scenario import load_scenario
+from volterra_mpc.optimizer import NodalProblem
 
 DEMO = f"{package_root()}/config/scenarios/demo_switch.yaml"
 
@@ -49,6 +50,19 @@ def test_conditioning_gives_way_to_bounds():
     pitch = np.degrees(result.states[-200:, 1])
     assert np.ptp(pitch) < 0.02 and abs(pitch.mean() - 1.0) < 0.01
     assert np.all(np.abs(np.degrees(result.flap)) <= 15.0 + 1e-9)
+
+
+def test_standby_mpc_conditions_without_a_second_solve(monkeypatch):
+    # The standby MPC conditions its integral on the applied flap at every state. Order 1 with no
+    # constraint active, the slope is the QP's own: one solve a state (the secant solve doubled the
+    # standby's cost). A secant solve is left where the plan is near a bound: the first transient from 5 deg.
+    calls = []
+    solve_qp = NodalProblem.solve_qp
+    monkeypatch.setattr(NodalProblem, "solve_qp", lambda self, *a, **k: calls.append(1) or solve_qp(self, *a, **k))
+    result = run_in_process(load_scenario(DEMO, ["active=lqr", "switches=[]"]))
+    assert result.steps <= len(calls) <= result.steps + 50
+    pitch = np.degrees(result.states[-200:, 1])
+    assert np.ptp(pitch) < 0.02 and abs(pitch.mean() - 1.0) < 0.01
 
 
 def test_standby_controllers_answer_every_step():

@@ -60,7 +60,7 @@ Scenario entry points (controller type ``volterra_mpc``): :func:`validate`
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from typing import Any, Callable, Mapping
 
 import numpy as np
@@ -78,37 +78,15 @@ from volterra_mpc.models import (KernelVolterraModel, PredictionModel, check_ker
                                   plan_interpolation, prediction_model, scheduled_kernels)
 from volterra_mpc.offset_free import DisturbanceEstimator, DisturbanceResponse
 from volterra_mpc.optimizer import NodalProblem, Solution
-from volterra_mpc.predictor import PredictionContext
+from volterra_mpc.predictor import LinearPrediction, PredictionContext
 from volterra_mpc.schedule import REBUILD_AIRSPEED_M_S, KernelSchedule, ScheduleEntry, Selection
 from volterra_mpc.settings import MPCSettings
 
 #: Bound on the integral's reference shift, deg (anti-windup).
 INTEGRAL_LIMIT_DEG = 5.0
-
-
-@dataclass(frozen=True)
-class LinearPrediction:
-    """Order 1: the prediction is affine in the state and the nodes; its fixed parts, in the cost's units.
-
-    Samples 1..N; pitch in deg, plunge in mm, nodes in deg, the state SI.
-    """
-
-    pitch_at_rest: np.ndarray
-    """Pitch for a zero state and zero nodes, deg, shape (N,)."""
-    plunge_at_rest: np.ndarray
-    """Plunge for a zero state and zero nodes, mm, shape (N,)."""
-    pitch_per_state: np.ndarray
-    """Pitch per unit of each SI state component, shape (N, 4)."""
-    plunge_per_state: np.ndarray
-    """Plunge per unit of each SI state component, shape (N, 4)."""
-    d_pitch: np.ndarray
-    """Pitch per node, deg/deg, shape (N, n_nodes)."""
-    d_plunge: np.ndarray
-    """Plunge per node, mm/deg, shape (N, n_nodes)."""
-    residual_jacobian: np.ndarray
-    """Jacobian of the cost's residual vector with respect to the nodes (constant)."""
-    hessian: np.ndarray
-    """The QP's Hessian, 2 R'R."""
+#: How far inside every constraint a solution must be for none to count as active, deg: a thousand times
+#: OSQP's tolerance (1e-5 deg), so that an active bound is never taken for an inactive one.
+INTERIOR_MARGIN_DEG = 1e-2
 
 
 # =========================================================================== the controller
@@ -314,9 +292,13 @@ class VolterraMPC(BaseController):
             x[s] = 1.0
             ps, hs, _, _ = self._outputs(self.model.prepare(x), zero)
             free.append((ps - p0, hs - h0))
-        _, R = self._residual_and_jacobian(p0, h0, d_pitch, d_plunge, zero, 0.0, np.zeros(4))
+        at_zero, R = self._residual_and_jacobian(p0, h0, d_pitch, d_plunge, zero, 0.0, np.zeros(4))
+        at_one, _ = self._residual_and_jacobian(p0, h0, d_pitch, d_plunge, zero, 1.0, np.zeros(4))
+        hessian = 2.0 * (R.T @ R)
+        # The residual is affine in the reference: its change per degree is exact (-pitch scale, pitch rows).
+        shift_response = self.problem.unconstrained_sensitivity(hessian, 2.0 * (R.T @ (at_one - at_zero)))
         return LinearPrediction(p0, h0, np.column_stack([f[0] for f in free]), np.column_stack([f[1] for f in free]),
-                                d_pitch, d_plunge, R, 2.0 * (R.T @ R))
+                                d_pitch, d_plunge, R, hessian, shift_response)
 
     # ------------------------------------------------------------------ life cycle
     def _reset(self, state: np.ndarray, t: float) -> None:
@@ -430,9 +412,12 @@ class VolterraMPC(BaseController):
         ``integral``, the reference shift is conditioned on the applied flap,
         as a standby PI controller's integrator is: it is set to the shift at
         which the last solve would have commanded the flap in force. The
-        first command is affine in the shift while no bound is active, so one
-        more solve at a slightly different shift gives it (a secant step);
-        where a bound is active the shift restarts from 0 instead. A switch
+        first command is affine in the shift while the active constraints stay
+        the same. Order 1 with no constraint active at the last solution: the
+        slope is the QP's own (:attr:`LinearPrediction.shift_response`), exact
+        and without a solve; otherwise one more solve at a slightly different
+        shift gives it (a secant step). Where the first command is at a bound
+        the shift restarts from 0 instead. A switch
         to this controller then starts at the flap in force, not from an
         integral wound up against someone else's commands.
         """
@@ -461,16 +446,29 @@ class VolterraMPC(BaseController):
         lim = self.settings.flap_limit * (1.0 - 1e-6)
         if abs(last) >= lim:
             return 0.0
-        probe = 1e-3  # deg: small enough to keep the same active set
-        sol = self._solve(state, ref_deg + self._integral + probe, reference)
-        if not sol.usable or sol.z is None:
-            return 0.0
-        probed = float((self._interpolation[0] @ sol.z) * RAD)
-        slope = (probed - last) / probe  # rad of flap per deg of shift
-        if abs(probed) >= lim or abs(slope) < 1e-9:
+        slope = self._unconstrained_slope()  # rad of flap per deg of shift
+        if slope is None:
+            probe = 1e-3  # deg: small enough to keep the same active set
+            sol = self._solve(state, ref_deg + self._integral + probe, reference)
+            if not sol.usable or sol.z is None:
+                return 0.0
+            probed = float((self._interpolation[0] @ sol.z) * RAD)
+            if abs(probed) >= lim:
+                return 0.0
+            slope = (probed - last) / probe
+        if abs(slope) < 1e-9:
             return 0.0
         shift = self._integral + (flap - last) / slope
         return shift if abs(shift) <= INTEGRAL_LIMIT_DEG else 0.0
+
+    def _unconstrained_slope(self) -> float | None:
+        """The first command's change per degree of reference shift (rad/deg) at the last solve, when that was
+        the fixed QP (order 1) with no constraint active at its solution; None otherwise (a secant solve then)."""
+        sol = self.last_solution
+        if self._linear is None or sol is None or not sol.usable or sol.z is None or \
+                not self.problem.interior(sol.z, self._anchor() * DEG, INTERIOR_MARGIN_DEG):
+            return None
+        return float(self._interpolation[0] @ self._linear.shift_response) * RAD
 
     def _compute(self, t: float, state: np.ndarray, reference: float) -> tuple[float, str, int, dict]:
         ref_deg = reference * DEG

@@ -225,11 +225,24 @@ class NodalProblem:
         self._upper_triangle = (np.array(upper_rows), np.array(upper_cols))
         self._hessian_shape = (nv, nv)
         self._solver: osqp.OSQP | None = None
-        self._last_hessian: np.ndarray | None = None
+        # The Hessian given last (a copy) and its upper triangle Px (None: not finite), and the bounds of
+        # the last ``applied`` that they depend on.
+        self._hessian_given: np.ndarray | None = None
+        self._hessian_px: np.ndarray | None = None
+        self._bounds: tuple[float | None, np.ndarray, np.ndarray] | None = None
+        # What the OSQP workspace holds (Px, bounds, time limit), so that a solve updates only what changed.
+        self._workspace: tuple[np.ndarray, np.ndarray, np.ndarray, float] | None = None
 
     # ------------------------------------------------------------------ building blocks
     def bounds(self, applied: float) -> tuple[np.ndarray, np.ndarray]:
-        """Constraint bounds ``(l, u)`` for the flap currently applied."""
+        """Constraint bounds ``(l, u)`` for the flap currently applied (the same arrays while what they depend
+        on is the same: not to be changed in place)."""
+        key = self.pinned(applied) if self.hold else None if self.first_step is None else float(applied)
+        if self._bounds is None or self._bounds[0] != key:
+            self._bounds = (key, *self._bounds_for(applied))
+        return self._bounds[1], self._bounds[2]
+
+    def _bounds_for(self, applied: float) -> tuple[np.ndarray, np.ndarray]:
         n, lim = self.n_nodes, float(self.flap_limit)
         nv = self.n_vars
         step = math.inf if self.node_step is None else float(self.node_step)
@@ -257,6 +270,11 @@ class NodalProblem:
         out[~np.isfinite(out)] = 0.0
         lim = self.flap_limit
         prev = self.pinned(applied) if self.hold else float(applied)
+        if self.node_step is None and (self.hold or self.first_step is None):  # the bound only: node by node
+            np.clip(out, -lim, lim, out=out)
+            if self.hold:
+                out[0] = prev
+            return out
         for i in range(self.n_nodes):
             if i == 0 and self.hold:
                 out[0] = prev
@@ -270,12 +288,46 @@ class NodalProblem:
             prev = v
         return out
 
-    def _reduce(self, H: np.ndarray, g: np.ndarray, applied: float) -> tuple[np.ndarray, np.ndarray]:
-        """Hessian and gradient in the free variables (the pinned node's terms folded into g)."""
-        if not self.hold:
-            return H, g
-        z0 = self.pinned(applied)
-        return H[1:, 1:], g[1:] + H[1:, 0] * z0
+    def _reduced_gradient(self, H: np.ndarray, g: np.ndarray, applied: float) -> np.ndarray:
+        """The gradient in the free variables (the pinned node's terms folded in)."""
+        return g[1:] + H[1:, 0] * self.pinned(applied) if self.hold else g
+
+    def _hessian_triangle(self, H: np.ndarray) -> np.ndarray | None:
+        """Px, the upper triangle of the regularised Hessian in the free variables (None: not finite); kept
+        for the Hessian given last, which the fixed QP (order 1) gives at every solve."""
+        if self._hessian_given is None or not np.array_equal(H, self._hessian_given):
+            Hr = H[1:, 1:] if self.hold else H
+            self._hessian_given = H.copy()
+            self._hessian_px = self._regularised(Hr)[self._upper_triangle] if np.all(np.isfinite(Hr)) else None
+        return self._hessian_px
+
+    def _regularised(self, Hr: np.ndarray) -> np.ndarray:
+        """``Hr`` with the ridge of :attr:`SolverSettings.regularisation` on its diagonal (the QP solved)."""
+        reg = self.settings.regularisation * max(float(np.max(np.abs(np.diag(Hr)))), 1e-12)
+        return Hr + reg * np.eye(Hr.shape[0])
+
+    def interior(self, z: np.ndarray, applied: float, margin: float) -> bool:
+        """Whether ``z`` is at least ``margin`` inside every constraint (bound, rates) for ``applied``: then
+        none is active at it, and nearby minimisers move with the gradient as if unconstrained."""
+        z = np.asarray(z, dtype=float)
+        if z.shape != (self.n_nodes,) or not np.all(np.isfinite(z)):
+            return False
+        if np.any(np.abs(z[self._offset:]) > self.flap_limit - margin):
+            return False
+        if self.node_step is not None and np.any(np.abs(np.diff(z)) > self.node_step - margin):
+            return False
+        first = None if self.hold else self.first_step
+        return first is None or abs(z[0] - applied) <= first - margin
+
+    def unconstrained_sensitivity(self, H: np.ndarray, dg: np.ndarray) -> np.ndarray:
+        """The change of the QP's minimiser (all ``n_nodes`` nodes; 0 at a pinned node) per unit of a
+        parameter on which the gradient depends as ``d g / d p = dg``, where no constraint is active:
+        ``-H^-1 dg`` with the regularised Hessian of :meth:`solve_qp` (its minimiser is affine in ``g``)."""
+        H = np.asarray(H, float)
+        dg = np.asarray(dg, float)
+        Hr, dgr = (H, dg) if not self.hold else (H[1:, 1:], dg[1:])
+        dz = -np.linalg.solve(self._regularised(Hr), dgr)
+        return np.concatenate(([0.0], dz)) if self.hold else dz
 
     def _expand(self, v: np.ndarray, applied: float) -> np.ndarray:
         if not self.hold:
@@ -287,17 +339,16 @@ class NodalProblem:
                  time_limit: float | None = None) -> Solution:
         """Minimise ``0.5 z'Hz + g'z`` over the constraint set; ``H`` (n x n) symmetric PSD.
 
-        The OSQP workspace is set up on the first call and updated (Px only
-        when ``H`` changed) on later ones.
+        The OSQP workspace is set up on the first call and updated on later
+        ones: q always, Px, the bounds and the time limit only when changed.
         """
         start = time.perf_counter()
-        Hr, gr = self._reduce(np.asarray(H, float), np.asarray(g, float), applied)
-        if not (np.all(np.isfinite(Hr)) and np.all(np.isfinite(gr))):
+        H, g = np.asarray(H, float), np.asarray(g, float)
+        Px = self._hessian_triangle(H)
+        gr = self._reduced_gradient(H, g, applied)
+        if Px is None or not np.all(np.isfinite(gr)):
             return Solution(None, "non_finite_problem", 0, 1, math.nan, time.perf_counter() - start)
-        reg = self.settings.regularisation * max(float(np.max(np.abs(np.diag(Hr)))), 1e-12)
-        Hr = Hr + reg * np.eye(Hr.shape[0])
         l, u = self.bounds(applied)
-        Px = Hr[self._upper_triangle]
         limit = self.settings.time_limit if time_limit is None else max(time_limit, 1e-5)
         if self._solver is None:
             P = sp.csc_matrix((Px, self._upper_triangle), shape=self._hessian_shape)
@@ -307,14 +358,18 @@ class NodalProblem:
             self._solver.setup(P=P, q=gr, A=self._A, l=l, u=u, eps_abs=s.eps_abs, eps_rel=s.eps_rel,
                                max_iter=s.max_iter, polishing=s.polish, verbose=False, warm_starting=True,
                                time_limit=limit, adaptive_rho=True, check_termination=10)
-            self._last_hessian = Px
         else:
-            if self._last_hessian is None or not np.array_equal(Px, self._last_hessian):
-                self._solver.update(Px=Px, q=gr, l=l, u=u)
-                self._last_hessian = Px
-            else:
-                self._solver.update(q=gr, l=l, u=u)
-            self._solver.update_settings(time_limit=limit)
+            assert self._workspace is not None
+            held_px, held_l, held_u, held_limit = self._workspace
+            changed: dict[str, np.ndarray] = {"q": gr}
+            if Px is not held_px:
+                changed["Px"] = Px
+            if l is not held_l or u is not held_u:
+                changed.update(l=l, u=u)
+            self._solver.update(**changed)
+            if limit != held_limit:
+                self._solver.update_settings(time_limit=limit)
+        self._workspace = (Px, l, u, limit)
         if warm is not None:
             w = np.asarray(warm, dtype=float)[self._offset:]
             if w.shape == (self.n_vars,) and np.all(np.isfinite(w)):

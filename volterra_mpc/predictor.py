@@ -218,6 +218,35 @@ class Prediction:
     d_plunge: np.ndarray | None = None
 
 
+@dataclass(frozen=True)
+class LinearPrediction:
+    """Order 1 in the MPC (:class:`volterra_mpc.controller.VolterraMPC`): the prediction is affine in the state
+    and the nodes; its fixed parts, in the cost's units.
+
+    Samples 1..N; pitch in deg, plunge in mm, nodes in deg, the state SI.
+    """
+
+    pitch_at_rest: np.ndarray
+    """Pitch for a zero state and zero nodes, deg, shape (N,)."""
+    plunge_at_rest: np.ndarray
+    """Plunge for a zero state and zero nodes, mm, shape (N,)."""
+    pitch_per_state: np.ndarray
+    """Pitch per unit of each SI state component, shape (N, 4)."""
+    plunge_per_state: np.ndarray
+    """Plunge per unit of each SI state component, shape (N, 4)."""
+    d_pitch: np.ndarray
+    """Pitch per node, deg/deg, shape (N, n_nodes)."""
+    d_plunge: np.ndarray
+    """Plunge per node, mm/deg, shape (N, n_nodes)."""
+    residual_jacobian: np.ndarray
+    """Jacobian of the cost's residual vector with respect to the nodes (constant)."""
+    hessian: np.ndarray
+    """The QP's Hessian, 2 R'R."""
+    shift_response: np.ndarray
+    """Nodes per degree of reference shift where no constraint is active, deg/deg, shape (n_nodes,): the QP's
+    gradient is affine in the pitch reference, so its unconstrained minimiser is too."""
+
+
 class PredictionContext(Protocol):
     """One prediction instant: the state (and past flap) fixed, the nodes free.
 

@@ -135,14 +135,17 @@ NODE_NAME = contract.SIM_NODE
 PEER_POLL_S = 0.01
 """Period of the peer matching poll, s: rclpy has no matched-event callback on every RMW, and 10 ms is
 short against the ~0.5 s a peer process needs to start."""
+ACK_WAIT_S = 1.0
+"""How long a simulator that exits at the end of its run waits, in all, for its readers to acknowledge the
+last samples, s (``ack_on_finish``)."""
 
 
 class SimNode(Node):
     """The simulator node; see the module docstring for the contract."""
 
     def __init__(self, *, ack_on_finish: bool = True, **kwargs: Any) -> None:
-        """``ack_on_finish``: at the end of the run, wait (up to 1 s a topic) until every reader has the last
-        samples, for a process that exits then; a container, which outlives the run, passes False (the
+        """``ack_on_finish``: at the end of the run, wait (up to :data:`ACK_WAIT_S` in all) until every reader
+        has acknowledged the last samples, for a process that exits then; a container, which outlives the run, passes False (the
         wait would hold up its other nodes' answers to the last state)."""
         super().__init__(NODE_NAME, **kwargs)
         self._ack_on_finish = ack_on_finish
@@ -308,9 +311,12 @@ class SimNode(Node):
         self._publish_diagnostics()
         if self.config.exit_on_finish:
             if self._ack_on_finish:  # reliable delivery of the last samples before the process goes away
+                # One deadline for all topics: their acknowledgements come in together (Fast DDS sends
+                # them on its heartbeats, not at once: the state's took over 1 s in every run measured).
+                deadline = time.monotonic() + ACK_WAIT_S
                 for pub in (self._state_pub, self._applied_pub, self._clock_pub, self._airspeed_pub,
                             self._gust_pub, self._measurement_pub, self._diag_pub):
-                    pub.wait_for_all_acked(Duration(seconds=1.0))
+                    pub.wait_for_all_acked(Duration(seconds=max(deadline - time.monotonic(), 0.0)))
             self.done.set_result(phase)
 
     def _publish_diagnostics(self) -> None:

@@ -124,7 +124,6 @@ class IntraProcessBus:
         self._first: collections.deque[tuple[Any, Any]] = collections.deque()
         self._queue: collections.deque[tuple[Any, Any]] = collections.deque()
         """The (subscription, message) to deliver: :attr:`_first` (the ``first`` topics), then this, in order."""
-
         self._clock = clock
         self._busy = False
         """In a drain or in a callback of the executor's that drains when it returns."""

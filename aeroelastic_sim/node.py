@@ -145,8 +145,8 @@ class SimNode(Node):
 
     def __init__(self, *, ack_on_finish: bool = True, **kwargs: Any) -> None:
         """``ack_on_finish``: at the end of the run, wait (up to :data:`ACK_WAIT_S` in all) until every reader
-        has acknowledged the last samples, for a process that exits then; a container, which outlives the run, passes False (the
-        wait would hold up its other nodes' answers to the last state)."""
+        has acknowledged the last samples, for a process that exits then; a container, which outlives the run,
+        passes False (the wait would hold up its other nodes' answers to the last state)."""
         super().__init__(NODE_NAME, **kwargs)
         self._ack_on_finish = ack_on_finish
         values = self._declare_parameters()

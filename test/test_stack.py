@@ -224,5 +224,5 @@ def test_recorder_killed_mid_run_leaves_a_bag_readable_to_its_last_chunk(tmp_pat
     assert applied == list(range(len(applied)))
     a = subprocess.run(CLI + ["analyze", str(bag), "--json"], capture_output=True, text=True, cwd=ROOT)
     assert a.returncode == 1 and "Traceback" not in a.stderr
-    assert json.loads(a.stdout)["steps"] == min(len(steps) - 1, len(applied))
-    assert json.loads(a.stdout)["status"] == "failed"
+    analysed = json.loads(a.stdout)
+    assert analysed["steps"] == min(len(steps) - 1, len(applied)) and analysed["status"] == "failed"

@@ -7,7 +7,9 @@ interface, exactly as the in-process runner does.
 
 Topics
     subscribes ``/aeroelastic/state``, ``/aeroelastic/flap_applied``,
-    ``/aeroelastic/pitch_ref`` (latched; 0 until one arrives) and
+    ``/aeroelastic/pitch_ref`` (latched; until one arrives, the scenario's
+    reference at t = 0, so that state 0 is answered with it whichever comes
+    first; 0 without a scenario file) and
     ``/aeroelastic/airspeed`` (latched; see "Airspeed" below); publishes
     ``/controllers/<controller_name>/flap_cmd`` stamped with the state it
     answers (and that state's frame_id, ``"<run_id>/<epoch>"``, so the mux
@@ -193,7 +195,9 @@ class ControllerNode(Node):
                                 before_update=self._tell_airspeed)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        self.reference = 0.0
+        # Until /aeroelastic/pitch_ref arrives: the scenario's at t = 0 (the runner publishes the same value,
+        # but on DDS it may reach this node after the first states; the MPC's answer would depend on that).
+        self.reference = self.scenario.reference_at(0.0)
         self.rejected_reference = 0
         self.not_ok = 0
         self._warnings = Throttle()

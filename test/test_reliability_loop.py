@@ -110,7 +110,10 @@ def test_dead_standby_switch_refused_then_dead_active_means_hold_then_zero_flap(
             killed_at = max(step for step, _ in seen)
             spin_until(executor, lambda: refused, 120, "the mux refusing the switch", proc)
             kill_node(scenario, "volterra_mpc_controller")  # now the active one dies too
-        out, err = proc.communicate(timeout=300)
+            # The peer is destroyed only after the run (as in the other tests with a peer): destroying its
+            # readers while the simulator still publishes at full speed crashed the test process once
+            # (SIGSEGV in rclpy's destroy_node, with Fast DDS delivering to them).
+            out, err = proc.communicate(timeout=300)
     finally:
         leftovers(scenario)
     run_id = seen[0][1].split("/")[0]

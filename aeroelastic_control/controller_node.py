@@ -249,7 +249,7 @@ class ControllerNode(Node):
         scenario_file = params.get("scenario") or ""
         if scenario_file:
             overrides = [o for o in (params.get("scenario_overrides") or []) if o]
-            scenario = load_scenario(scenario_file, overrides)
+            scenario = load_scenario(scenario_file, overrides, warnings=False)
             entry = params.get("scenario_controller") or params["controller_name"]
             if entry not in scenario.controllers:
                 raise ConfigError(f"parameter 'scenario_controller': {entry!r} is not a controller of "

@@ -106,7 +106,7 @@ class StateEstimatorNode(Node):
             raise ConfigError(f"parameter 'min_estimate_subscribers' must be an integer >= 0, got "
                               f"{self._min_readers!r}")
         try:
-            scenario = load_scenario(scenario_file, overrides)
+            scenario = load_scenario(scenario_file, overrides, warnings=False)
         except ConfigError as exc:
             raise ConfigError(f"parameter 'scenario' ({scenario_file}): {exc}") from None
         estimator = scenario.build_estimator()

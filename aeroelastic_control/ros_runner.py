@@ -164,7 +164,7 @@ def run_ros(scenario_path: str, overrides: Sequence[str] = (), *, out: str | Non
     scheduling policy SCHED_FIFO at that priority, where permitted (a warning where not); for realtime runs
     on a loaded machine (docs/realtime.md).
     """
-    scenario = load_scenario(scenario_path, overrides)
+    scenario = load_scenario(scenario_path, overrides, warnings=False)
     if scenario.active is None or not scenario.controllers:
         raise ConfigError("active: a --ros run needs an active controller (the mux forwards a controller's "
                           "commands); use an open_loop controller for open-loop runs")

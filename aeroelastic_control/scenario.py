@@ -524,9 +524,10 @@ def load_document(path: str) -> dict:
     return doc
 
 
-def load_scenario(path: str, overrides: Sequence[str] = ()) -> Scenario:
-    """Read, override (``dotted.key=value`` strings) and validate a scenario file."""
+def load_scenario(path: str, overrides: Sequence[str] = (), *, warnings: bool = True) -> Scenario:
+    """Read, override (``dotted.key=value`` strings) and validate a scenario file; ``warnings=False``: as
+    :meth:`Scenario.from_dict` (the ROS nodes, which do not report them, skip their cost)."""
     doc = load_document(path)
     for assignment in overrides:
         apply_override(doc, assignment)
-    return Scenario.from_dict(doc, base_dir=os.path.dirname(os.path.abspath(path)))
+    return Scenario.from_dict(doc, base_dir=os.path.dirname(os.path.abspath(path)), warnings=warnings)

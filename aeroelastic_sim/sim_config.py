@@ -341,7 +341,7 @@ def _from_scenario(values: dict[str, Any]) -> tuple[dict[str, Any], PlantParamet
             any(not isinstance(o, str) for o in overrides):
         raise ConfigError(f"parameter 'scenario_overrides' must be a list of strings, got {overrides!r}")
     try:
-        sc = load_scenario(values["scenario"], [o for o in overrides if o])
+        sc = load_scenario(values["scenario"], [o for o in overrides if o], warnings=False)
     except ConfigError as exc:
         raise ConfigError(f"parameter 'scenario' ({values['scenario']}): {exc}") from None
     except OSError as exc:

@@ -39,7 +39,9 @@ from typing import Any, Literal, Sequence
 
 import numpy as np
 import scipy.linalg
-from scipy.integrate import solve_ivp
+
+# scipy.integrate (the Riccati differential equations only) is imported where it is used: it takes about
+# 0.25 s to import, and every node that reads a scenario imports this module (to check LQR options).
 
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.units import DEG
@@ -424,6 +426,8 @@ def riccati_differential(A: Any, B: Any, Q: Any, R: Any, horizon: float, *, F: A
         dp = a.T @ p + p @ a - p @ s @ p + q
         return (0.5 * (dp + dp.T)).ravel()  # keep P symmetric against round-off
 
+    from scipy.integrate import solve_ivp  # see the note at the imports
+
     tau_eval = np.sort(T - t_out)
     scale = float(np.max(np.abs(q))) + float(np.max(np.abs(f))) if (np.any(q) or np.any(f)) else 1.0
     sol = solve_ivp(rhs, (0.0, T), f.ravel(), method="DOP853", t_eval=tau_eval, rtol=rtol,
@@ -457,6 +461,8 @@ def thesis_eq44_inverse(A: Any, B: Any, Q: Any, R: Any, horizon: float, P0: Any,
     def rhs(_t: float, y: np.ndarray) -> np.ndarray:
         p = y.reshape(n, n)
         return (-a @ p - p @ a.T - p @ cqc @ p + s).ravel()
+
+    from scipy.integrate import solve_ivp  # see the note at the imports
 
     T = positive(horizon, "horizon")
     sol = solve_ivp(rhs, (0.0, T), p0.ravel(), method="DOP853", rtol=rtol,

@@ -32,7 +32,11 @@ Function-local imports (inside a function or class body) are the exception, and 
     the same reason, one step removed;
   - a project module whose module-level imports reach the importing module: a cycle, broken on purpose;
   - any project module imported by a command-line module (:data:`COMMAND_LINE`): a subcommand loads
-    only what it runs, so that ``--help`` and every other subcommand stay fast.
+    only what it runs, so that ``--help`` and every other subcommand stay fast;
+  - a heavy subpackage of a required dependency (:data:`HEAVY`: scipy.signal, scipy.integrate) in a
+    function that is not called to read a scenario of the usual kind (the demo's): every ROS node reads
+    one, which imports the controllers' modules, and a second of imports is a second of every node's
+    start-up (a finite-horizon LQR's check still imports scipy.integrate, when it is used).
 
   Anything else (the standard library, numpy, yaml, a light project module) is imported at module level.
 """
@@ -41,6 +45,7 @@ from __future__ import annotations
 
 import ast
 import fnmatch
+import subprocess
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -83,6 +88,9 @@ ROS_PACKAGES = ("rclpy", "rosidl_parser", "rosidl_runtime_py", "rosbag2_py", "bu
 
 OPTIONAL = ("matplotlib", "mcap", "rosbags", "ament_index_python", "dask", "pyarrow")
 """Optional dependencies besides ROS (see the module docstring)."""
+HEAVY = ("scipy.signal", "scipy.integrate")
+"""Subpackages of required dependencies that take 0.25-1 s to import (see the module docstring);
+test_reading_a_scenario_imports_no_heavy_subpackage keeps them out of a node's start-up."""
 COMMAND_LINE = ("aeroelastic_control.cli", "aeroelastic_control.cli_*", "lqr_baseline.cli", "volterra_mpc.cli")
 """Command-line modules: their subcommands may import the project modules they run inside the function."""
 
@@ -264,7 +272,7 @@ def local_import_problem(info: ModuleInfo, statement_refs: list[ImportRef]) -> s
     for ref in refs:
         top = _external(ref.name)
         if top is not None:
-            if not _optional(top):
+            if not _optional(top) and not any(ref.name == h or ref.name.startswith(h + ".") for h in HEAVY):
                 return f"{ref.name} is not an optional dependency: import it at module level"
             continue
         target = resolve(ref.name)
@@ -367,6 +375,16 @@ def test_the_local_import_rule_itself(tmp_path: Path) -> None:
                         "aeroelastic_control.core.errors is light and imports nothing that imports "
                         "aeroelastic_control.runner: import it at module level",
                         "no one-line reason (a comment on the line or just above)"]
+
+
+def test_reading_a_scenario_imports_no_heavy_subpackage() -> None:
+    # As a node does (without the controllers' warnings, which build a prediction model): in a fresh
+    # interpreter, so that what other tests imported does not count.
+    code = ("import sys; from aeroelastic_control.scenario import load_scenario; "
+            f"load_scenario({str(ROOT / 'config' / 'scenarios' / 'demo_switch.yaml')!r}, warnings=False); "
+            f"print(sorted(m for m in sys.modules if m.startswith({HEAVY!r})))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True)
+    assert out.stdout.strip() == "[]", out.stdout
 
 
 def test_the_registry_imports_only_the_standard_library() -> None:

@@ -20,8 +20,10 @@ from dataclasses import dataclass
 from typing import Any, Mapping
 
 import numpy as np
-from scipy import signal
 from scipy.interpolate import BSpline
+
+# scipy.signal is imported in the functions that use it: it takes about 1 s to import, and every node
+# that reads a scenario imports this module (to check the MPC's options), most of them never filter.
 
 from aeroelastic_control.core.errors import ConfigError
 
@@ -141,6 +143,8 @@ def laguerre_matrix(size: int, pole: float, memory_steps: int) -> np.ndarray:
     if not (0.0 < pole < 1.0):
         raise ConfigError(f"laguerre pole must be in (0, 1), got {pole!r}")
     out = np.empty((memory_steps, size))
+    from scipy import signal  # see the note at the imports
+
     out[:, 0] = math.sqrt(1.0 - pole * pole) * pole ** np.arange(memory_steps)
     for j in range(1, size):
         out[:, j] = signal.lfilter([-pole, 1.0], [1.0, -pole], out[:, j - 1])
@@ -203,6 +207,8 @@ def filter_bank(flap: np.ndarray, matrix: np.ndarray, past: np.ndarray | None = 
             history[m - p.size:] = p
     w = np.concatenate([history, u])
     taps = np.vstack([np.zeros((1, nfun)), matrix])
+    from scipy import signal  # see the note at the imports
+
     # FFT convolution: a direct loop costs n*M*N, which dominates identification at 60k samples.
     conv = signal.oaconvolve(w[:, None], taps, mode="full", axes=0)
     return conv[m:m + u.size + 1]

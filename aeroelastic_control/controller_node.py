@@ -105,6 +105,7 @@ from aeroelastic_control.core.report_batch import DEFAULT_RATE_HZ, ReportBatch
 from aeroelastic_control.core.timebase import StepClock, Throttle
 from aeroelastic_control.core.validation import node_names, rate_hz
 from aeroelastic_control.node_main import spin_node
+from aeroelastic_control.readers_gate import ReadersGate
 from aeroelastic_control.scenario import Scenario, load_scenario
 from aeroelastic_control.standby import Answer, StandbyCore, StateGate
 from aeroelastic_sim.model import check_airspeed
@@ -202,9 +203,10 @@ class ControllerNode(Node):
         self.not_ok = 0
         self._warnings = Throttle()
         self._peers = node_names(self.get_parameter("peer_nodes").value, "peer_nodes")
-        self._readers_matched = False
         self.cmd_pub = self.create_publisher(JointState, contract.controller_cmd_topic(self.controller_name),
                                              ifc.COMMAND_QOS)
+        self.readers = ReadersGate(self, self.cmd_pub, self._peers,
+                                   lambda: self.get_parameter("min_command_subscribers").value)
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS_TOPIC, ifc.DIAGNOSTICS_QOS)
         rate = rate_hz(self.get_parameter("diagnostics_rate_hz").value, "diagnostics_rate_hz", "every answer")
         self._batch = ReportBatch() if rate > 0 else None
@@ -346,9 +348,11 @@ class ControllerNode(Node):
         self._try_answer(force=False)
 
     def _on_timer(self) -> None:
+        # Retries: a state that came before the command readers were matched is answered at the first tick
+        # after they are (not applied_wait_s later), one whose applied flap has not come is forced after that.
         since = self.core.waiting_since()
-        if since is not None and time.monotonic() - since > self.get_parameter("applied_wait_s").value:
-            self._try_answer(force=True)
+        if since is not None:
+            self._try_answer(force=time.monotonic() - since > self.get_parameter("applied_wait_s").value)
 
     def _warn(self, key: str, text: str) -> None:
         """Log a warning at most once a second per kind (a flood of stray messages must not flood the log)."""
@@ -360,13 +364,8 @@ class ControllerNode(Node):
         """Answer what the core can answer now (see :meth:`StandbyCore.answers`) and publish it."""
         # An answer published before its readers (the mux, a recorder) are matched is lost on a
         # volatile topic; hold it until they are (the timer retries).
-        if not self._readers_matched:
-            # Only the named peers count (another node reading the topic must not open the gate early);
-            # once they are matched the gate stays open.
-            if ifc.matched_peers(self, self.cmd_pub, self._peers) < \
-                    self.get_parameter("min_command_subscribers").value:
-                return
-            self._readers_matched = True
+        if not self.readers.is_open():
+            return
         for answer in self.core.answers(force):
             self._publish(answer)
 

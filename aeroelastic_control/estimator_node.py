@@ -50,6 +50,7 @@ from aeroelastic_control.core.report_batch import DEFAULT_RATE_HZ
 from aeroelastic_control.core.timebase import StepClock, Throttle
 from aeroelastic_control.core.validation import node_names, rate_hz
 from aeroelastic_control.node_main import spin_node
+from aeroelastic_control.readers_gate import ReadersGate
 from aeroelastic_control.scenario import load_scenario
 from aeroelastic_control.standby import Answer, StandbyCore, StateGate
 from aeroelastic_sim.estimator import OK, KalmanEstimator
@@ -119,10 +120,10 @@ class StateEstimatorNode(Node):
         self.airspeed = AirspeedSchedule(scenario.airspeed_at_step, scenario.gives_airspeed)
         gate = StateGate(StepClock.from_seconds(scenario.plant.dt).dt_ns, run_id=run_id, max_step=scenario.steps)
         self.core = StandbyCore(self.step, gate, before_update=self._tell_airspeed)
-        self._readers_matched = False
         self.rejected_airspeed = 0
         self._warnings = Throttle()
         self.estimate_pub = self.create_publisher(JointState, contract.STATE_ESTIMATE_TOPIC, ifc.STATE_QOS)
+        self.readers = ReadersGate(self, self.estimate_pub, self._peers, lambda: self._min_readers)
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS_TOPIC, ifc.DIAGNOSTICS_QOS)
         self.create_subscription(Float64, contract.AIRSPEED_TOPIC, self._on_airspeed, ifc.LATCHED_QOS)
         self.create_subscription(JointState, contract.FLAP_APPLIED_TOPIC, self._on_applied,
@@ -172,9 +173,11 @@ class StateEstimatorNode(Node):
         self._answer(force=False)
 
     def _on_timer(self) -> None:
+        # Retries, as the controller node's: at the first tick after the readers are matched, forced after
+        # applied_wait_s without the applied flap.
         since = self.core.waiting_since()
-        if since is not None and time.monotonic() - since > self._applied_wait:
-            self._answer(force=True)
+        if since is not None:
+            self._answer(force=time.monotonic() - since > self._applied_wait)
 
     def _warn(self, key: str, text: str) -> None:
         """Log a warning at most once a second per kind (a flood of stray messages must not flood the log)."""
@@ -185,10 +188,8 @@ class StateEstimatorNode(Node):
     def _answer(self, force: bool) -> None:
         # An estimate published before its readers (the controllers on it, the recorder) are matched is lost
         # on a volatile topic: hold the measurements until they are (the timer retries).
-        if not self._readers_matched:
-            if ifc.matched_peers(self, self.estimate_pub, self._peers) < self._min_readers:
-                return
-            self._readers_matched = True
+        if not self.readers.is_open():
+            return
         for answer in self.core.answers(force):
             self._publish(answer)
 

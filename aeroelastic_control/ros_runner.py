@@ -13,6 +13,10 @@ Lockstep determinism
     The simulator steps only when the answer to the current state arrives,
     and each controller answers state k only after it has seen the flap
     applied over step k-1, so the loop is the in-process loop, distributed.
+    All nodes start at once; the simulator holds before state 0 (step 0 is
+    in its ``hold_at_steps``) until the runner has seen every controller's
+    answers reach the mux, the recorder and itself, and the initial reference
+    acknowledged, so that nobody answers state 0 late or with another reference.
     Timed events (controller switches, reference changes) must take effect
     exactly at their step: the runner gives the simulator the event steps as
     ``hold_at_steps``; the simulator stops before publishing such a state,
@@ -245,16 +249,22 @@ def composed(procs: list[NodeProcess], log_dir: str) -> list[NodeProcess]:
 
 def start_nodes(runner: "RunnerNode", procs: list[NodeProcess], timeout: float,
                 rt_priority: int | None = None) -> None:
-    """Start every node, the simulator last, once the others are connected (composed: all at once)."""
+    """Start every node: all at once in lockstep or composed, else (realtime) the simulator last, once the
+    others are connected. In lockstep the simulator holds before state 0 (``hold_at_steps`` has 0) until the
+    runner has seen the others ready to answer; in realtime it has no holds, and the composed one starts when
+    its peers are matched."""
     env = dict(os.environ, **{PARENT_PID_ENV: str(os.getpid())})
     runner.procs = procs
     runner.publish_reference(runner.scenario.reference_at(0.0))
-    together = procs[-1].name == contract.STACK_CONTAINER  # the simulator is in it: it waits for its peers
+    lockstep = runner.scenario.timing == "lockstep"
+    together = lockstep or procs[-1].name == contract.STACK_CONTAINER
     for p in procs if together else procs[:-1]:
         p.start(env)
         raise_priority(p, rt_priority, runner.warn)
     runner.wait_until_ready(list(runner.scenario.controllers), timeout, procs)
-    if not together:
+    if lockstep:
+        runner.release_state_0(timeout)
+    elif not together:
         procs[-1].start(env)
         raise_priority(procs[-1], rt_priority, runner.warn)
 
@@ -376,6 +386,12 @@ class RunnerNode(Node):
         self.mux_params = AsyncParameterClient(self, contract.MUX_NODE)
         self.resume = self.create_client(Trigger,
                                          contract.service_name(contract.SIM_NODE, contract.SIM_RESUME_SERVICE))
+        # The nodes whose answers wait for their readers (readers_gate): asked until each says it is ready.
+        gated = [controller_process(name) for name in scenario.controllers]
+        gated += [contract.ESTIMATOR_NODE] if scenario.sensor is not None else []
+        self._ready_asks: dict[str, tuple[Any, Any]] = {
+            name: (self.create_client(Trigger, contract.service_name(name, contract.READY_SERVICE)), None)
+            for name in gated}
 
     def spin_once(self, timeout: float) -> None:
         """One spin; a pending Ctrl-C/SIGTERM (see :func:`run_ros`) surfaces here as KeyboardInterrupt."""
@@ -440,12 +456,25 @@ class RunnerNode(Node):
     def publish_reference(self, value: float) -> None:
         self.ref_pub.publish(ifc.pitch_ref_msg(value))
 
+    def not_ready(self) -> list[str]:
+        """The gated nodes that have not said ready (``~/ready``) yet; asks each again once it has answered."""
+        for name, (client, future) in list(self._ready_asks.items()):
+            if future is not None and future.done():
+                if future.result() is not None and future.result().success:
+                    del self._ready_asks[name]
+                    continue
+                future = None
+            if future is None and client.service_is_ready():
+                future = client.call_async(Trigger.Request())
+            self._ready_asks[name] = (client, future)
+        return [f"{name} (its readers)" for name in self._ready_asks]
+
     def wait_until_ready(self, controllers: list[str], timeout: float, procs: list[NodeProcess]) -> None:
-        """Until every controller's candidates reach the mux, the recorder and this node, and the mux's services
-        are up."""
+        """Until every controller's candidates reach the mux, the recorder and this node, each controller (and
+        the estimator) says so itself, and the mux's services are up."""
         deadline = time.monotonic() + timeout
         while True:
-            missing = []
+            missing = self.not_ready()
             for name in controllers:
                 topic = contract.controller_cmd_topic(name)
                 if self.count_publishers(topic) < 1 or self.count_subscribers(topic) < 3:
@@ -507,13 +536,30 @@ class RunnerNode(Node):
             if self.scenario.step_of(s.t) == k and s.controller is not None:
                 self._wait_caught_up(s.controller, k)
         self._apply(k, wait_acked=True)
-        if not self.resume.wait_for_service(timeout_sec=5.0):
-            raise RunFailed("sim_node's ~/resume service is not available")
-        deadline = time.monotonic() + 10.0
+        self._resume(k, 10.0)
+
+    def release_state_0(self, timeout: float) -> None:
+        """Lockstep, every node ready: once the initial reference is acknowledged by its readers, resume the
+        simulator from its hold before state 0 (reached once its own peers are matched, within ``timeout`` s)."""
+        self.ref_pub.wait_for_all_acked(Duration(seconds=2.0))
+        self._resume(0, timeout)
+
+    def _resume(self, k: int, timeout: float) -> None:
+        """Resume the simulator holding before state ``k``, retrying for ``timeout`` s until it holds there."""
+        deadline = time.monotonic() + timeout
+        sim = self.procs[-1] if self.procs else None
+        while not self.resume.service_is_ready():
+            if sim is not None and sim.died():
+                raise RunFailed(f"{sim.name} exited during start-up (code {sim.proc.returncode}):\n{sim.tail()}")
+            if time.monotonic() > deadline:
+                raise RunFailed("sim_node's ~/resume service is not available")
+            self.spin_once(0.02)
         while True:
             result = self._wait(self.resume.call_async(Trigger.Request()), 5.0, "sim_node resume")
             if result.success:
                 return
+            if sim is not None and sim.died():
+                raise RunFailed(f"{sim.name} exited (code {sim.proc.returncode}):\n{sim.tail()}")
             if time.monotonic() > deadline:
                 raise RunFailed(f"sim_node did not hold at step {k}: {result.message}")
             self.spin_once(0.002)

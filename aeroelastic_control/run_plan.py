@@ -116,7 +116,8 @@ def plan_nodes(scenario: Scenario, scenario_path: str, overrides: Sequence[str],
     """The run's processes in start order: recorder, state estimator (with a sensor), controllers, mux, live
     view (not essential), simulator."""
     common = {"scenario": scenario_path, "scenario_overrides": list(overrides) or [""]}
-    holds = event_steps(scenario) if scenario.timing == "lockstep" else []
+    # Lockstep: the simulator also holds before state 0, which the runner releases (ros_runner.start_nodes).
+    holds = [0, *event_steps(scenario)] if scenario.timing == "lockstep" else []
     procs: list[NodeProcess] = []
 
     def add(name: str, module: str, params: dict[str, Any], essential: bool) -> None:

@@ -58,7 +58,9 @@ Timing ``lockstep``
     controllers answer. With ``hold_at_steps`` the node stops after taking
     step k-1 (flap_applied k-1 is out) and publishes state k only when
     ``~/resume`` is called, so a runner can switch controllers or change the
-    reference exactly at step k; no lockstep timeout runs while holding, and
+    reference exactly at step k (k = 0: once its peers are matched it holds
+    before state 0, so that a runner that started it with the other nodes
+    releases state 0 when they can all answer); no lockstep timeout runs while holding, and
     ``~/resume`` is refused (success false, with the reason) when not holding.
     A hold that lasts ``hold_timeout_s`` (30 s) without ``~/resume`` (the
     runner died) ends the run with phase ``failed``, the reason in the final

@@ -12,7 +12,7 @@ from :meth:`Stepper.status`.
 
 Phases (:class:`Phase`)::
 
-    waiting --peers matched (or start timeout)--> running
+    waiting --peers matched (or start timeout)--> running (holding instead when 0 is in hold_at_steps, lockstep)
     running --step k-1 taken, k in hold_at_steps (lockstep)--> holding --resume--> running
     holding --hold_timeout_s without resume--> failed
     running --the run's last step--> finished
@@ -357,8 +357,14 @@ class Stepper:
         return []
 
     def _start(self, now: float) -> list[Action]:
-        self.phase = Phase.RUNNING
         self._started_wall = now
+        if self.settings.lockstep and 0 in self.settings.hold_at_steps:
+            # Hold before state 0 too: a runner that started this node with the others resumes it once
+            # they can all answer (not only read states).
+            self.phase = Phase.HOLDING
+            return [StopTimer(Timer.PEER_POLL), Log("info", "peers matched, holding before state 0"),
+                    StartTimer(Timer.HOLD_TIMEOUT, self.settings.hold_timeout_s)]
+        self.phase = Phase.RUNNING
         return [StopTimer(Timer.PEER_POLL), self._step_timer(), Log("info", "peers matched, started"),
                 *self._publish_state(now)]
 

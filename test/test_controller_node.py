@@ -52,3 +52,4 @@ def test_state_0_before_any_reference_is_answered_with_the_scenarios_reference_a
         peer.destroy_node()
         node.destroy_node()
         rclpy.shutdown(context=context)
+

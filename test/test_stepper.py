@@ -188,6 +188,24 @@ def test_hold_before_a_step_and_resume():
     assert stepper.phase is Phase.RUNNING
 
 
+def test_a_hold_at_step_0_holds_state_0_until_resume():
+    # A runner that starts the simulator together with the other nodes releases state 0 itself.
+    stepper, actions = started(hold_at_steps=frozenset({0}))
+    assert actions == [StopTimer(Timer.PEER_POLL), Log("info", "peers matched, holding before state 0"),
+                       StartTimer(Timer.HOLD_TIMEOUT, 30.0)]
+    assert stepper.phase is Phase.HOLDING and stepper.sim.step_index == 0
+    assert answer(stepper) == [] and stepper.on_timeout(3.0) == []  # no state out, so nothing to answer
+    reply = stepper.resume(4.0)
+    assert reply.success and reply.message == "resumed at step 0"
+    assert reply.actions == [StopTimer(Timer.HOLD_TIMEOUT), PublishAirspeed(12.5), PublishState(0, 0, X0, "run1/0"),
+                             StartTimer(Timer.STEP_TIMEOUT, 1.0)]
+    # Then it steps as a run started without the hold.
+    assert of(answer(stepper), PublishState)[0].step == 1
+    # Realtime has no holds: state 0 at once.
+    stepper, actions = started("realtime", hold_at_steps=frozenset({0}))
+    assert stepper.phase is Phase.RUNNING and of(actions, PublishState)[0].step == 0
+
+
 def test_a_hold_that_outlasts_its_timeout_fails_the_run():
     stepper, _ = started(hold_at_steps=frozenset({1}), hold_timeout_s=2.0)
     answer(stepper)

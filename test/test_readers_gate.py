@@ -1,0 +1,104 @@
+"""The readers gate of the nodes that answer states (aeroelastic_control.readers_gate): their ``~/ready``
+service and the runner's wait for it, in this process with real rclpy nodes."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+import rclpy
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from aeroelastic_control import interfaces as ifc
+from aeroelastic_control.controller_node import ControllerNode
+from aeroelastic_control.core import contract
+from aeroelastic_control.ros_runner import RunFailed, RunnerNode
+from aeroelastic_control.run_plan import controller_process
+from aeroelastic_control.scenario import load_scenario
+
+from stack_helpers import DEMO, spin_until
+
+
+def test_ready_says_whether_the_answers_readers_are_matched_and_a_waiting_state_is_answered_at_once():
+    # The runner releases state 0 only when every controller's ~/ready says success (its own, DDS-side view
+    # of its command readers can lag the graph by a second). A state that came before the readers were
+    # matched is answered at the first tick after they are: with applied_wait_s at 60 s, waiting for that
+    # would fail this test.
+    scenario = load_scenario(str(DEMO))
+    context = rclpy.context.Context()
+    rclpy.init(context=context)
+    node = ControllerNode("volterra_mpc", "volterra_mpc", context=context, parameter_overrides=[
+        Parameter("scenario", value=str(DEMO)), Parameter("run_id", value="r1"),
+        Parameter("peer_nodes", value=["controller_test_peer"]), Parameter("applied_wait_s", value=60.0)])
+    peer = rclpy.create_node("controller_test_peer", context=context)
+    executor = rclpy.executors.SingleThreadedExecutor(context=context)
+    try:
+        executor.add_node(node)
+        executor.add_node(peer)
+        ready = peer.create_client(Trigger, contract.service_name(node.get_name(), contract.READY_SERVICE))
+        state_pub = peer.create_publisher(JointState, contract.STATE_TOPIC, ifc.STATE_QOS)
+        spin_until(executor, lambda: ready.service_is_ready() and state_pub.get_subscription_count() >= 1, 30.0,
+                   "the node's ready service and state reader")
+
+        def ask() -> Trigger.Response:
+            future = ready.call_async(Trigger.Request())
+            spin_until(executor, future.done, 30.0, "the ready service's answer")
+            return future.result()
+
+        reply = ask()
+        assert not reply.success
+        assert reply.message == "waiting for readers of /controllers/volterra_mpc/flap_cmd: 0 of 1 matched"
+        state_pub.publish(ifc.state_to_msg(scenario.initial_state, 0, contract.sim_frame_id("r1", 0)))
+        deadline = time.monotonic() + 0.3
+        while time.monotonic() < deadline:  # the state arrives and waits: nobody would get its answer
+            executor.spin_once(timeout_sec=0.02)
+        answers: list[JointState] = []
+        peer.create_subscription(JointState, contract.controller_cmd_topic("volterra_mpc"), answers.append,
+                                 ifc.COMMAND_QOS)
+        spin_until(executor, lambda: answers, 10.0, "the answer to the waiting state 0")
+        assert contract.flap_from_msg(answers[0]).stamp_ns == 0
+        reply = ask()
+        assert reply.success and reply.message == "ready"
+    finally:
+        executor.shutdown()
+        peer.destroy_node()
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+
+
+def test_the_runner_waits_for_every_controller_to_say_ready():
+    # The runner's node spins with rclpy's global executor (the default context), as in a run.
+    rclpy.init()
+    try:
+        runner = RunnerNode(load_scenario(str(DEMO)), "r1")
+        name = controller_process("volterra_mpc")
+        mpc = ControllerNode("volterra_mpc", "volterra_mpc", cli_args=["--ros-args", "-r", f"__node:={name}"],
+                             parameter_overrides=[Parameter("scenario", value=str(DEMO)),
+                                                  Parameter("run_id", value="r1"),
+                                                  Parameter("peer_nodes", value=["nobody"])])
+        rclpy.get_global_executor().add_node(mpc)
+        ready = runner._ready_asks[name][0]
+        deadline = time.monotonic() + 30.0
+        while not ready.service_is_ready() and time.monotonic() < deadline:
+            runner.spin_once(0.02)
+        # Its readers ("nobody") never come: asked and asked again, it stays on the list, and so does the LQR,
+        # which has no node at all; the wait for the start names them.
+        for _ in range(30):
+            missing = runner.not_ready()
+            runner.spin_once(0.02)
+        assert missing == [f"{name} (its readers)", f"{controller_process('lqr')} (its readers)"]
+        with pytest.raises(RunFailed, match=rf"nodes not ready after 0.5 s: {name} \(its readers\), "):
+            runner.wait_until_ready(["volterra_mpc", "lqr"], 0.5, [])
+        # Needing no reader, it is ready at once.
+        mpc.set_parameters([Parameter("min_command_subscribers", value=0)])
+        deadline = time.monotonic() + 10.0
+        while f"{name} (its readers)" in runner.not_ready() and time.monotonic() < deadline:
+            runner.spin_once(0.02)
+        assert runner.not_ready() == [f"{controller_process('lqr')} (its readers)"]
+        rclpy.get_global_executor().remove_node(mpc)
+        mpc.destroy_node()
+        runner.destroy_node()
+    finally:
+        rclpy.shutdown()

@@ -66,6 +66,10 @@ Airspeed
     ``airspeed`` parameter (:class:`~aeroelastic_control.core.controller.AirspeedSchedule`).
     A controller without ``set_airspeed`` is not told and keeps its model.
 
+Service
+    ``~/ready`` (std_srvs/Trigger): whether the candidates' readers are
+    matched yet (:mod:`aeroelastic_control.readers_gate`).
+
 Parameters
     ``controller_name`` (topic name; default from the executable),
     ``min_command_subscribers`` (answer only once this many readers of the

@@ -20,6 +20,10 @@ Topics
     ``estimate_std``, ``covariance``, ``update_time_ms``, ``held_measurements``, ``steps``,
     ``rejected_inputs``, ``stray_states``, ``epoch``, ``airspeed_m_s``).
 
+Service
+    ``~/ready`` (std_srvs/Trigger): whether the estimate's readers are matched yet
+    (:mod:`aeroelastic_control.readers_gate`).
+
 Parameters
     ``scenario`` (required: a scenario file with a ``sensor`` section) and ``scenario_overrides``,
     ``run_id`` (the simulator run to follow; empty: the first valid measurement's),

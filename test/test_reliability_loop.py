@@ -12,6 +12,7 @@ counted where it was refused.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import re
@@ -25,6 +26,7 @@ import pytest
 from aeroelastic_control import interfaces as ifc
 from aeroelastic_control.bag_reader import read_bag
 from aeroelastic_control.core import contract
+from aeroelastic_control.core.run_status import HEALTH_KEYS
 from aeroelastic_control.core.timebase import StepClock
 from aeroelastic_control.runner import run_in_process
 from aeroelastic_control.scenario import load_scenario
@@ -147,7 +149,10 @@ def test_dead_standby_switch_refused_then_dead_active_means_hold_then_zero_flap(
     assert last_status(bag, contract.sim_status_name())["phase"] == "finished"
     # Until the MPC died, the MPC was in charge all along: the in-process run without the switch.
     reference = run_in_process(load_scenario(str(scenario), ["switches=[]"]))
-    assert np.max(np.abs(states[:501] - reference.states[:501])) <= 1e-9
+    apart = np.max(np.abs(states[:501] - reference.states[:501]), axis=1)
+    # On failure, say from which state and what the run counted (a lockstep miss, a stale answer...).
+    health = {k: v for k, v in json.loads(out).items() if k in HEALTH_KEYS or k == "fallback_events"}
+    assert np.max(apart) <= 1e-9, (int(np.argmax(apart > 1e-9)), health)
 
 
 def test_rogue_commands_and_stray_states_change_nothing_and_are_counted(tmp_path):

@@ -13,6 +13,10 @@ from pathlib import Path
 import pytest
 import yaml
 
+from aeroelastic_control.bag_reader import read_bag
+from aeroelastic_control.bag_schema import BagError
+from aeroelastic_control.core.contract import STATE_TOPIC
+
 ROOT = Path(__file__).resolve().parent.parent
 CLI = [sys.executable, "-m", "aeroelastic_control.cli"]
 DEMO = ROOT / "config" / "scenarios" / "demo_switch.yaml"
@@ -38,12 +42,17 @@ def start_ros_run(scenario: Path, bag: Path, *extra: str, tmpdir: Path | None = 
 
 
 def wait_for_bag_bytes(bag: Path, proc: subprocess.Popen, min_bytes: int, timeout: float = 120.0) -> None:
-    """Until the recorder has written ``min_bytes`` of the run (chunks reach the file as they close)."""
+    """Until the recorder has written ``min_bytes`` of the run (chunks reach the file as they close), states
+    among them: the run is going (the nodes' diagnostics alone can fill a chunk during the start-up)."""
     mcap = bag / f"{bag.name}_0.mcap"
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if mcap.exists() and mcap.stat().st_size >= min_bytes:
-            return
+            try:
+                if read_bag(mcap, topics=[STATE_TOPIC]).on(STATE_TOPIC):
+                    return
+            except BagError:  # the file's first bytes not out yet: look again
+                pass
         if proc.poll() is not None:
             pytest.fail(f"run ended early: {proc.communicate()}")
         time.sleep(0.05)

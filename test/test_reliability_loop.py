@@ -30,7 +30,7 @@ from aeroelastic_control.core.run_status import HEALTH_KEYS
 from aeroelastic_control.core.timebase import StepClock
 from aeroelastic_control.runner import run_in_process
 from aeroelastic_control.scenario import load_scenario
-from stack_helpers import demo_variant, kill_node, peer, pids_with, spin_until, start_ros_run, wait_for_bag_bytes
+from stack_helpers import demo_variant, kill_node, peer, pids_with, spin_until, start_ros_run
 
 pytestmark = pytest.mark.slow
 
@@ -83,15 +83,15 @@ def test_dead_standby_switch_refused_then_dead_active_means_hold_then_zero_flap(
     scenario = demo_variant(tmp_path / "dead_standby.yaml", duration=20.0)
     n_states = 2001
     bag = tmp_path / "bag"
-    proc = start_ros_run(scenario, bag)
     try:
-        wait_for_bag_bytes(bag, proc, 20_000)
         seen: list[tuple[int, str]] = []
         refused: list[dict[str, str]] = []
         with peer("fault_injector") as (node, executor):
             from diagnostic_msgs.msg import DiagnosticArray
             from sensor_msgs.msg import JointState
 
+            # The injector's readers are there before the run starts: no node joining mid-run (its discovery
+            # has cost a lockstep answer 0.25 s on this machine, which the mux's watchdog takes for a dead MPC).
             node.create_subscription(JointState, contract.STATE_TOPIC,
                                      lambda m: seen.append((STEP.step_of(m.header.stamp), m.header.frame_id)),
                                      ifc.reader_qos(ifc.STATE_QOS))
@@ -100,6 +100,7 @@ def test_dead_standby_switch_refused_then_dead_active_means_hold_then_zero_flap(
                 lambda m: refused.extend(v for v in (contract.diagnostic_values(s) for s in m.status
                                                      if s.name == "flap_mux") if v.get("event") == "refused"),
                 ifc.reader_qos(ifc.DIAGNOSTICS_QOS))
+            proc = start_ros_run(scenario, bag)
             spin_until(executor, lambda: seen and seen[-1][0] >= 150, 120, "state 150", proc)
             assert seen[-1][0] < 450, "the run went too far before the standby could be killed"
             kill_node(scenario, "lqr_controller")  # the standby dies, long before the switch at 5 s

@@ -119,11 +119,12 @@ def test_states_and_applied_flaps_of_another_run_change_nothing(tmp_path):
 
     scenario = demo_variant(tmp_path / "stray.yaml")
     bag = tmp_path / "bag"
-    proc = start_ros_run(scenario, bag)
-    wait_for_bag_bytes(bag, proc, 20_000)
     with peer("other_simulator") as (node, executor):
+        # There before the run starts (no node joining mid-run: see the NaN test below).
         states = node.create_publisher(JointState, contract.STATE_TOPIC, ifc.STATE_QOS)
         applied = node.create_publisher(JointState, contract.FLAP_APPLIED_TOPIC, ifc.STATE_QOS)
+        proc = start_ros_run(scenario, bag)
+        wait_for_bag_bytes(bag, proc, 20_000)
         deadline = time.monotonic() + 60.0
         # Every consumer of the run is matched: the controllers, the mux, the recorder and the runner.
         while (states.get_subscription_count() < 5 or applied.get_subscription_count() < 4) and \
@@ -234,15 +235,16 @@ def test_nan_answers_on_the_active_controllers_topic_never_reach_the_plant(tmp_p
 
     scenario = demo_variant(tmp_path / "nan.yaml", switches=[], duration=12.0)
     bag = tmp_path / "bag"
-    proc = start_ros_run(scenario, bag)
-    wait_for_bag_bytes(bag, proc, 20_000)
     seen: list[tuple[int, str]] = []
     with peer("rogue_controller") as (node, executor):
-        # Joins once the run is going, so that it takes no part in the start-up handshake.
+        # There before the run starts: the start-up gates count only the run's own nodes, so it takes no part
+        # in the handshake; and no node joining mid-run (its discovery has cost a lockstep answer 0.25 s on
+        # this machine, which the mux's watchdog takes for a dead controller) blurs what this test is about.
         rogue = node.create_publisher(JointState, contract.controller_cmd_topic("volterra_mpc"), ifc.COMMAND_QOS)
         node.create_subscription(JointState, contract.STATE_TOPIC,
                                  lambda m: seen.append((STEP.step_of(m.header.stamp), m.header.frame_id)),
                                  ifc.reader_qos(ifc.STATE_QOS))
+        proc = start_ros_run(scenario, bag)
         deadline = time.monotonic() + 120.0
         while (not seen or seen[-1][0] < 100) and time.monotonic() < deadline and proc.poll() is None:
             executor.spin_once(timeout_sec=0.05)
@@ -259,8 +261,9 @@ def test_nan_answers_on_the_active_controllers_topic_never_reach_the_plant(tmp_p
     assert metrics["status"] == "completed" and metrics["steps"] == 1200
     assert math.isfinite(metrics["pitch_rmse_deg"])
     # The watchdog takes the NaN as the active controller failing: the LQR takes over from that state.
-    assert [(e["from"], e["to"]) for e in metrics["fallback_events"]] == [("volterra_mpc", "lqr")]
-    assert "non-finite" in metrics["fallback_events"][0]["reason"]
+    events = (metrics["fallback_events"], f"NaN answers for steps {first}..{first + 9}, sent at step {step}")
+    assert [(e["from"], e["to"]) for e in metrics["fallback_events"]] == [("volterra_mpc", "lqr")], events
+    assert "non-finite" in metrics["fallback_events"][0]["reason"], events
     assert [s["controller"] for s in metrics["segments"]] == ["volterra_mpc", "lqr"]
     # The mux falls back as soon as the NaN arrives, at the state it is on. In lockstep that is the state this
     # test last saw or the one before (the simulator publishes state k only after the mux answered k - 1, and

@@ -15,8 +15,9 @@ Lockstep determinism
     applied over step k-1, so the loop is the in-process loop, distributed.
     All nodes start at once; the simulator holds before state 0 (step 0 is
     in its ``hold_at_steps``) until the runner has seen every controller's
-    answers reach the mux, the recorder and itself, and the initial reference
-    acknowledged, so that nobody answers state 0 late or with another reference.
+    answers reach the mux, the recorder and itself, the initial reference
+    acknowledged and the graph settled, so that nobody answers state 0 late or
+    with another reference.
     Timed events (controller switches, reference changes) must take effect
     exactly at their step: the runner gives the simulator the event steps as
     ``hold_at_steps``; the simulator stops before publishing such a state,
@@ -56,7 +57,6 @@ Shutdown
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import signal
@@ -83,15 +83,17 @@ from aeroelastic_control.core import contract
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.timebase import StepClock
 from aeroelastic_control.live_view import DEFAULT_HOST, LIVE_VIEW_NODE, check_port_free
-from aeroelastic_control.run_plan import GUARD_MODULE, NodeProcess, controller_process, event_steps, plan_nodes
+from aeroelastic_control.run_plan import (OUTSIDE_THE_LOOP, NodeProcess, composed, controller_process, event_steps,
+                                         plan_nodes)
 from aeroelastic_control.scenario import Scenario, load_scenario
 from aeroelastic_control.standby import StateGate
 from aeroelastic_sim.sim_config import new_run_id
 
-CONTAINER_MODULE = "aeroelastic_control.stack_container"
-OUTSIDE_THE_LOOP = (contract.RECORDER_NODE, LIVE_VIEW_NODE)
-"""Nodes not in the control loop: processes of their own under --compose, normal priority under --rt-priority."""
 SIM_OVER = (contract.PHASE_FINISHED, contract.PHASE_DIVERGED, contract.PHASE_FAILED)
+GRAPH_SETTLED_S = 0.5
+"""Lockstep: how long the graph must stay unchanged before state 0 is released, s. Every node starts at once,
+and endpoints still being discovered (a live view subscribing for its first viewer, the services) have
+delayed an answer by 0.25 s on this machine, which the mux's watchdog takes for a dead controller."""
 LOG_DIR_PREFIX = "aeroelastic_run_logs_"
 """Prefix of the temporary directory holding the nodes' logs of one run."""
 
@@ -230,21 +232,6 @@ class StopFlag:
 
     def set(self, signum: int, frame: Any = None) -> None:
         self.signum = signum
-
-
-def composed(procs: list[NodeProcess], log_dir: str) -> list[NodeProcess]:
-    """``--compose``: the loop's nodes (simulator, controllers, mux) in one ``stack_container`` process, which
-    comes last (it holds the simulator), given them as its plan file. The recorder and a live view stay
-    processes of their own: they are not in the loop, and on one executor each of their callbacks (the
-    recorder takes every message of every topic) would delay the loop's."""
-    inside = [p for p in procs if p.name not in OUTSIDE_THE_LOOP]
-    path = os.path.join(log_dir, f"{contract.STACK_CONTAINER}.json")
-    with open(path, "w", encoding="utf-8") as fh:  # argv: python -m GUARD MODULE --ros-args ...
-        json.dump([{"name": p.name, "module": p.argv[3], "args": p.argv[4:]} for p in inside], fh, indent=1)
-    argv = [sys.executable, "-m", GUARD_MODULE, CONTAINER_MODULE, "--plan", path]
-    container = NodeProcess(contract.STACK_CONTAINER, argv, os.path.join(log_dir, f"{contract.STACK_CONTAINER}.log"),
-                            True)
-    return [p for p in procs if p.name in OUTSIDE_THE_LOOP] + [container]
 
 
 def start_nodes(runner: "RunnerNode", procs: list[NodeProcess], timeout: float,
@@ -539,10 +526,28 @@ class RunnerNode(Node):
         self._resume(k, 10.0)
 
     def release_state_0(self, timeout: float) -> None:
-        """Lockstep, every node ready: once the initial reference is acknowledged by its readers, resume the
-        simulator from its hold before state 0 (reached once its own peers are matched, within ``timeout`` s)."""
+        """Lockstep, every node ready: once the initial reference is acknowledged by its readers and the graph
+        has settled, resume the simulator from its hold before state 0 (reached once its own peers are matched,
+        within ``timeout`` s)."""
         self.ref_pub.wait_for_all_acked(Duration(seconds=2.0))
+        self.wait_graph_settled(GRAPH_SETTLED_S, timeout)
         self._resume(0, timeout)
+
+    def wait_graph_settled(self, quiet_s: float, timeout: float) -> None:
+        """Until the ROS graph (its nodes, topics and each topic's publisher and subscriber counts) has not
+        changed for ``quiet_s``, or ``timeout`` s have passed (the run then starts anyway)."""
+        deadline = time.monotonic() + timeout
+        last, since = None, time.monotonic()
+        while True:
+            snapshot = (tuple(sorted(self.get_node_names())),
+                        tuple((t, self.count_publishers(t), self.count_subscribers(t))
+                              for t, _ in sorted(self.get_topic_names_and_types())))
+            now = time.monotonic()
+            if snapshot != last:
+                last, since = snapshot, now
+            elif now - since >= quiet_s or now > deadline:
+                return
+            self.spin_once(0.05)
 
     def _resume(self, k: int, timeout: float) -> None:
         """Resume the simulator holding before state ``k``, retrying for ``timeout`` s until it holds there."""

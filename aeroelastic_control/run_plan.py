@@ -8,6 +8,7 @@ gets the scenario file and its overrides, the run id, and the start-up gates it 
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -21,6 +22,10 @@ from aeroelastic_control.core import contract
 from aeroelastic_control.core.registry import CONTROLLER_TYPES
 from aeroelastic_control.live_view import LIVE_VIEW_NODE
 from aeroelastic_control.scenario import Scenario
+
+CONTAINER_MODULE = "aeroelastic_control.stack_container"
+OUTSIDE_THE_LOOP = (contract.RECORDER_NODE, LIVE_VIEW_NODE)
+"""Nodes not in the control loop: processes of their own under --compose, normal priority under --rt-priority."""
 
 SIM_MODULE = "aeroelastic_sim.node"
 MUX_MODULE = "aeroelastic_control.mux_node"
@@ -165,3 +170,18 @@ def plan_nodes(scenario: Scenario, scenario_path: str, overrides: Sequence[str],
              min_applied_subscribers=len(applied_readers), min_clock_subscribers=1,
              exit_on_finish=True, hold_at_steps=holds or [-1], run_id=run_id, peer_nodes=peers, **sensing), True)
     return procs
+
+
+def composed(procs: list[NodeProcess], log_dir: str) -> list[NodeProcess]:
+    """``--compose``: the loop's nodes (simulator, controllers, mux) in one ``stack_container`` process, which
+    comes last (it holds the simulator), given them as its plan file. The recorder and a live view stay
+    processes of their own: they are not in the loop, and on one executor each of their callbacks (the
+    recorder takes every message of every topic) would delay the loop's."""
+    inside = [p for p in procs if p.name not in OUTSIDE_THE_LOOP]
+    path = os.path.join(log_dir, f"{contract.STACK_CONTAINER}.json")
+    with open(path, "w", encoding="utf-8") as fh:  # argv: python -m GUARD MODULE --ros-args ...
+        json.dump([{"name": p.name, "module": p.argv[3], "args": p.argv[4:]} for p in inside], fh, indent=1)
+    argv = [sys.executable, "-m", GUARD_MODULE, CONTAINER_MODULE, "--plan", path]
+    container = NodeProcess(contract.STACK_CONTAINER, argv, os.path.join(log_dir, f"{contract.STACK_CONTAINER}.log"),
+                            True)
+    return [p for p in procs if p.name in OUTSIDE_THE_LOOP] + [container]

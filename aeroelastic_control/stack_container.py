@@ -23,7 +23,7 @@ under an RMW other than Fast DDS or with a Fast DDS profile file of your own).
 module (``aeroelastic_sim.node``, a controller node module of :data:`CONTROLLER_TYPES`,
 ``aeroelastic_control.mux_node``, ``aeroelastic_control.recorder_node``) and its ``--ros-args`` (``-p`` and
 ``-r __node:=<name>``), exactly what the separate-process mode passes on each node's command line
-(:func:`aeroelastic_control.ros_runner.composed` writes it). The executor is rclpy's single-threaded one (its
+(:func:`aeroelastic_control.run_plan.composed` writes it). The executor is rclpy's single-threaded one (its
 experimental ``EventsExecutor`` was tried: with it the simulator's run never started). The process runs until
 SIGINT or SIGTERM, even once the simulator has finished (the recorder takes the last samples; the runner
 stops it after), then closes the bag; the exit code is 1 if the simulator's run failed, 2 for a bad plan or

@@ -553,20 +553,17 @@ class RunnerNode(Node):
         """Resume the simulator holding before state ``k``, retrying for ``timeout`` s until it holds there."""
         deadline = time.monotonic() + timeout
         sim = self.procs[-1] if self.procs else None
-        while not self.resume.service_is_ready():
-            if sim is not None and sim.died():
-                raise RunFailed(f"{sim.name} exited during start-up (code {sim.proc.returncode}):\n{sim.tail()}")
-            if time.monotonic() > deadline:
-                raise RunFailed("sim_node's ~/resume service is not available")
-            self.spin_once(0.02)
+        why = "its ~/resume service is not available"
         while True:
-            result = self._wait(self.resume.call_async(Trigger.Request()), 5.0, "sim_node resume")
-            if result.success:
-                return
+            if self.resume.service_is_ready():
+                result = self._wait(self.resume.call_async(Trigger.Request()), 5.0, "sim_node resume")
+                if result.success:
+                    return
+                why = result.message
             if sim is not None and sim.died():
                 raise RunFailed(f"{sim.name} exited (code {sim.proc.returncode}):\n{sim.tail()}")
             if time.monotonic() > deadline:
-                raise RunFailed(f"sim_node did not hold at step {k}: {result.message}")
+                raise RunFailed(f"sim_node did not hold at step {k}: {why}")
             self.spin_once(0.002)
 
     def apply_realtime_events(self) -> None:

@@ -12,11 +12,20 @@ The parent gives its pid in the environment variable :data:`PARENT_PID_ENV`;
 if the parent is already gone when the request is made (it died between
 starting the child and the request), the child signals itself at once. On
 systems without ``prctl`` the module is run unguarded.
+
+With :data:`START_GATE_ENV` set to ``stdin``, the child imports ``MODULE``
+(and so everything it imports: rclpy, numpy, the controllers), then waits
+for one line, or the end, on its standard input before running it. The
+parent thus starts the process early, with the others, and lets its node
+(its DDS participant) join the ROS graph only when it says: ``aeroelastic
+run --ros`` starts the simulator that way, last. A signal while it waits
+(the run stopped before it began) ends it quietly with exit code 0.
 """
 
 from __future__ import annotations
 
 import ctypes
+import importlib
 import os
 import runpy
 import signal
@@ -25,6 +34,9 @@ from typing import Sequence
 
 PARENT_PID_ENV = "AEROELASTIC_PARENT_PID"
 """Environment variable holding the pid of the parent the child must not outlive."""
+
+START_GATE_ENV = "AEROELASTIC_START_GATE"
+"""Environment variable: ``stdin`` makes the child wait for a line on its stdin, its imports done, before it runs."""
 
 _PR_SET_PDEATHSIG = 1
 
@@ -62,6 +74,13 @@ def main(argv: Sequence[str] | None = None) -> None:
     parent = os.environ.get(PARENT_PID_ENV, "")
     die_with_parent(signal.SIGTERM, int(parent) if parent.isdigit() else None)
     module, rest = args[0], args[1:]
+    if os.environ.get(START_GATE_ENV) == "stdin":
+        importlib.import_module(module)
+        sys.modules.pop(module)  # runpy runs it afresh as __main__ (its imports stay loaded)
+        try:
+            sys.stdin.readline()
+        except KeyboardInterrupt:
+            sys.exit(0)
     sys.argv = [module, *rest]
     runpy.run_module(module, run_name="__main__", alter_sys=True)
 

@@ -25,7 +25,7 @@ nodes of one container:
   answer path) before anything else queued; messages from outside already waiting are delivered before
   the container's own (arrival order);
 * the DDS participant ignores its own endpoints (Fast DDS's ``fastdds.ignore_local_endpoints``, set by
-  :func:`prepare`), so a local subscription does not receive the DDS copy of a local message as well;
+  :func:`aeroelastic_control.dds_profile.prepare`), so a local subscription does not receive the DDS copy of a local message as well;
   counts of matched endpoints (``get_subscription_count``, ``get_publisher_count``) add the local ones, so
   the nodes' peer matching (the simulator waits for its peers, a controller for its mux) is unchanged. The
   graph (``get_*_info_by_topic``) lists local endpoints either way.
@@ -39,8 +39,6 @@ cannot be set and :func:`prepare` says so: the container then runs on DDS alone,
 from __future__ import annotations
 
 import collections
-import os
-import tempfile
 import time
 from typing import Any, Callable, Iterable
 
@@ -49,57 +47,11 @@ from rclpy.serialization import deserialize_message, serialize_message
 
 from aeroelastic_control.interfaces import take_pending
 
-PROFILE_ENV = "FASTDDS_DEFAULT_PROFILES_FILE"
-"""Fast DDS reads its default profiles from this file when the participant is created (at ``rclpy.init``)."""
-LEGACY_PROFILE_ENV = "FASTRTPS_DEFAULT_PROFILES_FILE"
-FAST_DDS_RMWS = ("rmw_fastrtps_cpp", "rmw_fastrtps_dynamic_cpp")
-PROFILE_XML = """<?xml version="1.0" encoding="UTF-8" ?>
-<dds xmlns="http://www.eprosima.com">
-  <profiles>
-    <participant profile_name="aeroelastic_stack_container" is_default_profile="true">
-      <rtps>
-        <propertiesPolicy>
-          <properties>
-            <property><name>fastdds.ignore_local_endpoints</name><value>true</value></property>
-          </properties>
-        </propertiesPolicy>
-      </rtps>
-    </participant>
-  </profiles>
-</dds>
-"""
-"""The participant profile of a container with intra-process delivery: it does not match its own endpoints."""
 COST_WEIGHT = 0.1
 """Weight of the latest delivery in a subscription's cost (a moving average over about ten messages)."""
 DRAIN_BUDGET_S = 0.005
 """Longest drain of the queue at a time, s: half a 100 Hz period, so nothing else waits longer for the
 executor (in lockstep the loop would otherwise run inside one drain for the whole run)."""
-
-
-def prepare(rmw: str) -> tuple[str | None, str]:
-    """Before ``rclpy.init``: set up the participant for intra-process delivery under the RMW ``rmw``.
-
-    Returns ``(profile_path, why_not)``: the profile file written (:func:`release` it when the container is
-    done; None when intra-process delivery is not possible here) and, when it is not, the reason, for the log.
-    """
-    if rmw not in FAST_DDS_RMWS:
-        return None, f"the RMW is {rmw}, not Fast DDS"
-    for name in (PROFILE_ENV, LEGACY_PROFILE_ENV):
-        if os.environ.get(name):
-            return None, f"{name} is set (a Fast DDS profile of your own)"
-    fd, path = tempfile.mkstemp(prefix="aeroelastic_container_", suffix=".xml")
-    with os.fdopen(fd, "w", encoding="utf-8") as fh:
-        fh.write(PROFILE_XML)
-    os.environ[PROFILE_ENV] = path
-    return path, ""
-
-
-def release(profile: str) -> None:
-    """Undo :func:`prepare` once the container is done: remove the profile file and the variable naming it
-    (a process that goes on, e.g. a test calling the container's ``main``, must not hand it to its children)."""
-    os.remove(profile)
-    if os.environ.get(PROFILE_ENV) == profile:
-        del os.environ[PROFILE_ENV]
 
 
 class IntraProcessBus:

@@ -13,11 +13,15 @@ Lockstep determinism
     The simulator steps only when the answer to the current state arrives,
     and each controller answers state k only after it has seen the flap
     applied over step k-1, so the loop is the in-process loop, distributed.
-    All nodes start at once; the simulator holds before state 0 (step 0 is
-    in its ``hold_at_steps``) until the runner has seen every controller's
-    answers reach the mux, the recorder and itself, the initial reference
-    acknowledged and the graph settled, so that nobody answers state 0 late or
-    with another reference.
+    All nodes start at once, the simulator's process waiting at its start
+    gate, its imports done, until every controller's answers reach the mux,
+    the recorder and the runner (and each says so on ``~/ready``): it is the
+    one DDS participant that joins an established graph. It then holds
+    before state 0 (step 0 is in its ``hold_at_steps``) until the initial
+    reference is acknowledged and the graph, with it, has settled, so that
+    nobody answers state 0 late or with another reference. Every process of
+    the run has the run's Fast DDS profile, which announces a participant
+    more often (:mod:`aeroelastic_control.dds_profile`).
     Timed events (controller switches, reference changes) must take effect
     exactly at their step: the runner gives the simulator the event steps as
     ``hold_at_steps``; the simulator stops before publishing such a state,
@@ -58,7 +62,6 @@ Shutdown
 from __future__ import annotations
 
 import os
-import shutil
 import signal
 import sys
 import tempfile
@@ -77,23 +80,24 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
+from aeroelastic_control import dds_profile
 from aeroelastic_control import interfaces as ifc
 from aeroelastic_control.child_process import PARENT_PID_ENV
 from aeroelastic_control.core import contract
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.timebase import StepClock
 from aeroelastic_control.live_view import DEFAULT_HOST, LIVE_VIEW_NODE, check_port_free
-from aeroelastic_control.run_plan import (OUTSIDE_THE_LOOP, NodeProcess, composed, controller_process, event_steps,
-                                         plan_nodes)
+from aeroelastic_control.run_plan import (NodeProcess, composed, controller_process, dispose_logs, event_steps,
+                                         plan_nodes, raise_priority, stop_nodes)
 from aeroelastic_control.scenario import Scenario, load_scenario
 from aeroelastic_control.standby import StateGate
 from aeroelastic_sim.sim_config import new_run_id
 
 SIM_OVER = (contract.PHASE_FINISHED, contract.PHASE_DIVERGED, contract.PHASE_FAILED)
 GRAPH_SETTLED_S = 0.5
-"""Lockstep: how long the graph must stay unchanged before state 0 is released, s. Every node starts at once,
-and endpoints still being discovered (a live view subscribing for its first viewer, the services) have
-delayed an answer by 0.25 s on this machine, which the mux's watchdog takes for a dead controller."""
+"""Lockstep: how long the graph, with the simulator in it, must stay unchanged before state 0 is released, s.
+Endpoints still being discovered (the simulator's, a live view subscribing for its first viewer) have delayed
+an answer by 0.25 s on this machine, which the mux's watchdog takes for a dead controller."""
 LOG_DIR_PREFIX = "aeroelastic_run_logs_"
 """Prefix of the temporary directory holding the nodes' logs of one run."""
 
@@ -196,9 +200,12 @@ def run_ros(scenario_path: str, overrides: Sequence[str] = (), *, out: str | Non
     previous = {sig: signal.signal(sig, stop.set) for sig in (signal.SIGINT, signal.SIGTERM)}
     wall0 = time.monotonic()
     interrupted, failure = False, None
-    rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
-    runner = RunnerNode(scenario, run_id, stop, warn)
+    # The run's discovery profile, for the runner and (inherited) every node it starts.
+    profile, _ = dds_profile.prepare(rclpy.utilities.get_rmw_implementation_identifier())
+    runner: RunnerNode | None = None
     try:
+        rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
+        runner = RunnerNode(scenario, run_id, stop, warn)
         start_nodes(runner, procs, start_timeout_s, rt_priority)
         follow_run(runner, procs, progress, warn)
         # Let the recorder take the last samples before it is stopped.
@@ -210,8 +217,11 @@ def run_ros(scenario_path: str, overrides: Sequence[str] = (), *, out: str | Non
         failure = str(exc)
     finally:
         codes = stop_nodes(procs)
-        runner.destroy_node()
+        if runner is not None:
+            runner.destroy_node()
         rclpy.try_shutdown()
+        if profile is not None:
+            dds_profile.release(profile)
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     if runner.stray_messages:
@@ -236,35 +246,28 @@ class StopFlag:
 
 def start_nodes(runner: "RunnerNode", procs: list[NodeProcess], timeout: float,
                 rt_priority: int | None = None) -> None:
-    """Start every node: all at once in lockstep or composed, else (realtime) the simulator last, once the
-    others are connected. In lockstep the simulator holds before state 0 (``hold_at_steps`` has 0) until the
-    runner has seen the others ready to answer; in realtime it has no holds, and the composed one starts when
-    its peers are matched."""
+    """Start every node at once; in separate processes the simulator's waits at its start gate, its imports
+    done, and joins the ROS graph only once the others are ready (connected, and each controller and the
+    estimator saying so on ``~/ready``).
+
+    So the simulator is the one participant joining an established graph: DDS discovery among many
+    participants starting at the same instant can leave a pair unmatched. In lockstep the simulator then
+    holds before state 0 (``hold_at_steps`` has 0) once its own peers are matched, and the runner resumes
+    it; in realtime it has no holds and starts when its peers are matched, as the composed one does.
+    """
     env = dict(os.environ, **{PARENT_PID_ENV: str(os.getpid())})
     runner.procs = procs
     runner.publish_reference(runner.scenario.reference_at(0.0))
-    lockstep = runner.scenario.timing == "lockstep"
-    together = lockstep or procs[-1].name == contract.STACK_CONTAINER
-    for p in procs if together else procs[:-1]:
-        p.start(env)
+    sim = procs[-1]
+    gated = sim.name != contract.STACK_CONTAINER
+    for p in procs:
+        p.start(env, gated=gated and p is sim)
         raise_priority(p, rt_priority, runner.warn)
     runner.wait_until_ready(list(runner.scenario.controllers), timeout, procs)
-    if lockstep:
+    if gated:
+        sim.open_gate()
+    if runner.scenario.timing == "lockstep":
         runner.release_state_0(timeout)
-    elif not together:
-        procs[-1].start(env)
-        raise_priority(procs[-1], rt_priority, runner.warn)
-
-
-def raise_priority(p: NodeProcess, rt_priority: int | None, warn: Callable[[str], None]) -> None:
-    """SCHED_FIFO at ``rt_priority`` for a process of the loop, just started (its threads, created later,
-    inherit it); the recorder and the live view, not in the loop, keep the normal policy."""
-    if rt_priority is None or p.proc is None or p.name in OUTSIDE_THE_LOOP:
-        return
-    try:
-        os.sched_setscheduler(p.proc.pid, os.SCHED_FIFO, os.sched_param(int(rt_priority)))
-    except (OSError, AttributeError, ValueError) as exc:
-        warn(f"{p.name}: real-time priority {rt_priority} not permitted here ({exc}); normal scheduling")
 
 
 def follow_run(runner: "RunnerNode", procs: list[NodeProcess], progress: Callable[[int, int], None] | None,
@@ -299,29 +302,6 @@ def follow_run(runner: "RunnerNode", procs: list[NodeProcess], progress: Callabl
             if not sim.died() and runner.sim_phase == contract.PHASE_FAILED:
                 raise RunFailed(f"sim_node stopped the run as failed: {runner.sim_reason}")
             return
-
-
-def stop_nodes(procs: list[NodeProcess]) -> dict[str, int | None]:
-    """Stop in an order that loses nothing; returns the exit codes (None: never started).
-
-    The simulator first (no new samples), then controllers and mux, the recorder last (it closes the bag).
-    """
-    codes: dict[str, int | None] = {}
-    for p in [procs[-1]] + procs[1:-1] + [procs[0]]:
-        codes[p.name] = p.stop()
-    return codes
-
-
-def dispose_logs(log_dir: str, codes: dict[str, int | None], failure: str | None,
-                 warn: Callable[[str], None]) -> str | None:
-    """Remove the nodes' logs after a clean run; else keep them and say where. Returns the kept directory."""
-    failed = [name for name, code in codes.items() if code not in (0, None)]
-    if failure is None and not failed:
-        shutil.rmtree(log_dir, ignore_errors=True)
-        return None
-    who = f" ({', '.join(failed)} exited non-zero)" if failed else ""
-    warn(f"node logs kept in {log_dir}{who}")
-    return log_dir
 
 
 # --------------------------------------------------------------------------- the runner's own node
@@ -526,26 +506,28 @@ class RunnerNode(Node):
         self._resume(k, 10.0)
 
     def release_state_0(self, timeout: float) -> None:
-        """Lockstep, every node ready: once the initial reference is acknowledged by its readers and the graph
-        has settled, resume the simulator from its hold before state 0 (reached once its own peers are matched,
-        within ``timeout`` s)."""
+        """Lockstep, every node ready: once the initial reference is acknowledged by its readers and the graph,
+        with the simulator in it, has settled, resume the simulator from its hold before state 0 (reached once
+        its own peers are matched, within ``timeout`` s)."""
         self.ref_pub.wait_for_all_acked(Duration(seconds=2.0))
         self.wait_graph_settled(GRAPH_SETTLED_S, timeout)
         self._resume(0, timeout)
 
     def wait_graph_settled(self, quiet_s: float, timeout: float) -> None:
-        """Until the ROS graph (its nodes, topics and each topic's publisher and subscriber counts) has not
-        changed for ``quiet_s``, or ``timeout`` s have passed (the run then starts anyway)."""
+        """Until the ROS graph has the simulator's node and (its nodes, topics and each topic's publisher and
+        subscriber counts) has not changed for ``quiet_s``; or until ``timeout`` s have passed or the simulator
+        has exited (the run then goes on, and :meth:`_resume` says why it cannot)."""
         deadline = time.monotonic() + timeout
+        sim = self.procs[-1] if self.procs else None
         last, since = None, time.monotonic()
         while True:
-            snapshot = (tuple(sorted(self.get_node_names())),
-                        tuple((t, self.count_publishers(t), self.count_subscribers(t))
-                              for t, _ in sorted(self.get_topic_names_and_types())))
+            names = tuple(sorted(self.get_node_names()))
+            snapshot = (names, tuple((t, self.count_publishers(t), self.count_subscribers(t))
+                                     for t, _ in sorted(self.get_topic_names_and_types())))
             now = time.monotonic()
-            if snapshot != last:
+            if snapshot != last or contract.SIM_NODE not in names:
                 last, since = snapshot, now
-            elif now - since >= quiet_s or now > deadline:
+            if now - since >= quiet_s or now > deadline or (sim is not None and sim.died()):
                 return
             self.spin_once(0.05)
 

@@ -3,21 +3,25 @@
 :func:`plan_nodes` turns a scenario into the list of :class:`NodeProcess` (recorder, controllers, mux,
 live view, simulator) that :mod:`aeroelastic_control.ros_runner` starts, watches and stops. Every node
 gets the scenario file and its overrides, the run id, and the start-up gates it needs: how many readers
-(or writers) it waits for and which nodes count (``peer_nodes``: only the run's own).
+(or writers) it waits for and which nodes count (``peer_nodes``: only the run's own). The process-level
+steps live here too: a start gate (:meth:`NodeProcess.open_gate`), the real-time priority
+(:func:`raise_priority`), the order of stopping (:func:`stop_nodes`) and the logs (:func:`dispose_logs`).
 """
 
 from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import yaml
 
+from aeroelastic_control.child_process import START_GATE_ENV
 from aeroelastic_control.core import contract
 from aeroelastic_control.core.registry import CONTROLLER_TYPES
 from aeroelastic_control.live_view import LIVE_VIEW_NODE
@@ -46,12 +50,26 @@ class NodeProcess:
     proc: subprocess.Popen | None = None
     _log: Any = None
 
-    def start(self, env: dict[str, str]) -> None:
+    def start(self, env: dict[str, str], gated: bool = False) -> None:
+        """Start the process; ``gated``: it imports its node, then waits for :meth:`open_gate` to run it
+        (:data:`~aeroelastic_control.child_process.START_GATE_ENV`)."""
         self._log = open(self.log_path, "w", encoding="utf-8")
+        if gated:
+            env = dict(env, **{START_GATE_ENV: "stdin"})
         # A new process group: Ctrl-C in the terminal reaches the runner only,
         # which then stops the children in order (recorder last to lose data).
         self.proc = subprocess.Popen(self.argv, stdout=self._log, stderr=subprocess.STDOUT, env=env,
-                                     stdin=subprocess.DEVNULL, start_new_session=True)
+                                     stdin=subprocess.PIPE if gated else subprocess.DEVNULL,
+                                     start_new_session=True)
+
+    def open_gate(self) -> None:
+        """Let a process started ``gated`` run its node (a process already gone is left to its caller)."""
+        if self.proc is not None and self.proc.stdin is not None:
+            try:
+                self.proc.stdin.write(b"\n")
+                self.proc.stdin.close()
+            except OSError:  # BrokenPipeError: it has exited
+                pass
 
     def alive(self) -> bool:
         return self.proc is not None and self.proc.poll() is None
@@ -185,3 +203,37 @@ def composed(procs: list[NodeProcess], log_dir: str) -> list[NodeProcess]:
     container = NodeProcess(contract.STACK_CONTAINER, argv, os.path.join(log_dir, f"{contract.STACK_CONTAINER}.log"),
                             True)
     return [p for p in procs if p.name in OUTSIDE_THE_LOOP] + [container]
+
+
+def raise_priority(p: NodeProcess, rt_priority: int | None, warn: Callable[[str], None]) -> None:
+    """SCHED_FIFO at ``rt_priority`` for a process of the loop, just started (its threads, created later,
+    inherit it); the recorder and the live view, not in the loop, keep the normal policy."""
+    if rt_priority is None or p.proc is None or p.name in OUTSIDE_THE_LOOP:
+        return
+    try:
+        os.sched_setscheduler(p.proc.pid, os.SCHED_FIFO, os.sched_param(int(rt_priority)))
+    except (OSError, AttributeError, ValueError) as exc:
+        warn(f"{p.name}: real-time priority {rt_priority} not permitted here ({exc}); normal scheduling")
+
+
+def stop_nodes(procs: list[NodeProcess]) -> dict[str, int | None]:
+    """Stop in an order that loses nothing; returns the exit codes (None: never started).
+
+    The simulator first (no new samples), then controllers and mux, the recorder last (it closes the bag).
+    """
+    codes: dict[str, int | None] = {}
+    for p in [procs[-1]] + procs[1:-1] + [procs[0]]:
+        codes[p.name] = p.stop()
+    return codes
+
+
+def dispose_logs(log_dir: str, codes: dict[str, int | None], failure: str | None,
+                 warn: Callable[[str], None]) -> str | None:
+    """Remove the nodes' logs after a clean run; else keep them and say where. Returns the kept directory."""
+    failed = [name for name, code in codes.items() if code not in (0, None)]
+    if failure is None and not failed:
+        shutil.rmtree(log_dir, ignore_errors=True)
+        return None
+    who = f" ({', '.join(failed)} exited non-zero)" if failed else ""
+    warn(f"node logs kept in {log_dir}{who}")
+    return log_dir

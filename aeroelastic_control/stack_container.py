@@ -46,7 +46,8 @@ from aeroelastic_control.core import contract
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.registry import CONTROLLER_TYPES
 from aeroelastic_control.estimator_node import StateEstimatorNode
-from aeroelastic_control.intra_process import IntraProcessBus, drop_default_event_handlers, prepare, release
+from aeroelastic_control.dds_profile import prepare, release
+from aeroelastic_control.intra_process import IntraProcessBus, drop_default_event_handlers
 from aeroelastic_control.mux_node import FlapMuxNode
 from aeroelastic_control.node_main import init_ros, settle_garbage
 from aeroelastic_control.recorder_node import RecorderNode
@@ -100,7 +101,7 @@ def main(args: Sequence[str] | None = None) -> int:
         print(f"{NODE_NAME}: error: {exc}", file=sys.stderr)
         return 2
     profile, why_not = (None, "--no-intra-process") if options.no_intra_process else \
-        prepare(rclpy.utilities.get_rmw_implementation_identifier())
+        prepare(rclpy.utilities.get_rmw_implementation_identifier(), ignore_local_endpoints=True)
     try:
         return spin_plan(plan, ros_part, why_not if profile is None else None)
     finally:

@@ -13,7 +13,6 @@ DDS does not deliver them too.
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 import textwrap
@@ -26,8 +25,7 @@ rclpy = pytest.importorskip("rclpy")
 
 from std_msgs.msg import Float64  # noqa: E402 - after the importorskip
 
-from aeroelastic_control import intra_process  # noqa: E402
-from aeroelastic_control.intra_process import DRAIN_BUDGET_S, IntraProcessBus, prepare  # noqa: E402
+from aeroelastic_control.intra_process import DRAIN_BUDGET_S, IntraProcessBus  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -37,10 +35,11 @@ PING_PONG = textwrap.dedent("""
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.serialization import deserialize_message, serialize_message
     from std_msgs.msg import Float64
-    from aeroelastic_control.intra_process import IntraProcessBus, prepare
+    from aeroelastic_control.dds_profile import prepare
+    from aeroelastic_control.intra_process import IntraProcessBus
 
     n, outside = int(sys.argv[1]), int(sys.argv[2])
-    profile, why_not = prepare(rclpy.utilities.get_rmw_implementation_identifier())
+    profile, why_not = prepare(rclpy.utilities.get_rmw_implementation_identifier(), ignore_local_endpoints=True)
     rclpy.init()
     ping, pong = rclpy.create_node("ping"), rclpy.create_node("pong")
     got = {"pong": [], "ping": [], "raw": [], "depth": 0, "deepest": 0}
@@ -118,23 +117,6 @@ def test_every_message_once_in_order_and_an_outside_process_gets_them_too():
     assert got["counts"]["pong_publishers"] == 1        # pong's /pong publisher
     count, in_order = outside.communicate(timeout=60)[0].split()
     assert int(count) == n and in_order == "True"   # over DDS, from the container's publisher
-
-
-def test_no_bus_under_another_rmw_or_a_profile_of_ones_own(monkeypatch):
-    monkeypatch.delenv(intra_process.PROFILE_ENV, raising=False)
-    monkeypatch.delenv(intra_process.LEGACY_PROFILE_ENV, raising=False)
-    assert prepare("rmw_cyclonedds_cpp") == (None, "the RMW is rmw_cyclonedds_cpp, not Fast DDS")
-    monkeypatch.setenv(intra_process.LEGACY_PROFILE_ENV, "/etc/mine.xml")
-    path, why_not = prepare("rmw_fastrtps_cpp")
-    assert path is None and intra_process.LEGACY_PROFILE_ENV in why_not
-    monkeypatch.delenv(intra_process.LEGACY_PROFILE_ENV)
-    path, why_not = prepare("rmw_fastrtps_cpp")
-    try:
-        assert why_not == "" and os.environ[intra_process.PROFILE_ENV] == path
-        assert "fastdds.ignore_local_endpoints" in Path(path).read_text()
-    finally:
-        intra_process.release(path)
-    assert not os.path.exists(path) and intra_process.PROFILE_ENV not in os.environ  # no later child sees it
 
 
 BEST_EFFORT = rclpy.qos.QoSProfile(depth=10, reliability=rclpy.qos.ReliabilityPolicy.BEST_EFFORT)

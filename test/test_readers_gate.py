@@ -105,29 +105,30 @@ def test_the_runner_waits_for_every_controller_to_say_ready():
 
 
 def test_the_runner_releases_state_0_only_once_the_graph_has_settled():
-    # A topic that appears 0.3 s in (as a live view's stream subscribed for its first viewer) restarts the
-    # quiet period: the wait ends 0.4 s after the graph last changed, not 0.4 s after it began.
+    # The simulator's node appears 0.6 s in, with a topic (as a simulator let through its start gate): the
+    # wait does not end in the 0.4 s quiet before it, and ends 0.4 s after the graph last changed.
     from std_msgs.msg import Float64
 
     rclpy.init()
     try:
         runner = RunnerNode(load_scenario(str(DEMO)), "r1")
-        joiner = rclpy.create_node("late_joiner")
         made: list[float] = []
+        joiner: list = []
 
         def join() -> None:
             if not made:
-                joiner.create_publisher(Float64, "/late_topic", 10)
+                joiner.append(rclpy.create_node(contract.SIM_NODE))
+                joiner[0].create_publisher(Float64, "/late_topic", 10)
                 made.append(time.monotonic())
 
-        runner.create_timer(0.3, join)
+        runner.create_timer(0.6, join)
         start = time.monotonic()
         runner.wait_graph_settled(0.4, 10.0)
         end = time.monotonic()
-        assert made and made[0] - start >= 0.29
+        assert made and made[0] - start >= 0.59
         assert "/late_topic" in dict(runner.get_topic_names_and_types())
         assert end - made[0] >= 0.4 - 0.06  # quiet for 0.4 s after the change (the poll is every 50 ms)
-        joiner.destroy_node()
+        joiner[0].destroy_node()
         runner.destroy_node()
     finally:
         rclpy.shutdown()

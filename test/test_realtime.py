@@ -223,7 +223,7 @@ def test_the_run_options_of_the_realtime_loop_need_ros(capsys):
 def test_stack_container_refuses_bad_input_in_one_line(tmp_path, capsys):
     # A plan that is no list, a module that is no node of the stack, and --ros-args rcl refuses (a list mixing
     # an integer and a double): each one line naming it, exit code 2, no traceback, as every node's main().
-    from aeroelastic_control import intra_process, stack_container
+    from aeroelastic_control import dds_profile, stack_container
 
     bad_plan, plan = tmp_path / "bad.json", tmp_path / "plan.json"
     bad_plan.write_text('{"name": "x"}')
@@ -237,4 +237,4 @@ def test_stack_container_refuses_bad_input_in_one_line(tmp_path, capsys):
         assert message in err and len(err.strip().splitlines()) == 1, (args, err)
         assert err.startswith("stack_container: error:") and "Traceback" not in err, err
     # Nothing of the container's Fast DDS profile is left in this process for its later children.
-    assert intra_process.PROFILE_ENV not in os.environ
+    assert dds_profile.PROFILE_ENV not in os.environ and dds_profile.RUN_PROFILE_ENV not in os.environ

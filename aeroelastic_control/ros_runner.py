@@ -246,8 +246,8 @@ class StopFlag:
 
 def start_nodes(runner: "RunnerNode", procs: list[NodeProcess], timeout: float,
                 rt_priority: int | None = None) -> None:
-    """Start every node at once; in separate processes the simulator's waits at its start gate, its imports
-    done, and joins the ROS graph only once the others are ready (connected, and each controller and the
+    """Start every node at once; in separate processes the simulator's process waits at its start gate, its
+    imports done, and joins the ROS graph only once the others are ready (connected, and each controller and the
     estimator saying so on ``~/ready``).
 
     So the simulator is the one participant joining an established graph: DDS discovery among many

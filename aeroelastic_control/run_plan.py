@@ -89,6 +89,11 @@ class NodeProcess:
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait(5.0)
+        if self.proc.stdin is not None:  # a start gate never opened (closed before the signal, it would open)
+            try:
+                self.proc.stdin.close()
+            except OSError:
+                pass
         if self._log is not None:
             self._log.close()
             self._log = None

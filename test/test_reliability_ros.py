@@ -190,7 +190,7 @@ def test_ctrl_c_during_start_up_exits_130_and_leaves_no_node_behind(tmp_path):
             time.sleep(0.01)
         nodes = child_pids(proc.pid)
         assert nodes, "no node was started"
-        # The first node has just been started: the simulator starts only once all others are up.
+        # The nodes have just been started: the simulator's process is importing or waits at its start gate.
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=60)
         assert wait_until_gone(nodes, 10.0) == []

@@ -1,16 +1,24 @@
-"""The Fast DDS participant profile of a ``--ros`` run's processes: quicker discovery, and no matching of
-a container's own endpoints.
+"""The Fast DDS profile of a ``--ros`` run's processes: quicker discovery, quicker repair of a lost sample,
+and no matching of a container's own endpoints.
 
 ``aeroelastic run --ros`` starts six or seven participants within a second or two. Under Fast DDS's
 defaults a participant announces itself 5 times at 100 ms, then every 3 s; a participant that missed the
 first burst (it was still being created) finds the newcomer only at its next periodic announcement, so a
 run waited seconds for its controllers' readers (measured: the nodes of a 0.5 s run were ready after
-3.6-5.2 s, and the simulator's last state reader matched up to 2.8 s after its node was up; with this profile
-2.3-2.5 s and at once, and the whole run took 7.2-7.7 s instead of 10.8-11.3 s). The run's profile
-announces 20 times at 100 ms and then every 0.5 s (:data:`INITIAL_ANNOUNCEMENTS`,
-:data:`ANNOUNCEMENT_PERIOD_S`, :data:`LEASE_ANNOUNCEMENT_S`); the participant's lease stays Fast DDS's
-(20 s), so a dead node is noticed no sooner. A stack container adds ``fastdds.ignore_local_endpoints``
-(:mod:`aeroelastic_control.intra_process`).
+3.6-5.2 s, and the simulator's last state reader matched up to 2.8 s after its node was up; with this
+profile 2.3-2.5 s and at once; the whole run, with the heartbeat below too, took 5.9-6.3 s instead of
+10.8-11.3 s). The run's profile announces 20 times at 100 ms and then every 0.5 s
+(:data:`INITIAL_ANNOUNCEMENTS`, :data:`ANNOUNCEMENT_PERIOD_S`, :data:`LEASE_ANNOUNCEMENT_S`); the
+participant's lease stays Fast DDS's (20 s), so a dead node is noticed no sooner.
+
+A reliable writer learns what a reader lacks only from the reader's answer to a heartbeat, every 3 s by
+default. A recorder starved of CPU for 0.9 s in a lockstep run lost samples on the way (its receive
+queue overflowed, as the receive times in its bag show): each stream then stalled behind its lost sample
+for up to 2.75 s, and the simulator's streams, whose writer had
+exited, were never repaired (the bag lost its last 341 states). The simulator's wait for its last samples'
+acknowledgements ran into its 1 s limit in every run. The run's default writer profile sends a heartbeat
+every 0.1 s (:data:`HEARTBEAT_PERIOD_S`) while anything is unacknowledged: that wait now takes 0.105 s.
+A stack container adds ``fastdds.ignore_local_endpoints`` (:mod:`aeroelastic_control.intra_process`).
 
 :func:`prepare` writes the profile and names it in ``FASTDDS_DEFAULT_PROFILES_FILE`` before
 ``rclpy.init``, and children started afterwards inherit it; it also names it in :data:`RUN_PROFILE_ENV`, so
@@ -37,6 +45,9 @@ ANNOUNCEMENT_PERIOD_S = 0.1
 """Period of those announcements, s (Fast DDS's)."""
 LEASE_ANNOUNCEMENT_S = 0.5
 """Period of a participant's announcements after them, s (Fast DDS: 3 s)."""
+HEARTBEAT_PERIOD_S = 0.1
+"""Period of a reliable writer's heartbeats while a reader has not acknowledged everything, s (Fast DDS: 3 s):
+a sample lost on the way is sent again only when the reader answers a heartbeat."""
 
 _IGNORE_LOCAL = """
         <propertiesPolicy>
@@ -72,6 +83,11 @@ def profile_xml(ignore_local_endpoints: bool = False) -> str:
         </builtin>{_IGNORE_LOCAL if ignore_local_endpoints else ""}
       </rtps>
     </participant>
+    <data_writer profile_name="aeroelastic_writer" is_default_profile="true">
+      <times>
+        <heartbeat_period>{_duration(HEARTBEAT_PERIOD_S)}</heartbeat_period>
+      </times>
+    </data_writer>
   </profiles>
 </dds>
 """

@@ -561,7 +561,8 @@ class RunnerNode(Node):
         composed run ends at the simulator's final report, before the answer to its last state is in).
 
         A recorder behind a fast lockstep run catches up from its reader history; what it has
-        not taken when it is stopped would be lost.
+        not taken when it is stopped would be lost. A recorder still short of states then is a warning
+        (the bag ends early, and a bag without the simulator's reports cannot tell).
         """
         for _ in range(5):  # take what is still queued here first
             self.spin_once(0.02)
@@ -576,3 +577,6 @@ class RunnerNode(Node):
                 last, since = counts, time.monotonic()
             elif time.monotonic() - since > stall_s:
                 break
+        if self.recorded_states < states:
+            self.warn(f"the recorder has {self.recorded_states} of the {states} states this runner received "
+                      f"(its counts stopped moving for {stall_s:g} s): the bag ends early")

@@ -313,8 +313,9 @@ class SimNode(Node):
         self._publish_diagnostics()
         if self.config.exit_on_finish:
             if self._ack_on_finish:  # reliable delivery of the last samples before the process goes away
-                # One deadline for all topics: their acknowledgements come in together (Fast DDS sends
-                # them on its heartbeats, not at once: the state's took over 1 s in every run measured).
+                # One deadline for all topics: their acknowledgements come in together, on the writers'
+                # heartbeats (0.105 s under the run's profile; under Fast DDS's 3 s default the wait ran
+                # into this limit in every run measured, and a sample still missing was lost).
                 deadline = time.monotonic() + ACK_WAIT_S
                 for pub in (self._state_pub, self._applied_pub, self._clock_pub, self._airspeed_pub,
                             self._gust_pub, self._measurement_pub, self._diag_pub):

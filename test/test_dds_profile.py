@@ -27,15 +27,17 @@ def clean_env(monkeypatch):
         monkeypatch.delenv(name, raising=False)
 
 
-def discovery(path: str) -> dict[str, float]:
+def timing(path: str) -> dict[str, float]:
     config = ET.parse(path).getroot().find(".//f:discovery_config", NS)
 
     def seconds(element) -> float:
         return int(element.find("f:sec", NS).text) + int(element.find("f:nanosec", NS).text) * 1e-9
 
+    writer = ET.parse(path).getroot().find(".//f:data_writer[@is_default_profile='true']/f:times", NS)
     return {"count": int(config.find("f:initialAnnouncements/f:count", NS).text),
             "period": seconds(config.find("f:initialAnnouncements/f:period", NS)),
-            "lease_announcement": seconds(config.find("f:leaseAnnouncement", NS))}
+            "lease_announcement": seconds(config.find("f:leaseAnnouncement", NS)),
+            "heartbeat": seconds(writer.find("f:heartbeat_period", NS))}
 
 
 def test_no_profile_under_another_rmw_or_beside_one_of_the_users_own(clean_env, monkeypatch):
@@ -51,7 +53,7 @@ def test_the_runs_profile_announces_quickly_and_is_gone_after_release(clean_env)
     path, why_not = prepare("rmw_fastrtps_cpp")
     try:
         assert why_not == "" and os.environ[PROFILE_ENV] == os.environ[RUN_PROFILE_ENV] == path
-        assert discovery(path) == {"count": 20, "period": 0.1, "lease_announcement": 0.5}
+        assert timing(path) == {"count": 20, "period": 0.1, "lease_announcement": 0.5, "heartbeat": 0.1}
         assert "ignore_local_endpoints" not in Path(path).read_text()
     finally:
         release(path)
@@ -66,7 +68,7 @@ def test_a_container_in_a_run_replaces_the_runs_profile_and_gives_it_back(clean_
     try:
         container, why_not = prepare("rmw_fastrtps_cpp", ignore_local_endpoints=True)
         assert why_not == "" and container != run and os.environ[PROFILE_ENV] == container
-        assert discovery(container) == discovery(run)
+        assert timing(container) == timing(run)
         assert "<name>fastdds.ignore_local_endpoints</name><value>true</value>" in Path(container).read_text()
         release(container)
         assert os.environ[PROFILE_ENV] == os.environ[RUN_PROFILE_ENV] == run
@@ -94,3 +96,43 @@ def test_fast_dds_accepts_the_profile(tmp_path, container):
     bad.write_text(good.read_text().replace("leaseAnnouncement>", "leaseAnnouncment>"))
     assert "XMLPARSER" in fast_dds_output(bad)
     assert "XMLPARSER" not in fast_dds_output(good)
+
+
+ACKED = """
+import sys, time, rclpy
+from std_msgs.msg import Float64
+from aeroelastic_control import interfaces as ifc
+rclpy.init()
+node = rclpy.create_node(sys.argv[1])
+if sys.argv[1] == "reader":
+    node.create_subscription(Float64, "/profile_probe", lambda m: None, ifc.STATE_QOS)
+    while rclpy.ok():
+        rclpy.spin_once(node, timeout_sec=0.1)
+else:
+    pub = node.create_publisher(Float64, "/profile_probe", ifc.STATE_QOS)
+    while pub.get_subscription_count() < 1:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    time.sleep(0.5)  # the reader's side of the match too
+    pub.publish(Float64(data=1.0))
+    print(pub.wait_for_all_acked(rclpy.duration.Duration(seconds=1.0)))
+"""
+
+
+def test_a_reliable_sample_is_acknowledged_within_a_second_under_the_runs_profile(tmp_path):
+    # Fast DDS acknowledges on the writer's heartbeats: every 3 s by default, and the simulator's wait for its
+    # last samples' acknowledgements ran into its 1 s limit in every run measured. Under the run's profile
+    # (a heartbeat every 0.1 s) the wait took 0.105 s; 1 s leaves a tenfold margin for a loaded machine.
+    pytest.importorskip("rclpy")
+    profile = tmp_path / "profile.xml"
+    profile.write_text(dds_profile.profile_xml())
+    env = {k: v for k, v in os.environ.items() if k != LEGACY_PROFILE_ENV}
+    env[PROFILE_ENV] = str(profile)
+    reader = subprocess.Popen([sys.executable, "-c", ACKED, "reader"], env=env)
+    try:
+        done = subprocess.run([sys.executable, "-c", ACKED, "writer"], env=env, capture_output=True, text=True,
+                              timeout=60)
+        assert done.returncode == 0, done.stderr
+        assert done.stdout.strip() == "True"
+    finally:
+        reader.kill()
+        reader.wait(10)

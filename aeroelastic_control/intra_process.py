@@ -25,15 +25,16 @@ nodes of one container:
   answer path) before anything else queued; messages from outside already waiting are delivered before
   the container's own (arrival order);
 * the DDS participant ignores its own endpoints (Fast DDS's ``fastdds.ignore_local_endpoints``, set by
-  :func:`aeroelastic_control.dds_profile.prepare`), so a local subscription does not receive the DDS copy of a local message as well;
-  counts of matched endpoints (``get_subscription_count``, ``get_publisher_count``) add the local ones, so
-  the nodes' peer matching (the simulator waits for its peers, a controller for its mux) is unchanged. The
-  graph (``get_*_info_by_topic``) lists local endpoints either way.
+  :func:`aeroelastic_control.dds_profile.prepare`), so a local subscription does not receive the DDS copy of
+  a local message as well; counts of matched endpoints (``get_subscription_count``, ``get_publisher_count``)
+  add the local ones, so the nodes' peer matching (the simulator waits for its peers, a controller for its
+  mux) is unchanged. The graph (``get_*_info_by_topic``) lists local endpoints either way.
 
 Delivery is exactly once, in order, without loss (the queue has no depth limit; the stack's nodes answer
 each message in a few milliseconds at most), whatever the QoS: the stack's QoS are compatible by design.
 Without Fast DDS (another RMW), or when the user gives Fast DDS a profile file of their own, the property
-cannot be set and :func:`prepare` says so: the container then runs on DDS alone, as before.
+cannot be set and :func:`~aeroelastic_control.dds_profile.prepare` says so: the container then runs on DDS
+alone, as before.
 """
 
 from __future__ import annotations

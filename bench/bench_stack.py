@@ -23,7 +23,9 @@ received. ``--compose`` runs the stack in one process (``stack_container``),
 ``--both`` runs it both ways, run by run, ``--before DIR`` also runs another
 checkout of the repository (an earlier commit, from ``git archive``) before
 each run of this one, so that the stacks compared share the machine's load
-(this machine is shared: compare the figures of one invocation, as ratios);
+(this machine is shared: compare the figures of one invocation, as ratios),
+composed when this one is (``--compose`` without ``--both``; the checkout
+must have ``--compose`` then), else in separate processes;
 ``--priority N`` adds each stack with the loop's processes under SCHED_FIFO at
 priority N (where permitted); ``--busy`` starts a CPU-bound Python loop beside
 the stack for the whole benchmark.
@@ -120,7 +122,7 @@ def variants(args: argparse.Namespace) -> list[tuple[str, bool, Path, int | None
         rt = [(f"{label}+rt", compose, tree, args.priority) for label, compose, tree, _ in out]
         out = rt if args.rt_only else out + rt
     if args.before is not None:
-        out.insert(0, ("before", False, args.before.resolve(), None))
+        out.insert(0, ("before", args.compose and not args.both, args.before.resolve(), None))
     return out
 
 
@@ -146,7 +148,8 @@ def main() -> int:
     parser.add_argument("--both", action="store_true", help="separate processes and composed, run by run")
     parser.add_argument("--before", type=Path, metavar="DIR",
                         help="also another checkout of the repository (e.g. git archive of an earlier commit), "
-                             "run by run before this one: a comparison under the same load")
+                             "run by run before this one: a comparison under the same load (composed with --compose "
+                             "alone)")
     parser.add_argument("--priority", type=int, metavar="N",
                         help="also each stack with the loop's processes at SCHED_FIFO priority N (run_ros rt_priority)")
     parser.add_argument("--rt-only", action="store_true", help="with --priority: only the stacks at that priority")

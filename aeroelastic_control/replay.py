@@ -43,8 +43,10 @@ _STEP_RANK = {contract.CLOCK_TOPIC: 0, contract.STATE_TOPIC: 1, contract.FLAP_CM
               contract.FLAP_APPLIED_TOPIC: 4}
 """Order within one step of the stack's step-bearing topics; candidate commands rank 2."""
 
-DISCOVERY_S = 3.0
-"""Wall time given to graph discovery before checking the domain for a running simulator, s."""
+DISCOVERY_S = 4.0
+"""Wall time given to graph discovery before checking the domain for a running simulator, s: longer than Fast
+DDS's default 3 s between a participant's announcements, since a simulator that missed this node's first
+ones is found only at its next (3.0 s missed a running simulator once in a full slow pass)."""
 
 
 def is_stack_topic(topic: str) -> bool:

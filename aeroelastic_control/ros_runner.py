@@ -518,7 +518,6 @@ class RunnerNode(Node):
         subscriber counts) has not changed for ``quiet_s``; or until ``timeout`` s have passed or the simulator
         has exited (the run then goes on, and :meth:`_resume` says why it cannot)."""
         deadline = time.monotonic() + timeout
-        sim = self.procs[-1] if self.procs else None
         last, since = None, time.monotonic()
         while True:
             names = tuple(sorted(self.get_node_names()))
@@ -527,14 +526,17 @@ class RunnerNode(Node):
             now = time.monotonic()
             if snapshot != last or contract.SIM_NODE not in names:
                 last, since = snapshot, now
-            if now - since >= quiet_s or now > deadline or (sim is not None and sim.died()):
+            if now - since >= quiet_s or now > deadline or self._simulator_died():
                 return
             self.spin_once(0.05)
+
+    def _simulator_died(self) -> bool:
+        """Whether the process holding the simulator (the plan's last: itself, or the container) has exited."""
+        return bool(self.procs) and self.procs[-1].died()
 
     def _resume(self, k: int, timeout: float) -> None:
         """Resume the simulator holding before state ``k``, retrying for ``timeout`` s until it holds there."""
         deadline = time.monotonic() + timeout
-        sim = self.procs[-1] if self.procs else None
         why = "its ~/resume service is not available"
         while True:
             if self.resume.service_is_ready():
@@ -542,7 +544,8 @@ class RunnerNode(Node):
                 if result.success:
                     return
                 why = result.message
-            if sim is not None and sim.died():
+            if self._simulator_died():
+                sim = self.procs[-1]
                 raise RunFailed(f"{sim.name} exited (code {sim.proc.returncode}):\n{sim.tail()}")
             if time.monotonic() > deadline:
                 raise RunFailed(f"sim_node did not hold at step {k}: {why}")

@@ -160,14 +160,14 @@ def cpu_seconds(pid: int) -> float:
 
 
 def shutdown_executor(executor) -> None:
-    """``executor.shutdown()``, then close the generator of ready callbacks a last ``spin_once`` may have left
-    suspended, and collect: that generator yields from inside an ``ExitStack`` holding its entities' handles,
-    and while it lives ``node.destroy_node()`` waits in ``destroy_when_not_in_use`` forever (a slow pass hung
-    there once, in ``peer``'s exit, at 71 % CPU for 8 minutes)."""
+    """``executor.shutdown()``, then let go of the generator of ready callbacks a last ``spin_once`` may have
+    left suspended (:func:`aeroelastic_control.ros.node_main.destroy_node` says why): call before a node of it
+    is destroyed."""
     pending = getattr(executor, "_cb_iter", None)  # rclpy's own attribute: None once it is done
     executor.shutdown()
     if pending is not None:
         pending.close()
+        executor._cb_iter = None
     gc.collect()
 
 

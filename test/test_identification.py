@@ -18,7 +18,7 @@ from aeroelastic_sim.model import AeroelasticPlant
 from volterra_mpc.identification import identify, identify_from_records, v0_central_differences
 from volterra_mpc.identification_config import ExcitationConfig, IdentificationConfig, default_config
 from volterra_mpc.identification_inputs import design_excitation, simulate_records
-from volterra_mpc.identification_validation import validate, validate_by_order
+from volterra_mpc.identification_validation import held_out_errors, held_out_errors_by_order
 from volterra_mpc.kernels import KernelSet
 
 KERNEL_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "config", "kernels")
@@ -177,7 +177,7 @@ def test_shipped_sets_on_fresh_held_out_inputs(name):
     amplitude = math.radians(10.0 if fading else 2.5)
     steps = 1000 if fading else 400
     exc = default_config(k.airspeed, k.order).excitation
-    figures = validate(k, AeroelasticPlant(k.airspeed), amplitude=amplitude, steps=steps, n_records=6,
+    figures = held_out_errors(k, AeroelasticPlant(k.airspeed), amplitude=amplitude, steps=steps, n_records=6,
                        seed=FRESH_SEED, excitation=exc)
     for kind, bound in BOUNDS[name].items():
         assert figures[kind]["nmse"] <= bound, (kind, figures[kind]["nmse"])
@@ -185,7 +185,7 @@ def test_shipped_sets_on_fresh_held_out_inputs(name):
 
 def test_higher_orders_improve_the_6ms_prediction():
     k = load("u6_order3")
-    table = validate_by_order(k, AeroelasticPlant(6.0), amplitude=math.radians(10.0), steps=1000, n_records=3,
+    table = held_out_errors_by_order(k, AeroelasticPlant(6.0), amplitude=math.radians(10.0), steps=1000, n_records=3,
                               seed=FRESH_SEED + 1, kinds=("draws", "chirp", "step"),
                               excitation=default_config(6.0, 3).excitation)
     for kind in ("draws", "chirp", "step"):
@@ -243,8 +243,8 @@ def test_identification_from_records_matches_the_simulator_pipeline(quick6):
     plant = AeroelasticPlant(6.0)
     kw = dict(amplitude=math.radians(10.0), steps=1000, n_records=3, seed=FRESH_SEED + 2,
               excitation=config.excitation, kinds=("draws", "chirp", "step"))
-    a = validate(direct.kernels, plant, **kw)
-    b = validate(from_records, plant, **kw)
+    a = held_out_errors(direct.kernels, plant, **kw)
+    b = held_out_errors(from_records, plant, **kw)
     for kind in a:
         assert b[kind]["nmse"] <= 2.0 * a[kind]["nmse"], kind
     # V0 from the free-response records is the central difference of the simulator pipeline.
@@ -260,7 +260,7 @@ def test_identification_from_one_long_record_away_from_rest(quick6):
     k = identify_from_records(record, config, v0=direct.kernels)
     kw = dict(amplitude=math.radians(10.0), steps=1000, n_records=3, seed=FRESH_SEED + 3,
               excitation=config.excitation, kinds=("draws", "chirp"))
-    a, b = validate(direct.kernels, plant, **kw), validate(k, plant, **kw)
+    a, b = held_out_errors(direct.kernels, plant, **kw), held_out_errors(k, plant, **kw)
     for kind in a:
         assert b[kind]["nmse"] <= 2.0 * a[kind]["nmse"], kind
 
@@ -272,7 +272,7 @@ def test_identification_from_records_at_flutter():
     plant = AeroelasticPlant(12.5)
     kw = dict(amplitude=math.radians(2.5), steps=400, n_records=4, seed=FRESH_SEED + 4,
               excitation=config.excitation, kinds=("draws", "ramp"))
-    a, b = validate(direct.kernels, plant, **kw), validate(k, plant, **kw)
+    a, b = held_out_errors(direct.kernels, plant, **kw), held_out_errors(k, plant, **kw)
     for kind in a:
         assert b[kind]["nmse"] <= 2.0 * a[kind]["nmse"], kind
     assert not k.fading_memory

@@ -22,7 +22,7 @@ from aeroelastic_sim.model import AeroelasticPlant
 from volterra_mpc.identification import identify
 from volterra_mpc.identification_config import default_config
 from volterra_mpc.identification_inputs import design_excitation
-from volterra_mpc.identification_validation import validate
+from volterra_mpc.identification_validation import held_out_errors
 from volterra_mpc.kernels import KernelSet
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -75,7 +75,7 @@ def test_kernels_from_bags_predict_as_well_as_from_the_simulator(bags):
     plant = AeroelasticPlant(6.0)
     kw = dict(amplitude=math.radians(10.0), steps=1000, n_records=3, seed=777_001, excitation=config.excitation,
               kinds=("draws", "chirp", "step"))
-    a, b = validate(direct, plant, **kw), validate(from_bags, plant, **kw)
+    a, b = held_out_errors(direct, plant, **kw), held_out_errors(from_bags, plant, **kw)
     for kind in a:
         assert b[kind]["nmse"] <= 2.0 * a[kind]["nmse"], (kind, a[kind]["nmse"], b[kind]["nmse"])
     assert b["draws"]["nmse"] < 1e-3

@@ -424,7 +424,7 @@ def _identify_from_bags(args: argparse.Namespace, config: Any, runs: list[tuple[
     """Kernels fitted to the (flap applied, state) records of bags, validated on the simulator."""
     # scipy through the basis: 1 s, loaded only by the subcommands that use it
     from volterra_mpc.identification import IdentificationResult, identify_from_records
-    from volterra_mpc.identification_validation import validate_by_order
+    from volterra_mpc.identification_validation import held_out_errors_by_order
     from volterra_mpc.kernels import KernelSet
 
     t_start = time.perf_counter()
@@ -437,7 +437,7 @@ def _identify_from_bags(args: argparse.Namespace, config: Any, runs: list[tuple[
     kernels = identify_from_records(records, config, v0=v0, progress=_progress)
     plant = config.plant()
     amplitude = config.validation_amplitude or config.excitation.amplitude
-    by_order = validate_by_order(kernels, plant, amplitude=amplitude, steps=config.validation_steps or 1000,
+    by_order = held_out_errors_by_order(kernels, plant, amplitude=amplitude, steps=config.validation_steps or 1000,
                                  n_records=config.validation_records, seed=10_000, excitation=config.excitation)
     report = {"source": [path for path, _ in runs], "airspeed_m_s": config.airspeed, "dt_s": config.dt,
               "aerodynamics": config.aerodynamics.model,

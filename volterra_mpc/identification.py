@@ -12,7 +12,7 @@
 4. V0 from central differences of +-eps initial-condition responses
    (:func:`v0_central_differences`),
 5. validation on fresh inputs of several kinds
-   (:func:`~volterra_mpc.identification_validation.validate_by_order`),
+   (:func:`~volterra_mpc.identification_validation.held_out_errors_by_order`),
 6. a :class:`~volterra_mpc.kernels.KernelSet` carrying the figures.
 
 :func:`identify_from_records` runs steps 3-4 on arbitrary recorded runs
@@ -35,7 +35,7 @@ from aeroelastic_sim.model import AeroelasticPlant
 from volterra_mpc.identification_config import IdentificationConfig, non_negative
 from volterra_mpc.identification_fit import FitRecord, FitResult, Progress, fit_kernels, quiet
 from volterra_mpc.identification_inputs import VALIDATION_KINDS, design_excitation, simulate_records
-from volterra_mpc.identification_validation import validate_by_order
+from volterra_mpc.identification_validation import held_out_errors_by_order
 from volterra_mpc.kernels import KernelSet
 from volterra_mpc.predictor import predict_sequence
 
@@ -108,12 +108,12 @@ def _records_at_rest(records: Sequence[Record]) -> list[FitRecord]:
 
 def _held_out(kernels: KernelSet, config: IdentificationConfig, plant: AeroelasticPlant, kinds: Sequence[str],
               seed: int, progress: Progress) -> dict[int, dict[str, dict[str, float]]]:
-    """Validation per order and input kind on fresh inputs (:func:`validate_by_order`), reported as it goes."""
+    """Validation per order and input kind on fresh inputs (:func:`held_out_errors_by_order`), reported as it goes."""
     exc = config.excitation
     amplitude = config.validation_amplitude or exc.amplitude
     steps = config.validation_steps or exc.record_steps
     progress(f"  validating on held-out inputs ({', '.join(kinds)}), peak {math.degrees(amplitude):.3g} deg")
-    by_order = validate_by_order(kernels, plant, amplitude=amplitude, steps=steps,
+    by_order = held_out_errors_by_order(kernels, plant, amplitude=amplitude, steps=steps,
                                  n_records=config.validation_records, seed=seed, kinds=kinds, excitation=exc)
     for r, table in by_order.items():
         for kind, f in table.items():

@@ -44,7 +44,7 @@ def prediction_errors(kernels: KernelSet, records: Sequence[tuple[np.ndarray, np
             "max_error_deg": math.degrees(worst)}
 
 
-def validate_by_order(kernels: KernelSet, plant: AeroelasticPlant, *, amplitude: float, steps: int,
+def held_out_errors_by_order(kernels: KernelSet, plant: AeroelasticPlant, *, amplitude: float, steps: int,
                       n_records: int = 4, seed: int = 1000, kinds: Sequence[str] = VALIDATION_KINDS,
                       orders: Sequence[int] | None = None, excitation: ExcitationConfig | None = None
                       ) -> dict[int, dict[str, dict[str, float]]]:
@@ -72,10 +72,10 @@ def validate_by_order(kernels: KernelSet, plant: AeroelasticPlant, *, amplitude:
     return out
 
 
-def validate(kernels: KernelSet, plant: AeroelasticPlant, *, amplitude: float, steps: int, n_records: int = 4,
+def held_out_errors(kernels: KernelSet, plant: AeroelasticPlant, *, amplitude: float, steps: int, n_records: int = 4,
              seed: int = 1000, kinds: Sequence[str] = VALIDATION_KINDS, order: int | None = None,
              excitation: ExcitationConfig | None = None) -> dict[str, dict[str, float]]:
     """Held-out pitch NMSE and max error (deg) per input kind, using terms up to ``order`` (default all)."""
     r = order or kernels.order
-    return validate_by_order(kernels, plant, amplitude=amplitude, steps=steps, n_records=n_records, seed=seed,
+    return held_out_errors_by_order(kernels, plant, amplitude=amplitude, steps=steps, n_records=n_records, seed=seed,
                              kinds=kinds, orders=[r], excitation=excitation)[r]

@@ -46,6 +46,23 @@ def settle_garbage() -> None:
     gc.freeze()
 
 
+def destroy_node(node: Node, executor: rclpy.executors.Executor | None = None) -> None:
+    """``node.destroy_node()`` once the executor that spun it (default rclpy's global one, which
+    ``rclpy.spin`` and ``rclpy.spin_once`` use) lets go of it.
+
+    A spin that ends between two ready callbacks (a last ``spin_once``, Ctrl-C in ``spin``) leaves the executor's
+    generator of ready callbacks suspended inside an ``ExitStack`` that holds its entities' handles, and while it
+    lives ``destroy_node`` waits in ``destroy_when_not_in_use`` forever (seen in a test's exit: 8 minutes at 71 %
+    CPU, py-spy at rclpy/node.py's ``destroy_node``). Closing the generator releases the handles; the executor
+    starts a new one at its next spin (``_cb_iter`` is rclpy's own attribute: None once it is done)."""
+    executor = executor if executor is not None else rclpy.get_global_executor()
+    pending = getattr(executor, "_cb_iter", None)
+    if pending is not None:
+        pending.close()
+        executor._cb_iter = None
+    node.destroy_node()
+
+
 def failure_line(exc: BaseException) -> str:
     """One line for an unexpected exception: :func:`~aeroelastic_control.core.errors.exception_line` and the
     innermost frame of the project's code that raised it (``file:line in function``)."""
@@ -120,6 +137,6 @@ def spin_node(make_node: Callable[[], N], name: str, args: Sequence[str] | None 
         if node is not None:
             if on_exit is not None:
                 on_exit(node)
-            node.destroy_node()
+            destroy_node(node)
         rclpy.try_shutdown()
     return code

@@ -167,7 +167,8 @@ def replay(bag_path: str, *, rate: float = 1.0, topics: Sequence[str] | None = N
     import rclpy
     from rclpy.duration import Duration
 
-    from aeroelastic_control.ros import messages as ifc# rclpy's QoS profiles and messages, as above
+    from aeroelastic_control.ros import messages as ifc  # rclpy's QoS profiles and messages, as above
+    from aeroelastic_control.ros.node_main import destroy_node
 
     bag = read_bag(bag_path, topics=topics or None, decode=False)
     for problem in bag.problems:
@@ -208,7 +209,7 @@ def replay(bag_path: str, *, rate: float = 1.0, topics: Sequence[str] | None = N
             for pub in pubs.values():
                 pub.wait_for_all_acked(Duration(seconds=1.0))
         finally:
-            node.destroy_node()
+            destroy_node(node)
     return len(messages)
 
 

@@ -83,6 +83,7 @@ from std_srvs.srv import Trigger
 
 from aeroelastic_control.ros import dds_profile
 from aeroelastic_control.ros import messages as ifc
+from aeroelastic_control.ros.node_main import destroy_node
 from aeroelastic_control.rosrun.child_process import PARENT_PID_ENV
 from aeroelastic_control.core import contract
 from aeroelastic_control.core.errors import ConfigError
@@ -222,7 +223,7 @@ def run_ros(scenario_path: str, overrides: Sequence[str] = (), *, out: str | Non
     finally:
         codes = stop_nodes(procs)
         if runner is not None:
-            runner.destroy_node()
+            destroy_node(runner)
         rclpy.try_shutdown()
         if profile is not None:
             dds_profile.release(profile)

@@ -21,7 +21,7 @@ from aeroelastic_control.core.run_status import DEFAULT_PITCH_STOP_DEG
 from aeroelastic_control.core.timebase import StepClock, seconds_to_ns
 from aeroelastic_control.core.trusted_writers import expected_writers
 from aeroelastic_control.core.plant_defaults import PLANT_DEFAULTS
-from aeroelastic_control.core.validation import ParameterSpec, node_names, with_defaults
+from aeroelastic_control.core.validation import ParameterSpec, boolean, node_names, positive, with_defaults
 from aeroelastic_control.simulation.scenario import load_scenario
 from aeroelastic_sim.gust import GustSignal
 from aeroelastic_sim.simulator import AirspeedProfile, Simulator, as_state
@@ -134,10 +134,7 @@ def _integer(values: Mapping[str, Any], name: str, minimum: int) -> int:
 
 
 def _boolean(values: Mapping[str, Any], name: str) -> bool:
-    value = values[name]
-    if not isinstance(value, bool):
-        raise ConfigError(f"parameter '{name}' must be true or false, got {value!r}")
-    return value
+    return boolean(values[name], f"parameter '{name}'")
 
 
 def _renamed(exc: ConfigError, name: str) -> ConfigError:
@@ -147,9 +144,7 @@ def _renamed(exc: ConfigError, name: str) -> ConfigError:
 
 def check_timeout(value: Any, name: str = "lockstep_timeout_s") -> float:
     """Validate a wall-clock timeout, s (finite, > 0)."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-        raise ConfigError(f"parameter '{name}' must be a finite number > 0 s, got {value!r}")
-    return float(value)
+    return positive(value, f"parameter '{name}'", "s")
 
 
 @dataclass(frozen=True)

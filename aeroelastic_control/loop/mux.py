@@ -55,6 +55,7 @@ from typing import Any, Mapping, Sequence
 # ZERO_FLAP: the safe state's name in MuxCore.active and in the reports.
 from aeroelastic_control.core.contract import MUX_ACTIVE_PARAMETER, ZERO_FLAP
 from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_control.core.validation import positive
 
 RUNTIME_PARAMETERS = (MUX_ACTIVE_PARAMETER, "fallback_controller", "watchdog_steps", "watchdog_timeout_s")
 """Parameters :meth:`MuxCore.configure` can change while the mux runs."""
@@ -117,13 +118,6 @@ def _check_steps(steps: Any) -> int:
     return steps
 
 
-def _check_timeout(timeout_s: Any) -> float:
-    if isinstance(timeout_s, bool) or not isinstance(timeout_s, (int, float)) or not (timeout_s > 0) \
-            or not math.isfinite(timeout_s):
-        raise ConfigError(f"watchdog_timeout_s must be finite and > 0 s, got {timeout_s!r}")
-    return float(timeout_s)
-
-
 class MuxCore:
     """Selection logic of the flap mux.
 
@@ -168,7 +162,7 @@ class MuxCore:
         self._check_name(active, "active_controller")
         self.active = active
         self.watchdog_steps = _check_steps(watchdog_steps)
-        self.timeout_s = _check_timeout(timeout_s)
+        self.timeout_s = positive(timeout_s, "watchdog_timeout_s", "s")
         self.lockstep = bool(lockstep)
         self.set_fallback(fallback)
         self.events: list[MuxEvent] = []
@@ -207,7 +201,7 @@ class MuxCore:
         Both are checked before either changes.
         """
         steps = _check_steps(steps) if steps is not None else self.watchdog_steps
-        timeout_s = _check_timeout(timeout_s) if timeout_s is not None else self.timeout_s
+        timeout_s = positive(timeout_s, "watchdog_timeout_s", "s") if timeout_s is not None else self.timeout_s
         self.watchdog_steps, self.timeout_s = steps, timeout_s
         self._recent = deque(self._recent, maxlen=steps)
 
@@ -223,7 +217,7 @@ class MuxCore:
                 if name == "watchdog_steps":
                     _check_steps(value)
                 elif name == "watchdog_timeout_s":
-                    _check_timeout(value)
+                    positive(value, "watchdog_timeout_s", "s")
                 elif name == "fallback_controller":
                     self._check_name(value, "fallback_controller")
                 elif name == "active_controller":

@@ -168,7 +168,7 @@ def replay(bag_path: str, *, rate: float = 1.0, topics: Sequence[str] | None = N
     from rclpy.duration import Duration
 
     from aeroelastic_control.ros import messages as ifc  # rclpy's QoS profiles and messages, as above
-    from aeroelastic_control.ros.node_main import destroy_node
+    from aeroelastic_control.ros.node_main import destroy_node  # as above: it imports rclpy
 
     bag = read_bag(bag_path, topics=topics or None, decode=False)
     for problem in bag.problems:

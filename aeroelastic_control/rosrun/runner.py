@@ -81,8 +81,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
-from aeroelastic_control.ros import dds_profile
-from aeroelastic_control.ros import messages as ifc
+from aeroelastic_control.ros import dds_profile, messages as ifc
 from aeroelastic_control.ros.node_main import destroy_node
 from aeroelastic_control.rosrun.child_process import PARENT_PID_ENV
 from aeroelastic_control.core import contract

@@ -135,11 +135,21 @@ def controller_process(controller: str) -> str:
     return contract.run_controller_node(controller)
 
 
+class _QuotedStrings(yaml.SafeDumper):
+    """YAML with every string single-quoted: rcl's parameter parser reads an unquoted ``033790058497`` (a run id
+    of decimal digits with a leading zero, which PyYAML leaves bare) as a double, and the node then refuses its
+    string parameter."""
+
+
+_QuotedStrings.add_representer(
+    str, lambda dumper, text: dumper.represent_scalar("tag:yaml.org,2002:str", text, style="'"))
+
+
 def ros_args(params: dict[str, Any]) -> list[str]:
-    """``--ros-args -p name:=value ...`` for plain parameter values (YAML syntax)."""
+    """``--ros-args -p name:=value ...`` for plain parameter values (YAML syntax, strings quoted)."""
     out = ["--ros-args"]
     for name, value in params.items():
-        text = yaml.safe_dump(value, default_flow_style=True, width=10_000).strip()
+        text = yaml.dump(value, Dumper=_QuotedStrings, default_flow_style=True, width=10_000).strip()
         if text.endswith("\n..."):
             text = text[: -4].strip()
         if text.endswith("..."):

@@ -32,8 +32,9 @@ CAMPAIGN = ["dask[distributed]>=2024.1", "pyarrow>=14"]
 # from the numpydoc docstrings.
 DOCS = ["mkdocs>=1.6,<2", "mkdocs-material>=9.5,<10", "mkdocstrings[python]>=0.26,<2", "mkdocstrings-python>=1.10,<3"]
 # The data-driven peers' packages (issue 30; docs/peers.md): nfoursid fits the subspace prediction model, pysindy the
-# SINDy one (pykoopman and sysidentpy pin numpy <= 1.26 / <= 2.3.5: not installable beside this stack's numpy).
-PEERS = ["nfoursid>=1.0.2,<1.1", "pysindy>=2.1,<2.2"]
+# SINDy one, sysidentpy (FROLS) the NARX one. sysidentpy 0.9 requires numpy <= 2.3.5, hence numpy's pin below
+# (nothing of ours needs numpy 2.4; every other dependency installs and imports with 2.3.5).
+PEERS = ["nfoursid>=1.0.2,<1.1", "pysindy>=2.1,<2.2", "sysidentpy>=0.9,<0.10"]
 # Tuning (aeroelastic tune): Optuna's samplers (cmaes: its CMA-ES), journal storage and figures; trials run on the
 # campaign engine.
 TUNE = ["optuna>=4.2,<6", "cmaes>=0.10", *CAMPAIGN]
@@ -53,7 +54,7 @@ setup(
         ("share/" + package_name + "/launch", glob("launch/*.py")),
     ],
     python_requires=">=3.10",
-    install_requires=["setuptools", "numpy>=1.24", "scipy>=1.10", "osqp>=1.0,<2", "mcap>=1.1", "pyyaml>=6",
+    install_requires=["setuptools", "numpy>=1.24,<=2.3.5", "scipy>=1.10", "osqp>=1.0,<2", "mcap>=1.1", "pyyaml>=6",
                       "matplotlib>=3.7"],
     extras_require={
         # ROS 2 Kilted client libraries from PyPI (ros-python-wheels); a full

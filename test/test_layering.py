@@ -26,7 +26,7 @@ Function-local imports (inside a function or class body) are the exception, and 
 * And it is one of:
 
   - an optional dependency (:data:`OPTIONAL`: matplotlib, ROS packages, mcap, rosbags, dask, pyarrow, nfoursid, pandas, pysindy,
-    optuna, ament_index_python): the package works without it until the function runs (offline analysis without
+    sysidentpy, optuna, ament_index_python): the package works without it until the function runs (offline analysis without
     ROS, no figure without matplotlib);
   - a project module that pulls one of those in when imported (its module-level imports reach one):
     the same reason, one step removed;
@@ -71,7 +71,7 @@ LAYERS: dict[int, tuple[str, ...]] = {
         "volterra_mpc.schedule", "volterra_mpc.gust_preview", "volterra_mpc.offset_free",
         "volterra_mpc.deepc", "volterra_mpc.deepc_data", "volterra_mpc.deepc_settings", "volterra_mpc.subspace",
         "volterra_mpc.peer_models", "volterra_mpc.peer_fit", "volterra_mpc.peer_file", "volterra_mpc.peer_mpc",
-        "volterra_mpc.peer_identify",
+        "volterra_mpc.peer_identify", "volterra_mpc.peer_narx", "volterra_mpc.peer_rollout",
         "aeroelastic_control.loop.mux", "aeroelastic_control.loop.standby", "aeroelastic_control.loop.open_loop",
         "aeroelastic_control.loop.live_view",
         "aeroelastic_sim.stepper", "aeroelastic_sim.estimator"),
@@ -95,7 +95,7 @@ ROS_PACKAGES = ("rclpy", "rosidl_parser", "rosidl_runtime_py", "rosbag2_py", "bu
 
 
 OPTIONAL = ("matplotlib", "mcap", "rosbags", "ament_index_python", "dask", "pyarrow", "nfoursid", "pandas", "optuna",
-            "pysindy")
+            "pysindy", "sysidentpy")
 """Optional dependencies besides ROS (see the module docstring)."""
 HEAVY = ("scipy.signal", "scipy.integrate")
 """Subpackages of required dependencies that take 0.25-1 s to import (see the module docstring);

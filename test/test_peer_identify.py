@@ -91,8 +91,9 @@ def test_the_koopman_scenario_regulates_between_the_physical_limit_and_the_open_
 
 
 def test_bad_model_input_is_one_line_exit_2(tmp_path):
-    assert_one_line_error(cli("identify", "--model", "narx", "--airspeed", "6"),
-                          "--model narx: unknown model type; expected one of volterra, subspace, koopman, sindy, deepc")
+    assert_one_line_error(cli("identify", "--model", "narmax", "--airspeed", "6"),
+                          "--model narmax: unknown model type; expected one of volterra, subspace, koopman, sindy, "
+                          "narx, deepc")
     assert_one_line_error(cli("identify", "--model", "koopman", "--airspeed", "6", "--record-s", "0.2",
                               "--degree", "3"),
                           "a koopman (degree 3) model needs a finite record of at least 72 samples", "got 21")

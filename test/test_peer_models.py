@@ -171,7 +171,7 @@ def test_a_model_file_of_another_type_or_airspeed_and_a_short_record_are_one_lin
     with pytest.raises(DataError, match=r"^short\.npz: a koopman \(degree 2\) model needs a finite record of at least "
                                         r"\d+ samples \(\d+ parameters per output\), got 31$"):
         fit_koopman(short)
-    with pytest.raises(DataError, match=r"^unknown model type 'narx'; expected one of subspace, koopman, sindy$"):
-        fit_model("narx", linear_record, DT)
+    with pytest.raises(DataError, match=r"^unknown model type 'narmax'; expected one of subspace, koopman, sindy, narx$"):
+        fit_model("narmax", linear_record, DT)
     with pytest.raises(ConfigError, match=r"^controllers\.c\.adapt: not an option of a peer_mpc controller"):
         linear_tracking({"type": "peer_mpc", "model": path, "adapt": {}, **MPC_OPTIONS})

@@ -38,6 +38,19 @@ def _memory(text: str) -> tuple[float, ...]:
     return values
 
 
+def _lags(text: str | None) -> tuple[int, ...] | None:
+    """``--lags P,H,U``: three integers >= 1 (ConfigError otherwise)."""
+    if text is None:
+        return None
+    try:
+        values = tuple(int(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 3 or min(values) < 1:
+        raise ConfigError(f"--lags {text}: three integers >= 1 expected, the lags of pitch, plunge and flap")
+    return values
+
+
 def register(subparsers: Any) -> None:
     """Add the kernel subcommands to the ``aeroelastic`` parser."""
     p = subparsers.add_parser("identify", help="identify Volterra kernels (simulator or recorded bag)",
@@ -47,12 +60,16 @@ def register(subparsers: Any) -> None:
     p.add_argument("--airspeed", type=float, help="free-stream velocity U, m/s")
     p.add_argument("--model", default="volterra", metavar="TYPE",
                    help="what to identify: volterra (the kernels, default), subspace (N4SID), koopman (EDMDc), "
-                        "sindy (SINDYc), or deepc (its data record); the peers write one model file format "
+                        "sindy (SINDYc), narx (polynomial NARX, FROLS), or deepc (its data record); the peers write one model file format "
                         "(docs/peers.md) for controllers.<name>.model of a peer_mpc controller")
     p.add_argument("--order", type=int, default=None, choices=(1, 2, 3),
                    help="highest Volterra order (required with --model volterra)")
     p.add_argument("--degree", type=int, default=None, choices=(1, 2, 3),
-                   help="koopman: highest degree of the polynomial observables; sindy: of the library (default 2)")
+                   help="koopman: highest degree of the polynomial observables; sindy: of the library; narx: of the polynomial (default 2)")
+    p.add_argument("--lags", default=None, metavar="P,H,U",
+                   help="narx: the lags of pitch, plunge and flap (default 2,2,2)")
+    p.add_argument("--terms", type=int, default=None,
+                   help="narx: FROLS's regressors per output (default: chosen by the Akaike criterion)")
     p.add_argument("--observables", default=None, choices=("polynomial", "rbf"),
                    help="koopman: polynomial observables (up to --degree, default) or the state and Gaussian RBFs")
     p.add_argument("--centers", type=int, default=None, help="koopman rbf: number of centres (default 20)")
@@ -140,9 +157,9 @@ def cmd_identify(args: argparse.Namespace) -> int:
     if args.order is None:
         raise ConfigError("--order is required with --model volterra (1, 2 or 3)")
     for flag, value in (("--degree", args.degree), ("--record-s", args.record_s), ("--observables", args.observables),
-                        ("--centers", args.centers)):
+                        ("--centers", args.centers), ("--lags", args.lags), ("--terms", args.terms)):
         if value is not None:
-            raise ConfigError(f"{flag}: only for the peers' models (--model subspace|koopman|sindy|deepc)")
+            raise ConfigError(f"{flag}: only for the peers' models (--model subspace|koopman|sindy|narx|deepc)")
     if args.out is not None:
         _check_out_file(args.out)
         if os.path.exists(args.out) and not args.force:
@@ -184,8 +201,25 @@ def cmd_identify(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_peer_flags(args: argparse.Namespace) -> tuple[int, ...] | None:
+    """The flags of ``identify --model PEER`` that belong to another model, checked; the NARX lags."""
+    for flag, value in (("--order", args.order), ("--v0-from", args.v0_from), ("--memory", args.memory)):
+        if value is not None:
+            raise ConfigError(f"{flag}: only with --model volterra (the peers are fitted to one record: open- or "
+                              "closed-loop, or one bag)")
+    for flag, value, models in (("--degree", args.degree, ("koopman", "sindy", "narx")), ("--lags", args.lags, ("narx",)),
+                                ("--terms", args.terms, ("narx",)),
+                                ("--observables", args.observables, ("koopman",)),
+                                ("--centers", args.centers, ("koopman",))):
+        if value is not None and args.model not in models:
+            raise ConfigError(f"{flag}: only with --model {' or '.join(models)}")
+    if args.terms is not None and args.terms < 1:
+        raise ConfigError(f"--terms {args.terms}: at least 1 regressor per output")
+    return _lags(args.lags)
+
+
 def _identify_peer(args: argparse.Namespace) -> int:
-    """``identify --model subspace|koopman|sindy|deepc``: the model file (deepc: its data record) and the report."""
+    """``identify --model subspace|koopman|sindy|narx|deepc``: the model file (deepc: its data record) and the report."""
     # the peers' fits (pysindy, nfoursid): loaded only by this subcommand
     from volterra_mpc.deepc_data import Record
     from volterra_mpc.peer_fit import FitOptions
@@ -193,15 +227,7 @@ def _identify_peer(args: argparse.Namespace) -> int:
                                             closed_loop_record, identify_peer, options_with, simulated_record,
                                             write_record)
 
-    for flag, value in (("--order", args.order), ("--v0-from", args.v0_from), ("--memory", args.memory)):
-        if value is not None:
-            raise ConfigError(f"{flag}: only with --model volterra (the peers are fitted to one record: open- or "
-                              "closed-loop, or one bag)")
-    for flag, value, models in (("--degree", args.degree, ("koopman", "sindy")),
-                                ("--observables", args.observables, ("koopman",)),
-                                ("--centers", args.centers, ("koopman",))):
-        if value is not None and args.model not in models:
-            raise ConfigError(f"{flag}: only with --model {' or '.join(models)}")
+    lags = _check_peer_flags(args)
     if args.closed_loop is not None and args.from_bag is not None:
         raise ConfigError("--closed-loop with --from-bag: a peer is fitted to the bag's record as it is; drop "
                           "--closed-loop")
@@ -244,7 +270,8 @@ def _identify_peer(args: argparse.Namespace) -> int:
         record = Record(flap[:len(states) - 1], states, path)
         if open_loop_problem(plant, 1.0) is not None:  # above flutter: the held-out windows in closed loop
             controller = LQRController(plant)
-    options = options_with(FitOptions(), degree=args.degree, observables=args.observables, centers=args.centers)
+    options = options_with(FitOptions(), degree=args.degree, observables=args.observables, centers=args.centers,
+                           lags=lags, terms=args.terms)
     result, report = identify_peer(args.model, record, plant, dt, options, amplitude, controller)
     if args.out is not None:
         if args.model == "deepc":

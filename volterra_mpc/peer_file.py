@@ -2,14 +2,15 @@
 
 Arrays of the model plus ``metadata``, a JSON string:
 
-* ``format``: :data:`FORMAT`; ``type``: ``subspace``, ``koopman`` or ``sindy``;
+* ``format``: :data:`FORMAT`; ``type``: ``subspace``, ``koopman``, ``sindy`` or ``narx``;
 * ``airspeed_m_s``, ``dt_s``: the flight condition and step it was identified at;
 * ``source`` (where the record came from), ``record_samples``, ``held_out_nmse`` (multi-step pitch NMSE on
   held-out records, by kind), ``package_versions``, ``options`` (the fit's).
 
 Arrays: ``A``, ``B``, ``C`` and the lift (``lift_kind``; ``lift_matrix``, or ``powers`` and ``scale``, or ``centers``,
 ``scale`` and ``width``) of a lifted linear model
-(subspace, koopman); ``coefficients``, ``powers`` and ``substeps`` of a polynomial field (sindy).
+(subspace, koopman); ``coefficients``, ``powers`` and ``substeps`` of a polynomial field (sindy); ``coefficients``,
+``powers`` and ``lags`` of a NARX model (narx).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ import numpy as np
 from aeroelastic_control.core.errors import ConfigError
 from volterra_mpc.kernels import AIRSPEED_ATOL
 from volterra_mpc.peer_fit import MODEL_TYPES
+from volterra_mpc.peer_narx import NarxModel
 from volterra_mpc.peer_models import LiftedLinear, Lift, Monomials, PolynomialField
 
 FORMAT = "aeroelastic_peer_model/1"
@@ -34,7 +36,7 @@ class ModelFile:
     """A fitted model and its metadata."""
 
     kind: str
-    model: LiftedLinear | PolynomialField
+    model: LiftedLinear | PolynomialField | NarxModel
     airspeed: float
     dt: float
     metadata: dict[str, Any] = field(default_factory=dict)
@@ -54,6 +56,8 @@ class ModelFile:
                 arrays.update(powers=m.lift.monomials.powers, scale=m.lift.scale)
             else:
                 arrays.update(centers=m.lift.centers, scale=m.lift.scale, width=np.array(m.lift.width))
+        elif isinstance(m, NarxModel):
+            arrays.update(coefficients=m.coefficients, powers=m.powers, lags=np.array(m.lags))
         else:
             arrays.update(coefficients=m.coefficients, powers=m.monomials.powers, substeps=np.array(m.substeps))
         tmp = path + ".tmp"
@@ -99,7 +103,10 @@ def load_model_file(path: str, where: str, *, airspeed: float | None = None, dt:
     return ModelFile(found, model, file_speed, file_dt, meta)
 
 
-def _model(kind: str, arrays: dict[str, np.ndarray], dt: float) -> LiftedLinear | PolynomialField:
+def _model(kind: str, arrays: dict[str, np.ndarray], dt: float) -> LiftedLinear | PolynomialField | NarxModel:
+    if kind == "narx":
+        lags = tuple(int(v) for v in np.asarray(arrays["lags"]).reshape(3))
+        return NarxModel(np.asarray(arrays["coefficients"], float), np.asarray(arrays["powers"], int), lags, dt)
     if kind == "sindy":
         return PolynomialField(np.asarray(arrays["coefficients"], float), Monomials(arrays["powers"]), dt,
                                int(arrays["substeps"]))

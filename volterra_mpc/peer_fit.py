@@ -17,6 +17,8 @@ state at each sample, SI, on the control step), as the Volterra kernels and DeeP
   state and the flap, sequentially thresholded least squares (STLSQ), the derivative by pysindy's finite
   differences. The central difference at sample k averages the step before (flap u_{k-1}) and the step after
   (u_k), so it is paired with their mean flap: exact to second order for a plant affine in the flap.
+* ``narx``: polynomial NARX by ``sysidentpy``'s FROLS (:mod:`volterra_mpc.peer_narx`): pitch and plunge one step
+  ahead from their lags and the flap's.
 
 Every fit is checked for a record long enough (one line, :class:`DataError`, with the length needed).
 """
@@ -29,11 +31,12 @@ import numpy as np
 
 from aeroelastic_control.core.errors import DataError
 from volterra_mpc.deepc_data import Record
+from volterra_mpc.peer_narx import NarxModel, fit_narx, narx_parameters
 from volterra_mpc.peer_models import STATE_SCALE, LiftedLinear, Lift, Monomials, PolynomialField, monomial_powers
 from volterra_mpc.subspace import fit_subspace
 
 #: The model types ``aeroelastic identify --model`` fits besides the Volterra kernels.
-MODEL_TYPES = ("subspace", "koopman", "sindy")
+MODEL_TYPES = ("subspace", "koopman", "sindy", "narx")
 #: Samples of the record per fitted parameter (at least): fewer and the least squares only interpolate.
 SAMPLES_PER_PARAMETER = 2
 #: Samples of outputs and flap from which the subspace model's state at a sample is reconstructed (pitch and
@@ -50,7 +53,7 @@ class FitOptions:
     block_rows: int = 10
     """subspace: N4SID's block rows."""
     degree: int = 2
-    """koopman: highest degree of the polynomial observables; sindy: of the library."""
+    """koopman: highest degree of the polynomial observables; sindy: of the library; narx: of the polynomial."""
     observables: str = "polynomial"
     """koopman: ``polynomial`` (monomials up to ``degree``) or ``rbf`` (the state and ``centers`` Gaussians)."""
     centers: int = 20
@@ -61,6 +64,10 @@ class FitOptions:
     """sindy: STLSQ's threshold on the coefficients (in the cost's units)."""
     ridge: float = 1e-8
     """sindy: STLSQ's ridge (alpha); its last fit is unbiased (plain least squares on the support)."""
+    lags: tuple[int, int, int] = (2, 2, 2)
+    """narx: the lags of pitch, plunge and flap."""
+    terms: int | None = None
+    """narx: FROLS's regressors per output (None: chosen by the Akaike criterion)."""
 
 
 def _check_length(record: Record, parameters: int, what: str) -> None:
@@ -148,7 +155,7 @@ def fit_sindy(record: Record, dt: float, options: FitOptions = FitOptions()) -> 
 
 
 def fit_model(kind: str, record: Record, dt: float,
-              options: FitOptions = FitOptions()) -> LiftedLinear | PolynomialField:
+              options: FitOptions = FitOptions()) -> LiftedLinear | PolynomialField | NarxModel:
     """The model of type ``kind`` (:data:`MODEL_TYPES`) fitted to ``record``."""
     if kind == "subspace":
         return fit_subspace_model(record, dt, options)
@@ -156,10 +163,15 @@ def fit_model(kind: str, record: Record, dt: float,
         return fit_koopman(record, options)
     if kind == "sindy":
         return fit_sindy(record, dt, options)
+    if kind == "narx":
+        lags = tuple(int(v) for v in options.lags)
+        _check_length(record, narx_parameters(lags, options.degree),
+                      f"narx (degree {options.degree}, lags {'/'.join(map(str, lags))})")
+        return fit_narx(record, dt, lags=lags, degree=options.degree, terms=options.terms)
     raise DataError(f"unknown model type {kind!r}; expected one of {', '.join(MODEL_TYPES)}")
 
 
-def prediction_nmse(model: LiftedLinear | PolynomialField, record: Record) -> float:
+def prediction_nmse(model: LiftedLinear | PolynomialField | NarxModel, record: Record) -> float:
     """Multi-step pitch NMSE of the model's free-run prediction of ``record`` from its first state:
     sum (predicted - measured)^2 / sum measured^2."""
     predicted = model.simulate(record.states[0], np.degrees(record.flap))[:, 0]

@@ -1,4 +1,4 @@
-"""``aeroelastic identify --model subspace|koopman|sindy|deepc``: a peer's model file from the same sources as the
+"""``aeroelastic identify --model subspace|koopman|sindy|narx|deepc``: a peer's model file from the same sources as the
 kernels (issue 30, docs/peers.md).
 
 The record: simulated in open loop on the plant from rest under the identification's band-limited random flap
@@ -37,7 +37,7 @@ HELD_OUT_KINDS = ("draws", "chirp", "step")
 HELD_OUT_WINDOW_S = 1.0
 HELD_OUT_RECORDS = 4
 #: Packages whose versions a model file records.
-PACKAGES = ("numpy", "scipy", "nfoursid", "pysindy")
+PACKAGES = ("numpy", "scipy", "nfoursid", "pysindy", "sysidentpy")
 #: Default open-loop record: peak flap (deg) and length (s).
 DEFAULT_AMPLITUDE_DEG = 5.0
 DEFAULT_RECORD_S = 10.0

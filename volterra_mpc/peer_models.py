@@ -24,10 +24,12 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from aeroelastic_control.core.units import DEG, MM
+from volterra_mpc.peer_rollout import rollout, sensitivity
 from volterra_mpc.predictor import Prediction
 
 #: Scale of each state component into the cost's units (mm, deg, mm/s, deg/s).
@@ -101,6 +103,64 @@ def monomial_powers(n_variables: int, degree: int, *, bias: bool) -> np.ndarray:
         extend((), total)
         rows.extend(level)
     return np.array(rows, dtype=int).reshape(-1, n_variables)
+
+
+@dataclass(frozen=True)
+class TensorPolynomial:
+    """A polynomial map of degree <= 3, ``f(w) = c0 + C1 w + C2 (w w) + C3 (w w w)`` with symmetric tensors, so that
+    f and its Jacobian (``C1 + 2 C2 w + 3 C3 (w w)``) at many points are a few matrix products (the SINDy field,
+    the NARX model's one-step map)."""
+
+    c0: np.ndarray
+    """Shape (m,)."""
+    c1: np.ndarray
+    """Shape (m, n)."""
+    c2: np.ndarray
+    """Shape (m, n, n)."""
+    c3: np.ndarray
+    """Shape (m, n, n, n)."""
+
+    @classmethod
+    def of(cls, coefficients: np.ndarray, powers: np.ndarray) -> "TensorPolynomial":
+        """``coefficients @ monomials(w)`` (``coefficients`` (m, n_features), ``powers`` (n_features, n))."""
+        powers = np.asarray(powers, dtype=int)
+        m, n = coefficients.shape[0], powers.shape[1]
+        if int(powers.sum(axis=1).max(initial=0)) > 3:
+            raise ValueError("a polynomial of degree at most 3")
+        tensors = [np.zeros((m,) + (n,) * d) for d in range(4)]
+        for j, p in enumerate(powers):
+            indices = [i for i in range(n) for _ in range(p[i])]
+            perms = set(itertools.permutations(indices))
+            for perm in perms:
+                tensors[len(indices)][(slice(None),) + perm] += coefficients[:, j] / len(perms)
+        return cls(*tensors)
+
+    def __post_init__(self) -> None:
+        m, n = self.c1.shape
+        # The flattened forms: rows (output, variable) of the Jacobian's parts, and the map's.
+        object.__setattr__(self, "_c2rows", self.c2.reshape(m * n, n))
+        object.__setattr__(self, "_c2flat", self.c2.reshape(m, n * n))
+        object.__setattr__(self, "_c3rows", self.c3.reshape(m * n, n * n))
+        object.__setattr__(self, "_c3flat", self.c3.reshape(m, n ** 3))
+        object.__setattr__(self, "_cubic", bool(np.any(self.c3)))
+
+    def values(self, W: np.ndarray) -> np.ndarray:
+        """f at each row of W (K, n), shape (K, m)."""
+        K = len(W)
+        WW = (W[:, :, None] * W[:, None, :]).reshape(K, -1)
+        f = self.c0 + W @ self.c1.T + WW @ self._c2flat.T
+        if self._cubic:
+            f = f + (WW[:, :, None] * W[:, None, :]).reshape(K, -1) @ self._c3flat.T
+        return f
+
+    def jacobian(self, W: np.ndarray) -> np.ndarray:
+        """d f / d w at each row of W, shape (K, m, n)."""
+        K, (m, n) = len(W), self.c1.shape
+        J = self.c1[None] + 2.0 * (W @ self._c2rows.T).reshape(K, m, n)
+        if self._cubic:
+            WW = (W[:, :, None] * W[:, None, :]).reshape(K, n * n)
+            J = J + 3.0 * (WW @ self._c3rows.T).reshape(K, m, n)
+        return J
 
 
 # =========================================================================== lifted linear models
@@ -221,48 +281,21 @@ class PolynomialField:
     substeps: int = 1
 
     def __post_init__(self) -> None:
-        # The field as symmetric tensors, f(w) = c0 + C1 w + C2 (w w) + C3 (w w w) with w = (v, u), so that f and
-        # its Jacobian (C1 + 2 C2 w + 3 C3 (w w)) are a few small products: the RK4 rollout runs once per
-        # Gauss-Newton iteration over the whole horizon.
-        powers = self.monomials.powers
-        if powers.shape[1] != 5 or int(powers.sum(axis=1).max()) > 3:
-            raise ValueError("a polynomial field of the 5 variables (state, flap) up to degree 3")
-        tensors = [np.zeros((4,) + (5,) * d) for d in range(4)]
-        for j, p in enumerate(powers):
-            indices = [i for i in range(5) for _ in range(p[i])]
-            perms = set(itertools.permutations(indices))
-            for perm in perms:
-                tensors[len(indices)][(slice(None),) + perm] += self.coefficients[:, j] / len(perms)
-        object.__setattr__(self, "_c0", tensors[0])
-        object.__setattr__(self, "_c1", tensors[1])
-        # Rows (output, variable) of the Jacobian's linear and quadratic parts; the field's flattened forms.
-        object.__setattr__(self, "_c2rows", tensors[2].reshape(20, 5))
-        object.__setattr__(self, "_c2flat", tensors[2].reshape(4, 25))
-        object.__setattr__(self, "_c3rows", tensors[3].reshape(20, 25))
-        object.__setattr__(self, "_c3flat", tensors[3].reshape(4, 125))
-        object.__setattr__(self, "_cubic", bool(np.any(tensors[3])))
+        if self.monomials.powers.shape[1] != 5:
+            raise ValueError("a polynomial field of the 5 variables (state, flap)")
+        object.__setattr__(self, "_poly", TensorPolynomial.of(self.coefficients, self.monomials.powers))
 
     def derivative(self, v: np.ndarray, u: float) -> np.ndarray:
         """``v'`` at (v, u)."""
-        w = np.append(v, u)
-        ww = np.outer(w, w).reshape(25)
-        f = self._c0 + self._c1 @ w + self._c2flat @ ww
-        if self._cubic:
-            f = f + self._c3flat @ np.outer(ww, w).reshape(125)
-        return f
+        return self._poly.values(np.append(v, u)[None, :])[0]
 
     def jacobian(self, v: np.ndarray, u: float) -> np.ndarray:
         """d v' / d (v, u), shape (4, 5)."""
-        return self._stage_jacobians(np.append(v, u)[None, :])[0]
+        return self._poly.jacobian(np.append(v, u)[None, :])[0]
 
     def _stage_jacobians(self, W: np.ndarray) -> np.ndarray:
         """d v' / d (v, u) at each row of W (the RK4 stages' (v, u)), shape (stages, 4, 5), in one product."""
-        n = len(W)
-        J = self._c1[None] + 2.0 * (W @ self._c2rows.T).reshape(n, 4, 5)
-        if self._cubic:
-            WW = (W[:, :, None] * W[:, None, :]).reshape(n, 25)
-            J = J + 3.0 * (WW @ self._c3rows.T).reshape(n, 4, 5)
-        return J
+        return self._poly.jacobian(W)
 
     def step(self, v: np.ndarray, u: float, sensitivity: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
         """The state one step later and, with ``sensitivity``, d v+ / d (v, u) (4, 5), exact for the RK4 map."""
@@ -291,6 +324,39 @@ class PolynomialField:
             v = v + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
         return v, D
 
+    # ------------------------------------------------------------------ many steps at once (peer_rollout)
+    n_state = 4
+    output_rows = OUTPUT_ROWS
+
+    def initial_state(self, x0: np.ndarray) -> np.ndarray:
+        """The map's state at the measured state x0 (SI): the state in the cost's units."""
+        return np.asarray(x0, dtype=float) * STATE_SCALE
+
+    def step_batch(self, V: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One RK4 step (``substeps`` of them) from each row of V with the flap u held, and d v+ / d v (K, 4, 4)
+        and d v+ / d u (K, 4): :meth:`step` on every row at once."""
+        h = self.dt / self.substeps
+        u = np.asarray(u, dtype=float)[:, None]
+        v = np.asarray(V, dtype=float)
+        D = np.broadcast_to(np.eye(4, 5), (len(v), 4, 5)).copy()
+        for _ in range(self.substeps):
+            stages, k = [], []
+            for c in (0.0, 0.5, 0.5, 1.0):
+                vi = v if not k else v + c * h * k[-1]
+                Wi = np.hstack([vi, u])
+                stages.append(Wi)
+                k.append(self._poly.values(Wi))
+            J = self._stage_jacobians(np.vstack(stages)).reshape(4, len(v), 4, 5)
+            d, total = None, np.zeros_like(D)
+            for i, (c, weight) in enumerate(zip((0.0, 0.5, 0.5, 1.0), (1.0, 2.0, 2.0, 1.0))):
+                inner = D if d is None else D + c * h * d
+                d = J[i, :, :, :4] @ inner
+                d[:, :, 4] += J[i, :, :, 4]
+                total += weight * d
+            D = D + h / 6.0 * total
+            v = v + h / 6.0 * (k[0] + 2 * k[1] + 2 * k[2] + k[3])
+        return v, D[:, :, :4], D[:, :, 4]
+
     def simulate(self, x0: np.ndarray, flap_deg: np.ndarray) -> np.ndarray:
         """Outputs (pitch deg, plunge mm) at samples 1..len(flap), shape (len, 2)."""
         v = np.asarray(x0, dtype=float) * STATE_SCALE
@@ -306,36 +372,47 @@ class PolynomialField:
 
 class PolynomialFieldPrediction:
     """:class:`PolynomialField` as a :class:`volterra_mpc.models.PredictionModel`: a nonlinear prediction, so the
-    MPC takes its Gauss-Newton path (``order`` 2), each iteration linearised along the plan."""
+    MPC takes its Gauss-Newton path (``order`` 2), each iteration linearised along the plan. The rollout and its
+    Jacobian are solved over the whole horizon at once (:mod:`volterra_mpc.peer_rollout`), from the last
+    trajectory as the guess."""
 
     order = 2
 
-    def __init__(self, model: PolynomialField, P: np.ndarray) -> None:
+    def __init__(self, model: "PolynomialField | Any", P: np.ndarray) -> None:
         self.horizon_steps, self.n_nodes = P.shape[0] - 1, P.shape[1]
         self.model = model
         self._P = np.asarray(P, dtype=float)[:-1]
+        self._last: np.ndarray | None = None  # the last trajectory solved (N + 1, n): the next one's guess
 
-    def prepare(self, x0: np.ndarray) -> "_FieldContext":
-        return _FieldContext(self, np.asarray(x0, dtype=float) * STATE_SCALE)
+    def prepare(self, x0: np.ndarray) -> "MapContext":
+        return MapContext(self, self.model.initial_state(np.asarray(x0, dtype=float)))
+
+    def guess(self, s0: np.ndarray) -> np.ndarray | None:
+        """The last trajectory, shifted by the steps (0..10) whose state is nearest ``s0``, as a Newton guess."""
+        last = self._last
+        if last is None:
+            return None
+        shift = int(np.argmin(np.sum((last[:11] - s0) ** 2, axis=1)))
+        return np.concatenate([last[shift:], np.repeat(last[-1:], shift, axis=0)])
 
 
-class _FieldContext:
-    def __init__(self, prediction: PolynomialFieldPrediction, v0: np.ndarray) -> None:
-        self.prediction, self.v0 = prediction, v0
+class MapContext:
+    """One solve's prediction of a :class:`volterra_mpc.peer_rollout.BatchedMap` model from the state ``s0``."""
+
+    def __init__(self, prediction: PolynomialFieldPrediction, s0: np.ndarray) -> None:
+        self.prediction, self.s0 = prediction, s0
+        self._guess = prediction.guess(s0)
 
     def evaluate(self, nodes: np.ndarray) -> Prediction:
         pr = self.prediction
         flap = pr._P @ (np.asarray(nodes, dtype=float) * DEG)  # deg over steps 0..N-1
-        rows = list(OUTPUT_ROWS)
-        y = np.empty((2, pr.horizon_steps))
-        J = np.empty((2, pr.horizon_steps, pr.n_nodes))
-        v, S = self.v0, np.zeros((4, pr.n_nodes))  # S = d v / d nodes (deg per deg)
+        rows = list(pr.model.output_rows)
         # A plan the model diverges under gives a non-finite prediction, which the MPC reports (a failed solve).
         with np.errstate(over="ignore", invalid="ignore"):
-            for k in range(pr.horizon_steps):
-                v, D = pr.model.step(v, float(flap[k]), sensitivity=True)
-                S = D[:, :4] @ S + np.outer(D[:, 4], pr._P[k])
-                y[:, k], J[:, k] = v[rows], S[rows]
-        y = y * OUTPUT_TO_SI[:, None]
+            S, A, B, _ = rollout(pr.model, self.s0, flap, self._guess)
+            J = sensitivity(A, B, pr._P)[:, rows].transpose(1, 0, 2)  # (2, N, n_nodes), deg per deg
+        if np.all(np.isfinite(S)):
+            self._guess = pr._last = S
+        y = S[1:, rows].T * OUTPUT_TO_SI[:, None]
         J = J * (OUTPUT_TO_SI[:, None, None] * DEG)
         return Prediction(y[0], y[1], J[0], J[1])

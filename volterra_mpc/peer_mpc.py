@@ -1,13 +1,15 @@
 """Controller type ``peer_mpc`` (node ``peer_mpc_node``): the Volterra MPC flown on a data-driven peer's model
 (issue 30, docs/peers.md).
 
-``model: FILE`` names a model file of ``aeroelastic identify --model subspace|koopman|sindy``
+``model: FILE`` names a model file of ``aeroelastic identify --model subspace|koopman|sindy|narx``
 (:mod:`volterra_mpc.peer_file`); ``model_type`` (optional) insists on its type. Everything else is the Volterra
 MPC's own object (:class:`volterra_mpc.controller.VolterraMPC`): cost, weights, horizon, node spacing,
 constraints, solver, fallbacks and status, with the same option keys (:data:`volterra_mpc.settings.OPTION_KEYS`)
 but the kernels' own (``kernels``, ``order``, ``pad_to``, ``adapt``) and the options that need the plant's own
 expansion beside the model (``offset_free``, ``gust_preview``, ``actuator_model``). A lifted linear model
-(subspace, koopman) is the order-1 condensed QP; a polynomial field (sindy) takes the Gauss-Newton path.
+(subspace, koopman) is the order-1 condensed QP; a polynomial field (sindy) and a NARX model (narx) take the
+Gauss-Newton path. A NARX model's past (its lags) is the samples this controller measured and the flaps applied
+(in hot standby too: ``observe_applied``), so a switch to it finds its past in place.
 
 The model describes the airspeed it was identified at, which must be the plant's (one line otherwise); a
 change of airspeed during a run keeps the model (status detail ``kernel_airspeed_m_s`` says which it is).
@@ -45,6 +47,12 @@ class PeerMPC(VolterraMPC):
         super().__init__(settings, file.model.prediction(plan_interpolation(settings)), plant)
         self.kernel_airspeed = file.airspeed
 
+    def _reset(self, state: np.ndarray, t: float) -> None:
+        super()._reset(state, t)
+        self._previous: np.ndarray | None = None  # the state of the last update (a NARX model's next past sample)
+        if hasattr(self.model, "reset_past"):
+            self.model.reset_past(state)
+
     def set_airspeed(self, airspeed: float) -> None:
         """Follow the plant's airspeed for the reference's steady state and the terminal cost; keep the model."""
         u = float(airspeed)
@@ -60,6 +68,10 @@ class PeerMPC(VolterraMPC):
             return super()._solve(x, ref_deg, ref_rad)
 
     def _compute(self, t: float, state: np.ndarray, reference: float) -> tuple[float, str, int, dict]:
+        if hasattr(self.model, "observe"):
+            if self._previous is not None:  # the last sample, and the flap applied over the step since
+                self.model.observe(self._previous, self.applied)
+            self._previous = np.array(state, dtype=float)
         beta, status, iterations, detail = super()._compute(t, state, reference)
         detail["model"] = self.model_file.kind
         return beta, status, iterations, detail

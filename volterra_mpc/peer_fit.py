@@ -15,7 +15,8 @@ state at each sample, SI, on the control step), as the Volterra kernels and DeeP
   observables (the identity is in the library).
 * ``sindy``: SINDy with control (Kaiser, Kutz and Brunton 2018) by ``pysindy``: a polynomial library of the
   state and the flap, sequentially thresholded least squares (STLSQ), the derivative by pysindy's finite
-  differences. The central difference at sample k averages the step before (flap u_{k-1}) and the step after
+  differences, the threshold on each term's RMS contribution over the record (so that a term the record cannot
+  resolve is dropped). The central difference at sample k averages the step before (flap u_{k-1}) and the step after
   (u_k), so it is paired with their mean flap: exact to second order for a plant affine in the flap.
 * ``narx``: polynomial NARX by ``sysidentpy``'s FROLS (:mod:`volterra_mpc.peer_narx`): pitch and plunge one step
   ahead from their lags and the flap's.
@@ -25,6 +26,7 @@ Every fit is checked for a record long enough (one line, :class:`DataError`, wit
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -60,8 +62,12 @@ class FitOptions:
     """koopman ``rbf``: the number of centres (record samples drawn with seed 0) ..."""
     width: float = 0.5
     """... and the Gaussians' width, in the state scaled to [-1, 1] over the record."""
-    threshold: float = 1e-3
-    """sindy: STLSQ's threshold on the coefficients (in the cost's units)."""
+    threshold: float = 3e-4
+    """sindy: STLSQ's threshold on each term's RMS contribution to the derivative over the record (its coefficient
+    times the term's RMS there; the cost's units per second): pysindy's ``normalize_columns``. A term the record
+    cannot tell from zero is dropped whatever its coefficient: a record of small amplitude (a closed-loop one above
+    flutter, pitch within 0.1 deg) cannot identify the quadratic terms, whose raw coefficients it gets wrong by
+    large factors, and 50 times outside it (a 5 deg initial pitch) they dominated the field."""
     ridge: float = 1e-8
     """sindy: STLSQ's ridge (alpha); its last fit is unbiased (plain least squares on the support)."""
     lags: tuple[int, int, int] = (2, 2, 2)
@@ -143,7 +149,9 @@ def fit_sindy(record: Record, dt: float, options: FitOptions = FitOptions()) -> 
     # Derivative at samples 1..T-1 (central differences), paired with the mean flap of the steps either side.
     x_dot = ps.FiniteDifference(order=2)._differentiate(v, dt)[1:T]
     u_mid = 0.5 * (flap[:-1] + flap[1:])
-    model = ps.SINDy(optimizer=ps.STLSQ(threshold=options.threshold, alpha=options.ridge),
+    # normalize_columns: the threshold applies to each coefficient times its column's L2 norm (sqrt(rows) times RMS).
+    stlsq = ps.STLSQ(threshold=options.threshold * math.sqrt(T - 1), alpha=options.ridge, normalize_columns=True)
+    model = ps.SINDy(optimizer=stlsq,
                      feature_library=ps.PolynomialLibrary(degree=options.degree))
     model.fit(v[1:T], t=dt, x_dot=x_dot, u=u_mid.reshape(-1, 1))
     fitted = np.asarray(model.feature_library.powers_, dtype=int)

@@ -339,7 +339,7 @@ class PolynomialField:
         u = np.asarray(u, dtype=float)[:, None]
         v = np.asarray(V, dtype=float)
         D = np.broadcast_to(np.eye(4, 5), (len(v), 4, 5)).copy()
-        for _ in range(self.substeps):
+        for substep in range(self.substeps):
             stages, k = [], []
             for c in (0.0, 0.5, 0.5, 1.0):
                 vi = v if not k else v + c * h * k[-1]
@@ -349,9 +349,11 @@ class PolynomialField:
             J = self._stage_jacobians(np.vstack(stages)).reshape(4, len(v), 4, 5)
             d, total = None, np.zeros_like(D)
             for i, (c, weight) in enumerate(zip((0.0, 0.5, 0.5, 1.0), (1.0, 2.0, 2.0, 1.0))):
-                inner = D if d is None else D + c * h * d
-                d = J[i, :, :, :4] @ inner
-                d[:, :, 4] += J[i, :, :, 4]
+                if d is None and substep == 0:
+                    d = J[0].copy()  # D is [I 0] here: J_v D + J_u e_u is J itself (the same numbers, no product)
+                else:
+                    d = J[i, :, :, :4] @ (D if d is None else D + c * h * d)
+                    d[:, :, 4] += J[i, :, :, 4]
                 total += weight * d
             D = D + h / 6.0 * total
             v = v + h / 6.0 * (k[0] + 2 * k[1] + 2 * k[2] + k[3])

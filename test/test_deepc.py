@@ -180,32 +180,18 @@ def test_a_servo_lag_is_a_warning_deepc_cannot_see_it():
 
 
 # --------------------------------------------------------------------------- through ROS
-#: The Volterra MPC in hot standby beside a data-driven peer (the demo's layout), and the switch to it at 2 s.
-STANDBY_MPC = ["controllers.mpc={type: volterra_mpc, kernels: ../kernels/u6_order1.npz, order: 1, horizon: 4.0, "
-               "control_horizon: 0.01, node_spacing: 0.1, w_pitch: 100, first_node: free, time_limit: 0.5}",
-               "switches=[{t: 2.0, controller: mpc}]"]
-
-
-def assert_ros_run_equals_in_process(scenario: str, active: str, tmp_path) -> None:
-    """``aeroelastic run SCENARIO --ros`` for 4 s with ``active`` first and the Volterra MPC in hot standby, switched
-    to at 2 s: lockstep, so the distributed run is the in-process run to 1e-9 (generous time limits: no solve may
-    stop at a load-dependent time)."""
-    overrides = ["duration=4.0", f"controllers.{active}.time_limit=0.5", *STANDBY_MPC]
+def ros_run_equals_in_process(scenario: str, overrides: list[str], tmp_path) -> dict:
+    """``aeroelastic run SCENARIO --ros`` with ``overrides``, lockstep, compared with the in-process run: every metric
+    to 1e-9 (set generous time limits: no solve may stop at a load-dependent time). The ROS run's JSON."""
     args = [a for o in overrides for a in ("--set", o)]
     proc = subprocess.run([os.path.join(ROOT, ".venv", "bin", "aeroelastic"), "run", scenario, "--ros", "--out",
                            str(tmp_path / "bag"), "--json", *args], capture_output=True, text=True, cwd=ROOT,
-                          timeout=300)
+                          timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]
     out = json.loads(proc.stdout)
     reference = run_in_process(load_scenario(scenario, overrides)).to_json()
     drop = ("solve_time_ms", "solve_time_ms_by_controller", "wall_s")
     assert compare_metrics({k: v for k, v in out.items() if k not in drop},
                            {k: v for k, v in reference.items() if k not in drop}, tol=1e-9) == []
-    assert out["status"] == "completed" and out["steps"] == 400
-
-
-@pytest.mark.slow
-def test_deepc_through_ros_with_the_volterra_mpc_in_hot_standby_equals_the_in_process_run(tmp_path):
-    """The demo's layout: deepc_node active, volterra_mpc_node in hot standby, a switch to the MPC at 2 s."""
-    assert_ros_run_equals_in_process(os.path.join(ROOT, "config", "scenarios", "deepc_u6_regulator.yaml"), "deepc",
-                                     tmp_path)
+    assert out["status"] == "completed"
+    return out

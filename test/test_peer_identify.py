@@ -8,12 +8,13 @@ import json
 import math
 import os
 
+import numpy as np
 import pytest
 
 from aeroelastic_control.ros.run_to_bag import write_run_to_bag
 from aeroelastic_control.simulation.in_process import run_in_process
 from aeroelastic_control.simulation.scenario import Scenario, load_scenario
-from test_deepc import assert_ros_run_equals_in_process
+from test_deepc import ros_run_equals_in_process
 from test_reliability_inprocess import assert_one_line_error, cli
 from volterra_mpc.identification_config import ExcitationConfig
 from volterra_mpc.identification_inputs import design_excitation
@@ -24,6 +25,10 @@ pytest.importorskip("pysindy")
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 KOOPMAN = os.path.join(ROOT, "config", "scenarios", "koopman_u6_regulator.yaml")
+DEEPC = os.path.join(ROOT, "config", "scenarios", "deepc_u6_regulator.yaml")
+PEER_SWITCH = os.path.join(ROOT, "config", "scenarios", "peers_u6_switch.yaml")
+#: Its controllers, in the order they are in charge.
+PEER_SWITCH_CONTROLLERS = ("subspace", "koopman", "sindy", "narx", "deepc", "mpc")
 #: The physical limit of the 6 m/s regulator case and the open loop's pitch RMSE, deg (test_deepc's numbers:
 #: config/scenarios/u6_regulator_best.yaml is 0.528, the open loop u6_open_loop.yaml 0.609).
 PHYSICAL_LIMIT_U6_DEG = 0.526
@@ -108,10 +113,29 @@ def test_bad_model_input_is_one_line_exit_2(tmp_path):
     assert_one_line_error(cli("run", KOOPMAN, "--in-process", "--set",
                               "controllers.koopman.model=../kernels/u6_order1.npz"),
                           "controllers.koopman.model:", "not a peer model")
+    assert_one_line_error(cli("run", KOOPMAN, "--in-process", "--set",
+                              "controllers.koopman.model=../kernels/u6_narx2.npz"),
+                          "controllers.koopman.model:", "a narx model, not the koopman model asked for")
+    # DeePC on a record that is not persistently exciting (one sine: rank 2): the rank and the length needed.
+    t = np.arange(400) * 0.01
+    sine = tmp_path / "sine.npz"
+    np.savez(sine, t=t, flap=np.radians(np.sin(2.0 * np.pi * t)), pitch=np.zeros_like(t), plunge=np.zeros_like(t))
+    assert_one_line_error(cli("run", DEEPC, "--in-process", "--set", f"controllers.deepc.data={sine}", "--set",
+                              "controllers.deepc.excitation=null"),
+                          "controllers.deepc.data:", "has rank 2 < 60: not persistently exciting; record at least "
+                          "120 samples (1.2 s)")
 
 
 @pytest.mark.slow
-def test_a_peer_through_ros_with_the_volterra_mpc_in_hot_standby_equals_the_in_process_run(tmp_path):
-    """The demo's layout: peer_mpc_node (the Koopman model) active, volterra_mpc_node in hot standby, a switch to the
-    MPC at 2 s; lockstep, so the distributed run is the in-process run to 1e-9."""
-    assert_ros_run_equals_in_process(KOOPMAN, "koopman", tmp_path)
+def test_every_peer_through_ros_in_hot_standby_equals_the_in_process_run(tmp_path):
+    """The demo's layout with every peer: config/scenarios/peers_u6_switch.yaml, the MPC on the subspace, Koopman,
+    SINDy and NARX models (peer_mpc_node each), deepc_node and volterra_mpc_node, each its own process, all computing
+    every step (hot standby); the mux hands the flap to each peer in turn, a second each, and to the Volterra MPC at
+    5 s. Lockstep, so the distributed run is the in-process run to 1e-9: every metric, by controller and by segment
+    (generous time limits: no solve may stop at a load-dependent time). One ROS run for all of them."""
+    overrides = [f"controllers.{name}.time_limit=0.5" for name in PEER_SWITCH_CONTROLLERS]
+    out = ros_run_equals_in_process(PEER_SWITCH, overrides, tmp_path)
+    assert out["steps"] == 600
+    assert [s["controller"] for s in out["segments"]] == list(PEER_SWITCH_CONTROLLERS)
+    # Every model-based controller solved every step (DeePC holds its first t_ini - 1 from the 5 deg initial state).
+    assert all(out["not_ok_steps"][name] == 0 for name in PEER_SWITCH_CONTROLLERS if name != "deepc")

@@ -13,7 +13,9 @@ Two shapes cover the peers:
   the controller then evaluates it each solve instead of from per-state tables).
 * :class:`PolynomialField`: ``x' = Xi theta(x, u)``, a polynomial vector field (SINDy with control), integrated
   by RK4 with the flap held over each step. Nonlinear in the nodes: the MPC's Gauss-Newton path linearises it
-  along the plan at each iteration (the forward sensitivity of the RK4 rollout, exact for the discrete map).
+  along the plan at each iteration (the forward sensitivity of the RK4 rollout, exact for the discrete map), the
+  rollout solved over the whole horizon at once (:mod:`volterra_mpc.peer_rollout`). The NARX model
+  (:mod:`volterra_mpc.peer_narx`) takes the same path.
 
 Units: the models work in the cost's units (state in mm, deg, mm/s, deg/s; flap in deg; outputs pitch deg
 and plunge mm) and convert to and from SI at the interface. Time convention of the MPC: the flap ``u_j`` of the
@@ -293,36 +295,16 @@ class PolynomialField:
         """d v' / d (v, u), shape (4, 5)."""
         return self._poly.jacobian(np.append(v, u)[None, :])[0]
 
-    def _stage_jacobians(self, W: np.ndarray) -> np.ndarray:
-        """d v' / d (v, u) at each row of W (the RK4 stages' (v, u)), shape (stages, 4, 5), in one product."""
-        return self._poly.jacobian(W)
-
-    def step(self, v: np.ndarray, u: float, sensitivity: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
-        """The state one step later and, with ``sensitivity``, d v+ / d (v, u) (4, 5), exact for the RK4 map."""
+    def step(self, v: np.ndarray, u: float) -> np.ndarray:
+        """The state one step later (``substeps`` RK4 steps with the flap held)."""
         h = self.dt / self.substeps
-        D = np.eye(4, 5) if sensitivity else None  # d v / d (v0, u)
         for _ in range(self.substeps):
             k1 = self.derivative(v, u)
-            v2 = v + 0.5 * h * k1
-            k2 = self.derivative(v2, u)
-            v3 = v + 0.5 * h * k2
-            k3 = self.derivative(v3, u)
-            v4 = v + h * k3
-            k4 = self.derivative(v4, u)
-            if sensitivity:
-                J = self._stage_jacobians(np.column_stack([np.vstack([v, v2, v3, v4]), np.full(4, u)]))
-                # Stage i's input (v_i, u) depends on (v0, u) as [D + c h d_{i-1}; e_u]: J_v (D + c h d) + J_u e_u.
-                d1 = J[0, :, :4] @ D
-                d1[:, 4] += J[0, :, 4]
-                d2 = J[1, :, :4] @ (D + 0.5 * h * d1)
-                d2[:, 4] += J[1, :, 4]
-                d3 = J[2, :, :4] @ (D + 0.5 * h * d2)
-                d3[:, 4] += J[2, :, 4]
-                d4 = J[3, :, :4] @ (D + h * d3)
-                d4[:, 4] += J[3, :, 4]
-                D = D + h / 6.0 * (d1 + 2 * d2 + 2 * d3 + d4)
+            k2 = self.derivative(v + 0.5 * h * k1, u)
+            k3 = self.derivative(v + 0.5 * h * k2, u)
+            k4 = self.derivative(v + h * k3, u)
             v = v + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-        return v, D
+        return v
 
     # ------------------------------------------------------------------ many steps at once (peer_rollout)
     n_state = 4
@@ -346,7 +328,7 @@ class PolynomialField:
                 Wi = np.hstack([vi, u])
                 stages.append(Wi)
                 k.append(self._poly.values(Wi))
-            J = self._stage_jacobians(np.vstack(stages)).reshape(4, len(v), 4, 5)
+            J = self._poly.jacobian(np.vstack(stages)).reshape(4, len(v), 4, 5)  # every stage's d v' / d (v, u)
             d, total = None, np.zeros_like(D)
             for i, (c, weight) in enumerate(zip((0.0, 0.5, 0.5, 1.0), (1.0, 2.0, 2.0, 1.0))):
                 if d is None and substep == 0:
@@ -364,7 +346,7 @@ class PolynomialField:
         v = np.asarray(x0, dtype=float) * STATE_SCALE
         out = np.empty((len(flap_deg), 2))
         for k, u in enumerate(flap_deg):
-            v, _ = self.step(v, float(u))
+            v = self.step(v, float(u))
             out[k] = v[list(OUTPUT_ROWS)]
         return out
 

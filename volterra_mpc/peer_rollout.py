@@ -28,6 +28,8 @@ from scipy.linalg.lapack import dtbtrs
 TOLERANCE = 1e-12
 #: Newton iterations before the step-by-step rollout is used instead.
 MAX_NEWTON = 12
+#: Groups of neighbouring nodes whose sensitivity is solved from their own first step (:func:`sensitivity`).
+SENSITIVITY_GROUPS = 6
 
 
 class BatchedMap(Protocol):
@@ -99,6 +101,23 @@ def rollout(model: BatchedMap, s0: np.ndarray, u: np.ndarray,
     return S, A, B, -1
 
 
-def sensitivity(A: np.ndarray, B: np.ndarray, P: np.ndarray) -> np.ndarray:
-    """d s_{k+1} / d nodes for k = 0..N-1, shape (N, n, n_nodes), where the flap over step k is ``P[k] @ nodes``."""
-    return solve_recurrence(A, B[:, :, None] * P[:, None, :])
+def sensitivity(A: np.ndarray, B: np.ndarray, P: np.ndarray, groups: int = SENSITIVITY_GROUPS) -> np.ndarray:
+    """d s_{k+1} / d nodes for k = 0..N-1, shape (N, n, n_nodes), where the flap over step k is ``P[k] @ nodes``.
+
+    A node moves no flap before the first step its interpolation reaches, and its column of the sensitivity is 0
+    before that. So the nodes are solved in ``groups`` of neighbours, each only from the first step any of them
+    reaches: the trailing part of the same banded system (about 40 % less work than all nodes from step 0).
+    """
+    N, n, _ = A.shape
+    S = np.zeros((N, n, P.shape[1]))
+    reached = np.flatnonzero(np.any(P != 0.0, axis=0))
+    first = np.argmax(P != 0.0, axis=0)  # the first step each node moves
+    ab = banded(A)
+    for columns in np.array_split(reached, min(groups, len(reached))):
+        k0 = int(first[columns].min())
+        rhs = (B[k0:, :, None] * P[k0:, None, columns]).reshape((N - k0) * n, len(columns))
+        d, info = dtbtrs(ab[:, k0 * n:], rhs, uplo="L", diag="U")
+        if info != 0:  # pragma: no cover - a unit-diagonal triangular system is never singular
+            raise np.linalg.LinAlgError(f"dtbtrs info {info}")
+        S[k0:, :, columns] = d.reshape(N - k0, n, len(columns))
+    return S

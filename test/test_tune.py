@@ -30,6 +30,7 @@ from aeroelastic_control.simulation.in_process import run_in_process
 from aeroelastic_control.simulation.scenario import load_scenario
 from aeroelastic_control.studies.tune import STUDY_JOURNAL, STUDY_NAME, counted, journal_storage, start_values
 from aeroelastic_control.studies.tune_space import load_space
+from aeroelastic_control.studies.tune_record import read_result
 from test_campaign import dask_cluster
 
 BIN = os.path.join(os.path.dirname(sys.executable), "aeroelastic")
@@ -92,6 +93,19 @@ def test_bad_space_is_one_line_exit_2_before_any_trial(tmp_path, capsys, change,
     assert not (out / STUDY_JOURNAL).exists()  # no study, no trial
 
 
+def test_bad_space_checked_on_two_workers_is_the_same_one_line(tmp_path, capsys):
+    """With --jobs 2 the workers start first and the space's checks run on them: the same first error, one line,
+    exit 2, no study."""
+    space = lqr_space()
+    space["params"]["controllers.lqr.qmax.pitch_deg"] = {"low": 0.2, "high": 5.0}
+    space["params"]["controllers.lqr.r_pich_deg"] = {"low": 1, "high": 2}
+    out = tmp_path / "o"
+    assert tune(tmp_path, space, out, "--trials", "3", "--jobs", "2") == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "params.controllers.lqr.r_pich_deg: 1: " in err, err
+    assert not (out / STUDY_JOURNAL).exists()
+
+
 def test_bad_flags_and_existing_study(tmp_path, capsys):
     out = tmp_path / "o"
     for flags, message in ((["--trials", "0"], "--trials"), (["--trials", "2", "--seed", "x"], "--seed"),
@@ -148,6 +162,18 @@ def test_tune_reaches_the_dense_grid_optimum_and_best_yaml_runs(tmp_path, capsys
     assert json.loads(capsys.readouterr().out)["pitch_rmse_deg"] == info["best_value"]
     for name in ("summary.md", "history.png", f"slice_{KEY}.png"):
         assert (out / name).stat().st_size > 0
+    # result.yaml: the study's record (the report reads the shipped ones), fresh until its space file changes.
+    result = read_result(str(out))
+    record = result.record
+    assert result.stale is None and record["trials"] == 30 and record["seed"] == 1 and record["sampler"] == "tpe"
+    assert record["best"]["value"] == info["best_value"] and record["best"]["params"] == info["best_params"]
+    assert record["objective"] == "1 x pitch_rmse_deg" and record["statuses"] == info["statuses"]
+    assert record["command"].startswith(f"aeroelastic tune {SCENARIO} --space ") and "--trials 30 --seed 1" in \
+        record["command"]
+    with open(tmp_path / "space.yaml", "a", encoding="utf-8") as fh:
+        fh.write("# edited after the study\n")
+    stale = read_result(str(out)).stale
+    assert stale is not None and "\n" not in stale and "space.yaml is not the file of the study" in stale, stale
 
 
 def test_seeded_study_is_reproducible(tmp_path):

@@ -475,16 +475,30 @@ class KernelSet:
         }
 
 
+#: The arrays of the kernel files read last, by (real path, size, modification time, inode): a study that builds
+#: many scenarios on one file (``aeroelastic tune``'s checks and trials; each scenario reads its kernels twice, to
+#: validate and to build) reads and parses it once. Each read gets copies; a rewritten file is read again.
+_READ_CACHE: dict[tuple[str, int, int, int], dict[str, np.ndarray]] = {}
+_READ_CACHE_FILES = 8
+
+
 def _read_arrays(path: str, where: str) -> dict[str, np.ndarray]:
-    """Every array of the ``.npz`` file (size-checked first, no pickles)."""
+    """Every array of the ``.npz`` file (size-checked first, no pickles), as copies of :data:`_READ_CACHE`'s."""
     if not os.path.isfile(path):
         raise ConfigError(f"{where}: no such file")
-    check_npz_size(path, where)
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            return {k: np.array(data[k]) for k in data.files}
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError) as exc:
-        raise ConfigError(f"{where}: not a readable .npz kernel file ({exc})") from None
+    stat = os.stat(path)
+    key = (os.path.realpath(path), stat.st_size, stat.st_mtime_ns, stat.st_ino)
+    if key not in _READ_CACHE:
+        check_npz_size(path, where)
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                arrays = {k: np.array(data[k]) for k in data.files}
+        except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError) as exc:
+            raise ConfigError(f"{where}: not a readable .npz kernel file ({exc})") from None
+        if len(_READ_CACHE) >= _READ_CACHE_FILES:
+            _READ_CACHE.pop(next(iter(_READ_CACHE)))
+        _READ_CACHE[key] = arrays
+    return {k: v.copy() for k, v in _READ_CACHE[key].items()}
 
 
 #: Metadata keys a kernel file must have.

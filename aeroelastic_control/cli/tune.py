@@ -5,8 +5,9 @@ objective or constraint metric: one line naming the key, exit 2, before any tria
 for trials (TPE by default, seeded; ``--sampler cmaes|random``), runs them on the campaign engine (in this
 process with ``--jobs 1``, a local pool of ``--jobs`` forked workers, or the cluster at ``--scheduler``) and
 writes DIR/journal.log (the study, as it goes), DIR/trials.parquet, DIR/best.yaml, DIR/summary.md and the
-figures (:mod:`aeroelastic_control.studies.tune_output`). ``--resume`` continues a study; Ctrl-C loses no trial told
-and exits 130; ``--json`` prints the summary as JSON.
+figures (:mod:`aeroelastic_control.studies.tune_output`; ``--no-figures``: none). ``--resume`` continues a study;
+Ctrl-C loses no trial told and exits 130; ``--json`` prints the summary as JSON, with ``phases_s``: the wall time of
+the checks (the space's, the workers' start, the study's opening), of the trials and of the output.
 """
 
 from __future__ import annotations
@@ -44,6 +45,8 @@ def register(subparsers: Any) -> None:
     p.add_argument("--resume", action="store_true", help="continue the study in DIR")
     p.add_argument("--seed", default="0", metavar="S", help="the sampler's seed (default 0)")
     p.add_argument("--sampler", default="tpe", choices=SAMPLER_NAMES, help="Optuna sampler (default tpe)")
+    p.add_argument("--no-figures", action="store_true",
+                   help="skip the figures (history, importance, slices); the other outputs are written")
     p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
     p.set_defaults(func=cmd_tune)
 
@@ -76,8 +79,11 @@ def cmd_tune(args: argparse.Namespace) -> int:
     if args.scheduler is not None and not str(args.scheduler).strip():
         raise ConfigError("--scheduler: empty address (expected e.g. tcp://127.0.0.1:8786)")
     check_jobs(jobs, args.scheduler)  # a bad flag before the space's checks
-    space = load_space(args.space, args.scenario)
-    start(jobs, args.scheduler)  # the workers, forked with what the checks imported (before any thread runs)
+    phases = {"checks_s": time.perf_counter()}
+    # The workers start once the space's scenarios are built (forked with their controllers' modules imported,
+    # before any thread runs); the checks of the space's values run on them.
+    space = load_space(args.space, args.scenario, jobs=1 if args.scheduler else jobs,
+                       workers=lambda: start(jobs, args.scheduler))
     started = time.perf_counter()
     study = open_study(args.out, space, args.sampler, seed, args.resume,
                        limits=lambda cases: case_limits(cases, jobs, args.scheduler))
@@ -89,11 +95,16 @@ def cmd_tune(args: argparse.Namespace) -> int:
         print(f"tune: {info['n_trials']}/{total} trials ({counts}), best {best}, "
               f"{time.perf_counter() - started:.0f} s", file=sys.stderr, flush=True)
 
+    phases["trials_s"] = time.perf_counter()
     outcome = run_study(study, trials, jobs=jobs, scheduler=args.scheduler, batch=batch,
                         progress=progress)
+    phases["output_s"] = time.perf_counter()
     command = "aeroelastic " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["tune"] else ""
-    files = write_outputs(study, args.out, command, outcome.wall_s, jobs=1 if args.scheduler else jobs)
+    files = write_outputs(study, args.out, command, outcome.wall_s, figures=not args.no_figures,
+                          jobs=1 if args.scheduler else jobs)
     info = summary_json(study, args.out, files, outcome.interrupted)
+    ends = [*list(phases.values())[1:], time.perf_counter()]
+    info["phases_s"] = {name: round(end - begin, 3) for (name, begin), end in zip(phases.items(), ends)}
     if args.json:
         print(dumps(info))
     print(f"tune: {info['n_trials']} trials ({outcome.ran} now) in {outcome.wall_s:.1f} s, best "

@@ -100,7 +100,8 @@ def run_row(task: RunTask) -> dict[str, Any]:
     A run cut short by Ctrl-C comes back with status ``interrupted``: not a result (it is not kept).
     """
     try:
-        run = run_in_process(Scenario.from_dict(task.doc, base_dir=task.base_dir))
+        # warnings=False: a row keeps no warnings, and working them out costs an MPC a prediction model per run
+        run = run_in_process(Scenario.from_dict(task.doc, base_dir=task.base_dir, warnings=False))
     except Exception as exc:  # a run that cannot run is a failed row with its reason
         return failed_row(task, exc)
     error = f"plant diverged at {run.diverged_at_s:.2f} s" if run.status == DIVERGED else (run.failure or "")

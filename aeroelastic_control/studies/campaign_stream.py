@@ -9,7 +9,9 @@ told): a worker never waits for a batch's slowest item. Three places to run, as
   trial for trial as one run by hand);
 * a local pool of ``jobs`` worker processes forked from this one (:class:`ForkPool`): started in ~0.01 s (a
   Dask ``LocalCluster`` takes 4-5 s to start and as long to close on this machine: more than a short study's
-  runs), the run modules imported before the fork, each worker one item at a time over a pipe. A worker that
+  runs), each worker one item at a time over a pipe. A worker has what this process had imported when it forked:
+  start the pool once the items' modules are imported (``tune``: once its scenarios are built, so that only their
+  controllers' modules are, not every controller type's), a module imported later is imported by each worker. A worker that
   dies mid-item is replaced and the item run again on the new one; an item that killed
   :data:`ALLOWED_FAILURES` workers goes to ``on_error`` (a ``failed`` row), as Dask's ``KilledWorker``. The
   workers ignore SIGINT: Ctrl-C is the parent's, which stops and ends them. Fork is only safe from a process
@@ -28,7 +30,7 @@ import signal
 from multiprocessing.connection import wait
 from typing import Any, Callable, Sequence, TypeVar
 
-from aeroelastic_control.studies.campaign_engine import MapResult, _client, connect, import_run_modules, max_jobs, require_dask
+from aeroelastic_control.studies.campaign_engine import MapResult, _client, connect, max_jobs, require_dask
 from aeroelastic_control.core.errors import exception_line
 
 T = TypeVar("T")
@@ -102,7 +104,6 @@ class ForkPool:
     """``jobs`` forked worker processes (see the module docstring), kept for the process's next map."""
 
     def __init__(self, jobs: int) -> None:
-        import_run_modules()  # before the fork: every worker (and every replacement) starts with them imported
         self.context = multiprocessing.get_context("fork")
         self.workers = [_Worker(self.context) for _ in range(jobs)]
 
@@ -137,8 +138,8 @@ def close_pool(jobs: int) -> None:
 
 def start(jobs: int, scheduler: str | None = None) -> None:
     """Check ``--jobs``/``--scheduler`` and start the workers now: a one-line :class:`ConfigError` for too many
-    jobs or no scheduler there. Called once the study is checked (its scenarios built: the run modules are
-    imported), the forked workers start with all of it and answer their first run at once."""
+    jobs or no scheduler there. Called once the study's scenarios are built (their controllers' modules imported),
+    before the checks of its values, which run on the workers: they start with all of it."""
     check_jobs(jobs, scheduler)
     if scheduler is not None:
         connect(scheduler).close()

@@ -7,6 +7,8 @@ unless complete), one column per tuned key (its dotted name), one per metric (``
 runs' ``wall_s`` and ``solve_time_ms.*`` are the wall-clock columns,
 :func:`aeroelastic_control.studies.campaign_spec.is_wall_clock`). ``best.yaml``: the first scenario with the space's
 ``set``, the flown controller and the best trial's values applied, runnable as it is by ``aeroelastic run``.
+``result.yaml``: the study's record, the digests of its space and scenario files among it
+(:mod:`aeroelastic_control.studies.tune_record`).
 """
 
 from __future__ import annotations
@@ -20,12 +22,13 @@ from typing import Any, Sequence
 import optuna
 import yaml
 
-from aeroelastic_control.studies.campaign_spec import point_document
+from aeroelastic_control.studies.campaign_spec import is_wall_clock, point_document
 from aeroelastic_control.studies.campaign_engine import write_parquet
 from aeroelastic_control.analysis.plotting import pyplot
 from aeroelastic_control.simulation.scenario import load_document
 from aeroelastic_control.studies.campaign_stream import map_list
 from aeroelastic_control.studies.tune import ERROR, METRICS, STATUS, STUDY_NAME, WALL, Study, counted, journal_storage
+from aeroelastic_control.studies.tune_record import RESULT, result_record, write_record
 
 TRIALS, BEST, SUMMARY = "trials.parquet", "best.yaml", "summary.md"
 FIGURES = ("history.png", "importance.png")
@@ -85,6 +88,29 @@ def write_best(study: Study, path: str) -> bool:
     return True
 
 
+def objective_text(study: Study) -> str:
+    """The objective as the summary prints it: ``1 x ratio_to_limit``, ``1 x a + 0.05 x b``."""
+    return " + ".join(f"{w:g} x {m}" for m, w in study.space.objective)
+
+
+def write_result(study: Study, out_dir: str) -> bool:
+    """``result.yaml`` (the record of a study with a best trial: its files' digests, sampler, seed, trials, best)."""
+    trial = best_trial(study)
+    if trial is None:
+        return False
+    space = study.space
+    best = {"trial": trial.number, "value": trial.value, "params": dict(trial.params),
+            "metrics": {k: v for k, v in (trial.user_attrs.get(METRICS) or {}).items() if not is_wall_clock(k)}}
+    attrs = study.study.user_attrs
+    write_record(result_record(space=space.path, scenarios=list(dict.fromkeys(c.source for c in space.cases)),
+                               sampler=attrs.get("sampler"), seed=attrs.get("seed"),
+                               trials=sum(1 for t in study.study.get_trials(deepcopy=False) if counted(t)),
+                               statuses=statuses(study), objective=objective_text(study), direction=space.direction,
+                               limits=study.limits, best=best, best_file=os.path.join(out_dir, BEST),
+                               out_dir=out_dir), out_dir)
+    return True
+
+
 def statuses(study: Study) -> dict[str, int]:
     return dict(Counter(str(t.user_attrs.get(STATUS)) for t in study.study.get_trials(deepcopy=False)
                         if t.user_attrs.get(STATUS) is not None))
@@ -114,8 +140,7 @@ def write_summary(study: Study, path: str, command: str, figures: Sequence[str],
         lines += ["```sh", command, "```", ""]
     lines += [f"Scenarios: {', '.join(sorted({c.source for c in space.cases}))} ({len(space.cases)} case(s), "
               f"aggregate {space.aggregate}). Sampler {study.study.user_attrs.get('sampler')}, seed "
-              f"{study.study.user_attrs.get('seed')}. Objective: "
-              f"{' + '.join(f'{w:g} x {m}' for m, w in space.objective)} ({space.direction}).", ""]
+              f"{study.study.user_attrs.get('seed')}. Objective: {objective_text(study)} ({space.direction}).", ""]
     if study.limits:
         lines += ["Physical limits (deg): " + ", ".join(f"{k} {v:.4f}" for k, v in study.limits.items()), ""]
     lines += [f"Trials: {info['n_trials']} ({', '.join(f'{k} {v}' for k, v in sorted(info['statuses'].items()))}); "
@@ -203,8 +228,8 @@ def write_outputs(study: Study, out_dir: str, command: str, wall_s: float, figur
     columns = list(dict.fromkeys(k for r in rows for k in r)) or ["number", "state", "status", "value"]
     write_parquet(rows, columns, os.path.join(out_dir, TRIALS))
     files = [TRIALS]
-    if write_best(study, os.path.join(out_dir, BEST)):
-        files.append(BEST)
+    if write_best(study, os.path.join(out_dir, BEST)) and write_result(study, out_dir):
+        files += [BEST, RESULT]
     drawn = write_figures(study, out_dir, jobs) if figures else []
     write_summary(study, os.path.join(out_dir, SUMMARY), command, drawn, wall_s)
     return files + [SUMMARY] + drawn

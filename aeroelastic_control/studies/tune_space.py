@@ -29,9 +29,10 @@ import hashlib
 import json
 import os
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 from aeroelastic_control.studies.campaign_spec import check_metric, campaign_from_dict, point_document
+from aeroelastic_control.studies.campaign_stream import map_list
 from aeroelastic_control.core import safe_yaml
 from aeroelastic_control.core.errors import ConfigError, short_repr
 from aeroelastic_control.core.validation import check_keys, choice, number, resolve_file, sequence
@@ -232,21 +233,39 @@ def _error(case: Case, overrides: Sequence[tuple[str, Any]]) -> ConfigError | No
     return None
 
 
-def _check_params(params: Sequence[Param], cases: Sequence[Case]) -> None:
+def _error_text(item: tuple[Case, tuple[tuple[str, Any], ...]]) -> str | None:
+    """:func:`_error` of ``(case, overrides)`` as text (a task of the engine: its result pickles)."""
+    exc = _error(*item)
+    return None if exc is None else str(exc)
+
+
+def _errors(items: list[tuple[Case, tuple[tuple[str, Any], ...]]], jobs: int) -> list[str | None]:
+    result = map_list(_error_text, items, jobs)
+    if result.interrupted:
+        raise KeyboardInterrupt
+    return result.results
+
+
+def _check_params(params: Sequence[Param], cases: Sequence[Case], jobs: int = 1) -> None:
     """Each param's bounds (or choices) applied to each case's scenario must make a valid scenario, alone or
     with one value of another param (``control_horizon`` = dt is valid with the ``first_node: free`` of another
-    key's choices, not with the scenario's ``hold``: such pairs are left to the trials, a failed run pruned)."""
-    for param in params:
+    key's choices, not with the scenario's ``hold``: such pairs are left to the trials, a failed run pruned).
+    The scenarios are built on ``jobs`` workers of the streaming engine; the first bad value in the space's order
+    is the one reported."""
+    singles = [(param, value, case) for param in params for value in param.values_to_check() for case in cases]
+    for (param, value, case), error in zip(singles, _errors([(c, ((p.key, v),)) for p, v, c in singles], jobs)):
+        if error is None:
+            continue
         others = [(q.key, w) for q in params if q is not param for w in q.values_to_check()]
-        for value in param.values_to_check():
-            for case in cases:
-                exc = _error(case, [(param.key, value)])
-                if exc is not None and all(_error(case, [(param.key, value), o]) is not None for o in others):
-                    raise ConfigError(f"params.{param.key}: {short_repr(value)}: {exc}") from None
+        if all(e is not None for e in _errors([(case, ((param.key, value), o)) for o in others], jobs)):
+            raise ConfigError(f"params.{param.key}: {short_repr(value)}: {error}")
 
 
-def space_from_dict(data: Any, scenario: str, path: str = "space.yaml") -> TuneSpace:
-    """Validate a space document over the command line's ``scenario`` (see the module docstring)."""
+def space_from_dict(data: Any, scenario: str, path: str = "space.yaml", *, jobs: int = 1,
+                    workers: Callable[[], None] | None = None) -> TuneSpace:
+    """Validate a space document over the command line's ``scenario`` (see the module docstring); the values'
+    checks on ``jobs`` workers (:func:`aeroelastic_control.studies.campaign_stream.map_list`), ``workers`` called
+    to start them once the scenarios are built (their controllers' modules imported: the workers fork with them)."""
     doc = check_keys(data, "", _TOP_KEYS, ("params", "objective"))
     section = doc["params"]
     if not isinstance(section, Mapping) or not section:
@@ -263,7 +282,9 @@ def space_from_dict(data: Any, scenario: str, path: str = "space.yaml") -> TuneS
     files = _scenario_files(doc.get("scenarios"), scenario, os.path.dirname(os.path.abspath(path)))
     overrides = [(str(k), v) for k, v in fixed.items()] + ([("active", controller)] if controller else [])
     cases = _cases_of(files, overrides, doc.get("monte_carlo"))
-    _check_params(params, cases)
+    if workers is not None:
+        workers()
+    _check_params(params, cases, jobs)
     limit = doc.get("limit_deg")
     if limit is not None:
         limit = number(_bound(limit, "limit_deg"), "limit_deg", greater=0.0)
@@ -275,10 +296,11 @@ def space_from_dict(data: Any, scenario: str, path: str = "space.yaml") -> TuneS
                      tuple(overrides))
 
 
-def load_space(path: str, scenario: str) -> TuneSpace:
-    """Read and validate a space file over ``scenario`` (errors: one line naming the key)."""
+def load_space(path: str, scenario: str, *, jobs: int = 1, workers: Callable[[], None] | None = None) -> TuneSpace:
+    """Read and validate a space file over ``scenario`` (errors: one line naming the key; the checks on ``jobs``
+    workers, started by ``workers``: :func:`space_from_dict`)."""
     if not os.path.isfile(path):
         raise ConfigError(f"--space: file not found: {path}")
     with open(path, encoding="utf-8") as fh:
         data = safe_yaml.load(fh.read(), path)
-    return space_from_dict(data, scenario, path)
+    return space_from_dict(data, scenario, path, jobs=jobs, workers=workers)

@@ -368,7 +368,7 @@ def test_thesis_report_campaign_is_the_reports_runs():
         assert fh.read() == campaign_text(runs), "regenerate: python -m aeroelastic_control.report.campaign_file"
     spec = load_campaign(path)
     points = spec.points()
-    assert len(points) == len(runs) > 250  # every table row, open loop, best designs, orders, 4 grids of 22
+    assert len(points) == len(runs) > 190  # every table row, open loop, the tuned best MPC and LQR, orders
     for (name, doc), point in zip(runs, points):
         assert spec.document(point) == {**doc, "name": name, "switches": []}  # switches [] is none, as absent
     plan = Plan()

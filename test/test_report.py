@@ -18,8 +18,11 @@ import re
 import shutil
 
 import pytest
+import yaml
 
 from aeroelastic_control.cli.main import main
+from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_control.studies import tune_record
 from aeroelastic_control.report import (DEFAULT_OUT, TIMING_MARKER, Case, Plan, Row, Section, build_report,
                                         compared_part, report_dir, run_case)
 from aeroelastic_control.report.figure_digest import committed_digests, png_digest, stamp_png
@@ -249,3 +252,57 @@ def test_thesis_mpc_tables_are_data_only() -> None:
     assert not {name for name in imported if name.split(".")[0] in project}
     doc = tables.row("5.9:dTD1").scenario_dict("files")
     assert doc["controllers"]["mpc"]["kernels"] == os.path.join("config", "kernels", "u6_order1.npz")
+
+
+# --------------------------------------------------------------------------- the tuned columns
+def test_best_columns_are_the_shipped_tune_studies_best_trials() -> None:
+    """"our best MPC" and "best LQR (tuned)" run the shipped `aeroelastic tune` studies' best.yaml
+    (config/tuning/results/<study>/), and the report names each study's command. Each LQR run (0.1 s) is checked
+    against its study: its pitch RMSE over the space's limit is the study's best value (the objective,
+    ratio_to_limit), and every study's best is within the acceptance's 1.01x of the physical limit, and not below
+    it (the limit is what whole-run optimal control of the exact plant achieves; the spaces' ``limit_deg`` is it
+    to its printed digits, 0.1 % at most: hence 0.999)."""
+    plan = Plan()
+    text = _committed()
+    for name, studies in plan.tuned.items():
+        for key, study in zip((f"best:{name}", f"best_lqr:{name}"), studies):
+            assert study.stale is None and plan.cases[key].doc == study.document() and study.command in text
+            assert study.name.endswith(name) and 0.999 <= study.record["best"]["value"] <= 1.01, study.record["best"]
+            for dotted, value in study.best_params.items():  # best.yaml holds the best trial's values
+                node = plan.cases[key].doc
+                for part in dotted.split("."):
+                    node = node[part]
+                assert node == value, (study.name, dotted)
+        lqr = studies[1]
+        res = run_case(plan.cases[f"best_lqr:{name}"])
+        assert res.pitch_rmse_deg / lqr.record["limits_deg"]["s0"] == pytest.approx(lqr.record["best"]["value"],
+                                                                                   rel=1e-12)
+
+
+@pytest.mark.parametrize("edit", ["best.yaml", "space digest"])
+def test_a_stale_tune_result_stops_the_report_in_one_line(tmp_path, monkeypatch, capsys, edit) -> None:
+    """A shipped study whose best.yaml was edited, or whose space file is not the one of the study (its digest
+    differs), is refused with one line naming the study and the command that runs it again, before any case
+    runs; sections that do not use it still run."""
+    copy = tmp_path / "results"
+    shutil.copytree(os.path.join(ROOT, tune_record.SHIPPED_RESULTS), copy)
+    study = copy / "lqr_u12p5_tracking"
+    if edit == "best.yaml":
+        with open(study / "best.yaml", "a", encoding="utf-8") as fh:
+            fh.write("# edited by hand\n")
+    else:
+        record = yaml.safe_load((study / "result.yaml").read_text(encoding="utf-8"))
+        record["space_sha256"] = "0" * 64
+        (study / "result.yaml").write_text(yaml.safe_dump(record), encoding="utf-8")
+    monkeypatch.setattr(tune_record, "SHIPPED_RESULTS", str(copy))
+    plan = Plan()
+    with pytest.raises(ConfigError) as exc:
+        plan.cases_for(plan.select(["beyond"]))
+    message = str(exc.value)
+    assert "\n" not in message and "lqr_u12p5_tracking/result.yaml: stale: " in message, message
+    assert ("best.yaml" if edit == "best.yaml" else "config/tuning/lqr_u12p5_tracking.yaml") in message
+    assert "run the study again: aeroelastic tune config/scenarios/u12p5_tracking_thesis.yaml" in message
+    assert plan.cases_for(plan.select(["5.20"]))  # the thesis's tables do not need the studies
+    assert main(["report", "--only", "beyond", "--no-figures", "--out", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "stale" in err and not (tmp_path / "r").exists()

@@ -57,11 +57,9 @@ from typing import Sequence
 from aeroelastic_control.studies.campaign_engine import require_dask
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.paths import make_output_dir
-from aeroelastic_control.report.cases import (Case, CaseResult, Progress, fair_lqr_grid, run_case, run_cases,
-                                              stderr_progress)
-from aeroelastic_control.report.conventions import (FAIR_LQR_R_PITCH_DEG, FAIR_LQR_TRACKING, FLAP_LIMIT_DEG,
-                                                    MPC_TIME_LIMIT_S, PHYSICAL_LIMIT_DEG, REPRODUCE_TOL_DEG,
-                                                    TIMING_MARKER)
+from aeroelastic_control.report.cases import Case, CaseResult, Progress, run_case, run_cases, stderr_progress
+from aeroelastic_control.report.conventions import (FLAP_LIMIT_DEG, MPC_TIME_LIMIT_S, PHYSICAL_LIMIT_DEG,
+                                                    REPRODUCE_TOL_DEG, TIMING_MARKER)
 from aeroelastic_control.report.describe import describe_doc, describe_lqr, describe_mpc
 from aeroelastic_control.report.figures import FigureJob, draw_figure, draw_figures, figure_jobs
 from aeroelastic_control.report.figure_digest import digest_markdown
@@ -205,9 +203,9 @@ def compared_part(text: str) -> str:
     return head.rstrip() + "\n"
 
 
-__all__ = ["Case", "CaseResult", "DEFAULT_OUT", "FAIR_LQR_R_PITCH_DEG", "FAIR_LQR_TRACKING", "FLAP_LIMIT_DEG",
+__all__ = ["Case", "CaseResult", "DEFAULT_OUT", "FLAP_LIMIT_DEG",
            "FULL_REPORT_DIR", "FigureJob", "PARTIAL_REPORT_ROOT",
            "MPC_TIME_LIMIT_S", "PHYSICAL_LIMIT_DEG", "Plan", "REPRODUCE_TOL_DEG", "Report", "Row", "Section",
            "TIMING_MARKER", "build_report", "compared_part", "describe_doc", "describe_lqr", "describe_mpc",
-           "draw_figure", "fair_lqr_grid", "headline_markdown", "known_tables", "report_dir", "run_case",
+           "draw_figure", "headline_markdown", "known_tables", "report_dir", "run_case",
            "run_cases"]

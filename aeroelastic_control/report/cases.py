@@ -2,8 +2,8 @@
 
 A :class:`Case` names one run: a row of a thesis MPC table
 (:mod:`volterra_mpc.tables`), a row of a thesis LQR table
-(:mod:`lqr_baseline.study`), a scenario document, or the fair-comparison LQR
-grid on a scenario document. :func:`run_case` runs one and returns a
+(:mod:`lqr_baseline.study`), or a scenario document (our best designs: the
+shipped tune studies' ``best.yaml``). :func:`run_case` runs one and returns a
 picklable :class:`CaseResult`, never raising; :func:`run_cases` runs many,
 longest first, through the campaign engine
 (:func:`~aeroelastic_control.studies.campaign_engine.map_items`: in this process, or on a local Dask cluster of
@@ -23,7 +23,7 @@ import numpy as np
 
 from aeroelastic_control.studies.campaign_engine import map_items
 from aeroelastic_control.core.paths import package_root
-from aeroelastic_control.report.conventions import FAIR_LQR_R_PITCH_DEG, FAIR_LQR_TRACKING, FLAP_LIMIT_DEG
+from aeroelastic_control.report.conventions import FLAP_LIMIT_DEG
 from aeroelastic_control.simulation.in_process import run_in_process
 from aeroelastic_control.simulation.result import RunResult
 from aeroelastic_control.simulation.scenario import Scenario
@@ -49,12 +49,11 @@ class Case:
         Unique name, e.g. ``"mpc:5.9:dTD1:files"``.
     kind:
         ``"mpc_row"`` (a :mod:`volterra_mpc.tables` row), ``"lqr_row"`` (a
-        :mod:`lqr_baseline.study` row), ``"doc"`` (a scenario document) or
-        ``"lqr_grid"`` (the fair-comparison LQR grid on a scenario document).
+        :mod:`lqr_baseline.study` row) or ``"doc"`` (a scenario document).
     ref:
         ``"table:label"`` for the row kinds, the kernels mode after ``|`` for MPC.
     doc:
-        Scenario document for ``doc`` and ``lqr_grid``.
+        Scenario document for ``doc``.
     controller:
         Group of the solve-time histogram, e.g. ``"LQR"``, ``"Volterra MPC, order 2"``.
     cost:
@@ -91,11 +90,9 @@ class CaseResult:
     flap_deg: np.ndarray | None = None
     solve_times_s: np.ndarray | None = None
     wall_s: float = 0.0
-    chosen: dict[str, Any] | None = None
-    """For ``lqr_grid``: the controller options of the grid point with the lowest RMSE."""
 
 
-def result_of(key: str, run: RunResult, wall: float, chosen: dict[str, Any] | None = None) -> CaseResult:
+def result_of(key: str, run: RunResult, wall: float) -> CaseResult:
     """The :class:`CaseResult` of a finished run (``wall``: its run time, s)."""
     t = np.asarray(run.t)
     pitch = np.degrees(run.states[:, 1])
@@ -110,8 +107,7 @@ def result_of(key: str, run: RunResult, wall: float, chosen: dict[str, Any] | No
         max_flap_deg=float(np.degrees(np.max(np.abs(run.flap)))) if len(run.flap) else 0.0,
         tail_p2p_deg=float(np.ptp(pitch[last2])), tail_mean_error_deg=float(np.mean(pitch[last1] - ref[last1])),
         not_ok_steps=int(sum(run.not_ok_steps().values())), t=t, plunge_mm=run.states[:, 0] * 1e3, pitch_deg=pitch,
-        reference_deg=ref, flap_deg=np.degrees(run.flap), solve_times_s=np.asarray(solve, dtype=float), wall_s=wall,
-        chosen=chosen)
+        reference_deg=ref, flap_deg=np.degrees(run.flap), solve_times_s=np.asarray(solve, dtype=float), wall_s=wall)
 
 
 def case_document(case: Case) -> dict[str, Any]:
@@ -133,50 +129,14 @@ def case_scenario(case: Case) -> Scenario:
     return Scenario.from_dict(case_document(case), base_dir=package_root())
 
 
-def grid_documents(case: Case) -> list[tuple[dict[str, Any], dict[str, Any]]]:
-    """``(controller options, scenario document)`` of every point of an ``lqr_grid`` case, in grid order."""
-    return [(options, {**dict(case.doc or {}), "controllers": {"lqr": options}}) for options in fair_lqr_grid()]
-
-
 def run_case(case: Case) -> CaseResult:
     """Run one case in this process; failures are returned (with their reason), never raised."""
     start = time.perf_counter()
     try:
-        if case.kind == "lqr_grid":
-            return run_lqr_grid(case, start)
         run = run_in_process(case_scenario(case))
     except Exception as exc:  # a case that cannot run is reported with its reason
         return CaseResult(case.key, False, error=f"{type(exc).__name__}: {exc}", wall_s=time.perf_counter() - start)
     return result_of(case.key, run, time.perf_counter() - start)
-
-
-def fair_lqr_grid() -> list[dict[str, Any]]:
-    """Controller options of the fair LQR grid (discrete LQR at dt, pitch-only Bryson weights)."""
-    return [{"type": "lqr", "design": "discrete", "q_method": 2, "qmax": {"pitch_deg": 1.0}, "r_pitch_deg": float(r),
-             "tracking": mode}
-            for mode in FAIR_LQR_TRACKING for r in FAIR_LQR_R_PITCH_DEG]
-
-
-def run_lqr_grid(case: Case, start: float) -> CaseResult:
-    """Run every grid point of the fair LQR comparison; keep the lowest pitch RMSE (ties: first in grid order).
-
-    ``start`` is the ``time.perf_counter()`` the case started at.
-    """
-    best: tuple[float, RunResult, dict[str, Any]] | None = None
-    errors = []
-    for options, doc in grid_documents(case):
-        try:
-            run = run_in_process(Scenario.from_dict(doc, base_dir=package_root()))
-        except Exception as exc:  # one grid point that cannot run does not sink the grid
-            errors.append(f"{options}: {exc}")
-            continue
-        rmse = float(run.pitch_rmse_deg)
-        if math.isfinite(rmse) and (best is None or rmse < best[0]):
-            best = (rmse, run, options)
-    if best is None:
-        return CaseResult(case.key, False, error="no LQR grid point could run: " + "; ".join(errors[:3]),
-                          wall_s=time.perf_counter() - start)
-    return result_of(case.key, best[1], time.perf_counter() - start, chosen=best[2])
 
 
 def run_cases(cases: Sequence[Case], jobs: int = 1, progress: Progress | None = stderr_progress

@@ -25,11 +25,6 @@ REPRODUCE_TOL_DEG = 0.03
 PHYSICAL_LIMIT_DEG = {"u6_regulator": 0.526, "u6_tracking": 0.135, "u12p5_regulator": 0.529,
                       "u12p5_tracking": 0.117}
 
-#: LQR grid of the fair comparison: pitch-only Bryson (method 2), alpha_max 1 deg, R_pitch (deg) on a
-#: 1-2-5 grid (only the ratio R_pitch/alpha_max matters with one weight), plain DLQR and LQI.
-FAIR_LQR_R_PITCH_DEG = (1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, 2000)
-FAIR_LQR_TRACKING = ("feedforward", "integral")
-
 #: Physical-limit reference points of the flight envelope (``aeroelastic envelope`` and the report's "Beyond the
 #: thesis: the flight envelope"): pitch RMSE, deg, by airspeed (m/s), per flap-rate limit (deg/s; None: no rate
 #: limit). Provenance: computed earlier in this project as PHYSICAL_LIMIT_DEG is (docs/metrics.md):

@@ -76,8 +76,9 @@ def describe_lqr(opts: dict[str, Any]) -> str:
     else:
         weights = f"Q method 2 (pitch only): α_max {short_number(q['pitch_deg'])} deg"
     tracking = opts.get("tracking", "feedforward")
-    track = ("LQI (feed-forward plus pitch-error integral, integral weight 100 /(deg s)^2)" if tracking == "integral"
-             else "steady-state feed-forward, no integral")
+    gain = short_number(float(f"{float(opts.get('integral_gain', 100.0)):.6g}"))
+    track = (f"LQI (feed-forward plus pitch-error integral, integral weight {gain} /(deg s)^2)"
+             if tracking == "integral" else "steady-state feed-forward, no integral")
     return f"{kind}; {weights}; R_pitch {short_number(opts['r_pitch_deg'])} deg; {track}"
 
 

@@ -220,7 +220,7 @@ def _beyond_jobs(results: dict[str, CaseResult], out_dir: str) -> list[FigureJob
     for name, title in thesis.CASE_TITLES.items():
         lines.append((f"{title}: thesis final", trajectory_of(results[thesis.THESIS_FINAL[name][0]])))
         lines.append((f"{title}: our best MPC", trajectory_of(results[f"best:{name}"])))
-        lines.append((f"{title}: best LQR", trajectory_of(results[f"fair_lqr:{name}"])))
+        lines.append((f"{title}: best LQR", trajectory_of(results[f"best_lqr:{name}"])))
     best = FigureJob(os.path.join(out_dir, "fig_beyond_best.png"), "grid",
                      "Thesis final design, our best MPC and the best LQR (nonlinear plant)", lines=lines,
                      extra={"cases": list(thesis.CASE_TITLES.values())})

@@ -19,8 +19,7 @@ import numpy as np
 from aeroelastic_control.core.paths import package_root
 from aeroelastic_control.report import thesis
 from aeroelastic_control.report.cases import Case, CaseResult, solve_time_groups
-from aeroelastic_control.report.conventions import (FAIR_LQR_R_PITCH_DEG, PHYSICAL_LIMIT_DEG, REPRODUCE_TOL_DEG,
-                                                    TIMING_MARKER)
+from aeroelastic_control.report.conventions import PHYSICAL_LIMIT_DEG, REPRODUCE_TOL_DEG, TIMING_MARKER
 from aeroelastic_control.report.describe import describe_doc, short_number
 from aeroelastic_control.report.flight_envelope import Envelopes, envelope_markdown, envelope_timing_markdown
 from aeroelastic_control.report.unsteady_plant import SECTION_ID as UNSTEADY_ID
@@ -162,7 +161,7 @@ def best_markdown(results: Results, plan: Plan, limits: Mapping[str, float] | No
     """Our best MPC beside the thesis's final design, the best LQR and the physical limit (``limits``: computed,
     by case; the quoted :data:`PHYSICAL_LIMIT_DEG` where None or missing)."""
     limits = {**PHYSICAL_LIMIT_DEG, **(limits or {})}
-    lines = ["| case | thesis final design | thesis RMSE / CE | ours of it | our best MPC | best LQR (grid) | "
+    lines = ["| case | thesis final design | thesis RMSE / CE | ours of it | our best MPC | best LQR (tuned) | "
              "physical limit |",
              "|---|---|---|---|---|---|---:|"]
     for name, title in thesis.CASE_TITLES.items():
@@ -170,9 +169,26 @@ def best_markdown(results: Results, plan: Plan, limits: Mapping[str, float] | No
         final_rmse, final_effort = thesis.THESIS_FINAL_VALUES[name]
         lines.append(f"| {title} | {final_label} | {format_value(final_rmse)} / {format_value(final_effort)} | "
                      f"{_rmse_and_effort(results[final_key])} | {_rmse_and_effort(results[f'best:{name}'])} | "
-                     f"{_rmse_and_effort(results[f'fair_lqr:{name}'])} | "
+                     f"{_rmse_and_effort(results[f'best_lqr:{name}'])} | "
                      f"{format_value(limits[name])} |")
     return lines
+
+
+def tuned_sources(plan: Plan) -> list[str]:
+    """Where the "our best MPC" and "best LQR (tuned)" columns come from: each case's two shipped tune studies
+    (``config/tuning/results/<study>/``), their command, budget and best trial."""
+    lines = ["Where the \"our best MPC\" and \"best LQR (tuned)\" columns come from: the best trial of a tuning "
+             "study each (`aeroelastic tune`, [tuning.md](../tuning.md)), shipped in `config/tuning/results/<study>/` "
+             "(`best.yaml`, run here as it is; `result.yaml`, the study's record: the digests of its space and "
+             "scenario files, which the report checks):", ""]
+    for name, title in thesis.CASE_TITLES.items():
+        for label, study in zip(("our best MPC", "best LQR"), plan.tuned[name]):
+            rec = study.record
+            best = rec["best"]
+            lines.append(f"- {title}, {label}: `{study.name}`, trial {best['trial']} of {rec['trials']} "
+                         f"({rec['sampler']}, seed {rec['seed']}; objective {rec['objective']}, "
+                         f"{format_value(best['value'], 4)}): `{study.command}`")
+    return lines + [""]
 
 
 def _configurations_and_figure(intro: str, designs: list[tuple[str, dict[str, Any]]], figure: str, alt: str,
@@ -189,7 +205,7 @@ def _best_designs_part(results: Results, plan: Plan, limits: Mapping[str, float]
              "rate limit), beside the thesis's final designs (our run of them, identified kernels) and the physical "
              "limit of [metrics.md](../metrics.md) (whole-run optimal control on the exact plant with the RMSE "
              "itself as cost: nothing can do better). Values are pitch RMSE / control effort, deg.", ""]
-    return lines + best_markdown(results, plan, limits)
+    return lines + best_markdown(results, plan, limits) + [""] + tuned_sources(plan)
 
 
 def _tracking_part(results: Results, plan: Plan) -> list[str]:
@@ -202,25 +218,37 @@ def _tracking_part(results: Results, plan: Plan) -> list[str]:
     for name in ("u6_tracking", "u12p5_tracking"):
         final_key, final_label = thesis.THESIS_FINAL[name]
         for label, key in ((f"thesis ({final_label})", final_key), ("our best MPC", f"best:{name}"),
-                           ("best LQR (grid)", f"fair_lqr:{name}")):
+                           ("best LQR (tuned)", f"best_lqr:{name}")):
             r = results[key]
             lines.append(f"| {thesis.CASE_TITLES[name]} | {label} | {format_value(r.pitch_rmse_deg)} | "
                          f"{format_value(r.control_effort_deg)} | {format_value(r.tail_p2p_deg, 4)} | "
                          f"{format_value(r.tail_mean_error_deg, 4)} | {format_value(r.max_flap_deg)} |")
     lines.append("")
     return lines + _configurations_and_figure(
-        "Configurations (`config/scenarios/*_best.yaml`, run here with a 1 s solve budget instead of the real-time "
-        "0.8 dt so that the numbers do not depend on load):",
-        [(f"our best MPC, {thesis.CASE_TITLES[name]}", doc) for name, doc in plan.best_docs.items()],
+        "Configurations (`config/tuning/results/*/best.yaml`, each MPC with a 1 s solve budget instead of the "
+        "real-time 0.8 dt so that the numbers do not depend on load):",
+        [(f"our best MPC, {thesis.CASE_TITLES[name]}", doc) for name, doc in plan.best_docs.items()]
+        + [(f"best LQR, {thesis.CASE_TITLES[name]}", plan.cases[f"best_lqr:{name}"].doc or {}) for name in plan.tuned],
         "fig_beyond_best.png", "our best designs",
         "the thesis's final design, our best MPC and the best LQR on each case")
 
 
-def _fair_lqr_line(name: str, title: str, results: Results) -> str:
-    lqr, mpc = results[f"fair_lqr:{name}"], results[f"best:{name}"]
-    chosen = lqr.chosen or {}
-    design = (f"R_pitch {short_number(chosen.get('r_pitch_deg', math.nan))} deg, "
-              f"{'LQI' if chosen.get('tracking') == 'integral' else 'feed-forward'}") if chosen else "—"
+def _lqr_design(doc: Mapping[str, Any]) -> str:
+    """A tuned LQR's weights in short, to 3 digits (its full configuration: the tracking part's list)."""
+    opts = doc["controllers"][doc["active"]]
+    q = opts.get("qmax", {})
+    cells = [f"{label} {float(q[k]):.3g} {unit}" for k, label, unit in
+             (("plunge", "h_max", "m"), ("pitch_deg", "α_max", "deg"), ("plunge_rate", "ḣ_max", "m/s"),
+              ("pitch_rate_deg_s", "α̇_max", "deg/s")) if k in q]
+    cells.append(f"R_pitch {float(opts['r_pitch_deg']):.3g} deg")
+    integral = opts.get("tracking") == "integral"
+    cells.append(f"LQI ({float(opts.get('integral_gain', 100.0)):.3g})" if integral else "feed-forward")
+    return ", ".join(cells)
+
+
+def _fair_lqr_line(name: str, title: str, results: Results, plan: Plan) -> str:
+    lqr, mpc = results[f"best_lqr:{name}"], results[f"best:{name}"]
+    design = _lqr_design(plan.cases[f"best_lqr:{name}"].doc or {})
     if name in thesis.THESIS_CHOSEN_DLQR:
         key, thesis_rmse = thesis.THESIS_CHOSEN_DLQR[name]
         _, table, row = key.split(":")
@@ -236,9 +264,9 @@ def _fair_lqr_conclusion(results: Results, limits: Mapping[str, float] | None = 
     names = thesis.CASE_TITLES
     limits = {**PHYSICAL_LIMIT_DEG, **(limits or {})}
     wins = sum(1 for n in names if round(results[f"best:{n}"].pitch_rmse_deg, 3)
-               < round(results[f"fair_lqr:{n}"].pitch_rmse_deg, 3))
+               < round(results[f"best_lqr:{n}"].pitch_rmse_deg, 3))
     gap_mpc = max(results[f"best:{n}"].pitch_rmse_deg - limits[n] for n in names)
-    gap_lqr = max(results[f"fair_lqr:{n}"].pitch_rmse_deg - limits[n] for n in names)
+    gap_lqr = max(results[f"best_lqr:{n}"].pitch_rmse_deg - limits[n] for n in names)
     lines = ["", f"Under one metric, our best MPC has the lower pitch RMSE on {wins} of the 4 cases. Over the four "
              f"cases our best MPC is at most {gap_mpc:.3f} deg above the physical limit and the best LQR at most "
              f"{gap_lqr:.3f} deg above it."]
@@ -251,19 +279,20 @@ def _fair_lqr_conclusion(results: Results, limits: Mapping[str, float] | None = 
     return lines + [""]
 
 
-def _fair_lqr_part(results: Results, limits: Mapping[str, float] | None = None) -> list[str]:
-    grid = ", ".join(short_number(r) for r in FAIR_LQR_R_PITCH_DEG)
+def _fair_lqr_part(results: Results, plan: Plan, limits: Mapping[str, float] | None = None) -> list[str]:
     lines = ["### The fair LQR comparison", "",
              "The thesis concluded that MPC beats LQR, but its LQR numbers were not computed with the metric of its "
              "MPC numbers (see the LQR tables' note) and its LQR designs were tuned by eye. Here the LQR is tuned "
-             "as our MPC was, on the same case, metric and flap limit: discrete-time LQR (DARE, ZOH at 0.01 s), "
-             "pitch-only Bryson weights (α_max 1 deg; with one weight only R_pitch/α_max matters), R_pitch on the "
-             f"grid {grid} deg, each with plain feed-forward and with LQI; the grid point with the lowest pitch "
-             "RMSE is kept.", "",
-             "| case | best LQR on the grid | RMSE | CE | our best MPC RMSE | CE | MPC − LQR RMSE | thesis's chosen "
+             "as our MPC is, by the same method with the same budget: `aeroelastic tune` (TPE, seed 0, the trials "
+             "named above), on the same case, metric and flap limit, toward the same objective (pitch RMSE over "
+             "the physical limit). Its space (`config/tuning/lqr_<case>.yaml`): discrete-time LQR (DARE, ZOH at "
+             "0.01 s), Bryson weights on all four states (the largest plunge, pitch, plunge rate and pitch rate, "
+             "m, deg, m/s, deg/s), R_pitch, and feed-forward or LQI (the regulators) or LQI's integral weight (the "
+             "tracking cases), starting from the shipped LQI's weights.", "",
+             "| case | tuned LQR | RMSE | CE | our best MPC RMSE | CE | MPC − LQR RMSE | thesis's chosen "
              "DLQR, ours (thesis) |",
              "|---|---|---:|---:|---:|---:|---:|---|"]
-    lines += [_fair_lqr_line(name, title, results) for name, title in thesis.CASE_TITLES.items()]
+    lines += [_fair_lqr_line(name, title, results, plan) for name, title in thesis.CASE_TITLES.items()]
     return lines + _fair_lqr_conclusion(results, limits)
 
 
@@ -327,7 +356,7 @@ def beyond_markdown(results: Results, plan: Plan, limits: Mapping[str, float] | 
     """The "Beyond the thesis" chapter: best designs, tracking quality, the fair LQR comparison, kernel order
     (``limits``: the four cases' computed physical limits)."""
     return (_best_designs_part(results, plan, limits) + _tracking_part(results, plan)
-            + _fair_lqr_part(results, limits) + _kernel_order_part(results, plan))
+            + _fair_lqr_part(results, plan, limits) + _kernel_order_part(results, plan))
 
 
 # --------------------------------------------------------------------------- the document

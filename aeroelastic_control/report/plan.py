@@ -25,6 +25,7 @@ from aeroelastic_control.report.where_mpc_wins import TITLE as WINS_TITLE
 from aeroelastic_control.report.describe import (describe_lqr, describe_mpc, describe_open_loop, describe_plant,
                                                  describe_run, short_number)
 from aeroelastic_control.simulation.scenario import load_document
+from aeroelastic_control.studies.tune_record import TuneResult, shipped_result
 from lqr_baseline.study import THESIS_TABLES, ThesisRow
 from volterra_mpc import tables
 
@@ -82,6 +83,12 @@ def quote_row(source: Section, label: str, new_label: str) -> Row:
                note=src.note, reproduces_expected=src.reproduces_expected, quoted_from=f"Table {source.id} {label}")
 
 
+def tuned_studies() -> dict[str, tuple[TuneResult, TuneResult]]:
+    """The shipped tune studies of the four cases of "Beyond the thesis": ``config/tuning/results/mpc_<case>/``
+    and ``lqr_<case>/`` (:mod:`aeroelastic_control.studies.tune_record`), by case name."""
+    return {name: (shipped_result(f"mpc_{name}"), shipped_result(f"lqr_{name}")) for name in thesis.CASE_TITLES}
+
+
 class Plan:
     """Every case and section of the report, built once; selection by section id.
 
@@ -92,7 +99,10 @@ class Plan:
     sections:
         Every section, in report order.
     best_docs:
-        Scenario documents of our best designs, by case name (``u6_regulator``, ...).
+        Scenario documents of our best MPC designs (the shipped tune studies' best), by case name
+        (``u6_regulator``, ...).
+    tuned:
+        The shipped tune studies of each case (:func:`tuned_studies`): ``(MPC study, LQR study)`` by case name.
     order_docs:
         Scenario documents of the order 1 / order 2 kernel comparison, by case key.
     """
@@ -101,6 +111,8 @@ class Plan:
         self.cases: dict[str, Case] = {}
         self.sections: list[Section] = []
         self.best_docs: dict[str, dict[str, Any]] = {}
+        self.tuned: dict[str, tuple[TuneResult, TuneResult]] = {}
+        self._tuned_error: ConfigError | None = None
         self.order_docs: dict[str, dict[str, Any]] = {}
         self._open_loop_section()
         self._kernel_section()
@@ -266,17 +278,23 @@ class Plan:
         self.sections.append(Section("beyond", "Beyond the thesis", "beyond", []))
 
     def _best_design_cases(self) -> None:
-        """Our best MPC per case (``config/scenarios/<case>_best.yaml``) and the fair LQR grid on the same case."""
-        for name in thesis.CASE_TITLES:
-            doc = load_document(os.path.join(package_root(), "config", "scenarios", f"{name}_best.yaml"))
-            doc["controllers"]["mpc"]["time_limit"] = MPC_TIME_LIMIT_S
+        """Our best MPC and best LQR per case: the best trials of the shipped ``aeroelastic tune`` studies
+        (:func:`tuned_studies`), their ``best.yaml`` run as they are (the MPC spaces fix the 1 s solve budget). A
+        missing or stale study is remembered, and raised by :meth:`cases_for` when "Beyond the thesis" is run."""
+        try:
+            self.tuned = tuned_studies()
+        except ConfigError as exc:  # a missing record: no case to add
+            self._tuned_error = exc
+            return
+        for name, (mpc, lqr) in self.tuned.items():
+            if self._tuned_error is None and (mpc.stale or lqr.stale):
+                self._tuned_error = ConfigError(mpc.stale or lqr.stale)
+            doc = mpc.document()
             self.best_docs[name] = doc
             order = int(doc["controllers"]["mpc"].get("order", 1))
             self.add(Case(f"best:{name}", "doc", doc=doc, controller=f"Volterra MPC, order {order}",
                           cost=1.5 if name == "u12p5_regulator" else 0.8))
-            grid_doc = {k: v for k, v in doc.items() if k not in ("controllers", "active", "switches")}
-            grid_doc["active"] = "lqr"
-            self.add(Case(f"fair_lqr:{name}", "lqr_grid", doc=grid_doc, controller="LQR", cost=2.5))
+            self.add(Case(f"best_lqr:{name}", "doc", doc=lqr.document(), controller="LQR", cost=0.1))
 
     def _kernel_order_cases(self) -> None:
         """Order 1 vs order 2 kernels at 12.5 m/s, the same MPC designs otherwise."""
@@ -305,7 +323,9 @@ class Plan:
 
     def _beyond_case_keys(self) -> list[str]:
         """The cases of "Beyond the thesis": ours, and the thesis's final designs and chosen DLQRs beside them."""
-        keys = [k for k in self.cases if k.startswith(("best:", "fair_lqr:", "order:"))]
+        if self._tuned_error is not None:
+            raise self._tuned_error
+        keys = [k for k in self.cases if k.startswith(("best:", "best_lqr:", "order:"))]
         keys += [key for key, _ in thesis.THESIS_FINAL.values()]
         keys += [k for k in self.cases if k.startswith(thesis.THESIS_CHOSEN_DLQR_PREFIXES)]
         return keys

@@ -15,10 +15,13 @@ ones; more when other sessions load it).
 Each study's line: its wall time split into its phases (the command's ``--json`` ``phases_s``): *start-up* (the
 wall time not in the three others: interpreter, imports, flags, exit), *checks* (the workers' start, the space's
 checks, the study's opening), *trials* (asking, running and telling every trial) and *output* (trials.parquet,
-best.yaml, result.yaml, summary.md, the figures); its CPU time (the command and its workers) and the cores that is.
+best.yaml, result.yaml, summary.md, the figures); its CPU time (the command and its workers) and the cores that is,
+and the command's own CPU time in each phase (``phases_cpu_s``; start-up: before the checks).
 The serial fraction is that of the ``--jobs 1`` study outside its trials phase (start-up, checks, output): Amdahl's
 law then bounds what two idle cores give, 1 / (s + (1 - s) / 2) (the checks and the figures run on the workers too
 with ``--jobs 2``, so the bound is a little pessimistic); the speed-up of the trials phase alone is printed too.
+The same fraction in CPU time (``--jobs 1`` is one process: its CPU is all the study's work) does not depend on the
+machine's load: on a machine where other sessions take most of the CPU it is the figure to argue from.
 
 With two trials in flight TPE sees one result fewer before each ask (the constant liar stands in for the trial
 running beside it), so the two studies try other values: the same best within the objective's noise, not the same
@@ -75,10 +78,13 @@ def study(args: argparse.Namespace, out: str, jobs: int) -> dict:
     info = json.loads(done.stdout)
     phases = {"startup_s": wall - sum(info["phases_s"][p] for p in PHASES), **{p: info["phases_s"][p] for p in PHASES}}
     in_flight = sum(r["wall_s_trial"] or 0.0 for r in read_parquet_rows(os.path.join(out, "trials.parquet")))
+    own = info["phases_cpu_s"]
     print(f"  --jobs {jobs}: {wall:7.1f} s wall (" + ", ".join(f"{k[:-2]} {v:.1f}" for k, v in phases.items())
-          + f"), {cpu:6.1f} s CPU ({cpu / wall:.2f} cores), {in_flight / phases['trials_s']:.2f} trials in flight, "
+          + f"), {cpu:6.1f} s CPU ({cpu / wall:.2f} cores; the command's own: "
+          + ", ".join(f"{k[:-2]} {v:.1f}" for k, v in own.items())
+          + f"), {in_flight / phases['trials_s']:.2f} trials in flight, "
           f"best {info['best_value']:.6f} ({info['statuses']}); load {load} -> {load_average()}", flush=True)
-    return {"wall": wall, "cpu": cpu, "phases": phases, "info": info}
+    return {"wall": wall, "cpu": cpu, "phases": phases, "own": own, "info": info}
 
 
 def main() -> int:
@@ -112,6 +118,12 @@ def main() -> int:
             print(f"--jobs {jobs} median phases: " + ", ".join(f"{k[:-2]} {v:.1f} s" for k, v in med.items()))
         print(f"serial fraction of --jobs 1 (start-up + checks + output over its wall): {s:.3f} (median of "
               f"{', '.join(f'{x:.3f}' for x in serial)}); Amdahl on 2 idle cores: {1 / (s + (1 - s) / 2):.2f}")
+        # The same in CPU time (the --jobs 1 command is one process: its CPU is the study's), which the machine's
+        # load does not change: a fraction of the work, not of a wall time another session's load stretches.
+        cpu_serial = statistics.median((r["own"]["startup_s"] + r["own"]["checks_s"] + r["own"]["output_s"])
+                                       / sum(r["own"].values()) for r in runs[1])
+        print(f"serial fraction of --jobs 1 in CPU time (its start-up, checks and output over its CPU): "
+              f"{cpu_serial:.3f}; Amdahl on 2 idle cores: {1 / (cpu_serial + (1 - cpu_serial) / 2):.2f}")
         b1, b2 = runs[1][-1]["info"]["best_value"], runs[2][-1]["info"]["best_value"]
         print(f"best values {b1:.6f} (--jobs 1) / {b2:.6f} (--jobs 2), ratio {b2 / b1:.4f}")
         if args.repeat:

@@ -7,7 +7,8 @@ process with ``--jobs 1``, a local pool of ``--jobs`` forked workers, or the clu
 writes DIR/journal.log (the study, as it goes), DIR/trials.parquet, DIR/best.yaml, DIR/summary.md and the
 figures (:mod:`aeroelastic_control.studies.tune_output`; ``--no-figures``: none). ``--resume`` continues a study;
 Ctrl-C loses no trial told and exits 130; ``--json`` prints the summary as JSON, with ``phases_s``: the wall time of
-the checks (the space's, the workers' start, the study's opening), of the trials and of the output.
+the checks (the space's, the workers' start, the study's opening), of the trials and of the output, and
+``phases_cpu_s``: this process's CPU time in each (and before them, ``startup_s``: the interpreter and imports).
 """
 
 from __future__ import annotations
@@ -79,7 +80,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     if args.scheduler is not None and not str(args.scheduler).strip():
         raise ConfigError("--scheduler: empty address (expected e.g. tcp://127.0.0.1:8786)")
     check_jobs(jobs, args.scheduler)  # a bad flag before the space's checks
-    phases = {"checks_s": time.perf_counter()}
+    phases, cpu = {"checks_s": time.perf_counter()}, {"startup_s": 0.0, "checks_s": time.process_time()}
     # The workers start once the space's scenarios are built (forked with their controllers' modules imported,
     # before any thread runs); the checks of the space's values run on them.
     space = load_space(args.space, args.scenario, jobs=1 if args.scheduler else jobs,
@@ -95,16 +96,18 @@ def cmd_tune(args: argparse.Namespace) -> int:
         print(f"tune: {info['n_trials']}/{total} trials ({counts}), best {best}, "
               f"{time.perf_counter() - started:.0f} s", file=sys.stderr, flush=True)
 
-    phases["trials_s"] = time.perf_counter()
+    phases["trials_s"], cpu["trials_s"] = time.perf_counter(), time.process_time()
     outcome = run_study(study, trials, jobs=jobs, scheduler=args.scheduler, batch=batch,
                         progress=progress)
-    phases["output_s"] = time.perf_counter()
+    phases["output_s"], cpu["output_s"] = time.perf_counter(), time.process_time()
     command = "aeroelastic " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["tune"] else ""
     files = write_outputs(study, args.out, command, outcome.wall_s, figures=not args.no_figures,
                           jobs=1 if args.scheduler else jobs)
     info = summary_json(study, args.out, files, outcome.interrupted)
     ends = [*list(phases.values())[1:], time.perf_counter()]
     info["phases_s"] = {name: round(end - begin, 3) for (name, begin), end in zip(phases.items(), ends)}
+    ends = [*list(cpu.values())[1:], time.process_time()]  # this process's CPU (not its workers'), from its start
+    info["phases_cpu_s"] = {name: round(end - begin, 3) for (name, begin), end in zip(cpu.items(), ends)}
     if args.json:
         print(dumps(info))
     print(f"tune: {info['n_trials']} trials ({outcome.ran} now) in {outcome.wall_s:.1f} s, best "

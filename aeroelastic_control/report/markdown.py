@@ -20,7 +20,7 @@ from aeroelastic_control.core.paths import package_root
 from aeroelastic_control.report import thesis
 from aeroelastic_control.report.cases import Case, CaseResult, solve_time_groups
 from aeroelastic_control.report.conventions import PHYSICAL_LIMIT_DEG, REPRODUCE_TOL_DEG, TIMING_MARKER
-from aeroelastic_control.report.describe import describe_doc, short_number
+from aeroelastic_control.report.describe import describe_doc
 from aeroelastic_control.report.flight_envelope import Envelopes, envelope_markdown, envelope_timing_markdown
 from aeroelastic_control.report.unsteady_plant import SECTION_ID as UNSTEADY_ID
 from aeroelastic_control.report.unsteady_plant import StudyResult, unsteady_markdown, unsteady_timing_lines

@@ -37,6 +37,7 @@ from aeroelastic_control.studies.campaign_stream import map_list, stream_items
 from aeroelastic_control.studies.campaign_spec import point_document
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.run_status import COMPLETED, INTERRUPTED
+from aeroelastic_control.studies.physical_limit import limit_of_scenario
 from aeroelastic_control.simulation.scenario import Scenario
 from aeroelastic_control.studies.tune_space import RATIO_TO_LIMIT, Case, Param, TuneSpace
 
@@ -165,9 +166,6 @@ def start_values(space: TuneSpace) -> dict[str, Any]:
 
 def case_limit(case: Case) -> float:
     """The physical limit of a case (``aeroelastic limit``), deg: one task of the engine."""
-    # Imported here: only a study without limit_deg needs it, and it costs the command's start-up ~10 %.
-    from aeroelastic_control.studies.physical_limit import limit_of_scenario
-
     result = limit_of_scenario(Scenario.from_dict(case.doc, base_dir=case.base_dir, warnings=False))
     return float(result.to_json()["limit_pitch_rmse_deg"])
 

@@ -22,6 +22,7 @@ import pytest
 from aeroelastic_control.cli.main import main
 from aeroelastic_control.report import (DEFAULT_OUT, TIMING_MARKER, Case, Plan, Row, Section, build_report,
                                         compared_part, report_dir, run_case)
+from aeroelastic_control.report.edge_table import EDGE_RANGE, EdgeSearch, known_edges
 from aeroelastic_control.report.figure_digest import committed_digests, png_digest, stamp_png
 from aeroelastic_control.report.markdown import table_markdown
 from aeroelastic_control.report.unsteady_plant import REDUCED_GRID
@@ -74,9 +75,13 @@ def test_report_regenerates_committed_numbers() -> None:
     The unsteady-plant study ("On a plant nobody designed on": 182 runs and 28 physical limits, about 15 min on
     2 loaded cores with ``aeroelastic report --only unsteady --jobs 2``) is regenerated on its reduced grid
     (:data:`~aeroelastic_control.report.unsteady_plant.REDUCED_GRID`, 5 runs and a limit): every table row and
-    acceptance line it computes must be the committed one, and the rest of the report equal.
+    acceptance line it computes must be the committed one, and the rest of the report equal. The envelope's edges
+    (a bisection of about seven runs each) are searched in brackets about the committed ones (two runs each: held at
+    the committed edge, lost 0.5 m/s above; :mod:`aeroelastic_control.report.edge_table`), which find the committed
+    edge exactly when the full bisection would.
     """
-    report = build_report(None, jobs=2, figures=False, progress=None, unsteady_grid=REDUCED_GRID)
+    report = build_report(None, jobs=2, figures=False, progress=None, unsteady_grid=REDUCED_GRID,
+                          edge_search=EdgeSearch(known_edges(_committed())))
     assert not [r.key for r in report.results.values() if not r.ok]
     expected, expected_rows = _split_unsteady(compared_part(_committed()))
     actual, rows = _split_unsteady(report.markdown)
@@ -100,8 +105,21 @@ def test_committed_report_has_every_table_and_row() -> None:
         assert f"- **{r.label}**: U = " in sections[r.table], f"configuration of {r.key} missing"
     for heading in ("## Headline: the final designs (Tables 5.18-5.22)", "## Beyond the thesis",
                     "### The fair LQR comparison", "### Higher-order kernels at 12.5 m/s", "## Timing",
+                    "### The edge of the envelope",
                     UNSTEADY_HEADING):
         assert heading in text
+
+
+def test_the_edge_brackets_are_those_of_the_committed_table() -> None:
+    """known_edges reads the committed table back, and each bracket is [edge, edge + 0.5] (below the range: its low
+    end only; at its top: the last step), so that a moved edge ends outside it and the regenerated row differs."""
+    known = known_edges(_committed())
+    assert known[("mpc_edge", None)] == 44.5 and known[("mpc_shipped", 100.0)] == 28.0 and known[("lqr", 100.0)] is None
+    search = EdgeSearch(known)
+    assert search.bracket(("mpc_edge", None)) == (44.5, 45.0)
+    assert search.bracket(("lqr", 100.0)) == (EDGE_RANGE[0], EDGE_RANGE[0] + 0.5)
+    assert EdgeSearch({("lqr", None): EDGE_RANGE[1]}).bracket(("lqr", None)) == (EDGE_RANGE[1] - 0.5, EDGE_RANGE[1])
+    assert EdgeSearch().bracket(("lqr", None)) == EDGE_RANGE
 
 
 def test_committed_figures_exist() -> None:

@@ -39,6 +39,7 @@ Modules, one role each:
 * :mod:`~aeroelastic_control.report.markdown`: the Markdown.
 * :mod:`~aeroelastic_control.report.figures`: the PNGs.
 * :mod:`~aeroelastic_control.report.flight_envelope`: "Beyond the thesis: the flight envelope".
+* :mod:`~aeroelastic_control.report.edge_table`: that section's edge of the envelope (issue 31).
 * :mod:`~aeroelastic_control.report.limits`: the physical limits, computed once per run (``aeroelastic limit``).
 * :mod:`~aeroelastic_control.report.where_mpc_wins`: "Where MPC wins" (the ``wins_*.yaml`` cases).
 * :mod:`~aeroelastic_control.report.unsteady_plant`: "On a plant nobody designed on" (the unsteady plant).
@@ -66,6 +67,7 @@ from aeroelastic_control.report.describe import describe_doc, describe_lqr, desc
 from aeroelastic_control.report.figures import FigureJob, draw_figure, draw_figures, figure_jobs
 from aeroelastic_control.report.figure_digest import digest_markdown
 from aeroelastic_control.report.flight_envelope import EnvelopeResult, run_envelopes
+from aeroelastic_control.report.edge_table import FULL_SEARCH, EdgeSearch, EdgeTable, run_edge_table
 from aeroelastic_control.report.limits import report_limits
 from aeroelastic_control.report.unsteady_plant import FULL_GRID, Grid, StudyResult, run_study
 from aeroelastic_control.report.unsteady_plant import SECTION_ID as UNSTEADY_ID
@@ -93,6 +95,8 @@ class Report:
     """"Where MPC wins" when that section was selected."""
     unsteady: StudyResult | None = None
     """"On a plant nobody designed on" when that section was selected."""
+    edges: EdgeTable | None = None
+    """The edge of the envelope (part of the envelope section) when that section was selected."""
 
 
 def known_tables() -> list[str]:
@@ -138,7 +142,7 @@ def report_dir(out_dir: str | None | _DefaultOut, only: Sequence[str] | None) ->
 
 def build_report(out_dir: str | None | _DefaultOut = DEFAULT_OUT, *, jobs: int = 1,
                  only: Sequence[str] | None = None, figures: bool = True, progress: Progress | None = stderr_progress,
-                 unsteady_grid: Grid = FULL_GRID) -> Report:
+                 unsteady_grid: Grid = FULL_GRID, edge_search: EdgeSearch = FULL_SEARCH) -> Report:
     """Run the cases of the selected sections and write ``out_dir/README.md`` (and PNGs when ``figures``).
 
     Parameters
@@ -156,6 +160,9 @@ def build_report(out_dir: str | None | _DefaultOut = DEFAULT_OUT, *, jobs: int =
     unsteady_grid:
         The grid of "On a plant nobody designed on" (``unsteady``; default the full study; ``test/test_report.py``
         regenerates it on :data:`~aeroelastic_control.report.unsteady_plant.REDUCED_GRID`).
+    edge_search:
+        Where the envelope section's edges are searched (:mod:`~aeroelastic_control.report.edge_table`; default
+        the whole range; ``test/test_report.py`` brackets the committed edges).
     progress:
         Called with one line per finished case and figure (stderr by default); None for quiet.
     """
@@ -172,6 +179,7 @@ def build_report(out_dir: str | None | _DefaultOut = DEFAULT_OUT, *, jobs: int =
     results = run_cases(cases, jobs, progress)
     ids = {s.id for s in sections}
     envelopes = run_envelopes(jobs, progress) if "envelope" in ids else {}
+    edges = run_edge_table(jobs, progress, edge_search) if "envelope" in ids else None
     limits = report_limits(jobs, progress) if "beyond" in ids else None
     wins = run_wins(jobs, progress) if WINS_ID in ids else None
     if wins is not None and wins.interrupted:
@@ -182,7 +190,7 @@ def build_report(out_dir: str | None | _DefaultOut = DEFAULT_OUT, *, jobs: int =
     # The figures' data digests are part of the compared text, figures drawn or not (figure_digest).
     fig_jobs = figure_jobs(sections, results, cases, out_dir or "", envelopes)
     markdown = report_markdown(plan, sections, results, only=only, envelopes=envelopes, limits=limits, wins=wins,
-                               unsteady=unsteady)
+                               unsteady=unsteady, edges=edges)
     markdown = markdown.rstrip() + "\n\n" + "\n".join(digest_markdown(fig_jobs)).rstrip() + "\n"
     if figures and out_dir is not None:
         draw_figures(fig_jobs, jobs, progress)
@@ -196,7 +204,7 @@ def build_report(out_dir: str | None | _DefaultOut = DEFAULT_OUT, *, jobs: int =
             fh.write(full)
         if progress:
             progress(f"wrote {path} in {wall:.1f} s")
-    return Report(markdown, full, results, wall, path, envelopes, limits or {}, wins, unsteady)
+    return Report(markdown, full, results, wall, path, envelopes, limits or {}, wins, unsteady, edges)
 
 
 def compared_part(text: str) -> str:

@@ -22,6 +22,7 @@ from aeroelastic_control.report.cases import Case, CaseResult, solve_time_groups
 from aeroelastic_control.report.conventions import (FAIR_LQR_R_PITCH_DEG, PHYSICAL_LIMIT_DEG, REPRODUCE_TOL_DEG,
                                                     TIMING_MARKER)
 from aeroelastic_control.report.describe import describe_doc, short_number
+from aeroelastic_control.report.edge_table import EdgeTable, edge_table_markdown
 from aeroelastic_control.report.flight_envelope import Envelopes, envelope_markdown, envelope_timing_markdown
 from aeroelastic_control.report.unsteady_plant import SECTION_ID as UNSTEADY_ID
 from aeroelastic_control.report.unsteady_plant import StudyResult, unsteady_markdown, unsteady_timing_lines
@@ -372,10 +373,10 @@ def _headline_part(results: Results, plan: Plan, ids: set[str], limits: Mapping[
 def report_markdown(plan: Plan, sections: Sequence[Section], results: Results, *,
                     only: Sequence[str] | None = None, envelopes: Envelopes | None = None,
                     limits: Mapping[str, float] | None = None, wins: WinsResult | None = None,
-                    unsteady: StudyResult | None = None) -> str:
-    """The compared (deterministic) part of the report (``envelopes``: the flight envelope, ``limits``: the four
-    cases' computed physical limits, ``wins``: "Where MPC wins", ``unsteady``: "On a plant nobody designed on",
-    when selected)."""
+                    unsteady: StudyResult | None = None, edges: EdgeTable | None = None) -> str:
+    """The compared (deterministic) part of the report (``envelopes``: the flight envelope and ``edges`` its edge
+    table, ``limits``: the four cases' computed physical limits, ``wins``: "Where MPC wins", ``unsteady``: "On a
+    plant nobody designed on", when selected)."""
     lines = _preamble(only)
     ids = {s.id for s in sections}
     if set(thesis.HEADLINE_TABLES) <= ids:
@@ -392,7 +393,7 @@ def report_markdown(plan: Plan, sections: Sequence[Section], results: Results, *
             lines += unsteady_markdown(unsteady) if unsteady is not None else []
             continue
         if s.id == "envelope":
-            lines += envelope_markdown(envelopes or {})
+            lines += envelope_markdown(envelopes or {}) + (edge_table_markdown(edges) if edges is not None else [])
             continue
         if s.chapter != current:
             current = s.chapter

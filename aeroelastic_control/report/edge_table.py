@@ -1,0 +1,187 @@
+"""The report's edge of the envelope (issue 31): the highest airspeed at which each controller holds the wing.
+
+Rows: the Volterra MPC on the shipped kernel schedule and on the edge schedule (``config/kernels/schedule_edge``:
+order 2, docs/envelope.md), the demo's LQI; columns: no flap-rate limit and :data:`RATE_LIMIT_DEG_S`. Each edge is
+:func:`~aeroelastic_control.studies.envelope_edge.bisect_edge` over
+:func:`~aeroelastic_control.studies.envelope_edge.controller_holds` (the regulator run of ``aeroelastic envelope``
+from 5 deg, |flap| <= 15 deg, 10 s; held: completed, |pitch| < 0.05 deg over the last 2 s) in :data:`EDGE_RANGE` to
+0.5 m/s, one edge per process of the campaign engine: what ``aeroelastic envelope --edge --no-physical-limit
+--edge-range 24:60 [--kernels ...]`` prints.
+
+Beside them the physical limit's edge, bracketed rather than bisected (a whole-run optimal-control solve per
+airspeed takes minutes there): from below, the highest airspeed at which a bounded trajectory is shown (a
+controller of the table holds the wing, or ``aeroelastic limit`` computes a limit: :data:`LIMIT_SOLVED_M_S`);
+from above, the lowest airspeed on the same grid at which :mod:`aeroelastic_sim.null_controllable` proves that no
+flap history holds the wing (computed here: the proof takes milliseconds; it holds under any rate limit too, which
+only removes flap histories).
+
+Deterministic (offline solve budgets), so the table is in the compared part of the report. ``test/test_report.py``
+regenerates it from brackets about the committed edges (:class:`EdgeSearch` with ``known``): each edge is then
+searched in ``[e, e + 0.5]`` only (two runs instead of the bisection's seven or so), which returns ``e`` exactly when
+the controller holds the wing at ``e`` and not 0.5 m/s above, as the full bisection found.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Mapping
+
+from aeroelastic_control.core.paths import package_root
+from aeroelastic_control.report.cases import Progress
+from aeroelastic_control.studies.campaign_engine import map_items
+from aeroelastic_control.studies.envelope import LABELS, SHIPPED_SCHEDULE, EnvelopeSettings, point_document
+from aeroelastic_control.studies.envelope_edge import EDGE_RESOLUTION_M_S, bisect_edge, controller_holds
+from aeroelastic_control.studies.physical_limit import infeasible_result, problem_from_scenario
+from aeroelastic_control.simulation.scenario import Scenario
+
+#: Airspeeds the edges are searched between, m/s (below 24 m/s every controller here holds the wing).
+EDGE_RANGE = (24.0, 60.0)
+#: The rate limit of the second column, deg/s.
+RATE_LIMIT_DEG_S = 100.0
+RATES: tuple[float | None, ...] = (None, RATE_LIMIT_DEG_S)
+EDGE_SCHEDULE = "config/kernels/schedule_edge"
+#: The rows: key -> (label, controller, kernels).
+ROWS: dict[str, tuple[str, str, str]] = {
+    "mpc_shipped": (f"{LABELS['volterra_mpc']} (shipped schedule)", "volterra_mpc", SHIPPED_SCHEDULE),
+    "mpc_edge": (f"{LABELS['volterra_mpc']} (edge schedule)", "volterra_mpc", EDGE_SCHEDULE),
+    "lqr": (LABELS["lqr"], "lqr", SHIPPED_SCHEDULE),
+}
+#: Highest airspeed (m/s), per rate limit, at which ``aeroelastic limit`` computes a bounded whole-run optimum from
+#: 5 deg (docs/where_mpc_wins.md, "The edge of the envelope"): 43.0 m/s without a rate limit (``--edge``), 28 m/s
+#: under 100 deg/s. Quoted: each is minutes of solving.
+LIMIT_SOLVED_M_S: dict[float | None, float] = {None: 43.0, RATE_LIMIT_DEG_S: 28.0}
+
+Key = tuple[str, "float | None"]
+
+
+@dataclass(frozen=True)
+class EdgeSearch:
+    """Where each edge is searched: the whole :data:`EDGE_RANGE` by bisection (``known`` None), or the bracket
+    ``[e, e + 0.5]`` about a known edge ``e`` of each (row key, rate limit) (None: below the range)."""
+
+    known: Mapping[Key, float | None] | None = None
+
+    def bracket(self, key: Key) -> tuple[float, float]:
+        low, high = EDGE_RANGE
+        if self.known is None:
+            return low, high
+        edge = self.known[key]
+        if edge is None:
+            return low, low + EDGE_RESOLUTION_M_S
+        return (high - EDGE_RESOLUTION_M_S, high) if math.isclose(edge, high) else (edge, edge + EDGE_RESOLUTION_M_S)
+
+
+FULL_SEARCH = EdgeSearch()
+
+
+@dataclass
+class EdgeTable:
+    """The edges found: (row key, rate limit) -> m/s (None: not held at the range's low end)."""
+
+    edges: dict[Key, float | None] = field(default_factory=dict)
+    proved_infeasible_m_s: float | None = None
+    """Lowest airspeed of the grid in the range at which no flap history holds the wing (proved), m/s."""
+
+
+def _settings(kernels: str, rate: float | None) -> EnvelopeSettings:
+    return EnvelopeSettings(controllers=("volterra_mpc", "lqr"), airspeeds=(EDGE_RANGE[0],), open_loop=False,
+                            flap_rate_limit_deg_s=rate, kernels=kernels)
+
+
+def edge_job(item: tuple[str, float | None, float, float]) -> tuple[Key, float | None]:
+    """One edge: ``(row key, rate limit, low, high)`` -> its key and the edge found by bisection."""
+    key, rate, low, high = item
+    _, controller, kernels = ROWS[key]
+    settings = _settings(kernels, rate)
+    edge, _ = bisect_edge(lambda u: controller_holds(settings, controller, u), low, high)
+    return (key, rate), edge
+
+
+def proved_infeasible(low: float, high: float) -> float | None:
+    """The lowest airspeed on the grid ``low + k * 0.5`` up to ``high`` at which the proof of
+    :func:`~aeroelastic_control.studies.physical_limit.infeasible_result` holds for the envelope's regulator case
+    (bisection: the unstable mode only grows with airspeed); None when it does not hold at ``high``."""
+    def proved(u: float) -> bool:
+        doc = point_document(_settings(SHIPPED_SCHEDULE, None), "lqr", u)
+        return infeasible_result(problem_from_scenario(Scenario.from_dict(doc, base_dir=package_root()))) is not None
+
+    if not proved(high):
+        return None
+    # bisect_edge finds the highest airspeed *not* proved; the next grid point is the lowest proved.
+    edge, _ = bisect_edge(lambda u: not proved(u), low, high)
+    return low if edge is None else round(edge + EDGE_RESOLUTION_M_S, 9)
+
+
+def run_edge_table(jobs: int, progress: Progress | None, search: EdgeSearch = FULL_SEARCH) -> EdgeTable:
+    """Every edge of the table (``jobs`` processes), and the proof's airspeed."""
+    items = [(key, rate, *search.bracket((key, rate))) for rate in RATES for key in ROWS]
+
+    def done(result: tuple[Key, float | None]) -> None:
+        if progress:
+            (key, rate), edge = result
+            progress(f"edge {key}, rate limit {rate}: {edge} m/s")
+
+    pool = map_items(edge_job, items, jobs, done)
+    if pool.interrupted:
+        raise KeyboardInterrupt
+    table = EdgeTable(dict(pool.results))
+    low = max(e for e in table.edges.values() if e is not None)
+    table.proved_infeasible_m_s = proved_infeasible(low, EDGE_RANGE[1])
+    return table
+
+
+def _cell(edge: float | None) -> str:
+    if edge is None:
+        return f"below {EDGE_RANGE[0]:g}"
+    return f">= {edge:g}" if math.isclose(edge, EDGE_RANGE[1]) else f"{edge:g}"
+
+
+def _limit_cell(table: EdgeTable, rate: float | None) -> str:
+    held = [e for (_, r), e in table.edges.items() if r == rate and e is not None]
+    shown = max(held + [LIMIT_SOLVED_M_S[rate]])
+    above = table.proved_infeasible_m_s
+    return f"[{shown:g}, {above:g})" if above is not None else f">= {shown:g}"
+
+
+def edge_table_markdown(table: EdgeTable) -> list[str]:
+    """The subsection: the table, the commands, how the physical limit's bracket is made."""
+    low, high = EDGE_RANGE
+    head = ["controller"] + [f"edge, rate limit {r:g} deg/s (m/s)" if r else "edge, no rate limit (m/s)"
+                             for r in RATES]
+    lines = ["### The edge of the envelope", "",
+             f"The highest airspeed (bisection in {low:g}..{high:g} m/s to {EDGE_RESOLUTION_M_S:g} m/s) at which each "
+             "controller holds the wing from 5 deg (the run completes and |pitch| < 0.05 deg over the last 2 s), "
+             "|flap| <= 15 deg, 10 s, without and with a "
+             f"{RATE_LIMIT_DEG_S:g} deg/s flap-rate limit: `aeroelastic envelope --edge --no-physical-limit "
+             f"--edge-range {low:g}:{high:g} --out DIR` (the shipped schedule and the LQR; "
+             f"`--kernels {EDGE_SCHEDULE}` for the edge schedule; [envelope.md](../envelope.md)).", "",
+             "| " + " | ".join(head) + " |", "|---|" + "---:|" * len(RATES)]
+    for key, (label, _, _) in ROWS.items():
+        lines.append(f"| {label} | " + " | ".join(_cell(table.edges.get((key, r))) for r in RATES) + " |")
+    lines.append("| physical limit (bracketed, see below) | " + " | ".join(_limit_cell(table, r) for r in RATES) + " |")
+    proof = table.proved_infeasible_m_s
+    lines += ["", "The physical limit's edge is bracketed, [low, high): a bounded trajectory exists at the low figure (a "
+              "controller above holds the wing there, or `aeroelastic limit` computes a bounded whole-run optimum "
+              "there: "
+              + ", ".join(f"{u:g} m/s " + ("without a rate limit" if r is None else f"under {r:g} deg/s")
+                          for r, u in LIMIT_SOLVED_M_S.items()) + ")"
+              + (f"; from {proof:g} m/s none does: no flap history within |flap| <= 15 deg holds the wing from 5 deg "
+                 "(the unstable mode's bounded-input null-controllable region, `aeroelastic limit` says `infeasible`; "
+                 "a rate limit only removes flap histories, so the proof holds under it too)." if proof is not None
+                 else "."), ""]
+    return lines
+
+
+def known_edges(markdown: str) -> dict[Key, float | None]:
+    """The edges of a report's table (:func:`edge_table_markdown`), by (row key, rate limit): what
+    :class:`EdgeSearch` brackets to check a committed report cheaply."""
+    text = markdown.split("### The edge of the envelope", 1)[1]
+    out: dict[Key, float | None] = {}
+    for key, (label, _, _) in ROWS.items():
+        row = next(line for line in text.splitlines() if line.startswith(f"| {label} |"))
+        cells = [c.strip() for c in row.strip("|").split("|")[1:]]
+        for rate, cell in zip(RATES, cells):
+            out[(key, rate)] = None if cell.startswith("below") else float(cell.removeprefix(">= "))
+    return out
+

@@ -11,11 +11,15 @@ Second table: the same with a servo (lag 30 ms, delay 2 steps) and the MPC predi
 columns (the pending commands and the lag's flap), and order 1 takes the Gauss-Newton path (its known
 input changes every solve) instead of the fixed-Hessian QP.
 
-Third table (issue 31, the edge of the envelope): the envelope's MPC design on the edge schedule
-``config/kernels/schedule_edge`` (order 2, T_H 0.3 s, nodes every 0.01 s: 31 nodes, T_C = dt) at every case of
-:data:`EDGE_CASES` (regulator, nonlinear plant, 5 deg, 10 s, |flap| <= 15 deg, with or without a 100 deg/s rate
-limit): median and p99 solve time, the pitch RMSE and its ratio to the physical limit of the issue's table.
-Targets: median <= 1 ms and p99 <= 5 ms at every case. ``--edge`` prints only this table.
+Third table (issue 31, the edge of the envelope): the envelope's MPC at every airspeed of the issue's table
+(:data:`EDGE_CASES`: regulator, nonlinear plant, 5 deg, 10 s, |flap| <= 15 deg, with or without a 100 deg/s rate
+limit) on both schedules (:data:`EDGE_SCHEDULES`): the edge schedule ``config/kernels/schedule_edge`` (order 2,
+T_H 0.3 s, nodes every 0.01 s: 31 nodes, T_C = dt) and the shipped one (order 1, T_H 0.48 s, nodes 0.03 s):
+wall-clock median and p99 solve time in the run, the same solves replayed in thread CPU time, the pitch RMSE and
+its ratio to the physical limit of the issue's table. Targets: median <= 1 ms and p99 <= 5 ms at every case. The
+table's first line is the machine's phase (:func:`machine_phase_s`: a pure-Python loop of 20 M additions, 0.9 s in
+the 2-core machine's quick phases, 2 s in its slow ones), measured before and after, since a shared machine's load
+moves wall-clock p99 most. ``--edge`` prints only this table.
 
 
 Fourth table (issue 28): the Volterra MPC on the kernel schedule identified from the unsteady plant
@@ -76,34 +80,50 @@ def measure(servo: bool) -> list[dict]:
 
 #: The cases of issue 31: (airspeed m/s, rate limit deg/s or None) -> physical limit, pitch RMSE deg (the issue's
 #: table: whole-run optimal control on the exact plant).
-EDGE_CASES: dict[tuple[float, float | None], float] = {
-    (35.0, None): 0.774, (40.0, None): 0.959, (25.0, 100.0): 0.736, (27.0, 100.0): 0.7955, (28.0, 100.0): 0.839,
-    (29.0, 100.0): 0.924, (30.0, 100.0): 1.421}
+EDGE_CASES: dict[tuple[float, float | None], float | None] = {
+    (34.0, None): None, (35.0, None): 0.774, (36.0, None): None, (38.0, None): None, (40.0, None): 0.959,
+    (25.0, 100.0): 0.736, (27.0, 100.0): 0.7955, (28.0, 100.0): 0.839, (29.0, 100.0): 0.924, (30.0, 100.0): 1.421}
 EDGE_SCHEDULE = os.path.join("config", "kernels", "schedule_edge")
+#: The schedules of the third table, by the name it prints.
+EDGE_SCHEDULES = {"edge": EDGE_SCHEDULE, "shipped": os.path.join("config", "kernels", "schedule")}
+
+
+def machine_phase_s(additions: int = 20_000_000) -> float:
+    """Wall time of a pure-Python loop of ``additions`` integer additions, s: the phase of a shared machine (0.9 s
+    quick, 2 s slow on this project's 2-core machine)."""
+    t0 = time.perf_counter()
+    total = 0
+    for _ in range(additions):
+        total += 1
+    return time.perf_counter() - t0
 
 
 def measure_edge() -> list[dict]:
-    """One row per case of :data:`EDGE_CASES`: the envelope's MPC on the edge schedule."""
+    """One row per case of :data:`EDGE_CASES` and schedule of :data:`EDGE_SCHEDULES`: the envelope's MPC."""
+    return [edge_row(airspeed, rate, limit, name) for (airspeed, rate), limit in EDGE_CASES.items()
+            for name in EDGE_SCHEDULES]
+
+
+def edge_row(airspeed: float, rate: float | None, limit: float | None, schedule: str) -> dict:
+    """The envelope's MPC on ``schedule`` at one case: solve times, RMSE, its ratio to ``limit``."""
     from aeroelastic_control.studies.envelope import EnvelopeSettings, point_document
     from aeroelastic_sim.metrics import SUPPRESSED_PITCH_DEG, tail_error_deg
 
-    rows = []
-    for (airspeed, rate), limit in EDGE_CASES.items():
-        settings = EnvelopeSettings(controllers=("volterra_mpc",), airspeeds=(airspeed,), open_loop=False,
-                                    flap_rate_limit_deg_s=rate, kernels=EDGE_SCHEDULE)
-        doc = point_document(settings, "volterra_mpc", airspeed)
-        result = run_in_process(Scenario.from_dict(doc, base_dir=ROOT))
-        t = result.solve_times["volterra_mpc"][1:] * 1e3
-        t = t[np.isfinite(t)]
-        held = result.status == "completed" and tail_error_deg(result.t, result.states[:, 1]) < SUPPRESSED_PITCH_DEG
-        cpu = replay_cpu_ms(Scenario.from_dict(doc, base_dir=ROOT), result)
-        rows.append({"airspeed": airspeed, "rate_deg_s": rate, "status": result.status,
-                     "median_ms": float(np.median(t)) if t.size else None,
-                     "p99_ms": float(np.percentile(t, 99)) if t.size else None,
-                     "pitch_rmse_deg": result.pitch_rmse_deg, "limit_deg": limit,
-                     "ratio": result.pitch_rmse_deg / limit, "suppressed": bool(held), "cpu_median_ms": float(np.median(cpu)),
-                     "cpu_p99_ms": float(np.percentile(cpu, 99))})
-    return rows
+    settings = EnvelopeSettings(controllers=("volterra_mpc",), airspeeds=(airspeed,), open_loop=False,
+                                flap_rate_limit_deg_s=rate, kernels=EDGE_SCHEDULES[schedule])
+    doc = point_document(settings, "volterra_mpc", airspeed)
+    result = run_in_process(Scenario.from_dict(doc, base_dir=ROOT))
+    t = result.solve_times["volterra_mpc"][1:] * 1e3
+    t = t[np.isfinite(t)]
+    held = result.status == "completed" and tail_error_deg(result.t, result.states[:, 1]) < SUPPRESSED_PITCH_DEG
+    cpu = replay_cpu_ms(Scenario.from_dict(doc, base_dir=ROOT), result)
+    return {"airspeed": airspeed, "rate_deg_s": rate, "schedule": schedule, "status": result.status,
+            "median_ms": float(np.median(t)) if t.size else None,
+            "p99_ms": float(np.percentile(t, 99)) if t.size else None,
+            "pitch_rmse_deg": result.pitch_rmse_deg, "limit_deg": limit,
+            "ratio": None if limit is None or result.status != "completed" else result.pitch_rmse_deg / limit,
+            "suppressed": bool(held),
+            "cpu_median_ms": float(np.median(cpu)), "cpu_p99_ms": float(np.percentile(cpu, 99))}
 
 
 def replay_cpu_ms(scenario: Scenario, result: object) -> np.ndarray:
@@ -122,17 +142,25 @@ def replay_cpu_ms(scenario: Scenario, result: object) -> np.ndarray:
     return np.array(out[1:]) * 1e3
 
 
-def print_edge(rows: list[dict]) -> None:
-    print("Volterra MPC at the edge (schedule_edge: order 2, T_H 0.3 s, nodes 0.01 s, T_C = dt), 10 s runs")
-    print(f"{'U':>5s} {'rate':>6s} {'status':>10s} {'median ms':>10s} {'p99 ms':>8s} {'CPU med':>8s} {'CPU p99':>8s} "
-          f"{'RMSE':>7s} {'limit':>7s} {'ratio':>6s} {'held':>5s}")
+def _cell(value: float | None, fmt: str) -> str:
+    return "-" if value is None else format(value, fmt)
+
+
+def print_edge(rows: list[dict], phase: tuple[float, float] | None = None) -> None:
+    if phase is not None:
+        print(f"machine phase: 20 M pure-Python additions {phase[0]:.2f} s before, {phase[1]:.2f} s after "
+              "(0.9 s quick, 2 s slow)")
+    print("Volterra MPC at the edge (edge: order 2, T_H 0.3 s, nodes 0.01 s; shipped: order 1, T_H 0.48 s, nodes "
+          "0.03 s; T_C = dt), 10 s runs")
+    print(f"{'U':>5s} {'rate':>6s} {'schedule':>8s} {'status':>10s} {'median ms':>10s} {'p99 ms':>8s} {'CPU med':>8s} "
+          f"{'CPU p99':>8s} {'RMSE':>7s} {'limit':>7s} {'ratio':>6s} {'held':>5s}")
     for r in rows:
         rate = "-" if r["rate_deg_s"] is None else f"{r['rate_deg_s']:g}"
-        med = "-" if r["median_ms"] is None else f"{r['median_ms']:.3f}"
-        p99 = "-" if r["p99_ms"] is None else f"{r['p99_ms']:.3f}"
-        print(f"{r['airspeed']:5g} {rate:>6s} {r['status']:>10s} {med:>10s} {p99:>8s} {r['cpu_median_ms']:8.3f} "
-              f"{r['cpu_p99_ms']:8.3f} {r['pitch_rmse_deg']:7.4f} "
-              f"{r['limit_deg']:7.4f} {r['ratio']:6.3f} {str(r['suppressed']):>5s}")
+        status = r["status"] if r["status"] == "completed" else "diverged"
+        print(f"{r['airspeed']:5g} {rate:>6s} {r['schedule']:>8s} {status:>10s} {_cell(r['median_ms'], '.3f'):>10s} "
+              f"{_cell(r['p99_ms'], '.3f'):>8s} {r['cpu_median_ms']:8.3f} {r['cpu_p99_ms']:8.3f} "
+              f"{r['pitch_rmse_deg']:7.4f} {_cell(r['limit_deg'], '.4f'):>7s} {_cell(r['ratio'], '.3f'):>6s} "
+              f"{str(r['suppressed']):>5s}")
     print("targets: median <= 1 ms and p99 <= 5 ms at every case (median / p99: wall clock in the run; CPU: the "
           "same solves replayed, thread CPU time)")
 
@@ -174,8 +202,13 @@ def print_table(title: str, rows: list[dict]) -> None:
 
 def main() -> None:
     if "--edge" in sys.argv:
+        before = machine_phase_s()
         edge = measure_edge()
-        print(json.dumps(edge, indent=2)) if "--json" in sys.argv else print_edge(edge)
+        phase = (before, machine_phase_s())
+        if "--json" in sys.argv:
+            print(json.dumps({"machine_phase_s": phase, "rows": edge}, indent=2))
+        else:
+            print_edge(edge, phase)
         return
     if "--unsteady-only" in sys.argv:
         unsteady = measure_unsteady()
@@ -192,7 +225,9 @@ def main() -> None:
     print_table("The same through a servo (lag 30 ms, delay 2 steps; actuator_model: the MPC predicts through it)",
                 servo_rows)
     print()
-    print_edge(measure_edge())
+    before = machine_phase_s()
+    edge = measure_edge()
+    print_edge(edge, (before, machine_phase_s()))
     print()
     print_unsteady(unsteady)
 

@@ -6,6 +6,9 @@
 - :func:`aeroelastic_control.studies.limit_edge.limit_edge` brackets the edge between a feasible and an infeasible airspeed.
 - A second transcription (CasADi: multiple shooting, the simulator's RK4, IPOPT's interior point from zero flap)
   agrees with ``limit``'s sequential QPs in OSQP to 0.5 %.
+- 29 m/s under 100 deg/s, where zero flap, the LQR, the rate-free optimum tracked by it and the shipped schedule's
+  MPC all diverge: the start is the run of an MPC on the exact plant's order-2 expansion, and the limit agrees with
+  IPOPT's (heavy).
 """
 
 from __future__ import annotations
@@ -18,10 +21,13 @@ import pytest
 
 from aeroelastic_control.cli.main import main
 from aeroelastic_control.studies.limit_edge import limit_edge
-from aeroelastic_control.studies.physical_limit import limit_of_scenario, problem_from_scenario
+from aeroelastic_control.simulation.in_process import run_in_process
+from aeroelastic_control.studies.physical_limit import limit_of_scenario, model_mpc_scenario, problem_from_scenario
 from aeroelastic_control.simulation.scenario import load_scenario
 from aeroelastic_sim.model import AeroelasticPlant
+from aeroelastic_sim.metrics import SUPPRESSED_PITCH_DEG, tail_error_deg
 from aeroelastic_sim.null_controllable import pitch_bound_proof
+from aeroelastic_sim.simulator import Simulator
 
 ENVELOPE = "config/scenarios/envelope_u30_regulator.yaml"  # 5 deg, reference 0, |flap| <= 15 deg, 10 s
 
@@ -116,6 +122,47 @@ def test_the_limit_agrees_with_ipopt_at_the_edge(sets):
     scenario = load_scenario(ENVELOPE, list(sets))
     ours = limit_of_scenario(scenario)
     theirs = casadi_limit(problem_from_scenario(scenario), max_iter=3000)
+    assert abs(ours.pitch_rmse_deg - theirs) <= 0.005 * theirs, (ours.pitch_rmse_deg, theirs)
+
+
+def test_the_model_mpc_start_flies_the_same_case_with_the_exact_expansion_alone():
+    # The start of last resort changes the controller only: plant, start, reference, duration and limits are the
+    # case's (the limit's problem of both is the same), the MPC reads the true state, re-solves every step.
+    scenario = load_scenario(ENVELOPE, ["plant.airspeed=29", "plant.flap_rate_limit_deg_s=100"])
+    start = model_mpc_scenario(scenario)
+    assert list(start.controllers) == ["limit_start"] and start.active == "limit_start" and not start.switches
+    options = start.controllers["limit_start"]
+    assert options["kernels"] == "exact" and options["order"] == 2
+    assert options["node_spacing"] == options["control_horizon"] == scenario.plant.dt
+    assert start.sensor is None and start.state_sources == {"limit_start": "true"}
+    a, b = problem_from_scenario(scenario), problem_from_scenario(start)
+    assert a.plant.airspeed == b.plant.airspeed == 29.0 and a.limits == b.limits
+    assert np.array_equal(a.x0, b.x0) and np.array_equal(a.reference, b.reference)
+
+
+@pytest.mark.heavy
+def test_at_29_m_s_under_100_deg_s_the_limit_starts_from_an_mpc_on_the_exact_expansion():
+    # Every other start diverges there (the shipped schedule's MPC at 0.7 s); the exact order-2 MPC holds the wing
+    # (0.976 deg). The optimum from it is an admissible flap (checked here, not by the solver's projection) whose
+    # run on a fresh simulator is bounded and brought back, better than its start, and IPOPT's optimum of the
+    # second transcription (from zero flap and zero states) within 0.5 %: both local optima of a non-convex problem.
+    scenario = load_scenario(ENVELOPE, ["plant.airspeed=29", "plant.flap_rate_limit_deg_s=100"])
+    start = run_in_process(model_mpc_scenario(scenario))
+    assert start.status == "completed" and start.diverged_at_s is None
+    ours = limit_of_scenario(scenario)
+    flap_deg = np.degrees(ours.flap)
+    assert np.max(np.abs(flap_deg)) <= 15.0 + 1e-9
+    assert np.max(np.abs(np.diff(np.concatenate([[0.0], flap_deg])))) <= 100.0 * 0.01 + 1e-9
+    problem = problem_from_scenario(scenario)
+    sim = Simulator(problem.plant, dt=problem.dt, substeps=problem.substeps, initial_state=problem.x0)
+    pitch = [sim.state[1]]
+    for u in ours.flap:
+        sim.step(float(u))
+        pitch.append(sim.state[1])
+    t = np.arange(len(pitch)) * problem.dt
+    assert tail_error_deg(t, np.array(pitch)) < SUPPRESSED_PITCH_DEG
+    assert ours.pitch_rmse_deg < start.pitch_rmse_deg
+    theirs = casadi_limit(problem, max_iter=3000)
     assert abs(ours.pitch_rmse_deg - theirs) <= 0.005 * theirs, (ours.pitch_rmse_deg, theirs)
 
 

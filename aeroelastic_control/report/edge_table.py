@@ -48,9 +48,9 @@ ROWS: dict[str, tuple[str, str, str]] = {
     "lqr": (LABELS["lqr"], "lqr", SHIPPED_SCHEDULE),
 }
 #: Highest airspeed (m/s), per rate limit, at which ``aeroelastic limit`` computes a bounded whole-run optimum from
-#: 5 deg (docs/where_mpc_wins.md, "The edge of the envelope"): 43.0 m/s without a rate limit (``--edge``), 28 m/s
-#: under 100 deg/s. Quoted: each is minutes of solving.
-LIMIT_SOLVED_M_S: dict[float | None, float] = {None: 43.0, RATE_LIMIT_DEG_S: 28.0}
+#: 5 deg (docs/where_mpc_wins.md, "The edge of the envelope"): 43.0 m/s without a rate limit (``--edge``), 29 m/s
+#: under 100 deg/s (0.9239 deg, from the run of an MPC on the exact expansion). Quoted: each is minutes of solving.
+LIMIT_SOLVED_M_S: dict[float | None, float] = {None: 43.0, RATE_LIMIT_DEG_S: 29.0}
 
 Key = tuple[str, "float | None"]
 

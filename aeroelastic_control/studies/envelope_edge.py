@@ -93,7 +93,8 @@ def limit_holds(settings: EnvelopeSettings, airspeed: float) -> bool:
     """Whether whole-run optimal control keeps the wing bounded and brought back at ``airspeed`` (the physical
     limit's flap sequence, run on the exact plant, ends with |pitch| < the suppression bound over the last
     window); False where the solve finds no bounded start (:class:`ConfigError`, :class:`RuntimeError`): zero flap,
-    an LQR run, and the run of the MPC of ``settings`` (its kernels) all diverge."""
+    an LQR run, the run of the MPC of ``settings`` (its kernels) and that of an MPC on the exact plant's order-2
+    expansion (:func:`~aeroelastic_control.studies.physical_limit.model_mpc_scenario`) all diverge."""
     # The MPC's run is the solver's start of last resort (where zero flap and an LQR run diverge).
     doc = point_document(settings, "volterra_mpc", airspeed)
     scenario = Scenario.from_dict(doc, base_dir=package_root())

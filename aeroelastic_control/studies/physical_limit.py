@@ -26,7 +26,9 @@ otherwise the damping grows and the QP is solved again. Starts: the better of ze
 closed-loop start: where the open loop is a bounded limit cycle, as on the unsteady plant at 16 m/s, zero flap is
 far from the optimum and the iteration from it crawled for more than 10 minutes), or where both diverge under a
 rate limit the rate-free optimum tracked by the LQR; :func:`limit_of_scenario` falls back to a run of the
-scenario's own controller (30 m/s with a 100 deg/s rate limit has none that stays bounded: refused), and first
+scenario's own controller, then to a run of an MPC on the exact plant's own order-2 Volterra expansion
+(:func:`model_mpc_scenario`: 29 m/s under 100 deg/s, where the others diverge; 30 m/s under 100 deg/s has no start
+that stays bounded yet: refused, though IPOPT's multiple shooting finds a bounded optimum there), and first
 tries a proof that no flap history holds the wing (:func:`infeasible_result`: the status ``infeasible``, 48 m/s
 from 5 deg). ``LimitSettings.time_limit_s`` bounds the iterations' wall time. The RMSE returned is that of
 the simulator run of the returned flap sequence, so it is a metric of a real run, not of the
@@ -51,7 +53,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING, Any, Callable
+from typing import Any, Callable
 
 import numpy as np
 
@@ -60,14 +62,12 @@ from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.studies.limit_transcription import (_StepQP, _admissible, _simulator, simulate,  # noqa: F401
                                                      step_jacobians)
 from aeroelastic_control.simulation.in_process import run_in_process
+from aeroelastic_control.simulation.scenario import Scenario
 from aeroelastic_sim.metrics import control_effort_deg, pitch_rmse_deg
 from aeroelastic_sim.model import AeroelasticPlant
 from aeroelastic_sim.null_controllable import pitch_bound_proof
 from aeroelastic_sim.unsteady import UnsteadyPlant, plant_lags
 from lqr_baseline.design import QMax, bryson_weights, lqr_discretised
-
-if TYPE_CHECKING:  # the scenario is only read by problem_from_scenario
-    from aeroelastic_control.simulation.scenario import Scenario
 
 Progress = Callable[[str], None]
 
@@ -232,7 +232,7 @@ def infeasible_result(problem: LimitProblem, wall_s: float = 0.0) -> LimitResult
                        proof.reason(math.degrees(problem.limits.flap_limit)))
 
 
-def problem_from_scenario(scenario: "Scenario") -> LimitProblem:
+def problem_from_scenario(scenario: Scenario) -> LimitProblem:
     """The deterministic case a scenario describes: its plant, initial state, reference and actuator limits
     and its known gust (its controllers play no part), on the plant the simulator integrates (quasi-steady or
     unsteady, ``plant.aerodynamics``). An airspeed profile is refused (the limit is computed at one airspeed), and
@@ -352,12 +352,13 @@ class NoStartError(RuntimeError):
     ``initial_flap`` (e.g. a controller's run: :func:`limit_of_scenario`)."""
 
 
-def limit_of_scenario(scenario: "Scenario", settings: LimitSettings = LimitSettings(), *,
+def limit_of_scenario(scenario: Scenario, settings: LimitSettings = LimitSettings(), *,
                       progress: Progress = _quiet) -> LimitResult:
     """The limit of a scenario's case (:func:`problem_from_scenario`); where no start of :func:`solve_limit`
-    stays bounded, the applied flap of the scenario's own active controller (run in process) is the start.
-    :class:`ConfigError` (key ``plant``) when that run diverges too. First, the result ``infeasible`` where
-    a proof says no flap history holds the wing (:func:`infeasible_result`)."""
+    stays bounded, the applied flap of a closed-loop run in process is the start: the scenario's own active
+    controller's, else that of :func:`model_mpc_scenario` (an MPC on the exact plant's own order-2 expansion).
+    :class:`ConfigError` (key ``plant``) when those runs diverge too. First, the result ``infeasible`` where a
+    proof says no flap history holds the wing (:func:`infeasible_result`)."""
     problem = problem_from_scenario(scenario)
     t0 = time.perf_counter()
     proved = infeasible_result(problem)
@@ -368,14 +369,49 @@ def limit_of_scenario(scenario: "Scenario", settings: LimitSettings = LimitSetti
         return solve_limit(problem, settings, progress=progress)
     except NoStartError:
         pass
-    progress(f"  every start diverges: starting from a run of the scenario's controller {scenario.active!r}")
+    runs = [(f"the scenario's controller {scenario.active!r}", lambda: scenario),
+            ("an MPC on the exact plant's order-2 Volterra expansion", lambda: model_mpc_scenario(scenario))]
+    for label, build in runs:
+        progress(f"  every start diverges: starting from a run of {label}")
+        flap = _closed_loop_flap(build, problem.steps)
+        if flap is not None:
+            return solve_limit(problem, settings, progress=progress, initial_flap=flap)
+    raise ConfigError(f"plant: no admissible start for the physical limit: zero flap, an LQR run, the scenario's "
+                      f"controller {scenario.active!r} and an MPC on the exact plant's expansion all diverge")
+
+
+#: The options of :func:`model_mpc_scenario`'s controller: the envelope's edge design (docs/envelope.md: order 2,
+#: horizon 0.3 s, a node at every step, re-solved every step) on the exact plant's own Volterra expansion (a start
+#: for the limit, which is computed on the exact plant anyway; no model error). Under 100 deg/s from 5 deg it holds
+#: the wing at 25-29 m/s, where the shipped schedule's MPC diverges from 29 m/s (29 m/s: 0.976 deg).
+MODEL_MPC = {"type": "volterra_mpc", "kernels": "exact", "order": 2, "horizon": 0.3, "first_node": "free",
+             "w_pitch": 100, "w_flap": 0, "terminal_cost": 1.0, "time_limit": 1.0}
+
+
+def model_mpc_scenario(scenario: Scenario) -> Scenario:
+    """``scenario``'s case (plant, start, reference, gust) flown by :data:`MODEL_MPC` alone, on the true state (the
+    limit's case has no sensor), a node and a re-solve at every step of the plant."""
+    dt = scenario.plant.dt
+    doc = dict(scenario.raw, controllers={"limit_start": {**MODEL_MPC, "node_spacing": dt, "control_horizon": dt}},
+               active="limit_start", switches=[])
+    for key in ("fallback", "sensor", "estimator"):
+        doc.pop(key, None)
+    return Scenario.from_dict(doc, base_dir=scenario.base_dir, warnings=False)
+
+
+def _closed_loop_flap(build: Callable[[], Scenario], steps: int) -> np.ndarray | None:
+    """The applied flap of the run in process of the scenario ``build`` makes, or None when it cannot be built
+    (:class:`ConfigError`: e.g. no exact expansion of its plant) or its run diverges."""
+    try:
+        scenario = build()
+    except ConfigError:
+        return None
     run = run_in_process(scenario)
     if run.interrupted:  # Ctrl-C during that run (which keeps the steps done) is the user's, not a bad start
         raise KeyboardInterrupt
-    if run.diverged_at_s is not None or run.flap.size != problem.steps:
-        raise ConfigError(f"plant: no admissible start for the physical limit: zero flap, an LQR run and the "
-                          f"scenario's controller {scenario.active!r} all diverge") from None
-    return solve_limit(problem, settings, progress=progress, initial_flap=run.flap)
+    if run.diverged_at_s is not None or run.flap.size != steps:
+        return None
+    return run.flap
 
 
 START_PITCH_BOUND = math.radians(60.0)

@@ -13,8 +13,9 @@ input changes every solve) instead of the fixed-Hessian QP.
 
 Third table (issue 31, the edge of the envelope): the envelope's MPC at every airspeed of the issue's table
 (:data:`EDGE_CASES`: regulator, nonlinear plant, 5 deg, 10 s, |flap| <= 15 deg, with or without a 100 deg/s rate
-limit) on both schedules (:data:`EDGE_SCHEDULES`): the edge schedule ``config/kernels/schedule_edge`` (order 2,
-T_H 0.3 s, nodes every 0.01 s: 31 nodes, T_C = dt) and the shipped one (order 1, T_H 0.48 s, nodes 0.03 s):
+limit) on the schedules of :data:`EDGE_SCHEDULES`: the edge schedule ``config/kernels/schedule_edge`` (order 2,
+T_H 0.3 s, nodes every 0.01 s: 31 nodes, T_C = dt), the shipped one (order 1, T_H 0.48 s, nodes 0.03 s) and, under
+the rate limit only, the rate schedule ``config/kernels/schedule_rate`` (order 2, T_H 0.48 s, nodes 0.08 s):
 wall-clock median and p99 solve time in the run, the same solves replayed in thread CPU time, the pitch RMSE and
 its ratio to the physical limit of the issue's table. Targets: median <= 1 ms and p99 <= 5 ms at every case. The
 table's first line is the machine's phase (:func:`machine_phase_s`: a pure-Python loop of 20 M additions, 0.9 s in
@@ -85,7 +86,10 @@ EDGE_CASES: dict[tuple[float, float | None], float | None] = {
     (25.0, 100.0): 0.736, (27.0, 100.0): 0.7955, (28.0, 100.0): 0.839, (29.0, 100.0): 0.924, (30.0, 100.0): 1.421}
 EDGE_SCHEDULE = os.path.join("config", "kernels", "schedule_edge")
 #: The schedules of the third table, by the name it prints.
-EDGE_SCHEDULES = {"edge": EDGE_SCHEDULE, "shipped": os.path.join("config", "kernels", "schedule")}
+EDGE_SCHEDULES = {"edge": EDGE_SCHEDULE, "shipped": os.path.join("config", "kernels", "schedule"),
+                  "rate": os.path.join("config", "kernels", "schedule_rate")}
+#: Schedules run only under a rate limit (made for those cases: 24-30 m/s).
+RATE_ONLY = ("rate",)
 
 
 def machine_phase_s(additions: int = 20_000_000) -> float:
@@ -101,7 +105,7 @@ def machine_phase_s(additions: int = 20_000_000) -> float:
 def measure_edge() -> list[dict]:
     """One row per case of :data:`EDGE_CASES` and schedule of :data:`EDGE_SCHEDULES`: the envelope's MPC."""
     return [edge_row(airspeed, rate, limit, name) for (airspeed, rate), limit in EDGE_CASES.items()
-            for name in EDGE_SCHEDULES]
+            for name in EDGE_SCHEDULES if rate is not None or name not in RATE_ONLY]
 
 
 def edge_row(airspeed: float, rate: float | None, limit: float | None, schedule: str) -> dict:
@@ -151,7 +155,7 @@ def print_edge(rows: list[dict], phase: tuple[float, float] | None = None) -> No
         print(f"machine phase: 20 M pure-Python additions {phase[0]:.2f} s before, {phase[1]:.2f} s after "
               "(0.9 s quick, 2 s slow)")
     print("Volterra MPC at the edge (edge: order 2, T_H 0.3 s, nodes 0.01 s; shipped: order 1, T_H 0.48 s, nodes "
-          "0.03 s; T_C = dt), 10 s runs")
+          "0.03 s; rate: order 2, T_H 0.48 s, nodes 0.08 s; T_C = dt), 10 s runs")
     print(f"{'U':>5s} {'rate':>6s} {'schedule':>8s} {'status':>10s} {'median ms':>10s} {'p99 ms':>8s} {'CPU med':>8s} "
           f"{'CPU p99':>8s} {'RMSE':>7s} {'limit':>7s} {'ratio':>6s} {'held':>5s}")
     for r in rows:

@@ -41,7 +41,8 @@ from aeroelastic_control.core.paths import package_root  # noqa: E402
 from aeroelastic_control.studies.envelope import EnvelopeSettings, point_document  # noqa: E402
 from aeroelastic_control.simulation.scenario import Scenario  # noqa: E402
 from aeroelastic_sim.unsteady import AERODYNAMICS, QUASI_STEADY, Aerodynamics, plant_aerodynamics  # noqa: E402
-from volterra_mpc.identification_closed_loop import closed_loop_config, identify_closed_loop  # noqa: E402
+from volterra_mpc.identification_closed_loop import (DEFAULT_AMPLITUDE_DEG, closed_loop_config,  # noqa: E402
+                                                  identify_closed_loop)
 
 #: Airspeeds of the entries, m/s: every 2 m/s from 6 to 40, and the thesis's 12.5 (just above flutter).
 AIRSPEEDS = tuple(sorted({float(u) for u in range(6, 41, 2)} | {12.5}))
@@ -75,11 +76,13 @@ def lqr_factory(plant: Any) -> Any:
 
 
 def identify_file(airspeed: float, order: int, memory_s: float, path: str,
-                  aerodynamics: str = QUASI_STEADY) -> dict[str, Any]:
+                  aerodynamics: str = QUASI_STEADY, amplitude_deg: float = DEFAULT_AMPLITUDE_DEG) -> dict[str, Any]:
     """Identify the set of ``order`` and ``memory_s`` at ``airspeed`` in closed loop on the plant of
-    ``aerodynamics``, write it to ``path``; a summary (runs in a worker process)."""
+    ``aerodynamics`` (excitation peak ``amplitude_deg``), write it to ``path``; a summary (runs in a worker
+    process)."""
     t0 = time.perf_counter()
-    config = closed_loop_config(airspeed, order, memory_s=memory_s, seed=SEED, aerodynamics=Aerodynamics(aerodynamics))
+    config = closed_loop_config(airspeed, order, memory_s=memory_s, seed=SEED, aerodynamics=Aerodynamics(aerodynamics),
+                                amplitude_deg=amplitude_deg)
     result = identify_closed_loop(config, lqr_factory, validation_seed=VALIDATION_SEED)
     result.kernels.save(path, overwrite=True)
     return {"airspeed": airspeed, "file": path, "seconds": round(time.perf_counter() - t0, 1),

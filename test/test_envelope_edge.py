@@ -1,5 +1,6 @@
-"""The edge of the envelope (issue 31): the edge schedule's MPC against the physical limit, the bisection of
-``aeroelastic envelope --edge``, the schedule entry's ``order`` key.
+"""The edge of the envelope (issue 31): the edge schedule's MPC against the physical limit, the rate schedule's
+under a 100 deg/s flap-rate limit, the bisection of ``aeroelastic envelope --edge``, the schedule entry's ``order``
+key.
 
 The physical limits are the issue's table (whole-run optimal control on the exact plant, regulator, nonlinear
 plant, 5 deg, 10 s, |flap| <= 15 deg), recomputed by ``aeroelastic limit``; a controller cannot beat them, so
@@ -25,15 +26,20 @@ from volterra_mpc.settings import MPCSettings
 
 ROOT = package_root()
 EDGE_SCHEDULE = os.path.join("config", "kernels", "schedule_edge")
+RATE_SCHEDULE = os.path.join("config", "kernels", "schedule_rate")
 #: The issue's physical limits, deg: (airspeed, rate limit deg/s or None) -> pitch RMSE.
 LIMITS = {(35.0, None): 0.774, (40.0, None): 0.959, (25.0, 100.0): 0.736, (27.0, 100.0): 0.7955,
           (28.0, 100.0): 0.839, (29.0, 100.0): 0.924}
 
 
-def _edge_mpc(airspeed: float, rate: float | None):
+def _mpc(airspeed: float, rate: float | None, kernels: str):
     settings = EnvelopeSettings(controllers=("volterra_mpc",), airspeeds=(airspeed,), open_loop=False,
-                                flap_rate_limit_deg_s=rate, kernels=EDGE_SCHEDULE)
+                                flap_rate_limit_deg_s=rate, kernels=kernels)
     return run_point(EnvelopePoint("volterra_mpc", airspeed, point_document(settings, "volterra_mpc", airspeed)))
+
+
+def _edge_mpc(airspeed: float, rate: float | None):
+    return _mpc(airspeed, rate, EDGE_SCHEDULE)
 
 
 # --------------------------------------------------------------------------- the MPC at the edge
@@ -68,6 +74,39 @@ def test_edge_schedule_mpc_under_a_rate_limit_within_1_10_of_the_physical_limit(
     """27 m/s under 100 deg/s on the edge schedule: the acceptance's <= 1.10 x 0.7955 (strict: passing is news)."""
     p = _edge_mpc(27.0, 100.0)
     assert p.suppressed and p.pitch_rmse_deg <= 1.10 * LIMITS[(27.0, 100.0)], p
+
+
+@pytest.mark.parametrize("airspeed", [25.0, 27.0, 28.0, 29.0])
+def test_rate_schedule_mpc_under_100_deg_s_within_1_10_of_the_physical_limit(airspeed: float) -> None:
+    """The rate schedule (order 2, identified with a 3 deg excitation; 0.48 s, nodes every 0.08 s) under 100 deg/s:
+    <= 1.10 x the limit and not below it (1.001-1.005 measured; the shipped schedule 1.05 / 1.14 / 1.26 at 25-28
+    m/s and diverging at 29)."""
+    limit = LIMITS[(airspeed, 100.0)]
+    p = _mpc(airspeed, 100.0, RATE_SCHEDULE)
+    assert p.status == "completed" and p.suppressed and p.not_ok_steps == 0, p
+    assert limit - 0.005 <= p.pitch_rmse_deg <= 1.10 * limit, p.pitch_rmse_deg
+
+
+@pytest.mark.xfail(strict=True, reason="issue 31 not met: 30 m/s under 100 deg/s diverges on every schedule and "
+                                       "design tried (docs/envelope.md)")
+def test_rate_schedule_mpc_holds_the_wing_at_30_m_s_under_100_deg_s() -> None:
+    p = _mpc(30.0, 100.0, RATE_SCHEDULE)
+    assert p.status == "completed" and p.suppressed, p
+
+
+def test_rate_schedule_is_identified_order_2_with_its_design() -> None:
+    """Every entry (24-30 m/s): an order-2 set identified in closed loop at the entry's airspeed, memory >= the
+    horizon, and the design the envelope then runs (order 2, 0.48 s, nodes every 0.08 s)."""
+    schedule = KernelSchedule.load(os.path.join(ROOT, RATE_SCHEDULE))
+    assert list(schedule.airspeeds()) == [float(u) for u in range(24, 31)]
+    for entry in schedule.entries:
+        kernels = KernelSet.load(entry.file)
+        assert kernels.order == 2 and entry.order == 2 and kernels.airspeed == pytest.approx(entry.airspeed)
+        assert kernels.validation["closed_loop"] is True
+        assert min(kernels.memory_s.values()) >= entry.horizon - 1e-9
+        assert max(v["nmse"] for v in kernels.validation["held_out"].values()) < 0.05, entry
+    design = scheduled_design(RATE_SCHEDULE, 27.0)
+    assert (design["order"], design["horizon"], design["node_spacing"]) == (2, 0.48, 0.08)
 
 
 def test_edge_schedule_is_identified_order_2_with_its_design() -> None:

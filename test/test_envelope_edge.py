@@ -94,34 +94,32 @@ def test_rate_schedule_mpc_holds_the_wing_at_30_m_s_under_100_deg_s() -> None:
     assert p.status == "completed" and p.suppressed, p
 
 
-def test_rate_schedule_is_identified_order_2_with_its_design() -> None:
-    """Every entry (24-30 m/s): an order-2 set identified in closed loop at the entry's airspeed, memory >= the
-    horizon, and the design the envelope then runs (order 2, 0.48 s, nodes every 0.08 s)."""
-    schedule = KernelSchedule.load(os.path.join(ROOT, RATE_SCHEDULE))
-    assert list(schedule.airspeeds()) == [float(u) for u in range(24, 31)]
+def _identified_order_2(directory: str) -> KernelSchedule:
+    """The schedule of ``directory`` after checking every entry: an order-2 set identified in closed loop at the
+    entry's airspeed (not the exact expansion), memory >= the horizon, held-out NMSE below 5 %."""
+    schedule = KernelSchedule.load(os.path.join(ROOT, directory))
     for entry in schedule.entries:
         kernels = KernelSet.load(entry.file)
         assert kernels.order == 2 and entry.order == 2 and kernels.airspeed == pytest.approx(entry.airspeed)
         assert kernels.validation["closed_loop"] is True
         assert min(kernels.memory_s.values()) >= entry.horizon - 1e-9
         assert max(v["nmse"] for v in kernels.validation["held_out"].values()) < 0.05, entry
-    design = scheduled_design(RATE_SCHEDULE, 27.0)
-    assert (design["order"], design["horizon"], design["node_spacing"]) == (2, 0.48, 0.08)
+    return schedule
 
 
-def test_edge_schedule_is_identified_order_2_with_its_design() -> None:
-    """Every entry: an order-2 set identified in closed loop at the entry's airspeed (not the exact expansion),
-    memory >= the horizon, and the design the envelope then runs (order 2, 0.3 s, 0.01 s)."""
-    schedule = KernelSchedule.load(os.path.join(ROOT, EDGE_SCHEDULE))
-    assert schedule.airspeeds()[0] <= 25.0 and schedule.airspeeds()[-1] >= 45.0
-    for entry in schedule.entries:
-        kernels = KernelSet.load(entry.file)
-        assert kernels.order == 2 and entry.order == 2 and kernels.airspeed == pytest.approx(entry.airspeed)
-        assert kernels.validation["closed_loop"] is True
-        assert min(kernels.memory_s.values()) >= entry.horizon - 1e-9
-        assert max(v["nmse"] for v in kernels.validation["held_out"].values()) < 0.05, entry
-    design = scheduled_design(EDGE_SCHEDULE, 40.0)
-    assert (design["order"], design["horizon"], design["node_spacing"]) == (2, 0.3, 0.01)
+@pytest.mark.parametrize("directory, span, at, design", [
+    (RATE_SCHEDULE, (24.0, 30.0), 27.0, (2, 0.48, 0.08)),  # every 1 m/s from 24 to 30
+    (EDGE_SCHEDULE, (25.0, 45.0), 40.0, (2, 0.3, 0.01)),   # at least 25-45 m/s
+])
+def test_the_edge_and_rate_schedules_are_identified_order_2_with_their_designs(directory, span, at, design) -> None:
+    """Each entry identified (:func:`_identified_order_2`), the airspeeds covered, and the design the envelope then
+    runs at ``at``."""
+    airspeeds = list(_identified_order_2(directory).airspeeds())
+    assert airspeeds[0] <= span[0] and airspeeds[-1] >= span[1]
+    if directory == RATE_SCHEDULE:
+        assert airspeeds == [float(u) for u in range(24, 31)]
+    chosen = scheduled_design(directory, at)
+    assert (chosen["order"], chosen["horizon"], chosen["node_spacing"]) == design
 
 
 # --------------------------------------------------------------------------- the schedule entry's order

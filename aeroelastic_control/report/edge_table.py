@@ -1,7 +1,8 @@
 """The report's edge of the envelope (issue 31): the highest airspeed at which each controller holds the wing.
 
-Rows: the Volterra MPC on the shipped kernel schedule and on the edge schedule (``config/kernels/schedule_edge``:
-order 2, docs/envelope.md), the demo's LQI; columns: no flap-rate limit and :data:`RATE_LIMIT_DEG_S`. Each edge is
+Rows: the Volterra MPC on the shipped kernel schedule, on the edge schedule (``config/kernels/schedule_edge``:
+order 2, docs/envelope.md) and on the rate schedule (``config/kernels/schedule_rate``: order 2, made for 24-30 m/s
+under a rate limit; above 30 m/s its 30 m/s entry), the demo's LQI; columns: no flap-rate limit and :data:`RATE_LIMIT_DEG_S`. Each edge is
 :func:`~aeroelastic_control.studies.envelope_edge.bisect_edge` over
 :func:`~aeroelastic_control.studies.envelope_edge.controller_holds` (the regulator run of ``aeroelastic envelope``
 from 5 deg, |flap| <= 15 deg, 10 s; held: completed, |pitch| < 0.05 deg over the last 2 s) in :data:`EDGE_RANGE` to
@@ -41,10 +42,12 @@ EDGE_RANGE = (24.0, 60.0)
 RATE_LIMIT_DEG_S = 100.0
 RATES: tuple[float | None, ...] = (None, RATE_LIMIT_DEG_S)
 EDGE_SCHEDULE = "config/kernels/schedule_edge"
+RATE_SCHEDULE = "config/kernels/schedule_rate"
 #: The rows: key -> (label, controller, kernels).
 ROWS: dict[str, tuple[str, str, str]] = {
     "mpc_shipped": (f"{LABELS['volterra_mpc']} (shipped schedule)", "volterra_mpc", SHIPPED_SCHEDULE),
     "mpc_edge": (f"{LABELS['volterra_mpc']} (edge schedule)", "volterra_mpc", EDGE_SCHEDULE),
+    "mpc_rate": (f"{LABELS['volterra_mpc']} (rate schedule, 24-30 m/s)", "volterra_mpc", RATE_SCHEDULE),
     "lqr": (LABELS["lqr"], "lqr", SHIPPED_SCHEDULE),
 }
 #: Highest airspeed (m/s), per rate limit, at which ``aeroelastic limit`` computes a bounded whole-run optimum from
@@ -155,7 +158,8 @@ def edge_table_markdown(table: EdgeTable) -> list[str]:
              "|flap| <= 15 deg, 10 s, without and with a "
              f"{RATE_LIMIT_DEG_S:g} deg/s flap-rate limit: `aeroelastic envelope --edge --no-physical-limit "
              f"--edge-range {low:g}:{high:g} --out DIR` (the shipped schedule and the LQR; "
-             f"`--kernels {EDGE_SCHEDULE}` for the edge schedule; [envelope.md](../envelope.md)).", "",
+             f"`--kernels {EDGE_SCHEDULE}` for the edge schedule, `--kernels {RATE_SCHEDULE}` for the rate "
+             "schedule; [envelope.md](../envelope.md)).", "",
              "| " + " | ".join(head) + " |", "|---|" + "---:|" * len(RATES)]
     for key, (label, _, _) in ROWS.items():
         lines.append(f"| {label} | " + " | ".join(_cell(table.edges.get((key, r))) for r in RATES) + " |")

@@ -24,6 +24,8 @@ from aeroelastic_control.report import (DEFAULT_OUT, TIMING_MARKER, Case, Plan, 
                                         compared_part, report_dir, run_case)
 from aeroelastic_control.report.figure_digest import committed_digests, png_digest, stamp_png
 from aeroelastic_control.report.markdown import table_markdown
+from aeroelastic_control.report.peers import REDUCED_GRID as PEERS_REDUCED_GRID
+from aeroelastic_control.report.peers_markdown import FIGURE as PEERS_FIGURE
 from aeroelastic_control.report.unsteady_plant import REDUCED_GRID
 from lqr_baseline.study import THESIS_TABLES as LQR_TABLES
 from volterra_mpc import tables
@@ -56,16 +58,31 @@ def _mismatches(expected: str, actual: str, limit: int = 25) -> str:
 
 
 UNSTEADY_HEADING = "## On a plant nobody designed on"
+PEERS_HEADING = "## Data-driven peers"
+
+
+def _split_section(text: str, heading: str, computed: str) -> tuple[str, list[str]]:
+    """The report without the section under ``heading``, and that section's computed lines (its table rows and
+    the list lines holding ``computed``: each stands alone, so the reduced grid's are the full grid's)."""
+    head, sep, rest = text.partition(heading)
+    section, nxt, tail = rest.partition("\n## ")
+    lines = [line for line in section.splitlines() if (line.startswith("| ") and not line.startswith("|---"))
+             or (line.startswith("- ") and computed in line)]
+    return head + (nxt + tail if sep else ""), lines
 
 
 def _split_unsteady(text: str) -> tuple[str, list[str]]:
-    """The report without the section "On a plant nobody designed on", and that section's computed lines (its
-    table rows and acceptance lines: each stands alone, so the reduced grid's are the full grid's)."""
-    head, sep, rest = text.partition(UNSTEADY_HEADING)
-    section, nxt, tail = rest.partition("\n## ")
-    lines = [line for line in section.splitlines() if (line.startswith("| ") and not line.startswith("|---"))
-             or (line.startswith("- ") and "x the limit, bound" in line)]
-    return head + (nxt + tail if sep else ""), lines
+    """The report without "On a plant nobody designed on" and that section's computed lines."""
+    return _split_section(text, UNSTEADY_HEADING, "x the limit, bound")
+
+
+def _split_studies(text: str) -> tuple[str, list[str], list[str]]:
+    """The report without the two studies regenerated on reduced grids ("On a plant nobody designed on", "Data-
+    driven peers") and without the digest of the peers' curves (the reduced grid has no curves); their lines."""
+    rest, unsteady = _split_unsteady(text)
+    rest, peers = _split_section(rest, PEERS_HEADING, "x the limit, within")
+    rest = "".join(line for line in rest.splitlines(keepends=True) if not line.startswith(f"| {PEERS_FIGURE} |"))
+    return rest, unsteady, peers
 
 
 def test_report_regenerates_committed_numbers() -> None:
@@ -76,14 +93,19 @@ def test_report_regenerates_committed_numbers() -> None:
     (:data:`~aeroelastic_control.report.unsteady_plant.REDUCED_GRID`, 5 runs and a limit): every table row and
     acceptance line it computes must be the committed one, and the rest of the report equal.
     """
-    report = build_report(None, jobs=2, figures=False, progress=None, unsteady_grid=REDUCED_GRID)
+    report = build_report(None, jobs=2, figures=False, progress=None, unsteady_grid=REDUCED_GRID,
+                          peers_grid=PEERS_REDUCED_GRID)
     assert not [r.key for r in report.results.values() if not r.ok]
-    expected, expected_rows = _split_unsteady(compared_part(_committed()))
-    actual, rows = _split_unsteady(report.markdown)
+    expected, expected_rows, expected_peers = _split_studies(compared_part(_committed()))
+    actual, rows, peer_rows = _split_studies(report.markdown)
     assert actual == expected, ("the report moved; if intended, rerun `aeroelastic report --jobs 2` and "
                                 "commit docs/report/\n" + _mismatches(expected, actual))
     assert len(rows) >= 3 and not [line for line in rows if line not in expected_rows], \
         "the unsteady-plant study moved; if intended, rerun `aeroelastic report --jobs 2` and commit docs/report/"
+    # "Data-driven peers": its reduced grid's limit, 5 runs and acceptance line, each as committed.
+    moved = [line for line in peer_rows if line not in expected_peers]
+    assert len(peer_rows) >= 7 and not moved, \
+        f"the data-driven peers moved; if intended, rerun `aeroelastic report --only peers` and splice: {moved[:3]}"
 
 
 def test_committed_report_has_every_table_and_row() -> None:

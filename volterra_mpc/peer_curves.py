@@ -46,7 +46,7 @@ SCENARIO = "u6_regulator_best.yaml"
 DT = 0.01
 
 
-def _noisy(record: Record, noise_deg: float) -> Record:
+def noisy_record(record: Record, noise_deg: float) -> Record:
     if noise_deg == 0.0:
         return record
     states = record.states.copy()
@@ -102,7 +102,7 @@ def curves(quick: bool = False) -> tuple[float, dict[float, dict[str, str]], dic
         record = simulated_record(plant, DT, seconds=10.0, amplitude_deg=DEFAULT_AMPLITUDE_DEG, seed=0)
         for noise in NOISES_DEG:
             noisy_doc = doc if noise == 0.0 else {**doc, "sensor": {"pitch_noise_deg": noise, "seed": 1}}
-            by_noise[noise] = point(_noisy(record, noise), noisy_doc, name, limit, directory)
+            by_noise[noise] = point(noisy_record(record, noise), noisy_doc, name, limit, directory)
     return limit, by_length, by_noise
 
 

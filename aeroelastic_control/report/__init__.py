@@ -42,6 +42,9 @@ Modules, one role each:
 * :mod:`~aeroelastic_control.report.limits`: the physical limits, computed once per run (``aeroelastic limit``).
 * :mod:`~aeroelastic_control.report.where_mpc_wins`: "Where MPC wins" (the ``wins_*.yaml`` cases).
 * :mod:`~aeroelastic_control.report.unsteady_plant`: "On a plant nobody designed on" (the unsteady plant).
+* :mod:`~aeroelastic_control.report.peers`: "Data-driven peers" (every identified model and DeePC; its
+  Markdown and figure in :mod:`~aeroelastic_control.report.peers_markdown`, its curves in
+  :mod:`~aeroelastic_control.report.peer_curves`, its tuning in :mod:`~aeroelastic_control.report.peer_tuning`).
 
 May import: the base, the plant, the numeric packages, :mod:`~aeroelastic_control.simulation`,
 :mod:`~aeroelastic_control.analysis` and :mod:`~aeroelastic_control.studies`. No ROS.
@@ -67,6 +70,7 @@ from aeroelastic_control.report.figures import FigureJob, draw_figure, draw_figu
 from aeroelastic_control.report.figure_digest import digest_markdown
 from aeroelastic_control.report.flight_envelope import EnvelopeResult, run_envelopes
 from aeroelastic_control.report.limits import report_limits
+from aeroelastic_control.report import peers as peers_study
 from aeroelastic_control.report.unsteady_plant import FULL_GRID, Grid, StudyResult, run_study
 from aeroelastic_control.report.unsteady_plant import SECTION_ID as UNSTEADY_ID
 from aeroelastic_control.report.where_mpc_wins import SECTION_ID as WINS_ID
@@ -93,6 +97,8 @@ class Report:
     """"Where MPC wins" when that section was selected."""
     unsteady: StudyResult | None = None
     """"On a plant nobody designed on" when that section was selected."""
+    peers: peers_study.PeersResult | None = None
+    """"Data-driven peers" when that section was selected."""
 
 
 def known_tables() -> list[str]:
@@ -138,7 +144,7 @@ def report_dir(out_dir: str | None | _DefaultOut, only: Sequence[str] | None) ->
 
 def build_report(out_dir: str | None | _DefaultOut = DEFAULT_OUT, *, jobs: int = 1,
                  only: Sequence[str] | None = None, figures: bool = True, progress: Progress | None = stderr_progress,
-                 unsteady_grid: Grid = FULL_GRID) -> Report:
+                 unsteady_grid: Grid = FULL_GRID, peers_grid: peers_study.Grid = peers_study.FULL_GRID) -> Report:
     """Run the cases of the selected sections and write ``out_dir/README.md`` (and PNGs when ``figures``).
 
     Parameters
@@ -150,12 +156,15 @@ def build_report(out_dir: str | None | _DefaultOut = DEFAULT_OUT, *, jobs: int =
         Parallel processes (1 runs everything in this process).
     only:
         Section ids (thesis table numbers, ``open-loop``, ``kernels``, ``beyond``, ``envelope``, ``wins``,
-        ``unsteady``); all when None or empty.
+        ``unsteady``, ``peers``); all when None or empty.
     figures:
         Draw the PNGs; the Markdown (with its image links) is the same either way.
     unsteady_grid:
         The grid of "On a plant nobody designed on" (``unsteady``; default the full study; ``test/test_report.py``
         regenerates it on :data:`~aeroelastic_control.report.unsteady_plant.REDUCED_GRID`).
+    peers_grid:
+        The grid of "Data-driven peers" (``peers``; default the whole comparison; the test regenerates
+        :data:`~aeroelastic_control.report.peers.REDUCED_GRID`).
     progress:
         Called with one line per finished case and figure (stderr by default); None for quiet.
     """
@@ -179,15 +188,19 @@ def build_report(out_dir: str | None | _DefaultOut = DEFAULT_OUT, *, jobs: int =
     unsteady = run_study(jobs, progress, unsteady_grid) if UNSTEADY_ID in ids else None
     if unsteady is not None and unsteady.interrupted:
         raise KeyboardInterrupt
+    peers = peers_study.run_study(jobs, progress, peers_grid, peers_study.known_limits(unsteady)) \
+        if peers_study.SECTION_ID in ids else None
+    if peers is not None and peers.interrupted:
+        raise KeyboardInterrupt
     # The figures' data digests are part of the compared text, figures drawn or not (figure_digest).
-    fig_jobs = figure_jobs(sections, results, cases, out_dir or "", envelopes)
+    fig_jobs = figure_jobs(sections, results, cases, out_dir or "", envelopes, peers)
     markdown = report_markdown(plan, sections, results, only=only, envelopes=envelopes, limits=limits, wins=wins,
-                               unsteady=unsteady)
+                               unsteady=unsteady, peers=peers)
     markdown = markdown.rstrip() + "\n\n" + "\n".join(digest_markdown(fig_jobs)).rstrip() + "\n"
     if figures and out_dir is not None:
         draw_figures(fig_jobs, jobs, progress)
     wall = time.perf_counter() - start
-    timing = timing_markdown(results, cases, wall, jobs, figures, envelopes, unsteady)
+    timing = timing_markdown(results, cases, wall, jobs, figures, envelopes, unsteady, peers)
     full = markdown + "\n" + "\n".join(timing).rstrip() + "\n"
     path = None
     if out_dir is not None:
@@ -196,7 +209,7 @@ def build_report(out_dir: str | None | _DefaultOut = DEFAULT_OUT, *, jobs: int =
             fh.write(full)
         if progress:
             progress(f"wrote {path} in {wall:.1f} s")
-    return Report(markdown, full, results, wall, path, envelopes, limits or {}, wins, unsteady)
+    return Report(markdown, full, results, wall, path, envelopes, limits or {}, wins, unsteady, peers)
 
 
 def compared_part(text: str) -> str:

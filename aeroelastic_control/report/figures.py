@@ -29,6 +29,9 @@ from aeroelastic_control.report.figure_digest import data_digest, stamp_png
 from aeroelastic_control.report.cases import Case, CaseResult, Progress, solve_time_groups, stderr_progress
 from aeroelastic_control.report.flight_envelope import FIGURE as ENVELOPE_FIGURE
 from aeroelastic_control.report.flight_envelope import Envelopes, limits_of
+from aeroelastic_control.report.peers import PeersResult
+from aeroelastic_control.report.peers_markdown import draw_curves
+from aeroelastic_control.report.peers_markdown import figure_job as peers_figure_jobs
 from aeroelastic_control.report.plan import Section
 from volterra_mpc.cli import cmd_kernels_plot
 
@@ -182,7 +185,8 @@ def _draw_envelope(job: FigureJob) -> None:
 
 _DRAWERS: dict[str, Callable[[FigureJob], None]] = {"kernels": _draw_kernels, "histogram": _draw_histogram,
                                                     "open_loop": _draw_open_loop, "lines": _draw_lines,
-                                                    "grid": _draw_grid, "envelope": _draw_envelope}
+                                                    "grid": _draw_grid, "envelope": _draw_envelope,
+                                                    "peer_curves": draw_curves}
 
 
 def draw_figure(job: FigureJob) -> str:
@@ -253,8 +257,9 @@ def _section_job(section: Section, results: dict[str, CaseResult], out_dir: str)
 
 
 def figure_jobs(sections: Sequence[Section], results: dict[str, CaseResult], cases: Sequence[Case],
-                out_dir: str, envelopes: Envelopes | None = None) -> list[FigureJob]:
-    """The figures of the selected sections, plus the solve-time histogram."""
+                out_dir: str, envelopes: Envelopes | None = None,
+                peers: PeersResult | None = None) -> list[FigureJob]:
+    """The figures of the selected sections, plus the solve-time histogram (``peers``: "Data-driven peers")."""
     jobs: list[FigureJob] = []
     for s in sections:
         if s.id == "kernels":
@@ -266,6 +271,8 @@ def figure_jobs(sections: Sequence[Section], results: dict[str, CaseResult], cas
             jobs.append(FigureJob(os.path.join(out_dir, ENVELOPE_FIGURE), "envelope",
                                   "Flight envelope: 5 deg initial pitch, |flap| <= 15 deg, 10 s",
                                   extra={"result": main, "limits": limits_of(main)}))
+        elif s.id == "peers":
+            jobs += peers_figure_jobs(peers, out_dir)
         elif s.figure:
             jobs.append(_section_job(s, results, out_dir))
     groups = {name: times for name, (_, times) in solve_time_groups(results, cases).items()}

@@ -23,6 +23,9 @@ from aeroelastic_control.report.conventions import (FAIR_LQR_R_PITCH_DEG, PHYSIC
                                                     TIMING_MARKER)
 from aeroelastic_control.report.describe import describe_doc, short_number
 from aeroelastic_control.report.flight_envelope import Envelopes, envelope_markdown, envelope_timing_markdown
+from aeroelastic_control.report.peers import SECTION_ID as PEERS_ID
+from aeroelastic_control.report.peers import PeersResult
+from aeroelastic_control.report.peers_markdown import peers_markdown, peers_timing_lines
 from aeroelastic_control.report.unsteady_plant import SECTION_ID as UNSTEADY_ID
 from aeroelastic_control.report.unsteady_plant import StudyResult, unsteady_markdown, unsteady_timing_lines
 from aeroelastic_control.report.where_mpc_wins import SECTION_ID as WINS_ID
@@ -372,10 +375,10 @@ def _headline_part(results: Results, plan: Plan, ids: set[str], limits: Mapping[
 def report_markdown(plan: Plan, sections: Sequence[Section], results: Results, *,
                     only: Sequence[str] | None = None, envelopes: Envelopes | None = None,
                     limits: Mapping[str, float] | None = None, wins: WinsResult | None = None,
-                    unsteady: StudyResult | None = None) -> str:
+                    unsteady: StudyResult | None = None, peers: PeersResult | None = None) -> str:
     """The compared (deterministic) part of the report (``envelopes``: the flight envelope, ``limits``: the four
     cases' computed physical limits, ``wins``: "Where MPC wins", ``unsteady``: "On a plant nobody designed on",
-    when selected)."""
+    ``peers``: "Data-driven peers", when selected)."""
     lines = _preamble(only)
     ids = {s.id for s in sections}
     if set(thesis.HEADLINE_TABLES) <= ids:
@@ -390,6 +393,9 @@ def report_markdown(plan: Plan, sections: Sequence[Section], results: Results, *
             continue
         if s.id == UNSTEADY_ID:
             lines += unsteady_markdown(unsteady) if unsteady is not None else []
+            continue
+        if s.id == PEERS_ID:
+            lines += peers_markdown(peers) if peers is not None else []
             continue
         if s.id == "envelope":
             lines += envelope_markdown(envelopes or {})
@@ -406,7 +412,8 @@ def report_markdown(plan: Plan, sections: Sequence[Section], results: Results, *
 
 # --------------------------------------------------------------------------- timing (not compared)
 def timing_markdown(results: Results, cases: Sequence[Case], total_s: float, jobs: int, figures: bool,
-                    envelopes: Envelopes | None = None, unsteady: StudyResult | None = None) -> list[str]:
+                    envelopes: Envelopes | None = None, unsteady: StudyResult | None = None,
+                    peers: PeersResult | None = None) -> list[str]:
     """The wall-clock part of the report, starting with :data:`TIMING_MARKER`."""
     lines = [TIMING_MARKER, "", "## Timing", "",
              f"This run: {len(cases)} cases in {total_s:.1f} s wall-clock with `--jobs {jobs}`"
@@ -428,6 +435,8 @@ def timing_markdown(results: Results, cases: Sequence[Case], total_s: float, job
         lines += envelope_timing_markdown(envelopes)
     if unsteady is not None:
         lines += unsteady_timing_lines(unsteady)
+    if peers is not None:
+        lines += peers_timing_lines(peers)
     lines += ["![solve-time histogram](fig_solve_times.png)", "",
               "*fig_solve_times.png: solve-time histogram per controller (wall-clock, machine-dependent).*", ""]
     return lines

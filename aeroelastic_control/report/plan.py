@@ -18,6 +18,8 @@ from aeroelastic_control.core.paths import package_root
 from aeroelastic_control.report import thesis
 from aeroelastic_control.report.cases import Case
 from aeroelastic_control.report.conventions import FLAP_LIMIT_DEG, MPC_TIME_LIMIT_S
+from aeroelastic_control.report.peers import SECTION_ID as PEERS_ID
+from aeroelastic_control.report.peers import TITLE as PEERS_TITLE
 from aeroelastic_control.report.unsteady_plant import SECTION_ID as UNSTEADY_ID
 from aeroelastic_control.report.unsteady_plant import TITLE as UNSTEADY_TITLE
 from aeroelastic_control.report.where_mpc_wins import SECTION_ID as WINS_ID
@@ -113,6 +115,7 @@ class Plan:
         self.sections.append(Section("envelope", "Beyond the thesis: the flight envelope", "beyond", []))
         self.sections.append(Section(WINS_ID, WINS_TITLE, "beyond", []))
         self.sections.append(Section(UNSTEADY_ID, UNSTEADY_TITLE, "beyond", []))
+        self.sections.append(Section(PEERS_ID, PEERS_TITLE, "beyond", []))
 
     # ------------------------------------------------------------------ helpers
     def add(self, case: Case) -> str:

@@ -33,7 +33,7 @@ def test_every_registered_model_type_has_its_fitted_file_at_every_condition() ->
     for plant in peers.PLANTS:
         for u in peers.AIRSPEEDS:
             assert os.path.isfile(os.path.join(ROOT, peers.record_file(plant, u)))
-            for p in peers.peers():
+            for p in peers.peers():  # a newly registered type: python -m aeroelastic_control.report.peers_cli fit
                 file = load_model_file(os.path.join(ROOT, peers.model_file(plant, u, p.label)), p.label,
                                        airspeed=u, dt=peers.DT, kind=p.kind)
                 assert file.metadata["aerodynamics"] == plant
@@ -48,7 +48,9 @@ def test_every_controller_had_the_same_tuning_budget_and_the_spaces_validate(tmp
     assert summary["budget"]["trials"] == TRIALS and summary["budget"]["seed"] == SEED
     for case in peers.CASES:
         for name in peers.controllers():
-            assert tuned_values(case, name), (case, name)
+            assert tuned_values(case, name), (f"{name} has no tuned values for {case}: python -m "
+                                              f"aeroelastic_control.report.peers_cli tune --controller '{name}', "
+                                              "then collect and campaign")
             statuses = summary["best"][case][name]["statuses"]
             assert sum(statuses.values()) == TRIALS, (case, name, statuses)
             assert summary["best"][case][name]["ratio_to_limit"] >= 1.0 - 1e-3  # no controller beats the limit

@@ -151,18 +151,23 @@ def fit_condition(item: tuple[str, float, bool]) -> list[str]:
     :data:`MODEL_DIR` (only the missing files unless ``force``); the files written."""
     plant, airspeed, force = item
     wanted = [p for p in peers() if force or not os.path.isfile(_abs(model_file(plant, airspeed, p.label)))]
-    if not wanted and not (force or not os.path.isfile(_abs(record_file(plant, airspeed)))):
+    need_record = force or not os.path.isfile(_abs(record_file(plant, airspeed)))
+    if not wanted and not need_record:
         return []
     record, controller, amplitude = comparison_record(plant, airspeed)
     model = plant_of(plant, airspeed)
     os.makedirs(_abs(MODEL_DIR), exist_ok=True)
     written = []
     for peer in wanted:
-        file, _ = identify_peer(peer.kind, record, model, DT, peer.options, amplitude, controller)
+        try:
+            file, _ = identify_peer(peer.kind, record, model, DT, peer.options, amplitude, controller)
+        except (ConfigError, DataError, ImportError) as exc:  # its rows then say the file is missing, and why not
+            written.append(f"{model_file(plant, airspeed, peer.label)} NOT fitted: {exc}")
+            continue
         file.metadata["aerodynamics"] = plant  # identify_peer reads an attribute the unsteady plant does not have
         file.save(_abs(model_file(plant, airspeed, peer.label)), overwrite=True)
         written.append(model_file(plant, airspeed, peer.label))
-    if force or not os.path.isfile(_abs(record_file(plant, airspeed))):
+    if need_record:
         write_record(record, DT, _abs(record_file(plant, airspeed)))
         written.append(record_file(plant, airspeed))
     return written

@@ -156,7 +156,7 @@ def curve_lines(result: PeersResult) -> list[str]:
     limit = result.row("quasi_steady", 6.0, "regulator", None)
     names = study.controllers() if result.grid.controllers is None else result.grid.names()
     lines = [f"Pitch RMSE / physical limit ({_limit_text(limit)}), quasi-steady plant, 6 m/s regulator, each point "
-             "its own record ([the curves' code](../../aeroelastic_control/report/peer_curves.py)):", ""]
+             "its own record (`aeroelastic_control/report/peer_curves.py`):", ""]
     for kind, title, unit in (("length", "record length", "s"), ("noise", "pitch noise", "deg")):
         points = result.curves.get(kind, {})
         lines += [f"| {title} | " + " | ".join(label(n) for n in names) + " |", "|---|" + "---:|" * len(names)]
@@ -201,10 +201,10 @@ def draw_curves(job: Any) -> None:
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), sharey=True)
     for ax, kind, xlabel, ticks in ((axes[0], "length", "identification record, s", LENGTHS_S),
                                     (axes[1], "noise", "pitch noise, deg", NOISES_DEG)):
-        for name, points in job.extra.get(kind, {}).items():
+        for i, (name, points) in enumerate(job.extra.get(kind, {}).items()):  # one colour per controller
             xy = [(float(x), v) for x, v in points.items() if v is not None and math.isfinite(v)]
             if xy:
-                ax.plot(*zip(*sorted(xy)), marker="o", label=label(name))
+                ax.plot(*zip(*sorted(xy)), marker="o", color=f"C{i}", label=label(name))
         ax.set_xscale("symlog", linthresh=0.01) if kind == "noise" else ax.set_xscale("log")
         ax.set_xticks(list(ticks), [f"{x:g}" for x in ticks])
         ax.minorticks_off()

@@ -52,6 +52,17 @@ def test_identify_writes_the_model_file_with_its_record_and_held_out_report(tmp_
     assert meta["package_versions"]["pysindy"].startswith("2.1")
 
 
+def test_a_model_identified_on_the_unsteady_plant_says_so(tmp_path):
+    """``identify --model subspace --aerodynamics wagner``: the file's metadata names the plant it was fitted on
+    (it said ``quasi_steady``: the unsteady plant has no ``aerodynamics`` attribute to read)."""
+    out = tmp_path / "subspace.npz"
+    proc = cli("identify", "--model", "subspace", "--airspeed", "6", "--record-s", "3", "--aerodynamics", "wagner",
+               "--out", out, "--json")
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["aerodynamics"] == "wagner"
+    assert load_model_file(str(out), "m", airspeed=6.0, dt=0.01, kind="subspace").metadata["aerodynamics"] == "wagner"
+
+
 def test_a_bag_is_a_record_for_every_peer(tmp_path):
     """``--from-bag``: a run's bag (5 s of the identification's random flap through the open-loop controller at
     6 m/s) is the record: the model file names the bag, its length and airspeed; two bags are refused."""

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_sim.unsteady import plant_aerodynamics
 from volterra_mpc.deepc_data import Record, hankel_data
 from volterra_mpc.deepc_settings import DeePCSettings
 from volterra_mpc.identification_closed_loop import run_closed_loop
@@ -111,7 +112,7 @@ def identify_peer(kind: str, record: Record, plant: Any, dt: float, options: Fit
             "held_out": {"window_s": HELD_OUT_WINDOW_S, "records_per_kind": HELD_OUT_RECORDS,
                          "amplitude_deg": amplitude_deg, "closed_loop": controller is not None},
             "package_versions": versions(), "options": options.__dict__,
-            "aerodynamics": getattr(plant, "aerodynamics", "quasi_steady")}
+            "aerodynamics": plant_aerodynamics(plant)}
     file = ModelFile(kind, model, float(plant.airspeed), dt, meta)
     return file, {"type": kind, "airspeed_m_s": float(plant.airspeed), "dt_s": dt, **meta}
 

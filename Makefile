@@ -7,7 +7,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test test-fast bench install docs clean
+.PHONY: demo test test-fast bench install docs check-docs clean
 
 # The docs extra too: test/test_docs.py builds the site (mkdocs build --strict) when mkdocs is installed.
 $(STAMP): setup.py setup.cfg package.xml
@@ -45,6 +45,12 @@ bench: $(STAMP)
 docs: $(STAMP)
 	test -x $(VENV)/bin/mkdocs || $(PY) -m pip install --quiet -e '.[docs]'
 	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict
+
+# Every measured number of the README and docs/ against the command named next to it, run in a clean clone of
+# HEAD (scripts/check_docs_numbers.py; long: the envelope, the tuning studies); the table goes to
+# runs/docs_numbers/status.md.
+check-docs: $(STAMP)
+	$(PY) scripts/check_docs_numbers.py --timeout 900
 
 clean:
 	rm -rf $(VENV) build *.egg-info site

@@ -16,7 +16,8 @@ import importlib
 
 __version__ = "0.1.0"
 
-API = ("CampaignOutcome", "ConfigError", "DataError", "IdentificationResult", "LimitResult", "RunResult", "Scenario", "analyze",
+API = ("CampaignOutcome", "ConfigError", "DataError", "IdentificationResult", "IdentifyOutcome", "LimitResult",
+       "RunResult", "Scenario", "analyze",
        "as_scenario", "campaign", "flutter_speed", "identify", "load_scenario", "physical_limit", "run")
 """The API's public names, all from :mod:`aeroelastic_control.api` (loaded on first use)."""
 

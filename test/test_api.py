@@ -7,6 +7,7 @@ import csv
 import json
 import math
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,6 +15,8 @@ import yaml
 
 from aeroelastic_control import (ConfigError, DataError, RunResult, analyze, campaign, flutter_speed, identify,
                                  load_scenario, physical_limit, run)
+from aeroelastic_control.analysis.bag_analysis import plot_data
+from aeroelastic_control.analysis.png_digest import digest_of, png_digest
 from aeroelastic_control.cli.main import main
 from aeroelastic_control.core.run_status import dumps
 from aeroelastic_control.ros.run_to_bag import write_run_to_bag
@@ -21,6 +24,7 @@ from aeroelastic_control.simulation.scenario import load_document
 from aeroelastic_control.studies.campaign_engine import read_parquet_rows
 from aeroelastic_sim.model import AeroelasticPlant, PlantParameters
 
+ROOT = Path(__file__).resolve().parents[1]
 DEMO = "config/scenarios/demo_switch.yaml"
 SHORT = {"duration": 1.0, "switches.0.t": 0.5}
 """The demo cut to 1 s, MPC then LQR (a switch inside the run)."""
@@ -38,9 +42,14 @@ def short() -> RunResult:
     return run(load_scenario(DEMO, set=SHORT))
 
 
-def test_the_demo_through_the_api_gives_the_pinned_numbers() -> None:
+@pytest.fixture(scope="module")
+def demo() -> RunResult:
+    return run(load_scenario(DEMO))
+
+
+def test_the_demo_through_the_api_gives_the_pinned_numbers(demo) -> None:
     """The issue's acceptance line: ``run(load_scenario(demo)).metrics["pitch_rmse_deg"]`` is 0.4445 (make demo)."""
-    result = run(load_scenario(DEMO))
+    result = demo
     assert round(result.metrics["pitch_rmse_deg"], 4) == 0.4445
     assert round(result.metrics["control_effort_deg"], 4) == 2.8244
     # The arrays are the run's: the RMSE over every sample recomputed from them (docs/metrics.md).
@@ -84,9 +93,24 @@ def test_load_scenario_overrides_documents_and_errors() -> None:
         load_scenario(DEMO, set=[("duration", 1.0)])
 
 
+def test_the_readmes_picture_is_the_demo_as_it_runs_now(demo) -> None:
+    """``docs/demo_switch.png`` carries the digest of the data it draws (written by ``RunResult.plot``, the
+    README's caption names the command); stale, the digest of today's demo differs. To refresh it, run the
+    command of the README's caption."""
+    committed = png_digest(str(ROOT / "docs" / "demo_switch.png"))
+    assert committed is not None, "docs/demo_switch.png carries no data digest: redraw it with the README's command"
+    assert committed == digest_of(plot_data(demo.raw)), \
+        "docs/demo_switch.png was drawn from other data than the demo gives now: redraw it with the README's command"
+
+
 def test_plot_writes_a_file_or_returns_the_figure(tmp_path, short) -> None:
     path = tmp_path / "run.png"
     assert short.plot(path) == str(path) and path.stat().st_size > 10_000
+    # The PNG says what it draws; a moved sample (a thousandth of a degree) gives another digest.
+    assert png_digest(str(path)) == digest_of(plot_data(short.raw))
+    moved = plot_data(short.raw)
+    moved["pitch_deg"] = moved["pitch_deg"] + np.where(np.arange(moved["pitch_deg"].size) == 7, 2e-3, 0.0)
+    assert digest_of(moved) != png_digest(str(path))
     fig = short.plot(title="short demo")
     try:
         pitch_ax = fig.axes[0]
@@ -147,6 +171,35 @@ def test_identify_a_small_case(tmp_path) -> None:
         identify(6.0, 4)
     with pytest.raises(ConfigError, match="^airspeed"):
         identify(flutter_speed() + 1.0, 1, quick=True)
+
+
+def test_identify_a_peer_is_the_command_to_the_byte(tmp_path, capsys) -> None:
+    """The API and ``aeroelastic identify`` run one core: for a subspace model (the cheapest peer) the same
+    file, byte for byte, and the same report but for where it was written."""
+    api_out, cli_out = tmp_path / "api.npz", tmp_path / "cli.npz"
+    outcome = identify(6.0, model="subspace", record_s=4, out=api_out)
+    assert main(["identify", "--model", "subspace", "--airspeed", "6", "--record-s", "4", "--out", str(cli_out),
+                 "--json"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert api_out.read_bytes() == cli_out.read_bytes()
+    assert {**printed, "out": None} == json.loads(dumps({**outcome.report, "out": None}))
+    assert outcome.airspeed == 6.0 and max(outcome.report["held_out_nmse"].values()) < 0.05
+    with pytest.raises(AttributeError, match="only a volterra"):
+        outcome.kernels
+
+
+def test_identify_names_the_keyword_of_a_bad_option(tmp_path) -> None:
+    """Checked before any work, with the command's message, the keyword named as the API spells it."""
+    with pytest.raises(ConfigError, match="^memory_s: only with --model volterra"):
+        identify(6.0, model="koopman", memory_s=(1.0,))
+    with pytest.raises(ConfigError, match="^model nope: unknown model type"):
+        identify(6.0, model="nope")
+    with pytest.raises(ConfigError, match="^excitation_deg needs --closed-loop"):
+        identify(6.0, 1, excitation_deg=2.0)
+    with pytest.raises(ConfigError, match="^plant: only for open-loop"):
+        identify(6.0, 1, closed_loop=True, plant=PlantParameters())
+    with pytest.raises(ConfigError, match="bag not found"):
+        identify(order=1, from_bag=tmp_path / "nothing")
 
 
 def test_campaign_rows_are_the_runs(tmp_path) -> None:

@@ -458,7 +458,7 @@ def test_identify_from_bag_refuses_an_airspeed_the_bag_was_not_recorded_at(flutt
 
 
 def test_identify_from_bag_takes_the_bags_airspeed_and_dt(flutter_bag: Path) -> None:
-    from volterra_mpc.cli import _flight_condition, _read_bags
+    from aeroelastic_control.studies.identify import _flight_condition, _read_bags
 
     runs = _read_bags([str(flutter_bag)])
     assert _flight_condition(Namespace(airspeed=None), runs) == (12.5, 0.01)

@@ -127,6 +127,7 @@ from aeroelastic_control.analysis import plotting
 from aeroelastic_control.analysis import step_labels as labels
 from aeroelastic_control.analysis import rebuild
 from aeroelastic_control.analysis.latency import RunLatency, run_latency, simulator_latency
+from aeroelastic_control.analysis.png_digest import digest_of, stamp_png
 from aeroelastic_control.bag.reader import Bag, read_bag
 from aeroelastic_control.core import contract
 from aeroelastic_control.core.errors import DataError
@@ -377,6 +378,20 @@ def _status(health: labels.Health, n: int, missing: int, lost: int | None,
 
 # --------------------------------------------------------------------------- plot
 
+def _title(run: BagRun | RunResult, title: str | None) -> str:
+    return title or f"pitch RMSE {run.pitch_rmse_deg:.3f} deg, control effort {run.control_effort_deg:.3f} deg"
+
+
+def plot_data(run: BagRun | RunResult, *, title: str | None = None) -> dict[str, Any]:
+    """What :func:`run_figure` draws, as plain data (the arrays in deg, the segments, the fallbacks, the title):
+    its digest is the PNG's (:func:`plot_run`)."""
+    return {"t": np.asarray(run.t, dtype=float), "pitch_deg": np.degrees(run.states[:, 1]),
+            "reference_deg": np.degrees(run.reference), "flap_deg": np.degrees(run.flap),
+            "segments": [[s.controller, float(s.t_start), float(s.t_end)] for s in run.segments],
+            "fallbacks": [float(e.t) for e in getattr(run, "fallback_events", []) if math.isfinite(e.t)],
+            "title": _title(run, title)}
+
+
 def run_figure(run: BagRun | RunResult, *, title: str | None = None) -> Any:
     """The matplotlib figure of :func:`plot_run`, titled and laid out, not written (nor closed)."""
     t = np.asarray(run.t)
@@ -388,8 +403,7 @@ def run_figure(run: BagRun | RunResult, *, title: str | None = None) -> Any:
     plotting.shade_segments((pitch_ax, flap_ax), [(s.controller, s.t_start, s.t_end) for s in run.segments])
     plotting.mark_times((pitch_ax, flap_ax), [e.t for e in getattr(run, "fallback_events", []) if math.isfinite(e.t)])
     plotting.finish_trajectory_axes(pitch_ax, flap_ax, legend_fontsize=8)
-    fig.suptitle(title or f"pitch RMSE {run.pitch_rmse_deg:.3f} deg, control effort {run.control_effort_deg:.3f} deg",
-                 fontsize=10)
+    fig.suptitle(_title(run, title), fontsize=10)
     fig.tight_layout()
     return fig
 
@@ -397,10 +411,13 @@ def run_figure(run: BagRun | RunResult, *, title: str | None = None) -> Any:
 def plot_run(run: BagRun | RunResult, path: str | os.PathLike[str], *, title: str | None = None) -> None:
     """PNG of pitch and reference (deg) and applied flap (deg) against time, controller segments shaded.
 
-    Watchdog fallbacks (of a :class:`BagRun`) are dotted red lines. Errors of
-    writing the file (``OSError``) propagate.
+    Watchdog fallbacks (of a :class:`BagRun`) are dotted red lines. A ``.png`` carries the digest of what it
+    draws (:func:`plot_data`, :func:`~aeroelastic_control.analysis.png_digest.stamp_png`), so a committed plot
+    shows when it is stale. Errors of writing the file (``OSError``) propagate.
     """
     plotting.save_figure(run_figure(run, title=title), path, dpi=110)
+    if os.fspath(path).lower().endswith(".png"):
+        stamp_png(os.fspath(path), digest_of(plot_data(run, title=title)))
 
 
 def compare_metrics(a: Mapping[str, Any], b: Mapping[str, Any], *, tol: float = 1e-9,

@@ -39,12 +39,10 @@ from aeroelastic_control.studies.physical_limit import LimitResult, LimitSetting
 from aeroelastic_control.simulation.in_process import run_in_process
 from aeroelastic_control.simulation.result import write_trajectory_csv
 from aeroelastic_control.simulation.scenario import Scenario, load_document, set_key
-from aeroelastic_sim.model import AeroelasticPlant, PlantParameters
+from aeroelastic_sim.model import PlantParameters
 from aeroelastic_sim.model import flutter_speed as linear_flutter_speed
+from aeroelastic_control.studies.identify import IdentifyOutcome, IdentifySettings, identify_model
 from volterra_mpc.identification import IdentificationResult
-from volterra_mpc.identification import identify as identify_kernels
-from volterra_mpc.identification_closed_loop import open_loop_problem
-from volterra_mpc.identification_config import default_config
 
 ScenarioLike = Scenario | str | os.PathLike | Mapping[str, Any]
 """What every function that takes a scenario accepts: a :class:`Scenario`, a scenario file, or a document."""
@@ -334,62 +332,98 @@ def flutter_speed(plant: ScenarioLike | PlantParameters | None = None, **params:
     return linear_flutter_speed(_plant_parameters(plant, params))
 
 
-def identify(airspeed: float, order: int, *, memory_s: tuple[float, ...] | None = None, quick: bool = False,
-             seed: int = 0, plant: ScenarioLike | PlantParameters | None = None, out: str | os.PathLike | None = None,
-             overwrite: bool = False, progress: Callable[[str], None] | None = None) -> IdentificationResult:
-    """Identify Volterra kernels of the plant from simulated runs (``aeroelastic identify --airspeed U``).
+def identify(airspeed: float | None = None, order: int | None = None, *, model: str = "volterra",
+             memory_s: tuple[float, ...] | None = None, quick: bool = False, seed: int = 0,
+             plant: ScenarioLike | PlantParameters | None = None, out: str | os.PathLike | None = None,
+             overwrite: bool = False, closed_loop: bool | str | os.PathLike = False,
+             from_bag: str | os.PathLike | list | tuple | None = None, v0_from: str | os.PathLike | None = None,
+             aerodynamics: str | None = None, excitation_deg: float | None = None, degree: int | None = None,
+             observables: str | None = None, centers: int | None = None, record_s: float | None = None,
+             progress: Callable[[str], None] | None = None) -> IdentifyOutcome:
+    """Identify a model of the plant, as ``aeroelastic identify`` does, for every model type.
 
-    Open loop, below the flutter speed; closed-loop identification and identification from bags are the
-    command line's (``identify --closed-loop``, ``--from-bag``).
+    Volterra kernels (``model="volterra"``) in open loop from simulated runs, in closed loop under a
+    stabilising controller (``closed_loop``: needed above the flutter speed), or fitted to recorded bags
+    (``from_bag``); or a peer's model (``subspace``, ``koopman``, ``sindy``) or DeePC's data record
+    (``deepc``). The command line runs the same core
+    (:func:`aeroelastic_control.studies.identify.identify_model`), so the file and the report are the
+    command's.
 
     Parameters
     ----------
-    airspeed : float
-        Free-stream velocity, m/s.
-    order : {1, 2, 3}
-        Highest Volterra order.
+    airspeed : float, optional
+        Free-stream velocity, m/s (``--airspeed``); optional with bags or a closed-loop scenario that give it.
+    order : {1, 2, 3}, optional
+        Highest Volterra order (required for ``model="volterra"``).
+    model : {"volterra", "subspace", "koopman", "sindy", "deepc"}, default "volterra"
+        What to identify (``--model``).
     memory_s : tuple of float, optional
-        Memory of V0..V{order}, s (``order + 1`` values); default: the tested settings for this airspeed.
-    quick : bool, default False
-        A quarter of the training data (for trying things).
-    seed : int, default 0
-        Seed of the training draws.
+        Memory of V0..V{order}, s (``order + 1`` values; in closed loop one value, the window).
+    quick, seed : bool, int, default False, 0
+        A quarter of the training data (for trying things); the seed of the training draws.
     plant : Scenario, str, os.PathLike, mapping or PlantParameters, optional
-        Whose plant parameters (default: the default plant).
+        Whose plant parameters, for open-loop Volterra identification (default: the default plant; closed loop
+        takes the scenario's).
     out : str or os.PathLike, optional
-        Also save the kernel set there (``.npz``, loadable as a scenario's ``controllers.<name>.kernels``).
+        Also write the file there (``.npz``: the kernel set, the peer's model, or DeePC's record).
     overwrite : bool, default False
-        Replace an existing ``out``.
+        Replace an existing ``out`` (``--force``).
+    closed_loop : bool, str or os.PathLike, default False
+        ``True``: closed loop under an LQR designed at ``airspeed``; a scenario file: under its active
+        controller (its plant and dt) (``--closed-loop [SCENARIO]``).
+    from_bag, v0_from : str, os.PathLike (from_bag: or a list of them), optional
+        Fit to recorded runs instead (``--from-bag``; one bag for a peer); with them, V0 from this kernel file.
+    aerodynamics : {"quasi_steady", "wagner"}, optional
+        The plant identified (``--aerodynamics``).
+    excitation_deg : float, optional
+        Peak of the closed-loop excitation, or of a peer's open-loop record, deg.
+    degree, observables, centers, record_s : optional
+        The peers' options (``--degree``, ``--observables``, ``--centers``, ``--record-s``).
     progress : callable, optional
-        Called with one line per stage.
+        Called with one line per stage (default: silent).
 
     Returns
     -------
-    IdentificationResult
-        ``kernels`` (a :class:`volterra_mpc.kernels.KernelSet`) and ``report`` (held-out NMSE per order and
-        input kind, basis sizes, timings: the dict of ``identify --json``).
+    IdentifyOutcome
+        ``result`` (for ``volterra`` an ``IdentificationResult``, also as ``.kernels``), ``report`` (the dict of
+        ``identify --json``) and ``airspeed``.
 
     Raises
     ------
     ConfigError
-        An order outside 1-3, a wrong number of memories, an airspeed where open-loop identification cannot
-        work (at or above the flutter speed), or an ``out`` that exists without ``overwrite``.
+        A bad or missing option (an order outside 1-3, a wrong number of memories, open-loop identification at
+        or above the flutter speed, an ``out`` that exists without ``overwrite``, an option of another model
+        type): the command's one-line message, naming the keyword.
+    DataError
+        A bag that cannot be read.
     """
-    if order not in (1, 2, 3):
-        raise ConfigError(f"order: must be 1, 2 or 3, got {order!r}")
-    if memory_s is not None and len(memory_s) != order + 1:
-        raise ConfigError(f"memory_s: needs {order + 1} values (V0..V{order}, s), got {len(memory_s)}")
-    if out is not None and os.path.exists(out) and not overwrite:
-        raise ConfigError(f"out {os.fspath(out)}: file exists (pass overwrite=True to replace it)")
-    config = default_config(airspeed, order, params=_plant_parameters(plant, {}), memory_s=memory_s, quick=quick,
-                            seed=seed)
-    problem = open_loop_problem(AeroelasticPlant(config.airspeed, config.params), max(config.memory_s))
-    if problem is not None:
-        raise ConfigError(f"airspeed: {problem}")
-    result = identify_kernels(config, progress=progress or (lambda _: None))
-    if out is not None:
-        result.kernels.save(os.fspath(out), overwrite=overwrite)
-    return result
+    paths = None if from_bag is None else tuple(
+        os.fspath(p) for p in ([from_bag] if isinstance(from_bag, (str, os.PathLike)) else from_bag))
+    settings = IdentifySettings(
+        model=model, airspeed=airspeed, order=order, degree=degree, observables=observables, centers=centers,
+        record_s=record_s, memory=None if memory_s is None else tuple(memory_s),
+        out=None if out is None else os.fspath(out), force=overwrite, quick=quick, seed=seed, from_bag=paths,
+        v0_from=None if v0_from is None else os.fspath(v0_from),
+        closed_loop=(None if closed_loop is False else "" if closed_loop is True else os.fspath(closed_loop)),
+        aerodynamics=aerodynamics, excitation_deg=excitation_deg,
+        params=None if plant is None else _plant_parameters(plant, {}), progress=progress or (lambda _: None))
+    try:
+        return identify_model(settings)
+    except ConfigError as exc:
+        raise ConfigError(_keyword_message(str(exc))) from None
+
+
+#: The command's flags that are not the API's keywords spelt with ``_``.
+_KEYWORDS = {"--memory": "memory_s", "--force": "overwrite", "--params": "plant"}
+
+
+def _keyword_message(message: str) -> str:
+    """The command's one-line message with the flag it starts with spelt as the API's keyword."""
+    flag = message.split(":", 1)[0].split(" ", 1)[0]
+    if not flag.startswith("--"):
+        return message
+    keyword = _KEYWORDS.get(flag, flag[2:].replace("-", "_"))
+    return keyword + message[len(flag):].replace("add --force", "pass overwrite=True")
 
 
 # --------------------------------------------------------------------------- campaigns
@@ -428,5 +462,6 @@ def campaign(spec: str | os.PathLike | Mapping[str, Any], out: str | os.PathLike
     return run_campaign(parsed, os.fspath(out), jobs=jobs, scheduler=scheduler, resume=resume, command=command)
 
 
-__all__ = ["CampaignOutcome", "ConfigError", "DataError", "IdentificationResult", "LimitResult", "RunResult", "Scenario", "analyze",
+__all__ = ["CampaignOutcome", "ConfigError", "DataError", "IdentificationResult", "IdentifyOutcome", "LimitResult",
+           "RunResult", "Scenario", "analyze",
            "as_scenario", "campaign", "flutter_speed", "identify", "load_scenario", "physical_limit", "run"]

@@ -7,7 +7,8 @@ the plotted unit (a thousandth of a degree, far below a pixel, and far above the
 machines' floating point may differ). The report lists the digests in its compared part
 (:func:`digest_markdown`), so ``test/test_report.py``'s regeneration fails when a figure's data moves, and
 :func:`stamp_png` writes the digest into the PNG as a ``tEXt`` chunk (key :data:`PNG_KEY`), so the test also
-fails when a committed PNG was drawn from other data than the report's text describes (:func:`png_digest`).
+fails when a committed PNG was drawn from other data than the report's text describes (:func:`png_digest`);
+the hashing and the PNG chunk are :mod:`aeroelastic_control.analysis.png_digest`'s.
 
 The solve-time histogram draws wall-clock times, which differ from run to run: its digest covers what is
 deterministic about it (the controller groups, their step counts, the budget line), not the times.
@@ -16,43 +17,12 @@ deterministic about it (the controller groups, their step counts, the budget lin
 from __future__ import annotations
 
 import hashlib
-import json
-import math
 import os
-import struct
-import zlib
 from typing import Any, Iterable
 
-import numpy as np
-
-PNG_KEY = "aeroelastic-data-digest"
-"""The ``tEXt`` keyword under which a report PNG carries its data digest."""
-
-DECIMALS = 3
-"""Rounding of every plotted value before hashing (deg, mm, s)."""
+from aeroelastic_control.analysis.png_digest import DECIMALS, PNG_KEY, digest_of, png_digest, stamp_png
 
 HEADING = "## Figure data digests"
-
-_SIGNATURE = b"\x89PNG\r\n\x1a\n"
-
-
-def _canonical(value: Any) -> Any:
-    """``value`` as JSON-able data, arrays and floats rounded to :data:`DECIMALS`."""
-    if isinstance(value, np.ndarray) or (isinstance(value, (list, tuple)) and value and
-                                         all(isinstance(v, (float, np.floating)) for v in value)):
-        arr = np.round(np.asarray(value, dtype=float), DECIMALS) + 0.0  # + 0.0: no -0.0
-        return hashlib.sha256(np.where(np.isfinite(arr), arr, 0.0).tobytes() +
-                              np.isfinite(arr).tobytes() + str(arr.shape).encode()).hexdigest()
-    if isinstance(value, dict):
-        return {str(k): _canonical(v) for k, v in sorted(value.items(), key=lambda kv: str(kv[0]))}
-    if isinstance(value, (list, tuple)):
-        return [_canonical(v) for v in value]
-    if isinstance(value, (float, np.floating)):
-        return None if not math.isfinite(value) else round(float(value), DECIMALS) + 0.0
-    if isinstance(value, (bool, int, str)) or value is None:
-        return value
-    return repr(value)
-
 
 def _file_digest(path: str) -> str:
     with open(path, "rb") as fh:
@@ -75,8 +45,7 @@ def figure_data(job: Any) -> dict[str, Any]:
 
 def data_digest(job: Any) -> str:
     """The digest of a figure job's data: 16 hex digits of a SHA-256."""
-    text = json.dumps(_canonical(figure_data(job)), sort_keys=True, separators=(",", ":"))
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
+    return digest_of(figure_data(job))
 
 
 def digest_markdown(jobs: Iterable[Any]) -> list[str]:
@@ -101,49 +70,6 @@ def committed_digests(markdown: str) -> dict[str, str]:
         if len(cells) == 2 and cells[0].endswith(".png"):
             out[cells[0]] = cells[1].strip("`")
     return out
-
-
-def _chunk(kind: bytes, data: bytes) -> bytes:
-    return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
-
-
-def _chunks(data: bytes) -> Iterable[tuple[bytes, bytes, int]]:
-    """(type, data, offset of the chunk) of every chunk of a PNG."""
-    if data[:8] != _SIGNATURE:
-        raise ValueError("not a PNG file")
-    pos = 8
-    while pos + 8 <= len(data):
-        length, kind = struct.unpack(">I4s", data[pos:pos + 8])
-        yield kind, data[pos + 8:pos + 8 + length], pos
-        pos += 12 + length
-
-
-def stamp_png(path: str, digest: str) -> None:
-    """Write ``digest`` into the PNG at ``path`` as a ``tEXt`` chunk before its end (replacing an older one)."""
-    with open(path, "rb") as fh:
-        data = fh.read()
-    kept, end = [data[:8]], None
-    for kind, body, pos in _chunks(data):
-        raw = data[pos:pos + 12 + len(body)]
-        if kind == b"IEND":
-            end = raw
-        elif not (kind == b"tEXt" and body.split(b"\0", 1)[0] == PNG_KEY.encode()):
-            kept.append(raw)
-    if end is None:
-        raise ValueError(f"{path}: PNG without an IEND chunk")
-    with open(path, "wb") as fh:
-        fh.write(b"".join(kept) + _chunk(b"tEXt", PNG_KEY.encode() + b"\0" + digest.encode()) + end)
-
-
-def png_digest(path: str) -> str | None:
-    """The data digest a PNG carries (None: none)."""
-    with open(path, "rb") as fh:
-        data = fh.read()
-    for kind, body, _ in _chunks(data):
-        key, _, value = body.partition(b"\0")
-        if kind == b"tEXt" and key == PNG_KEY.encode():
-            return value.decode("latin-1")
-    return None
 
 
 __all__ = ["DECIMALS", "HEADING", "PNG_KEY", "committed_digests", "data_digest", "digest_markdown", "figure_data",

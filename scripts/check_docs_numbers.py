@@ -1,0 +1,318 @@
+"""Every measured number of the README and of the docs pages comes from a command named next to it.
+
+The one place of the rule (``test/test_readme_numbers.py`` and ``test/test_docs_numbers.py`` use it), and the
+command that checks it in a clean copy::
+
+    python scripts/check_docs_numbers.py [--timeout 600] [--pages docs/gust.md ...] [--out runs/docs_numbers]
+
+(``make check-docs``). The script clones the repository (its committed ``HEAD``) into a temporary folder, runs
+every distinct deterministic command the pages name once there (``python -m aeroelastic_control.cli`` for
+``aeroelastic``, the clone's package first on the path), with a time limit per command and its progress on
+stderr, and checks every measured number of the blocks naming it. It writes a status table (page, command,
+numbers checked, ok / mismatch / too slow / failed) to ``OUT/status.md`` and exits 1 when a number does not
+match.
+
+**The rule.** A *measured* number has three or more decimals (``0.4445``, ``12.3703``); fewer decimals are a
+case's inputs or rounded prose. A page is read as blocks (a fenced code block, a table, a paragraph). A block
+holding measured numbers names, in a code span of its own or of its caption (the block just before it, ending
+with ``:``), the command that prints them. The command decides how the block is checked (:func:`kind`):
+
+* ``measured``: the block names a commit (``measured at 1a2b3c4``, a ``commit`` column): a measurement of its
+  time (benchmarks, wall time, load) or a historical result at that commit. Not rerun: the commit says what
+  it was measured on. A benchmark command (``bench/...``, ``make bench``, ``make test``) without a commit fails.
+* ``report``: the full report (``aeroelastic report`` with at most ``--jobs``): checked against its committed
+  output ``docs/report/README.md``, which ``test/test_report.py`` regenerates.
+* ``run``: any other concrete command: run, and every measured number of the block must be printed by it
+  digit for digit, or be in a text file it writes (a table row may instead be a row of such a file).
+* ``pinned``: a file of the repository that holds the numbers, each of them in its text: a test that pins
+  them (``test/test_model.py``: it fails when the code moves a digit), or the module or scenario whose
+  inputs or defaults they are.
+* a template (``aeroelastic limit SCENARIO [--set ...]``) is syntax, not a source of numbers.
+
+Time measurements inside a checked block (a measured number followed by ``ms``, ``us`` or ``s``, as the
+demo's ``solve time`` line) vary from run to run: they are not compared when the block or the paragraph after
+it says ``wall clock``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import shlex
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Iterable
+
+ROOT = Path(__file__).resolve().parents[1]
+REPORT = Path("docs/report/README.md")
+MEASURED = re.compile(r"(?<![\w.])-?\d+\.\d{3,}(?![\d.])")
+TIMED = re.compile(r"(?<![\w.])-?\d+\.\d{3,}(?=\s?(?:ms|us|µs|s)\b)")
+CODE_SPAN = re.compile(r"`([^`]+)`")
+COMMIT = re.compile(r"(?<![\w.])(?=[0-9a-f]*[a-f])(?=[0-9a-f]*\d)[0-9a-f]{7,40}(?![\w.])")
+STARTS = ("aeroelastic ", "make ", "python -m ", "bench/", "scripts/", "test/test_")
+BENCH = ("bench/", "make bench", "make test")
+FILE = re.compile(r"[\w./-]+\.(?:py|yaml|yml|csv|json)")
+TEMPLATE = re.compile(r"\[|\.\.\.|\b[A-Z]{2,}\b|\bU\b|\bN\b|<")
+TEXT_SUFFIXES = {".md", ".csv", ".json", ".txt", ".yaml", ".yml"}
+
+
+@dataclass
+class Claim:
+    """One block of a page with measured numbers: where, what it names, and how it is checked."""
+
+    page: str
+    line: int
+    block: str
+    commands: list[str]
+    numbers: list[str]
+    kind: str = ""
+    problems: list[str] = field(default_factory=list)
+
+    def where(self) -> str:
+        return f"{self.page}:{self.line}"
+
+
+def blocks(text: str) -> list[tuple[int, str]]:
+    """A page as (first line number, text) blocks: fenced code, or runs of non-blank lines."""
+    out: list[tuple[int, str]] = []
+    lines = text.split("\n")
+    i = 0
+    while i < len(lines):
+        if lines[i].startswith("```"):
+            j = next((k for k in range(i + 1, len(lines)) if lines[k].startswith("```")), len(lines) - 1)
+            out.append((i + 1, "\n".join(lines[i:j + 1])))
+            i = j + 1
+        elif lines[i].strip():
+            j = i
+            while j < len(lines) and lines[j].strip() and not lines[j].startswith("```"):
+                j += 1
+            out.append((i + 1, "\n".join(lines[i:j])))
+            i = j
+        else:
+            i += 1
+    return out
+
+
+def normalise(span: str) -> str:
+    """A command as the pages spell it, without ``.venv/bin/`` and a ``python`` before a script path."""
+    words = " ".join(span.replace(".venv/bin/", "").split())
+    return re.sub(r"^python3? (?=(bench|scripts)/)", "", words)
+
+
+def named_commands(block: str, caption: str, root: Path = ROOT) -> list[str]:
+    """The commands a block names in its code spans or its caption's (a fenced block has none of its own), and
+    the files of the repository it names (``volterra_mpc/adaptation.py``, a scenario): a number may be in one."""
+    spans = [normalise(s) for s in ([] if block.startswith("```") else CODE_SPAN.findall(block))
+             + CODE_SPAN.findall(caption)]
+    return [c for c in spans if c.startswith(STARTS) or (FILE.fullmatch(c) and (root / c).is_file())]
+
+
+def kind(command: str) -> str:
+    """``bench``, ``report``, ``pinned``, ``template`` or ``run`` (see the module's docstring)."""
+    if command.startswith(BENCH):
+        return "bench"
+    if FILE.fullmatch(command):
+        return "pinned"
+    if TEMPLATE.search(command.split(" ", 1)[-1]):
+        return "template"
+    if re.fullmatch(r"aeroelastic report( --jobs \d+)?", command):
+        return "report"
+    return "run"
+
+
+def is_wall_clock(*texts: str) -> bool:
+    return any("wall clock" in t for t in texts)
+
+
+def classify(claim: Claim, commit: object, root: Path) -> None:
+    """Set a claim's kind (``measured``, ``run``, ``file``) and keep the commands that check it, or record its
+    problem."""
+    kinds = {kind(c) for c in claim.commands}
+    claim.commands = [c for c in claim.commands if kind(c) in ("run", "report", "pinned")]
+    if commit:
+        claim.kind = "measured"
+    elif "bench" in kinds:
+        claim.problems.append("a measurement (bench/..., make bench/test) without the commit it was measured at")
+    elif "run" in kinds:
+        claim.kind = "run"
+    elif "report" in kinds or ("pinned" in kinds and not check_claim(claim, {}.__getitem__, root)):
+        claim.kind = "file"
+    else:
+        claim.problems.append(f"measured numbers {claim.numbers[:4]} but no command that prints them (or file "
+                              f"that holds them) is named next to them (named: {claim.commands or 'none'})")
+
+
+def claims(page: str, text: str, root: Path = ROOT) -> list[Claim]:
+    """Every block of a page with a measured number, classified; a block that breaks the rule carries its
+    problem (page:line, the numbers, what it names)."""
+    out = []
+    found = blocks(text)
+    for n, (line, block) in enumerate(found):
+        caption = found[n - 1][1] if n and found[n - 1][1].rstrip().endswith(":") else ""
+        after = found[n + 1][1] if n + 1 < len(found) else ""
+        timed = set(TIMED.findall(block)) if is_wall_clock(block, caption, after) else set()
+        numbers = [x for x in MEASURED.findall(block) if x not in timed]
+        if not numbers:
+            continue
+        claim = Claim(page, line, block, named_commands(block, caption, root), numbers)
+        classify(claim, COMMIT.search(block) or COMMIT.search(caption), root)
+        out.append(claim)
+    return out
+
+
+def unconfirmed(block: str, numbers: Iterable[str], outputs: list[str], files: list[str]) -> list[str]:
+    """The numbers (or table rows) of a block that none of its commands' outputs or files confirms: a table
+    row holding a measured number is confirmed as a row of a file, or number by number."""
+    wanted = set(numbers)
+    printed = {x for out in outputs + files for x in MEASURED.findall(out)}
+    file_lines = {line.strip() for f in files for line in f.splitlines()}
+    bad = []
+    for row in block.split("\n"):
+        missing = [x for x in MEASURED.findall(row) if x in wanted and x not in printed]
+        if row.startswith("|") and MEASURED.search(row) and files and missing:
+            if row.strip() not in file_lines:
+                bad.append(f"table row not in the file: {row.strip()}")
+            continue
+        bad += missing
+    return bad
+
+
+def check_claim(claim: Claim, output_of: Callable[[str], tuple[str, list[str]]], root: Path = ROOT) -> list[str]:
+    """The problems of one claim, its commands run through ``output_of`` (command -> stdout, texts of the
+    files it wrote); the report is read as committed."""
+    if claim.problems or claim.kind == "measured":
+        return claim.problems
+    outputs, files = [], []
+    for command in claim.commands:
+        if kind(command) in ("report", "pinned"):
+            files.append((root / (REPORT if kind(command) == "report" else command)).read_text(encoding="utf-8"))
+        else:
+            out, written = output_of(command)
+            outputs.append(out)
+            files += written
+    bad = unconfirmed(claim.block, claim.numbers, outputs, files)
+    return [f"({', '.join(claim.commands)}): " + "; ".join(bad)] if bad else []
+
+
+#: Pages not read: the report itself (``test/test_report.py`` checks it) and the probe table, which the
+#: coordinator writes from the helpers' reports (its numbers are the tests' it names).
+SKIPPED = (REPORT, Path("docs/probes.md"))
+
+
+def pages(root: Path = ROOT) -> list[Path]:
+    """The README and every docs page but :data:`SKIPPED`."""
+    docs = sorted(p for p in (root / "docs").rglob("*.md") if p.relative_to(root) not in SKIPPED)
+    return [root / "README.md", *docs]
+
+
+def page_claims(root: Path = ROOT, selected: Iterable[Path] | None = None) -> list[Claim]:
+    return [c for p in (selected or pages(root))
+            for c in claims(p.relative_to(root).as_posix(), p.read_text(encoding="utf-8"), root)]
+
+
+# ---------------------------------------------------------------------------------------------- running
+
+
+def argv(command: str) -> list[str]:
+    """The process of a command: ``aeroelastic`` through ``python -m aeroelastic_control.cli``."""
+    words = shlex.split(command)
+    if words[0] == "aeroelastic":
+        return [sys.executable, "-m", "aeroelastic_control.cli", *words[1:]]
+    if words[0] == "python":
+        return [sys.executable, *words[1:]]
+    if words[0].endswith(".py"):
+        return [sys.executable, *words]
+    return words
+
+
+def _snapshot(root: Path) -> dict[Path, float]:
+    return {p: p.stat().st_mtime for p in root.rglob("*")
+            if p.is_file() and ".git" not in p.parts and p.suffix in TEXT_SUFFIXES}
+
+
+def run_command(command: str, cwd: Path, timeout: float) -> tuple[str, list[str], float]:
+    """Run one command in ``cwd`` (its package first on the path); (stdout, texts of the text files it wrote
+    or changed, seconds). Raises ``subprocess.TimeoutExpired`` or ``RuntimeError`` (exit status)."""
+    before = _snapshot(cwd)
+    env = dict(os.environ, PYTHONPATH=str(cwd), MPLBACKEND="Agg")
+    start = time.monotonic()
+    done = subprocess.run(argv(command), cwd=cwd, capture_output=True, text=True, timeout=timeout, env=env)
+    seconds = time.monotonic() - start
+    if done.returncode != 0:
+        raise RuntimeError(f"exit {done.returncode}: {done.stderr.strip()[-300:]}")
+    written = [p.read_text(encoding="utf-8", errors="replace") for p, m in _snapshot(cwd).items()
+               if before.get(p) != m and p.stat().st_size < 5_000_000]
+    return done.stdout + done.stderr, written, seconds
+
+
+def clean_copy(into: Path) -> Path:
+    """A clone of the repository's committed HEAD (its working-tree changes are not in it)."""
+    subprocess.run(["git", "clone", "--quiet", "--no-hardlinks", str(ROOT), str(into)], check=True)
+    return into
+
+
+def check_all(root: Path, found: list[Claim], timeout: float) -> list[tuple[str, str, int, str]]:
+    """Run every distinct command of ``found`` once in ``root``; (page, command, numbers, status) rows."""
+    commands = sorted({c for claim in found if claim.kind == "run" for c in claim.commands if kind(c) == "run"})
+    results: dict[str, tuple[str, list[str]] | str] = {}
+    for i, command in enumerate(commands, 1):
+        print(f"[{i}/{len(commands)}] {command} ...", file=sys.stderr, flush=True)
+        try:
+            out, written, seconds = run_command(command, root, timeout)
+            results[command] = (out, written)
+            print(f"    {seconds:.0f} s", file=sys.stderr, flush=True)
+        except subprocess.TimeoutExpired:
+            results[command] = f"too slow (> {timeout:.0f} s)"
+        except RuntimeError as exc:
+            results[command] = f"failed ({exc})"
+    rows = []
+    for claim in found:
+        if claim.problems:
+            rows.append((claim.where(), ", ".join(claim.commands) or "-", len(claim.numbers),
+                         "unnamed: " + "; ".join(claim.problems)))
+            continue
+        if claim.kind == "measured":
+            rows.append((claim.where(), ", ".join(claim.commands) or "-", len(claim.numbers), "measured at a commit"))
+            continue
+        failed = [r for c in claim.commands if isinstance(r := results.get(c), str)]
+        if failed:
+            rows.append((claim.where(), ", ".join(claim.commands), len(claim.numbers), failed[0]))
+            continue
+        bad = check_claim(claim, lambda c: results[c], root)  # type: ignore[arg-type,return-value]
+        rows.append((claim.where(), ", ".join(claim.commands), len(claim.numbers),
+                     "ok" if not bad else "mismatch: " + "; ".join(bad)))
+    return rows
+
+
+def table(rows: list[tuple[str, str, int, str]]) -> str:
+    lines = ["| page | command | numbers | status |", "|---|---|---:|---|"]
+    lines += [f"| {p} | `{c}` | {n} | {s.replace('|', '/')} |" for p, c, n, s in rows]
+    return "\n".join(lines) + "\n"
+
+
+def main(args: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
+    p.add_argument("--timeout", type=float, default=600.0, help="seconds per command (default 600)")
+    p.add_argument("--pages", nargs="*", type=Path, help="only these pages (default: the README and docs/)")
+    p.add_argument("--out", type=Path, default=Path("runs/docs_numbers"), help="where status.md goes")
+    opts = p.parse_args(args)
+    with tempfile.TemporaryDirectory(prefix="docs_numbers_") as tmp:
+        root = clean_copy(Path(tmp) / "clone")
+        selected = [root / (q.resolve().relative_to(ROOT)) for q in opts.pages] if opts.pages else None
+        rows = check_all(root, page_claims(root, selected), opts.timeout)
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True,
+                              text=True).stdout.strip()
+    opts.out.mkdir(parents=True, exist_ok=True)
+    text = f"Clean copy at {head}, {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}\n\n" + table(rows)
+    (opts.out / "status.md").write_text(text, encoding="utf-8")
+    sys.stdout.write(text)
+    return 0 if all(s in ("ok", "measured at a commit") for *_, s in rows) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -40,6 +40,7 @@ import argparse
 import os
 import re
 import shlex
+import signal
 import subprocess
 import sys
 import tempfile
@@ -241,13 +242,21 @@ def run_command(command: str, cwd: Path, timeout: float) -> tuple[str, list[str]
     before = _snapshot(cwd)
     env = dict(os.environ, PYTHONPATH=str(cwd), MPLBACKEND="Agg")
     start = time.monotonic()
-    done = subprocess.run(argv(command), cwd=cwd, capture_output=True, text=True, timeout=timeout, env=env)
+    # its own process group: a command past its time is stopped with the workers it started
+    proc = subprocess.Popen(argv(command), cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=env, start_new_session=True)
+    try:
+        stdout, stderr = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
+        raise
     seconds = time.monotonic() - start
-    if done.returncode != 0:
-        raise RuntimeError(f"exit {done.returncode}: {done.stderr.strip()[-300:]}")
+    if proc.returncode != 0:
+        raise RuntimeError(f"exit {proc.returncode}: {stderr.strip()[-300:]}")
     written = [p.read_text(encoding="utf-8", errors="replace") for p, m in _snapshot(cwd).items()
                if before.get(p) != m and p.stat().st_size < 5_000_000]
-    return done.stdout + done.stderr, written, seconds
+    return stdout + stderr, written, seconds
 
 
 def clean_copy(into: Path) -> Path:
@@ -260,11 +269,13 @@ def check_all(root: Path, found: list[Claim], timeout: float) -> list[tuple[str,
     """Run every distinct command of ``found`` once in ``root``; (page, command, numbers, status) rows."""
     commands = sorted({c for claim in found if claim.kind == "run" for c in claim.commands if kind(c) == "run"})
     results: dict[str, tuple[str, list[str]] | str] = {}
+    took: dict[str, float] = {}
     for i, command in enumerate(commands, 1):
         print(f"[{i}/{len(commands)}] {command} ...", file=sys.stderr, flush=True)
         try:
             out, written, seconds = run_command(command, root, timeout)
             results[command] = (out, written)
+            took[command] = seconds
             print(f"    {seconds:.0f} s", file=sys.stderr, flush=True)
         except subprocess.TimeoutExpired:
             results[command] = f"too slow (> {timeout:.0f} s)"
@@ -284,8 +295,9 @@ def check_all(root: Path, found: list[Claim], timeout: float) -> list[tuple[str,
             rows.append((claim.where(), ", ".join(claim.commands), len(claim.numbers), failed[0]))
             continue
         bad = check_claim(claim, lambda c: results[c], root)  # type: ignore[arg-type,return-value]
+        seconds = sum(took.get(c, 0.0) for c in claim.commands)
         rows.append((claim.where(), ", ".join(claim.commands), len(claim.numbers),
-                     "ok" if not bad else "mismatch: " + "; ".join(bad)))
+                     (f"ok ({seconds:.0f} s)" if not bad else "mismatch: " + "; ".join(bad))))
     return rows
 
 
@@ -311,7 +323,7 @@ def main(args: list[str] | None = None) -> int:
     text = f"Clean copy at {head}, {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}\n\n" + table(rows)
     (opts.out / "status.md").write_text(text, encoding="utf-8")
     sys.stdout.write(text)
-    return 0 if all(s in ("ok", "measured at a commit") for *_, s in rows) else 1
+    return 0 if all(s.startswith(("ok", "measured at a commit")) for *_, s in rows) else 1
 
 
 if __name__ == "__main__":

@@ -21,9 +21,9 @@ from typing import Any, Callable
 import numpy as np
 
 from aeroelastic_control.core.errors import ConfigError, DataError
+from aeroelastic_control.simulation.scenario import controller_entry, load_scenario
 from aeroelastic_sim.model import AeroelasticPlant, PlantParameters
 from aeroelastic_sim.unsteady import AERODYNAMICS, Aerodynamics
-from aeroelastic_control.simulation.scenario import controller_entry, load_scenario
 from lqr_baseline.controller import LQRController
 from volterra_mpc.deepc_data import Record
 from volterra_mpc.identification import IdentificationResult, identify, identify_from_records
@@ -129,8 +129,23 @@ class IdentifyOutcome:
 
 
 def identify_model(args: IdentifySettings) -> IdentifyOutcome:
-    """Identify what ``args`` asks (see the module's docstring), write ``args.out``; the outcome."""
+    """Identify what ``args`` asks, and write ``args.out``.
 
+    Parameters
+    ----------
+    args : IdentifySettings
+        The options; checked here, before any work.
+
+    Returns
+    -------
+    IdentifyOutcome
+        The result, the report of ``identify --json`` and the airspeed.
+
+    Raises
+    ------
+    ConfigError
+        A bad, missing or misplaced option, naming its flag.
+    """
     if args.model not in IDENTIFY_MODELS:
         raise ConfigError(f"--model {args.model}: unknown model type; expected one of {', '.join(IDENTIFY_MODELS)}")
     if args.order is not None and args.order not in (1, 2, 3):

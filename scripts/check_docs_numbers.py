@@ -17,9 +17,12 @@ case's inputs or rounded prose. A page is read as blocks (a fenced code block, a
 holding measured numbers names, in a code span of its own or of its caption (the block just before it, ending
 with ``:``), the command that prints them. The command decides how the block is checked (:func:`kind`):
 
-* ``measured``: the block names a commit (``measured at 1a2b3c4``, a ``commit`` column): a measurement of its
-  time (benchmarks, wall time, load) or a historical result at that commit. Not rerun: the commit says what
-  it was measured on. A benchmark command (``bench/...``, ``make bench``, ``make test``) without a commit fails.
+* ``measured``: the block (or its caption) names a commit (``measured at 1a2b3c4``, a ``commit`` column; 7 to
+  40 hex digits with a letter among them, so a longer prefix when the short one is all digits): a
+  measurement of time (benchmarks, wall time, load) or a result kept as history at that commit, best with the
+  command that measured it. Not rerun: the commit says what it was measured on
+  (``test/test_docs_numbers.py`` checks that the repository has it). A benchmark command (``bench/...``,
+  ``make bench``, ``make test``) without a commit fails.
 * ``report``: the full report (``aeroelastic report`` with at most ``--jobs``): checked against its committed
   output ``docs/report/README.md``, which ``test/test_report.py`` regenerates.
 * ``run``: any other concrete command: run, and every measured number of the block must be printed by it
@@ -29,7 +32,7 @@ with ``:``), the command that prints them. The command decides how the block is 
   inputs or defaults they are.
 * a template (``aeroelastic limit SCENARIO [--set ...]``) is syntax, not a source of numbers.
 
-Time measurements inside a checked block (a measured number followed by ``ms``, ``us`` or ``s``, as the
+The pages read are the README and docs/ but :data:`SKIPPED`. Time measurements inside a checked block (a measured number followed by ``ms``, ``us`` or ``s``, as the
 demo's ``solve time`` line) vary from run to run: they are not compared when the block or the paragraph after
 it says ``wall clock``.
 """

@@ -58,8 +58,9 @@ def test_the_numbers_from_files_are_in_them() -> None:
 
 
 def test_the_commits_named_exist() -> None:
-    if not (ROOT / ".git").exists():
-        pytest.skip("not a git checkout")
+    shallow = subprocess.run(["git", "rev-parse", "--is-shallow-repository"], cwd=ROOT, capture_output=True, text=True)
+    if shallow.returncode != 0 or shallow.stdout.strip() != "false":
+        pytest.skip("not a git checkout with its whole history")
     named = {m for c in CLAIMS if c.kind == "measured" for m in numbers.COMMIT.findall(c.block)}
     named |= {m for p in DOCS for m in numbers.COMMIT.findall(p.read_text(encoding="utf-8"))
               if f"at `{m}`" in p.read_text(encoding="utf-8")}

@@ -25,13 +25,13 @@ import check_docs_numbers as numbers  # noqa: E402  (scripts/ is not a package)
 DOCS = [p for p in numbers.pages() if p.name != "README.md" or p.parent != ROOT]
 CLAIMS = numbers.page_claims(ROOT, DOCS)
 
-#: Deterministic commands named on the docs pages that take under ~20 s each: run here.
+#: Deterministic commands named on the docs pages that take under ~20 s each: run here (the demo's run, which
+#: the README's test runs, is left to ``make check-docs``).
 CHEAP = (
     "aeroelastic flutter --aerodynamics quasi_steady",
     "aeroelastic flutter --aerodynamics wagner",
     "aeroelastic flutter --aerodynamics theodorsen",
     "aeroelastic modes --airspeed 12.5",
-    "aeroelastic run config/scenarios/demo_switch.yaml --in-process",
     "aeroelastic limit config/scenarios/u18_rate100_regulator.yaml",
 )
 _outputs: dict[str, tuple[str, list[str]]] = {}

@@ -378,11 +378,9 @@ def identify(airspeed: float | None = None, order: int | None = None, *, model: 
         The plant identified (``--aerodynamics``).
     excitation_deg : float, optional
         Peak of the closed-loop excitation, or of a peer's open-loop record, deg.
-    degree, observables, centers, record_s : optional
-        The peers' options (``--degree``, ``--observables``, ``--centers``, ``--record-s``).
-    lags, terms : tuple of int, int, optional
-        narx: the lags of pitch, plunge and flap (``--lags``, default (2, 2, 2)); FROLS's regressors per output
-        (``--terms``, default the Akaike criterion's choice).
+    degree, observables, centers, record_s, lags, terms : optional
+        The peers' options (``--degree``, ``--observables``, ``--centers``, ``--record-s``; narx: ``--lags`` as a
+        tuple (pitch, plunge, flap), ``--terms``).
     progress : callable, optional
         Called with one line per stage (default: silent).
 
@@ -395,9 +393,8 @@ def identify(airspeed: float | None = None, order: int | None = None, *, model: 
     Raises
     ------
     ConfigError
-        A bad or missing option (an order outside 1-3, a wrong number of memories, open-loop identification at
-        or above the flutter speed, an ``out`` that exists without ``overwrite``, an option of another model
-        type): the command's one-line message, naming the keyword.
+        A bad or missing option (an order outside 1-3, open-loop identification above the flutter speed, an ``out``
+        that exists without ``overwrite``, an option of another model type, ...): one line, naming the keyword.
     DataError
         A bag that cannot be read.
     """
@@ -405,8 +402,7 @@ def identify(airspeed: float | None = None, order: int | None = None, *, model: 
         os.fspath(p) for p in ([from_bag] if isinstance(from_bag, (str, os.PathLike)) else from_bag))
     settings = IdentifySettings(
         model=model, airspeed=airspeed, order=order, degree=degree, observables=observables, centers=centers,
-        lags=None if lags is None else tuple(lags), terms=terms, record_s=record_s,
-        memory=None if memory_s is None else tuple(memory_s),
+        lags=lags, terms=terms, record_s=record_s, memory=None if memory_s is None else tuple(memory_s),
         out=None if out is None else os.fspath(out), force=overwrite, quick=quick, seed=seed, from_bag=paths,
         v0_from=None if v0_from is None else os.fspath(v0_from),
         closed_loop=(None if closed_loop is False else "" if closed_loop is True else os.fspath(closed_loop)),

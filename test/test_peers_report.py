@@ -38,7 +38,10 @@ def test_every_registered_model_type_has_its_fitted_file_at_every_condition() ->
                                        airspeed=u, dt=peers.DT, kind=p.kind)
                 assert file.metadata["aerodynamics"] == plant
                 assert file.metadata["record_samples"] == 1001  # the one 10 s record of the condition
-                assert 0.0 < file.metadata["held_out_nmse"]["chirp"] < 1.0
+                # A model whose held-out prediction diverges (NARX on the unsteady plant at 25 m/s) has NMSE inf,
+                # shown as "diverged" in the table; anything else finite is a fraction of the signal's energy.
+                nmse = file.metadata["held_out_nmse"]["chirp"]
+                assert 0.0 < nmse < 1.0 or nmse == float("inf"), (plant, u, p.label, nmse)
 
 
 def test_every_controller_had_the_same_tuning_budget_and_the_spaces_validate(tmp_path) -> None:
@@ -104,3 +107,26 @@ def test_the_verdicts_follow_the_numbers() -> None:
     assert line.count("diverged at 0.62 s") == 2 and "| 12 |" in line
     assert "MPC on subspace 1.000x, Volterra MPC 1.010x" in volterra_loses_lines(result)[0]
     assert volterra_loses_lines(_rows(1.008, False)) == ["- nowhere by more than 0.5 % of the limit"]
+
+
+def test_collect_keeps_the_shipped_values_of_a_controller_not_tuned_again(tmp_path, monkeypatch) -> None:
+    """Re-tuning one controller (its study under runs/) and collecting must not untune the others, whose studies a
+    clone does not have: their shipped values stay; the re-tuned one takes its study's best."""
+    import json
+
+    from aeroelastic_control.report import peer_tuning
+
+    shipped = yaml.safe_load(open(os.path.join(ROOT, peer_tuning.TUNED_FILE), encoding="utf-8"))
+    tuned_file, tune_dir = tmp_path / "peers_tuned.yaml", tmp_path / "tune"
+    tuned_file.write_text(yaml.safe_dump(shipped), encoding="utf-8")
+    monkeypatch.setattr(peer_tuning, "TUNED_FILE", str(tuned_file))
+    monkeypatch.setattr(peer_tuning, "TUNE_DIR", str(tune_dir))
+    study = tune_dir / f"regulator_{peer_tuning._slug('narx')}"
+    study.mkdir(parents=True)
+    study.joinpath("summary.json").write_text(json.dumps({
+        "best_params": {f"controllers.{peer_tuning.FLOWN}.w_flap": 0.25}, "best_value": 1.01, "best_trial": 3,
+        "statuses": {"completed": 16}}), encoding="utf-8")
+    doc = peer_tuning.collect()
+    assert doc["cases"]["regulator"]["narx"] == {"w_flap": 0.25}
+    others = {c: {n: v for n, v in d.items() if (c, n) != ("regulator", "narx")} for c, d in shipped["cases"].items()}
+    assert all(doc["cases"][c][n] == v for c, d in others.items() for n, v in d.items()) and others["regulator"]

@@ -105,12 +105,27 @@ def tune(case: str, name: str) -> int:
     return done.returncode
 
 
+def _shipped_tuned() -> dict[str, Any]:
+    """The shipped ``peers_tuned.yaml`` as a mapping ({} when there is none)."""
+    path = os.path.join(str(package_root()), TUNED_FILE)
+    if not os.path.isfile(path):
+        return {}
+    with open(path, encoding="utf-8") as fh:
+        return yaml.safe_load(fh) or {}
+
+
 def collect() -> dict[str, Any]:
-    """``peers_tuned.yaml`` from every study's summary (a controller without one is left out: untuned)."""
+    """``peers_tuned.yaml`` from every study's summary; a controller without a study here keeps the values the
+    shipped file has for it (the studies live under ``runs/``, which a clone does not have: re-tuning one controller
+    must not untune the others), and one without either is left out (untuned)."""
     from aeroelastic_control.report import peers  # the study module imports this one
 
-    cases: dict[str, dict[str, Any]] = {}
-    best: dict[str, dict[str, Any]] = {}
+    shipped = _shipped_tuned()
+    budget = {"trials": TRIALS, "sampler": SAMPLER, "seed": SEED, "plant": TUNE_PLANT, "airspeed": TUNE_AIRSPEED,
+              "objective": "ratio_to_limit"}
+    same_budget = shipped.get("budget") == budget
+    cases: dict[str, dict[str, Any]] = dict(shipped.get("cases") or {}) if same_budget else {}
+    best: dict[str, dict[str, Any]] = dict(shipped.get("best") or {}) if same_budget else {}
     for case in peers.CASES:
         for name in peers.controllers():
             path = os.path.join(str(package_root()), TUNE_DIR, f"{case}_{_slug(name)}", "summary.json")
@@ -122,8 +137,6 @@ def collect() -> dict[str, Any]:
             cases.setdefault(case, {})[name] = {k[len(prefix):]: v for k, v in summary["best_params"].items()}
             best.setdefault(case, {})[name] = {"ratio_to_limit": round(float(summary["best_value"]), 6),
                                                "trial": summary["best_trial"], "statuses": summary["statuses"]}
-    budget = {"trials": TRIALS, "sampler": SAMPLER, "seed": SEED, "plant": TUNE_PLANT, "airspeed": TUNE_AIRSPEED,
-              "objective": "ratio_to_limit"}
     doc = {"budget": budget, "cases": cases, "best": best}
     with open(os.path.join(str(package_root()), TUNED_FILE), "w", encoding="utf-8") as fh:
         fh.write("# Written by `python -m aeroelastic_control.report.peers_cli collect` from the studies of\n"

@@ -54,6 +54,8 @@ def _nmse_cell(row: PeerRow) -> str:
         return "— (not this record)"
     if row.controller == DEEPC:
         return "— (no model)"
+    if row.nmse is not None and not math.isfinite(row.nmse):
+        return "diverged (held-out prediction)"
     return f"{row.nmse:.2e}" if row.nmse is not None else "—"
 
 

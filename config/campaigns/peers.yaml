@@ -44,13 +44,13 @@ axes:
     8.0, 8.0, 8.0, 8.0]
   controllers:
   - volterra: {type: volterra_mpc, kernels: config/kernels/schedule, order: 1, horizon: 0.48, control_horizon: 0.01, node_spacing: 0.03,
-      w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - subspace: {type: peer_mpc, model: config/kernels/peers/quasi_steady_u6_subspace.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - koopman_poly2: {type: peer_mpc, model: config/kernels/peers/quasi_steady_u6_koopman_poly2.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - koopman_rbf20: {type: peer_mpc, model: config/kernels/peers/quasi_steady_u6_koopman_rbf20.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - sindy: {type: peer_mpc, model: config/kernels/peers/quasi_steady_u6_sindy.npz, horizon: 0.48, control_horizon: 0.01, node_spacing: 0.03,
       w_pitch: 100, w_flap: 7.9915856421672355, first_node: free, terminal_cost: 7.805291762864554, time_limit: 1.0, w_plunge: 46.147936225293186}
   - narx: {type: peer_mpc, model: config/kernels/peers/quasi_steady_u6_narx.npz, horizon: 0.48, control_horizon: 0.01, node_spacing: 0.03,
@@ -59,22 +59,22 @@ axes:
       type: deepc
       outputs: &id001 [pitch, plunge]
       t_ini: 6
-      horizon: 0.5
+      horizon: 0.3
       w_pitch: 100
-      w_flap: 1.0
-      lambda_g: 1.0
-      lambda_y: 100000.0
+      w_flap: 3.58541608762509
+      lambda_g: 0.0031731132830500612
+      lambda_y: 2165592.339133304
       projection: false
       time_limit: 1.0
       data: config/kernels/peers/quasi_steady_u6_record.npz
   - volterra: {type: volterra_mpc, kernels: config/kernels/schedule, order: 1, horizon: 0.48, control_horizon: 0.01, node_spacing: 0.03,
-      w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - subspace: {type: peer_mpc, model: config/kernels/peers/quasi_steady_u12.5_subspace.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - koopman_poly2: {type: peer_mpc, model: config/kernels/peers/quasi_steady_u12.5_koopman_poly2.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - koopman_rbf20: {type: peer_mpc, model: config/kernels/peers/quasi_steady_u12.5_koopman_rbf20.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - sindy: {type: peer_mpc, model: config/kernels/peers/quasi_steady_u12.5_sindy.npz, horizon: 0.48, control_horizon: 0.01,
       node_spacing: 0.03, w_pitch: 100, w_flap: 7.9915856421672355, first_node: free, terminal_cost: 7.805291762864554, time_limit: 1.0,
       w_plunge: 46.147936225293186}
@@ -84,22 +84,22 @@ axes:
       type: deepc
       outputs: *id001
       t_ini: 6
-      horizon: 0.5
+      horizon: 0.3
       w_pitch: 100
-      w_flap: 1.0
-      lambda_g: 1.0
-      lambda_y: 100000.0
+      w_flap: 3.58541608762509
+      lambda_g: 0.0031731132830500612
+      lambda_y: 2165592.339133304
       projection: false
       time_limit: 1.0
       data: config/kernels/peers/quasi_steady_u12.5_record.npz
   - volterra: {type: volterra_mpc, kernels: config/kernels/schedule, order: 1, horizon: 0.48, control_horizon: 0.01, node_spacing: 0.03,
-      w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - subspace: {type: peer_mpc, model: config/kernels/peers/quasi_steady_u18_subspace.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - koopman_poly2: {type: peer_mpc, model: config/kernels/peers/quasi_steady_u18_koopman_poly2.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - koopman_rbf20: {type: peer_mpc, model: config/kernels/peers/quasi_steady_u18_koopman_rbf20.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - sindy: {type: peer_mpc, model: config/kernels/peers/quasi_steady_u18_sindy.npz, horizon: 0.48, control_horizon: 0.01,
       node_spacing: 0.03, w_pitch: 100, w_flap: 7.9915856421672355, first_node: free, terminal_cost: 7.805291762864554, time_limit: 1.0,
       w_plunge: 46.147936225293186}
@@ -109,22 +109,22 @@ axes:
       type: deepc
       outputs: *id001
       t_ini: 6
-      horizon: 0.5
+      horizon: 0.3
       w_pitch: 100
-      w_flap: 1.0
-      lambda_g: 1.0
-      lambda_y: 100000.0
+      w_flap: 3.58541608762509
+      lambda_g: 0.0031731132830500612
+      lambda_y: 2165592.339133304
       projection: false
       time_limit: 1.0
       data: config/kernels/peers/quasi_steady_u18_record.npz
   - volterra: {type: volterra_mpc, kernels: config/kernels/schedule, order: 1, horizon: 0.48, control_horizon: 0.01, node_spacing: 0.03,
-      w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - subspace: {type: peer_mpc, model: config/kernels/peers/quasi_steady_u25_subspace.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - koopman_poly2: {type: peer_mpc, model: config/kernels/peers/quasi_steady_u25_koopman_poly2.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - koopman_rbf20: {type: peer_mpc, model: config/kernels/peers/quasi_steady_u25_koopman_rbf20.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - sindy: {type: peer_mpc, model: config/kernels/peers/quasi_steady_u25_sindy.npz, horizon: 0.48, control_horizon: 0.01,
       node_spacing: 0.03, w_pitch: 100, w_flap: 7.9915856421672355, first_node: free, terminal_cost: 7.805291762864554, time_limit: 1.0,
       w_plunge: 46.147936225293186}
@@ -134,22 +134,22 @@ axes:
       type: deepc
       outputs: *id001
       t_ini: 6
-      horizon: 0.5
+      horizon: 0.3
       w_pitch: 100
-      w_flap: 1.0
-      lambda_g: 1.0
-      lambda_y: 100000.0
+      w_flap: 3.58541608762509
+      lambda_g: 0.0031731132830500612
+      lambda_y: 2165592.339133304
       projection: false
       time_limit: 1.0
       data: config/kernels/peers/quasi_steady_u25_record.npz
   - volterra: {type: volterra_mpc, kernels: config/kernels/schedule_wagner, order: 1, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - subspace: {type: peer_mpc, model: config/kernels/peers/wagner_u6_subspace.npz, horizon: 0.48, control_horizon: 0.01, node_spacing: 0.03,
-      w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - koopman_poly2: {type: peer_mpc, model: config/kernels/peers/wagner_u6_koopman_poly2.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - koopman_rbf20: {type: peer_mpc, model: config/kernels/peers/wagner_u6_koopman_rbf20.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - sindy: {type: peer_mpc, model: config/kernels/peers/wagner_u6_sindy.npz, horizon: 0.48, control_horizon: 0.01, node_spacing: 0.03,
       w_pitch: 100, w_flap: 7.9915856421672355, first_node: free, terminal_cost: 7.805291762864554, time_limit: 1.0, w_plunge: 46.147936225293186}
   - narx: {type: peer_mpc, model: config/kernels/peers/wagner_u6_narx.npz, horizon: 0.48, control_horizon: 0.01, node_spacing: 0.03,
@@ -158,22 +158,22 @@ axes:
       type: deepc
       outputs: *id001
       t_ini: 6
-      horizon: 0.5
+      horizon: 0.3
       w_pitch: 100
-      w_flap: 1.0
-      lambda_g: 1.0
-      lambda_y: 100000.0
+      w_flap: 3.58541608762509
+      lambda_g: 0.0031731132830500612
+      lambda_y: 2165592.339133304
       projection: false
       time_limit: 1.0
       data: config/kernels/peers/wagner_u6_record.npz
   - volterra: {type: volterra_mpc, kernels: config/kernels/schedule_wagner, order: 1, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - subspace: {type: peer_mpc, model: config/kernels/peers/wagner_u12.5_subspace.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - koopman_poly2: {type: peer_mpc, model: config/kernels/peers/wagner_u12.5_koopman_poly2.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - koopman_rbf20: {type: peer_mpc, model: config/kernels/peers/wagner_u12.5_koopman_rbf20.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - sindy: {type: peer_mpc, model: config/kernels/peers/wagner_u12.5_sindy.npz, horizon: 0.48, control_horizon: 0.01, node_spacing: 0.03,
       w_pitch: 100, w_flap: 7.9915856421672355, first_node: free, terminal_cost: 7.805291762864554, time_limit: 1.0, w_plunge: 46.147936225293186}
   - narx: {type: peer_mpc, model: config/kernels/peers/wagner_u12.5_narx.npz, horizon: 0.48, control_horizon: 0.01, node_spacing: 0.03,
@@ -182,22 +182,22 @@ axes:
       type: deepc
       outputs: *id001
       t_ini: 6
-      horizon: 0.5
+      horizon: 0.3
       w_pitch: 100
-      w_flap: 1.0
-      lambda_g: 1.0
-      lambda_y: 100000.0
+      w_flap: 3.58541608762509
+      lambda_g: 0.0031731132830500612
+      lambda_y: 2165592.339133304
       projection: false
       time_limit: 1.0
       data: config/kernels/peers/wagner_u12.5_record.npz
   - volterra: {type: volterra_mpc, kernels: config/kernels/schedule_wagner, order: 1, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - subspace: {type: peer_mpc, model: config/kernels/peers/wagner_u18_subspace.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - koopman_poly2: {type: peer_mpc, model: config/kernels/peers/wagner_u18_koopman_poly2.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - koopman_rbf20: {type: peer_mpc, model: config/kernels/peers/wagner_u18_koopman_rbf20.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - sindy: {type: peer_mpc, model: config/kernels/peers/wagner_u18_sindy.npz, horizon: 0.48, control_horizon: 0.01, node_spacing: 0.03,
       w_pitch: 100, w_flap: 7.9915856421672355, first_node: free, terminal_cost: 7.805291762864554, time_limit: 1.0, w_plunge: 46.147936225293186}
   - narx: {type: peer_mpc, model: config/kernels/peers/wagner_u18_narx.npz, horizon: 0.48, control_horizon: 0.01, node_spacing: 0.03,
@@ -206,22 +206,22 @@ axes:
       type: deepc
       outputs: *id001
       t_ini: 6
-      horizon: 0.5
+      horizon: 0.3
       w_pitch: 100
-      w_flap: 1.0
-      lambda_g: 1.0
-      lambda_y: 100000.0
+      w_flap: 3.58541608762509
+      lambda_g: 0.0031731132830500612
+      lambda_y: 2165592.339133304
       projection: false
       time_limit: 1.0
       data: config/kernels/peers/wagner_u18_record.npz
   - volterra: {type: volterra_mpc, kernels: config/kernels/schedule_wagner, order: 1, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - subspace: {type: peer_mpc, model: config/kernels/peers/wagner_u25_subspace.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - koopman_poly2: {type: peer_mpc, model: config/kernels/peers/wagner_u25_koopman_poly2.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - koopman_rbf20: {type: peer_mpc, model: config/kernels/peers/wagner_u25_koopman_rbf20.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - sindy: {type: peer_mpc, model: config/kernels/peers/wagner_u25_sindy.npz, horizon: 0.48, control_horizon: 0.01, node_spacing: 0.03,
       w_pitch: 100, w_flap: 7.9915856421672355, first_node: free, terminal_cost: 7.805291762864554, time_limit: 1.0, w_plunge: 46.147936225293186}
   - narx: {type: peer_mpc, model: config/kernels/peers/wagner_u25_narx.npz, horizon: 0.48, control_horizon: 0.01, node_spacing: 0.03,
@@ -230,22 +230,22 @@ axes:
       type: deepc
       outputs: *id001
       t_ini: 6
-      horizon: 0.5
+      horizon: 0.3
       w_pitch: 100
-      w_flap: 1.0
-      lambda_g: 1.0
-      lambda_y: 100000.0
+      w_flap: 3.58541608762509
+      lambda_g: 0.0031731132830500612
+      lambda_y: 2165592.339133304
       projection: false
       time_limit: 1.0
       data: config/kernels/peers/wagner_u25_record.npz
   - volterra: {type: volterra_mpc, kernels: config/kernels/schedule, order: 1, horizon: 0.48, control_horizon: 0.01, node_spacing: 0.03,
-      w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - subspace: {type: peer_mpc, model: config/kernels/peers/quasi_steady_u6_subspace.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - koopman_poly2: {type: peer_mpc, model: config/kernels/peers/quasi_steady_u6_koopman_poly2.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - koopman_rbf20: {type: peer_mpc, model: config/kernels/peers/quasi_steady_u6_koopman_rbf20.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - sindy: {type: peer_mpc, model: config/kernels/peers/quasi_steady_u6_sindy.npz, horizon: 0.48, control_horizon: 0.01, node_spacing: 0.03,
       w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - narx: {type: peer_mpc, model: config/kernels/peers/quasi_steady_u6_narx.npz, horizon: 0.48, control_horizon: 0.01, node_spacing: 0.03,
@@ -254,22 +254,22 @@ axes:
       type: deepc
       outputs: *id001
       t_ini: 6
-      horizon: 0.5
+      horizon: 0.3
       w_pitch: 100
-      w_flap: 1.0
-      lambda_g: 1.0
-      lambda_y: 100000.0
+      w_flap: 4.513083332904131
+      lambda_g: 0.004079369595197961
+      lambda_y: 3977703.8352576895
       projection: false
       time_limit: 1.0
       data: config/kernels/peers/quasi_steady_u6_record.npz
   - volterra: {type: volterra_mpc, kernels: config/kernels/schedule, order: 1, horizon: 0.48, control_horizon: 0.01, node_spacing: 0.03,
-      w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - subspace: {type: peer_mpc, model: config/kernels/peers/quasi_steady_u12.5_subspace.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - koopman_poly2: {type: peer_mpc, model: config/kernels/peers/quasi_steady_u12.5_koopman_poly2.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - koopman_rbf20: {type: peer_mpc, model: config/kernels/peers/quasi_steady_u12.5_koopman_rbf20.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - sindy: {type: peer_mpc, model: config/kernels/peers/quasi_steady_u12.5_sindy.npz, horizon: 0.48, control_horizon: 0.01,
       node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - narx: {type: peer_mpc, model: config/kernels/peers/quasi_steady_u12.5_narx.npz, horizon: 0.48, control_horizon: 0.01,
@@ -278,22 +278,22 @@ axes:
       type: deepc
       outputs: *id001
       t_ini: 6
-      horizon: 0.5
+      horizon: 0.3
       w_pitch: 100
-      w_flap: 1.0
-      lambda_g: 1.0
-      lambda_y: 100000.0
+      w_flap: 4.513083332904131
+      lambda_g: 0.004079369595197961
+      lambda_y: 3977703.8352576895
       projection: false
       time_limit: 1.0
       data: config/kernels/peers/quasi_steady_u12.5_record.npz
   - volterra: {type: volterra_mpc, kernels: config/kernels/schedule, order: 1, horizon: 0.48, control_horizon: 0.01, node_spacing: 0.03,
-      w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - subspace: {type: peer_mpc, model: config/kernels/peers/quasi_steady_u18_subspace.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - koopman_poly2: {type: peer_mpc, model: config/kernels/peers/quasi_steady_u18_koopman_poly2.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - koopman_rbf20: {type: peer_mpc, model: config/kernels/peers/quasi_steady_u18_koopman_rbf20.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - sindy: {type: peer_mpc, model: config/kernels/peers/quasi_steady_u18_sindy.npz, horizon: 0.48, control_horizon: 0.01,
       node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - narx: {type: peer_mpc, model: config/kernels/peers/quasi_steady_u18_narx.npz, horizon: 0.48, control_horizon: 0.01, node_spacing: 0.03,
@@ -302,22 +302,22 @@ axes:
       type: deepc
       outputs: *id001
       t_ini: 6
-      horizon: 0.5
+      horizon: 0.3
       w_pitch: 100
-      w_flap: 1.0
-      lambda_g: 1.0
-      lambda_y: 100000.0
+      w_flap: 4.513083332904131
+      lambda_g: 0.004079369595197961
+      lambda_y: 3977703.8352576895
       projection: false
       time_limit: 1.0
       data: config/kernels/peers/quasi_steady_u18_record.npz
   - volterra: {type: volterra_mpc, kernels: config/kernels/schedule, order: 1, horizon: 0.48, control_horizon: 0.01, node_spacing: 0.03,
-      w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - subspace: {type: peer_mpc, model: config/kernels/peers/quasi_steady_u25_subspace.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - koopman_poly2: {type: peer_mpc, model: config/kernels/peers/quasi_steady_u25_koopman_poly2.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - koopman_rbf20: {type: peer_mpc, model: config/kernels/peers/quasi_steady_u25_koopman_rbf20.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - sindy: {type: peer_mpc, model: config/kernels/peers/quasi_steady_u25_sindy.npz, horizon: 0.48, control_horizon: 0.01,
       node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - narx: {type: peer_mpc, model: config/kernels/peers/quasi_steady_u25_narx.npz, horizon: 0.48, control_horizon: 0.01, node_spacing: 0.03,
@@ -326,22 +326,22 @@ axes:
       type: deepc
       outputs: *id001
       t_ini: 6
-      horizon: 0.5
+      horizon: 0.3
       w_pitch: 100
-      w_flap: 1.0
-      lambda_g: 1.0
-      lambda_y: 100000.0
+      w_flap: 4.513083332904131
+      lambda_g: 0.004079369595197961
+      lambda_y: 3977703.8352576895
       projection: false
       time_limit: 1.0
       data: config/kernels/peers/quasi_steady_u25_record.npz
   - volterra: {type: volterra_mpc, kernels: config/kernels/schedule_wagner, order: 1, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - subspace: {type: peer_mpc, model: config/kernels/peers/wagner_u6_subspace.npz, horizon: 0.48, control_horizon: 0.01, node_spacing: 0.03,
-      w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - koopman_poly2: {type: peer_mpc, model: config/kernels/peers/wagner_u6_koopman_poly2.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - koopman_rbf20: {type: peer_mpc, model: config/kernels/peers/wagner_u6_koopman_rbf20.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - sindy: {type: peer_mpc, model: config/kernels/peers/wagner_u6_sindy.npz, horizon: 0.48, control_horizon: 0.01, node_spacing: 0.03,
       w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - narx: {type: peer_mpc, model: config/kernels/peers/wagner_u6_narx.npz, horizon: 0.48, control_horizon: 0.01, node_spacing: 0.03,
@@ -350,22 +350,22 @@ axes:
       type: deepc
       outputs: *id001
       t_ini: 6
-      horizon: 0.5
+      horizon: 0.3
       w_pitch: 100
-      w_flap: 1.0
-      lambda_g: 1.0
-      lambda_y: 100000.0
+      w_flap: 4.513083332904131
+      lambda_g: 0.004079369595197961
+      lambda_y: 3977703.8352576895
       projection: false
       time_limit: 1.0
       data: config/kernels/peers/wagner_u6_record.npz
   - volterra: {type: volterra_mpc, kernels: config/kernels/schedule_wagner, order: 1, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - subspace: {type: peer_mpc, model: config/kernels/peers/wagner_u12.5_subspace.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - koopman_poly2: {type: peer_mpc, model: config/kernels/peers/wagner_u12.5_koopman_poly2.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - koopman_rbf20: {type: peer_mpc, model: config/kernels/peers/wagner_u12.5_koopman_rbf20.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - sindy: {type: peer_mpc, model: config/kernels/peers/wagner_u12.5_sindy.npz, horizon: 0.48, control_horizon: 0.01, node_spacing: 0.03,
       w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - narx: {type: peer_mpc, model: config/kernels/peers/wagner_u12.5_narx.npz, horizon: 0.48, control_horizon: 0.01, node_spacing: 0.03,
@@ -374,22 +374,22 @@ axes:
       type: deepc
       outputs: *id001
       t_ini: 6
-      horizon: 0.5
+      horizon: 0.3
       w_pitch: 100
-      w_flap: 1.0
-      lambda_g: 1.0
-      lambda_y: 100000.0
+      w_flap: 4.513083332904131
+      lambda_g: 0.004079369595197961
+      lambda_y: 3977703.8352576895
       projection: false
       time_limit: 1.0
       data: config/kernels/peers/wagner_u12.5_record.npz
   - volterra: {type: volterra_mpc, kernels: config/kernels/schedule_wagner, order: 1, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - subspace: {type: peer_mpc, model: config/kernels/peers/wagner_u18_subspace.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - koopman_poly2: {type: peer_mpc, model: config/kernels/peers/wagner_u18_koopman_poly2.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - koopman_rbf20: {type: peer_mpc, model: config/kernels/peers/wagner_u18_koopman_rbf20.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - sindy: {type: peer_mpc, model: config/kernels/peers/wagner_u18_sindy.npz, horizon: 0.48, control_horizon: 0.01, node_spacing: 0.03,
       w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - narx: {type: peer_mpc, model: config/kernels/peers/wagner_u18_narx.npz, horizon: 0.48, control_horizon: 0.01, node_spacing: 0.03,
@@ -398,22 +398,22 @@ axes:
       type: deepc
       outputs: *id001
       t_ini: 6
-      horizon: 0.5
+      horizon: 0.3
       w_pitch: 100
-      w_flap: 1.0
-      lambda_g: 1.0
-      lambda_y: 100000.0
+      w_flap: 4.513083332904131
+      lambda_g: 0.004079369595197961
+      lambda_y: 3977703.8352576895
       projection: false
       time_limit: 1.0
       data: config/kernels/peers/wagner_u18_record.npz
   - volterra: {type: volterra_mpc, kernels: config/kernels/schedule_wagner, order: 1, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - subspace: {type: peer_mpc, model: config/kernels/peers/wagner_u25_subspace.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - koopman_poly2: {type: peer_mpc, model: config/kernels/peers/wagner_u25_koopman_poly2.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - koopman_rbf20: {type: peer_mpc, model: config/kernels/peers/wagner_u25_koopman_rbf20.npz, horizon: 0.48, control_horizon: 0.01,
-      node_spacing: 0.03, w_pitch: 100, w_flap: 0, first_node: free, terminal_cost: 1.0, time_limit: 1.0}
+      node_spacing: 0.03, w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - sindy: {type: peer_mpc, model: config/kernels/peers/wagner_u25_sindy.npz, horizon: 0.48, control_horizon: 0.01, node_spacing: 0.03,
       w_pitch: 100, w_flap: 0.0, first_node: free, terminal_cost: 1.0, time_limit: 1.0, w_plunge: 0.0}
   - narx: {type: peer_mpc, model: config/kernels/peers/wagner_u25_narx.npz, horizon: 0.48, control_horizon: 0.01, node_spacing: 0.03,
@@ -422,11 +422,11 @@ axes:
       type: deepc
       outputs: *id001
       t_ini: 6
-      horizon: 0.5
+      horizon: 0.3
       w_pitch: 100
-      w_flap: 1.0
-      lambda_g: 1.0
-      lambda_y: 100000.0
+      w_flap: 4.513083332904131
+      lambda_g: 0.004079369595197961
+      lambda_y: 3977703.8352576895
       projection: false
       time_limit: 1.0
       data: config/kernels/peers/wagner_u25_record.npz

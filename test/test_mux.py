@@ -219,24 +219,26 @@ def test_a_ros_run_gives_the_mux_its_timing_and_lockstep_controllers_the_simulat
     from aeroelastic_control.simulation.scenario import load_scenario
     from stack_helpers import DEMO
 
-    def params(proc):
+    import yaml
+
+    def params(proc):  # each value read as YAML, as rcl reads it
         args = proc.argv[proc.argv.index("--ros-args") + 1:]
-        return dict(a.split(":=", 1) for a in args[1::2] if ":=" in a)
+        return {k: yaml.safe_load(v) for k, v in (a.split(":=", 1) for a in args[1::2] if ":=" in a)}
 
     for timing in ("lockstep", "realtime"):
         scenario = load_scenario(str(DEMO), [f"timing={timing}"])
         procs = {p.name: params(p) for p in plan_nodes(scenario, str(DEMO), [], str(tmp_path / timing),
                                                        str(tmp_path), "r1")}
-        assert procs["flap_mux"]["timing"] == timing and procs["sim_node"]["lockstep_timeout_s"] == "2.0"
+        assert procs["flap_mux"]["timing"] == timing and procs["sim_node"]["lockstep_timeout_s"] == 2.0
         waits = {procs[f"{c}_controller"].get("applied_wait_s") for c in scenario.controllers}
-        assert waits == ({"2.0"} if timing == "lockstep" else {None})
+        assert waits == ({2.0} if timing == "lockstep" else {None})
     # Over the 998 ms a killed peer has blocked a publish inside Fast DDS (docs/realtime.md), with margin.
     assert LOCKSTEP_TIMEOUT_S == 2.0
     # A scenario's lockstep_timeout_s replaces it, for the simulator and the controllers' applied-flap wait alike.
     scenario = load_scenario(str(DEMO), ["lockstep_timeout_s=1.5"])
     procs = {p.name: params(p) for p in plan_nodes(scenario, str(DEMO), [], str(tmp_path / "set"), str(tmp_path), "r1")}
-    assert procs["sim_node"]["lockstep_timeout_s"] == "1.5"
-    assert {procs[f"{c}_controller"]["applied_wait_s"] for c in scenario.controllers} == {"1.5"}
+    assert procs["sim_node"]["lockstep_timeout_s"] == 1.5
+    assert {procs[f"{c}_controller"]["applied_wait_s"] for c in scenario.controllers} == {1.5}
 
 
 def _in_safe_state():

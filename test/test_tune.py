@@ -123,7 +123,10 @@ def test_bad_flags_and_existing_study(tmp_path, capsys):
     assert len(load(out).trials) == 2
 
 
-@pytest.mark.parametrize("name", sorted(p.stem for p in (ROOT / "config" / "tuning").glob("*.yaml")))
+# The thesis-case spaces (mpc_/lqr_ + the case); the peers' spaces are checked by test_peers_report.py over their
+# tuning scenarios, and peers_tuned.yaml is their results, not a space.
+@pytest.mark.parametrize("name", sorted(p.stem for p in (ROOT / "config" / "tuning").glob("*.yaml")
+                                        if p.stem.startswith(("mpc_", "lqr_"))))
 def test_shipped_spaces_validate_and_start_from_the_scenarios_design(name):
     case = name.split("_", 1)[1]  # a thesis case (u6_regulator: u6_regulator_thesis.yaml), or the scenario's name
     scenario = next(p for p in (ROOT / "config" / "scenarios" / f"{case}_thesis.yaml",

@@ -40,9 +40,11 @@ from __future__ import annotations
 
 import argparse
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
@@ -70,7 +72,7 @@ def sim_counters(bag: Path) -> dict[str, str]:
 
 
 def one_run(controller: str, timing: str, seconds: float, out: Path, compose: bool = False,
-            tree: Path = REPO, priority: int | None = None) -> dict:
+            tree: Path = REPO, priority: int | None = None, nice: int | None = None) -> dict:
     """One run of the demo with ``controller`` active, the stack from ``tree`` (this repository or another
     checkout of it, put first on PYTHONPATH of a child process); its bag analysed by this checkout's code."""
     overrides = [f"active={controller}", "switches=[]", f"duration={seconds}", f"timing={timing}"]
@@ -79,7 +81,8 @@ def one_run(controller: str, timing: str, seconds: float, out: Path, compose: bo
     # A run that cannot go on (RunFailed: a node died, start-up failed) has stopped its nodes; it is one line.
     code = ("import sys\nfrom aeroelastic_control.rosrun.runner import RunFailed, run_ros\ntry:\n"
             f"    run_ros({str(DEMO)!r}, {overrides!r}, out={str(out)!r}, log=lambda s: None"
-            f"{', compose=True' if compose else ''}{f', rt_priority={priority}' if priority else ''})\n"
+            f"{', compose=True' if compose else ''}{f', rt_priority={priority}' if priority else ''}"
+            f"{f', standby_nice={nice}' if nice else ''})\n"
             "except RunFailed as exc:\n    sys.exit(str(exc).splitlines()[0])\n")
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tree)] + os.environ.get("PYTHONPATH", "").split(os.pathsep)))
     proc = subprocess.run([sys.executable, "-c", code], cwd=tree, env=env, capture_output=True, text=True)
@@ -114,19 +117,49 @@ def load() -> str:
         return fh.read().strip()
 
 
-def variants(args: argparse.Namespace) -> list[tuple[str, bool, Path, int | None]]:
-    """(label, composed, tree, priority) of each stack compared: interleaved run by run, so that they share the
-    machine's load."""
-    out: list[tuple[str, bool, Path, int | None]] = [("composed" if args.compose else "separate", args.compose,
-                                                      REPO, None)]
+def phase() -> float:
+    """The machine's phase: wall time of a pure-Python loop of 20 M additions, s (about 0.9 s in this 2-core
+    machine's quick phases, 2 s in its slow ones; far more when other jobs share it)."""
+    t0, total = time.perf_counter(), 0
+    for i in range(20_000_000):
+        total += i
+    return time.perf_counter() - t0
+
+
+Stack = tuple[str, bool, Path, "int | None", "int | None"]
+"""(label, composed, tree, SCHED_FIFO priority, standby niceness) of one stack compared."""
+
+
+def variants(args: argparse.Namespace) -> list[Stack]:
+    """The stacks compared: interleaved run by run, so that they share the machine's load."""
+    nice = args.standby_nice
+    out: list[Stack] = [("composed" if args.compose else "separate", args.compose, REPO, None, nice)]
     if args.both:
-        out = [("separate", False, REPO, None), ("composed", True, REPO, None)]
+        out = [("separate", False, REPO, None, nice), ("composed", True, REPO, None, None)]
     if args.priority is not None:
-        rt = [(f"{label}+rt", compose, tree, args.priority) for label, compose, tree, _ in out]
+        rt = [(f"{label}+rt", compose, tree, args.priority, n) for label, compose, tree, _, n in out]
         out = rt if args.rt_only else out + rt
     if args.before is not None:
-        out.insert(0, ("before", args.compose and not args.both, args.before.resolve(), None))
+        out.insert(0, ("before", args.compose and not args.both, args.before.resolve(), None, None))
     return out
+
+
+def summary(results: dict[tuple[str, str, str], list[dict]], stacks: list[Stack]) -> None:
+    """Per mode and controller: each stack's median, and the median of the pairs' ratios to the first stack."""
+    print("\nsummary (medians over the interleaved rounds; a ratio is a run / the first stack's run of the same round):")
+    for (timing, controller, label), runs in results.items():
+        base = results[(timing, controller, stacks[0][0])]
+        if timing == "lockstep":
+            factors = [r["rt_factor"] for r in runs]
+            ratios = [r["rt_factor"] / b["rt_factor"] for r, b in zip(runs, base)]
+            listed = ", ".join(f"{x:.2f}" for x in factors)
+            print(f"  lockstep {controller:13s} {label:12s} real-time factor median {statistics.median(factors):5.2f} "
+                  f"({listed}); x{statistics.median(ratios):.2f} of {stacks[0][0]} "
+                  f"({', '.join(f'{x:.2f}' for x in ratios)})")
+        else:
+            shares = ", ".join(f"{r['deadline_misses']} of {r['steps']} ({100 * r['deadline_misses'] / max(r['steps'], 1):.1f} %)"
+                               for r in runs)
+            print(f"  realtime {controller:13s} {label:12s} deadline misses {shares}")
 
 
 def report(label: str, controller: str, timing: str, seconds: float, r: dict, first: dict | None) -> None:
@@ -157,6 +190,11 @@ def main() -> int:
                         help="also each stack with the loop's processes at SCHED_FIFO priority N (run_ros rt_priority)")
     parser.add_argument("--rt-only", action="store_true", help="with --priority: only the stacks at that priority")
     parser.add_argument("--busy", action="store_true", help="a CPU-bound process running beside the stack")
+    parser.add_argument("--standby-nice", type=int, metavar="N",
+                        help="this tree's separate stack with the standby controller at N more niceness "
+                             "(run_ros standby_nice)")
+    parser.add_argument("--rounds", type=int, default=1,
+                        help="interleaved rounds of every stack (a median and its pairs' ratios at the end)")
     parser.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS)
     parser.add_argument("--modes", nargs="+", default=["lockstep", "realtime"], choices=["lockstep", "realtime"])
     args = parser.parse_args()
@@ -165,17 +203,23 @@ def main() -> int:
     try:
         with tempfile.TemporaryDirectory() as tmp:
             print(f"ROS 2 stack, demo scenario, one controller active for the whole run; stacks: "
-                  f"{', '.join(f'{label} ({tree})' for label, _, tree, _ in stacks)}"
+                  f"{', '.join(f'{label} ({tree})' for label, _, tree, _, _ in stacks)}"
                   f"{'; one CPU-bound process beside it' if busy else ''} (bags in {tmp}); load {load()}")
+            results: dict[tuple[str, str, str], list[dict]] = {}
             for timing in args.modes:
                 seconds = args.lockstep_s if timing == "lockstep" else args.realtime_s
                 for controller in args.controllers:
-                    first = None
-                    for label, compose, tree, priority in stacks:
-                        r = one_run(controller, timing, seconds, Path(tmp) / f"{timing}_{controller}_{label}",
-                                    compose, tree, priority)
-                        report(label, controller, timing, seconds, r, first)
-                        first = first or r
+                    for round_ in range(args.rounds):
+                        print(f"phase: 20 M additions in {phase():.2f} s (quick about 0.9, slow about 2)", flush=True)
+                        first = None
+                        for label, compose, tree, priority, nice in stacks:
+                            out = Path(tmp) / f"{timing}_{controller}_{label}_{round_}"
+                            r = one_run(controller, timing, seconds, out, compose, tree, priority, nice)
+                            report(label, controller, timing, seconds, r, first)
+                            results.setdefault((timing, controller, label), []).append(r)
+                            first = first or r
+            print(f"phase: 20 M additions in {phase():.2f} s")
+            summary(results, stacks)
     finally:
         if busy is not None:
             busy.kill()

@@ -239,7 +239,9 @@ def test_a_batch_expands_to_its_answers_in_order():
 def test_the_run_options_of_the_realtime_loop_need_ros(capsys):
     demo = str(Path(__file__).resolve().parent.parent / "config" / "scenarios" / "demo_switch.yaml")
     for extra, message in ((["--compose"], "--compose needs --ros"), (["--rt-priority", "20"], "--rt-priority needs"),
-                           (["--ros", "--rt-priority", "100"], "--rt-priority: must be a SCHED_FIFO priority")):
+                           (["--ros", "--rt-priority", "100"], "--rt-priority: must be a SCHED_FIFO priority"),
+                           (["--standby-nice", "5"], "--standby-nice: needs --ros"),
+                           (["--ros", "--standby-nice", "20"], "--standby-nice: needs --ros and a niceness in 1..19")):
         assert main(["run", demo, *extra]) == 2, extra
         err = capsys.readouterr().err
         assert message in err and len(err.strip().splitlines()) == 1, err

@@ -30,8 +30,7 @@ def test_a_recorder_short_of_states_at_the_end_is_a_warning_naming_the_counts():
         peer = rclpy.create_node("recorder_peer")
         states = peer.create_publisher(JointState, contract.STATE_TOPIC, ifc.STATE_QOS)
         diagnostics = peer.create_publisher(DiagnosticArray, contract.DIAGNOSTICS_TOPIC, ifc.DIAGNOSTICS_QOS)
-        executor = rclpy.executors.SingleThreadedExecutor()
-        executor.add_node(runner)
+        executor = runner  # its spin_once spins the global executor, the runner in it, and takes the polled streams
         readers = [s for s in runner.subscriptions
                    if s.topic_name in (contract.STATE_TOPIC, contract.DIAGNOSTICS_TOPIC)]
         assert len(readers) == 2, [s.topic_name for s in runner.subscriptions]

@@ -114,7 +114,8 @@ def run_ros_command(args: argparse.Namespace) -> int:
     try:
         live_port = (DEFAULT_PORT if args.live_port is None else args.live_port) if args.live else None
         ros = run_ros(args.scenario, args.overrides, out=args.out, progress=print_progress if show else None,
-                      live_port=live_port, compose=args.compose, rt_priority=args.rt_priority)
+                      live_port=live_port, compose=args.compose, rt_priority=args.rt_priority,
+                      standby_nice=args.standby_nice)
     except RunFailed as exc:
         if exc.run is None:
             raise

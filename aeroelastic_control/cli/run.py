@@ -38,6 +38,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--rt-priority", type=int, metavar="N",
                    help="with --ros: the loop's processes under SCHED_FIFO at priority N (1..99), where permitted; "
                         "for realtime timing on a loaded machine (docs/realtime.md)")
+    r.add_argument("--standby-nice", type=int, metavar="N",
+                   help="with --ros: the controllers in hot standby at N more niceness (1..19) than the one in charge, "
+                        "followed at each switch, where lowering it back is permitted (docs/realtime.md)")
     r.add_argument("--live", action="store_true",
                    help="with --ros: serve the run live to Foxglove (ws://127.0.0.1:8765; docs/live_view.md)")
     r.add_argument("--live-port", type=int, metavar="N", help="with --live: the WebSocket port (default 8765)")
@@ -97,6 +100,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise ConfigError("--rt-priority needs --ros (it sets the priority of the ROS node processes)")
     if args.rt_priority is not None and not 1 <= args.rt_priority <= 99:
         raise ConfigError(f"--rt-priority: must be a SCHED_FIFO priority in 1..99, got {args.rt_priority}")
+    if args.standby_nice is not None and not (args.ros and 1 <= args.standby_nice <= 19):
+        raise ConfigError(f"--standby-nice: needs --ros and a niceness in 1..19, got {args.standby_nice}")
     if args.live and not args.ros:
         raise ConfigError("--live needs --ros (the live view subscribes to the ROS topics)")
     if args.live_port is not None and not args.live:

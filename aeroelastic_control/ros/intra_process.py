@@ -227,21 +227,3 @@ def local_info(node: Node, topic: str) -> dict:
     return {"source_timestamp": 0, "received_timestamp": 0, "publication_sequence_number": None,
             "reception_sequence_number": None,
             "publisher_gid": None if gid is None else {"implementation_identifier": "intra_process", "data": gid}}
-
-
-def drop_default_event_handlers(nodes: Iterable[Node]) -> int:
-    """Remove rclpy's default QoS event handlers (incompatible QoS, incompatible type: two per publisher
-    and subscription, which only log) from ``nodes``; returns how many.
-
-    rclpy's executor visits every waitable of every node at every turn: in a container of the stack's
-    nodes these were 2/3 of them, and a turn took 0.64 ms instead of 0.27 ms (measured with 4 nodes).
-    """
-    dropped = 0
-    for node in nodes:
-        for endpoint in (*node.publishers, *node.subscriptions):
-            for handler in endpoint.event_handlers:
-                node.remove_waitable(handler)
-                handler.destroy()
-                dropped += 1
-            endpoint.event_handlers = []
-    return dropped

@@ -16,11 +16,13 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.callback_groups import CallbackGroup
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 
+from aeroelastic_control.bag import cdr
 from aeroelastic_control.core import contract
 from aeroelastic_control.core.timebase import NS_PER_S
 from aeroelastic_control.core.validation import ParameterSpec
@@ -96,6 +98,50 @@ def subscribe_draining(node: Any, msg_type: type, topic: str, callback: Callable
 
     subscription.append(node.create_subscription(msg_type, topic, on_message, qos, raw=raw))
     return subscription[0]
+
+
+class PolledGroup(CallbackGroup):
+    """A callback group no executor runs: its subscriptions are never in a wait set (no wake-up per message);
+    their owner takes what is waiting when it chooses (:func:`subscribe_polled`)."""
+
+    def can_execute(self, entity: Any) -> bool:
+        return False
+
+    def beginning_execution(self, entity: Any) -> bool:
+        return False
+
+    def ending_execution(self, entity: Any) -> None:
+        pass
+
+
+def subscribe_polled(node: Any, msg_type: type, topic: str, callback: Callable[[Any], None], qos: QoSProfile,
+                     raw: bool = False) -> Callable[[], int]:
+    """A subscription of ``node`` that no executor wakes for; returns ``poll()``, which hands what is waiting in
+    its reader history (at most :data:`TAKE_AT_ONCE`) to ``callback``, in order, and returns how many.
+
+    For a reader that needs a stream's latest messages only at its own pace, not at each message (the scenario
+    runner, between its spins): DDS still delivers every sample into the reader history (give ``qos`` a history
+    deep enough for the time between polls), but the process is not woken, and no turn of its executor is
+    spent, per message.
+    """
+    subscription = node.create_subscription(msg_type, topic, callback, qos, raw=raw,
+                                            callback_group=PolledGroup())
+
+    def poll() -> int:
+        n = 0
+        for msg in take_pending(subscription):
+            callback(msg)
+            n += 1
+        return n
+
+    return poll
+
+
+def raw_header(data: bytes) -> tuple[int | None, str | None]:
+    """(stamp in ns, frame_id) of a serialised message whose type starts with a std_msgs/Header, as a ``raw=True``
+    subscription receives it, read from the CDR bytes without deserialising the message (None for what is
+    unreadable): for a reader that needs a message's step and run only (the scenario runner)."""
+    return cdr.header_stamp_ns(data), cdr.header_frame_id(data)
 
 
 # --------------------------------------------------------------------------- stamps

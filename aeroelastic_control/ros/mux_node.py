@@ -160,7 +160,8 @@ class FlapMuxNode(Node):
                                      self.writers.guard(topic, lambda msg, n=name: self._on_candidate(n, msg),
                                                         self._warn), ifc.reader_qos(ifc.COMMAND_QOS))
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        # The watchdog's 10 ms timer runs from the first state on: a mux waiting for one takes no CPU.
+        # The watchdog's 10 ms timer runs from the first state on, in realtime timing only: a mux waiting for
+        # one takes no CPU, and in lockstep the watchdog counts steps (MuxCore.on_tick does nothing there).
         self._watchdog = self.create_timer(0.01, self._on_timer, autostart=False)
         self.create_timer(0.1, self._publish_periodic)
         self._periodic_sent: tuple = ()
@@ -199,7 +200,7 @@ class FlapMuxNode(Node):
                        f"({self.gate.stray} stray, {self.gate.malformed} malformed so far)")
             return
         self._last_stamp = decoded.stamp_ns
-        if self._watchdog.is_canceled():
+        if self._watchdog.is_canceled() and not self.core.lockstep:
             self._watchdog.reset()
         self._forward(self.core.on_state(decoded.stamp_ns, time.monotonic(), verdict.epoch))
 

@@ -18,7 +18,9 @@ so do arguments rcl refuses (``rclpy.init`` fails before any node exists, e.g.
 its bag there). Once the node is built, everything allocated so far (modules,
 the controller's matrices and solver, the node) is moved out of the garbage
 collector's reach (:func:`settle_garbage`), so that a full collection in the
-100 Hz loop does not walk it.
+100 Hz loop does not walk it, and rclpy's default QoS event handlers are dropped
+(:func:`drop_default_event_handlers`: two per publisher and subscription, which only
+log, and which every turn of the executor visits), as in the composed stack.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ import gc
 import os
 import sys
 import traceback
-from typing import Callable, Sequence, TypeVar
+from typing import Callable, Iterable, Sequence, TypeVar
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -44,6 +46,27 @@ def settle_garbage() -> None:
     and a full collection during the run then walks only what the run allocated (shorter pauses)."""
     gc.collect()
     gc.freeze()
+
+
+def drop_default_event_handlers(nodes: Iterable[Node]) -> int:
+    """Remove rclpy's default QoS event handlers (incompatible QoS, incompatible type: two per publisher
+    and subscription, which only log a warning) from ``nodes``; returns how many.
+
+    rclpy's executor visits every waitable of every node at every turn, ready or not: in a container of the
+    stack's nodes these were 2/3 of them, and a turn took 0.64 ms instead of 0.27 ms (measured with 4 nodes);
+    in a node process of its own they are 8-30 of its waitables (docs/realtime.md). The stack's own endpoints
+    are compatible by construction (:mod:`aeroelastic_control.core.contract`); a tool of the user's that
+    offers or requests an incompatible QoS is still warned about on its own side (its default handlers).
+    """
+    dropped = 0
+    for node in nodes:
+        for endpoint in (*node.publishers, *node.subscriptions):
+            for handler in endpoint.event_handlers:
+                node.remove_waitable(handler)
+                handler.destroy()
+                dropped += 1
+            endpoint.event_handlers = []
+    return dropped
 
 
 def failure_line(exc: BaseException) -> str:
@@ -99,6 +122,7 @@ def spin_node(make_node: Callable[[], N], name: str, args: Sequence[str] | None 
         except ConfigError as exc:
             print(f"{name}: error: {exc}", file=sys.stderr)
             return 2
+        drop_default_event_handlers([node])
         settle_garbage()
         if until is None:
             rclpy.spin(node)

@@ -45,8 +45,8 @@ from aeroelastic_control.core import contract
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.registry import CONTROLLER_TYPES
 from aeroelastic_control.ros.dds_profile import prepare, release
-from aeroelastic_control.ros.intra_process import IntraProcessBus, drop_default_event_handlers
-from aeroelastic_control.ros.node_main import init_ros, settle_garbage
+from aeroelastic_control.ros.intra_process import IntraProcessBus
+from aeroelastic_control.ros.node_main import drop_default_event_handlers, init_ros, settle_garbage
 from aeroelastic_control.ros.recorder_node import RecorderNode
 from aeroelastic_control.core.node_table import CONTROLLER, IN_CONTAINER, SIMULATOR, node_class
 from aeroelastic_sim.node import SimNode

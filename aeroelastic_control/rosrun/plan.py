@@ -5,13 +5,15 @@ live view, simulator) that :mod:`aeroelastic_control.rosrun.runner` starts, watc
 gets the scenario file and its overrides, the run id, and the start-up gates it needs: how many readers
 (or writers) it waits for and which nodes count (``peer_nodes``: only the run's own). The process-level
 steps live here too: a start gate (:meth:`NodeProcess.open_gate`), the real-time priority
-(:func:`raise_priority`), the order of stopping (:func:`stop_nodes`) and the logs (:func:`dispose_logs`).
+(:func:`raise_priority`), the standby's niceness (:class:`StandbyNice`), the bag's directory
+(:func:`bag_destination`), the order of stopping (:func:`stop_nodes`) and the logs (:func:`dispose_logs`).
 """
 
 from __future__ import annotations
 
 import json
 import os
+import resource
 import shutil
 import signal
 import subprocess
@@ -29,6 +31,7 @@ from aeroelastic_control.core.node_table import (ALWAYS, CONTAINER, CONTROLLER, 
 from aeroelastic_control.core.wiring import Member, gates
 from aeroelastic_control.core.registry import CONTROLLER_TYPES
 from aeroelastic_control.loop.live_view import LIVE_VIEW_NODE
+from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.simulation.scenario import Scenario
 
 OUTSIDE_THE_LOOP = tuple(entry.role for entry in (RECORDER, LIVE_VIEW) if not entry.in_loop)
@@ -232,6 +235,34 @@ def plan_nodes(scenario: Scenario, scenario_path: str, overrides: Sequence[str],
     return procs
 
 
+def bag_destination(out: str | None, scenario: Scenario, scenario_path: str) -> str:
+    """Absolute bag directory for ``--out`` (default ``runs/<name>_<time>``), its parent created.
+
+    Raises :class:`ConfigError` naming ``--out`` when the directory exists or cannot be created
+    (a regular file on the way, no permission), before any process starts.
+    """
+    if out is None:
+        stem = scenario.name or os.path.splitext(os.path.basename(scenario_path))[0]
+        out = f"runs/{stem}_{time.strftime('%Y%m%d_%H%M%S')}"
+    out = os.path.abspath(out)
+    if os.path.lexists(out):
+        raise ConfigError(f"--out: {out} already exists; the recorder never overwrites a bag")
+    parent = os.path.dirname(out)
+    ancestor = parent
+    while not os.path.lexists(ancestor):
+        ancestor = os.path.dirname(ancestor)
+    if not os.path.isdir(ancestor):
+        raise ConfigError(f"--out: cannot create the bag under {ancestor}: not a directory")
+    try:
+        os.makedirs(parent, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"--out: cannot create the directory {parent} for the bag: {exc.strerror or exc}") \
+            from None
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ConfigError(f"--out: cannot create the bag in {parent}: permission denied")
+    return out
+
+
 def simulator_process(procs: Sequence[NodeProcess]) -> NodeProcess:
     """The process holding the simulator: its own, or the container of a composed run."""
     return next(p for p in procs if p.role in (SIMULATOR.role, CONTAINER.role))
@@ -278,6 +309,57 @@ def raise_priority(p: NodeProcess, rt_priority: int | None, warn: Callable[[str]
         pass
     except (OSError, AttributeError, ValueError) as exc:
         warn(f"{p.name}: real-time priority {rt_priority} not permitted here ({exc}); normal scheduling")
+
+
+class StandbyNice:
+    """``--standby-nice N``: each controller's process at ``N`` more niceness than the runner while it is in hot
+    standby, and at the runner's own while it is the active one (followed at each switch, fallback included).
+
+    So a standby that solves every state (a Volterra MPC behind an active LQR) takes the CPU the active chain
+    leaves, instead of an equal share of it. Every thread of the process is reniced (Linux niceness is per
+    thread); a process started in standby gets it before it has threads of its own. Taking a controller back to
+    the runner's niceness when it becomes active needs the privilege to lower a niceness (root, ``CAP_SYS_NICE``
+    or an ``RLIMIT_NICE`` that allows it): where that is missing nothing is reniced at all (a warning), so that
+    no controller ever runs in charge at the standby's niceness. ``nice`` None or 0: off (the default).
+    """
+
+    def __init__(self, nice: int | None, procs: Sequence[NodeProcess], warn: Callable[[str], None]) -> None:
+        self.base = os.getpriority(os.PRIO_PROCESS, 0)
+        self.nice = int(nice or 0)
+        self.procs = [p for p in procs if p.role == CONTROLLER.role]
+        self.active: str | None = None
+        if self.nice and not self._may_lower():
+            warn(f"--standby-nice {self.nice}: this process may not lower a niceness again (no CAP_SYS_NICE, "
+                 f"RLIMIT_NICE too low), so a controller switched to would stay at it; standby not reniced")
+            self.nice = 0
+
+    def _may_lower(self) -> bool:
+        if os.geteuid() == 0:
+            return True
+        soft = resource.getrlimit(resource.RLIMIT_NICE)[0]
+        return soft == resource.RLIM_INFINITY or 20 - soft <= self.base
+
+    def follow(self, active: str | None) -> None:
+        """The controller ``active`` (its scenario name) is in charge now: renice the controllers' processes."""
+        if not self.nice or active is None or active == self.active:
+            return
+        self.active = active
+        for p in self.procs:
+            if p.proc is not None and p.alive():
+                target = self.base if p.name == controller_process(active) else self.base + self.nice
+                for tid in _threads(p.proc.pid):
+                    try:
+                        os.setpriority(os.PRIO_PROCESS, tid, target)
+                    except OSError:  # the thread has exited meanwhile
+                        pass
+
+
+def _threads(pid: int) -> list[int]:
+    """The thread ids of process ``pid`` (just ``pid`` where /proc cannot tell)."""
+    try:
+        return [int(t) for t in os.listdir(f"/proc/{pid}/task")]
+    except OSError:
+        return [pid]
 
 
 def stop_nodes(procs: list[NodeProcess], grace: float = STOP_GRACE_S) -> dict[str, int | None]:

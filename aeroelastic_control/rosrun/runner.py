@@ -11,32 +11,23 @@ nodes) ignores states and applied flaps of any other run.
 
 Lockstep determinism
     The simulator steps only when the answer to the current state arrives,
-    and each controller answers state k only after it has seen the flap
-    applied over step k-1, so the loop is the in-process loop, distributed.
-    All nodes start at once, the simulator's process waiting at its start
-    gate, its imports done, until every controller's answers reach the mux,
-    the recorder and the runner (and each says so on ``~/ready``): it is the
-    one DDS participant that joins an established graph. It then holds
-    before state 0 (step 0 is in its ``hold_at_steps``) until the initial
-    reference is acknowledged and the graph, with it, has settled, so that
-    nobody answers state 0 late or with another reference. Every process of
-    the run has the run's Fast DDS profile, which announces a participant
-    more often (:mod:`aeroelastic_control.ros.dds_profile`).
-    Timed events (controller switches, reference changes) must take effect
-    exactly at their step: the runner gives the simulator the event steps as
-    ``hold_at_steps``; the simulator stops before publishing such a state,
-    the runner then switches through the mux's parameter service (exactly as
-    ``ros2 param set /flap_mux active_controller ...`` does) and/or publishes
-    the new reference (waiting until every subscriber acknowledged it), and
-    resumes the simulator with its ``~/resume`` service. Before a switch it
-    waits until the new controller (a hot standby, which may lag behind on
-    a loaded machine) has answered the state before the hold, so that it
-    answers the first state after the switch at once. In ``realtime``
-    timing the same events are applied when the first state at or after
-    their time arrives (best effort, like a user at a console). A switch the
-    mux refuses (for example to a controller that has stopped answering) is
-    a warning, with the mux's reason; the run goes on with the controller in
-    charge.
+    and each controller answers state k only after it has seen the flap applied over step k-1, so the loop is
+    the in-process loop, distributed. All nodes start at once, the simulator's process waiting at its start
+    gate, its imports done, until every controller's answers reach the mux, the recorder and the runner (and
+    each says so on ``~/ready``): it is the one DDS participant that joins an established graph. It then holds
+    before state 0 (step 0 is in its ``hold_at_steps``) until the initial reference is acknowledged and the
+    graph, with it, has settled, so that nobody answers state 0 late or with another reference. Every process of
+    the run has the run's Fast DDS profile, which announces a participant more often
+    (:mod:`aeroelastic_control.ros.dds_profile`). Timed events (controller switches, reference changes) must
+    take effect exactly at their step: the runner gives the simulator the event steps as ``hold_at_steps``; the
+    simulator stops before publishing such a state, the runner then switches through the mux's parameter service
+    (exactly as ``ros2 param set /flap_mux active_controller ...`` does) and/or publishes the new reference
+    (waiting until every subscriber acknowledged it), and resumes the simulator with its ``~/resume`` service.
+    Before a switch it waits until the new controller (a hot standby, which may lag behind on a loaded machine)
+    has answered the state before the hold, so that it answers the first state after the switch at once. In
+    ``realtime`` timing the same events are applied when the first state at or after their time arrives (best
+    effort, like a user at a console). A switch the mux refuses (for example to a controller that has stopped
+    answering) is a warning, with the mux's reason; the run goes on with the controller in charge.
 
 Composed
     With ``compose`` (``aeroelastic run --ros --compose``) the same nodes, with the same parameters,
@@ -45,19 +36,15 @@ Composed
     container outlives the simulator, takes the simulator's final status as the end of the run.
 
 Shutdown
-    When the simulator has run ``duration`` it exits by itself; the runner
-    then stops the recorder with SIGINT (which closes the bag cleanly) and
-    the other nodes likewise, killing any that do not exit within a few
-    seconds. On Ctrl-C or SIGTERM, or when the simulator, the mux or the
-    recorder dies, everything is stopped the same way and what was recorded
-    is analysed (:attr:`RosRun.interrupted`, :attr:`RosRun.failure`). A
-    controller process that dies is not fatal: the mux's watchdog falls back.
-    Each node is started through :mod:`aeroelastic_control.rosrun.child_process`,
-    which has the kernel send it SIGKILL (the recorder and live view: SIGTERM)
-    when the runner dies, so a runner killed with SIGKILL takes its nodes with
-    it (the recorder still closes its bag). The nodes' logs go to a temporary
-    directory, removed after a clean run and kept (and named in a warning)
-    when a node failed.
+    When the simulator has run ``duration`` it exits by itself; the runner then stops the recorder with
+    SIGINT (which closes the bag cleanly) and the other nodes likewise, killing any that do not exit within a
+    few seconds. On Ctrl-C or SIGTERM, or when the simulator, the mux or the recorder dies, everything is
+    stopped the same way and what was recorded is analysed (:attr:`RosRun.interrupted`, :attr:`RosRun.failure`).
+    A controller process that dies is not fatal: the mux's watchdog falls back. Each node is started through
+    :mod:`aeroelastic_control.rosrun.child_process`, which has the kernel send it SIGKILL (the recorder and live
+    view: SIGTERM) when the runner dies, so a runner killed with SIGKILL takes its nodes with it (the recorder
+    still closes its bag). The nodes' logs go to a temporary directory, removed after a clean run and kept
+    (and named in a warning) when a node failed.
 """
 
 from __future__ import annotations
@@ -83,14 +70,15 @@ from std_srvs.srv import Trigger
 
 from aeroelastic_control.ros import dds_profile
 from aeroelastic_control.ros import messages as ifc
+from aeroelastic_control.ros.node_main import drop_default_event_handlers
 from aeroelastic_control.rosrun.child_process import PARENT_PID_ENV
 from aeroelastic_control.core import contract
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.timebase import StepClock
 from aeroelastic_control.loop.live_view import DEFAULT_HOST, LIVE_VIEW_NODE, check_port_free
-from aeroelastic_control.rosrun.plan import (NodeProcess, child_env, controller_process, dispose_logs, event_steps,
-                                             into_container, plan_nodes, raise_priority, run_members, simulator_process,
-                                             stop_nodes)
+from aeroelastic_control.rosrun.plan import (NodeProcess, StandbyNice, bag_destination, child_env, controller_process,
+                                             dispose_logs, event_steps, into_container, plan_nodes, raise_priority,
+                                             run_members, simulator_process, stop_nodes)
 from aeroelastic_control.simulation.scenario import Scenario, load_scenario
 from aeroelastic_control.loop.standby import StateGate
 from aeroelastic_sim.sim_config import new_run_id
@@ -118,34 +106,6 @@ class RunFailed(RuntimeError):
         self.run = run
 
 
-def bag_destination(out: str | None, scenario: Scenario, scenario_path: str) -> str:
-    """Absolute bag directory for ``--out`` (default ``runs/<name>_<time>``), its parent created.
-
-    Raises :class:`ConfigError` naming ``--out`` when the directory exists or cannot be created
-    (a regular file on the way, no permission), before any process starts.
-    """
-    if out is None:
-        stem = scenario.name or os.path.splitext(os.path.basename(scenario_path))[0]
-        out = f"runs/{stem}_{time.strftime('%Y%m%d_%H%M%S')}"
-    out = os.path.abspath(out)
-    if os.path.lexists(out):
-        raise ConfigError(f"--out: {out} already exists; the recorder never overwrites a bag")
-    parent = os.path.dirname(out)
-    ancestor = parent
-    while not os.path.lexists(ancestor):
-        ancestor = os.path.dirname(ancestor)
-    if not os.path.isdir(ancestor):
-        raise ConfigError(f"--out: cannot create the bag under {ancestor}: not a directory")
-    try:
-        os.makedirs(parent, exist_ok=True)
-    except OSError as exc:
-        raise ConfigError(f"--out: cannot create the directory {parent} for the bag: {exc.strerror or exc}") \
-            from None
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise ConfigError(f"--out: cannot create the bag in {parent}: permission denied")
-    return out
-
-
 @dataclass
 class RosRun:
     """Result of a ROS run: the bag, the processes' exit codes and what went wrong."""
@@ -166,7 +126,7 @@ class RosRun:
 def run_ros(scenario_path: str, overrides: Sequence[str] = (), *, out: str | None = None,
             progress: Callable[[int, int], None] | None = None, start_timeout_s: float = 60.0,
             log: Callable[[str], None] = lambda s: print(s, file=sys.stderr), live_port: int | None = None,
-            compose: bool = False, rt_priority: int | None = None) -> RosRun:
+            compose: bool = False, rt_priority: int | None = None, standby_nice: int | None = None) -> RosRun:
     """Run a scenario file as ROS processes and record it; returns where the bag is and how it went.
 
     Raises :class:`ConfigError` for a bad scenario or ``--out`` (before anything starts), and
@@ -176,7 +136,8 @@ def run_ros(scenario_path: str, overrides: Sequence[str] = (), *, out: str | Non
     ``compose``: the loop's nodes in one ``stack_container`` process (:func:`into_container`). ``rt_priority``
     (1..99): run the loop's processes (simulator, controllers, mux, or the container) under the real-time
     scheduling policy SCHED_FIFO at that priority, where permitted (a warning where not); for realtime runs
-    on a loaded machine (docs/realtime.md).
+    on a loaded machine (docs/realtime.md). ``standby_nice``: the controllers in hot standby at that much more
+    niceness, where permitted (:class:`~aeroelastic_control.rosrun.plan.StandbyNice`; not with ``compose``).
     """
     scenario = load_scenario(scenario_path, overrides, warnings=False)
     if scenario.active is None or not scenario.controllers:
@@ -210,6 +171,7 @@ def run_ros(scenario_path: str, overrides: Sequence[str] = (), *, out: str | Non
     try:
         rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
         runner = RunnerNode(scenario, run_id, stop, warn)
+        runner.standby = StandbyNice(None if compose else standby_nice, procs, warn)
         start_nodes(runner, procs, start_timeout_s, rt_priority)
         follow_run(runner, procs, progress, warn)
         # Let the recorder take the last samples before it is stopped.
@@ -270,6 +232,7 @@ def start_nodes(runner: "RunnerNode", procs: list[NodeProcess], timeout: float,
         except OSError as exc:  # no fork (process or memory limit), no interpreter: the others are stopped
             raise RunFailed(f"{p.name}: cannot start its process: {exc.strerror or exc}") from None
         raise_priority(p, rt_priority, runner.warn)
+    runner.standby.follow(runner.scenario.active)  # before the processes have threads of their own
     runner.wait_until_ready(list(runner.scenario.controllers), timeout, procs)
     if gated:
         sim.open_gate()
@@ -347,16 +310,21 @@ class RunnerNode(Node):
         self.answered: dict[str, int] = {name: -1 for name in scenario.controllers}
         """Per controller, the last step it answered (its candidates of this run)."""
         self._done_realtime: set[int] = set()
+        self.standby = StandbyNice(None, [], warn)
         self.ref_pub = self.create_publisher(Float64, contract.PITCH_REF_TOPIC, ifc.LATCHED_QOS)
-        # The topics of every step: drained in bursts (a fast lockstep run outpaces this node).
-        ifc.subscribe_draining(self, JointState, contract.STATE_TOPIC, self._on_state, ifc.STATE_QOS)
-        ifc.subscribe_draining(self, JointState, contract.FLAP_APPLIED_TOPIC, self._on_applied, ifc.STATE_QOS)
+        # The topics of every step, taken at each spin of this node (polled: no wake-up per message; a reader
+        # history deep enough for any time between spins), serialised (raw): the runner needs each message's
+        # step and run only, read from its header's bytes.
+        self._polled = [ifc.subscribe_polled(self, JointState, contract.STATE_TOPIC, self._on_state,
+                                             ifc.reader_qos(ifc.STATE_QOS), raw=True),
+                        ifc.subscribe_polled(self, JointState, contract.FLAP_APPLIED_TOPIC, self._on_applied,
+                                             ifc.reader_qos(ifc.STATE_QOS), raw=True)]
         self.create_subscription(DiagnosticArray, contract.DIAGNOSTICS_TOPIC, self._on_diagnostics,
                                  ifc.DIAGNOSTICS_QOS)
-        for name in scenario.controllers:
-            ifc.subscribe_draining(self, JointState, contract.controller_cmd_topic(name),
-                                   lambda msg, name=name: self._on_candidate(name, msg),
-                                   ifc.reader_qos(ifc.COMMAND_QOS))
+        self._polled += [ifc.subscribe_polled(self, JointState, contract.controller_cmd_topic(name),
+                                              lambda data, name=name: self._on_candidate(name, data),
+                                              ifc.reader_qos(ifc.COMMAND_QOS), raw=True)
+                         for name in scenario.controllers]
         self.mux_params = AsyncParameterClient(self, contract.MUX_NODE)
         self.resume = self.create_client(Trigger,
                                          contract.service_name(contract.SIM_NODE, contract.SIM_RESUME_SERVICE))
@@ -366,12 +334,28 @@ class RunnerNode(Node):
             name: (self.create_client(Trigger, contract.service_name(name, contract.READY_SERVICE)), None)
             for name in gated}
         self._asked: dict[str, float] = {}  # when each gated node was last asked, monotonic s
+        drop_default_event_handlers([self])  # they only log; every turn of the executor visits them
+        self._executor = rclpy.get_global_executor()
+        self._executor.add_node(self)
 
-    def spin_once(self, timeout: float) -> None:
-        """One spin; a pending Ctrl-C/SIGTERM (see :func:`run_ros`) surfaces here as KeyboardInterrupt."""
-        rclpy.spin_once(self, timeout_sec=timeout)
+    def spin_once(self, timeout_sec: float) -> None:
+        """One spin of the global executor, the node in it from its start (``rclpy.spin_once(node)`` added it and
+        removed it at every call, each waking the executor: two more turns a spin), then the polled streams; a
+        pending Ctrl-C/SIGTERM (see :func:`run_ros`) surfaces here as KeyboardInterrupt."""
+        self._executor.spin_once(timeout_sec=timeout_sec)
+        while sum(poll() for poll in self._polled):  # the streams' messages since the last spin
+            pass
         if self.stop.signum is not None:
             raise KeyboardInterrupt
+
+    def destroy_node(self) -> None:
+        """Out of the executor (closing the ready-callback generator a last spin may have left suspended: it holds
+        the entities' handles, and ``destroy_node`` would wait for them for ever), then destroyed."""
+        self._executor.remove_node(self)
+        pending, self._executor._cb_iter = self._executor._cb_iter, None  # rclpy's own attribute
+        if pending is not None:
+            pending.close()
+        super().destroy_node()
 
     def _wait(self, future, timeout: float, what: str, gone: Callable[[], bool] = lambda: False):
         """The future's result; RunFailed after ``timeout`` s; None at once when ``gone()`` (the server died)."""
@@ -389,25 +373,30 @@ class RunnerNode(Node):
         """States and applied flaps ignored: malformed, not this run's simulator, off the grid, beyond the run."""
         return self.gate.stray + self.gate.malformed + self._stray_applied
 
-    def _on_state(self, msg: JointState) -> None:
-        decoded = contract.state_from_msg(msg)
-        verdict = self.gate.admit(contract.parse_sim_frame_id(msg.header.frame_id), decoded.stamp_ns, decoded.reason)
+    def _header(self, data: bytes) -> tuple[int | None, tuple[str, int] | None]:
+        """The step and the parsed simulator frame of a serialised message (None for what does not read)."""
+        stamp, frame_id = ifc.raw_header(data)
+        step = self.clock.step_of(stamp) if stamp is not None else None
+        return step, contract.parse_sim_frame_id(frame_id) if frame_id is not None else None
+
+    def _on_state(self, data: bytes) -> None:
+        stamp, frame_id = ifc.raw_header(data)
+        unreadable = "unreadable header" if stamp is None or frame_id is None else None
+        verdict = self.gate.admit(contract.parse_sim_frame_id(frame_id or ""), stamp or 0, unreadable)
         if verdict.accepted:
             self.last_state_step = verdict.step
             self.states_seen += 1
 
-    def _on_applied(self, msg: JointState) -> None:
-        decoded = contract.flap_from_msg(msg)
-        step = self.clock.step_of(decoded.stamp_ns)
-        if not decoded.ok or step is None or step >= self.scenario.steps or \
-                not self.gate.accepts_applied(contract.parse_sim_frame_id(msg.header.frame_id)):
+    def _on_applied(self, data: bytes) -> None:
+        step, frame = self._header(data)
+        if step is None or step >= self.scenario.steps or not self.gate.accepts_applied(frame):
             self._stray_applied += 1
             return
         self.applied_through = max(self.applied_through, step)
 
-    def _on_candidate(self, name: str, msg: JointState) -> None:
-        step = self.clock.step_of(contract.stamp_to_ns(msg.header.stamp))
-        if step is not None and self.gate.accepts_applied(contract.parse_sim_frame_id(msg.header.frame_id)):
+    def _on_candidate(self, name: str, data: bytes) -> None:
+        step, frame = self._header(data)
+        if step is not None and self.gate.accepts_applied(frame):
             self.answered[name] = max(self.answered[name], step)
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
@@ -417,6 +406,8 @@ class RunnerNode(Node):
                 values = contract.diagnostic_values(status)
                 if values.get(contract.KEY_RUN_ID) == self.run_id:  # this run's simulator only
                     self.sim_phase, self.sim_reason = values.get(contract.KEY_PHASE), values.get(contract.KEY_REASON)
+            if status.name == contract.MUX_NODE:  # who is in charge (a switch, a fallback): --standby-nice
+                self.standby.follow(contract.diagnostic_values(status).get(contract.KEY_ACTIVE))
             if status.name == contract.RECORDER_STATUS:
                 values = contract.diagnostic_values(status)
                 self.recorded_states = int(values.get(contract.KEY_STATE_MESSAGES, 0) or 0)
@@ -479,6 +470,7 @@ class RunnerNode(Node):
         future = self.mux_params.set_parameters([Parameter(contract.MUX_ACTIVE_PARAMETER, Parameter.Type.STRING,
                                                            controller)])
         result = self._wait(future, 5.0, "flap_mux set_parameters").results[0]
+        self.standby.follow(controller if result.successful else None)
         if not result.successful:
             self.warn(f"flap_mux refused the switch to {controller!r} at t = {self.clock.time(k):.2f} s: "
                       f"{result.reason or 'no reason given'}; the run goes on without it")

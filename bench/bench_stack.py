@@ -79,8 +79,13 @@ def one_run(controller: str, timing: str, seconds: float, out: Path, compose: bo
     if timing == "realtime":
         overrides.append("controllers.volterra_mpc.time_limit=0.008")
     # A run that cannot go on (RunFailed: a node died, start-up failed) has stopped its nodes; it is one line.
-    code = ("import sys\nfrom aeroelastic_control.rosrun.runner import RunFailed, run_ros\ntry:\n"
-            f"    run_ros({str(DEMO)!r}, {overrides!r}, out={str(out)!r}, log=lambda s: None"
+    # The tree's own runner: aeroelastic_control.rosrun.runner, or, in a tree from before the layout by role
+    # (the wave-1 tree, b28cf54), aeroelastic_control.ros_runner (without RunFailed).
+    module = "rosrun.runner" if (tree / "aeroelastic_control" / "rosrun" / "runner.py").exists() else "ros_runner"
+    failed = "from aeroelastic_control.rosrun.runner import RunFailed" if module == "rosrun.runner" else \
+        "RunFailed = RuntimeError"
+    code = (f"import sys\nfrom aeroelastic_control.{module} import run_ros\n{failed}\ntry:\n"
+            f"    run_ros({str(tree / DEMO.relative_to(REPO))!r}, {overrides!r}, out={str(out)!r}, log=lambda s: None"
             f"{', compose=True' if compose else ''}{f', rt_priority={priority}' if priority else ''}"
             f"{f', standby_nice={nice}' if nice else ''})\n"
             "except RunFailed as exc:\n    sys.exit(str(exc).splitlines()[0])\n")

@@ -94,11 +94,14 @@ def test_every_node_publishes_subscribes_and_declares_what_its_table_entry_says(
         assert endpoints(view.subscriptions) == {t: table[t] for t in table if contract.offered_qos(t) ==
                                                  contract.LATCHED_QOS}
         assert set(view._parameters) - ROS_OWN_PARAMETERS == set(nt.LIVE_VIEW.parameters())
-        runner = nt.node_class(nt.RUNNER)(load_scenario(str(DEMO)), "r1")
-        built.append(runner)
+        # The runner: with the demo's switch (a lockstep event) it reads the applied flap and the candidates too.
         demo = tuple(load_scenario(str(DEMO)).controllers)
-        assert endpoints(runner.publishers) == wiring.topic_types(wiring.Member("r", nt.RUNNER, demo), publishes=True)
-        assert endpoints(runner.subscriptions) == wiring.topic_types(wiring.Member("r", nt.RUNNER, demo))
+        for overrides, conditions in (([], {nt.ALWAYS, nt.WITH_LOCKSTEP_EVENTS}), (["switches=[]"], {nt.ALWAYS})):
+            runner = nt.node_class(nt.RUNNER)(load_scenario(str(DEMO), overrides), "r1")
+            built.append(runner)
+            member = wiring.Member("r", nt.RUNNER, demo, frozenset(conditions))
+            assert endpoints(runner.publishers) == wiring.topic_types(member, publishes=True)
+            assert endpoints(runner.subscriptions) == wiring.topic_types(member)
     finally:
         for node in built:
             if hasattr(node, "close"):
@@ -133,6 +136,14 @@ def test_the_plans_gates_are_the_readers_named_by_hand(tmp_path):
     first = next(m for m in members if m.entry is nt.CONTROLLER)
     assert gate_parameters(first, members) == {
         "min_command_subscribers": 3, "peer_nodes": [contract.RECORDER_NODE, contract.MUX_NODE, contract.RUNNER_NODE]}
+    # Without timed events the runner reads neither the applied flap nor the candidates (only the states).
+    members = run_members(load_scenario(str(DEMO), ["switches=[]"]))
+    sim = next(m for m in members if m.entry is nt.SIMULATOR)
+    assert wiring.gates(sim, members)[0] == {"min_state_subscribers": 5, "min_applied_subscribers": 3,
+                                             "min_clock_subscribers": 1, "min_command_publishers": 1}
+    first = next(m for m in members if m.entry is nt.CONTROLLER)
+    assert gate_parameters(first, members) == {
+        "min_command_subscribers": 2, "peer_nodes": [contract.RECORDER_NODE, contract.MUX_NODE]}
 
 
 def test_the_simulator_has_its_role_in_the_plan_separate_and_composed(tmp_path):

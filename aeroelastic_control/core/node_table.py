@@ -37,6 +37,9 @@ ON_ESTIMATE = "state_source: estimate"
 """A controller's endpoint when it reads the state estimator's estimate."""
 WITH_SENSOR = "sensor"
 """An endpoint in use (waited for) only in a run whose scenario has a ``sensor``."""
+WITH_LOCKSTEP_EVENTS = "lockstep events"
+"""An endpoint in use only in a lockstep run with timed events (switches, reference changes): the runner's
+readers of the flap applied and of the candidates, by which it holds each event at its step."""
 
 
 class Endpoint(NamedTuple):
@@ -51,7 +54,8 @@ class Endpoint(NamedTuple):
     """The contract's QoS profile its writers offer (e.g. ``STATE_QOS``); the stack's readers of a sample stream
     take it with a deeper history (``contract.reader_qos``)."""
     when: str = ALWAYS
-    """When the node has it: :data:`ALWAYS`, :data:`ON_TRUE_STATE`, :data:`ON_ESTIMATE`, :data:`WITH_SENSOR`."""
+    """When the node has it: :data:`ALWAYS`, :data:`ON_TRUE_STATE`, :data:`ON_ESTIMATE`, :data:`WITH_SENSOR`,
+    :data:`WITH_LOCKSTEP_EVENTS`."""
     gate: str = ""
     """The node's parameter that holds its start-up gate on this topic: how many of the run's readers (of a
     publication) or writers (of a subscription) it waits for before it starts
@@ -161,9 +165,12 @@ CONTAINER = NodeEntry("container", "stack_container", "aeroelastic_control.ros.s
 RUNNER = NodeEntry(
     "runner", "", "aeroelastic_control.rosrun.runner", "aeroelastic_control.rosrun.runner:RunnerNode",
     publishes=(_ep("PITCH_REF_TOPIC", FLOAT64, "LATCHED_QOS"),),
-    subscribes=(_ep("STATE_TOPIC", JOINT_STATE, "STATE_QOS"), _ep("FLAP_APPLIED_TOPIC", JOINT_STATE, "STATE_QOS"),
-                DIAGNOSTICS, _ep(CANDIDATES, JOINT_STATE, "COMMAND_QOS")))
-"""The node ``aeroelastic run --ros`` drives a run with (no executable of its own)."""
+    subscribes=(_ep("STATE_TOPIC", JOINT_STATE, "STATE_QOS"),
+                _ep("FLAP_APPLIED_TOPIC", JOINT_STATE, "STATE_QOS", when=WITH_LOCKSTEP_EVENTS),
+                DIAGNOSTICS, _ep(CANDIDATES, JOINT_STATE, "COMMAND_QOS", when=WITH_LOCKSTEP_EVENTS)))
+"""The node ``aeroelastic run --ros`` drives a run with (no executable of its own). It reads every step's
+applied flap and candidates only where it needs them (:data:`WITH_LOCKSTEP_EVENTS`): each reader more of a
+stream is one more delivery of every sample, paid by its writer and by the runner's process."""
 
 NODES: tuple[NodeEntry, ...] = (SIMULATOR, MUX, RECORDER, ESTIMATOR, CONTAINER, LIVE_VIEW)
 """Every executable of the stack that is not a controller's node."""

@@ -27,7 +27,8 @@ import yaml
 from aeroelastic_control.rosrun.child_process import DEATH_SIGNAL_ENV, RT_PRIORITY_ENV, START_GATE_ENV
 from aeroelastic_control.core import contract
 from aeroelastic_control.core.node_table import (ALWAYS, CONTAINER, CONTROLLER, ESTIMATOR, GUARD_MODULE, LIVE_VIEW, MUX,
-                                                 ON_ESTIMATE, ON_TRUE_STATE, RECORDER, RUNNER, SIMULATOR, WITH_SENSOR)
+                                                 ON_ESTIMATE, ON_TRUE_STATE, RECORDER, RUNNER, SIMULATOR,
+                                                 WITH_LOCKSTEP_EVENTS, WITH_SENSOR)
 from aeroelastic_control.core.wiring import Member, gates
 from aeroelastic_control.core.registry import CONTROLLER_TYPES
 from aeroelastic_control.loop.live_view import LIVE_VIEW_NODE
@@ -179,8 +180,14 @@ def run_members(scenario: Scenario) -> list[Member]:
     members += [Member(contract.MUX_NODE, MUX, controllers, everyone),
                 Member(LIVE_VIEW_NODE, LIVE_VIEW, controllers, everyone),
                 Member(contract.SIM_NODE, SIMULATOR, controllers, everyone),
-                Member(contract.RUNNER_NODE, RUNNER, controllers, everyone)]
+                Member(contract.RUNNER_NODE, RUNNER, controllers, everyone | runner_conditions(scenario))]
     return members
+
+
+def runner_conditions(scenario: Scenario) -> frozenset[str]:
+    """The runner's own endpoint conditions in a run of ``scenario``: the readers of the applied flap and the
+    candidates in a lockstep run with timed events only."""
+    return frozenset({WITH_LOCKSTEP_EVENTS} if scenario.timing == "lockstep" and event_steps(scenario) else ())
 
 
 def gate_parameters(member: Member, run: Sequence[Member]) -> dict[str, Any]:

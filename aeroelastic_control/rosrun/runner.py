@@ -78,7 +78,7 @@ from aeroelastic_control.core.timebase import StepClock
 from aeroelastic_control.loop.live_view import DEFAULT_HOST, LIVE_VIEW_NODE, check_port_free
 from aeroelastic_control.rosrun.plan import (NodeProcess, StandbyNice, bag_destination, child_env, controller_process,
                                              dispose_logs, event_steps, into_container, plan_nodes, raise_priority,
-                                             run_members, simulator_process, stop_nodes)
+                                             run_members, runner_conditions, simulator_process, stop_nodes)
 from aeroelastic_control.simulation.scenario import Scenario, load_scenario
 from aeroelastic_control.loop.standby import StateGate
 from aeroelastic_sim.sim_config import new_run_id
@@ -312,19 +312,22 @@ class RunnerNode(Node):
         self._done_realtime: set[int] = set()
         self.standby = StandbyNice(None, [], warn)
         self.ref_pub = self.create_publisher(Float64, contract.PITCH_REF_TOPIC, ifc.LATCHED_QOS)
-        # The topics of every step, taken at each spin of this node (polled: no wake-up per message; a reader
+        # The streams of every step, taken at each spin of this node (polled: no wake-up per message; a reader
         # history deep enough for any time between spins), serialised (raw): the runner needs each message's
-        # step and run only, read from its header's bytes.
+        # step and run only, read from its header's bytes. The applied flap and the candidates only where timed
+        # events are held at their steps (node_table.WITH_LOCKSTEP_EVENTS): every reader costs every sample.
+        self.follows_events = bool(runner_conditions(scenario))
         self._polled = [ifc.subscribe_polled(self, JointState, contract.STATE_TOPIC, self._on_state,
-                                             ifc.reader_qos(ifc.STATE_QOS), raw=True),
-                        ifc.subscribe_polled(self, JointState, contract.FLAP_APPLIED_TOPIC, self._on_applied,
                                              ifc.reader_qos(ifc.STATE_QOS), raw=True)]
         self.create_subscription(DiagnosticArray, contract.DIAGNOSTICS_TOPIC, self._on_diagnostics,
                                  ifc.DIAGNOSTICS_QOS)
-        self._polled += [ifc.subscribe_polled(self, JointState, contract.controller_cmd_topic(name),
-                                              lambda data, name=name: self._on_candidate(name, data),
-                                              ifc.reader_qos(ifc.COMMAND_QOS), raw=True)
-                         for name in scenario.controllers]
+        if self.follows_events:
+            self._polled += [ifc.subscribe_polled(self, JointState, contract.FLAP_APPLIED_TOPIC, self._on_applied,
+                                                  ifc.reader_qos(ifc.STATE_QOS), raw=True)]
+            self._polled += [ifc.subscribe_polled(self, JointState, contract.controller_cmd_topic(name),
+                                                  lambda data, name=name: self._on_candidate(name, data),
+                                                  ifc.reader_qos(ifc.COMMAND_QOS), raw=True)
+                             for name in scenario.controllers]
         self.mux_params = AsyncParameterClient(self, contract.MUX_NODE)
         self.resume = self.create_client(Trigger,
                                          contract.service_name(contract.SIM_NODE, contract.SIM_RESUME_SERVICE))
@@ -441,14 +444,14 @@ class RunnerNode(Node):
         return [f"{name} (its readers)" for name in self._ready_asks]
 
     def wait_until_ready(self, controllers: list[str], timeout: float, procs: list[NodeProcess]) -> None:
-        """Until every controller's candidates reach the mux, the recorder and this node, each controller (and
-        the estimator) says so itself, and the mux's services are up."""
+        """Until every controller's candidates reach the mux, the recorder and (where it reads them) this node, each
+        controller (and the estimator) says so itself, and the mux's services are up."""
         deadline = time.monotonic() + timeout
         while True:
             missing = self.not_ready()
             for name in controllers:
                 topic = contract.controller_cmd_topic(name)
-                if self.count_publishers(topic) < 1 or self.count_subscribers(topic) < 3:
+                if self.count_publishers(topic) < 1 or self.count_subscribers(topic) < 2 + self.follows_events:
                     missing.append(f"{name} controller")
             if self.count_publishers(contract.FLAP_CMD_TOPIC) < 1:
                 missing.append(contract.MUX_NODE)

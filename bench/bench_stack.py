@@ -27,13 +27,31 @@ each run of this one, so that the stacks compared share the machine's load
 composed when this one is (``--compose`` without ``--both``; the checkout
 must have ``--compose`` then), else in separate processes;
 ``--priority N`` adds each stack with the loop's processes under SCHED_FIFO at
-priority N (where permitted); ``--busy`` starts a CPU-bound Python loop beside
-the stack for the whole benchmark.
+priority N (where permitted); ``--standby-nice N`` adds this tree's separate
+stack with the controller in hot standby at N more niceness; ``--busy`` starts a
+CPU-bound Python loop beside the stack for the whole benchmark. ``--rounds R``
+repeats every comparison R times, interleaved (each round runs every stack once,
+the first stack first), prints the machine's phase before each round (a
+pure-Python loop of 20 M additions: about 0.9 s in this 2-core machine's quick
+phases, 2 s in its slow ones) and ends with a summary: per mode and controller,
+each stack's median and the median of its ratios to the first stack's run of the
+same round (lockstep), or its deadline misses (realtime).
+
+A tree from before the layout by role (the wave-1 tree: ``git archive b28cf54 |
+tar -x -C /tmp/wave1``; nothing to install, this venv runs it from PYTHONPATH) runs
+through its own ``aeroelastic_control.ros_runner`` and its own demo file.
 
 Usage::
 
     .venv/bin/python bench/bench_stack.py [--lockstep-s 10] [--realtime-s 60] [--compose | --both]
-        [--before DIR] [--priority N] [--busy] [--controllers volterra_mpc lqr] [--modes lockstep realtime]
+        [--before DIR] [--priority N] [--standby-nice N] [--busy] [--rounds R]
+        [--controllers volterra_mpc lqr] [--modes lockstep realtime]
+
+The figures of issue 32 (docs/realtime.md, "Separate processes: the node processes' economies")::
+
+    OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/bench_stack.py --before /tmp/wave1 --modes lockstep --rounds 3
+    OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/bench_stack.py --before /tmp/wave1 --modes realtime \\
+        --controllers volterra_mpc --standby-nice 10
 """
 
 from __future__ import annotations
@@ -137,10 +155,11 @@ Stack = tuple[str, bool, Path, "int | None", "int | None"]
 
 def variants(args: argparse.Namespace) -> list[Stack]:
     """The stacks compared: interleaved run by run, so that they share the machine's load."""
-    nice = args.standby_nice
-    out: list[Stack] = [("composed" if args.compose else "separate", args.compose, REPO, None, nice)]
+    out: list[Stack] = [("composed" if args.compose else "separate", args.compose, REPO, None, None)]
     if args.both:
-        out = [("separate", False, REPO, None, nice), ("composed", True, REPO, None, None)]
+        out = [("separate", False, REPO, None, None), ("composed", True, REPO, None, None)]
+    if args.standby_nice is not None:
+        out.insert(1, ("separate+nice", False, REPO, None, args.standby_nice))
     if args.priority is not None:
         rt = [(f"{label}+rt", compose, tree, args.priority, n) for label, compose, tree, _, n in out]
         out = rt if args.rt_only else out + rt
@@ -196,7 +215,7 @@ def main() -> int:
     parser.add_argument("--rt-only", action="store_true", help="with --priority: only the stacks at that priority")
     parser.add_argument("--busy", action="store_true", help="a CPU-bound process running beside the stack")
     parser.add_argument("--standby-nice", type=int, metavar="N",
-                        help="this tree's separate stack with the standby controller at N more niceness "
+                        help="also this tree's separate stack with the controller in standby at N more niceness "
                              "(run_ros standby_nice)")
     parser.add_argument("--rounds", type=int, default=1,
                         help="interleaved rounds of every stack (a median and its pairs' ratios at the end)")

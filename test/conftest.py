@@ -143,6 +143,16 @@ class RosProcess:
 
 
 @pytest.fixture
+def ros_context():
+    """A fresh rclpy context of its own for the test (in this process's ROS domain), shut down after it."""
+    rclpy = pytest.importorskip("rclpy")
+    context = rclpy.context.Context()
+    rclpy.init(context=context)
+    yield context
+    rclpy.shutdown(context=context)
+
+
+@pytest.fixture
 def ros_process(tmp_path: Path) -> Iterator[Callable[..., RosProcess]]:
     """Factory starting a venv console script or script as a process; all are killed at teardown.
 

@@ -125,14 +125,6 @@ BEST_EFFORT = rclpy.qos.QoSProfile(depth=10, reliability=rclpy.qos.ReliabilityPo
 QoS), so only the bus delivers (this test process's participant matches its own endpoints)."""
 
 
-@pytest.fixture
-def ros_context():
-    context = rclpy.context.Context()
-    rclpy.init(context=context)
-    yield context
-    rclpy.shutdown(context=context)
-
-
 def test_a_drain_stops_after_its_budget_and_comes_back(ros_context):
     # In process: the clock moves 0.6 of the budget per delivery, so a drain delivers two messages, leaves
     # the rest queued and triggers the guard condition again.

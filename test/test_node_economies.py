@@ -11,7 +11,6 @@ controller switched to the runner's first niceness back. The lockstep ROS run's 
 from __future__ import annotations
 
 import os
-import subprocess
 import sys
 import time
 
@@ -21,7 +20,6 @@ rclpy = pytest.importorskip("rclpy")
 
 from rclpy.event_handler import EventHandler  # noqa: E402 - after the importorskip
 from rclpy.serialization import serialize_message  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
 from aeroelastic_control.core import contract  # noqa: E402
@@ -30,14 +28,6 @@ from aeroelastic_control.ros.mux_node import FlapMuxNode  # noqa: E402
 from aeroelastic_control.ros.node_main import drop_default_event_handlers  # noqa: E402
 from aeroelastic_control.rosrun.plan import NodeProcess, StandbyNice, controller_process  # noqa: E402
 from stack_helpers import shutdown_executor  # noqa: E402
-
-
-@pytest.fixture
-def ros_context():
-    context = rclpy.context.Context()
-    rclpy.init(context=context)
-    yield context
-    rclpy.shutdown(context=context)
 
 
 def test_a_polled_subscription_is_not_woken_for_and_hands_over_what_waits_in_order(ros_context):

@@ -4,8 +4,8 @@ In process, with real rclpy nodes over DDS and real child processes: a polled su
 streams) is never woken for by an executor and hands over what waits, in order; the runner reads a
 serialised message's step and run from its header's bytes, as a full deserialisation would give them; every
 node process drops rclpy's default QoS event handlers; the mux runs no wall-clock watchdog timer in lockstep;
-``--standby-nice`` renices every thread of the standby's process, the recorder's and the runner's, and gives the
-controller switched to the runner's first niceness back. The lockstep ROS run's equality with the in-process run is test_stack's.
+``--standby-nice`` renices every thread of the standby's process (nothing else) and gives the controller switched to
+the runner's niceness back. The lockstep ROS run's equality with the in-process run is test_stack's.
 """
 
 from __future__ import annotations
@@ -95,8 +95,8 @@ def nice_of_threads(pid: int) -> set[int]:
 @pytest.mark.skipif(os.geteuid() != 0, reason="lowering a niceness back needs the privilege (root here)")
 def test_standby_nice_follows_the_controller_in_charge_on_every_thread(tmp_path):
     # Two controller processes, a recorder and a mux, with a second thread each (started after the renice: it
-    # inherits the main thread's niceness): the controller in standby, the recorder and the runner (this process)
-    # at base + 7, the active controller and the mux at base; then a switch the other way round.
+    # inherits the main thread's niceness): the controller in standby at base + 7, the active one, the recorder,
+    # the mux and the runner (this process) at base; then a switch the other way round.
     code = "import threading, time; threading.Thread(target=time.sleep, args=(60,)).start(); time.sleep(60)"
     procs = [NodeProcess(name, [sys.executable, "-c", code], str(tmp_path / f"{name}.log"), False, role)
              for name, role in ((controller_process("volterra_mpc"), "controller"),
@@ -108,21 +108,18 @@ def test_standby_nice_follows_the_controller_in_charge_on_every_thread(tmp_path)
         for p in procs:
             p.start(dict(os.environ))
         off = StandbyNice(None, procs, warnings.append)  # the default: nothing reniced
-        off.start("lqr")
-        assert all(nice_of_threads(p.proc.pid) == {base} for p in procs) and nice_of_threads(os.getpid()) == {base}
+        off.follow("lqr")
+        assert all(nice_of_threads(p.proc.pid) == {base} for p in procs)
         standby = StandbyNice(7, procs, warnings.append)
-        standby.start("lqr")  # this process is the runner here: it is reniced too
+        standby.follow("lqr")
         deadline = time.monotonic() + 20
         while any(len(os.listdir(f"/proc/{p.proc.pid}/task")) < 2 for p in procs) and time.monotonic() < deadline:
             time.sleep(0.05)
-        assert [nice_of_threads(p.proc.pid) for p in procs] == [{base + 7}, {base}, {base + 7}, {base}]
-        assert nice_of_threads(os.getpid()) == {base + 7}
-        standby.follow("volterra_mpc")  # a switch: back to the runner's first niceness, the other one down
-        assert [nice_of_threads(p.proc.pid) for p in procs] == [{base}, {base + 7}, {base + 7}, {base}]
-        assert warnings == []
+        assert [nice_of_threads(p.proc.pid) for p in procs] == [{base + 7}, {base}, {base}, {base}]
+        standby.follow("volterra_mpc")  # a switch: back to the runner's niceness, the other one down
+        assert [nice_of_threads(p.proc.pid) for p in procs] == [{base}, {base + 7}, {base}, {base}]
+        assert nice_of_threads(os.getpid()) == {base} and warnings == []
     finally:
-        for tid in os.listdir("/proc/self/task"):  # this process back at its niceness
-            os.setpriority(os.PRIO_PROCESS, int(tid), base)
         for p in procs:
             p.proc.kill()
             p.finish(time.monotonic() + 5)

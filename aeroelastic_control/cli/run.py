@@ -39,8 +39,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="with --ros: the loop's processes under SCHED_FIFO at priority N (1..99), where permitted; "
                         "for realtime timing on a loaded machine (docs/realtime.md)")
     r.add_argument("--standby-nice", type=int, metavar="N",
-                   help="with --ros: the controllers in hot standby (followed at each switch), the recorder and the "
-                        "runner at N more niceness (1..19), where lowering it back is permitted (docs/realtime.md)")
+                   help="with --ros: the controllers in hot standby at N more niceness (1..19), followed at each "
+                        "switch, where lowering it back is permitted (docs/realtime.md)")
     r.add_argument("--live", action="store_true",
                    help="with --ros: serve the run live to Foxglove (ws://127.0.0.1:8765; docs/live_view.md)")
     r.add_argument("--live-port", type=int, metavar="N", help="with --live: the WebSocket port (default 8765)")

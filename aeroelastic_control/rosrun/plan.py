@@ -319,15 +319,14 @@ def raise_priority(p: NodeProcess, rt_priority: int | None, warn: Callable[[str]
 
 
 class StandbyNice:
-    """``--standby-nice N``: each controller's process at ``N`` more niceness than the runner's start while it is in
-    hot standby, and at the runner's own while it is the active one (followed at each switch, fallback included);
-    the processes outside the loop (recorder, live view) and the runner itself at ``N`` more from the start.
+    """``--standby-nice N``: each controller's process at ``N`` more niceness than the runner while it is in hot
+    standby, and at the runner's own while it is the active one (followed at each switch, fallback included).
 
-    So a standby that solves every state (a Volterra MPC behind an active LQR), and the readers of every step
-    that are not in the loop, take the CPU the active chain leaves, instead of an equal share of it (in lockstep
-    the recorder catches up from its reader history; the runner waits for it at the end). Every thread of a
-    process is reniced (Linux niceness is per thread); a process started in standby gets it before it has
-    threads of its own. Taking a controller back to
+    So a standby that solves every state (a Volterra MPC behind an active LQR) takes the CPU the active chain
+    leaves, instead of an equal share of it. Every thread of the process is reniced (Linux niceness is per
+    thread); a process started in standby gets it before it has threads of its own. (The recorder and the runner
+    are left alone: a recorder behind the run stamps the bag's receive times late, which the bag's latency and
+    wall time are read from.) Taking a controller back to
     the runner's niceness when it becomes active needs the privilege to lower a niceness (root, ``CAP_SYS_NICE``
     or an ``RLIMIT_NICE`` that allows it): where that is missing nothing is reniced at all (a warning), so that
     no controller ever runs in charge at the standby's niceness. ``nice`` None or 0: off (the default).
@@ -337,19 +336,11 @@ class StandbyNice:
         self.base = os.getpriority(os.PRIO_PROCESS, 0)
         self.nice = int(nice or 0)
         self.procs = [p for p in procs if p.role == CONTROLLER.role]
-        self.outside = [p for p in procs if p.role in OUTSIDE_THE_LOOP]
         self.active: str | None = None
         if self.nice and not self._may_lower():
             warn(f"--standby-nice {self.nice}: this process may not lower a niceness again (no CAP_SYS_NICE, "
                  f"RLIMIT_NICE too low), so a controller switched to would stay at it; standby not reniced")
             self.nice = 0
-
-    def start(self, active: str | None) -> None:
-        """Just after the processes started: the outside ones and this one at ``N`` more, then :meth:`follow`."""
-        if self.nice:
-            for pid in [p.proc.pid for p in self.outside if p.proc is not None] + [os.getpid()]:
-                _renice(pid, self.base + self.nice)
-        self.follow(active)
 
     def _may_lower(self) -> bool:
         if os.geteuid() == 0:

@@ -232,7 +232,7 @@ def start_nodes(runner: "RunnerNode", procs: list[NodeProcess], timeout: float,
         except OSError as exc:  # no fork (process or memory limit), no interpreter: the others are stopped
             raise RunFailed(f"{p.name}: cannot start its process: {exc.strerror or exc}") from None
         raise_priority(p, rt_priority, runner.warn)
-    runner.standby.start(runner.scenario.active)  # before the processes have threads of their own
+    runner.standby.follow(runner.scenario.active)  # before the processes have threads of their own
     runner.wait_until_ready(list(runner.scenario.controllers), timeout, procs)
     if gated:
         sim.open_gate()

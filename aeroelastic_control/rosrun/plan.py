@@ -326,10 +326,11 @@ class StandbyNice:
     leaves, instead of an equal share of it. Every thread of the process is reniced (Linux niceness is per
     thread); a process started in standby gets it before it has threads of its own. (The recorder and the runner
     are left alone: a recorder behind the run stamps the bag's receive times late, which the bag's latency and
-    wall time are read from.) Taking a controller back to
-    the runner's niceness when it becomes active needs the privilege to lower a niceness (root, ``CAP_SYS_NICE``
-    or an ``RLIMIT_NICE`` that allows it): where that is missing nothing is reniced at all (a warning), so that
-    no controller ever runs in charge at the standby's niceness. ``nice`` None or 0: off (the default).
+    wall time are read from.) Taking a controller back to the runner's niceness when it becomes active needs the
+    privilege to lower a niceness (root, ``CAP_SYS_NICE`` or an ``RLIMIT_NICE`` that allows it): where that is
+    missing nothing is reniced at all (a warning), so that no controller ever runs in charge at the standby's
+    niceness. ``nice`` None or 0: off (the default). In the mux's safe state (``zero_flap``) every controller is
+    at the standby's niceness until one is in charge again.
     """
 
     def __init__(self, nice: int | None, procs: Sequence[NodeProcess], warn: Callable[[str], None]) -> None:

@@ -163,11 +163,10 @@ def shutdown_executor(executor) -> None:
     """``executor.shutdown()``, then let go of the generator of ready callbacks a last ``spin_once`` may have
     left suspended (:func:`aeroelastic_control.ros.node_main.destroy_node` says why): call before a node of it
     is destroyed."""
-    pending = getattr(executor, "_cb_iter", None)  # rclpy's own attribute: None once it is done
+    from aeroelastic_control.ros.node_main import release_ready_callbacks
+
+    release_ready_callbacks(executor)  # before shutdown(), which drops the generator without closing it
     executor.shutdown()
-    if pending is not None:
-        pending.close()
-        executor._cb_iter = None
     gc.collect()
 
 

@@ -289,7 +289,8 @@ def test_the_studys_cases_fly_alone_as_in_hot_standby() -> None:
 def test_a_ros_run_with_a_sensor_starts_the_estimator_and_counts_its_readers(tmp_path) -> None:
     """The run plan: the estimator before the controllers, waiting for the recorder and the controllers on the
     estimate; the simulator waiting for the state's readers (those on the true state), the measurement's
-    (estimator and recorder) and the applied flap's (every controller, the recorder, the runner, the estimator)."""
+    (estimator and recorder) and the applied flap's (every controller, the recorder, the estimator; the runner reads
+    it only in a lockstep run with timed events, which this case has none of: node table, WITH_LOCKSTEP_EVENTS)."""
     from aeroelastic_control.rosrun.plan import controller_process, plan_nodes
 
     def params(proc) -> dict[str, str]:
@@ -302,7 +303,7 @@ def test_a_ros_run_with_a_sensor_starts_the_estimator_and_counts_its_readers(tmp
     estimator, sim = params(sensed[1]), params(sensed[-1])
     assert estimator["min_estimate_subscribers"] == "2" and controller_process("lqg") in estimator["peer_nodes"]
     assert (sim["min_state_subscribers"], sim["min_measurement_subscribers"], sim["min_applied_subscribers"]) == \
-        ("3", "2", "4")
+        ("3", "2", "3")
     plain = plan_nodes(load_scenario(os.path.join(SCENARIOS, "demo_switch.yaml")), "x.yaml", [],
                        str(tmp_path / "bag2"), str(tmp_path), "r2")
     assert "state_estimator" not in [p.name for p in plain]

@@ -238,3 +238,31 @@ def test_latched_values_received_late_hold_before_them(tmp_path: Path) -> None:
     assert len(r.problems) == 2
     assert "the first /aeroelastic/pitch_ref was received after 3 state samples" in r.problems[0]
     assert "the first /aeroelastic/active_controller was received after 3 steps" in r.problems[1]
+
+
+def test_the_active_controllers_record_of_the_reference_wins_over_a_lagging_standbys():
+    """A hot standby lagging behind the loop answers state k after the new reference (taking effect at k + 2)
+    arrived, and records state k with it; the active controller records k with the reference in force. The bag's
+    reference of k is the active one's (the every-peer ROS run's bag read 0.80-0.82 deg against 0.7951 in process
+    when the standbys' records won)."""
+    from aeroelastic_control.analysis import step_labels as labels
+    from aeroelastic_control.analysis.rebuild import Grid, RunStates
+    from aeroelastic_control.core import contract
+
+    dt_ns, n = 10_000_000, 4
+    grid = Grid(stamp0=0, dt_ns=dt_ns, states={})
+    run = RunStates(run_id="r", epoch=0, by_stamp={})
+
+    def record(controller: str, k: int, ref: float) -> labels.Diag:
+        return labels.Diag(0, k * dt_ns, f"{controller}_controller", "", {
+            contract.KEY_STAMP: str(k * dt_ns), contract.KEY_REFERENCE: repr(ref), contract.KEY_CONTROLLER: controller})
+
+    # File order: the active controller's records first, the standby's (late) after them.
+    diags = [record("mpc", k, 0.0 if k < 3 else 0.1) for k in range(n + 1)] + [record("lqr", 1, 0.1)]
+    logs = np.arange(n + 1, dtype=np.int64) * dt_ns
+    active = ["mpc"] * n
+    problems: list[str] = []
+    ref = labels.reference([], diags, grid, n, logs, run, problems, active)
+    assert list(ref) == [0.0, 0.0, 0.0, 0.1, 0.1] and not problems
+    # Without the active controller known, the last record read wins (the standby's: the defect's reading).
+    assert list(labels.reference([], diags, grid, n, logs, run, [], None))[1] == 0.1

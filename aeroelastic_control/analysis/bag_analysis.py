@@ -282,8 +282,10 @@ def analyze_bag(source: str | os.PathLike[str] | Bag) -> BagRun:
     logs = rebuild.log_times(grid, n)
     nan4 = np.full(4, math.nan)
     present = [grid.states[k] for k in range(n + 1) if k in grid.states]
-    reference = labels.reference(msgs, diags, grid, n, logs, run, problems)
-    active = labels.active_controller(msgs, diags, grid, n, logs, commands.values, run, problems)
+    active_problems: list[str] = []  # said after the reference's, as before the reference needed the active
+    active = labels.active_controller(msgs, diags, grid, n, logs, commands.values, run, active_problems)
+    reference = labels.reference(msgs, diags, grid, n, logs, run, problems, active)
+    problems += active_problems
     events = labels.fallback_events(msgs, diags, grid, n, logs, run)
     solve_times, statuses = labels.solve_reports(diags, grid, n)
     latency = run_latency(msgs, grid, run, n, active, *filters, simulator=simulator_latency(health.sim_values))

@@ -105,8 +105,11 @@ def diagnostics(messages: list[Any], run: RunStates) -> tuple[list[Diag], int]:
 # --------------------------------------------------------------------------- reference
 
 def reference(messages: list[Any], diags: list[Diag], grid: Grid, n: int, logs: np.ndarray, run: RunStates,
-              problems: list[str]) -> np.ndarray:
-    """Pitch reference per state sample (rad): controllers' exact records, else ``pitch_ref`` by receive time."""
+              problems: list[str], active: list[str] | None = None) -> np.ndarray:
+    """Pitch reference per state sample (rad): controllers' exact records, else ``pitch_ref`` by receive time.
+    Where ``active`` (the controller of each step) is given, the active controller's record of a step wins: a hot
+    standby lagging behind the loop answers an older state after a new reference arrived and records that state
+    with the new reference."""
     ref = np.zeros(n + 1)
     covered = np.zeros(n + 1, dtype=bool)
     exact = np.zeros(n + 1, dtype=bool)
@@ -126,6 +129,13 @@ def reference(messages: list[Any], diags: list[Diag], grid: Grid, n: int, logs: 
             value = number(d.values[contract.KEY_REFERENCE])
             if k is not None and k <= n and math.isfinite(value):
                 ref[k], covered[k], exact[k] = value, True, True
+    for d in diags if active else ():
+        if contract.KEY_REFERENCE in d.values and contract.KEY_STAMP in d.values:
+            k = grid.step_of(integer(d.values[contract.KEY_STAMP]))
+            value = number(d.values[contract.KEY_REFERENCE])
+            if k is not None and k < len(active) and controller_of(d.name, d.values) == active[k] \
+                    and math.isfinite(value):
+                ref[k] = value
     if late and not exact[:late].all():
         problems.append(f"the first {contract.PITCH_REF_TOPIC} was received after {late} state samples; its value "
                         "is assumed before it too (latched value received late)")

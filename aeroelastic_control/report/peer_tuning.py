@@ -105,22 +105,13 @@ def tune(case: str, name: str) -> int:
     return done.returncode
 
 
-def _shipped_tuned() -> dict[str, Any]:
-    """The shipped ``peers_tuned.yaml`` as a mapping ({} when there is none)."""
-    path = os.path.join(str(package_root()), TUNED_FILE)
-    if not os.path.isfile(path):
-        return {}
-    with open(path, encoding="utf-8") as fh:
-        return yaml.safe_load(fh) or {}
-
-
 def collect() -> dict[str, Any]:
     """``peers_tuned.yaml`` from every study's summary; a controller without a study here keeps the values the
     shipped file has for it (the studies live under ``runs/``, which a clone does not have: re-tuning one controller
     must not untune the others), and one without either is left out (untuned)."""
     from aeroelastic_control.report import peers  # the study module imports this one
 
-    shipped = _shipped_tuned()
+    shipped = _tuned_document()
     budget = {"trials": TRIALS, "sampler": SAMPLER, "seed": SEED, "plant": TUNE_PLANT, "airspeed": TUNE_AIRSPEED,
               "objective": "ratio_to_limit"}
     same_budget = shipped.get("budget") == budget

@@ -123,19 +123,14 @@ def reference(messages: list[Any], diags: list[Diag], grid: Grid, n: int, logs: 
         late = int((idx < 0).sum())  # a latched value received after the first samples held before it too
         ref[:] = [msgs[max(int(i), 0)][1] for i in idx]
         covered[:] = True
-    for d in diags:
-        if contract.KEY_REFERENCE in d.values and contract.KEY_STAMP in d.values:
-            k = grid.step_of(integer(d.values[contract.KEY_STAMP]))
-            value = number(d.values[contract.KEY_REFERENCE])
-            if k is not None and k <= n and math.isfinite(value):
-                ref[k], covered[k], exact[k] = value, True, True
-    for d in diags if active else ():
-        if contract.KEY_REFERENCE in d.values and contract.KEY_STAMP in d.values:
-            k = grid.step_of(integer(d.values[contract.KEY_STAMP]))
-            value = number(d.values[contract.KEY_REFERENCE])
-            if k is not None and k < len(active) and controller_of(d.name, d.values) == active[k] \
-                    and math.isfinite(value):
-                ref[k] = value
+    records = [(grid.step_of(integer(d.values[contract.KEY_STAMP])), number(d.values[contract.KEY_REFERENCE]), d)
+               for d in diags if contract.KEY_REFERENCE in d.values and contract.KEY_STAMP in d.values]
+    records = [(k, value, d) for k, value, d in records if k is not None and k <= n and math.isfinite(value)]
+    for k, value, _ in records:
+        ref[k], covered[k], exact[k] = value, True, True
+    for k, value, d in records if active else ():
+        if k < len(active) and controller_of(d.name, d.values) == active[k]:
+            ref[k] = value
     if late and not exact[:late].all():
         problems.append(f"the first {contract.PITCH_REF_TOPIC} was received after {late} state samples; its value "
                         "is assumed before it too (latched value received late)")

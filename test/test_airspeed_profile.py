@@ -18,7 +18,7 @@ import pytest
 import yaml
 
 from aeroelastic_control.core import contract
-from aeroelastic_control.core.controller import AirspeedFollower, AirspeedSchedule, SolveInfo
+from aeroelastic_control.core.controller import AirspeedFollower, StepSchedule, SolveInfo
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.timebase import StepClock
 from aeroelastic_control.simulation.in_process import run_in_process
@@ -232,7 +232,7 @@ def test_the_runner_tells_every_controller_the_airspeed_of_step_k_before_it_answ
 def test_the_controller_nodes_ordering_tells_the_same_airspeeds_whatever_the_arrival_order():
     s = scenario_with([{"t": 0.0, "U": 10.0}, {"t": 0.2, "U": 12.0}], duration=0.5)
     log: list = []
-    follower, schedule = AirspeedFollower(10.0), AirspeedSchedule(s.airspeed_at_step, s.airspeed_is_scheduled)
+    follower, schedule = AirspeedFollower(10.0), StepSchedule(s.airspeed_at_step, s.airspeed_is_scheduled)
     core = StandbyCore(ControllerAnswerer(Probe(log)), StateGate(10_000_000, run_id="run1"),
                        before_update=lambda a, p: follower.set_if_changed(a.airspeed_target, schedule.at_step(p.step)))
     x = [0.0, 0.0, 0.0, 0.0]

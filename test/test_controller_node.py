@@ -7,6 +7,7 @@ import math
 import rclpy
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
 
 from aeroelastic_control.ros import messages as ifc
 from aeroelastic_control.ros.controller_node import ControllerNode
@@ -54,3 +55,70 @@ def test_state_0_before_any_reference_is_answered_with_the_scenarios_reference_a
         node.destroy_node()
         rclpy.shutdown(context=context)
 
+
+
+PEERS = DEMO.parent / "peers_u6_switch.yaml"
+
+
+def test_a_lagging_standby_answers_each_state_with_its_steps_reference_not_a_later_one():
+    # A hot standby behind the loop has states k.. queued when the runner publishes the reference of a later step
+    # (the every-peer ROS run: DeePC answered states 105-149 with the 1 deg of step 150, and its warm starts left
+    # the in-process run's). Here the reference of step 150 arrives before states 0-3: the node must answer them
+    # with the scenario's reference of their steps (0), as the same controller does in process; a value the
+    # scenario never gives (0.5 deg) overrides the scenario's from then on.
+    scenario = load_scenario(str(PEERS))
+    assert scenario.reference_at_step(3) == 0.0 and scenario.reference_at_step(150) == math.radians(1.0)
+    x = [0.0, math.radians(5.0), 0.0, 0.0]
+    applied = [0.01, -0.02, 0.03]
+    core = scenario.build_controller("subspace")
+    core.reset(x, 0.0)
+    expected = []
+    for k, ref in enumerate([0.0, 0.0, 0.0, 0.0, math.radians(0.5)]):
+        expected.append(core.update(k * 0.01, x, ref))
+        if k < len(applied):
+            core.observe_applied(applied[k])
+        else:
+            core.observe_applied(expected[-1])
+    context = rclpy.context.Context()
+    rclpy.init(context=context)
+    plays = "controller_test_peer"
+    node = ControllerNode("peer_mpc", "subspace", context=context, parameter_overrides=[
+        Parameter("scenario", value=str(PEERS)), Parameter("run_id", value="r1"),
+        Parameter("trusted_writers", value=[f"{contract.STATE_TOPIC}={plays}",
+                                            f"{contract.FLAP_APPLIED_TOPIC}={plays}"])])
+    peer = rclpy.create_node(plays, context=context)
+    executor = rclpy.executors.SingleThreadedExecutor(context=context)
+    try:
+        executor.add_node(node)
+        executor.add_node(peer)
+        answers: list[JointState] = []
+        peer.create_subscription(JointState, contract.controller_cmd_topic("subspace"), answers.append,
+                                 ifc.COMMAND_QOS)
+        state_pub = peer.create_publisher(JointState, contract.STATE_TOPIC, ifc.STATE_QOS)
+        applied_pub = peer.create_publisher(JointState, contract.FLAP_APPLIED_TOPIC, ifc.STATE_QOS)
+        ref_pub = peer.create_publisher(Float64, contract.PITCH_REF_TOPIC, ifc.LATCHED_QOS)
+        spin_until(executor, lambda: state_pub.get_subscription_count() >= 1 and ref_pub.get_subscription_count() >= 1
+                   and node.cmd_pub.get_subscription_count() >= 1, 30.0, "the node and its peer matched")
+        frame = contract.sim_frame_id("r1", 0)
+        ref_pub.publish(ifc.pitch_ref_msg(math.radians(1.0)))  # step 150's, before the states of steps 0-3
+        spin_until(executor, lambda: node.references.override is None and peer.count_publishers(
+            contract.PITCH_REF_TOPIC) >= 1, 5.0, "the reference published")
+        for _ in range(20):
+            executor.spin_once(timeout_sec=0.01)
+        for k in range(4):
+            state_pub.publish(ifc.state_to_msg(x, k * 10_000_000, frame))
+            if k < len(applied):
+                applied_pub.publish(ifc.flap_to_msg(applied[k], k * 10_000_000, frame))
+        spin_until(executor, lambda: len(answers) >= 4, 30.0, "the answers to states 0-3")
+        assert [contract.flap_from_msg(a).value for a in answers[:4]] == expected[:4]
+        ref_pub.publish(ifc.pitch_ref_msg(math.radians(0.5)))
+        spin_until(executor, lambda: node.references.override is not None, 30.0, "the override taken")
+        applied_pub.publish(ifc.flap_to_msg(expected[3], 3 * 10_000_000, frame))
+        state_pub.publish(ifc.state_to_msg(x, 4 * 10_000_000, frame))
+        spin_until(executor, lambda: len(answers) >= 5, 30.0, "the answer to state 4")
+        assert contract.flap_from_msg(answers[4]).value == expected[4]
+    finally:
+        shutdown_executor(executor)
+        peer.destroy_node()
+        node.destroy_node()
+        rclpy.shutdown(context=context)

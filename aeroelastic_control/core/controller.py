@@ -110,40 +110,42 @@ class AirspeedFollower:
         return True
 
 
-class AirspeedSchedule:
-    """The airspeed a controller node tells its controller before answering the state of step k.
+class StepSchedule:
+    """A value a controller node uses for the state of step k: the airspeed it tells its controller, the pitch
+    reference it answers with.
 
-    By default the scenario's own: ``at_step(k)`` (its airspeed profile, or its constant airspeed), known
-    from the state's stamp alone, so it is exact whatever the order in which the simulator's
-    ``/aeroelastic/airspeed`` messages and its states arrive, and equal to the in-process run's. A value
-    from the topic (or the node's ``airspeed`` parameter) that the scenario never gives at any step
-    (``is_scheduled(value)`` false: the simulator's ``airspeed`` parameter was changed at runtime, or the node
-    runs without the simulator's scenario) is an override: from then on every state is answered at the
-    latest such value (applied from the next state answered, so not step-exact).
+    By default the scenario's own: ``at_step(k)`` (its airspeed profile or constant airspeed; its reference
+    steps), known from the state's stamp alone, so it is exact whatever the order in which the latched topic's
+    messages (``/aeroelastic/airspeed``, ``/aeroelastic/pitch_ref``) and the states arrive, and whatever a hot
+    standby's lag (it answers state k after the value of a later step has arrived): equal to the in-process
+    run's. A value from the topic (or the node's parameter) that the scenario never gives at any step
+    (``is_scheduled(value)`` false: the simulator's ``airspeed`` parameter was changed at runtime, a user
+    published a reference, the node runs without the simulator's scenario) is an override: from then on every
+    state is answered with the latest value received (from the next state answered, so not step-exact).
 
     Parameters
     ----------
     at_step:
-        The scenario's airspeed of step k, m/s.
+        The scenario's value of step k.
     is_scheduled:
-        Whether a value (m/s) is the scenario's airspeed at some step.
+        Whether a value is the scenario's at some step.
     """
 
     def __init__(self, at_step: Callable[[int], float], is_scheduled: Callable[[float], bool]) -> None:
         self._at_step = at_step
         self._is_scheduled = is_scheduled
         self.override: float | None = None
-        """The overriding airspeed, m/s (None: the scenario's)."""
+        """The overriding value (None: the scenario's)."""
 
-    def offer(self, airspeed: float) -> bool:
+    def offer(self, value: float) -> bool:
         """A value from the topic; returns whether it overrides (or keeps overriding) the scenario's."""
-        if self.override is None and self._is_scheduled(airspeed):
+        if self.override is None and self._is_scheduled(value):
             return False
-        self.override = float(airspeed)
+        self.override = float(value)
         return True
 
     def at_step(self, k: int) -> float:
-        """Airspeed to tell the controller before it answers the state of step ``k``, m/s."""
+        """The value to use for the state of step ``k``."""
         return self.override if self.override is not None else self._at_step(k)
 
 

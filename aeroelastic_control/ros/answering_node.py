@@ -23,7 +23,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from aeroelastic_control.core import contract
-from aeroelastic_control.core.controller import AirspeedFollower, AirspeedSchedule
+from aeroelastic_control.core.controller import AirspeedFollower, StepSchedule
 from aeroelastic_control.core.report_batch import DEFAULT_RATE_HZ, ReportBatch
 from aeroelastic_control.core.timebase import Throttle
 from aeroelastic_control.core.validation import ParameterSpec
@@ -54,7 +54,7 @@ class AnsweringNode(Node):
                          at_step: Callable[[int], float], is_scheduled: Callable[[float], bool]) -> None:
         """The core, the airspeed it tells the answerer and the warning throttle."""
         self.follower = AirspeedFollower(built_airspeed)
-        self.airspeed = AirspeedSchedule(at_step, is_scheduled)
+        self.airspeed = StepSchedule(at_step, is_scheduled)
         self.core = StandbyCore(answerer, gate, before_update=self._tell_airspeed)
         self.rejected_values = 0
         """Latched values (reference, airspeed) that did not decode."""

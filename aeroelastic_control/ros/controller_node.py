@@ -7,9 +7,8 @@ interface, exactly as the in-process runner does.
 
 Topics
     subscribes ``/aeroelastic/state``, ``/aeroelastic/flap_applied``,
-    ``/aeroelastic/pitch_ref`` (latched; until one arrives, the scenario's
-    reference at t = 0, so that state 0 is answered with it whichever comes
-    first; 0 without a scenario file) and
+    ``/aeroelastic/pitch_ref`` (latched; see "Reference" below; 0 without a
+    scenario file until a value arrives) and
     ``/aeroelastic/airspeed`` (latched; see "Airspeed" below); publishes
     ``/controllers/<controller_name>/flap_cmd`` stamped with the state it
     answers (and that state's frame_id, ``"<run_id>/<epoch>"``, so the mux
@@ -71,8 +70,17 @@ Airspeed
     the simulator's scenario) overrides it, and from then on each state is
     answered at the latest value received (applied from the next state
     answered, not step-exact); so does a runtime change of this node's own
-    ``airspeed`` parameter (:class:`~aeroelastic_control.core.controller.AirspeedSchedule`).
+    ``airspeed`` parameter (:class:`~aeroelastic_control.core.controller.StepSchedule`).
     A controller without ``set_airspeed`` is not told and keeps its model.
+
+Reference
+    State k is answered with the scenario's pitch reference of step k, by
+    the same rule (:class:`~aeroelastic_control.core.controller.StepSchedule`):
+    ``/aeroelastic/pitch_ref`` (which the runner publishes at each step the
+    scenario changes it) overrides it only with a value the scenario never
+    gives, from the next state received on. So a hot standby that lags
+    behind the loop answers each earlier state with that state's reference,
+    not with a later one that reached it first.
 
 Service
     ``~/ready`` (std_srvs/Trigger): whether the candidates' readers are
@@ -109,7 +117,7 @@ from std_msgs.msg import Float64
 
 from aeroelastic_control.ros import messages as ifc
 from aeroelastic_control.core import contract
-from aeroelastic_control.core.controller import AirspeedFollower, Controller
+from aeroelastic_control.core.controller import AirspeedFollower, Controller, StepSchedule
 from aeroelastic_control.core.dotted import unflatten
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.plant_defaults import PLANT_DEFAULTS
@@ -181,9 +189,10 @@ class ControllerNode(AnsweringNode):
                               lambda value: self.scenario.airspeed_is_scheduled(value))
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        # Until /aeroelastic/pitch_ref arrives: the scenario's at t = 0 (the runner publishes the same value,
-        # but on DDS it may reach this node after the first states; the MPC's answer would depend on that).
-        self.reference = self.scenario.reference_at(0.0)
+        # The reference of step k is the scenario's (the runner publishes the same values at their steps, but on
+        # DDS a value may reach this node before or after a state, and a lagging standby takes a later value
+        # before earlier states): /aeroelastic/pitch_ref only overrides it with a value the scenario never gives.
+        self.references = StepSchedule(self.scenario.reference_at_step, self.scenario.reference_is_scheduled)
         self.not_ok = 0
         peers = node_names(self.get_parameter("peer_nodes").value, "peer_nodes")
         self.cmd_pub = self.create_publisher(JointState, contract.controller_cmd_topic(self.controller_name),
@@ -192,8 +201,6 @@ class ControllerNode(AnsweringNode):
         self._start_reporting(self.cmd_pub, lambda: self.get_parameter("min_command_subscribers").value, peers,
                               contract.controller_status_name(self.controller_name), rate, batched=True,
                               max_step=max_step)
-        # The reference first: when a new reference and a state are ready in the same wake-up,
-        # the executor takes subscriptions in creation order, and the state must see the new reference.
         self.create_subscription(Float64, contract.PITCH_REF_TOPIC, self._on_reference, ifc.LATCHED_QOS)
         # The true state, or the state estimator's estimate of it (same format, stamps and frame_ids); each
         # input from its own writer only (the simulator's, the estimator's): writer_check.
@@ -272,17 +279,20 @@ class ControllerNode(AnsweringNode):
     def _on_reference(self, msg: Float64) -> None:
         decoded = contract.pitch_ref_from_msg(msg)
         if decoded.ok:
-            self.reference = decoded.value
+            overriding = self.references.override is not None
+            if self.references.offer(decoded.value) and not overriding:
+                self.get_logger().info(f"pitch reference {decoded.value:g} rad from {contract.PITCH_REF_TOPIC} is not "
+                                       "the scenario's at any step: following the topic from now on")
         else:
             self.rejected_values += 1
             self._warn("reference", f"rejected pitch reference: {decoded.reason}")
 
     def _on_state(self, msg: JointState) -> None:
         decoded = contract.state_from_msg(msg)
-        # The reference in force when the state arrived goes with it: a standby controller that
-        # lags behind must not apply a later reference change to earlier states.
+        # The reference of the state's step goes with it (an override: the one in force when it arrived).
+        reference = self.references.at_step(max(decoded.stamp_ns, 0) // self.core.gate.dt_ns)
         verdict = self.core.offer_state(contract.parse_sim_frame_id(msg.header.frame_id), decoded.stamp_ns,
-                                        decoded.value, decoded.reason, time.monotonic(), self.reference)
+                                        decoded.value, decoded.reason, time.monotonic(), reference)
         if not verdict.accepted:
             self._warn("malformed" if verdict.malformed else "stray",
                        f"ignored state (frame_id {msg.header.frame_id!r}): {verdict.reason} "

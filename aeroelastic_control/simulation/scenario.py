@@ -237,6 +237,15 @@ class Scenario:
                 break
         return value
 
+    def reference_at_step(self, k: int) -> float:
+        """Pitch reference (rad) of the state of step ``k`` (:meth:`reference_at` its time, as the in-process run)."""
+        return self.reference_at(k * self.plant.dt)
+
+    def reference_is_scheduled(self, value: float) -> bool:
+        """True when ``value`` (rad) is exactly the reference of some step (a value of :attr:`reference`, or 0 before
+        its first entry)."""
+        return value in {r for _, r in self.reference} or (value == 0.0 and self.reference_at(0.0) == 0.0)
+
     def active_schedule(self) -> list[str | None]:
         """Name of the active controller for each step (None = open loop, flap 0)."""
         out: list[str | None] = []

@@ -14,6 +14,7 @@ import numpy as np
 
 from aeroelastic_control.analysis.plotting import pyplot, save_figure
 from aeroelastic_control.report import peers as study
+from aeroelastic_control.report.markdown_table import section_head, table_head, table_row
 from aeroelastic_control.report.peer_curves import LENGTHS_S, NOISES_DEG
 from aeroelastic_control.report.peer_tuning import TRIALS, tuned_summary, tuned_values
 from aeroelastic_control.report.peers import DEEPC, VOLTERRA, PeerRow, PeersResult
@@ -22,6 +23,9 @@ FIGURE = "fig_peers_curves.png"
 #: The acceptance's bound on the best data-driven controller (issue 30), x the limit.
 BOUND = 1.05
 LABELS = {VOLTERRA: "Volterra MPC", DEEPC: "DeePC"}
+#: The columns of a case's table.
+COLUMNS = ("plant, case", "U (m/s)", "controller", "held-out chirp NMSE", "pitch RMSE deg", "x limit", "effort deg",
+           "steps not ok", "note")
 
 
 def label(name: str) -> str:
@@ -78,8 +82,7 @@ def _limit_line(plant: str, case: str, u: float, limit: PeerRow | None) -> str:
 
 
 def table_lines(result: PeersResult, plant: str, case: str) -> list[str]:
-    lines = [f"| plant, case | U (m/s) | controller | held-out chirp NMSE | pitch RMSE deg | x limit | effort deg | "
-             "steps not ok | note |", "|---|---:|---|---:|---:|---:|---:|---:|---|"]
+    lines = table_head(COLUMNS, "lrlrrrrrl")
     for u in result.grid.airspeeds:
         limit = result.row(plant, u, case, None)
         lines.append(_limit_line(plant, case, u, limit))
@@ -161,10 +164,9 @@ def curve_lines(result: PeersResult) -> list[str]:
              "its own record (`aeroelastic_control/report/peer_curves.py`):", ""]
     for kind, title, unit in (("length", "record length", "s"), ("noise", "pitch noise", "deg")):
         points = result.curves.get(kind, {})
-        lines += [f"| {title} | " + " | ".join(label(n) for n in names) + " |", "|---|" + "---:|" * len(names)]
+        lines += table_head([title, *(label(n) for n in names)], "l" + "r" * len(names))
         for x, point in sorted(points.items()):
-            lines.append(f"| {x:g} {unit} | " + " | ".join(_curve_cell(point.get(n, "not run"), limit)
-                                                          for n in names) + " |")
+            lines.append(table_row([f"{x:g} {unit}", *(_curve_cell(point.get(n, "not run"), limit) for n in names)]))
         lines.append("")
     return lines + [f"![the two curves]({FIGURE})", "",
                     f"*{FIGURE}: pitch RMSE / limit against the record's length and the pitch noise.*", ""]
@@ -244,23 +246,26 @@ def _budget_text() -> str:
             "tune` then `collect`). Elsewhere the weights are not the best each could have.")
 
 
+#: The section's first paragraph (the second: the tuning budget, :func:`_budget_text`).
+INTRO = ("Every identified model of `aeroelastic identify --model` flown by the same MPC (`peer_mpc`: the Volterra "
+         "MPC's cost, constraints, horizon, nodes, solver and fallbacks, only the model differs), DeePC on the same "
+         "data, and the Volterra MPC on its shipped kernel schedule, beside the physical limit "
+         "([peers.md](../peers.md), `aeroelastic_control/report/peers.py`). Cases: those of the unsteady "
+         "study (`config/scenarios/wagner_mismatch_regulator.yaml`: 5 deg initial pitch, 10 s; "
+         "`wagner_mismatch_tracking.yaml`: 1 deg reference from rest, 8 s; |flap| <= 15 deg; horizon 0.48 s, "
+         "nodes 0.03 s), on the quasi-steady plant and on the unsteady one (`plant.aerodynamics: wagner`). At "
+         "each airspeed and plant every peer is fitted to ONE 10 s record, DeePC's data too "
+         "(`config/kernels/peers/`): band-limited random flap, 5 deg peak, open loop from rest below the flutter "
+         "speed (12.37 m/s quasi-steady, 14.33 m/s unsteady), else in closed loop (an LQR holds the plant, 1 deg "
+         "peak added). Held-out NMSE: the model file's chirp column (1 s windows). The limit: `aeroelastic "
+         "limit` (on the unsteady plant the unsteady study's, the same numbers). Pitch RMSE and effort (RMS "
+         "flap) in deg; \"steps not ok\": solves that fell back. Median and p99 solve times: the Timing part "
+         "(wall-clock).")
+
+
 def peers_markdown(result: PeersResult) -> list[str]:
     """The section (deterministic: no solve times)."""
-    lines = [f"## {study.TITLE}", "",
-             "Every identified model of `aeroelastic identify --model` flown by the same MPC (`peer_mpc`: the Volterra "
-             "MPC's cost, constraints, horizon, nodes, solver and fallbacks, only the model differs), DeePC on the same "
-             "data, and the Volterra MPC on its shipped kernel schedule, beside the physical limit "
-             "([peers.md](../peers.md), `aeroelastic_control/report/peers.py`). Cases: those of the unsteady "
-             "study (`config/scenarios/wagner_mismatch_regulator.yaml`: 5 deg initial pitch, 10 s; "
-             "`wagner_mismatch_tracking.yaml`: 1 deg reference from rest, 8 s; |flap| <= 15 deg; horizon 0.48 s, "
-             "nodes 0.03 s), on the quasi-steady plant and on the unsteady one (`plant.aerodynamics: wagner`). At "
-             "each airspeed and plant every peer is fitted to ONE 10 s record, DeePC's data too "
-             "(`config/kernels/peers/`): band-limited random flap, 5 deg peak, open loop from rest below the flutter "
-             "speed (12.37 m/s quasi-steady, 14.33 m/s unsteady), else in closed loop (an LQR holds the plant, 1 deg "
-             "peak added). Held-out NMSE: the model file's chirp column (1 s windows). The limit: `aeroelastic "
-             "limit` (on the unsteady plant the unsteady study's, the same numbers). Pitch RMSE and effort (RMS "
-             "flap) in deg; \"steps not ok\": solves that fell back. Median and p99 solve times: the Timing part "
-             "(wall-clock).", "", _budget_text(), ""]
+    lines = section_head(study.TITLE, INTRO, _budget_text())
     for plant in result.grid.plants:
         for case in result.grid.cases:
             lines += [f"### {study.PLANT_LABELS[plant]} plant, {case}", ""] + table_lines(result, plant, case) + [""]
@@ -273,10 +278,10 @@ def peers_markdown(result: PeersResult) -> list[str]:
 
 def peers_timing_lines(result: PeersResult) -> list[str]:
     """Median and p99 solve time per run (wall-clock), ms."""
-    lines = ["Data-driven peers: solve time per step, ms (median / p99; wall-clock, a loaded 2-core machine):", "",
-             "| plant, case | U (m/s) | controller | median | p99 |", "|---|---:|---|---:|---:|"]
+    lines = ["Data-driven peers: solve time per step, ms (median / p99; wall-clock, a loaded 2-core machine):", ""]
+    lines += table_head(["plant, case", "U (m/s)", "controller", "median", "p99"], "lrlrr")
     for r in result.rows:
         if r.controller is not None and r.median_ms is not None:
-            lines.append(f"| {study.PLANT_LABELS[r.plant]}, {r.case} | {r.airspeed:g} | {label(r.controller)} | "
-                         f"{r.median_ms:.2f} | {r.p99_ms:.2f} |")
+            lines.append(table_row([f"{study.PLANT_LABELS[r.plant]}, {r.case}", f"{r.airspeed:g}", label(r.controller),
+                                    f"{r.median_ms:.2f}", f"{r.p99_ms:.2f}"]))
     return lines + [""]

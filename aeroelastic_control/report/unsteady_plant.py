@@ -38,6 +38,7 @@ from typing import Any, Callable
 import numpy as np
 
 from aeroelastic_control.studies.campaign_engine import map_items
+from aeroelastic_control.report.markdown_table import section_head, table_head, table_row
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.paths import package_root
 from aeroelastic_control.studies.physical_limit import LimitSettings, problem_from_scenario, solve_limit
@@ -324,22 +325,25 @@ def _robust_line(result: StudyResult) -> list[str]:
             "and the ratios to the limit say what a design or an identification on the true plant buys.", ""]
 
 
+#: The section's first paragraph.
+INTRO = ("Every controller on the unsteady plant (`plant.aerodynamics: wagner`: Wagner-Jones lags and apparent "
+         "mass, flutter at 14.33 m/s against the quasi-steady plant's 12.37), designed or identified on the "
+         "quasi-steady model or on the unsteady plant, beside that plant's physical limit (whole-run optimal "
+         "control of the exact unsteady plant, `aeroelastic limit`), computed by this report "
+         "(`aeroelastic_control/report/unsteady_plant.py`, [unsteady.md](../unsteady.md)). Cases: "
+         "`config/scenarios/wagner_mismatch_regulator.yaml` (5 deg initial pitch, 10 s) and "
+         "`wagner_mismatch_tracking.yaml` (1 deg reference from rest, 8 s), |flap| <= 15 deg, each controller "
+         "alone (`aeroelastic run FILE --set plant.airspeed=U --set active=NAME`). Variants: "
+         + "; ".join(f"`{v}`: {t}" for v, t in VARIANT_TITLES.items()) + ". Pitch RMSE in deg, in brackets "
+         "its ratio to the limit; the noisy variant's limit is the ideal one (exact state): a lower bound, no "
+         "ratio. The limit starts from the quasi-steady LQI's flap, or where that run diverges from the next "
+         "controller's that completes, as marked (at 16 m/s `aeroelastic limit`'s own zero-flap start crawls: "
+         "the open loop is a bounded limit cycle there).")
+
+
 def unsteady_markdown(result: StudyResult) -> list[str]:
     """The section (deterministic: no solve times)."""
-    lines = [f"## {TITLE}", "",
-             "Every controller on the unsteady plant (`plant.aerodynamics: wagner`: Wagner-Jones lags and apparent "
-             "mass, flutter at 14.33 m/s against the quasi-steady plant's 12.37), designed or identified on the "
-             "quasi-steady model or on the unsteady plant, beside that plant's physical limit (whole-run optimal "
-             "control of the exact unsteady plant, `aeroelastic limit`), computed by this report "
-             "(`aeroelastic_control/report/unsteady_plant.py`, [unsteady.md](../unsteady.md)). Cases: "
-             "`config/scenarios/wagner_mismatch_regulator.yaml` (5 deg initial pitch, 10 s) and "
-             "`wagner_mismatch_tracking.yaml` (1 deg reference from rest, 8 s), |flap| <= 15 deg, each controller "
-             "alone (`aeroelastic run FILE --set plant.airspeed=U --set active=NAME`). Variants: "
-             + "; ".join(f"`{v}`: {t}" for v, t in VARIANT_TITLES.items()) + ". Pitch RMSE in deg, in brackets "
-             "its ratio to the limit; the noisy variant's limit is the ideal one (exact state): a lower bound, no "
-             "ratio. The limit starts from the quasi-steady LQI's flap, or where that run diverges from the next "
-             "controller's that completes, as marked (at 16 m/s `aeroelastic limit`'s own zero-flap start crawls: "
-             "the open loop is a bounded limit cycle there).", ""]
+    lines = section_head(TITLE, INTRO)
     for case in result.grid.cases:
         for variant in result.grid.variants:
             lines += table_lines(result, case, variant) + [""]

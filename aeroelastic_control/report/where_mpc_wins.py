@@ -24,6 +24,7 @@ from aeroelastic_control.studies.campaign_engine import map_items
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.paths import package_root
 from aeroelastic_control.studies.physical_limit import limit_of_scenario
+from aeroelastic_control.report.markdown_table import section_head, table_head, table_row
 from aeroelastic_control.simulation.in_process import run_in_process
 from aeroelastic_control.simulation.scenario import Scenario, load_document, load_scenario
 from aeroelastic_sim.metrics import peak_pitch_deg
@@ -201,23 +202,26 @@ def _ratio(run: RunRow, limit: LimitRow | None) -> str:
     return f"{run.pitch_rmse_deg / limit.pitch_rmse_deg:.3f}"
 
 
+#: The section's first paragraph.
+INTRO = ("Every case of `config/scenarios/wins_*.yaml`, every controller its file defines, each flying the whole run "
+         "(`aeroelastic run FILE --set active=NAME`), beside the case's physical limit (`aeroelastic limit FILE`: "
+         "whole-run optimal control of the exact plant with the same flap and rate limits and the known gust, from "
+         "the exact state; the best RMSE any controller could reach). In the noisy-sensor cases the controllers read "
+         "either the Kalman filter's estimate from the encoders (`mpc`, `lqg`) or the true state (`mpc_true`, `lqr`; "
+         "docs/estimation.md). Pitch RMSE, peak |pitch| and control effort (RMS flap) in deg; \"x limit\" is the "
+         "pitch RMSE over the limit.")
+#: The table's columns.
+COLUMNS = ("case", "controller", "pitch RMSE", "peak \\|pitch\\|", "control effort", "x limit", "physical limit", "run")
+
+
 def wins_markdown(result: WinsResult) -> list[str]:
     """The section (deterministic)."""
-    lines = [f"## {TITLE}", "",
-             "Every case of `config/scenarios/wins_*.yaml`, every controller its file defines, each flying the "
-             "whole run (`aeroelastic run FILE --set active=NAME`), beside the case's physical limit "
-             "(`aeroelastic limit FILE`: whole-run optimal control of the exact plant with the same flap and rate "
-             "limits and the known gust, from the exact state; the best RMSE any controller could reach). In the noisy-"
-             "sensor cases the controllers read either the Kalman filter's estimate from the encoders (`mpc`, "
-             "`lqg`) or the true state (`mpc_true`, `lqr`; docs/estimation.md). Pitch RMSE, peak |pitch| and "
-             "control effort (RMS flap) in deg; \"x limit\" is the pitch RMSE over the limit.", "",
-             "| case | controller | pitch RMSE | peak \\|pitch\\| | control effort | x limit | physical limit | run |",
-             "|---|---|---:|---:|---:|---:|---:|---|"]
+    lines = section_head(TITLE, INTRO) + table_head(COLUMNS, "llrrrrrl")
     for case, title in result.titles.items():
         limit = result.limits.get(case)
         for i, run in enumerate(r for r in result.runs if r.case == case):
-            label = f"`{case}`: {title}" if i == 0 else ""
-            lines.append(f"| {label} | {run.controller} | {_value(run.pitch_rmse_deg)} | "
-                         f"{_value(run.peak_pitch_deg)} | {_value(run.control_effort_deg)} | {_ratio(run, limit)} | "
-                         f"{_limit_cell(limit) if i == 0 else ''} | {run.status} |")
+            lines.append(table_row([f"`{case}`: {title}" if i == 0 else "", run.controller,
+                                    _value(run.pitch_rmse_deg), _value(run.peak_pitch_deg),
+                                    _value(run.control_effort_deg), _ratio(run, limit),
+                                    _limit_cell(limit) if i == 0 else "", run.status]))
     return lines + [""]

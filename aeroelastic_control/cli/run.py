@@ -89,25 +89,32 @@ def cmd_modes(args: argparse.Namespace) -> int:
     return 0
 
 
+def _needs(given: bool, flag: str, needed: bool, what: str) -> None:
+    """``flag`` given without what it needs: ``FLAG needs WHAT``."""
+    if given and not needed:
+        raise ConfigError(f"{flag} needs {what}")
+
+
+def _within(value: int | None, flag: str, what: str, low: int, high: int) -> None:
+    """``flag``'s value, if given, must be ``what`` in ``low..high``."""
+    if value is not None and not low <= value <= high:
+        raise ConfigError(f"{flag}: must be {what} in {low}..{high}, got {value}")
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     if args.ros and args.in_process:
         raise ConfigError("--ros and --in-process exclude each other")
     if (args.out or args.plot) and not args.ros:
         raise ConfigError("--out and --plot need --ros (an in-process run records no bag)")
-    if args.compose and not args.ros:
-        raise ConfigError("--compose needs --ros (it composes the ROS nodes into one process)")
-    if args.rt_priority is not None and not args.ros:
-        raise ConfigError("--rt-priority needs --ros (it sets the priority of the ROS node processes)")
-    if args.rt_priority is not None and not 1 <= args.rt_priority <= 99:
-        raise ConfigError(f"--rt-priority: must be a SCHED_FIFO priority in 1..99, got {args.rt_priority}")
+    _needs(args.compose, "--compose", args.ros, "--ros (it composes the ROS nodes into one process)")
+    _needs(args.rt_priority is not None, "--rt-priority", args.ros,
+           "--ros (it sets the priority of the ROS node processes)")
+    _within(args.rt_priority, "--rt-priority", "a SCHED_FIFO priority", 1, 99)
     if args.standby_nice is not None and not (args.ros and 1 <= args.standby_nice <= 19):
         raise ConfigError(f"--standby-nice: needs --ros and a niceness in 1..19, got {args.standby_nice}")
-    if args.live and not args.ros:
-        raise ConfigError("--live needs --ros (the live view subscribes to the ROS topics)")
-    if args.live_port is not None and not args.live:
-        raise ConfigError("--live-port needs --live")
-    if args.live_port is not None and not 1 <= args.live_port <= 65535:
-        raise ConfigError(f"--live-port: must be a port number in 1..65535, got {args.live_port}")
+    _needs(args.live, "--live", args.ros, "--ros (the live view subscribes to the ROS topics)")
+    _needs(args.live_port is not None, "--live-port", args.live, "--live")
+    _within(args.live_port, "--live-port", "a port number", 1, 65535)
     if args.ros:
         return cmd_run_ros(args)
     scenario = load_scenario(args.scenario, args.overrides)

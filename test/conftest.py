@@ -1,4 +1,5 @@
-"""Session-wide ROS 2 isolation and a fixture that runs nodes as real processes.
+"""Session-wide ROS 2 isolation, a fixture that runs nodes as real processes, and two in-process fixtures
+(``aeroelastic`` to JSON, counting the instances a class builds).
 
 Isolation is set up here, at import time, because pytest imports this file
 before any test module, so before anything imports rclpy (the RMW reads the
@@ -17,6 +18,7 @@ Every process started with :func:`ros_process` inherits that environment.
 from __future__ import annotations
 
 import fcntl
+import json
 import os
 import random
 import signal
@@ -208,3 +210,33 @@ def demo_in_process():
     from aeroelastic_control.simulation.scenario import load_scenario
 
     return run_in_process(load_scenario(str(DEMO_SCENARIO)))
+
+
+@pytest.fixture
+def cli_json(capsys) -> Callable[..., dict]:
+    """``cli_json(*argv)``: ``aeroelastic ARGV`` in this process, which must exit 0; its stdout as JSON."""
+    from aeroelastic_control.cli.main import main
+
+    def run(*argv: str) -> dict:
+        code = main(list(argv))
+        captured = capsys.readouterr()
+        assert code == 0, captured.err
+        return json.loads(captured.out)
+    return run
+
+
+@pytest.fixture
+def built_instances(monkeypatch) -> Callable[[type], list]:
+    """``built_instances(cls)``: a list that every instance of ``cls`` built from then on joins (its own
+    ``__init__`` still runs)."""
+    def watch(cls: type) -> list:
+        built: list = []
+        real_init = cls.__init__
+
+        def counting_init(self, *args, **kwargs):
+            built.append(self)
+            real_init(self, *args, **kwargs)
+
+        monkeypatch.setattr(cls, "__init__", counting_init)
+        return built
+    return watch

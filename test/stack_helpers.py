@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import gc
+import json
 import os
 import signal
 import subprocess
@@ -33,6 +34,14 @@ def demo_variant(path: Path, **changes) -> Path:
     doc.update(changes)
     path.write_text(yaml.safe_dump(doc))
     return path
+
+
+def ros_run_json(scenario: Path, bag: Path, *extra: str, timeout: float = 300.0) -> dict:
+    """``aeroelastic run SCENARIO --ros --out BAG --json [EXTRA]``, which must exit 0: its JSON."""
+    proc = subprocess.run(CLI + ["run", str(scenario), "--ros", "--out", str(bag), "--json", *extra],
+                          capture_output=True, text=True, cwd=ROOT, timeout=timeout)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads(proc.stdout)
 
 
 def start_ros_run(scenario: Path, bag: Path, *extra: str, tmpdir: Path | None = None) -> subprocess.Popen:
@@ -168,6 +177,34 @@ def shutdown_executor(executor) -> None:
     release_ready_callbacks(executor)  # before shutdown(), which drops the generator without closing it
     executor.shutdown()
     gc.collect()
+
+
+@contextmanager
+def mpc_node_with_peer(*parameters):
+    """The demo's ``volterra_mpc`` controller node (run ``r1``, more ``parameters`` if given) and a node
+    ``controller_test_peer`` it trusts as the simulator, on one executor in this process: ``(node, peer,
+    executor)``."""
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from aeroelastic_control.ros.controller_node import ControllerNode
+
+    context = rclpy.context.Context()
+    rclpy.init(context=context)
+    node = ControllerNode("volterra_mpc", "volterra_mpc", context=context, parameter_overrides=[
+        Parameter("scenario", value=str(DEMO)), Parameter("run_id", value="r1"), *parameters,
+        Parameter("trusted_writers", value=[f"{STATE_TOPIC}=controller_test_peer"])])  # it plays the simulator
+    other = rclpy.create_node("controller_test_peer", context=context)
+    executor = rclpy.executors.SingleThreadedExecutor(context=context)
+    try:
+        executor.add_node(node)
+        executor.add_node(other)
+        yield node, other, executor
+    finally:
+        shutdown_executor(executor)
+        other.destroy_node()
+        node.destroy_node()
+        rclpy.shutdown(context=context)
 
 
 @contextmanager

@@ -8,9 +8,7 @@ LQR's scheduled gain with a fresh design at the same airspeed, and the ROS run w
 
 from __future__ import annotations
 
-import json
 import math
-import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -315,7 +313,7 @@ def test_the_bag_of_an_in_process_ramp_analyses_like_the_run(tmp_path):
 def test_a_ramp_through_ros_records_the_airspeed_and_equals_the_in_process_run(tmp_path):
     from aeroelastic_control.analysis.bag_analysis import analyze_bag, compare_metrics
     from aeroelastic_control.bag.reader import read_bag
-    from stack_helpers import CLI
+    from stack_helpers import ros_run_json
 
     doc = yaml.safe_load(RAMP.read_text())
     doc.update(name="ramp_short", duration=1.5, switches=[{"t": 0.8, "controller": "lqr"}])
@@ -323,10 +321,7 @@ def test_a_ramp_through_ros_records_the_airspeed_and_equals_the_in_process_run(t
     scenario = tmp_path / "ramp_short.yaml"
     scenario.write_text(yaml.safe_dump(doc))
     bag = tmp_path / "bag"
-    proc = subprocess.run(CLI + ["run", str(scenario), "--ros", "--out", str(bag), "--json"], capture_output=True,
-                          text=True, cwd=ROOT, timeout=300)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    out = json.loads(proc.stdout)
+    out = ros_run_json(scenario, bag)
     reference = run_in_process(load_scenario(str(scenario))).to_json()
     strip = lambda m: {k: v for k, v in m.items() if k != "solve_time_ms"}  # noqa: E731 (wall-clock times)
     # Lockstep, the airspeed of each step from the state's stamp: the ROS loop is the in-process loop.

@@ -52,6 +52,15 @@ def write_spec(path, **doc) -> str:
     return str(path)
 
 
+def wait_for_journal(journal, proc: subprocess.Popen, lines: int, timeout: float) -> None:
+    """Until the campaign's ``journal`` holds ``lines`` runs, ``proc`` ends or ``timeout`` s pass."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and proc.poll() is None:
+        if journal.exists() and len(journal.read_text(encoding="utf-8").splitlines()) >= lines:
+            break
+        time.sleep(0.02)
+
+
 SMALL = {"axes": {"controllers.mpc.horizon": [0.5, 1.0], "initial_state.pitch_deg": {"range": [1, 3, 1]}},
          "metrics": ["pitch_rmse_deg", "control_effort_deg", "peak_pitch_deg", "suppressed", "steps",
                      "solve_time_ms.median", "segments.0.pitch_rmse_deg"],
@@ -263,11 +272,7 @@ def test_resume_after_ctrl_c_runs_only_the_rest(tmp_path):
     proc = subprocess.Popen([BIN, "campaign", spec, "--out", str(out)], env=ENV, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)
     journal = out / JOURNAL
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and proc.poll() is None:
-        if journal.exists() and len(journal.read_text(encoding="utf-8").splitlines()) >= 3:
-            break
-        time.sleep(0.02)
+    wait_for_journal(journal, proc, 3, 120)
     proc.send_signal(signal.SIGINT)  # a real Ctrl-C: the run under way is dropped, the finished ones stay
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
@@ -439,11 +444,7 @@ def test_dask_scheduler_and_workers_same_rows_and_a_killed_worker_loses_nothing(
         cli = subprocess.Popen([BIN, "campaign", spec, "--out", str(out), "--scheduler", address], env=ENV,
                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         journal = out / JOURNAL
-        deadline = time.monotonic() + 180
-        while time.monotonic() < deadline and cli.poll() is None:
-            if journal.exists() and len(journal.read_text(encoding="utf-8").splitlines()) >= 2:
-                break
-            time.sleep(0.02)
+        wait_for_journal(journal, cli, 2, 180)
         assert cli.poll() is None  # mid-campaign
         workers[0].kill()  # one worker dies mid-campaign: Dask reschedules its runs on the other
         _, err = cli.communicate(timeout=300)

@@ -4,17 +4,14 @@ from __future__ import annotations
 
 import math
 
-import rclpy
-from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from aeroelastic_control.ros import messages as ifc
-from aeroelastic_control.ros.controller_node import ControllerNode
 from aeroelastic_control.core import contract
 from aeroelastic_control.simulation.in_process import run_in_process
 from aeroelastic_control.simulation.scenario import load_scenario
 
-from stack_helpers import DEMO, shutdown_executor, spin_until
+from stack_helpers import DEMO, mpc_node_with_peer, spin_until
 
 
 def test_state_0_before_any_reference_is_answered_with_the_scenarios_reference_at_t0():
@@ -25,16 +22,7 @@ def test_state_0_before_any_reference_is_answered_with_the_scenarios_reference_a
     scenario = load_scenario(str(DEMO))
     assert scenario.reference_at(0.0) == math.radians(1.0) and scenario.active == "volterra_mpc"
     expected = run_in_process(scenario).command[0]
-    context = rclpy.context.Context()
-    rclpy.init(context=context)
-    node = ControllerNode("volterra_mpc", "volterra_mpc", context=context, parameter_overrides=[
-        Parameter("scenario", value=str(DEMO)), Parameter("run_id", value="r1"),
-        Parameter("trusted_writers", value=[f"{contract.STATE_TOPIC}=controller_test_peer"])])  # it plays the simulator
-    peer = rclpy.create_node("controller_test_peer", context=context)
-    executor = rclpy.executors.SingleThreadedExecutor(context=context)
-    try:
-        executor.add_node(node)
-        executor.add_node(peer)
+    with mpc_node_with_peer() as (node, peer, executor):
         answers: list[JointState] = []
         peer.create_subscription(JointState, contract.controller_cmd_topic("volterra_mpc"), answers.append,
                                  ifc.COMMAND_QOS)
@@ -48,9 +36,4 @@ def test_state_0_before_any_reference_is_answered_with_the_scenarios_reference_a
         # The same code on the same state and reference: equal to the last bit (with a reference of 0 it is
         # 7e-5 deg off, within OSQP's tolerance of the bound, and the closed loop then drifts apart).
         assert answer.value == expected
-    finally:
-        shutdown_executor(executor)
-        peer.destroy_node()
-        node.destroy_node()
-        rclpy.shutdown(context=context)
 

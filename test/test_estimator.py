@@ -223,7 +223,7 @@ def test_lockstep_ros_run_equals_the_in_process_one_and_records_both_topics(tmp_
     from aeroelastic_control.bag.reader import read_bag
     from aeroelastic_control.core import contract
     from aeroelastic_control.core.timebase import StepClock
-    from stack_helpers import CLI, ROOT
+    from stack_helpers import ros_run_json
 
     doc = load_document(os.path.join(SCENARIOS, "demo_switch.yaml"))
     lqi = doc["controllers"]["lqr"]
@@ -233,10 +233,7 @@ def test_lockstep_ros_run_equals_the_in_process_one_and_records_both_topics(tmp_
     path = tmp_path / "sensor.yaml"
     path.write_text(json.dumps(doc))
     bag = tmp_path / "bag"
-    proc = subprocess.run(CLI + ["run", str(path), "--ros", "--out", str(bag), "--json"], capture_output=True,
-                          text=True, cwd=ROOT, timeout=120)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    out = json.loads(proc.stdout)
+    out = ros_run_json(path, bag, timeout=120)
     assert out["exit_codes"][contract.ESTIMATOR_NODE] == 0 and out["status"] == "completed"
     reference = run_in_process(load_scenario(str(path)))
     untimed = lambda metrics: {k: v for k, v in metrics.items() if k != "solve_time_ms"}  # noqa: E731 - wall clock

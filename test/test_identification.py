@@ -118,13 +118,17 @@ def test_analytic_v2_reproduces_the_simulator():
     np.testing.assert_allclose(y2[n], expect, atol=1e-4 * np.abs(h2).max())
 
 
+def _assert_kernel_near(k, order: int, exact_by_output, rel: float) -> None:
+    """``k``'s kernel of ``order``, pitch and plunge, within ``rel`` of the largest |exact value| of each."""
+    for output, exact in zip(("pitch", "plunge"), exact_by_output):
+        h = k.sampled(order, output, discrete=True)
+        assert np.max(np.abs(h - exact)) <= rel * np.max(np.abs(exact)), output
+
+
 @pytest.mark.parametrize("name", ["u6_order2", "u6_order3"])
 def test_identified_v1_is_the_linearised_impulse_response(name):
     k = load(name)
-    exact = exact_v1(AeroelasticPlant(6.0), DT, k.memory_steps["1"])
-    for o, output in enumerate(("pitch", "plunge")):
-        h1 = k.sampled(1, output, discrete=True)
-        assert np.max(np.abs(h1 - exact[:, o])) <= 0.01 * np.max(np.abs(exact[:, o])), output
+    _assert_kernel_near(k, 1, exact_v1(AeroelasticPlant(6.0), DT, k.memory_steps["1"]).T, 0.01)
 
 
 def test_order1_set_v1_absorbs_the_odd_nonlinearity_but_stays_close():
@@ -138,10 +142,7 @@ def test_order1_set_v1_absorbs_the_odd_nonlinearity_but_stays_close():
 @pytest.mark.parametrize("name", ["u6_order2", "u6_order3"])
 def test_identified_v2_is_the_quadratic_spring_kernel(name):
     k = load(name)
-    exact = exact_v2(AeroelasticPlant(6.0), DT, k.memory_steps["2"])
-    for o, output in enumerate(("pitch", "plunge")):
-        h2 = k.sampled(2, output, discrete=True)
-        assert np.max(np.abs(h2 - exact[o])) <= 0.05 * np.max(np.abs(exact[o])), output
+    _assert_kernel_near(k, 2, exact_v2(AeroelasticPlant(6.0), DT, k.memory_steps["2"]), 0.05)
 
 
 def test_v0_is_the_linear_free_response():

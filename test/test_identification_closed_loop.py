@@ -15,7 +15,6 @@ Checked against physics and independent calculations, not against pinned outputs
 
 from __future__ import annotations
 
-import json
 import math
 
 import numpy as np
@@ -178,7 +177,7 @@ def test_open_loop_identification_above_flutter_exits_2_with_one_line(capsys, tm
 
 
 # ---------------------------------------------------------------------------- bags and the command line
-def test_closed_loop_bag_gives_kernels_that_predict(tmp_path, capsys):
+def test_closed_loop_bag_gives_kernels_that_predict(tmp_path, cli_json):
     rng = np.random.default_rng(3)
     # An LQR tracking a random-step reference (a new level every 0.05 s): the reference, not an added
     # excitation, is what makes the flap more than -K x here, as on a testbed run.
@@ -188,11 +187,8 @@ def test_closed_loop_bag_gives_kernels_that_predict(tmp_path, capsys):
     bag = tmp_path / "closed_loop_bag"
     write_run_to_bag(run_in_process(Scenario.from_dict(doc)), bag)
     out = tmp_path / "from_bag.npz"
-    code = cli_main(["identify", "--from-bag", str(bag), "--closed-loop", "--order", "1", "--quick",
-                     "--out", str(out), "--json"])
-    captured = capsys.readouterr()
-    assert code == 0, captured.err
-    report = json.loads(captured.out)
+    report = cli_json("identify", "--from-bag", str(bag), "--closed-loop", "--order", "1", "--quick",
+                      "--out", str(out), "--json")
     assert report["closed_loop"] and report["airspeed_m_s"] == 18.0
     for kind, figures in report["held_out"].items():
         # Validated as the simulator-made sets are (closed loop, fresh excitations); measured 1.7e-3 / 5.2e-3.
@@ -202,13 +198,10 @@ def test_closed_loop_bag_gives_kernels_that_predict(tmp_path, capsys):
     assert _relative(_identified(kernels)[0][0], h_exact[0]) < 0.05  # the nonlinear bias, as above, less data
 
 
-def test_cli_closed_loop_with_the_default_lqr_writes_a_kernel_set(tmp_path, capsys):
+def test_cli_closed_loop_with_the_default_lqr_writes_a_kernel_set(tmp_path, cli_json):
     out = tmp_path / "k30.npz"
-    code = cli_main(["identify", "--airspeed", "30", "--order", "1", "--quick", "--closed-loop", "--memory", "0.4",
-                     "--excitation-deg", "0.5", "--out", str(out), "--json"])
-    captured = capsys.readouterr()
-    assert code == 0, captured.err
-    report = json.loads(captured.out)
+    report = cli_json("identify", "--airspeed", "30", "--order", "1", "--quick", "--closed-loop", "--memory", "0.4",
+                      "--excitation-deg", "0.5", "--out", str(out), "--json")
     kernels = KernelSet.load(str(out), airspeed=30.0, dt=DT)
     assert kernels.memory_s["v0"] == pytest.approx(0.4)
     assert math.degrees(kernels.training_amplitude) == pytest.approx(0.5)

@@ -11,7 +11,6 @@ with the plant it was identified on (``aerodynamics``), the bag path from the si
 
 from __future__ import annotations
 
-import json
 import os
 
 import numpy as np
@@ -99,13 +98,11 @@ def test_wagner_schedule_warns_on_the_quasi_steady_plant_and_not_on_its_own():
     assert "kernels identified on the wagner plant are used on plant.aerodynamics quasi_steady" in line
 
 
-def test_cli_closed_loop_aerodynamics_flag_and_scenario_label_the_file(tmp_path, capsys):
+def test_cli_closed_loop_aerodynamics_flag_and_scenario_label_the_file(tmp_path, capsys, cli_json):
     out = tmp_path / "k25.npz"
-    code = cli_main(["identify", "--airspeed", "25", "--order", "1", "--quick", "--closed-loop", "--memory", "0.48",
-                     "--aerodynamics", "wagner", "--out", str(out), "--json"])
-    captured = capsys.readouterr()
-    assert code == 0, captured.err
-    assert json.loads(captured.out)["kernels"]["aerodynamics"] == WAGNER
+    report = cli_json("identify", "--airspeed", "25", "--order", "1", "--quick", "--closed-loop", "--memory", "0.48",
+                      "--aerodynamics", "wagner", "--out", str(out), "--json")
+    assert report["kernels"]["aerodynamics"] == WAGNER
     kernels = KernelSet.load(str(out), airspeed=25.0, dt=DT)
     # The default LQR (a stiffer loop than the demo LQI of the schedule) and quick settings: measured 5.7 %.
     assert kernels.aerodynamics == WAGNER
@@ -119,7 +116,7 @@ def test_cli_closed_loop_aerodynamics_flag_and_scenario_label_the_file(tmp_path,
     assert KernelSet.load(str(out2)).aerodynamics == WAGNER
 
 
-def test_from_bag_of_an_unsteady_run_is_labelled_from_the_bag(tmp_path, capsys):
+def test_from_bag_of_an_unsteady_run_is_labelled_from_the_bag(tmp_path, capsys, cli_json):
     rng = np.random.default_rng(3)
     reference = [{"t": round(0.05 * i, 2), "pitch_deg": float(rng.uniform(-1.0, 1.0))} for i in range(400)]
     doc = {"plant": {"airspeed": 18.0, "flap_limit_deg": 15.0, "aerodynamics": "wagner"}, "duration": 20.0,
@@ -127,11 +124,8 @@ def test_from_bag_of_an_unsteady_run_is_labelled_from_the_bag(tmp_path, capsys):
     bag = tmp_path / "wagner_bag"
     write_run_to_bag(run_in_process(Scenario.from_dict(doc)), bag)
     out = tmp_path / "from_bag.npz"
-    code = cli_main(["identify", "--from-bag", str(bag), "--closed-loop", "--order", "1", "--quick",
-                     "--memory", "0.48", "--out", str(out), "--json"])
-    captured = capsys.readouterr()
-    assert code == 0, captured.err
-    assert json.loads(captured.out)["aerodynamics"] == WAGNER
+    assert cli_json("identify", "--from-bag", str(bag), "--closed-loop", "--order", "1", "--quick",
+                    "--memory", "0.48", "--out", str(out), "--json")["aerodynamics"] == WAGNER
     kernels = KernelSet.load(str(out), airspeed=18.0, dt=DT)
     assert kernels.aerodynamics == WAGNER
     assert relative_error(kernels, UnsteadyPlant(18.0)) < relative_error(kernels, AeroelasticPlant(18.0)) / 5

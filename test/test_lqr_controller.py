@@ -323,15 +323,8 @@ def test_settings_hold_every_option_with_its_default_and_doc():
         LQRSettings(r_pitch_deg=-1)
 
 
-def test_the_scenario_check_validates_without_building_the_controller(monkeypatch):
-    built = []
-    real_init = LQRController.__init__
-
-    def counting_init(self, *args, **kwargs):
-        built.append(self)
-        real_init(self, *args, **kwargs)
-
-    monkeypatch.setattr(LQRController, "__init__", counting_init)
+def test_the_scenario_check_validates_without_building_the_controller(built_instances):
+    built = built_instances(LQRController)
     sc = scenario(12.5, {**TRACKING[12.5], "tracking": "integral"})
     assert built == [] and isinstance(sc.controller_settings["lqr"], LQRSettings)
     c = sc.build_controller("lqr")

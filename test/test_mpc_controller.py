@@ -410,15 +410,8 @@ def test_solver_settings_follow_the_time_limit_and_the_control_horizon():
     assert rti.gn_max_iter == 1 and not rti.line_search
 
 
-def test_the_scenario_check_validates_without_building_the_controller(monkeypatch):
-    built = []
-    real_init = VolterraMPC.__init__
-
-    def counting_init(self, *args, **kwargs):
-        built.append(self)
-        real_init(self, *args, **kwargs)
-
-    monkeypatch.setattr(VolterraMPC, "__init__", counting_init)
+def test_the_scenario_check_validates_without_building_the_controller(built_instances):
+    built = built_instances(VolterraMPC)
     doc = {"plant": {"airspeed": 6.0}, "active": "mpc",
            "controllers": {"mpc": {"type": "volterra_mpc", **BASE, "kernels": "config/kernels/u6_order1.npz"}}}
     sc = Scenario.from_dict(doc, base_dir=ROOT)

@@ -19,7 +19,7 @@ from aeroelastic_control.rosrun.runner import RunFailed, RunnerNode
 from aeroelastic_control.rosrun.plan import controller_process
 from aeroelastic_control.simulation.scenario import load_scenario
 
-from stack_helpers import DEMO, shutdown_executor, spin_until
+from stack_helpers import DEMO, mpc_node_with_peer, shutdown_executor, spin_until
 
 
 def test_ready_says_whether_the_answers_readers_are_matched_and_a_waiting_state_is_answered_at_once():
@@ -28,17 +28,8 @@ def test_ready_says_whether_the_answers_readers_are_matched_and_a_waiting_state_
     # matched is answered at the first tick after they are: with applied_wait_s at 60 s, waiting for that
     # would fail this test.
     scenario = load_scenario(str(DEMO))
-    context = rclpy.context.Context()
-    rclpy.init(context=context)
-    node = ControllerNode("volterra_mpc", "volterra_mpc", context=context, parameter_overrides=[
-        Parameter("scenario", value=str(DEMO)), Parameter("run_id", value="r1"),
-        Parameter("peer_nodes", value=["controller_test_peer"]), Parameter("applied_wait_s", value=60.0),
-        Parameter("trusted_writers", value=[f"{contract.STATE_TOPIC}=controller_test_peer"])])  # it plays the simulator
-    peer = rclpy.create_node("controller_test_peer", context=context)
-    executor = rclpy.executors.SingleThreadedExecutor(context=context)
-    try:
-        executor.add_node(node)
-        executor.add_node(peer)
+    with mpc_node_with_peer(Parameter("peer_nodes", value=["controller_test_peer"]),
+                            Parameter("applied_wait_s", value=60.0)) as (node, peer, executor):
         ready = peer.create_client(Trigger, contract.service_name(node.get_name(), contract.READY_SERVICE))
         state_pub = peer.create_publisher(JointState, contract.STATE_TOPIC, ifc.STATE_QOS)
         spin_until(executor, lambda: ready.service_is_ready() and state_pub.get_subscription_count() >= 1, 30.0,
@@ -66,11 +57,6 @@ def test_ready_says_whether_the_answers_readers_are_matched_and_a_waiting_state_
         assert not node._retry.running  # answered: nothing waits, the timer is off again
         reply = ask()
         assert reply.success and reply.message == "ready"
-    finally:
-        shutdown_executor(executor)
-        peer.destroy_node()
-        node.destroy_node()
-        rclpy.shutdown(context=context)
 
 
 def test_the_runner_waits_for_every_controller_to_say_ready():

@@ -30,6 +30,7 @@ from typing import Mapping
 
 from aeroelastic_control.core.paths import package_root
 from aeroelastic_control.report.cases import Progress
+from aeroelastic_control.report.markdown_table import table_head, table_row
 from aeroelastic_control.studies.campaign_engine import map_items
 from aeroelastic_control.studies.envelope import LABELS, SHIPPED_SCHEDULE, EnvelopeSettings, point_document
 from aeroelastic_control.studies.envelope_edge import EDGE_RESOLUTION_M_S, bisect_edge, controller_holds
@@ -160,10 +161,10 @@ def edge_table_markdown(table: EdgeTable) -> list[str]:
              f"--edge-range {low:g}:{high:g} --out DIR` (the shipped schedule and the LQR; "
              f"`--kernels {EDGE_SCHEDULE}` for the edge schedule, `--kernels {RATE_SCHEDULE}` for the rate "
              "schedule; [envelope.md](../envelope.md)).", "",
-             "| " + " | ".join(head) + " |", "|---|" + "---:|" * len(RATES)]
+             *table_head(head, "l" + "r" * len(RATES))]
     for key, (label, _, _) in ROWS.items():
-        lines.append(f"| {label} | " + " | ".join(_cell(table.edges.get((key, r))) for r in RATES) + " |")
-    lines.append("| physical limit (bracketed, see below) | " + " | ".join(_limit_cell(table, r) for r in RATES) + " |")
+        lines.append(table_row([label, *(_cell(table.edges.get((key, r))) for r in RATES)]))
+    lines.append(table_row(["physical limit (bracketed, see below)", *(_limit_cell(table, r) for r in RATES)]))
     proof = table.proved_infeasible_m_s
     lines += ["", "The physical limit's edge is bracketed, [low, high): a bounded trajectory exists at the low figure (a "
               "controller above holds the wing there, or `aeroelastic limit` computes a bounded whole-run optimum "

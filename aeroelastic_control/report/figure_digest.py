@@ -21,6 +21,7 @@ import os
 from typing import Any, Iterable
 
 from aeroelastic_control.analysis.png_digest import DECIMALS, PNG_KEY, digest_of, png_digest, stamp_png
+from aeroelastic_control.report.markdown_table import table_head, table_row
 
 HEADING = "## Figure data digests"
 
@@ -55,8 +56,8 @@ def digest_markdown(jobs: Iterable[Any]) -> list[str]:
              "Each figure's data, hashed (`aeroelastic_control/report/figure_digest.py`: values rounded to 1e-3; the "
              "solve-time histogram's wall-clock times left out). The same digest is written into each PNG; "
              "`test/test_report.py` fails when a figure's data moves or a PNG was drawn from other data.", "",
-             "| figure | data digest |", "|---|---|"]
-    return lines + [f"| {name} | `{digest}` |" for name, digest in rows] + [""]
+             *table_head(["figure", "data digest"], "ll")]
+    return lines + [table_row([name, f"`{digest}`"]) for name, digest in rows] + [""]
 
 
 def committed_digests(markdown: str) -> dict[str, str]:

@@ -22,6 +22,7 @@ from aeroelastic_control.studies.envelope import (LABELS, EnvelopeResult, Envelo
 from aeroelastic_control.report.cases import Progress
 from aeroelastic_control.report.conventions import ENVELOPE_PHYSICAL_LIMIT_DEG
 from aeroelastic_control.report.limits import envelope_limits
+from aeroelastic_control.report.markdown_table import table_head, table_row
 
 #: The rate limit of the second envelope, deg/s (the one the reference points have).
 RATE_LIMIT_DEG_S = 100.0
@@ -85,8 +86,8 @@ def _ratio(rmse: float | None, limit: float) -> str:
 def against_limit_lines(result: EnvelopeResult) -> list[str]:
     """Each controller's pitch RMSE as a multiple of the physical limit, at the airspeeds that have one."""
     names = list(result.settings.controllers)
-    lines = ["| U (m/s) | physical limit | " + " | ".join(f"{LABELS[n]} RMSE (x limit)" for n in names) + " |",
-             "|---:|---:|" + "---:|" * len(names)]
+    lines = table_head(["U (m/s)", "physical limit", *(f"{LABELS[n]} RMSE (x limit)" for n in names)],
+                       "rr" + "r" * len(names))
     for airspeed, limit in sorted(limits_of(result).items()):
         if not any(result.point(name, airspeed) for name in names):
             continue  # an airspeed this envelope did not run
@@ -95,7 +96,7 @@ def against_limit_lines(result: EnvelopeResult) -> list[str]:
             p = result.point(name, airspeed)
             done = p is not None and p.status == "completed"
             cells.append(_ratio(p.pitch_rmse_deg, limit) if done else (p.status if p is not None else "not run"))
-        lines.append(f"| {airspeed:g} | {limit:.3f} | " + " | ".join(cells) + " |")
+        lines.append(table_row([f"{airspeed:g}", f"{limit:.3f}", *cells]))
     return lines
 
 

@@ -22,6 +22,7 @@ from aeroelastic_control.report.cases import Case, CaseResult, solve_time_groups
 from aeroelastic_control.report.conventions import PHYSICAL_LIMIT_DEG, REPRODUCE_TOL_DEG, TIMING_MARKER
 from aeroelastic_control.report.describe import describe_doc
 from aeroelastic_control.report.edge_table import EdgeTable, edge_table_markdown
+from aeroelastic_control.report.markdown_table import section_head, table_head, table_row
 from aeroelastic_control.report.flight_envelope import Envelopes, envelope_markdown, envelope_timing_markdown
 from aeroelastic_control.report.peers import SECTION_ID as PEERS_ID
 from aeroelastic_control.report.peers import PeersResult
@@ -77,12 +78,9 @@ def verdict(row: Row, res: CaseResult) -> str:
 
 # --------------------------------------------------------------------------- thesis tables
 def _table_header(section: Section) -> list[str]:
-    head = "| row | thesis RMSE | ours | Δ | thesis CE | ours | Δ |"
-    sep = "|---|---:|---:|---:|---:|---:|---:|"
-    if section.exact_column:
-        head += " exact-model RMSE | exact-model CE |"
-        sep += "---:|---:|"
-    return [head + " reproduces | note |", sep + "---|---|"]
+    exact = ["exact-model RMSE", "exact-model CE"] if section.exact_column else []
+    return table_head(["row", "thesis RMSE", "ours", "Δ", "thesis CE", "ours", "Δ", *exact, "reproduces", "note"],
+                      "lrrrrrr" + "rr" * bool(exact) + "ll")
 
 
 def _table_line(section: Section, row: Row, results: Results) -> str:
@@ -107,8 +105,7 @@ def _table_line(section: Section, row: Row, results: Results) -> str:
         computed = exact is not None and exact.ok
         cells += [format_value(exact.pitch_rmse_deg) if computed else "—",
                   format_value(shown_effort(exact)) if computed else "—"]
-    cells += [row_verdict, note]
-    return "| " + " | ".join(cells) + " |"
+    return table_row(cells + [row_verdict, note])
 
 
 def table_markdown(section: Section, results: Results) -> list[str]:
@@ -138,8 +135,8 @@ def section_markdown(section: Section, results: Results) -> list[str]:
 
 def headline_lines(results: Results, plan: Plan) -> list[str]:
     """The headline table (Tables 5.18-5.22, thesis vs ours), one line per row."""
-    lines = ["| table | row | thesis RMSE | ours | Δ | thesis CE | ours | Δ | reproduces |",
-             "|---|---|---:|---:|---:|---:|---:|---:|---|"]
+    lines = table_head(["table", "row", "thesis RMSE", "ours", "Δ", "thesis CE", "ours", "Δ", "reproduces"],
+                       "llrrrrrrl")
     for table in thesis.HEADLINE_TABLES:
         for row in plan.section(table).rows:
             res = results[row.case]
@@ -165,9 +162,8 @@ def best_markdown(results: Results, plan: Plan, limits: Mapping[str, float] | No
     """Our best MPC beside the thesis's final design, the best LQR and the physical limit (``limits``: computed,
     by case; the quoted :data:`PHYSICAL_LIMIT_DEG` where None or missing)."""
     limits = {**PHYSICAL_LIMIT_DEG, **(limits or {})}
-    lines = ["| case | thesis final design | thesis RMSE / CE | ours of it | our best MPC | best LQR (tuned) | "
-             "physical limit |",
-             "|---|---|---|---|---|---|---:|"]
+    lines = table_head(["case", "thesis final design", "thesis RMSE / CE", "ours of it", "our best MPC",
+                        "best LQR (tuned)", "physical limit"], "llllllr")
     for name, title in thesis.CASE_TITLES.items():
         final_key, final_label = thesis.THESIS_FINAL[name]
         final_rmse, final_effort = thesis.THESIS_FINAL_VALUES[name]
@@ -203,12 +199,15 @@ def _configurations_and_figure(intro: str, designs: list[tuple[str, dict[str, An
     return lines + ["", f"![{alt}]({figure})", "", f"*{figure}: {caption}.*", ""]
 
 
+#: The first paragraph of "Beyond the thesis".
+BEYOND_INTRO = ("Our own designs on the same four cases (nonlinear plant, same metric, same ±15 deg flap limit, no rate "
+                "limit), beside the thesis's final designs (our run of them, identified kernels) and the physical limit "
+                "of [metrics.md](../metrics.md) (whole-run optimal control on the exact plant with the RMSE itself as "
+                "cost: nothing can do better). Values are pitch RMSE / control effort, deg.")
+
+
 def _best_designs_part(results: Results, plan: Plan, limits: Mapping[str, float] | None) -> list[str]:
-    lines = ["## Beyond the thesis", "",
-             "Our own designs on the same four cases (nonlinear plant, same metric, same ±15 deg flap limit, no "
-             "rate limit), beside the thesis's final designs (our run of them, identified kernels) and the physical "
-             "limit of [metrics.md](../metrics.md) (whole-run optimal control on the exact plant with the RMSE "
-             "itself as cost: nothing can do better). Values are pitch RMSE / control effort, deg.", ""]
+    lines = section_head("Beyond the thesis", BEYOND_INTRO)
     return lines + best_markdown(results, plan, limits) + [""] + tuned_sources(plan)
 
 
@@ -216,9 +215,9 @@ def _tracking_part(results: Results, plan: Plan) -> list[str]:
     lines = ["", "### Tracking without sustained oscillation, offset-free tracking", "",
              "Peak-to-peak pitch over the last 2 s shows a sustained oscillation (the thesis's linear MPC oscillated "
              "±0.2 deg about 1 deg at 12.5 m/s, §4.4.2 and §5.4.2); the mean error over the last 1 s shows a "
-             "steady offset (a penalty on the flap itself, w_β > 0, causes one: [plant.md](../plant.md)).", "",
-             "| case | design | RMSE | CE | pitch peak-to-peak, last 2 s | mean error, last 1 s | max flap |",
-             "|---|---|---:|---:|---:|---:|---:|"]
+             "steady offset (a penalty on the flap itself, w_β > 0, causes one: [plant.md](../plant.md)).", ""]
+    lines += table_head(["case", "design", "RMSE", "CE", "pitch peak-to-peak, last 2 s", "mean error, last 1 s",
+                         "max flap"], "llrrrrr")
     for name in ("u6_tracking", "u12p5_tracking"):
         final_key, final_label = thesis.THESIS_FINAL[name]
         for label, key in ((f"thesis ({final_label})", final_key), ("our best MPC", f"best:{name}"),
@@ -292,10 +291,9 @@ def _fair_lqr_part(results: Results, plan: Plan, limits: Mapping[str, float] | N
              "the physical limit). Its space (`config/tuning/lqr_<case>.yaml`): discrete-time LQR (DARE, ZOH at "
              "0.01 s), Bryson weights on all four states (the largest plunge, pitch, plunge rate and pitch rate, "
              "m, deg, m/s, deg/s), R_pitch, and feed-forward or LQI (the regulators) or LQI's integral weight (the "
-             "tracking cases), starting from the shipped LQI's weights.", "",
-             "| case | tuned LQR | RMSE | CE | our best MPC RMSE | CE | MPC − LQR RMSE | thesis's chosen "
-             "DLQR, ours (thesis) |",
-             "|---|---|---:|---:|---:|---:|---:|---|"]
+             "tracking cases), starting from the shipped LQI's weights.", ""]
+    lines += table_head(["case", "tuned LQR", "RMSE", "CE", "our best MPC RMSE", "CE", "MPC − LQR RMSE",
+                         "thesis's chosen DLQR, ours (thesis)"], "llrrrrrl")
     lines += [_fair_lqr_line(name, title, results, plan) for name, title in thesis.CASE_TITLES.items()]
     return lines + _fair_lqr_conclusion(results, limits)
 
@@ -311,7 +309,7 @@ def validation_lines() -> list[str]:
             out.append(f"| u12p5_order{order} | cannot read: {exc} | | | |")
             continue
         cells = [f"{held[k]['nmse']:.2e}" if k in held else "—" for k in ("draws", "chirp", "step", "ramp")]
-        out.append(f"| u12p5_order{order} | " + " | ".join(cells) + " |")
+        out.append(table_row([f"u12p5_order{order}", *cells]))
     return out
 
 
@@ -336,16 +334,15 @@ def _kernel_order_part(results: Results, plan: Plan) -> list[str]:
     lines = ["### Higher-order kernels at 12.5 m/s", "",
              "The thesis identified only first-order kernels at 12.5 m/s (§5.4). We identified a second-order set "
              "(`config/kernels/u12p5_order2.npz`, 4 s window, training amplitude 3 deg) and ran the same MPC "
-             "designs with order 1 and order 2 kernels, nothing else changed.", "",
-             "| design | order 1 RMSE / CE | order 2 RMSE / CE | Δ RMSE (2 − 1) |",
-             "|---|---|---|---:|"]
+             "designs with order 1 and order 2 kernels, nothing else changed.", ""]
+    lines += table_head(["design", "order 1 RMSE / CE", "order 2 RMSE / CE", "Δ RMSE (2 − 1)"], "lllr")
     for name, title in thesis.ORDER_DESIGNS.items():
         order1, order2 = results[f"order:{name}:o1"], results[f"order:{name}:o2"]
         lines.append(f"| {title} | {_rmse_and_effort(order1)} | {_rmse_and_effort(order2)} | "
                      f"{format_delta(order2.pitch_rmse_deg, order1.pitch_rmse_deg)} |")
     lines += ["", "Held-out prediction error of the two kernel sets (from the kernel files' validation record, NMSE "
-              "of pitch, 2.5 deg inputs):", "", "| kernels | random draws | chirps | steps | ramps |",
-              "|---|---:|---:|---:|---:|"]
+              "of pitch, 2.5 deg inputs):", ""]
+    lines += table_head(["kernels", "random draws", "chirps", "steps", "ramps"], "lrrrr")
     lines += validation_lines()
     lines += _kernel_order_conclusion(results)
     return lines + _configurations_and_figure(
@@ -449,8 +446,8 @@ def timing_markdown(results: Results, cases: Sequence[Case], total_s: float, job
     lines = [TIMING_MARKER, "", "## Timing", "",
              f"This run: {len(cases)} cases in {total_s:.1f} s wall-clock with `--jobs {jobs}`"
              f"{'' if figures else ', figures off'} ({os.cpu_count()} CPUs). Solve times are wall-clock per control "
-             "step of the controller whose command was applied (LQR: the control law; MPC: the whole solve), ms.", "",
-             "| controller | cases | steps | median | p99 | max |", "|---|---:|---:|---:|---:|---:|"]
+             "step of the controller whose command was applied (LQR: the control law; MPC: the whole solve), ms.", ""]
+    lines += table_head(["controller", "cases", "steps", "median", "p99", "max"], "lrrrrr")
     for name, (n_cases, times) in sorted(solve_time_groups(results, cases).items()):
         ms = times * 1e3
         lines.append(f"| {name} | {n_cases} | {times.size} | {np.median(ms):.3f} | "

@@ -321,3 +321,33 @@ def test_exact_kernels_are_rebuilt_only_past_the_rebuild_step():
     assert c.model is model and c.kernel_airspeed == 18.0 and c.airspeed == 18.04
     c.set_airspeed(18.06)
     assert c.model is not model and c.kernel_airspeed == 18.06
+
+
+def test_every_committed_index_is_what_its_row_of_the_schedule_script_writes(tmp_path):
+    """``config/kernels/schedule*/index.yaml`` byte for byte as ``scripts/make_kernel_schedule.py`` writes it from
+    its :data:`SCHEDULES` row over the same files: a row or an index edited alone fails here."""
+    import sys
+
+    blas = os.environ.get("OPENBLAS_NUM_THREADS")
+    sys.path.insert(0, os.path.join(ROOT, "scripts"))
+    try:
+        import make_kernel_schedule as script  # scripts/ is not a package
+    finally:
+        sys.path.remove(os.path.join(ROOT, "scripts"))
+        if blas is None:  # the script sets it for its own processes; not for this session's children
+            os.environ.pop("OPENBLAS_NUM_THREADS", None)
+    checked = []
+    for name, schedule in script.SCHEDULES.items():
+        for aerodynamics in ("quasi_steady", "wagner"):
+            committed = os.path.join(schedule.out_dir(aerodynamics), "index.yaml")
+            if not os.path.isfile(committed):
+                continue
+            out = tmp_path / f"{name}_{aerodynamics}"
+            out.mkdir()
+            for f in os.listdir(os.path.dirname(committed)):
+                if f.endswith(".npz"):
+                    (out / f).touch()
+            with open(script.write_index(schedule, str(out), aerodynamics), "rb") as fh, open(committed, "rb") as ref:
+                assert fh.read() == ref.read(), committed
+            checked.append(committed)
+    assert len(checked) == 4  # schedule, schedule_wagner, schedule_edge, schedule_rate

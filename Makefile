@@ -26,16 +26,16 @@ demo: $(STAMP)
 	$(VENV)/bin/aeroelastic analyze $(DEMO_BAG) --plot $(DEMO_BAG).png
 
 # Two passes: the tests that need no real ROS processes of their own (the heavy in-process studies and the Dask
-# clusters among them) spread over two workers (each pytest worker reserves its own ROS domain,
-# test/conftest.py), then the slow end-to-end ones, one at a time, so that no other test competes with their
+# clusters among them) spread over two workers, file by file, the files with the most heavy tests first (each
+# pytest worker reserves its own ROS domain; the order: test/conftest.py), then the slow end-to-end ones, one at a time, so that no other test competes with their
 # processes for the two cores.
 test: $(STAMP)
-	$(PY) -m pytest -q -n 2 --dist loadfile -m "not slow" test
+	$(PY) -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder -m "not slow" test
 	$(PY) -m pytest -q -m slow test
 
 # Skips the slow end-to-end tests (real ROS processes) and the heavy in-process ones; CI runs them all.
 test-fast: $(STAMP)
-	$(PY) -m pytest -q -n 2 --dist loadfile -m "not slow and not heavy" test
+	$(PY) -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder -m "not slow and not heavy" test
 
 bench: $(STAMP)
 	for b in bench/bench_*.py; do $(PY) $$b || exit 1; done

@@ -226,6 +226,23 @@ def cli_json(capsys) -> Callable[..., dict]:
 
 
 @pytest.fixture
+def cli_error(capsys) -> Callable[..., str]:
+    """``cli_error(*argv, code=2)``: ``aeroelastic ARGV`` in this process, which must fail with ``code`` and one line
+    on stderr, no traceback and nothing on stdout; that line. (In process: a subprocess spends seconds importing
+    the peers' packages for each refusal; one subprocess per refusing command is enough for the exit code.)"""
+    from aeroelastic_control.cli.main import main
+
+    def run(*argv: str, code: int = 2) -> str:
+        got = main([str(a) for a in argv])
+        captured = capsys.readouterr()
+        lines = [line for line in captured.err.splitlines() if line.strip()]
+        assert got == code and len(lines) == 1 and "Traceback" not in captured.err, (got, captured.err)
+        assert captured.out == "", captured.out
+        return lines[0]
+    return run
+
+
+@pytest.fixture
 def built_instances(monkeypatch) -> Callable[[type], list]:
     """``built_instances(cls)``: a list that every instance of ``cls`` built from then on joins (its own
     ``__init__`` still runs)."""

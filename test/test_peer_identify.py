@@ -106,35 +106,37 @@ def test_the_koopman_scenario_regulates_between_the_physical_limit_and_the_open_
     assert PHYSICAL_LIMIT_U6_DEG < run.pitch_rmse_deg < 1.02 * PHYSICAL_LIMIT_U6_DEG < OPEN_LOOP_U6_DEG
 
 
-def test_bad_model_input_is_one_line_exit_2(tmp_path):
+def test_bad_model_input_is_one_line_exit_2(tmp_path, cli_error):
+    # One refusal as a process (the exit code and stderr of the real command), the rest in this process.
     assert_one_line_error(cli("identify", "--model", "narmax", "--airspeed", "6"),
                           "--model narmax: unknown model type; expected one of volterra, subspace, koopman, sindy, "
                           "narx, deepc")
-    assert_one_line_error(cli("identify", "--model", "koopman", "--airspeed", "6", "--record-s", "0.2",
-                              "--degree", "3"),
-                          "a koopman (degree 3) model needs a finite record of at least 72 samples", "got 21")
-    assert_one_line_error(cli("identify", "--model", "subspace", "--airspeed", "6", "--observables", "rbf"),
-                          "--observables: only with --model koopman")
-    assert_one_line_error(cli("identify", "--model", "deepc", "--airspeed", "6", "--record-s", "0.5"),
-                          "51 samples (0.51 s) are too few", "needs at least 116 samples (1.16 s)")
-    assert_one_line_error(cli("run", KOOPMAN, "--in-process", "--set", "plant.airspeed=12.5"),
-                          "controllers.koopman.model:", "identified at 6 m/s, the plant flies at 12.5 m/s")
-    assert_one_line_error(cli("run", KOOPMAN, "--in-process", "--set", "controllers.koopman.model_type=sindy"),
-                          "controllers.koopman.model:", "a koopman model, not the sindy model asked for")
-    assert_one_line_error(cli("run", KOOPMAN, "--in-process", "--set",
-                              "controllers.koopman.model=../kernels/u6_order1.npz"),
-                          "controllers.koopman.model:", "not a peer model")
-    assert_one_line_error(cli("run", KOOPMAN, "--in-process", "--set",
-                              "controllers.koopman.model=../kernels/u6_narx2.npz"),
-                          "controllers.koopman.model:", "a narx model, not the koopman model asked for")
+
+    def refused(argv: tuple[str, ...], *needles: str) -> None:
+        line = cli_error(*argv)
+        assert all(needle in line for needle in needles), line
+
+    refused(("identify", "--model", "koopman", "--airspeed", "6", "--record-s", "0.2", "--degree", "3"),
+            "a koopman (degree 3) model needs a finite record of at least 72 samples", "got 21")
+    refused(("identify", "--model", "subspace", "--airspeed", "6", "--observables", "rbf"),
+            "--observables: only with --model koopman")
+    refused(("identify", "--model", "deepc", "--airspeed", "6", "--record-s", "0.5"),
+            "51 samples (0.51 s) are too few", "needs at least 116 samples (1.16 s)")
+    refused(("run", KOOPMAN, "--in-process", "--set", "plant.airspeed=12.5"),
+            "controllers.koopman.model:", "identified at 6 m/s, the plant flies at 12.5 m/s")
+    refused(("run", KOOPMAN, "--in-process", "--set", "controllers.koopman.model_type=sindy"),
+            "controllers.koopman.model:", "a koopman model, not the sindy model asked for")
+    refused(("run", KOOPMAN, "--in-process", "--set", "controllers.koopman.model=../kernels/u6_order1.npz"),
+            "controllers.koopman.model:", "not a peer model")
+    refused(("run", KOOPMAN, "--in-process", "--set", "controllers.koopman.model=../kernels/u6_narx2.npz"),
+            "controllers.koopman.model:", "a narx model, not the koopman model asked for")
     # DeePC on a record that is not persistently exciting (one sine: rank 2): the rank and the length needed.
     t = np.arange(400) * 0.01
     sine = tmp_path / "sine.npz"
     np.savez(sine, t=t, flap=np.radians(np.sin(2.0 * np.pi * t)), pitch=np.zeros_like(t), plunge=np.zeros_like(t))
-    assert_one_line_error(cli("run", DEEPC, "--in-process", "--set", f"controllers.deepc.data={sine}", "--set",
-                              "controllers.deepc.excitation=null"),
-                          "controllers.deepc.data:", "has rank 2 < 60: not persistently exciting; record at least "
-                          "120 samples (1.2 s)")
+    refused(("run", DEEPC, "--in-process", "--set", f"controllers.deepc.data={sine}", "--set",
+             "controllers.deepc.excitation=null"),
+            "controllers.deepc.data:", "has rank 2 < 60: not persistently exciting; record at least 120 samples (1.2 s)")
 
 
 @pytest.mark.slow

@@ -4,13 +4,16 @@ The one place of the rule (``test/test_readme_numbers.py`` and ``test/test_docs_
 command that checks it in a clean copy::
 
     python scripts/check_docs_numbers.py [--timeout 600] [--pages docs/gust.md ...] [--out runs/docs_numbers]
+    python scripts/check_docs_numbers.py --list [--kind measured] [--pages ...]
 
 (``make check-docs``). The script clones the repository (its committed ``HEAD``) into a temporary folder, runs
 every distinct deterministic command the pages name once there (``python -m aeroelastic_control.cli`` for
 ``aeroelastic``, the clone's package first on the path), with a time limit per command and its progress on
 stderr, and checks every measured number of the blocks naming it. It writes a status table (page, command,
 numbers checked, ok / mismatch / too slow / failed) to ``OUT/status.md`` and exits 1 when a number does not
-match.
+match. ``--list`` runs nothing and clones nothing: it prints every block of this checkout with measured
+numbers, its kind, its commit and the commands it names, then the count of each kind (``unnamed``: a block
+that breaks the rule; it exits 1 when there is one).
 
 **The rule.** A *measured* number has three or more decimals (``0.4445``, ``12.3703``); fewer decimals are a
 case's inputs or rounded prose. A page is read as blocks (a fenced code block, a table, a paragraph). A block
@@ -18,19 +21,26 @@ holding measured numbers names, in a code span of its own or of its caption (the
 with ``:``), the command that prints them. The command decides how the block is checked (:func:`kind`):
 
 * ``measured``: the block (or its caption) names a commit (``measured at 1a2b3c4``, a ``commit`` column; 7 to
-  40 hex digits with a letter among them, so a longer prefix when the short one is all digits): a
-  measurement of time (benchmarks, wall time, load) or a result kept as history at that commit, best with the
-  command that measured it. Not rerun: the commit says what it was measured on
-  (``test/test_docs_numbers.py`` checks that the repository has it). A benchmark command (``bench/...``,
-  ``make bench``, ``make test``) without a commit fails.
+  40 hex digits with a letter among them, so a longer prefix when the short one is all digits) *and* the
+  command that measured it (``bench/...``, ``make test``, ``aeroelastic run SCENARIO --set ...``: a template is
+  enough here, it says how). For a measurement of time (benchmarks, wall time, load), or a deterministic
+  result kept as history (an older code state: "before this fix it was ..."); a deterministic number the
+  current code prints names the command that prints it instead, and no commit. Not rerun: the commit says
+  what it was measured on (``test/test_docs_numbers.py`` checks that the repository has it). A commit without
+  a command fails, and so does a benchmark command (``bench/...``, ``make bench``, ``make test``) without a
+  commit.
 * ``report``: the full report (``aeroelastic report`` with at most ``--jobs``): checked against its committed
   output ``docs/report/README.md``, which ``test/test_report.py`` regenerates.
 * ``run``: any other concrete command: run, and every measured number of the block must be printed by it
-  digit for digit, or be in a text file it writes (a table row may instead be a row of such a file).
+  digit for digit (or be a number it prints with more decimals, rounded: ``--json`` prints them all), or be in
+  a text file it writes (a table row may instead be a row of such a file).
 * ``pinned``: a file of the repository that holds the numbers, each of them in its text: a test that pins
   them (``test/test_model.py``: it fails when the code moves a digit), or the module or scenario whose
   inputs or defaults they are.
-* a template (``aeroelastic limit SCENARIO [--set ...]``) is syntax, not a source of numbers.
+* a template (``aeroelastic limit SCENARIO [--set ...]``; a quoted value is no template) is syntax, not a source
+  of numbers.
+
+The numbers inside a command's own code span are its inputs, not measured numbers.
 
 The pages read are the README and docs/ but :data:`SKIPPED`. Time measurements inside a checked block (a measured number followed by ``ms``, ``us`` or ``s``, as the
 demo's ``solve time`` line) vary from run to run: they are not compared when the block or the paragraph after
@@ -61,6 +71,7 @@ COMMIT = re.compile(r"(?<![\w.])(?=[0-9a-f]*[a-f])(?=[0-9a-f]*\d)[0-9a-f]{7,40}(
 STARTS = ("aeroelastic ", "make ", "python -m ", "bench/", "scripts/", "test/test_")
 BENCH = ("bench/", "make bench", "make test")
 FILE = re.compile(r"[\w./-]+\.(?:py|yaml|yml|csv|json)")
+QUOTED = re.compile(r"'[^']*'|\"[^\"]*\"")  # a quoted value (``--set 'plant.params={k_alpha: [2.256, 14.1]}'``)
 TEMPLATE = re.compile(r"\[|\.\.\.|\b[A-Z]{2,}\b|\bU\b|\bN\b|<")
 TEXT_SUFFIXES = {".md", ".csv", ".json", ".txt", ".yaml", ".yml"}
 
@@ -75,6 +86,10 @@ class Claim:
     commands: list[str]
     numbers: list[str]
     kind: str = ""
+    #: every command the block or its caption names (benchmarks and templates too): what measured a
+    #: ``measured`` block
+    named: list[str] = field(default_factory=list)
+    commit: str = ""
     problems: list[str] = field(default_factory=list)
 
     def where(self) -> str:
@@ -103,8 +118,9 @@ def blocks(text: str) -> list[tuple[int, str]]:
 
 
 def normalise(span: str) -> str:
-    """A command as the pages spell it, without ``.venv/bin/`` and a ``python`` before a script path."""
-    words = " ".join(span.replace(".venv/bin/", "").split())
+    """A command as the pages spell it, without ``.venv/bin/``, the environment settings before it
+    (``OPENBLAS_NUM_THREADS=1``) and a ``python`` before a script path."""
+    words = re.sub(r"^(?:[A-Z_][A-Z0-9_]*=\S* )+", "", " ".join(span.replace(".venv/bin/", "").split()))
     return re.sub(r"^python3? (?=(bench|scripts)/)", "", words)
 
 
@@ -122,7 +138,7 @@ def kind(command: str) -> str:
         return "bench"
     if FILE.fullmatch(command):
         return "pinned"
-    if TEMPLATE.search(command.split(" ", 1)[-1]):
+    if TEMPLATE.search(QUOTED.sub("''", command.split(" ", 1)[-1])):
         return "template"
     if re.fullmatch(r"aeroelastic report( --jobs \d+)?", command):
         return "report"
@@ -137,8 +153,13 @@ def classify(claim: Claim, commit: object, root: Path) -> None:
     """Set a claim's kind (``measured``, ``run``, ``file``) and keep the commands that check it, or record its
     problem."""
     kinds = {kind(c) for c in claim.commands}
+    claim.named = [c for c in claim.commands if c.startswith(STARTS)]
     claim.commands = [c for c in claim.commands if kind(c) in ("run", "report", "pinned")]
-    if commit:
+    if commit and not claim.named:
+        claim.problems.append(f"measured at a commit ({commit}) but names no command that measured it (in the "
+                              "block or its caption: `bench/...`, `make test`, `aeroelastic ...`); a number "
+                              "the current code prints names that command instead of the commit")
+    elif commit:
         claim.kind = "measured"
     elif "bench" in kinds:
         claim.problems.append("a measurement (bench/..., make bench/test) without the commit it was measured at")
@@ -160,12 +181,27 @@ def claims(page: str, text: str, root: Path = ROOT) -> list[Claim]:
         caption = found[n - 1][1] if n and found[n - 1][1].rstrip().endswith(":") else ""
         after = found[n + 1][1] if n + 1 < len(found) else ""
         timed = set(TIMED.findall(block)) if is_wall_clock(block, caption, after) else set()
-        numbers = [x for x in MEASURED.findall(block) if x not in timed]
+        # a command's own numbers (``--set plant.params.k_alpha=...``) are its inputs, not results
+        text = block if block.startswith("```") else CODE_SPAN.sub(
+            lambda m: "``" if normalise(m.group(1)).startswith(STARTS) else m.group(0), block)
+        numbers = [x for x in MEASURED.findall(text) if x not in timed]
         if not numbers:
             continue
-        claim = Claim(page, line, block, named_commands(block, caption, root), numbers)
-        classify(claim, COMMIT.search(block) or COMMIT.search(caption), root)
+        found_commit = COMMIT.search(block) or COMMIT.search(caption)
+        claim = Claim(page, line, block, named_commands(block, caption, root), numbers,
+                      commit=found_commit.group(0) if found_commit else "")
+        classify(claim, claim.commit, root)
         out.append(claim)
+    return out
+
+
+def rounded(printed: set[str]) -> set[str]:
+    """The numbers printed and each of them rounded to three or more decimals (``--json`` prints
+    0.07932225782219032; a page gives 0.0793): a rounding of what the command printed, not a neighbour of it."""
+    out = set(printed)
+    for x in printed:
+        decimals = len(x.split(".")[1])
+        out |= {f"{float(x):.{k}f}" for k in range(3, min(decimals, 8))}
     return out
 
 
@@ -173,7 +209,7 @@ def unconfirmed(block: str, numbers: Iterable[str], outputs: list[str], files: l
     """The numbers (or table rows) of a block that none of its commands' outputs or files confirms: a table
     row holding a measured number is confirmed as a row of a file, or number by number."""
     wanted = set(numbers)
-    printed = {x for out in outputs + files for x in MEASURED.findall(out)}
+    printed = rounded({x for out in outputs + files for x in MEASURED.findall(out)})
     file_lines = {line.strip() for f in files for line in f.splitlines()}
     bad = []
     for row in block.split("\n"):
@@ -291,7 +327,8 @@ def check_all(root: Path, found: list[Claim], timeout: float) -> list[tuple[str,
                          "unnamed: " + "; ".join(claim.problems)))
             continue
         if claim.kind == "measured":
-            rows.append((claim.where(), ", ".join(claim.commands) or "-", len(claim.numbers), "measured at a commit"))
+            rows.append((claim.where(), ", ".join(claim.named), len(claim.numbers),
+                         f"measured at {claim.commit}, not rerun"))
             continue
         failed = [r for c in claim.commands if isinstance(r := results.get(c), str)]
         if failed:
@@ -310,12 +347,35 @@ def table(rows: list[tuple[str, str, int, str]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def listing(found: list[Claim], only: str | None = None) -> str:
+    """The blocks (of kind ``only``, or all) as a table: where, kind, numbers, commit, commands named; and the
+    count of each kind (``unnamed``: a block that breaks the rule)."""
+    def kind_of(claim: Claim) -> str:
+        return "unnamed" if claim.problems else claim.kind
+
+    lines = ["| block | kind | numbers | commit | named |", "|---|---|---:|---|---|"]
+    lines += [f"| {c.where()} | {kind_of(c)} | {len(c.numbers)} | {c.commit or '-'} | "
+              + (", ".join(f"`{x}`" for x in c.named) or "-") + " |"
+              for c in found if only in (None, kind_of(c))]
+    counts: dict[str, int] = {}
+    for c in found:
+        counts[kind_of(c)] = counts.get(kind_of(c), 0) + 1
+    return "\n".join(lines) + "\n\n" + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())) + "\n"
+
+
 def main(args: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
     p.add_argument("--timeout", type=float, default=600.0, help="seconds per command (default 600)")
     p.add_argument("--pages", nargs="*", type=Path, help="only these pages (default: the README and docs/)")
     p.add_argument("--out", type=Path, default=Path("runs/docs_numbers"), help="where status.md goes")
+    p.add_argument("--list", action="store_true", help="list the blocks and their kinds in this checkout; run nothing")
+    p.add_argument("--kind", choices=("measured", "run", "file", "unnamed"), help="with --list: only this kind")
     opts = p.parse_args(args)
+    if opts.list:
+        selected = [q.resolve() for q in opts.pages] if opts.pages else None
+        found = page_claims(ROOT, selected)
+        sys.stdout.write(listing(found, opts.kind))
+        return 1 if any(c.problems for c in found) else 0
     with tempfile.TemporaryDirectory(prefix="docs_numbers_") as tmp:
         root = clean_copy(Path(tmp) / "clone")
         selected = [root / (q.resolve().relative_to(ROOT)) for q in opts.pages] if opts.pages else None
@@ -326,7 +386,7 @@ def main(args: list[str] | None = None) -> int:
     text = f"Clean copy at {head}, {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}\n\n" + table(rows)
     (opts.out / "status.md").write_text(text, encoding="utf-8")
     sys.stdout.write(text)
-    return 0 if all(s.startswith(("ok", "measured at a commit")) for *_, s in rows) else 1
+    return 0 if all(s.startswith(("ok", "measured at ")) for *_, s in rows) else 1
 
 
 if __name__ == "__main__":

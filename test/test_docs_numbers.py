@@ -95,3 +95,43 @@ def test_the_rule_catches_a_benchmark_without_its_commit_a_template_and_a_moved_
     assert numbers.check_claim(run, lambda _: ("flutter speed 12.3703 m/s\n", [])) == ["(aeroelastic flutter): 12.3704"]
     timed = "Prints (`aeroelastic flutter`):\n\n```\nspeed 12.3703\nsolve 0.291 ms\n```\n\nwall clock.\n"
     assert numbers.claims("x.md", timed)[0].numbers == ["12.3703"]
+
+
+def test_a_measurement_at_a_commit_names_the_command_that_measured_it() -> None:
+    """A bare commit is no source: the block (or its caption) also names the command (a template will do)."""
+    bare = numbers.claims("x.md", "The RMSE was 0.5478 deg (measured at `9f60aed`, not rerun).\n")[0]
+    assert bare.kind == "" and "names no command that measured it" in bare.problems[0]
+    assert "9f60aed" in bare.problems[0]
+    named = "The RMSE was 0.5478 deg (measured at `9f60aed` with `aeroelastic run SCENARIO --set active=NAME`).\n"
+    assert numbers.claims("x.md", named)[0].kind == "measured"
+    caption = "Measured at `9f60aed` with `bench/bench_mpc.py --edge`:\n\n| case | ms |\n|---|---|\n| a | 0.291 |\n"
+    claim = numbers.claims("x.md", caption)[0]
+    assert claim.kind == "measured" and claim.named == ["bench/bench_mpc.py --edge"]
+    env = "Measured at `9f60aed`: `OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/bench_peers.py` 0.114 ms.\n"
+    assert numbers.claims("x.md", env)[0].named == ["bench/bench_peers.py"]
+
+
+def test_a_rounded_number_of_a_json_output_is_confirmed_and_a_neighbour_is_not() -> None:
+    run = numbers.claims("x.md", "Gust (`aeroelastic run a.yaml --json`): 0.0793 deg, peak 0.3103 deg.\n")[0]
+    printed = ('{"pitch_rmse_deg": 0.07932225782219032, "peak_pitch_deg": 0.3103392111670657}', [])
+    assert numbers.check_claim(run, lambda _: printed) == []
+    moved = numbers.claims("x.md", "Gust (`aeroelastic run a.yaml --json`): 0.0794 deg, peak 0.3103 deg.\n")[0]
+    assert numbers.check_claim(moved, lambda _: printed) == ["(aeroelastic run a.yaml --json): 0.0794"]
+
+
+def test_a_quoted_value_is_no_template_and_a_commands_own_numbers_are_its_inputs() -> None:
+    command = "aeroelastic run a.yaml --set 'plant.params={k_alpha: [2.256, 14.1]}' --json"
+    assert numbers.kind(command) == "run"
+    assert numbers.kind("aeroelastic limit SCENARIO [--json]") == "template"
+    claim = numbers.claims("x.md", f"Tracking (`{command}`): 0.130 deg.\n")[0]
+    assert claim.kind == "run" and claim.numbers == ["0.130"]
+
+
+def test_the_listing_gives_every_block_its_kind_and_the_counts(capsys: pytest.CaptureFixture[str]) -> None:
+    assert numbers.main(["--list", "--kind", "measured"]) == 0
+    rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith(("| docs/", "| README"))]
+    measured = [c for c in numbers.page_claims() if c.kind == "measured"]
+    assert len(rows) == len(measured) > 0
+    assert all("| measured |" in row and row.split(" | ")[3] != "-" for row in rows), "every one names a commit"
+    listing = numbers.listing(CLAIMS)
+    assert f"measured {len(measured)}" in listing and f"run {sum(c.kind == 'run' for c in CLAIMS)}" in listing

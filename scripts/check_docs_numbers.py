@@ -37,8 +37,8 @@ with ``:``), the command that prints them. The command decides how the block is 
 * ``pinned``: a file of the repository that holds the numbers, each of them in its text: a test that pins
   them (``test/test_model.py``: it fails when the code moves a digit), or the module or scenario whose
   inputs or defaults they are.
-* a template (``aeroelastic limit SCENARIO [--set ...]``; a quoted value is no template) is syntax, not a source
-  of numbers.
+* a template (``aeroelastic limit SCENARIO [--set ...]``; a quoted value is no template), or a subcommand
+  named alone that needs an argument (``aeroelastic limit``), is syntax, not a source of numbers.
 
 The numbers inside a command's own code span are its inputs, not measured numbers.
 
@@ -50,6 +50,7 @@ it says ``wall clock``.
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import re
 import shlex
@@ -73,6 +74,9 @@ BENCH = ("bench/", "make bench", "make test")
 FILE = re.compile(r"[\w./-]+\.(?:py|yaml|yml|csv|json)")
 QUOTED = re.compile(r"'[^']*'|\"[^\"]*\"")  # a quoted value (``--set 'plant.params={k_alpha: [2.256, 14.1]}'``)
 TEMPLATE = re.compile(r"\[|\.\.\.|\b[A-Z]{2,}\b|\bU\b|\bN\b|<")
+#: the lines of an output that are wall clock (``"median": 0.1887...`` of ``--json``'s solve times, ``wall_s``, the
+#: ``solve time`` line): they move from run to run, so they confirm nothing (their roundings would by chance)
+WALL_CLOCK = re.compile(r'^\s*(?:"(?:median|p99|max|wall_s\w*)":|wall_s\b|solve time\b).*$', re.M)
 TEXT_SUFFIXES = {".md", ".csv", ".json", ".txt", ".yaml", ".yml"}
 
 
@@ -132,13 +136,25 @@ def named_commands(block: str, caption: str, root: Path = ROOT) -> list[str]:
     return [c for c in spans if c.startswith(STARTS) or (FILE.fullmatch(c) and (root / c).is_file())]
 
 
+@functools.lru_cache(maxsize=1)
+def bare_names() -> frozenset[str]:
+    """``aeroelastic limit``, ``aeroelastic tune``...: a subcommand named alone whose parser requires an argument
+    (a scenario, ``--airspeed``) names the command; it is no command that runs (read from the CLI's parser)."""
+    sys.path.insert(0, str(ROOT))
+    from aeroelastic_control.cli.main import build_parser
+
+    action = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    return frozenset(f"aeroelastic {name}" for name, sub in action.choices.items()
+                     if any(a.required for a in sub._actions))
+
+
 def kind(command: str) -> str:
     """``bench``, ``report``, ``pinned``, ``template`` or ``run`` (see the module's docstring)."""
     if command.startswith(BENCH):
         return "bench"
     if FILE.fullmatch(command):
         return "pinned"
-    if TEMPLATE.search(QUOTED.sub("''", command.split(" ", 1)[-1])):
+    if TEMPLATE.search(QUOTED.sub("''", command.split(" ", 1)[-1])) or command in bare_names():
         return "template"
     if re.fullmatch(r"aeroelastic report( --jobs \d+)?", command):
         return "report"
@@ -209,7 +225,8 @@ def unconfirmed(block: str, numbers: Iterable[str], outputs: list[str], files: l
     """The numbers (or table rows) of a block that none of its commands' outputs or files confirms: a table
     row holding a measured number is confirmed as a row of a file, or number by number."""
     wanted = set(numbers)
-    printed = rounded({x for out in outputs + files for x in MEASURED.findall(out)})
+    printed = rounded({x for out in outputs for x in MEASURED.findall(WALL_CLOCK.sub("", out))}
+                      | {x for f in files for x in MEASURED.findall(f)})
     file_lines = {line.strip() for f in files for line in f.splitlines()}
     bad = []
     for row in block.split("\n"):

@@ -46,7 +46,8 @@ def output_of(command: str) -> tuple[str, list[str]]:
 
 
 def test_every_measured_number_of_the_docs_names_its_source() -> None:
-    problems = [f"{c.where()}: {'; '.join(c.problems)}" for c in CLAIMS if c.problems]
+    problems = [f"{c.where()}: {'; '.join(c.problems)}\n    block: {c.block.splitlines()[0][:110]}" for c in CLAIMS
+                if c.problems]
     assert not problems, "\n".join(problems)
 
 
@@ -117,12 +118,18 @@ def test_a_rounded_number_of_a_json_output_is_confirmed_and_a_neighbour_is_not()
     assert numbers.check_claim(run, lambda _: printed) == []
     moved = numbers.claims("x.md", "Gust (`aeroelastic run a.yaml --json`): 0.0794 deg, peak 0.3103 deg.\n")[0]
     assert numbers.check_claim(moved, lambda _: printed) == ["(aeroelastic run a.yaml --json): 0.0794"]
+    timed = ('{"pitch_rmse_deg": 0.07932225782219032, "solve_time_ms": {\n  "median": 0.31032\n}}', [])
+    assert numbers.check_claim(run, lambda _: timed) == ["(aeroelastic run a.yaml --json): 0.3103"], \
+        "a wall-clock line of the output (a solve time) confirms nothing"
 
 
-def test_a_quoted_value_is_no_template_and_a_commands_own_numbers_are_its_inputs() -> None:
+def test_templates_a_quoted_value_is_none_a_bare_subcommand_is_and_a_commands_numbers_are_inputs() -> None:
     command = "aeroelastic run a.yaml --set 'plant.params={k_alpha: [2.256, 14.1]}' --json"
     assert numbers.kind(command) == "run"
     assert numbers.kind("aeroelastic limit SCENARIO [--json]") == "template"
+    # a subcommand named alone is a command only if its parser needs no argument (the CLI's own parser says)
+    assert numbers.kind("aeroelastic limit") == numbers.kind("aeroelastic tune") == "template"
+    assert numbers.kind("aeroelastic flutter") == "run" and numbers.kind("aeroelastic report") == "report"
     claim = numbers.claims("x.md", f"Tracking (`{command}`): 0.130 deg.\n")[0]
     assert claim.kind == "run" and claim.numbers == ["0.130"]
 

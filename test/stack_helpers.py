@@ -180,10 +180,11 @@ def shutdown_executor(executor) -> None:
 
 
 @contextmanager
-def mpc_node_with_peer(*parameters):
-    """The demo's ``volterra_mpc`` controller node (run ``r1``, more ``parameters`` if given) and a node
-    ``controller_test_peer`` it trusts as the simulator, on one executor in this process: ``(node, peer,
-    executor)``."""
+def mpc_node_with_peer(*parameters, ctype: str = "volterra_mpc", name: str = "volterra_mpc", scenario: Path = DEMO,
+                       trusted: tuple[str, ...] = (STATE_TOPIC,)):
+    """The demo's ``volterra_mpc`` controller node (or controller ``name`` of type ``ctype`` of ``scenario``; run
+    ``r1``, more ``parameters`` if given) and a node ``controller_test_peer`` it trusts as the writer of the
+    ``trusted`` topics (it plays the simulator), on one executor in this process: ``(node, peer, executor)``."""
     import rclpy
     from rclpy.parameter import Parameter
 
@@ -191,9 +192,9 @@ def mpc_node_with_peer(*parameters):
 
     context = rclpy.context.Context()
     rclpy.init(context=context)
-    node = ControllerNode("volterra_mpc", "volterra_mpc", context=context, parameter_overrides=[
-        Parameter("scenario", value=str(DEMO)), Parameter("run_id", value="r1"), *parameters,
-        Parameter("trusted_writers", value=[f"{STATE_TOPIC}=controller_test_peer"])])  # it plays the simulator
+    node = ControllerNode(ctype, name, context=context, parameter_overrides=[
+        Parameter("scenario", value=str(scenario)), Parameter("run_id", value="r1"), *parameters,
+        Parameter("trusted_writers", value=[f"{topic}=controller_test_peer" for topic in trusted])])
     other = rclpy.create_node("controller_test_peer", context=context)
     executor = rclpy.executors.SingleThreadedExecutor(context=context)
     try:

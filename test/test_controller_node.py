@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+from rclpy.duration import Duration
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
@@ -62,18 +63,8 @@ def test_a_lagging_standby_answers_each_state_with_its_steps_reference_not_a_lat
             core.observe_applied(applied[k])
         else:
             core.observe_applied(expected[-1])
-    context = rclpy.context.Context()
-    rclpy.init(context=context)
-    plays = "controller_test_peer"
-    node = ControllerNode("peer_mpc", "subspace", context=context, parameter_overrides=[
-        Parameter("scenario", value=str(PEERS)), Parameter("run_id", value="r1"),
-        Parameter("trusted_writers", value=[f"{contract.STATE_TOPIC}={plays}",
-                                            f"{contract.FLAP_APPLIED_TOPIC}={plays}"])])
-    peer = rclpy.create_node(plays, context=context)
-    executor = rclpy.executors.SingleThreadedExecutor(context=context)
-    try:
-        executor.add_node(node)
-        executor.add_node(peer)
+    with mpc_node_with_peer(ctype="peer_mpc", name="subspace", scenario=PEERS,
+                            trusted=(contract.STATE_TOPIC, contract.FLAP_APPLIED_TOPIC)) as (node, peer, executor):
         answers: list[JointState] = []
         peer.create_subscription(JointState, contract.controller_cmd_topic("subspace"), answers.append,
                                  ifc.COMMAND_QOS)
@@ -84,10 +75,10 @@ def test_a_lagging_standby_answers_each_state_with_its_steps_reference_not_a_lat
                    and node.cmd_pub.get_subscription_count() >= 1, 30.0, "the node and its peer matched")
         frame = contract.sim_frame_id("r1", 0)
         ref_pub.publish(ifc.pitch_ref_msg(math.radians(1.0)))  # step 150's, before the states of steps 0-3
-        spin_until(executor, lambda: node.references.override is None and peer.count_publishers(
-            contract.PITCH_REF_TOPIC) >= 1, 5.0, "the reference published")
+        assert ref_pub.wait_for_all_acked(Duration(seconds=10.0))  # in the node's reader history: then taken
         for _ in range(20):
             executor.spin_once(timeout_sec=0.01)
+        assert node.references.override is None  # a value the scenario gives: no override
         for k in range(4):
             state_pub.publish(ifc.state_to_msg(x, k * 10_000_000, frame))
             if k < len(applied):
@@ -100,8 +91,3 @@ def test_a_lagging_standby_answers_each_state_with_its_steps_reference_not_a_lat
         state_pub.publish(ifc.state_to_msg(x, 4 * 10_000_000, frame))
         spin_until(executor, lambda: len(answers) >= 5, 30.0, "the answer to state 4")
         assert contract.flap_from_msg(answers[4]).value == expected[4]
-    finally:
-        shutdown_executor(executor)
-        peer.destroy_node()
-        node.destroy_node()
-        rclpy.shutdown(context=context)

@@ -177,9 +177,14 @@ def recorder_has_the_run(states: int, applied: int, timeout: float = 30.0) -> No
                                  lambda m: counts.extend(contract.diagnostic_values(s) for s in m.status
                                                          if s.name == contract.RECORDER_STATUS), ifc.DIAGNOSTICS_QOS)
         applied_key = contract.recorded_count_key(contract.FLAP_APPLIED_TOPIC)
-        spin_until(executor, lambda: counts and counts[-1].get(contract.KEY_STATE_MESSAGES) == str(states) and
-                   counts[-1].get(applied_key) == str(applied), timeout,
-                   f"the recorder's count of {states} states and {applied} applied flaps")
+        try:
+            spin_until(executor, lambda: counts and counts[-1].get(contract.KEY_STATE_MESSAGES) == str(states) and
+                       counts[-1].get(applied_key) == str(applied), timeout,
+                       f"the recorder's count of {states} states and {applied} applied flaps")
+        except pytest.fail.Exception as exc:
+            last = counts[-1] if counts else {}
+            pytest.fail(f"{exc}; its last report: {last.get(contract.KEY_STATE_MESSAGES)} states, "
+                        f"{last.get(applied_key)} applied flaps")
 
 
 @pytest.mark.slow
@@ -190,6 +195,9 @@ def test_record_cli_records_a_live_stack_and_sigint_closes_the_bag(ros_process, 
     try:
         sim = ros_process("sim_node", "--ros-args", "-p", "timing:=realtime", "-p", "duration_s:=1.0",
                           "-p", "exit_on_finish:=true", "-p", "min_state_subscribers:=1",
+                          # the recorder's reader of the applied flap too: it matches on its own, and a run started
+                          # before it was (a loaded machine) lost the first samples (the count stayed below 100)
+                          "-p", "min_applied_subscribers:=1",
                           "-p", "min_command_publishers:=0", name="sim_node")
         assert sim.wait(60) == 0, sim.output
         recorder_has_the_run(101, 100)

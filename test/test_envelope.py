@@ -248,14 +248,15 @@ def test_mpc_on_the_shipped_schedule_within_the_factor_of_the_physical_limit() -
 
 
 def test_mpc_with_a_rate_limit_within_the_factor_of_the_physical_limit() -> None:
-    """The targets with a 100 deg/s flap rate: <= 1.10 x the limit at 12.5, 18, 25 m/s; 30 m/s shown beside 1.421."""
+    """The targets with a 100 deg/s flap rate: <= 1.10 x the limit at 12.5, 18, 25 m/s; 30 m/s shown beside 1.422
+    (computed by multiple shooting: 1.4215108; quoted 1.421 before, from IPOPT with its bounds relaxed by 1e-8)."""
     result = _mpc_envelope((12.5, 18.0, 25.0, 30.0), rate=100.0)
     for airspeed in (12.5, 18.0, 25.0):
         p = result.point("volterra_mpc", airspeed)
         assert p.status == "completed" and p.suppressed, p
         assert RATE_LIMITS[airspeed] - 0.005 <= p.pitch_rmse_deg <= 1.10 * RATE_LIMITS[airspeed], p
     row = next(line for line in envelope_table(result, RATE_LIMITS) if line.startswith("| 30 |"))
-    assert row.rstrip(" |").endswith("1.421") and result.point("volterra_mpc", 30.0) is not None
+    assert row.rstrip(" |").endswith("1.422") and result.point("volterra_mpc", 30.0) is not None
 
 
 def test_mpc_suppresses_flutter_between_the_schedule_entries() -> None:

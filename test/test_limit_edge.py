@@ -9,6 +9,8 @@
 - 29 m/s under 100 deg/s, where zero flap, the LQR, the rate-free optimum tracked by it and the shipped schedule's
   MPC all diverge: the start is the run of an MPC on the exact plant's order-2 expansion, and the limit agrees with
   IPOPT's (heavy).
+- 30 m/s under 100 deg/s, where that MPC diverges too: multiple shooting from zero flap and zero states
+  (:mod:`aeroelastic_control.studies.limit_shooting`) finds the limit, and it agrees with IPOPT's.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from aeroelastic_control.simulation.in_process import run_in_process
 from aeroelastic_control.studies.physical_limit import limit_of_scenario, model_mpc_scenario, problem_from_scenario
 from aeroelastic_control.simulation.scenario import load_scenario
 from aeroelastic_sim.model import AeroelasticPlant
-from aeroelastic_sim.metrics import SUPPRESSED_PITCH_DEG, tail_error_deg
+from aeroelastic_sim.metrics import SUPPRESSED_PITCH_DEG, pitch_rmse_deg, tail_error_deg
 from aeroelastic_sim.null_controllable import pitch_bound_proof
 from aeroelastic_sim.simulator import Simulator
 
@@ -115,10 +117,10 @@ def test_the_limit_agrees_with_ipopt_on_a_short_case(sets):
 
 
 @pytest.mark.heavy
-@pytest.mark.parametrize("sets", [("plant.airspeed=40",)])
+@pytest.mark.parametrize("sets", [("plant.airspeed=40",), ("plant.flap_rate_limit_deg_s=100",)])
 def test_the_limit_agrees_with_ipopt_at_the_edge(sets):
-    # 40 m/s over the whole 10 s (1000 steps; IPOPT takes minutes on the loaded machine: marked slow). 30 m/s under
-    # 100 deg/s is not here: `limit` finds no bounded start there yet (issue 31).
+    # 40 m/s, and 30 m/s under 100 deg/s (multiple shooting's limit), over the whole 10 s (1000 steps; IPOPT takes
+    # 20 s to minutes on the loaded machine: heavy).
     scenario = load_scenario(ENVELOPE, list(sets))
     ours = limit_of_scenario(scenario)
     theirs = casadi_limit(problem_from_scenario(scenario), max_iter=3000)
@@ -192,3 +194,39 @@ def test_an_infeasible_case_writes_no_csv(capsys, tmp_path):
     captured = capsys.readouterr()
     assert "status                infeasible" in captured.out and not out.exists()
     assert "not written: the case is infeasible" in captured.err
+
+
+#: IPOPT's optimum of the second transcription at 30 m/s under 100 deg/s (``casadi_limit(problem, max_iter=3000)``,
+#: its default options), deg: 18 s at a load average of 5; pinned so that the cheap test below needs no IPOPT (the
+#: heavy test above solves it again). IPOPT relaxes every bound by 1e-8 (its ``bound_relax_factor``), and this
+#: optimum rides the rate limit for about 100 steps: with ``bound_relax_factor: 0`` it is 1.4215108, our figure to
+#: 1e-8 (measured at the same commit).
+IPOPT_U30_RATE100_DEG = 1.4214620
+
+
+def test_at_30_m_s_under_100_deg_s_the_limit_is_found_by_multiple_shooting():
+    # Every start and both MPC runs diverge there (issue 31); multiple shooting needs no start. Checked here, not by
+    # the solver: the flap is admissible, its run on a fresh simulator is bounded, brought back and has the
+    # returned RMSE, and IPOPT's optimum (pinned above) is within 0.5 % (measured 3.4e-5 apart). The flap is the
+    # returned array itself: above the flutter speed an open-loop re-run parts from a flap off by round-off as
+    # exp(8.8 t) (the JSON's flap_deg, converted back to rad, diverges at 4.4 s).
+    scenario = load_scenario(ENVELOPE, ["plant.flap_rate_limit_deg_s=100"])
+    messages: list[str] = []
+    ours = limit_of_scenario(scenario, progress=messages.append)
+    assert ours.status == "optimal"
+    assert "  every run diverges: multiple shooting from zero flap and zero states" in messages
+    flap_deg = np.degrees(ours.flap)
+    assert np.max(np.abs(flap_deg)) <= 15.0 + 1e-9
+    assert np.max(np.abs(np.diff(np.concatenate([[0.0], flap_deg])))) <= 100.0 * 0.01 + 1e-9
+    problem = problem_from_scenario(scenario)
+    sim = Simulator(problem.plant, dt=problem.dt, substeps=problem.substeps, initial_state=problem.x0)
+    pitch = [sim.state[1]]
+    for u in ours.flap:
+        sim.step(float(u))
+        pitch.append(sim.state[1])
+    pitch = np.array(pitch)
+    assert np.max(np.abs(np.degrees(pitch))) < 9.0  # the optimum swings to 8.75 deg on its way back
+    assert tail_error_deg(np.arange(pitch.size) * problem.dt, pitch) < SUPPRESSED_PITCH_DEG
+    assert ours.pitch_rmse_deg == pitch_rmse_deg(pitch, problem.reference)
+    theirs = IPOPT_U30_RATE100_DEG
+    assert abs(ours.pitch_rmse_deg - theirs) <= 0.005 * theirs, (ours.pitch_rmse_deg, theirs)

@@ -147,11 +147,17 @@ def test_bad_input_is_one_line_exit_2(capsys, args, start):
 
 
 def test_a_case_without_a_bounded_start_is_refused_in_one_line(capsys):
-    # 30 m/s under 100 deg/s: zero flap, the LQR run, the rate-free optimum tracked under the rate limit and the
-    # scenario's own MPC all diverge; the command says so rather than print a figure that is no limit.
-    code = main(["limit", "config/scenarios/envelope_u30_regulator.yaml", "--set", "plant.flap_rate_limit_deg_s=100"])
+    # 32 m/s under 100 deg/s over 3 s: zero flap, the LQR run, the rate-free optimum tracked under the rate limit,
+    # the scenario's own MPC and the exact expansion's all diverge, and multiple shooting converges only with its
+    # flap 0.58 deg past the limits (IPOPT declares the 10 s case infeasible; no proof covers a rate limit); the
+    # command says so rather than print a figure that is no limit. (30 m/s, refused before, is solved now:
+    # test_limit_edge.py.)
+    code = main(["limit", "config/scenarios/envelope_u30_regulator.yaml", "--set", "plant.airspeed=32",
+                 "--set", "plant.flap_rate_limit_deg_s=100", "--set", "duration=3"])
     err = capsys.readouterr().err.splitlines()
     assert code == 2 and err[-1].startswith("aeroelastic limit: error: plant: no admissible start")
+    assert err[-1].endswith("and multiple shooting finds no bounded run")
+    assert any("exceeds the actuator's limits by 0.58 deg" in line for line in err)
 
 
 def test_above_the_flutter_speed_the_limit_starts_from_a_stabilised_run():

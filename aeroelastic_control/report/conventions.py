@@ -31,10 +31,13 @@ PHYSICAL_LIMIT_DEG = {"u6_regulator": 0.526, "u6_tracking": 0.135, "u12p5_regula
 #: whole-run optimal control on the exact nonlinear plant, |beta| <= 15 deg, 5 deg initial pitch, reference 0,
 #: 10 s at dt 0.01 s, with the RMSE metric itself as the cost; nothing can do better on those runs. 6 and 12.5 m/s
 #: are the thesis cases' regulator limits above. Quoted as PHYSICAL_LIMIT_DEG is: the report and ``aeroelastic
-#: envelope`` compute the points (report/limits.py); a point the computation cannot reach (30 m/s under the rate
-#: limit: no start stays bounded) keeps its quoted value, and the report says so.
+#: envelope`` compute the points (report/limits.py); a point the computation cannot reach keeps its quoted value,
+#: and the report says so. 30 m/s under the rate limit was such a point (IPOPT's 1.42146, quoted 1.421) until
+#: multiple shooting computed it (``aeroelastic limit config/scenarios/envelope_u30_regulator.yaml --set
+#: plant.flap_rate_limit_deg_s=100``: 1.4215108, IPOPT with exact bounds the same; its default relaxes each bound
+#: by 1e-8, hence 1.42146): 1.422 to the printed digits.
 ENVELOPE_PHYSICAL_LIMIT_DEG: dict[float | None, dict[float, float]] = {
     None: {6.0: PHYSICAL_LIMIT_DEG["u6_regulator"], 12.5: PHYSICAL_LIMIT_DEG["u12p5_regulator"], 18.0: 0.551,
            25.0: 0.604, 30.0: 0.670, 40.0: 0.959},
-    100.0: {12.5: 0.561, 18.0: 0.610, 25.0: 0.736, 30.0: 1.421},
+    100.0: {12.5: 0.561, 18.0: 0.610, 25.0: 0.736, 30.0: 1.422},
 }

@@ -57,6 +57,16 @@ def _spring_terms(plant: AeroelasticPlant | UnsteadyPlant) -> tuple[np.ndarray, 
 def step_jacobians(problem: LimitProblem, states: np.ndarray, flap: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Exact Jacobians of the RK4 step at each step k: ``A_k = dx_{k+1}/dx_k`` (N, n, n) and
     ``B_k = dx_{k+1}/du_k`` (N, n), by the RK4 tangent batched over the steps (n = :attr:`LimitProblem.states`)."""
+    _, A, B = step_tangents(problem, states, flap)
+    return A, B
+
+
+def step_tangents(problem: LimitProblem, states: np.ndarray,
+                  flap: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The RK4 step from each ``states[k]`` (k < N) under ``flap[k]``, batched over the steps: the states it reaches
+    (N, n), as the simulator's step from there would, and its exact Jacobians ``A_k`` (N, n, n) and ``B_k`` (N, n)
+    (:func:`step_jacobians`). ``states`` need not be a run: multiple shooting's states are free variables, and
+    ``reached[k] - states[k + 1]`` is its defect."""
     plant = problem.plant
     A, B = plant.A, plant.B[:, 0]
     ns = problem.states
@@ -101,7 +111,7 @@ def step_jacobians(problem: LimitProblem, states: np.ndarray, flap: np.ndarray) 
         D4 = jac(X4) @ DX4 + Bu
         X = X + h / 6.0 * (K1 + 2.0 * K2 + 2.0 * K3 + K4)
         D = D + h / 6.0 * (D1 + 2.0 * D2 + 2.0 * D3 + D4)
-    return D[:, :, :ns], D[:, :, ns]
+    return X, D[:, :, :ns], D[:, :, ns]
 
 
 def _stage_gusts(problem: LimitProblem, n: int) -> np.ndarray | None:

@@ -27,8 +27,9 @@ closed-loop start: where the open loop is a bounded limit cycle, as on the unste
 far from the optimum and the iteration from it crawled for more than 10 minutes), or where both diverge under a
 rate limit the rate-free optimum tracked by the LQR; :func:`limit_of_scenario` falls back to a run of the
 scenario's own controller, then to a run of an MPC on the exact plant's own order-2 Volterra expansion
-(:func:`model_mpc_scenario`: 29 m/s under 100 deg/s, where the others diverge; 30 m/s under 100 deg/s has no start
-that stays bounded yet: refused, though IPOPT's multiple shooting finds a bounded optimum there), and first
+(:func:`model_mpc_scenario`: 29 m/s under 100 deg/s, where the others diverge), then to multiple shooting, which
+needs no start (:func:`shooting_limit`, :mod:`aeroelastic_control.studies.limit_shooting`: 30 m/s under 100 deg/s,
+where that MPC diverges too, 1.4215 deg in about 10 s), and first
 tries a proof that no flap history holds the wing (:func:`infeasible_result`: the status ``infeasible``, 48 m/s
 from 5 deg). ``LimitSettings.time_limit_s`` bounds the iterations' wall time. The RMSE returned is that of
 the simulator run of the returned flap sequence, so it is a metric of a real run, not of the
@@ -59,6 +60,7 @@ import numpy as np
 
 from aeroelastic_control.core.actuator import ActuatorLimits, limit_flap
 from aeroelastic_control.core.errors import ConfigError
+from aeroelastic_control.studies.limit_shooting import multiple_shooting
 from aeroelastic_control.studies.limit_transcription import (_StepQP, _admissible, _simulator, simulate,  # noqa: F401
                                                      step_jacobians)
 from aeroelastic_control.simulation.in_process import run_in_process
@@ -356,9 +358,10 @@ def limit_of_scenario(scenario: Scenario, settings: LimitSettings = LimitSetting
                       progress: Progress = _quiet) -> LimitResult:
     """The limit of a scenario's case (:func:`problem_from_scenario`); where no start of :func:`solve_limit`
     stays bounded, the applied flap of a closed-loop run in process is the start: the scenario's own active
-    controller's, else that of :func:`model_mpc_scenario` (an MPC on the exact plant's own order-2 expansion).
-    :class:`ConfigError` (key ``plant``) when those runs diverge too. First, the result ``infeasible`` where a
-    proof says no flap history holds the wing (:func:`infeasible_result`)."""
+    controller's, else that of :func:`model_mpc_scenario` (an MPC on the exact plant's own order-2 expansion); where
+    those runs diverge too, :func:`shooting_limit` (multiple shooting from zero flap and zero states).
+    :class:`ConfigError` (key ``plant``) when that finds no bounded run either. First, the result ``infeasible``
+    where a proof says no flap history holds the wing (:func:`infeasible_result`)."""
     problem = problem_from_scenario(scenario)
     t0 = time.perf_counter()
     proved = infeasible_result(problem)
@@ -376,8 +379,42 @@ def limit_of_scenario(scenario: Scenario, settings: LimitSettings = LimitSetting
         flap = _closed_loop_flap(build, problem.steps)
         if flap is not None:
             return solve_limit(problem, settings, progress=progress, initial_flap=flap)
+    progress("  every run diverges: multiple shooting from zero flap and zero states")
+    result = shooting_limit(problem, settings, progress)
+    if result is not None:
+        return replace(result, wall_s=time.perf_counter() - t0)
     raise ConfigError(f"plant: no admissible start for the physical limit: zero flap, an LQR run, the scenario's "
-                      f"controller {scenario.active!r} and an MPC on the exact plant's expansion all diverge")
+                      f"controller {scenario.active!r} and an MPC on the exact plant's expansion all diverge, and "
+                      "multiple shooting finds no bounded run")
+
+
+#: The shooting run's cost may exceed the cost of its states by this fraction of it and still count as converged
+#: (the LQR's corrections of the defects' growth, 1e-6 of it at 30 m/s under 100 deg/s).
+SHOOTING_RUN_TOLERANCE = 1e-4
+
+
+def shooting_limit(problem: LimitProblem, settings: LimitSettings = LimitSettings(),
+                   progress: Progress = _quiet) -> LimitResult | None:
+    """The limit by :func:`~aeroelastic_control.studies.limit_shooting.multiple_shooting` (no start needed): its
+    flaps moved onto the actuator's limits and run through the simulator, stabilised by the LQR along its states
+    (:func:`_feedback_rollout`), that run reported. Converged when the shooting converged and the run's cost is
+    that of its states (within :data:`SHOOTING_RUN_TOLERANCE`); None when the shooting or the run diverges."""
+    t0 = time.perf_counter()
+    shot = multiple_shooting(problem, settings, progress, t0)
+    if shot is None:
+        return None
+    try:
+        flap, states = _feedback_rollout(problem, _admissible(problem, shot.flap), shot.states,
+                                         _feedback_gain(problem))
+    except RuntimeError:  # the simulator diverged
+        states = np.full((1, problem.states), np.inf)
+    if not _bounded(states):
+        progress("  multiple shooting: the run of its flap, moved onto the limits, diverges")
+        return None
+    cost, planned = _cost(problem, states), _cost(problem, shot.states)
+    converged = shot.converged and cost <= (1.0 + SHOOTING_RUN_TOLERANCE) * planned
+    return LimitResult(flap, states, pitch_rmse_deg(states[:, 1], problem.reference), control_effort_deg(flap),
+                       shot.iterations, converged, time.perf_counter() - t0)
 
 
 #: The options of :func:`model_mpc_scenario`'s controller: the envelope's edge design (docs/envelope.md: order 2,

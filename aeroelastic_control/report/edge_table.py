@@ -51,9 +51,12 @@ ROWS: dict[str, tuple[str, str, str]] = {
     "lqr": (LABELS["lqr"], "lqr", SHIPPED_SCHEDULE),
 }
 #: Highest airspeed (m/s), per rate limit, at which ``aeroelastic limit`` computes a bounded whole-run optimum from
-#: 5 deg (docs/where_mpc_wins.md, "The edge of the envelope"): 43.0 m/s without a rate limit (``--edge``), 29 m/s
-#: under 100 deg/s (0.9239 deg, from the run of an MPC on the exact expansion). Quoted: each is minutes of solving.
-LIMIT_SOLVED_M_S: dict[float | None, float] = {None: 43.0, RATE_LIMIT_DEG_S: 29.0}
+#: 5 deg (docs/where_mpc_wins.md, "The edge of the envelope"): 44.5 m/s without a rate limit (1.5595 deg; ``aeroelastic
+#: limit config/scenarios/envelope_u30_regulator.yaml --edge --min 40 --max 48``), 30 m/s under 100 deg/s (1.4215
+#: deg; the same with ``--set plant.flap_rate_limit_deg_s=100 --edge --min 30 --max 31 --tol 0.25``), both by
+#: multiple shooting; no bounded start at 45 and 30.25 m/s, where IPOPT reports the problem infeasible (45, 31 m/s).
+#: Quoted: the bisections take 20-60 s each, more than this table's regeneration should add.
+LIMIT_SOLVED_M_S: dict[float | None, float] = {None: 44.5, RATE_LIMIT_DEG_S: 30.0}
 
 Key = tuple[str, "float | None"]
 

@@ -376,7 +376,7 @@ def limit_of_scenario(scenario: Scenario, settings: LimitSettings = LimitSetting
             ("an MPC on the exact plant's order-2 Volterra expansion", lambda: model_mpc_scenario(scenario))]
     for label, build in runs:
         progress(f"  every start diverges: starting from a run of {label}")
-        flap = _closed_loop_flap(build, problem.steps)
+        flap = _closed_loop_flap(build, problem)
         if flap is not None:
             return solve_limit(problem, settings, progress=progress, initial_flap=flap)
     progress("  every run diverges: multiple shooting from zero flap and zero states")
@@ -436,9 +436,12 @@ def model_mpc_scenario(scenario: Scenario) -> Scenario:
     return Scenario.from_dict(doc, base_dir=scenario.base_dir, warnings=False)
 
 
-def _closed_loop_flap(build: Callable[[], Scenario], steps: int) -> np.ndarray | None:
+def _closed_loop_flap(build: Callable[[], Scenario], problem: LimitProblem) -> np.ndarray | None:
     """The applied flap of the run in process of the scenario ``build`` makes, or None when it cannot be built
-    (:class:`ConfigError`: e.g. no exact expansion of its plant) or its run diverges."""
+    (:class:`ConfigError`: e.g. no exact expansion of its plant), its run diverges, or the flap replayed open loop
+    on the problem's simulator diverges or leaves the starts' bound (far above the flutter speed the run's own
+    round-off, or its sensor's, grows apart from the replay: 44 m/s from 5 deg, where the start then crashed
+    ``aeroelastic limit --edge``)."""
     try:
         scenario = build()
     except ConfigError:
@@ -446,9 +449,14 @@ def _closed_loop_flap(build: Callable[[], Scenario], steps: int) -> np.ndarray |
     run = run_in_process(scenario)
     if run.interrupted:  # Ctrl-C during that run (which keeps the steps done) is the user's, not a bad start
         raise KeyboardInterrupt
-    if run.diverged_at_s is not None or run.flap.size != steps:
+    if run.diverged_at_s is not None or run.flap.size != problem.steps:
         return None
-    return run.flap
+    flap = _admissible(problem, np.array(run.flap, dtype=float))
+    try:
+        replay = simulate(problem, flap)
+    except RuntimeError:  # the simulator diverged
+        return None
+    return flap if _bounded(replay) else None
 
 
 START_PITCH_BOUND = math.radians(60.0)

@@ -17,12 +17,13 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from aeroelastic_control.cli.main import main
-from aeroelastic_control.studies.limit_edge import limit_edge
+from aeroelastic_control.studies.limit_edge import _at, limit_edge
 from aeroelastic_control.simulation.in_process import run_in_process
 from aeroelastic_control.studies.physical_limit import limit_of_scenario, model_mpc_scenario, problem_from_scenario
 from aeroelastic_control.simulation.scenario import load_scenario
@@ -230,3 +231,24 @@ def test_at_30_m_s_under_100_deg_s_the_limit_is_found_by_multiple_shooting():
     assert ours.pitch_rmse_deg == pitch_rmse_deg(pitch, problem.reference)
     theirs = IPOPT_U30_RATE100_DEG
     assert abs(ours.pitch_rmse_deg - theirs) <= 0.005 * theirs, (ours.pitch_rmse_deg, theirs)
+
+
+def test_the_edge_moves_the_document_with_the_airspeed():
+    # The closed-loop starts build their runs from the scenario's document: the edge's airspeed must be in it.
+    scenario = load_scenario(ENVELOPE, ["plant.flap_rate_limit_deg_s=100"])
+    moved = _at(scenario, 44.0)
+    assert moved.plant.airspeed == 44.0 and model_mpc_scenario(moved).plant.airspeed == 44.0
+    assert moved.plant.limits == scenario.plant.limits and np.array_equal(moved.initial_state, scenario.initial_state)
+
+
+def test_a_closed_loop_start_whose_flap_diverges_on_the_case_is_skipped():
+    # The plant moved to 44 m/s but not the document (as the edge did before): the exact-expansion MPC then flies
+    # 30 m/s and completes, and its flap on the 44 m/s case diverges at 0.41 s. It used to be the start (a
+    # RuntimeError out of `limit --edge`); now it is no start, and multiple shooting finds the limit: 1.3496 deg,
+    # IPOPT 1.3495781 (casadi_limit at 44 m/s, measured at this commit) within 0.5 %.
+    scenario = load_scenario(ENVELOPE)
+    stale = replace(scenario, plant=replace(scenario.plant, airspeed=44.0))
+    messages: list[str] = []
+    result = limit_of_scenario(stale, progress=messages.append)
+    assert "  every run diverges: multiple shooting from zero flap and zero states" in messages
+    assert result.status == "optimal" and abs(result.pitch_rmse_deg - 1.3495781) <= 0.005 * 1.3495781

@@ -11,8 +11,9 @@ lower bound of the true one, and ``proved_above_m_s`` an upper bound when some a
 
 from __future__ import annotations
 
+import copy
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Callable
 
 from aeroelastic_control.core.errors import ConfigError
@@ -49,7 +50,12 @@ class EdgeResult:
 
 
 def _at(scenario: Scenario, airspeed: float) -> Scenario:
-    return replace(scenario, plant=replace(scenario.plant, airspeed=float(airspeed)))
+    """``scenario`` at ``airspeed``, rebuilt from its document (as ``--set plant.airspeed=U`` would), so that the
+    closed-loop starts of :func:`limit_of_scenario`, which build their runs from the document, fly that airspeed too
+    (replacing the plant's airspeed alone left the document's: the exact-expansion MPC's start flew 30 m/s at 44)."""
+    doc = copy.deepcopy(dict(scenario.raw))
+    doc["plant"] = {**dict(doc.get("plant") or {}), "airspeed": float(airspeed)}
+    return Scenario.from_dict(doc, base_dir=scenario.base_dir, warnings=False)
 
 
 def limit_edge(scenario: Scenario, low: float = 30.0, high: float = 50.0, tol: float = 0.5, *,

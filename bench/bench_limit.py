@@ -4,7 +4,8 @@ Run: ``OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/bench_limit.py [--repeat 3]
 
 For each case (12.5 m/s regulator from 5 deg over 10 s: flap limit 15, 3 and 2 deg, rate limit 100, 50 and
 25 deg/s; 6 m/s tracking 1 deg over 8 s; a 1-cosine gust at 12.5 m/s from rest; above the flutter speed 18 m/s,
-and 25 m/s under 100 deg/s, whose start is the scenario's MPC run) the best of ``--repeat`` solves of
+25 m/s under 100 deg/s, whose start is the scenario's MPC run, and 30 m/s under 100 deg/s, found by multiple
+shooting after every start diverged: its wall time includes those failed starts) the best of ``--repeat`` solves of
 :func:`aeroelastic_control.studies.physical_limit.limit_of_scenario`, its iterations and the limit (the wall time is
 the solver's; the MPC run of a start is not in it). Wall-clock
 figures: they depend on the machine and its load.
@@ -36,6 +37,7 @@ CASES = [
     ("1-cosine gust, flap 3 deg", REGULATOR, GUST + ["plant.flap_limit_deg=3"]),
     ("18 m/s", "config/scenarios/envelope_u18_regulator.yaml", []),
     ("25 m/s, rate 100 deg/s", "config/scenarios/envelope_u25_regulator.yaml", ["plant.flap_rate_limit_deg_s=100"]),
+    ("30 m/s, rate 100 deg/s", "config/scenarios/envelope_u30_regulator.yaml", ["plant.flap_rate_limit_deg_s=100"]),
 ]
 
 

@@ -143,6 +143,24 @@ def test_the_model_mpc_start_flies_the_same_case_with_the_exact_expansion_alone(
     assert np.array_equal(a.x0, b.x0) and np.array_equal(a.reference, b.reference)
 
 
+def _rerun_admissible_and_suppressed(scenario, result) -> np.ndarray:
+    """The pitch (rad) of ``result``'s flap run on a fresh simulator, after checking (not trusting the solver's
+    projection) that the flap keeps |flap| <= 15 deg and the 100 deg/s rate, and that the run is brought back
+    (|pitch| < 0.05 deg over the last 2 s)."""
+    flap_deg = np.degrees(result.flap)
+    assert np.max(np.abs(flap_deg)) <= 15.0 + 1e-9
+    assert np.max(np.abs(np.diff(np.concatenate([[0.0], flap_deg])))) <= 100.0 * 0.01 + 1e-9
+    problem = problem_from_scenario(scenario)
+    sim = Simulator(problem.plant, dt=problem.dt, substeps=problem.substeps, initial_state=problem.x0)
+    pitch = [sim.state[1]]
+    for u in result.flap:
+        sim.step(float(u))
+        pitch.append(sim.state[1])
+    pitch = np.array(pitch)
+    assert tail_error_deg(np.arange(pitch.size) * problem.dt, pitch) < SUPPRESSED_PITCH_DEG
+    return pitch
+
+
 #: IPOPT's optimum of the second transcription (``casadi_limit(problem, max_iter=3000)`` from zero flap and zero
 #: states) at 29 m/s under 100 deg/s, deg: computed at 163aa90 (173 s at a load average of 20-25) and pinned here,
 #: so that the suite does not spend minutes re-solving it; ``casadi_limit`` itself is checked against our solver at
@@ -160,17 +178,7 @@ def test_at_29_m_s_under_100_deg_s_the_limit_starts_from_an_mpc_on_the_exact_exp
     start = run_in_process(model_mpc_scenario(scenario))
     assert start.status == "completed" and start.diverged_at_s is None
     ours = limit_of_scenario(scenario)
-    flap_deg = np.degrees(ours.flap)
-    assert np.max(np.abs(flap_deg)) <= 15.0 + 1e-9
-    assert np.max(np.abs(np.diff(np.concatenate([[0.0], flap_deg])))) <= 100.0 * 0.01 + 1e-9
-    problem = problem_from_scenario(scenario)
-    sim = Simulator(problem.plant, dt=problem.dt, substeps=problem.substeps, initial_state=problem.x0)
-    pitch = [sim.state[1]]
-    for u in ours.flap:
-        sim.step(float(u))
-        pitch.append(sim.state[1])
-    t = np.arange(len(pitch)) * problem.dt
-    assert tail_error_deg(t, np.array(pitch)) < SUPPRESSED_PITCH_DEG
+    _rerun_admissible_and_suppressed(scenario, ours)
     assert ours.pitch_rmse_deg < start.pitch_rmse_deg
     theirs = IPOPT_U29_RATE100_DEG
     assert abs(ours.pitch_rmse_deg - theirs) <= 0.005 * theirs, (ours.pitch_rmse_deg, theirs)
@@ -216,19 +224,9 @@ def test_at_30_m_s_under_100_deg_s_the_limit_is_found_by_multiple_shooting():
     ours = limit_of_scenario(scenario, progress=messages.append)
     assert ours.status == "optimal"
     assert "  every run diverges: multiple shooting from zero flap and zero states" in messages
-    flap_deg = np.degrees(ours.flap)
-    assert np.max(np.abs(flap_deg)) <= 15.0 + 1e-9
-    assert np.max(np.abs(np.diff(np.concatenate([[0.0], flap_deg])))) <= 100.0 * 0.01 + 1e-9
-    problem = problem_from_scenario(scenario)
-    sim = Simulator(problem.plant, dt=problem.dt, substeps=problem.substeps, initial_state=problem.x0)
-    pitch = [sim.state[1]]
-    for u in ours.flap:
-        sim.step(float(u))
-        pitch.append(sim.state[1])
-    pitch = np.array(pitch)
+    pitch = _rerun_admissible_and_suppressed(scenario, ours)
     assert np.max(np.abs(np.degrees(pitch))) < 9.0  # the optimum swings to 8.75 deg on its way back
-    assert tail_error_deg(np.arange(pitch.size) * problem.dt, pitch) < SUPPRESSED_PITCH_DEG
-    assert ours.pitch_rmse_deg == pitch_rmse_deg(pitch, problem.reference)
+    assert ours.pitch_rmse_deg == pitch_rmse_deg(pitch, problem_from_scenario(scenario).reference)
     theirs = IPOPT_U30_RATE100_DEG
     assert abs(ours.pitch_rmse_deg - theirs) <= 0.005 * theirs, (ours.pitch_rmse_deg, theirs)
 

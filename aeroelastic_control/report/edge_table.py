@@ -54,7 +54,7 @@ ROWS: dict[str, tuple[str, str, str]] = {
 #: 5 deg (docs/where_mpc_wins.md, "The edge of the envelope"): 44.5 m/s without a rate limit (1.5595 deg; ``aeroelastic
 #: limit config/scenarios/envelope_u30_regulator.yaml --edge --min 40 --max 48``), 30 m/s under 100 deg/s (1.4215
 #: deg; the same with ``--set plant.flap_rate_limit_deg_s=100 --edge --min 30 --max 31 --tol 0.25``), both by
-#: multiple shooting; no bounded start at 45 and 30.25 m/s, where IPOPT reports the problem infeasible (45, 31 m/s).
+#: multiple shooting; no bounded start at 45 and 30.1 m/s, where IPOPT reports the problem infeasible too.
 #: Quoted: the bisections take 20-60 s each, more than this table's regeneration should add.
 LIMIT_SOLVED_M_S: dict[float | None, float] = {None: 44.5, RATE_LIMIT_DEG_S: 30.0}
 

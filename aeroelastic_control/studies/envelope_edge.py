@@ -94,7 +94,8 @@ def limit_holds(settings: EnvelopeSettings, airspeed: float) -> bool:
     limit's flap sequence, run on the exact plant, ends with |pitch| < the suppression bound over the last
     window); False where the solve finds no bounded start (:class:`ConfigError`, :class:`RuntimeError`): zero flap,
     an LQR run, the run of the MPC of ``settings`` (its kernels) and that of an MPC on the exact plant's order-2
-    expansion (:func:`~aeroelastic_control.studies.physical_limit.model_mpc_scenario`) all diverge."""
+    expansion (:func:`~aeroelastic_control.studies.physical_limit.model_mpc_scenario`) all diverge, and multiple
+    shooting from zero (:func:`~aeroelastic_control.studies.physical_limit.shooting_limit`) finds no bounded run."""
     # The MPC's run is the solver's start of last resort (where zero flap and an LQR run diverge).
     doc = point_document(settings, "volterra_mpc", airspeed)
     scenario = Scenario.from_dict(doc, base_dir=package_root())

@@ -439,9 +439,10 @@ def model_mpc_scenario(scenario: Scenario) -> Scenario:
 def _closed_loop_flap(build: Callable[[], Scenario], problem: LimitProblem) -> np.ndarray | None:
     """The applied flap of the run in process of the scenario ``build`` makes, or None when it cannot be built
     (:class:`ConfigError`: e.g. no exact expansion of its plant), its run diverges, or the flap replayed open loop
-    on the problem's simulator diverges or leaves the starts' bound (far above the flutter speed the run's own
-    round-off, or its sensor's, grows apart from the replay: 44 m/s from 5 deg, where the start then crashed
-    ``aeroelastic limit --edge``)."""
+    on the problem's simulator diverges or leaves the starts' bound: a run that is not of the problem's case (the
+    edge's scenarios once left their document at 30 m/s, so that the exact MPC's start flew 30 m/s at 44 and its
+    flap crashed ``aeroelastic limit --edge``), or one whose sensor or round-off the replay does not share, which
+    far above the flutter speed grows apart."""
     try:
         scenario = build()
     except ConfigError:

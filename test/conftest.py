@@ -1,4 +1,5 @@
-"""Session-wide ROS 2 isolation and a fixture that runs nodes as real processes.
+"""Session-wide ROS 2 isolation, a fixture that runs nodes as real processes, and two in-process fixtures
+(``aeroelastic`` to JSON, counting the instances a class builds).
 
 Isolation is set up here, at import time, because pytest imports this file
 before any test module, so before anything imports rclpy (the RMW reads the
@@ -17,6 +18,7 @@ Every process started with :func:`ros_process` inherits that environment.
 from __future__ import annotations
 
 import fcntl
+import json
 import os
 import random
 import signal
@@ -208,3 +210,62 @@ def demo_in_process():
     from aeroelastic_control.simulation.scenario import load_scenario
 
     return run_in_process(load_scenario(str(DEMO_SCENARIO)))
+
+
+@pytest.fixture
+def cli_json(capsys) -> Callable[..., dict]:
+    """``cli_json(*argv)``: ``aeroelastic ARGV`` in this process, which must exit 0; its stdout as JSON."""
+    from aeroelastic_control.cli.main import main
+
+    def run(*argv: str) -> dict:
+        code = main(list(argv))
+        captured = capsys.readouterr()
+        assert code == 0, captured.err
+        return json.loads(captured.out)
+    return run
+
+
+@pytest.fixture
+def cli_error(capsys) -> Callable[..., str]:
+    """``cli_error(*argv, code=2)``: ``aeroelastic ARGV`` in this process, which must fail with ``code`` and one line
+    on stderr, no traceback and nothing on stdout; that line. (In process: a subprocess spends seconds importing
+    the peers' packages for each refusal; one subprocess per refusing command is enough for the exit code.)"""
+    from aeroelastic_control.cli.main import main
+
+    def run(*argv: str, code: int = 2) -> str:
+        got = main([str(a) for a in argv])
+        captured = capsys.readouterr()
+        lines = [line for line in captured.err.splitlines() if line.strip()]
+        assert got == code and len(lines) == 1 and "Traceback" not in captured.err, (got, captured.err)
+        assert captured.out == "", captured.out
+        return lines[0]
+    return run
+
+
+@pytest.fixture
+def built_instances(monkeypatch) -> Callable[[type], list]:
+    """``built_instances(cls)``: a list that every instance of ``cls`` built from then on joins (its own
+    ``__init__`` still runs)."""
+    def watch(cls: type) -> list:
+        built: list = []
+        real_init = cls.__init__
+
+        def counting_init(self, *args, **kwargs):
+            built.append(self)
+            real_init(self, *args, **kwargs)
+
+        monkeypatch.setattr(cls, "__init__", counting_init)
+        return built
+    return watch
+
+
+def pytest_collection_modifyitems(config, items) -> None:
+    """The files with the most ``heavy`` tests first (a stable sort: the rest in collection order). ``make test``'s
+    parallel pass hands whole files to its two workers in this order (``--dist loadfile --no-loadscope-reorder``):
+    the long files start at once and the many short ones fill both workers at the end, instead of a 5-minute
+    file of three tests dealt last (xdist's own order is by number of tests) while the other worker idles."""
+    heavy: dict[Path, int] = {}
+    for item in items:
+        if item.get_closest_marker("heavy") is not None:
+            heavy[item.path] = heavy.get(item.path, 0) + 1
+    items.sort(key=lambda item: -heavy.get(item.path, 0))

@@ -8,9 +8,7 @@ LQR's scheduled gain with a fresh design at the same airspeed, and the ROS run w
 
 from __future__ import annotations
 
-import json
 import math
-import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +16,7 @@ import pytest
 import yaml
 
 from aeroelastic_control.core import contract
-from aeroelastic_control.core.controller import AirspeedFollower, AirspeedSchedule, SolveInfo
+from aeroelastic_control.core.controller import AirspeedFollower, StepSchedule, SolveInfo
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.timebase import StepClock
 from aeroelastic_control.simulation.in_process import run_in_process
@@ -232,7 +230,7 @@ def test_the_runner_tells_every_controller_the_airspeed_of_step_k_before_it_answ
 def test_the_controller_nodes_ordering_tells_the_same_airspeeds_whatever_the_arrival_order():
     s = scenario_with([{"t": 0.0, "U": 10.0}, {"t": 0.2, "U": 12.0}], duration=0.5)
     log: list = []
-    follower, schedule = AirspeedFollower(10.0), AirspeedSchedule(s.airspeed_at_step, s.airspeed_is_scheduled)
+    follower, schedule = AirspeedFollower(10.0), StepSchedule(s.airspeed_at_step, s.airspeed_is_scheduled)
     core = StandbyCore(ControllerAnswerer(Probe(log)), StateGate(10_000_000, run_id="run1"),
                        before_update=lambda a, p: follower.set_if_changed(a.airspeed_target, schedule.at_step(p.step)))
     x = [0.0, 0.0, 0.0, 0.0]
@@ -315,7 +313,7 @@ def test_the_bag_of_an_in_process_ramp_analyses_like_the_run(tmp_path):
 def test_a_ramp_through_ros_records_the_airspeed_and_equals_the_in_process_run(tmp_path):
     from aeroelastic_control.analysis.bag_analysis import analyze_bag, compare_metrics
     from aeroelastic_control.bag.reader import read_bag
-    from stack_helpers import CLI
+    from stack_helpers import ros_run_json
 
     doc = yaml.safe_load(RAMP.read_text())
     doc.update(name="ramp_short", duration=1.5, switches=[{"t": 0.8, "controller": "lqr"}])
@@ -323,10 +321,7 @@ def test_a_ramp_through_ros_records_the_airspeed_and_equals_the_in_process_run(t
     scenario = tmp_path / "ramp_short.yaml"
     scenario.write_text(yaml.safe_dump(doc))
     bag = tmp_path / "bag"
-    proc = subprocess.run(CLI + ["run", str(scenario), "--ros", "--out", str(bag), "--json"], capture_output=True,
-                          text=True, cwd=ROOT, timeout=300)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    out = json.loads(proc.stdout)
+    out = ros_run_json(scenario, bag)
     reference = run_in_process(load_scenario(str(scenario))).to_json()
     strip = lambda m: {k: v for k, v in m.items() if k != "solve_time_ms"}  # noqa: E731 (wall-clock times)
     # Lockstep, the airspeed of each step from the state's stamp: the ROS loop is the in-process loop.

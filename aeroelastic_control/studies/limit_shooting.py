@@ -15,21 +15,22 @@ multiple shooting from zero (``test/test_limit_edge.py::casadi_limit``), by a di
   dynamics ``dx_{k+1} = A_k dx_k + B_k du_k + d_k`` with the defect ``d_k = F(x_k, u_k) - x_{k+1}``, so that a
   full step closes the defects but for the nonlinear spring's second-order part, and the flap and rate limits on
   ``u + du``. Full steps: the spring's nonlinearity is mild at the pitch of these runs, and the iteration
-  converged in 7-17 steps on the shipped cases (defects 1e-12 or less).
+  converged in 4-12 steps on the cases measured (defects 1e-12 or less).
 * The flap limits of each QP are elastic (an exact L1 penalty :data:`ELASTIC_WEIGHT` per rad of violation): above
   the flutter speed the linearisation at an iterate of large defects may have no flap within the limits that
   keeps its unstable mode bounded, so that the QP's states would be astronomically large (e^88 over 10 s at
   30 m/s: numerically infeasible, as OSQP found it in an earlier attempt, docs/where_mpc_wins.md); with the
   penalty every QP has a moderate solution, and the violation vanishes as the defects do.
 * Each QP is solved by :func:`interior_point_qp`: a primal-dual interior point (Mehrotra's predictor-corrector),
-  one sparse LU factorisation (SuperLU) of the KKT system per iteration, 12-25 iterations. An interior point
+  one sparse LU factorisation (SuperLU) of the KKT system per iteration, 13-25 iterations. An interior point
   copes with the chain of unstable steps where OSQP's first-order iterations crawled.
 
 The result is the converged flaps and states (:class:`ShootingRun`);
 :func:`~aeroelastic_control.studies.physical_limit.limit_of_scenario` moves the flaps onto the limits, runs them
 through the simulator stabilised by the LQR along the states found, and reports that run: a metric of a real run,
-as every limit it reports. Measured (2-core machine): 30 m/s under 100 deg/s in about 5 s, 1.421512 deg (IPOPT's
-1.4214620); 29 m/s under 100 deg/s 0.9238853 (IPOPT 0.9238833); 40 m/s 0.9589273.
+as every limit it reports. Measured (2-core machine, shooting alone): 30 m/s under 100 deg/s 1.4215108 deg, 8
+iterations, 3.5 s (IPOPT 1.4214620 with its bounds relaxed by 1e-8, 1.4215108 without); 29 m/s under 100 deg/s
+0.9238854, 6 iterations, 2.4 s (IPOPT 0.9238833); 40 m/s 0.9589273, 1.2 s.
 """
 
 from __future__ import annotations

@@ -9,23 +9,26 @@
 - 29 m/s under 100 deg/s, where zero flap, the LQR, the rate-free optimum tracked by it and the shipped schedule's
   MPC all diverge: the start is the run of an MPC on the exact plant's order-2 expansion, and the limit agrees with
   IPOPT's (heavy).
+- 30 m/s under 100 deg/s, where that MPC diverges too: multiple shooting from zero flap and zero states
+  (:mod:`aeroelastic_control.studies.limit_shooting`) finds the limit, and it agrees with IPOPT's.
 """
 
 from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from aeroelastic_control.cli.main import main
-from aeroelastic_control.studies.limit_edge import limit_edge
+from aeroelastic_control.studies.limit_edge import _at, limit_edge
 from aeroelastic_control.simulation.in_process import run_in_process
 from aeroelastic_control.studies.physical_limit import limit_of_scenario, model_mpc_scenario, problem_from_scenario
 from aeroelastic_control.simulation.scenario import load_scenario
 from aeroelastic_sim.model import AeroelasticPlant
-from aeroelastic_sim.metrics import SUPPRESSED_PITCH_DEG, tail_error_deg
+from aeroelastic_sim.metrics import SUPPRESSED_PITCH_DEG, pitch_rmse_deg, tail_error_deg
 from aeroelastic_sim.null_controllable import pitch_bound_proof
 from aeroelastic_sim.simulator import Simulator
 
@@ -115,10 +118,10 @@ def test_the_limit_agrees_with_ipopt_on_a_short_case(sets):
 
 
 @pytest.mark.heavy
-@pytest.mark.parametrize("sets", [("plant.airspeed=40",)])
+@pytest.mark.parametrize("sets", [("plant.airspeed=40",), ("plant.flap_rate_limit_deg_s=100",)])
 def test_the_limit_agrees_with_ipopt_at_the_edge(sets):
-    # 40 m/s over the whole 10 s (1000 steps; IPOPT takes minutes on the loaded machine: marked slow). 30 m/s under
-    # 100 deg/s is not here: `limit` finds no bounded start there yet (issue 31).
+    # 40 m/s, and 30 m/s under 100 deg/s (multiple shooting's limit), over the whole 10 s (1000 steps; IPOPT takes
+    # 20 s to minutes on the loaded machine: heavy).
     scenario = load_scenario(ENVELOPE, list(sets))
     ours = limit_of_scenario(scenario)
     theirs = casadi_limit(problem_from_scenario(scenario), max_iter=3000)
@@ -140,6 +143,24 @@ def test_the_model_mpc_start_flies_the_same_case_with_the_exact_expansion_alone(
     assert np.array_equal(a.x0, b.x0) and np.array_equal(a.reference, b.reference)
 
 
+def _rerun_admissible_and_suppressed(scenario, result) -> np.ndarray:
+    """The pitch (rad) of ``result``'s flap run on a fresh simulator, after checking (not trusting the solver's
+    projection) that the flap keeps |flap| <= 15 deg and the 100 deg/s rate, and that the run is brought back
+    (|pitch| < 0.05 deg over the last 2 s)."""
+    flap_deg = np.degrees(result.flap)
+    assert np.max(np.abs(flap_deg)) <= 15.0 + 1e-9
+    assert np.max(np.abs(np.diff(np.concatenate([[0.0], flap_deg])))) <= 100.0 * 0.01 + 1e-9
+    problem = problem_from_scenario(scenario)
+    sim = Simulator(problem.plant, dt=problem.dt, substeps=problem.substeps, initial_state=problem.x0)
+    pitch = [sim.state[1]]
+    for u in result.flap:
+        sim.step(float(u))
+        pitch.append(sim.state[1])
+    pitch = np.array(pitch)
+    assert tail_error_deg(np.arange(pitch.size) * problem.dt, pitch) < SUPPRESSED_PITCH_DEG
+    return pitch
+
+
 #: IPOPT's optimum of the second transcription (``casadi_limit(problem, max_iter=3000)`` from zero flap and zero
 #: states) at 29 m/s under 100 deg/s, deg: computed at 163aa90 (173 s at a load average of 20-25) and pinned here,
 #: so that the suite does not spend minutes re-solving it; ``casadi_limit`` itself is checked against our solver at
@@ -157,17 +178,7 @@ def test_at_29_m_s_under_100_deg_s_the_limit_starts_from_an_mpc_on_the_exact_exp
     start = run_in_process(model_mpc_scenario(scenario))
     assert start.status == "completed" and start.diverged_at_s is None
     ours = limit_of_scenario(scenario)
-    flap_deg = np.degrees(ours.flap)
-    assert np.max(np.abs(flap_deg)) <= 15.0 + 1e-9
-    assert np.max(np.abs(np.diff(np.concatenate([[0.0], flap_deg])))) <= 100.0 * 0.01 + 1e-9
-    problem = problem_from_scenario(scenario)
-    sim = Simulator(problem.plant, dt=problem.dt, substeps=problem.substeps, initial_state=problem.x0)
-    pitch = [sim.state[1]]
-    for u in ours.flap:
-        sim.step(float(u))
-        pitch.append(sim.state[1])
-    t = np.arange(len(pitch)) * problem.dt
-    assert tail_error_deg(t, np.array(pitch)) < SUPPRESSED_PITCH_DEG
+    _rerun_admissible_and_suppressed(scenario, ours)
     assert ours.pitch_rmse_deg < start.pitch_rmse_deg
     theirs = IPOPT_U29_RATE100_DEG
     assert abs(ours.pitch_rmse_deg - theirs) <= 0.005 * theirs, (ours.pitch_rmse_deg, theirs)
@@ -192,3 +203,50 @@ def test_an_infeasible_case_writes_no_csv(capsys, tmp_path):
     captured = capsys.readouterr()
     assert "status                infeasible" in captured.out and not out.exists()
     assert "not written: the case is infeasible" in captured.err
+
+
+#: IPOPT's optimum of the second transcription at 30 m/s under 100 deg/s (``casadi_limit(problem, max_iter=3000)``,
+#: its default options), deg: 18 s at a load average of 5; pinned so that the cheap test below needs no IPOPT (the
+#: heavy test above solves it again). IPOPT relaxes every bound by 1e-8 (its ``bound_relax_factor``), and this
+#: optimum rides the rate limit for about 100 steps: with ``bound_relax_factor: 0`` it is 1.4215108, our figure to
+#: 1e-8 (measured at the same commit).
+IPOPT_U30_RATE100_DEG = 1.4214620
+
+
+def test_at_30_m_s_under_100_deg_s_the_limit_is_found_by_multiple_shooting():
+    # Every start and both MPC runs diverge there (issue 31); multiple shooting needs no start. Checked here, not by
+    # the solver: the flap is admissible, its run on a fresh simulator is bounded, brought back and has the
+    # returned RMSE, and IPOPT's optimum (pinned above) is within 0.5 % (measured 3.4e-5 apart). The flap is the
+    # returned array itself: above the flutter speed an open-loop re-run parts from a flap off by round-off as
+    # exp(8.8 t) (the JSON's flap_deg, converted back to rad, diverges at 4.4 s).
+    scenario = load_scenario(ENVELOPE, ["plant.flap_rate_limit_deg_s=100"])
+    messages: list[str] = []
+    ours = limit_of_scenario(scenario, progress=messages.append)
+    assert ours.status == "optimal"
+    assert "  every run diverges: multiple shooting from zero flap and zero states" in messages
+    pitch = _rerun_admissible_and_suppressed(scenario, ours)
+    assert np.max(np.abs(np.degrees(pitch))) < 9.0  # the optimum swings to 8.75 deg on its way back
+    assert ours.pitch_rmse_deg == pitch_rmse_deg(pitch, problem_from_scenario(scenario).reference)
+    theirs = IPOPT_U30_RATE100_DEG
+    assert abs(ours.pitch_rmse_deg - theirs) <= 0.005 * theirs, (ours.pitch_rmse_deg, theirs)
+
+
+def test_the_edge_moves_the_document_with_the_airspeed():
+    # The closed-loop starts build their runs from the scenario's document: the edge's airspeed must be in it.
+    scenario = load_scenario(ENVELOPE, ["plant.flap_rate_limit_deg_s=100"])
+    moved = _at(scenario, 44.0)
+    assert moved.plant.airspeed == 44.0 and model_mpc_scenario(moved).plant.airspeed == 44.0
+    assert moved.plant.limits == scenario.plant.limits and np.array_equal(moved.initial_state, scenario.initial_state)
+
+
+def test_a_closed_loop_start_whose_flap_diverges_on_the_case_is_skipped():
+    # The plant moved to 44 m/s but not the document (as the edge did before): the exact-expansion MPC then flies
+    # 30 m/s and completes, and its flap on the 44 m/s case diverges at 0.41 s. It used to be the start (a
+    # RuntimeError out of `limit --edge`); now it is no start, and multiple shooting finds the limit: 1.3496 deg,
+    # IPOPT 1.3495781 (casadi_limit at 44 m/s, measured at this commit) within 0.5 %.
+    scenario = load_scenario(ENVELOPE)
+    stale = replace(scenario, plant=replace(scenario.plant, airspeed=44.0))
+    messages: list[str] = []
+    result = limit_of_scenario(stale, progress=messages.append)
+    assert "  every run diverges: multiple shooting from zero flap and zero states" in messages
+    assert result.status == "optimal" and abs(result.pitch_rmse_deg - 1.3495781) <= 0.005 * 1.3495781

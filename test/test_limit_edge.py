@@ -161,26 +161,21 @@ def _rerun_admissible_and_suppressed(scenario, result) -> np.ndarray:
     return pitch
 
 
-#: IPOPT's optimum of the second transcription (``casadi_limit(problem, max_iter=3000)`` from zero flap and zero
-#: states) at 29 m/s under 100 deg/s, deg: computed at 163aa90 (173 s at a load average of 20-25) and pinned here,
-#: so that the suite does not spend minutes re-solving it; ``casadi_limit`` itself is checked against our solver at
-#: 30 m/s over 2 s and at 40 m/s in the tests above.
-IPOPT_U29_RATE100_DEG = 0.9238833
-
-
 @pytest.mark.heavy
 def test_at_29_m_s_under_100_deg_s_the_limit_starts_from_an_mpc_on_the_exact_expansion():
-    # Every other start diverges there (the shipped schedule's MPC at 0.7 s); the exact order-2 MPC holds the wing
-    # (0.976 deg). The optimum from it is an admissible flap (checked here, not by the solver's projection) whose
-    # run on a fresh simulator is bounded and brought back, better than its start, and IPOPT's optimum of the
-    # second transcription (from zero flap and zero states; pinned above) within 0.5 %: both local optima of a non-convex problem.
-    scenario = load_scenario(ENVELOPE, ["plant.airspeed=29", "plant.flap_rate_limit_deg_s=100"])
+    # Every other start diverges there (the shipped schedule's MPC at 0.7 s); the exact order-2 MPC holds the wing.
+    # The optimum from it is an admissible flap (checked here, not by the solver's projection) whose run on a fresh
+    # simulator is bounded and brought back, better than its start, and IPOPT's optimum of the second transcription
+    # (from zero flap and zero states) within 0.5 %: both local optima of a non-convex problem. Over the case's first
+    # 4 s (400 steps: 30 s of our solve and 4 s of IPOPT's, against 70 s and minutes over the whole 10 s, whose
+    # 0.9238854 against IPOPT's 0.9238833 docs/where_mpc_wins.md records); the same starts diverge and hold there.
+    scenario = load_scenario(ENVELOPE, ["plant.airspeed=29", "plant.flap_rate_limit_deg_s=100", "duration=4"])
     start = run_in_process(model_mpc_scenario(scenario))
     assert start.status == "completed" and start.diverged_at_s is None
     ours = limit_of_scenario(scenario)
     _rerun_admissible_and_suppressed(scenario, ours)
     assert ours.pitch_rmse_deg < start.pitch_rmse_deg
-    theirs = IPOPT_U29_RATE100_DEG
+    theirs = casadi_limit(problem_from_scenario(scenario), max_iter=3000)
     assert abs(ours.pitch_rmse_deg - theirs) <= 0.005 * theirs, (ours.pitch_rmse_deg, theirs)
 
 

@@ -18,7 +18,7 @@ from aeroelastic_control.core.actuator import ActuatorDynamics, ActuatorLimits
 from aeroelastic_control.core import contract
 from aeroelastic_control.core.errors import ConfigError
 from aeroelastic_control.core.run_status import DEFAULT_PITCH_STOP_DEG
-from aeroelastic_control.core.timebase import StepClock, seconds_to_ns
+from aeroelastic_control.core.timebase import TIMING_MODES, StepClock, seconds_to_ns
 from aeroelastic_control.core.trusted_writers import expected_writers
 from aeroelastic_control.core.plant_defaults import PLANT_DEFAULTS
 from aeroelastic_control.core.validation import ParameterSpec, boolean, node_names, positive, with_defaults
@@ -27,7 +27,7 @@ from aeroelastic_sim.gust import GustSignal
 from aeroelastic_sim.simulator import AirspeedProfile, Simulator, as_state
 from aeroelastic_sim.model import PlantParameters, check_airspeed
 from aeroelastic_sim.sensor import Sensor, SensorSettings
-from aeroelastic_sim.stepper import TIMING_MODES, PeerCounts, StepperSettings
+from aeroelastic_sim.stepper import PeerCounts, StepperSettings
 from aeroelastic_sim.unsteady import AERODYNAMICS, Aerodynamics, WagnerCoefficients
 
 _RUN_ID = re.compile(r"^[A-Za-z0-9_-]{1,64}$")

@@ -34,12 +34,11 @@ from typing import Any, Union
 
 from aeroelastic_control.core import contract
 from aeroelastic_control.core.latency import LatencyHistogram
-from aeroelastic_control.core.timebase import StepClock, Throttle
+from aeroelastic_control.core.timebase import TIMING_MODES, StepClock, Throttle
 from aeroelastic_sim.simulator import Simulator
 from aeroelastic_sim.sensor import Sensor
 from aeroelastic_sim.unsteady import plant_aerodynamics
 
-TIMING_MODES = ("lockstep", "realtime")
 
 # --------------------------------------------------------------------------- command verdicts
 FOREIGN = "foreign"

@@ -17,6 +17,9 @@ import numpy as np
 from aeroelastic_control.core.errors import ConfigError
 
 NS_PER_S = 1_000_000_000
+#: How a run is paced: ``lockstep`` (the simulator waits for each answer; equal to the in-process run) or
+#: ``realtime`` (by the wall clock, a step every dt; a late answer is a deadline miss).
+TIMING_MODES = ("lockstep", "realtime")
 
 
 def seconds_to_ns(seconds: Any, name: str = "dt", *, allow_zero: bool = False) -> int:

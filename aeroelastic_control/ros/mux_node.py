@@ -70,14 +70,13 @@ from diagnostic_msgs.msg import DiagnosticArray
 from aeroelastic_control.ros import messages as ifc
 from aeroelastic_control.core import contract
 from aeroelastic_control.core.errors import ConfigError
-from aeroelastic_control.core.timebase import seconds_to_ns, Throttle
+from aeroelastic_control.core.timebase import TIMING_MODES, seconds_to_ns, Throttle
 from aeroelastic_control.core.trusted_writers import expected_writers
 from aeroelastic_control.core.validation import ParameterSpec
 from aeroelastic_control.loop.mux import MuxCore, MuxEvent
 from aeroelastic_control.ros.node_main import spin_node
 from aeroelastic_control.loop.standby import StateGate
 from aeroelastic_control.ros.writer_check import WriterCheck
-from aeroelastic_sim.stepper import TIMING_MODES
 
 NODE_NAME = contract.MUX_NODE
 

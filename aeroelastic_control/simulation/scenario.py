@@ -70,13 +70,13 @@ from aeroelastic_control.core.paths import read_text_file
 from aeroelastic_control.core.plant_defaults import PLANT_DEFAULTS
 from aeroelastic_control.core.registry import CONTROLLER_TYPES
 from aeroelastic_control.core.run_status import DEFAULT_PITCH_STOP_DEG
+from aeroelastic_control.core.timebase import TIMING_MODES
 from aeroelastic_control.core.validation import boolean, check_keys, choice, number, sequence
 from aeroelastic_sim.gust import Disturbance, GustSignal, disturbance_from_options
 from aeroelastic_sim.simulator import AirspeedProfile, MAX_PROFILE_POINTS
 from aeroelastic_sim.estimator import EstimatorSettings, KalmanEstimator
 from aeroelastic_sim.model import AeroelasticPlant, PlantParameters, check_airspeed
 from aeroelastic_sim.sensor import Sensor, SensorSettings
-from aeroelastic_sim.stepper import TIMING_MODES
 from aeroelastic_sim.unsteady import Aerodynamics, UnsteadyPlant
 
 MAX_STEPS = 10_000_000

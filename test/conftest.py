@@ -227,17 +227,18 @@ def cli_json(capsys) -> Callable[..., dict]:
 
 @pytest.fixture
 def cli_error(capsys) -> Callable[..., str]:
-    """``cli_error(*argv, code=2)``: ``aeroelastic ARGV`` in this process, which must fail with ``code`` and one line
-    on stderr, no traceback and nothing on stdout; that line. (In process: a subprocess spends seconds importing
+    """``cli_error(*argv, code=2, contains=())``: ``aeroelastic ARGV`` in this process, which must fail with ``code``
+    and one line on stderr holding every text of ``contains``, no traceback and nothing on stdout; that line. (In process: a subprocess spends seconds importing
     the peers' packages for each refusal; one subprocess per refusing command is enough for the exit code.)"""
     from aeroelastic_control.cli.main import main
 
-    def run(*argv: str, code: int = 2) -> str:
+    def run(*argv: str, code: int = 2, contains: tuple[str, ...] = ()) -> str:
         got = main([str(a) for a in argv])
         captured = capsys.readouterr()
         lines = [line for line in captured.err.splitlines() if line.strip()]
         assert got == code and len(lines) == 1 and "Traceback" not in captured.err, (got, captured.err)
         assert captured.out == "", captured.out
+        assert all(text in lines[0] for text in contains), (contains, lines[0])
         return lines[0]
     return run
 

@@ -112,31 +112,28 @@ def test_bad_model_input_is_one_line_exit_2(tmp_path, cli_error):
                           "--model narmax: unknown model type; expected one of volterra, subspace, koopman, sindy, "
                           "narx, deepc")
 
-    def refused(argv: tuple[str, ...], *needles: str) -> None:
-        line = cli_error(*argv)
-        assert all(needle in line for needle in needles), line
-
-    refused(("identify", "--model", "koopman", "--airspeed", "6", "--record-s", "0.2", "--degree", "3"),
-            "a koopman (degree 3) model needs a finite record of at least 72 samples", "got 21")
-    refused(("identify", "--model", "subspace", "--airspeed", "6", "--observables", "rbf"),
-            "--observables: only with --model koopman")
-    refused(("identify", "--model", "deepc", "--airspeed", "6", "--record-s", "0.5"),
-            "51 samples (0.51 s) are too few", "needs at least 116 samples (1.16 s)")
-    refused(("run", KOOPMAN, "--in-process", "--set", "plant.airspeed=12.5"),
-            "controllers.koopman.model:", "identified at 6 m/s, the plant flies at 12.5 m/s")
-    refused(("run", KOOPMAN, "--in-process", "--set", "controllers.koopman.model_type=sindy"),
-            "controllers.koopman.model:", "a koopman model, not the sindy model asked for")
-    refused(("run", KOOPMAN, "--in-process", "--set", "controllers.koopman.model=../kernels/u6_order1.npz"),
-            "controllers.koopman.model:", "not a peer model")
-    refused(("run", KOOPMAN, "--in-process", "--set", "controllers.koopman.model=../kernels/u6_narx2.npz"),
-            "controllers.koopman.model:", "a narx model, not the koopman model asked for")
+    cli_error("identify", "--model", "koopman", "--airspeed", "6", "--record-s", "0.2", "--degree", "3",
+              contains=("a koopman (degree 3) model needs a finite record of at least 72 samples", "got 21"))
+    cli_error("identify", "--model", "subspace", "--airspeed", "6", "--observables", "rbf",
+              contains=("--observables: only with --model koopman",))
+    cli_error("identify", "--model", "deepc", "--airspeed", "6", "--record-s", "0.5",
+              contains=("51 samples (0.51 s) are too few", "needs at least 116 samples (1.16 s)"))
+    cli_error("run", KOOPMAN, "--in-process", "--set", "plant.airspeed=12.5",
+              contains=("controllers.koopman.model:", "identified at 6 m/s, the plant flies at 12.5 m/s"))
+    cli_error("run", KOOPMAN, "--in-process", "--set", "controllers.koopman.model_type=sindy",
+              contains=("controllers.koopman.model:", "a koopman model, not the sindy model asked for"))
+    cli_error("run", KOOPMAN, "--in-process", "--set", "controllers.koopman.model=../kernels/u6_order1.npz",
+              contains=("controllers.koopman.model:", "not a peer model"))
+    cli_error("run", KOOPMAN, "--in-process", "--set", "controllers.koopman.model=../kernels/u6_narx2.npz",
+              contains=("controllers.koopman.model:", "a narx model, not the koopman model asked for"))
     # DeePC on a record that is not persistently exciting (one sine: rank 2): the rank and the length needed.
     t = np.arange(400) * 0.01
     sine = tmp_path / "sine.npz"
     np.savez(sine, t=t, flap=np.radians(np.sin(2.0 * np.pi * t)), pitch=np.zeros_like(t), plunge=np.zeros_like(t))
-    refused(("run", DEEPC, "--in-process", "--set", f"controllers.deepc.data={sine}", "--set",
-             "controllers.deepc.excitation=null"),
-            "controllers.deepc.data:", "has rank 2 < 60: not persistently exciting; record at least 120 samples (1.2 s)")
+    cli_error("run", DEEPC, "--in-process", "--set", f"controllers.deepc.data={sine}", "--set",
+              "controllers.deepc.excitation=null",
+              contains=("controllers.deepc.data:", "has rank 2 < 60: not persistently exciting; record at least "
+                        "120 samples (1.2 s)"))
 
 
 @pytest.mark.slow

@@ -59,17 +59,9 @@ def test_mpc_on_the_unsteady_plants_kernels_is_within_the_acceptance_of_its_limi
 
 
 # ---------------------------------------------------------------------------- bad input
-def _one_line_exit_2(capsys, argv: list[str], *needles: str) -> None:
-    code = cli_main(argv)
-    err = capsys.readouterr().err.strip()
-    assert code == 2 and len(err.splitlines()) == 1 and "Traceback" not in err, err
-    for needle in needles:
-        assert needle in err, err
-
-
-def test_unknown_aerodynamics_is_one_line_naming_the_key(capsys):
-    _one_line_exit_2(capsys, ["run", REGULATOR, "--set", "plant.aerodynamics=theodorsen"], "plant.aerodynamics")
-    _one_line_exit_2(capsys, ["limit", REGULATOR, "--set", "plant.aerodynamics=unsteady"], "plant.aerodynamics")
+def test_unknown_aerodynamics_is_one_line_naming_the_key(capsys, cli_error):
+    cli_error("run", REGULATOR, "--set", "plant.aerodynamics=theodorsen", contains=("plant.aerodynamics",))
+    cli_error("limit", REGULATOR, "--set", "plant.aerodynamics=unsteady", contains=("plant.aerodynamics",))
     with pytest.raises(SystemExit) as exc:  # argparse's choices: its own one-line usage error, exit 2
         cli_main(["identify", "--airspeed", "18", "--order", "1", "--aerodynamics", "theodorsen"])
     assert exc.value.code == 2 and "--aerodynamics" in capsys.readouterr().err
@@ -80,8 +72,8 @@ def test_unknown_aerodynamics_is_one_line_naming_the_key(capsys):
     ("eps2", "0", "plant.wagner.eps2: must be > 0"),
     ("psi1", "0.9", "plant.wagner.psi2: psi1 + psi2"),
 ])
-def test_a_wagner_set_that_is_not_stable_is_one_line_naming_the_key(capsys, key, value, needle):
-    _one_line_exit_2(capsys, ["run", REGULATOR, "--set", f"plant.wagner.{key}={value}"], needle)
+def test_a_wagner_set_that_is_not_stable_is_one_line_naming_the_key(cli_error, key, value, needle):
+    cli_error("run", REGULATOR, "--set", f"plant.wagner.{key}={value}", contains=(needle,))
 
 
 def test_quasi_steady_kernels_on_the_unsteady_plant_warn_in_one_line(capsys):

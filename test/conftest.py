@@ -1,5 +1,6 @@
-"""Session-wide ROS 2 isolation, a fixture that runs nodes as real processes, and two in-process fixtures
-(``aeroelastic`` to JSON, counting the instances a class builds).
+"""Session-wide ROS 2 isolation, a fixture that runs nodes as real processes, three in-process fixtures
+(``aeroelastic`` to JSON, ``aeroelastic`` refusing in one line, counting the instances a class builds), and the
+order in which ``make test`` deals the test files to its workers.
 
 Isolation is set up here, at import time, because pytest imports this file
 before any test module, so before anything imports rclpy (the RMW reads the
@@ -228,8 +229,9 @@ def cli_json(capsys) -> Callable[..., dict]:
 @pytest.fixture
 def cli_error(capsys) -> Callable[..., str]:
     """``cli_error(*argv, code=2, contains=())``: ``aeroelastic ARGV`` in this process, which must fail with ``code``
-    and one line on stderr holding every text of ``contains``, no traceback and nothing on stdout; that line. (In process: a subprocess spends seconds importing
-    the peers' packages for each refusal; one subprocess per refusing command is enough for the exit code.)"""
+    and one line on stderr holding every text of ``contains``, no traceback and nothing on stdout; that line. (In
+    process: a subprocess spends seconds importing the peers' packages for each refusal; one subprocess per
+    refusing command is enough for the exit code.)"""
     from aeroelastic_control.cli.main import main
 
     def run(*argv: str, code: int = 2, contains: tuple[str, ...] = ()) -> str:

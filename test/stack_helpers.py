@@ -180,7 +180,7 @@ def shutdown_executor(executor) -> None:
 
 
 @contextmanager
-def mpc_node_with_peer(*parameters, ctype: str = "volterra_mpc", name: str = "volterra_mpc", scenario: Path = DEMO,
+def controller_node_with_peer(*parameters, ctype: str = "volterra_mpc", name: str = "volterra_mpc", scenario: Path = DEMO,
                        trusted: tuple[str, ...] = (STATE_TOPIC,)):
     """The demo's ``volterra_mpc`` controller node (or controller ``name`` of type ``ctype`` of ``scenario``; run
     ``r1``, more ``parameters`` if given) and a node ``controller_test_peer`` it trusts as the writer of the

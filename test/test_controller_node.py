@@ -13,7 +13,7 @@ from aeroelastic_control.core import contract
 from aeroelastic_control.simulation.in_process import run_in_process
 from aeroelastic_control.simulation.scenario import load_scenario
 
-from stack_helpers import DEMO, mpc_node_with_peer, spin_until
+from stack_helpers import DEMO, controller_node_with_peer, spin_until
 
 
 def test_state_0_before_any_reference_is_answered_with_the_scenarios_reference_at_t0():
@@ -24,7 +24,7 @@ def test_state_0_before_any_reference_is_answered_with_the_scenarios_reference_a
     scenario = load_scenario(str(DEMO))
     assert scenario.reference_at(0.0) == math.radians(1.0) and scenario.active == "volterra_mpc"
     expected = run_in_process(scenario).command[0]
-    with mpc_node_with_peer() as (node, peer, executor):
+    with controller_node_with_peer() as (node, peer, executor):
         answers: list[JointState] = []
         peer.create_subscription(JointState, contract.controller_cmd_topic("volterra_mpc"), answers.append,
                                  ifc.COMMAND_QOS)
@@ -63,7 +63,7 @@ def test_a_lagging_standby_answers_each_state_with_its_steps_reference_not_a_lat
             core.observe_applied(applied[k])
         else:
             core.observe_applied(expected[-1])
-    with mpc_node_with_peer(ctype="peer_mpc", name="subspace", scenario=PEERS,
+    with controller_node_with_peer(ctype="peer_mpc", name="subspace", scenario=PEERS,
                             trusted=(contract.STATE_TOPIC, contract.FLAP_APPLIED_TOPIC)) as (node, peer, executor):
         answers: list[JointState] = []
         peer.create_subscription(JointState, contract.controller_cmd_topic("subspace"), answers.append,

@@ -19,7 +19,7 @@ from aeroelastic_control.rosrun.runner import RunFailed, RunnerNode
 from aeroelastic_control.rosrun.plan import controller_process
 from aeroelastic_control.simulation.scenario import load_scenario
 
-from stack_helpers import DEMO, mpc_node_with_peer, shutdown_executor, spin_until
+from stack_helpers import DEMO, controller_node_with_peer, shutdown_executor, spin_until
 
 
 def test_ready_says_whether_the_answers_readers_are_matched_and_a_waiting_state_is_answered_at_once():
@@ -28,7 +28,7 @@ def test_ready_says_whether_the_answers_readers_are_matched_and_a_waiting_state_
     # matched is answered at the first tick after they are: with applied_wait_s at 60 s, waiting for that
     # would fail this test.
     scenario = load_scenario(str(DEMO))
-    with mpc_node_with_peer(Parameter("peer_nodes", value=["controller_test_peer"]),
+    with controller_node_with_peer(Parameter("peer_nodes", value=["controller_test_peer"]),
                             Parameter("applied_wait_s", value=60.0)) as (node, peer, executor):
         ready = peer.create_client(Trigger, contract.service_name(node.get_name(), contract.READY_SERVICE))
         state_pub = peer.create_publisher(JointState, contract.STATE_TOPIC, ifc.STATE_QOS)

@@ -9,8 +9,6 @@ factor 2 of the NMSE of the kernels identified from the simulator directly.
 import json
 import math
 import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -24,6 +22,7 @@ from volterra_mpc.identification_config import default_config
 from volterra_mpc.identification_inputs import design_excitation
 from volterra_mpc.identification_validation import held_out_errors
 from volterra_mpc.kernels import KernelSet
+from cli_in_process import run_cli
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -64,9 +63,8 @@ def bags(tmp_path_factory):
 def test_kernels_from_bags_predict_as_well_as_from_the_simulator(bags):
     config, paths, tmp = bags
     out = tmp / "from_bags.npz"
-    proc = subprocess.run([sys.executable, "-m", "aeroelastic_control.cli", "identify", "--airspeed", "6",
-                           "--order", "2", "--quick", "--from-bag", *paths, "--out", str(out), "--json"],
-                          capture_output=True, text=True, cwd=ROOT, timeout=300)
+    proc = run_cli("identify", "--airspeed", "6", "--order", "2", "--quick", "--from-bag", *paths, "--out", str(out),
+                   "--json", cwd=ROOT)
     assert proc.returncode == 0, proc.stderr
     report = json.loads(proc.stdout)
     assert report["source"] == paths
@@ -83,17 +81,16 @@ def test_kernels_from_bags_predict_as_well_as_from_the_simulator(bags):
 
 def test_from_bag_errors(bags, tmp_path):
     _, paths, _ = bags
-    base = [sys.executable, "-m", "aeroelastic_control.cli", "identify", "--airspeed", "6", "--order", "1"]
-    proc = subprocess.run(base + ["--from-bag", str(tmp_path / "nope")], capture_output=True, text=True, cwd=ROOT)
+    base = ["identify", "--airspeed", "6", "--order", "1"]
+    proc = run_cli(*base, "--from-bag", str(tmp_path / "nope"), cwd=ROOT)
     assert proc.returncode == 2 and "bag not found" in proc.stderr and "Traceback" not in proc.stderr
     # One run from rest spans no initial-state direction: V0 cannot be fitted from it alone ...
-    proc = subprocess.run(base + ["--quick", "--from-bag", paths[0]], capture_output=True, text=True, cwd=ROOT)
+    proc = run_cli(*base, "--quick", "--from-bag", paths[0], cwd=ROOT)
     assert proc.returncode == 2 and "V0" in proc.stderr and "Traceback" not in proc.stderr
     # ... but can be taken from a kernel set.
     v0 = os.path.join(ROOT, "config", "kernels", "u6_order1.npz")
-    proc = subprocess.run(base + ["--quick", "--from-bag", paths[0], "--v0-from", v0, "--json"],
-                          capture_output=True, text=True, cwd=ROOT, timeout=300)
+    proc = run_cli(*base, "--quick", "--from-bag", paths[0], "--v0-from", v0, "--json", cwd=ROOT)
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)["held_out"]["draws"]["nmse"] < 1e-2
-    proc = subprocess.run(base + ["--v0-from", v0], capture_output=True, text=True, cwd=ROOT)
+    proc = run_cli(*base, "--v0-from", v0, cwd=ROOT)
     assert proc.returncode == 2 and "--v0-from needs --from-bag" in proc.stderr

@@ -1,8 +1,9 @@
 """Honest failure of in-process runs and of the scenario check: divergence, run health, solver status,
 size bounds, hostile or unreadable scenario files.
 
-Every command-line case runs the real ``aeroelastic`` entry point in a subprocess and parses its JSON
-with a strict parser (no NaN, no Infinity).
+Every command-line case runs the real ``aeroelastic`` entry point and parses its JSON with a strict parser (no
+NaN, no Infinity): in this process (:mod:`cli_in_process`), but for the exit code 3 of a diverged run and Ctrl-C,
+which run it as a process.
 """
 
 import csv
@@ -16,6 +17,7 @@ import numpy as np
 import pytest
 
 from aeroelastic_control.core import run_status
+from cli_in_process import run_cli
 from aeroelastic_control.simulation.in_process import run_in_process
 from aeroelastic_control.simulation.scenario import load_scenario
 
@@ -28,7 +30,13 @@ LQR_RATE_LIMITED = ["--set", "plant.flap_rate_limit_deg_s=100", "--set", "active
                     "--set", "reference.0.pitch_deg=0"]
 
 
-def cli(*args, cwd=ROOT, timeout=180):
+def cli(*args, cwd=ROOT):
+    """``aeroelastic ARGS`` in this process (:func:`cli_in_process.run_cli`)."""
+    return run_cli(*args, cwd=cwd)
+
+
+def cli_process(*args, cwd=ROOT, timeout=180):
+    """``aeroelastic ARGS`` as a process of its own."""
     return subprocess.run(AEROELASTIC + [str(a) for a in args], capture_output=True, text=True, cwd=cwd,
                           timeout=timeout)
 
@@ -55,7 +63,7 @@ def assert_one_line_error(proc, *needles, code=2):
 # --------------------------------------------------------------------------- divergence (status diverged, exit 3)
 def test_diverging_lqr_run_stops_with_status_diverged_and_exit_3(tmp_path):
     traj = tmp_path / "t.csv"
-    proc = cli("run", DEMO, *LQR_RATE_LIMITED, "--json", "--trajectory", traj)
+    proc = cli_process("run", DEMO, *LQR_RATE_LIMITED, "--json", "--trajectory", traj)
     assert proc.returncode == run_status.exit_code("diverged") == 3, proc.stderr
     out = strict_json(proc.stdout)
     assert out["status"] == "diverged"
@@ -133,12 +141,12 @@ def test_run_result_status_and_exit_code():
 ])
 def test_absurd_sizes_are_refused_with_the_bound(override, needle):
     extra = ["--set", "controllers.lqr.design=fixed_horizon"] if override.startswith("controllers.lqr") else []
-    proc = cli("run", DEMO, "--set", override, *extra, timeout=60)
+    proc = cli_process("run", DEMO, "--set", override, *extra, timeout=60)
     assert_one_line_error(proc, override.split("=")[0].split(".")[0], needle)
 
 
 def test_node_count_is_bounded():
-    proc = cli("run", DEMO, "--set", "controllers.volterra_mpc.node_spacing=0.01",
+    proc = cli_process("run", DEMO, "--set", "controllers.volterra_mpc.node_spacing=0.01",
                "--set", "controllers.volterra_mpc.horizon=4", "--set", "plant.dt=0.01", timeout=60)
     assert_one_line_error(proc, "controllers.volterra_mpc.node_spacing", "at most 201")
 
@@ -176,7 +184,8 @@ def test_yaml_alias_bomb_is_refused_in_a_file_and_in_set(tmp_path):
     path = tmp_path / "bomb.yaml"
     path.write_text("plant: {airspeed: 6}\nduration: " + _alias_bomb() + "\n")
     assert path.stat().st_size < 1000
-    for proc in (cli("run", path, timeout=60), cli("run", DEMO, "--set", "duration=" + _alias_bomb(), timeout=60)):
+    for proc in (cli_process("run", path, timeout=60),
+                 cli_process("run", DEMO, "--set", "duration=" + _alias_bomb(), timeout=60)):
         line = assert_one_line_error(proc, "expands to more than 1000000 values")
         assert len(line) < 300
 
@@ -184,7 +193,8 @@ def test_yaml_alias_bomb_is_refused_in_a_file_and_in_set(tmp_path):
 def test_large_value_in_an_error_message_is_cut_short(tmp_path):
     path = tmp_path / "s.yaml"
     path.write_text("duration: [" + ",".join(["1"] * 200_000) + "]\n")
-    line = assert_one_line_error(cli("run", path, timeout=60), "duration: expected a number", "list of 200000 items")
+    line = assert_one_line_error(cli_process("run", path, timeout=60), "duration: expected a number",
+                                 "list of 200000 items")
     assert len(line) < 300
     big = "[" + ",".join(["[1, 2]"] * 10_000) + "]"
     line = assert_one_line_error(cli("run", DEMO, "--set", "initial_state.plunge=" + big), "initial_state.plunge")
@@ -199,7 +209,7 @@ def test_large_value_in_an_error_message_is_cut_short(tmp_path):
 def test_recursive_or_deep_yaml_is_refused(tmp_path, text, needle):
     path = tmp_path / "s.yaml"
     path.write_text(text)
-    assert_one_line_error(cli("run", path, timeout=60), str(path), needle)
+    assert_one_line_error(cli_process("run", path, timeout=60), str(path), needle)
 
 
 # --------------------------------------------------------------------------- unreadable scenario files

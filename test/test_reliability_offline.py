@@ -29,7 +29,8 @@ from aeroelastic_control.ros.replay import is_stack_topic, parse_remaps, step_or
 from aeroelastic_control.ros.run_to_bag import write_run_to_bag
 from aeroelastic_control.simulation.in_process import run_in_process
 from aeroelastic_control.simulation.result import RunResult
-from aeroelastic_control.simulation.scenario import Scenario, load_scenario
+from aeroelastic_control.simulation.scenario import Scenario
+from cli_in_process import run_cli
 
 ROOT = Path(__file__).resolve().parent.parent
 CLI = [sys.executable, "-m", "aeroelastic_control.cli"]
@@ -413,7 +414,7 @@ def test_unreadable_bags_are_one_line_errors(tmp_path: Path) -> None:
         cases.append(tmp_path / "perm")
     for path in cases:
         for command in (["analyze", str(path)], ["identify", "--order", "1", "--from-bag", str(path)]):
-            proc = subprocess.run(CLI + command, capture_output=True, text=True, cwd=ROOT, timeout=120)
+            proc = run_cli(*command, cwd=ROOT)
             assert proc.returncode == 2, (path, proc.stderr)
             assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr, proc.stderr
 
@@ -422,8 +423,7 @@ def test_unreadable_bags_are_one_line_errors(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("force", [[], ["--force"]])
 def test_identify_out_is_a_directory_fails_before_any_work(tmp_path: Path, force: list[str]) -> None:
-    proc = subprocess.run(CLI + ["identify", "--airspeed", "6", "--order", "1", "--out", str(tmp_path), *force],
-                          capture_output=True, text=True, cwd=ROOT, timeout=300)
+    proc = run_cli("identify", "--airspeed", "6", "--order", "1", "--out", str(tmp_path), *force, cwd=ROOT)
     assert proc.returncode == 2 and "--out" in proc.stderr and "is a directory" in proc.stderr
     assert "simulating" not in proc.stderr and "Traceback" not in proc.stderr
     assert not (tmp_path.parent / f"{tmp_path.name}.tmp").exists()
@@ -431,8 +431,7 @@ def test_identify_out_is_a_directory_fails_before_any_work(tmp_path: Path, force
 
 def test_record_out_under_a_regular_file_names_out(tmp_path: Path) -> None:
     (tmp_path / "file").write_text("x")
-    proc = subprocess.run(CLI + ["record", "--out", str(tmp_path / "file" / "bag")], capture_output=True, text=True,
-                          cwd=ROOT, timeout=120)
+    proc = run_cli("record", "--out", str(tmp_path / "file" / "bag"), cwd=ROOT)
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1
     assert "--out" in proc.stderr and "is a file" in proc.stderr
 
@@ -449,9 +448,8 @@ def flutter_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def test_identify_from_bag_refuses_an_airspeed_the_bag_was_not_recorded_at(flutter_bag: Path) -> None:
-    proc = subprocess.run(CLI + ["identify", "--airspeed", "6", "--order", "1", "--from-bag", str(flutter_bag),
-                                 "--out", str(flutter_bag.parent / "k.npz")],
-                          capture_output=True, text=True, cwd=ROOT, timeout=120)
+    proc = run_cli("identify", "--airspeed", "6", "--order", "1", "--from-bag", str(flutter_bag),
+                   "--out", str(flutter_bag.parent / "k.npz"), cwd=ROOT)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert "--airspeed 6 m/s does not match" in proc.stderr and "12.5 m/s" in proc.stderr
     assert not (flutter_bag.parent / "k.npz").exists()
@@ -469,8 +467,7 @@ def test_identify_from_bag_takes_the_bags_airspeed_and_dt(flutter_bag: Path) -> 
 
 def test_identify_above_the_flutter_speed_open_loop_is_a_one_line_error(tmp_path: Path) -> None:
     out = tmp_path / "k.npz"
-    proc = subprocess.run(CLI + ["identify", "--airspeed", "14.5", "--order", "1", "--out", str(out)],
-                          capture_output=True, text=True, cwd=ROOT, timeout=300)
+    proc = run_cli("identify", "--airspeed", "14.5", "--order", "1", "--out", str(out), cwd=ROOT)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     last = proc.stderr.strip().splitlines()[-1]
     assert last.startswith("aeroelastic identify: error:")

@@ -5,8 +5,6 @@ import csv
 import json
 import math
 import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -18,10 +16,10 @@ from aeroelastic_control.simulation.scenario import Scenario, apply_override, lo
 from aeroelastic_sim.simulator import Simulator
 from aeroelastic_sim.metrics import control_effort_deg, pitch_rmse_deg
 from aeroelastic_sim.model import AeroelasticPlant
+from cli_in_process import run_cli
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SCENARIOS = os.path.join(ROOT, "config", "scenarios")
-AEROELASTIC = [sys.executable, "-m", "aeroelastic_control.cli"]
 
 SWITCHING = {
     "plant": {"airspeed": 12.5, "nonlinear": True},
@@ -38,7 +36,9 @@ SWITCHING = {
 
 
 def cli(*args, cwd=ROOT):
-    return subprocess.run(AEROELASTIC + list(args), capture_output=True, text=True, cwd=cwd, timeout=120)
+    """``aeroelastic ARGS`` in this process (:func:`cli_in_process.run_cli`: a subprocess would spend seconds on
+    imports; test_reliability_inprocess runs the exit code of a process)."""
+    return run_cli(*args, cwd=cwd)
 
 
 @pytest.mark.parametrize("name, expected", [

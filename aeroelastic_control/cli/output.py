@@ -17,8 +17,10 @@ def _fmt(value: float | None, digits: int = 4) -> str:
     return "-" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.{digits}f}"
 
 
-def print_metrics(metrics: dict[str, Any], out=sys.stdout) -> None:
-    """Human-readable form of ``run``/``analyze`` metrics (shared by both)."""
+def print_metrics(metrics: dict[str, Any], out=None) -> None:
+    """Human-readable form of ``run``/``analyze`` metrics (shared by both), on ``out`` (default: ``sys.stdout`` as
+    it is at the call, so that a caller's redirection holds)."""
+    out = sys.stdout if out is None else out
     print(f"pitch RMSE      {_fmt(metrics['pitch_rmse_deg'])} deg", file=out)
     print(f"control effort  {_fmt(metrics['control_effort_deg'])} deg", file=out)
     if "steps" in metrics:

@@ -8,6 +8,7 @@ Nodes are thin: each wraps a core of :mod:`~aeroelastic_control.loop`, the plant
   :mod:`~aeroelastic_control.ros.live_view_node`, and :mod:`~aeroelastic_control.ros.stack_container` (the
   nodes of a run composed in one process, with :mod:`~aeroelastic_control.ros.intra_process` delivery);
 * shared: :mod:`~aeroelastic_control.ros.node_main` (start, spin, clean stop),
+  :mod:`~aeroelastic_control.ros.lean_executor` (the executor node_main spins a node on),
   :mod:`~aeroelastic_control.ros.messages` (QoS profiles, stamps, messages),
   :mod:`~aeroelastic_control.ros.readers_gate`, :mod:`~aeroelastic_control.ros.writer_check` (inputs from
   their writers only), :mod:`~aeroelastic_control.ros.dds_profile` (the Fast DDS profile of a run's

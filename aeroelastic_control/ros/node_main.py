@@ -20,7 +20,9 @@ the controller's matrices and solver, the node) is moved out of the garbage
 collector's reach (:func:`settle_garbage`), so that a full collection in the
 100 Hz loop does not walk it, and rclpy's default QoS event handlers are dropped
 (:func:`drop_default_event_handlers`: two per publisher and subscription, which only
-log, and which every turn of the executor visits), as in the composed stack.
+log, and which every turn of the executor visits), as in the composed stack. The node spins on a
+:class:`~aeroelastic_control.ros.lean_executor.LeanExecutor` of its own (rclpy's single-threaded executor with
+a kept wait set and direct subscription and timer callbacks).
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ from rclpy.node import Node
 from rclpy.task import Future
 
 from aeroelastic_control.core.errors import ConfigError, exception_line
+from aeroelastic_control.ros.lean_executor import LeanExecutor
 
 N = TypeVar("N", bound=Node)
 
@@ -137,6 +140,7 @@ def spin_node(make_node: Callable[[], N], name: str, args: Sequence[str] | None 
     if not init_ros(name, args):
         return 2
     node: N | None = None
+    executor: LeanExecutor | None = None
     code = 0
     try:
         try:
@@ -145,11 +149,13 @@ def spin_node(make_node: Callable[[], N], name: str, args: Sequence[str] | None 
             print(f"{name}: error: {exc}", file=sys.stderr)
             return 2
         drop_default_event_handlers([node])
+        executor = LeanExecutor()
+        executor.add_node(node)
         settle_garbage()
         if until is None:
-            rclpy.spin(node)
+            executor.spin()
         else:
-            rclpy.spin_until_future_complete(node, until(node))
+            executor.spin_until_future_complete(until(node))
         if exit_code is not None:
             code = exit_code(node)
     except ConfigError as exc:  # refused while running, e.g. two writers claiming to be its peer
@@ -166,6 +172,8 @@ def spin_node(make_node: Callable[[], N], name: str, args: Sequence[str] | None 
         if node is not None:
             if on_exit is not None:
                 on_exit(node)
-            destroy_node(node)
+            destroy_node(node, executor)
+        if executor is not None:
+            executor.shutdown()
         rclpy.try_shutdown()
     return code

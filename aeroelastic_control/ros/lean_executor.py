@@ -59,7 +59,6 @@ class _Plan:
     def __init__(self, executor: "LeanExecutor") -> None:
         nodes = executor.get_nodes()
         ok = executor.can_execute
-        self.nodes = nodes
         self.per_node = []  # (node, timers, subscriptions, guards, clients, services) as rclpy dispatches them
         self.waitables = []  # (node, waitable)
         for node in nodes:

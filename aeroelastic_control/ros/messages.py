@@ -79,6 +79,24 @@ def take_pending(subscription: Any, with_info: bool = False) -> Iterator[Any]:
         yield (taken[0], taken[1]) if with_info else taken[0]
 
 
+def offer_waiting(inputs: Iterable[tuple[Any, Callable[[Any, Any], None]]]) -> int:
+    """For each (subscription, callback of message and MessageInfo) of ``inputs``, in order: the messages already
+    waiting in the subscription's reader history (:func:`take_pending`) to the callback (a
+    :meth:`~aeroelastic_control.ros.writer_check.WriterCheck.guard`: an untrusted writer's is still refused and
+    counted); returns how many.
+
+    For a node whose answer needs messages of several topics (a controller: the state and the flap applied
+    before it): the callback of one takes the others already there, and the node answers in that one turn of
+    its executor instead of one turn a message.
+    """
+    n = 0
+    for subscription, callback in inputs:
+        for msg, info in take_pending(subscription, with_info=True):
+            callback(msg, info)
+            n += 1
+    return n
+
+
 def subscribe_draining(node: Any, msg_type: type, topic: str, callback: Callable[[Any], None], qos: QoSProfile,
                        raw: bool = False) -> Any:
     """``node.create_subscription`` whose callback, after the message the executor took, also handles those
@@ -114,23 +132,24 @@ class PolledGroup(CallbackGroup):
         pass
 
 
-def subscribe_polled(node: Any, msg_type: type, topic: str, callback: Callable[[Any], None], qos: QoSProfile,
-                     raw: bool = False) -> Callable[[], int]:
+def subscribe_polled(node: Any, msg_type: type, topic: str, callback: Callable[..., None], qos: QoSProfile,
+                     raw: bool = False, with_info: bool = False) -> Callable[[], int]:
     """A subscription of ``node`` that no executor wakes for; returns ``poll()``, which hands what is waiting in
-    its reader history (at most :data:`TAKE_AT_ONCE`) to ``callback``, in order, and returns how many.
+    its reader history (at most :data:`TAKE_AT_ONCE`) to ``callback``, in order, and returns how many;
+    ``with_info``: ``callback(message, its MessageInfo)``.
 
     For a reader that needs a stream's latest messages only at its own pace, not at each message (the scenario
     runner, between its spins): DDS still delivers every sample into the reader history (give ``qos`` a history
     deep enough for the time between polls), but the process is not woken, and no turn of its executor is
     spent, per message.
     """
-    subscription = node.create_subscription(msg_type, topic, callback, qos, raw=raw,
+    subscription = node.create_subscription(msg_type, topic, callback, qos, raw=raw,  # never called by rclpy
                                             callback_group=PolledGroup())
 
     def poll() -> int:
         n = 0
-        for msg in take_pending(subscription):
-            callback(msg)
+        for taken in take_pending(subscription, with_info):
+            callback(*taken) if with_info else callback(taken)
             n += 1
         return n
 

@@ -5,3 +5,4 @@ recorder_node:
     expected_controllers: [volterra_mpc, lqr]
     chunk_size: 65536        # bytes
     chunk_interval_s: 0.25   # a SIGKILL loses at most this much
+    drain_period_s: 0.02     # what waits on every topic is taken and written this often

@@ -179,6 +179,16 @@ def shutdown_executor(executor) -> None:
     gc.collect()
 
 
+def counted(callback, topic: str, calls: list[str]):
+    """A subscription's ``callback`` (of message and MessageInfo) that appends ``topic`` to ``calls`` at each call:
+    how many callbacks the executor ran (``subscription.callback = counted(subscription.callback, ...)``)."""
+    def call(msg, info):
+        calls.append(topic)
+        callback(msg, info)
+
+    return call
+
+
 @contextmanager
 def controller_node_with_peer(*parameters, ctype: str = "volterra_mpc", name: str = "volterra_mpc", scenario: Path = DEMO,
                        trusted: tuple[str, ...] = (STATE_TOPIC,)):

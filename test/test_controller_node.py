@@ -13,7 +13,7 @@ from aeroelastic_control.core import contract
 from aeroelastic_control.simulation.in_process import run_in_process
 from aeroelastic_control.simulation.scenario import load_scenario
 
-from stack_helpers import DEMO, controller_node_with_peer, spin_until
+from stack_helpers import DEMO, controller_node_with_peer, counted, spin_until
 
 
 def test_state_0_before_any_reference_is_answered_with_the_scenarios_reference_at_t0():
@@ -91,3 +91,46 @@ def test_a_lagging_standby_answers_each_state_with_its_steps_reference_not_a_lat
         state_pub.publish(ifc.state_to_msg(x, 4 * 10_000_000, frame))
         spin_until(executor, lambda: len(answers) >= 5, 30.0, "the answer to state 4")
         assert contract.flap_from_msg(answers[4]).value == expected[4]
+
+
+def test_a_state_whose_applied_flap_waits_behind_it_is_answered_in_one_callback_and_a_strays_is_refused():
+    # The simulator publishes state k and the flap applied over step k-1 back to back; state k is answered only with
+    # both. Both already waiting when the node wakes: the executor's first input callback takes the other too and
+    # answers (before: one callback each, the answer in the second). An applied flap of a writer the node does not
+    # trust, waiting among them, is still refused and counted.
+    with controller_node_with_peer(ctype="lqr", name="lqr",
+                                   trusted=(contract.STATE_TOPIC, contract.FLAP_APPLIED_TOPIC)) as (node, peer, executor):
+        answers: list[JointState] = []
+        peer.create_subscription(JointState, contract.controller_cmd_topic("lqr"), answers.append, ifc.COMMAND_QOS)
+        state_pub = peer.create_publisher(JointState, contract.STATE_TOPIC, ifc.STATE_QOS)
+        applied_pub = peer.create_publisher(JointState, contract.FLAP_APPLIED_TOPIC, ifc.STATE_QOS)
+        rogue = rclpy_node(peer, "rogue_sim")
+        rogue_pub = rogue.create_publisher(JointState, contract.FLAP_APPLIED_TOPIC, ifc.STATE_QOS)
+        spin_until(executor, lambda: min(p.get_subscription_count() for p in (state_pub, applied_pub, rogue_pub)) >= 1
+                   and node.cmd_pub.get_subscription_count() >= 1, 30.0, "the node and its peers matched")
+        calls: list[str] = []
+        for subscription, _ in node._inputs:  # count the executor's calls of the input callbacks
+            subscription.callback = counted(subscription.callback, subscription.topic_name, calls)
+        frame = contract.sim_frame_id("r1", 0)
+        x = [0.0, math.radians(2.0), 0.0, 0.0]
+        state_pub.publish(ifc.state_to_msg(x, 0, frame))
+        spin_until(executor, lambda: answers, 30.0, "the answer to state 0")
+        calls.clear()
+        state_pub.publish(ifc.state_to_msg(x, 10_000_000, frame))
+        rogue_pub.publish(ifc.flap_to_msg(0.3, 0, frame))  # the run's frame_id, but not the simulator's writer
+        applied_pub.publish(ifc.flap_to_msg(contract.flap_from_msg(answers[0]).value, 0, frame))
+        for pub in (state_pub, rogue_pub, applied_pub):
+            assert pub.wait_for_all_acked(Duration(seconds=10.0))  # all three in the node's reader histories
+        spin_until(executor, lambda: node.core.steps == 2, 30.0, "the answer to state 1")
+        assert len(calls) == 1, calls
+        assert node.writers.rejected[contract.FLAP_APPLIED_TOPIC] == 1 and node.rejected == 1
+        spin_until(executor, lambda: len(answers) == 2, 30.0, "the answer to state 1 received")
+        assert contract.flap_from_msg(answers[1]).stamp_ns == 10_000_000
+
+
+def rclpy_node(peer, name: str):
+    """Another node in ``peer``'s context (destroyed with the context)."""
+    import rclpy
+
+    return rclpy.create_node(name, context=peer.context)
+

@@ -20,6 +20,7 @@ rclpy = pytest.importorskip("rclpy")
 
 from rclpy.event_handler import EventHandler  # noqa: E402 - after the importorskip
 from rclpy.serialization import serialize_message  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
 from aeroelastic_control.core import contract  # noqa: E402
@@ -27,7 +28,7 @@ from aeroelastic_control.ros import messages as ifc  # noqa: E402
 from aeroelastic_control.ros.mux_node import FlapMuxNode  # noqa: E402
 from aeroelastic_control.ros.node_main import drop_default_event_handlers  # noqa: E402
 from aeroelastic_control.rosrun.plan import NodeProcess, StandbyNice, controller_process  # noqa: E402
-from stack_helpers import shutdown_executor  # noqa: E402
+from stack_helpers import counted, shutdown_executor  # noqa: E402
 
 
 def test_a_polled_subscription_is_not_woken_for_and_hands_over_what_waits_in_order(ros_context):
@@ -123,3 +124,51 @@ def test_standby_nice_follows_the_controller_in_charge_on_every_thread(tmp_path)
         for p in procs:
             p.proc.kill()
             p.finish(time.monotonic() + 5)
+
+
+def test_the_mux_forwards_a_candidate_waiting_behind_its_state_in_one_callback(ros_context):
+    # State k and the candidates answering it both waiting when the mux wakes: the executor's first input callback
+    # (the state's) takes the candidates too and forwards the active one's (before: one callback each). A candidate
+    # of a writer the mux does not trust, waiting among them, is refused and counted.
+    topics = (contract.STATE_TOPIC, contract.controller_cmd_topic("volterra_mpc"), contract.controller_cmd_topic("lqr"))
+    mux = FlapMuxNode(context=ros_context, parameter_overrides=[
+        rclpy.parameter.Parameter("timing", value="lockstep"), rclpy.parameter.Parameter("run_id", value="r1"),
+        rclpy.parameter.Parameter("active_controller", value="volterra_mpc"),
+        rclpy.parameter.Parameter("trusted_writers", value=[f"{t}=mux_peer" for t in topics])])
+    node = rclpy.create_node("mux_peer", context=ros_context)
+    rogue = rclpy.create_node("rogue_controller", context=ros_context)
+    pubs = [node.create_publisher(JointState, t, ifc.STATE_QOS if t == contract.STATE_TOPIC else ifc.COMMAND_QOS)
+            for t in topics]
+    rogue_pub = rogue.create_publisher(JointState, topics[1], ifc.COMMAND_QOS)
+    forwarded: list[JointState] = []
+    node.create_subscription(JointState, contract.FLAP_CMD_TOPIC, forwarded.append, ifc.COMMAND_QOS)
+    executor = rclpy.executors.SingleThreadedExecutor(context=ros_context)
+    for n in (mux, node, rogue):
+        executor.add_node(n)
+    deadline = time.monotonic() + 20
+    while min(p.get_subscription_count() for p in (*pubs, rogue_pub)) < 1 or mux.cmd_pub.get_subscription_count() < 1:
+        assert time.monotonic() < deadline, "the mux and its peers matched"
+        executor.spin_once(timeout_sec=0.02)
+    calls: list[str] = []
+    for subscription, _ in mux._states + mux._candidates:  # count the executor's calls of the input callbacks
+        subscription.callback = counted(subscription.callback, subscription.topic_name, calls)
+    frame = contract.sim_frame_id("r1", 0)
+    pubs[0].publish(ifc.state_to_msg([0.0, 0.01, 0.0, 0.0], 0, frame))
+    rogue_pub.publish(ifc.flap_to_msg(0.3, 0, frame))  # the run's frame_id, not the MPC node's writer
+    pubs[1].publish(ifc.flap_to_msg(0.1, 0, frame))
+    pubs[2].publish(ifc.flap_to_msg(0.2, 0, frame))
+    for pub in (*pubs, rogue_pub):
+        assert pub.wait_for_all_acked(rclpy.duration.Duration(seconds=10.0))  # all in the mux's reader histories
+    while mux.core.forwarded < 1:
+        assert time.monotonic() < deadline, "the forward of step 0"
+        executor.spin_once(timeout_sec=0.02)
+    assert len(calls) == 1, calls
+    assert mux.writers.rejected[topics[1]] == 1
+    while not forwarded:
+        assert time.monotonic() < deadline, "the forwarded command received"
+        executor.spin_once(timeout_sec=0.02)
+    assert contract.flap_from_msg(forwarded[0]).value == 0.1  # the MPC's, not the rogue's 0.3
+    shutdown_executor(executor)
+    for n in (mux, node, rogue):
+        n.destroy_node()
+

@@ -14,6 +14,7 @@ keys, how a stream message is decoded) is the subclass's: :class:`~aeroelastic_c
 
 from __future__ import annotations
 
+import functools
 import time
 from typing import Any, Callable, Sequence
 
@@ -80,18 +81,30 @@ class AnsweringNode(Node):
 
     def _start_inputs(self, writers: WriterCheck, stream_topic: str, on_stream: Callable[[JointState], None],
                       applied_wait: Callable[[], float]) -> None:
-        """Subscriptions to the airspeed, the applied flap and the stream answered (in this order: the executor
-        takes ready subscriptions in creation order), each of the last two from its own writer only."""
+        """Subscriptions to the airspeed, the applied flap and the stream answered (``on_stream`` offers a stream
+        message to the core), each of the last two from its own writer only; a message of either is offered with
+        those of both already waiting behind it (:meth:`_on_input`), then the core answers once."""
         self.writers = writers
         self._applied_wait = applied_wait
         self.create_subscription(Float64, contract.AIRSPEED_TOPIC, self._on_airspeed, ifc.LATCHED_QOS)
-        # Deep reader histories: a standby that falls behind catches up, it never skips a state.
-        self.create_subscription(JointState, contract.FLAP_APPLIED_TOPIC,
-                                 writers.guard(contract.FLAP_APPLIED_TOPIC, self._on_applied, self._warn),
-                                 ifc.reader_qos(ifc.STATE_QOS))
-        self.create_subscription(JointState, stream_topic, writers.guard(stream_topic, on_stream, self._warn),
-                                 ifc.reader_qos(ifc.STATE_QOS))
+        self._inputs: list[tuple[Any, Callable[[Any, Any], None]]] = []
+        """(subscription, its writer-guarded offer): the applied flaps', then the stream's."""
+        for topic, offer in ((contract.FLAP_APPLIED_TOPIC, self._offer_applied), (stream_topic, on_stream)):
+            guarded = writers.guard(topic, offer, self._warn)
+            # Deep reader histories: a standby that falls behind catches up, it never skips a state.
+            subscription = self.create_subscription(JointState, topic, functools.partial(self._on_input, guarded),
+                                                    ifc.reader_qos(ifc.STATE_QOS))
+            self._inputs.append((subscription, guarded))
         self._retry = RetryTimer(self, RETRY_PERIOD_S, self._on_timer, lambda: self.core.waiting_since() is not None)
+
+    def _on_input(self, offer: Callable[[Any, Any], None], msg: JointState, info: Any) -> None:
+        """An applied flap or a stream message: offered, with the applied flaps and stream messages already
+        waiting (the simulator publishes state k and the flap applied over step k-1 back to back, and state k is
+        answered only with both), then the core answers what it can: one turn of the executor, not one a
+        message."""
+        offer(msg, info)
+        ifc.offer_waiting(self._inputs)
+        self._answer_ready(force=False)
 
     @property
     def rejected(self) -> int:
@@ -115,14 +128,12 @@ class AnsweringNode(Node):
         """Before the answer to ``pending``: the airspeed of its step."""
         self.follower.set_if_changed(answerer.airspeed_target, self.airspeed.at_step(pending.step))
 
-    def _on_applied(self, msg: JointState) -> None:
+    def _offer_applied(self, msg: JointState) -> None:
         decoded = contract.flap_from_msg(msg)
         frame = contract.parse_sim_frame_id(msg.header.frame_id)
         if not self.core.offer_applied(frame, decoded.stamp_ns, decoded.value if decoded.ok else None):
             self._warn("applied", f"ignored applied flap (stamp {decoded.stamp_ns} ns, frame_id "
                                   f"{msg.header.frame_id!r}): {decoded.reason or 'not from the simulator run'}")
-            return
-        self._answer_ready(force=False)
 
     def _on_timer(self) -> None:
         # Retries: a state that came before the readers were matched is answered at the first tick after they

@@ -288,6 +288,7 @@ class ControllerNode(AnsweringNode):
             self._warn("reference", f"rejected pitch reference: {decoded.reason}")
 
     def _on_state(self, msg: JointState) -> None:
+        """Offer a state to the core (the base answers: :meth:`AnsweringNode._on_input`)."""
         decoded = contract.state_from_msg(msg)
         # The reference of the state's step goes with it (an override: the one in force when it arrived).
         reference = self.references.at_step(max(decoded.stamp_ns, 0) // self.core.gate.dt_ns)
@@ -297,8 +298,6 @@ class ControllerNode(AnsweringNode):
             self._warn("malformed" if verdict.malformed else "stray",
                        f"ignored state (frame_id {msg.header.frame_id!r}): {verdict.reason} "
                        f"({self.core.stray_states} stray so far)")
-            return
-        self._answer_ready(force=False)
 
     # ------------------------------------------------------------------ the control step
     def _publish(self, answer: Answer) -> None:

@@ -106,6 +106,7 @@ class StateEstimatorNode(AnsweringNode):
                                f"{contract.STATE_ESTIMATE_TOPIC}")
 
     def _on_measurement(self, msg: JointState) -> None:
+        """Offer a measurement to the core (the base answers: :meth:`AnsweringNode._on_input`)."""
         decoded = contract.measurement_from_msg(msg)
         verdict = self.core.offer_state(contract.parse_sim_frame_id(msg.header.frame_id), decoded.stamp_ns,
                                         decoded.value, decoded.reason, time.monotonic(), 0.0)
@@ -113,9 +114,6 @@ class StateEstimatorNode(AnsweringNode):
             self._warn("malformed" if verdict.malformed else "stray",
                        f"{'rejected' if verdict.malformed else 'ignored'} measurement (frame_id "
                        f"{msg.header.frame_id!r}): {verdict.reason} ({self.rejected} rejected so far)")
-        if not verdict.accepted:
-            return
-        self._answer_ready(force=False)
 
     def _publish(self, answer: Answer) -> None:
         info = answer.info

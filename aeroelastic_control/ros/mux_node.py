@@ -55,10 +55,11 @@ Publishes
 
 from __future__ import annotations
 
+import functools
 import math
 import sys
 import time
-from typing import Any
+from typing import Any, Callable
 
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -150,14 +151,16 @@ class FlapMuxNode(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS_TOPIC, ifc.DIAGNOSTICS_QOS)
         # Each input from its own writer only (the simulator's, each controller's): writer_check.
         self.writers = WriterCheck(self, mux_writers(names, self.get_parameter("trusted_writers").value))
-        self.create_subscription(JointState, contract.STATE_TOPIC,
-                                 self.writers.guard(contract.STATE_TOPIC, self._on_state, self._warn),
-                                 ifc.reader_qos(ifc.STATE_QOS))
-        for name in names:
-            topic = contract.controller_cmd_topic(name)
-            self.create_subscription(JointState, topic,
-                                     self.writers.guard(topic, lambda msg, n=name: self._on_candidate(n, msg),
-                                                        self._warn), ifc.reader_qos(ifc.COMMAND_QOS))
+        # A state, or a candidate, is handled with the states and candidates already waiting (_on_input).
+        self._states: list[tuple[Any, Callable[[Any, Any], None]]] = []
+        self._candidates: list[tuple[Any, Callable[[Any, Any], None]]] = []
+        inputs = [(contract.STATE_TOPIC, self._on_state, ifc.STATE_QOS, self._states)]
+        inputs += [(contract.controller_cmd_topic(name), functools.partial(self._on_candidate, name), ifc.COMMAND_QOS,
+                    self._candidates) for name in names]
+        for topic, handle, qos, group in inputs:
+            guarded = self.writers.guard(topic, handle, self._warn)
+            group.append((self.create_subscription(JointState, topic, functools.partial(self._on_input, guarded),
+                                                   ifc.reader_qos(qos)), guarded))
         self.add_on_set_parameters_callback(self._on_set_parameters)
         # The watchdog's 10 ms timer runs from the first state on, in realtime timing only: a mux waiting for
         # one takes no CPU, and in lockstep the watchdog counts steps (MuxCore.on_tick does nothing there).
@@ -189,6 +192,15 @@ class FlapMuxNode(Node):
         for stamp, beta in commands:
             self.cmd_pub.publish(ifc.flap_to_msg(beta, stamp, frame))
         self._publish_events()
+
+    def _on_input(self, handle: Callable[[Any, Any], None], msg: JointState, info: Any) -> None:
+        """A state or a candidate, with the states and candidates already waiting: one turn of the executor, not
+        one a message. The states waiting behind a state come after it; those waiting when a candidate comes are
+        handled before it (it answers one of them, or a later one)."""
+        if handle is not self._states[0][1]:
+            ifc.offer_waiting(self._states)
+        handle(msg, info)
+        ifc.offer_waiting(self._states + self._candidates)
 
     def _on_state(self, msg: JointState) -> None:
         decoded = contract.state_from_msg(msg)

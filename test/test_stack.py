@@ -266,8 +266,8 @@ def test_recorder_killed_mid_run_leaves_a_bag_readable_to_its_last_chunk(tmp_pat
     assert len(steps) > 100 and steps == list(range(len(steps)))  # a gap-free prefix of the run
     # analyze reads what is there and says what is missing, without a traceback.
     # The simulator never reported the end of the run in the bag: status failed, exit 1.
-    # A step counts with its state and the flap applied before the next one. The recorder takes each topic's
-    # waiting messages in bursts (up to 100), so at the kill the states may run ahead of the applied flaps.
+    # A step counts with its state and the flap applied before the next one. The recorder writes what it has
+    # taken every drain period, in reception order, so at the kill the states may run ahead of the applied flaps.
     applied = [clock.step_of(m.message.header.stamp) for m in data.messages if m.topic == contract.FLAP_APPLIED_TOPIC]
     assert applied == list(range(len(applied)))
     a = subprocess.run(CLI + ["analyze", str(bag), "--json"], capture_output=True, text=True, cwd=ROOT)

@@ -181,7 +181,7 @@ class FlapMuxNode(Node):
         ok, reason = self.core.configure({p.name: p.value for p in changes}, time.monotonic())
         self._publish_events()
         if not ok:
-            self.get_logger().warn(f"{'switch ' if 'active_controller' in {p.name for p in changes} else ''}"
+            self.get_logger().warning(f"{'switch ' if 'active_controller' in {p.name for p in changes} else ''}"
                                    f"refused: {reason}")
             return SetParametersResult(successful=False, reason=reason)
         self._forward(self.core.poll())
@@ -235,7 +235,7 @@ class FlapMuxNode(Node):
     def _warn(self, key: str, text: str) -> None:
         """Log a warning at most once a second per kind (a flood of stray messages must not flood the log)."""
         if self._warnings.allows(key, time.monotonic()):
-            self.get_logger().warn(text)
+            self.get_logger().warning(text)
 
     def _status_values(self, event: MuxEvent | None) -> dict[str, Any]:
         """Key-values of a diagnostics status: about ``event``, or the periodic one (None)."""

@@ -20,6 +20,24 @@ part grows at least as ``(c . z_0 - h(c)) exp(sigma t)``. The proof is for the p
 between samples (the simulator's zero-order hold and its RK4 step, 2.5 ms at rates ~20 1/s, included to far
 below the 1e-3 margin asked of the ratio). It ignores the stable modes (they stay bounded under bounded input).
 :func:`pitch_bound_proof` finds the widest band ``alpha_b`` it proves this for.
+
+**Under a rate limit** ``r`` (``flap_rate_limit``) fewer flap histories are admissible, and the flap's part of
+``h(c)`` becomes ``F(c) = max int k_b(s) u(s) ds`` over them (the spring's part is unchanged). Two classes are
+covered at once, ``F`` the larger of their bounds:
+
+- the flap as the simulator and ``aeroelastic limit`` apply it: held over each step ``dt``, ``|u_k - u_{k-1}| <=
+  r dt``, ``u_{-1}`` the initial flap. Then ``int k_b u = sum_k u_k K_k`` with the cell integrals ``K_k`` in closed
+  form (``k_b`` is ``Re(a exp(-lambda s))``), so the linear program over ``u_0..u_{N-1}`` (HiGHS) is exact on
+  ``[0, T]``, ``T = TAIL / sigma``; beyond ``T`` any ``|u| <= u_max`` adds at most ``u_max |b| exp(-sigma T) /
+  sigma`` (``|k_b| <= |b| exp(-sigma s)``), added;
+- any flap with ``|u'| <= r`` (Lipschitz, ``u(0)`` the initial flap): its samples at the midpoints of cells
+  ``h = dt / FINE`` apart are admissible for the same program on those cells (``|u_k - u_{k-1}| <= r h``, and
+  ``|u_0 - u(0)| <= r h / 2``) and within ``r h / 2`` of ``u`` on each cell, so its integral is at most the
+  program's value + ``(r h / 2) int |k_b|`` (+ the same tail).
+
+Each value is raised by :data:`LP_SAFETY` (HiGHS's optimality tolerances are 1e-7), and the smaller of ``F`` and
+the rate-free ``u_max int |k_b|`` is used (both bound the same supremum). The programs cost milliseconds each, so
+they are solved on :data:`RATE_DIRECTIONS` directions and refined to one degree about the best.
 """
 
 from __future__ import annotations
@@ -29,11 +47,21 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from scipy import sparse
+from scipy.optimize import linprog
 
 from aeroelastic_sim.model import AeroelasticPlant
 
 DIRECTIONS = 360
 """Directions ``c`` tried (one degree apart): any one that works is a proof, so the grid only makes it sharper."""
+RATE_DIRECTIONS = 72
+"""Directions (5 degrees apart) on which the rate-limited linear programs are solved before refining to 1 degree."""
+TAIL = 12.0
+"""The programs' horizon ``T = TAIL / sigma``; the rest, ``exp(-12)`` of the scale, is bounded and added."""
+FINE = 4
+"""Cells per step ``dt`` for the class of continuous rate-limited flaps (module docstring)."""
+LP_SAFETY = 1e-6
+"""Relative raise of each linear program's optimum (HiGHS's primal and dual tolerances are 1e-7)."""
 MARGIN = 1e-3
 """The ratio ``c . z_0 / h(c)`` a proof needs above 1 (the trapezoidal quadrature of ``h`` on 8001 points is good
 to about 1e-5)."""
@@ -49,11 +77,15 @@ class Proof:
     """``sigma``, 1/s: the rate at which the unstable pair's amplitude grows, at least, inside the band."""
     ratio: float
     """``c . z_0 / h(c)`` at the band (> 1)."""
+    flap_rate_limit_deg_s: float | None = None
+    """The rate limit the proof used (None: proved for every flap within the bound, rate-limited or not)."""
 
     def reason(self, flap_limit_deg: float) -> str:
-        return (f"no flap history within |flap| <= {flap_limit_deg:g} deg keeps |pitch| <= "
-                f"{self.pitch_bound_deg:.1f} deg with the state bounded (the unstable mode's bounded-input "
-                f"null-controllable region: docs/where_mpc_wins.md)")
+        rate = self.flap_rate_limit_deg_s
+        within = f"|flap| <= {flap_limit_deg:g} deg" + ("" if rate is None else f" and |flap rate| <= {rate:g} deg/s")
+        region = "null-controllable region" + ("" if rate is None else " under the rate limit")
+        return (f"no flap history within {within} keeps |pitch| <= {self.pitch_bound_deg:.1f} deg with the state "
+                f"bounded (the unstable mode's bounded-input {region}: docs/where_mpc_wins.md)")
 
 
 def _spring_range(plant: AeroelasticPlant, alpha_b: float) -> tuple[float, float]:
@@ -76,11 +108,69 @@ def nonlinear_direction(plant: Any) -> np.ndarray:
     return (np.array(plant.derivative_tuple(tuple(x), 0.0)) - plant.A[:, 1] * alpha) / moment
 
 
-def pitch_bound_proof(plant: AeroelasticPlant, x0: np.ndarray, flap_limit: float,
-                      pitch_stop_deg: float = 45.0) -> Proof | None:
+def _cell_integrals(a: np.ndarray, lam: complex, h: float, cells: int) -> np.ndarray:
+    """``int`` of ``Re(a exp(-lambda s))`` over the cells ``[k h, (k + 1) h)``, one row per entry of ``a``."""
+    edges = np.exp(-lam * h * np.arange(cells + 1))
+    return (a[:, None] * (edges[:-1] - edges[1:]) / lam).real
+
+
+def held_flap_supremum(kernel: np.ndarray, flap_limit: float, step: float, flap0: float = 0.0) -> float:
+    """``max sum_k kernel_k u_k`` subject to ``|u_k| <= flap_limit``, ``|u_k - u_{k-1}| <= step``, ``u_{-1} =
+    flap0`` (a linear program, HiGHS), raised by :data:`LP_SAFETY`."""
+    n = kernel.size
+    diff = sparse.diags([np.ones(n), -np.ones(n - 1)], [0, -1], format="csr")
+    bound = np.full(2 * n, step)
+    bound[0], bound[n] = step + flap0, step - flap0
+    result = linprog(-kernel, A_ub=sparse.vstack([diff, -diff], format="csr"), b_ub=bound,
+                     bounds=(-flap_limit, flap_limit), method="highs")
+    if result.status != 0:
+        raise RuntimeError(f"null_controllable: the flap's linear program failed ({result.message})")
+    value = -float(result.fun)
+    return value + LP_SAFETY * abs(value)
+
+
+def rate_limited_flap_support(a: complex, lam: complex, flap_limit: float, rate: float, dt: float,
+                              abs_integral: float, flap0: float = 0.0) -> float:
+    """An upper bound of ``int_0^inf Re(a exp(-lambda s)) u(s) ds`` over the flaps within ``|u| <= flap_limit``
+    and the rate limit ``rate`` (rad/s) from ``flap0``, of both classes of the module docstring; ``abs_integral``
+    is ``int |Re(a exp(-lambda s))| ds``."""
+    horizon = TAIL / lam.real
+    tail = flap_limit * abs(a) * math.exp(-lam.real * horizon) / lam.real
+    bounds = []
+    for h, slack in ((dt, 0.0), (dt / FINE, 0.5 * rate * dt / FINE * abs_integral)):
+        kernel = _cell_integrals(np.array([a]), lam, h, int(math.ceil(horizon / h)))[0]
+        bounds.append(held_flap_supremum(kernel, flap_limit, rate * h, flap0) + tail + slack)
+    return max(bounds)
+
+
+def _rate_limited_parts(a: np.ndarray, lam: complex, flap_limit: float, rate: float, dt: float,
+                        abs_integrals: np.ndarray, flap0: float, score) -> tuple[np.ndarray, np.ndarray]:
+    """The indices of the directions solved (every ``DIRECTIONS / RATE_DIRECTIONS``-th, then every direction
+    within that spacing of the best by ``score(indices, parts)``) and their rate-limited flap parts."""
+    parts: dict[int, float] = {}
+
+    def solve(indices) -> None:
+        for i in indices:
+            if i not in parts:
+                parts[i] = min(flap_limit * abs_integrals[i], rate_limited_flap_support(
+                    a[i], lam, flap_limit, rate, dt, abs_integrals[i], flap0))
+
+    spacing = DIRECTIONS // RATE_DIRECTIONS
+    solve(range(0, DIRECTIONS, spacing))
+    coarse = np.array(sorted(parts))
+    best = int(coarse[np.argmax(score(coarse, np.array([parts[i] for i in coarse])))])
+    solve((best + k) % DIRECTIONS for k in range(-spacing + 1, spacing))
+    indices = np.array(sorted(parts))
+    return indices, np.array([parts[i] for i in indices])
+
+
+def pitch_bound_proof(plant: AeroelasticPlant, x0: np.ndarray, flap_limit: float, pitch_stop_deg: float = 45.0,
+                      *, flap_rate_limit: float | None = None, dt: float = 0.01, flap0: float = 0.0) -> Proof | None:
     """The widest band ``|pitch| <= alpha_b`` (up to ``pitch_stop_deg``, to 0.1 deg) in which no flap history
-    within ``|flap| <= flap_limit`` (rad) holds the state from ``x0`` (SI) bounded, or None when even the band of
-    the initial pitch is not proved (below or near the flutter speed: nothing is). Module docstring."""
+    within ``|flap| <= flap_limit`` (rad; and ``|flap rate| <= flap_rate_limit``, rad/s, from the initial flap
+    ``flap0`` held over steps of ``dt`` or continuous: module docstring) holds the state from ``x0`` (SI) bounded,
+    or None when even the band of the initial pitch is not proved (below or near the flutter speed: nothing
+    is)."""
     eigenvalues, vectors = np.linalg.eig(plant.A)
     i = int(np.argmax(eigenvalues.real))
     lam = complex(eigenvalues[i])
@@ -92,10 +182,21 @@ def pitch_bound_proof(plant: AeroelasticPlant, x0: np.ndarray, flap_limit: float
     c = np.exp(1j * np.linspace(0.0, 2.0 * math.pi, DIRECTIONS, endpoint=False))[:, None]
     decay = np.exp(-lam * s)[None, :]
     k_b, k_d = (np.conj(c) * decay * b).real, (np.conj(c) * decay * d).real
-    flap_part = flap_limit * np.trapezoid(np.abs(k_b), s, axis=1)
+    abs_integrals = np.trapezoid(np.abs(k_b), s, axis=1)
+    flap_part = flap_limit * abs_integrals
     spring_low, spring_high = np.trapezoid(np.maximum(-k_d, 0.0), s, axis=1), np.trapezoid(np.maximum(k_d, 0.0), s,
                                                                                          axis=1)
     projection = (np.conj(c[:, 0]) * z0).real
+    low, high = abs(float(x0[1])) + 1e-9, math.radians(pitch_stop_deg)
+    if flap_rate_limit is not None:
+        n_min, n_max = _spring_range(plant, min(2.0 * low, high))  # refine where the band infeasibility needs wins
+
+        def score(idx: np.ndarray, parts: np.ndarray) -> np.ndarray:
+            return projection[idx] / (parts + spring_low[idx] * n_max - spring_high[idx] * n_min)
+
+        idx, parts = _rate_limited_parts(np.conj(c[:, 0]) * b, lam, flap_limit, flap_rate_limit, dt, abs_integrals,
+                                         flap0, score)
+        flap_part, spring_low, spring_high, projection = parts, spring_low[idx], spring_high[idx], projection[idx]
 
     def ratio(alpha_b: float) -> float:
         n_min, n_max = _spring_range(plant, alpha_b)
@@ -103,12 +204,12 @@ def pitch_bound_proof(plant: AeroelasticPlant, x0: np.ndarray, flap_limit: float
         support = flap_part + spring_low * n_max - spring_high * n_min
         return float(np.max(projection / support))
 
-    low, high = abs(float(x0[1])) + 1e-9, math.radians(pitch_stop_deg)
+    rate_deg_s = None if flap_rate_limit is None else math.degrees(flap_rate_limit)
     if ratio(low) <= 1.0 + MARGIN:
         return None
     if ratio(high) > 1.0 + MARGIN:
-        return Proof(pitch_stop_deg, lam.real, ratio(high))
+        return Proof(pitch_stop_deg, lam.real, ratio(high), rate_deg_s)
     while high - low > math.radians(0.05):
         mid = 0.5 * (low + high)
         low, high = (mid, high) if ratio(mid) > 1.0 + MARGIN else (low, mid)
-    return Proof(math.degrees(low), lam.real, ratio(low))
+    return Proof(math.degrees(low), lam.real, ratio(low), rate_deg_s)

@@ -12,9 +12,9 @@ from 5 deg, |flap| <= 15 deg, 10 s; held: completed, |pitch| < 0.05 deg over the
 Beside them the physical limit's edge, bracketed rather than bisected (a whole-run optimal-control solve per
 airspeed takes minutes there): from below, the highest airspeed at which a bounded trajectory is shown (a
 controller of the table holds the wing, or ``aeroelastic limit`` computes a limit: :data:`LIMIT_SOLVED_M_S`);
-from above, the lowest airspeed on the same grid at which :mod:`aeroelastic_sim.null_controllable` proves that no
-flap history holds the wing (computed here: the proof takes milliseconds; it holds under any rate limit too, which
-only removes flap histories).
+from above, per column, the lowest airspeed on a :data:`PROOF_RESOLUTION_M_S` grid at which
+:mod:`aeroelastic_sim.null_controllable` proves that no flap history holds the wing (computed here: the proof takes
+well under a second; under the rate limit it is the rate-aware proof, a linear program per direction).
 
 Deterministic (offline solve budgets), so the table is in the compared part of the report. ``test/test_report.py``
 regenerates it from brackets about the committed edges (:class:`EdgeSearch` with ``known``): each edge is then
@@ -39,6 +39,8 @@ from aeroelastic_control.simulation.scenario import Scenario
 
 #: Airspeeds the edges are searched between, m/s (below 24 m/s every controller here holds the wing).
 EDGE_RANGE = (24.0, 60.0)
+#: The grid of the proof's airspeed (the bracket's high end), m/s: finer than the edges' (a proof costs no run).
+PROOF_RESOLUTION_M_S = 0.1
 #: The rate limit of the second column, deg/s.
 RATE_LIMIT_DEG_S = 100.0
 RATES: tuple[float | None, ...] = (None, RATE_LIMIT_DEG_S)
@@ -87,8 +89,9 @@ class EdgeTable:
     """The edges found: (row key, rate limit) -> m/s (None: not held at the range's low end)."""
 
     edges: dict[Key, float | None] = field(default_factory=dict)
-    proved_infeasible_m_s: float | None = None
-    """Lowest airspeed of the grid in the range at which no flap history holds the wing (proved), m/s."""
+    proved_infeasible_m_s: dict[float | None, float | None] = field(default_factory=dict)
+    """Per rate limit: the lowest airspeed of the proof's grid in the range at which no flap history holds the
+    wing (proved), m/s (None: not proved at the range's top)."""
 
 
 def _settings(kernels: str, rate: float | None) -> EnvelopeSettings:
@@ -105,19 +108,20 @@ def edge_job(item: tuple[str, float | None, float, float]) -> tuple[Key, float |
     return (key, rate), edge
 
 
-def proved_infeasible(low: float, high: float) -> float | None:
-    """The lowest airspeed on the grid ``low + k * 0.5`` up to ``high`` at which the proof of
+def proved_infeasible(low: float, high: float, rate: float | None = None) -> float | None:
+    """The lowest airspeed on the grid ``low + k * PROOF_RESOLUTION_M_S`` up to ``high`` at which the proof of
     :func:`~aeroelastic_control.studies.physical_limit.infeasible_result` holds for the envelope's regulator case
-    (bisection: the unstable mode only grows with airspeed); None when it does not hold at ``high``."""
+    under the flap-rate limit ``rate`` (deg/s, None: none), by bisection (the unstable mode only grows with
+    airspeed); None when it does not hold at ``high``."""
     def proved(u: float) -> bool:
-        doc = point_document(_settings(SHIPPED_SCHEDULE, None), "lqr", u)
+        doc = point_document(_settings(SHIPPED_SCHEDULE, rate), "lqr", u)
         return infeasible_result(problem_from_scenario(Scenario.from_dict(doc, base_dir=package_root()))) is not None
 
     if not proved(high):
         return None
     # bisect_edge finds the highest airspeed *not* proved; the next grid point is the lowest proved.
-    edge, _ = bisect_edge(lambda u: not proved(u), low, high)
-    return low if edge is None else round(edge + EDGE_RESOLUTION_M_S, 9)
+    edge, _ = bisect_edge(lambda u: not proved(u), low, high, PROOF_RESOLUTION_M_S)
+    return low if edge is None else round(edge + PROOF_RESOLUTION_M_S, 9)
 
 
 def run_edge_table(jobs: int, progress: Progress | None, search: EdgeSearch = FULL_SEARCH) -> EdgeTable:
@@ -133,8 +137,9 @@ def run_edge_table(jobs: int, progress: Progress | None, search: EdgeSearch = FU
     if pool.interrupted:
         raise KeyboardInterrupt
     table = EdgeTable(dict(pool.results))
-    low = max(e for e in table.edges.values() if e is not None)
-    table.proved_infeasible_m_s = proved_infeasible(low, EDGE_RANGE[1])
+    for rate in RATES:
+        low = max([e for (_, r), e in table.edges.items() if r == rate and e is not None] + [LIMIT_SOLVED_M_S[rate]])
+        table.proved_infeasible_m_s[rate] = proved_infeasible(low, EDGE_RANGE[1], rate)
     return table
 
 
@@ -147,8 +152,12 @@ def _cell(edge: float | None) -> str:
 def _limit_cell(table: EdgeTable, rate: float | None) -> str:
     held = [e for (_, r), e in table.edges.items() if r == rate and e is not None]
     shown = max(held + [LIMIT_SOLVED_M_S[rate]])
-    above = table.proved_infeasible_m_s
+    above = table.proved_infeasible_m_s.get(rate)
     return f"[{shown:g}, {above:g})" if above is not None else f">= {shown:g}"
+
+
+def _rate_words(rate: float | None) -> str:
+    return "without a rate limit" if rate is None else f"under {rate:g} deg/s"
 
 
 def edge_table_markdown(table: EdgeTable) -> list[str]:
@@ -168,16 +177,18 @@ def edge_table_markdown(table: EdgeTable) -> list[str]:
     for key, (label, _, _) in ROWS.items():
         lines.append(table_row([label, *(_cell(table.edges.get((key, r))) for r in RATES)]))
     lines.append(table_row(["physical limit (bracketed, see below)", *(_limit_cell(table, r) for r in RATES)]))
-    proof = table.proved_infeasible_m_s
+    proved = [(r, u) for r, u in table.proved_infeasible_m_s.items() if u is not None]
     lines += ["", "The physical limit's edge is bracketed, [low, high): a bounded trajectory exists at the low figure (a "
               "controller above holds the wing there, or `aeroelastic limit` computes a bounded whole-run optimum "
               "there: "
-              + ", ".join(f"{u:g} m/s " + ("without a rate limit" if r is None else f"under {r:g} deg/s")
-                          for r, u in LIMIT_SOLVED_M_S.items()) + ")"
-              + (f"; from {proof:g} m/s none does: no flap history within |flap| <= 15 deg holds the wing from 5 deg "
-                 "(the unstable mode's bounded-input null-controllable region, `aeroelastic limit` says `infeasible`; "
-                 "a rate limit only removes flap histories, so the proof holds under it too)." if proof is not None
-                 else "."), ""]
+              + ", ".join(f"{u:g} m/s " + _rate_words(r) for r, u in LIMIT_SOLVED_M_S.items()) + ")"
+              + (f"; the high figure is proved, the lowest airspeed on a {PROOF_RESOLUTION_M_S:g} m/s grid from which "
+                 "no flap history within |flap| <= 15 deg (and the rate limit) keeps the pitch within twice its 5 deg "
+                 "start with the state bounded: "
+                 + ", ".join(f"{u:g} m/s " + _rate_words(r) for r, u in proved)
+                 + " (the unstable mode's bounded-input null-controllable region, under the rate limit a linear "
+                 "program per direction: `aeroelastic_sim/null_controllable.py`; `aeroelastic limit` says "
+                 "`infeasible` there)." if proved else "."), ""]
     return lines
 
 

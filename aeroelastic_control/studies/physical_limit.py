@@ -223,10 +223,13 @@ class LimitResult:
 def infeasible_result(problem: LimitProblem, wall_s: float = 0.0) -> LimitResult | None:
     """The result ``infeasible`` when :func:`aeroelastic_sim.null_controllable.pitch_bound_proof` proves that no
     flap history keeps the pitch within at least twice its initial value (a regulator that lets it past that
-    holds nothing), on the quasi-steady plant in still air (the proof's model); else None."""
+    holds nothing), on the quasi-steady plant in still air (the proof's model); else None. Under a rate limit the
+    proof is the rate-aware one (the flap from 0, held over each step as the simulator applies it, or continuous);
+    its reason names the rate limit."""
     if not isinstance(problem.plant, AeroelasticPlant) or problem.disturbance is not None:
         return None
-    proof = pitch_bound_proof(problem.plant, problem.x0, problem.limits.flap_limit)
+    proof = pitch_bound_proof(problem.plant, problem.x0, problem.limits.flap_limit,
+                              flap_rate_limit=problem.limits.flap_rate_limit, dt=problem.dt)
     if proof is None or math.radians(proof.pitch_bound_deg) < 2.0 * abs(float(problem.x0[1])):
         return None
     nan = float("nan")

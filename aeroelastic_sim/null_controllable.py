@@ -35,6 +35,26 @@ covered at once, ``F`` the larger of their bounds:
   ``|u_0 - u(0)| <= r h / 2``) and within ``r h / 2`` of ``u`` on each cell, so its integral is at most the
   program's value + ``(r h / 2) int |k_b|`` (+ the same tail).
 
+**The spring's part, along the pitch's reachable set.** Over the band alone ``n`` may be anywhere in ``[n_min,
+n_max]`` at every instant; but from ``x0`` the pitch cannot leave the neighbourhood of its free response at once,
+whatever the flap does, and the kernel ``k_d`` lives in the first ``1 / sigma``. Exactly, ``alpha(t) =
+alpha_free(t) + int_0^t g_B(t - s) u(s) ds + int_0^t g_e(t - s) n(s) ds`` (``g_v(s) = e_alpha^T exp(A s) v``, in
+closed form from the eigen-decomposition), so on a trajectory that keeps ``|alpha| <= alpha_b``, with ``|u(s)| <=
+U(s) = min(u_max, |u_0| + r (s + dt))`` (``U = u_max`` without a rate limit) and ``n`` within per-cell bounds,
+``alpha`` on each cell of :data:`REACH_STEP` lies in ``[free - flap + down, free + flap + up]``: the free
+response's range on the cell, ``int |g_B| U`` up to the cell's end (``U`` grows, the integrand is positive), and
+the moment's bounds on the two cells a lag of one cell reaches, weighted by bounds of ``int g_e^+`` and ``int
+g_e^-`` (the lag's cell that ends at the instant is partial: its lower bounds are 0). Each quantity of a cell is
+bounded rigorously from its samples: a function is within ``h^2 / 8 max |f''|`` of its linear interpolant (the
+modal sum bounds ``|f''|``), and ``int L^+`` of a linear ``L`` is exact. The moment's range on a cell follows from
+the pitch's (the polynomial at the ends and at its critical points inside); starting from the band's, each of
+:data:`REACH_PASSES` passes tightens both, each pass's bounds valid given the last's. If the bounds cross the
+pitch is forced out of the band: the band is proved outright. Else the spring's part of ``h(c)`` is ``sum_cells
+(int (-k_d)^+ n_high - int k_d^+ n_low)`` with the same rigorous cell integrals (up to ``T``; beyond, the band's
+largest moment times ``|d| exp(-sigma T) / sigma``), on the :data:`REACH_DIRECTIONS` best directions; the larger
+of the two ratios (band and reach) is the proof's. Checked against the whole-run optimum at 44.5 m/s (its pitch
+peaks at 11.8 deg, inside these bounds by 2e-6 rad at the closest: an optimum rides them).
+
 Each value is raised by :data:`LP_SAFETY` (HiGHS's optimality tolerances are 1e-7), and the smaller of ``F`` and
 the rate-free ``u_max int |k_b|`` is used (both bound the same supremum). The programs cost milliseconds each, so
 they are solved on :data:`RATE_DIRECTIONS` directions and refined to one degree about the best.
@@ -49,6 +69,7 @@ from typing import Any
 import numpy as np
 from scipy import sparse
 from scipy.optimize import linprog
+from scipy.signal import fftconvolve
 
 from aeroelastic_sim.model import AeroelasticPlant
 
@@ -94,6 +115,17 @@ def _spring_range(plant: AeroelasticPlant, alpha_b: float) -> tuple[float, float
     alphas = np.linspace(-alpha_b, alpha_b, 2001)
     values = sum(k * alphas ** (i + 2) for i, k in enumerate(plant.params.k_alpha[1:])) * np.ones_like(alphas)
     return float(min(values.min(), 0.0)), float(max(values.max(), 0.0))
+
+
+def _band_ratio(plant: AeroelasticPlant, flap_part: np.ndarray, spring_low: np.ndarray, spring_high: np.ndarray,
+                projection: np.ndarray):
+    """The band's proof ratio as a function of the band: the spring's moment anywhere in its range over it."""
+    def ratio(alpha_b: float) -> float:
+        n_min, n_max = _spring_range(plant, alpha_b)
+        # max over n in [n_min, n_max] of -k_d n: the positive part of -k_d times n_max, of k_d times -n_min
+        return float(np.max(projection / (flap_part + spring_low * n_max - spring_high * n_min)))
+
+    return ratio
 
 
 def nonlinear_direction(plant: Any) -> np.ndarray:
@@ -164,6 +196,150 @@ def _rate_limited_parts(a: np.ndarray, lam: complex, flap_limit: float, rate: fl
     return indices, np.array([parts[i] for i in indices])
 
 
+# ---------------------------------------------------------------------------- the pitch's reach (the spring's part)
+REACH_STEP = 2.5e-4
+"""Cell width of the pitch's reach bounds and of the spring's part, s (module docstring, "The spring's part")."""
+REACH_DIRECTIONS = 24
+"""Directions (the best by the band's bound) on which the sharper spring's part is computed."""
+REACH_PASSES = 4
+"""Passes of the reach iteration (each one's bounds hold; the later ones are tighter, by < 1e-3 after the third)."""
+
+
+def _modal(plant: AeroelasticPlant, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``e_alpha^T exp(A s) v = Re sum_i a_i exp(lambda_i s)`` (the pitch's response to the state ``v``): (a, lambda)."""
+    eigenvalues, vectors = np.linalg.eig(plant.A)
+    return vectors[1] * np.linalg.solve(vectors, v.astype(complex)), eigenvalues
+
+
+def _samples(a: np.ndarray, lam: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``f = Re sum_i a_i exp(lambda_i t)`` at the grid ``t`` and, per cell, ``h^2 / 8 max |f''|`` over it (so
+    that ``f`` is within that of its linear interpolant on the cell)."""
+    f = (np.exp(np.outer(t, lam)) @ a).real
+    h = t[1] - t[0]
+    growth = np.maximum(np.outer(t[:-1], lam.real), np.outer(t[1:], lam.real))
+    return f, h * h / 8.0 * (np.exp(growth) @ (np.abs(a) * np.abs(lam) ** 2))
+
+
+def _positive_part_integrals(f: np.ndarray, slack: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per cell, bounds (low, high) of ``int f^+`` for a function within ``slack`` of the linear interpolant of the
+    samples ``f`` (last axis: the grid): ``int L^+`` exactly, then ``+- h slack`` (the positive part is
+    1-Lipschitz), the low end at least 0."""
+    a, b = f[..., :-1], f[..., 1:]
+    top, bottom = np.maximum(a, b), np.minimum(a, b)
+    crossing = np.where(top > 0.0, h * top * top / (2.0 * np.maximum(top - bottom, 1e-300)), 0.0)
+    exact = np.where(bottom >= 0.0, 0.5 * h * (a + b), crossing)
+    return np.maximum(exact - h * slack, 0.0), exact + h * slack
+
+
+def _split(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return np.maximum(v, 0.0), np.maximum(-v, 0.0)
+
+
+def _conv(kernel: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """``out_j = sum_{m <= j} kernel_m values_{j - m}``."""
+    return fftconvolve(kernel, values)[: kernel.size]
+
+
+def _moment_range(coefficients: np.ndarray, roots: np.ndarray, low: np.ndarray, high: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """The range of ``N(alpha) = sum_i coefficients[i] alpha^(i+2)`` over each ``[low, high]``: at the ends or at
+    a real root of ``N'`` inside."""
+    def value(x):
+        return sum(k * x ** (i + 2) for i, k in enumerate(coefficients)) * np.ones_like(x)
+
+    candidates = [value(low), value(high)] + [np.where((low <= r) & (r <= high), value(np.full_like(low, r)),
+                                                       np.nan) for r in roots]
+    stack = np.vstack(candidates)
+    return np.nanmin(stack, axis=0), np.nanmax(stack, axis=0)
+
+
+@dataclass(frozen=True)
+class PitchReach:
+    """What the pitch can be at each instant of ``[0, T]`` given the flap's and the spring's bounds (module
+    docstring): the parts independent of the band, per cell of :data:`REACH_STEP`."""
+
+    free_low: np.ndarray
+    free_high: np.ndarray
+    flap: np.ndarray
+    """Largest ``|int_0^s g_B(s - tau) u(tau) d tau|`` over the cell."""
+    moment: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+    """``int g_e^+`` (low, high) and ``int g_e^-`` (low, high) per cell of the lag."""
+    coefficients: np.ndarray
+    roots: np.ndarray
+
+    @classmethod
+    def of(cls, plant: AeroelasticPlant, x0: np.ndarray, horizon: float, flap_limit: float,
+           flap_rate_limit: float | None, dt: float, flap0: float) -> "PitchReach":
+        cells = int(math.ceil(horizon / REACH_STEP))
+        t = REACH_STEP * np.arange(cells + 1)
+        free, slack = _samples(*_modal(plant, x0), t)
+        g_b, slack_b = _samples(*_modal(plant, plant.B[:, 0]), t)
+        abs_b = sum(_positive_part_integrals(s * g_b, slack_b, REACH_STEP)[1] for s in (1.0, -1.0))
+        rate = math.inf if flap_rate_limit is None else flap_rate_limit
+        bound = np.minimum(flap_limit, abs(flap0) + rate * (t[1:] + dt))  # |u(tau)| on [0, t_{j+1}]
+        g_e, slack_e = _samples(*_modal(plant, nonlinear_direction(plant)), t)
+        plus, minus = (_positive_part_integrals(s * g_e, slack_e, REACH_STEP) for s in (1.0, -1.0))
+        coefficients = np.array(plant.params.k_alpha[1:], dtype=float)
+        derivative = np.polynomial.polynomial.polyder(np.concatenate([[0.0, 0.0], coefficients]))
+        roots = np.polynomial.polynomial.polyroots(derivative) if np.any(derivative) else np.zeros(0)
+        return cls(np.minimum(free[:-1], free[1:]) - slack, np.maximum(free[:-1], free[1:]) + slack,
+                   _conv(abs_b, bound), (*plus, *minus), coefficients, roots[np.isreal(roots)].real)
+
+    def pitch_bounds(self, alpha_b: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """Per cell, bounds (low, high) of the pitch, rad, on any trajectory that keeps ``|pitch| <= alpha_b``
+        (the flap within its bounds), or None when no trajectory can (the pitch is forced out of the band)."""
+        n = self.free_low.size
+        low, high = np.full(n, -alpha_b), np.full(n, alpha_b)
+        p_low, p_high, q_low, q_high = self.moment
+        for _ in range(REACH_PASSES):
+            m_low, m_high = _moment_range(self.coefficients, self.roots, low, high)
+            # the moment over the two cells a lag of one cell can reach, cell -1 being cell 0
+            h2, l2 = (np.maximum(m_high, np.roll(m_high, 1)), np.minimum(m_low, np.roll(m_low, 1)))
+            h2[0], l2[0] = m_high[0], m_low[0]
+            (hp, hm), (lp, lm) = _split(h2), _split(l2)
+            up = _conv(p_high, hp) - _conv(p_low, hm) - _conv(q_low, lp) + _conv(q_high, lm)
+            down = _conv(p_low, lp) - _conv(p_high, lm) - _conv(q_high, hp) + _conv(q_low, hm)
+            up += p_low * hm[0] + q_low * lp[0]  # the lag's last cell is partial: its low ends are 0
+            down -= p_low * lp[0] + q_low * hm[0]
+            high = np.minimum(high, self.free_high + self.flap + up)
+            low = np.maximum(low, self.free_low - self.flap + down)
+            if np.any(low > high):
+                return None
+        return low, high
+
+    def moment_bounds(self, alpha_b: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """Per cell, the spring moment's range on any trajectory that keeps ``|pitch| <= alpha_b`` (None: none
+        can)."""
+        bounds = self.pitch_bounds(alpha_b)
+        return None if bounds is None else _moment_range(self.coefficients, self.roots, *bounds)
+
+
+@dataclass(frozen=True)
+class SpringCells:
+    """Per direction and cell, bounds of ``int (-k_d)^+`` and ``int k_d^+`` (module docstring)."""
+
+    p_low: np.ndarray
+    p_high: np.ndarray
+    q_low: np.ndarray
+    q_high: np.ndarray
+    tail: float
+    """``|d| exp(-sigma T) / sigma``: times the band's largest |moment|, the part beyond ``T``."""
+
+    @classmethod
+    def of(cls, lam: complex, d: complex, c: np.ndarray, horizon: float) -> "SpringCells":
+        t = REACH_STEP * np.arange(int(math.ceil(horizon / REACH_STEP)) + 1)
+        k_d = (np.conj(c)[:, None] * d * np.exp(-lam * t)[None, :]).real
+        slack = REACH_STEP ** 2 / 8.0 * abs(d) * abs(lam) ** 2 * np.exp(-lam.real * t[:-1])
+        (p_low, p_high), (q_low, q_high) = (_positive_part_integrals(v, slack, REACH_STEP) for v in (-k_d, k_d))
+        return cls(p_low, p_high, q_low, q_high, abs(d) * math.exp(-lam.real * t[-1]) / lam.real)
+
+    def support(self, bounds: tuple[np.ndarray, np.ndarray], band: tuple[float, float]) -> np.ndarray:
+        """``max int -k_d n`` per direction over the moments within ``bounds`` per cell (``band`` beyond)."""
+        (lp, lm), (hp, hm) = _split(bounds[0]), _split(bounds[1])
+        return (self.p_high @ hp - self.p_low @ hm - self.q_low @ lp + self.q_high @ lm
+                + self.tail * max(abs(band[0]), abs(band[1])))
+
+
 def pitch_bound_proof(plant: AeroelasticPlant, x0: np.ndarray, flap_limit: float, pitch_stop_deg: float = 45.0,
                       *, flap_rate_limit: float | None = None, dt: float = 0.01, flap0: float = 0.0) -> Proof | None:
     """The widest band ``|pitch| <= alpha_b`` (up to ``pitch_stop_deg``, to 0.1 deg) in which no flap history
@@ -188,6 +364,7 @@ def pitch_bound_proof(plant: AeroelasticPlant, x0: np.ndarray, flap_limit: float
                                                                                          axis=1)
     projection = (np.conj(c[:, 0]) * z0).real
     low, high = abs(float(x0[1])) + 1e-9, math.radians(pitch_stop_deg)
+    idx = np.arange(DIRECTIONS)
     if flap_rate_limit is not None:
         n_min, n_max = _spring_range(plant, min(2.0 * low, high))  # refine where the band infeasibility needs wins
 
@@ -198,11 +375,19 @@ def pitch_bound_proof(plant: AeroelasticPlant, x0: np.ndarray, flap_limit: float
                                          flap0, score)
         flap_part, spring_low, spring_high, projection = parts, spring_low[idx], spring_high[idx], projection[idx]
 
+    band_ratio = _band_ratio(plant, flap_part, spring_low, spring_high, projection)
+    n_min, n_max = _spring_range(plant, min(2.0 * low, high))
+    top = np.argsort(projection / (flap_part + spring_low * n_max - spring_high * n_min))[-REACH_DIRECTIONS:]
+    horizon = TAIL / lam.real
+    reach = PitchReach.of(plant, x0, horizon, flap_limit, flap_rate_limit, dt, flap0)
+    cells = SpringCells.of(lam, d, c[idx[top], 0], horizon)
+
     def ratio(alpha_b: float) -> float:
-        n_min, n_max = _spring_range(plant, alpha_b)
-        # max over n in [n_min, n_max] of -k_d n: the positive part of -k_d times n_max, of k_d times -n_min
-        support = flap_part + spring_low * n_max - spring_high * n_min
-        return float(np.max(projection / support))
+        bounds = reach.moment_bounds(alpha_b)
+        if bounds is None:
+            return math.inf  # the pitch is forced out of the band whatever the flap does
+        sharp = projection[top] / (flap_part[top] + cells.support(bounds, _spring_range(plant, alpha_b)))
+        return max(band_ratio(alpha_b), float(np.max(sharp)))
 
     rate_deg_s = None if flap_rate_limit is None else math.degrees(flap_rate_limit)
     if ratio(low) <= 1.0 + MARGIN:

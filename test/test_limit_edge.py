@@ -43,7 +43,7 @@ def test_at_48_m_s_the_limit_says_infeasible_with_a_proof(capsys):
     code = main(["limit", ENVELOPE, "--set", "plant.airspeed=48", "--json"])
     out = json.loads(capsys.readouterr().out)
     assert code == 0 and out["status"] == "infeasible" and out["limit_pitch_rmse_deg"] is None
-    assert "keeps |pitch| <= 11.2 deg" in out["infeasible_reason"]
+    assert "keeps |pitch| <= 45.0 deg" in out["infeasible_reason"]  # the whole band (issue 31: 11.2 deg once)
     assert {"control_effort_deg", "iterations", "converged", "flap_deg"} <= set(out)  # the old keys stay
 
 

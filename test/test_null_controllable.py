@@ -6,8 +6,9 @@
 - The rate-aware support is at most the rate-free one and tends to it as the rate limit grows.
 - Where a bounded trajectory exists (30 m/s under 100 deg/s: ``aeroelastic limit`` computes 1.4215 deg; 44.5 m/s
   without a rate limit: 1.5595 deg) no proof may claim infeasibility.
-- The upper bounds reached: 47.2 m/s without a rate limit, 34.6 m/s under 100 deg/s (0.1 m/s grid), and
-  ``aeroelastic limit`` says infeasible under the rate limit with a reason naming it.
+- The pitch's reachable set (the spring's part): random admissible flaps on the simulator stay inside it.
+- The upper bounds reached (the whole 45 deg band proved): 46.8 m/s without a rate limit, 36.1 m/s under
+  100 deg/s (0.1 m/s grid), and ``aeroelastic limit`` says infeasible under the rate limit with a reason naming it.
 """
 
 from __future__ import annotations
@@ -23,8 +24,9 @@ from aeroelastic_control.report.edge_table import proved_infeasible
 from aeroelastic_control.simulation.scenario import load_scenario
 from aeroelastic_control.studies.physical_limit import infeasible_result, problem_from_scenario
 from aeroelastic_sim.model import AeroelasticPlant
-from aeroelastic_sim.null_controllable import (FINE, LP_SAFETY, TAIL, held_flap_supremum, pitch_bound_proof,
-                                               rate_limited_flap_support)
+from aeroelastic_sim.null_controllable import (FINE, LP_SAFETY, REACH_STEP, TAIL, PitchReach, held_flap_supremum,
+                                               pitch_bound_proof, rate_limited_flap_support)
+from aeroelastic_sim.simulator import Simulator
 
 ENVELOPE = "config/scenarios/envelope_u30_regulator.yaml"  # 5 deg, reference 0, |flap| <= 15 deg, 10 s
 M, R, DT = math.radians(15.0), math.radians(100.0), 0.01
@@ -101,12 +103,12 @@ def test_no_admissible_flap_history_exceeds_the_bound_on_an_oscillating_mode():
 
 
 def test_the_rate_aware_proof_is_weaker_than_none_and_tends_to_the_rate_free_one():
-    plant = AeroelasticPlant(48.0, load_scenario(ENVELOPE).plant.params)
+    plant = AeroelasticPlant(44.0, load_scenario(ENVELOPE).plant.params)
     x0 = np.array(load_scenario(ENVELOPE).initial_state)
     free = pitch_bound_proof(plant, x0, M)
     limited = pitch_bound_proof(plant, x0, M, flap_rate_limit=R)
     fast = pitch_bound_proof(plant, x0, M, flap_rate_limit=1e4)
-    # Fewer flap histories: a wider band proved (22.5 against 11.2 deg); a rate limit of 1e4 rad/s: the same band.
+    # Fewer flap histories: a wider band proved (45 against 10.6 deg); a rate limit of 1e4 rad/s: the same band.
     assert limited.pitch_bound_deg > free.pitch_bound_deg + 10.0
     assert abs(fast.pitch_bound_deg - free.pitch_bound_deg) <= 0.1
     assert limited.flap_rate_limit_deg_s == 100.0 and free.flap_rate_limit_deg_s is None
@@ -115,24 +117,51 @@ def test_the_rate_aware_proof_is_weaker_than_none_and_tends_to_the_rate_free_one
     assert abs(held_flap_supremum(kernel, M, 2.0 * M) - M * np.abs(kernel).sum()) <= 1e-5 * M * np.abs(kernel).sum()
 
 
-@pytest.mark.parametrize("sets", [["plant.flap_rate_limit_deg_s=100"], ["plant.airspeed=44.5"]])
-def test_no_proof_where_a_bounded_trajectory_exists(sets):
-    # 30 m/s under 100 deg/s: the limit is 1.4215 deg, its optimum within 9 deg (test_limit_edge); 44.5 m/s:
-    # 1.5595 deg. A proof there would be false.
+@pytest.mark.parametrize("sets, peak_deg", [(["plant.flap_rate_limit_deg_s=100"], 8.7497),
+                                            (["plant.airspeed=44.5"], 11.8379)])
+def test_no_proof_where_a_bounded_trajectory_exists(sets, peak_deg):
+    # 30 m/s under 100 deg/s: the limit is 1.4215 deg, its optimum swings to 8.7497 deg; 44.5 m/s: 1.5595 deg, to
+    # 11.8379 deg (both measured with limit_of_scenario at this commit; test_limit_edge re-runs the first). No
+    # infeasibility, and no band proved as wide as a bounded trajectory's swing: a proof there would be false.
+    # (The proved bands, 7.1 and 10.9 deg, show why "twice the initial pitch" was no proof of infeasibility.)
     problem = problem_from_scenario(load_scenario(ENVELOPE, sets))
     assert infeasible_result(problem) is None
-    if problem.limits.flap_rate_limit is not None:
-        assert pitch_bound_proof(problem.plant, problem.x0, M, flap_rate_limit=R) is None
+    proof = pitch_bound_proof(problem.plant, problem.x0, M, flap_rate_limit=problem.limits.flap_rate_limit)
+    assert proof is None or proof.pitch_bound_deg < peak_deg
 
 
-@pytest.mark.parametrize("rate, proved", [(None, 47.2), (100.0, 34.6)])
+@pytest.mark.parametrize("airspeed, rate", [(30.0, R), (44.5, None)])
+def test_random_admissible_flaps_stay_inside_the_pitch_reach(airspeed, rate):
+    # The pitch's bounds per 0.25 ms cell (band 45 deg) against the simulator flown with admissible flaps (held
+    # over 0.25 ms cells, within the rate limit: bang-bang at random switching times, or the flap held at one bound)
+    # as long as they stay in the band: none outside (their RK4 step is 0.25 ms: far below the bounds' slack).
+    rng = np.random.default_rng(7)
+    scenario = load_scenario(ENVELOPE, [f"plant.airspeed={airspeed}"])
+    plant, x0 = AeroelasticPlant(airspeed, scenario.plant.params), np.array(scenario.initial_state)
+    lam = max(np.linalg.eigvals(plant.A), key=lambda z: z.real)
+    low, high = PitchReach.of(plant, x0, TAIL / lam.real, M, rate, DT, 0.0).pitch_bounds(math.radians(45.0))
+    step = (rate or 1e9) * REACH_STEP
+    for trial in range(8):
+        sim, u, period = Simulator(plant, dt=REACH_STEP, substeps=1, initial_state=x0), 0.0, rng.uniform(0.02, 0.3)
+        for k in range(min(low.size, 1600)):
+            target = M * (np.sign(math.sin(2 * math.pi * k * REACH_STEP / period + trial)) if trial > 1 else
+                          (1.0 if trial == 0 else -1.0))
+            u = float(np.clip(target, u - step, u + step))
+            before = sim.state[1]
+            sim.step(u)
+            if max(abs(before), abs(sim.state[1])) > math.radians(45.0):
+                break
+            assert low[k] - 1e-9 <= min(before, sim.state[1]) and max(before, sim.state[1]) <= high[k] + 1e-9
+
+
+@pytest.mark.parametrize("rate, proved", [(None, 46.8), (100.0, 36.1)])
 def test_the_upper_bounds_of_the_edge(rate, proved):
     # The report's bracket high ends (0.1 m/s grid): proved there, not 0.1 m/s below.
     assert proved_infeasible(round(proved - 0.1, 9), proved, rate) == proved
 
 
 def test_limit_under_the_rate_limit_says_infeasible_and_names_it(capsys):
-    code = main(["limit", ENVELOPE, "--set", "plant.airspeed=36", "--set", "plant.flap_rate_limit_deg_s=100",
+    code = main(["limit", ENVELOPE, "--set", "plant.airspeed=38", "--set", "plant.flap_rate_limit_deg_s=100",
                  "--json"])
     out = json.loads(capsys.readouterr().out)
     assert code == 0 and out["status"] == "infeasible" and out["limit_pitch_rmse_deg"] is None

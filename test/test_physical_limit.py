@@ -149,7 +149,7 @@ def test_bad_input_is_one_line_exit_2(capsys, args, start):
 def test_a_case_without_a_bounded_start_is_refused_in_one_line(capsys):
     # 32 m/s under 100 deg/s over 3 s: zero flap, the LQR run, the rate-free optimum tracked under the rate limit,
     # the scenario's own MPC and the exact expansion's all diverge, and multiple shooting converges only with its
-    # flap 0.58 deg past the limits (IPOPT declares the 10 s case infeasible; no proof covers a rate limit); the
+    # flap 0.58 deg past the limits (IPOPT declares the 10 s case infeasible; the rate-aware proof: from 36.1 m/s); the
     # command says so rather than print a figure that is no limit. (30 m/s, refused before, is solved now:
     # test_limit_edge.py.)
     code = main(["limit", "config/scenarios/envelope_u30_regulator.yaml", "--set", "plant.airspeed=32",

@@ -14,7 +14,8 @@ airspeed takes minutes there): from below, the highest airspeed at which a bound
 controller of the table holds the wing, or ``aeroelastic limit`` computes a limit: :data:`LIMIT_SOLVED_M_S`);
 from above, per column, the lowest airspeed on a :data:`PROOF_RESOLUTION_M_S` grid at which
 :mod:`aeroelastic_sim.null_controllable` proves that no flap history holds the wing (computed here: the proof takes
-well under a second; under the rate limit it is the rate-aware proof, a linear program per direction).
+about a second an airspeed, a few under the rate limit, where it is the rate-aware proof: a linear program per
+direction).
 
 Deterministic (offline solve budgets), so the table is in the compared part of the report. ``test/test_report.py``
 regenerates it from brackets about the committed edges (:class:`EdgeSearch` with ``known``): each edge is then
@@ -34,7 +35,7 @@ from aeroelastic_control.report.markdown_table import table_head, table_row
 from aeroelastic_control.studies.campaign_engine import map_items
 from aeroelastic_control.studies.envelope import LABELS, SHIPPED_SCHEDULE, EnvelopeSettings, point_document
 from aeroelastic_control.studies.envelope_edge import EDGE_RESOLUTION_M_S, bisect_edge, controller_holds
-from aeroelastic_control.studies.physical_limit import infeasible_result, problem_from_scenario
+from aeroelastic_control.studies.physical_limit import PROOF_BAND_DEG, infeasible_result, problem_from_scenario
 from aeroelastic_control.simulation.scenario import Scenario
 
 #: Airspeeds the edges are searched between, m/s (below 24 m/s every controller here holds the wing).
@@ -183,12 +184,12 @@ def edge_table_markdown(table: EdgeTable) -> list[str]:
               "there: "
               + ", ".join(f"{u:g} m/s " + _rate_words(r) for r, u in LIMIT_SOLVED_M_S.items()) + ")"
               + (f"; the high figure is proved, the lowest airspeed on a {PROOF_RESOLUTION_M_S:g} m/s grid from which "
-                 "no flap history within |flap| <= 15 deg (and the rate limit) keeps the pitch within twice its 5 deg "
-                 "start with the state bounded: "
+                 "no flap history within |flap| <= 15 deg (and the rate limit) keeps the pitch within "
+                 f"{PROOF_BAND_DEG:g} deg (the model's range) with the state bounded: "
                  + ", ".join(f"{u:g} m/s " + _rate_words(r) for r, u in proved)
-                 + " (the unstable mode's bounded-input null-controllable region, under the rate limit a linear "
-                 "program per direction: `aeroelastic_sim/null_controllable.py`; `aeroelastic limit` says "
-                 "`infeasible` there)." if proved else "."), ""]
+                 + " (the unstable mode's bounded-input null-controllable region, the flap's part under the rate limit a "
+                 "linear program per direction, the spring's along the pitch's reachable set: "
+                 "`aeroelastic_sim/null_controllable.py`; `aeroelastic limit` says `infeasible` there)." if proved else "."), ""]
     return lines
 
 

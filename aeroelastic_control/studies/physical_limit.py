@@ -220,17 +220,22 @@ class LimitResult:
                 "infeasible_reason": self.infeasible or None}
 
 
+PROOF_BAND_DEG = 45.0
+"""The band a proof of infeasibility must cover, deg: no bounded trajectory within it (the quasi-steady model's range)."""
+
+
 def infeasible_result(problem: LimitProblem, wall_s: float = 0.0) -> LimitResult | None:
     """The result ``infeasible`` when :func:`aeroelastic_sim.null_controllable.pitch_bound_proof` proves that no
-    flap history keeps the pitch within at least twice its initial value (a regulator that lets it past that
-    holds nothing), on the quasi-steady plant in still air (the proof's model); else None. Under a rate limit the
-    proof is the rate-aware one (the flap from 0, held over each step as the simulator applies it, or continuous);
-    its reason names the rate limit."""
+    flap history keeps the pitch within its whole band (:data:`PROOF_BAND_DEG`, the quasi-steady model's range) with
+    the state bounded, on the quasi-steady plant in still air (the proof's model); else None. (It asked twice the
+    initial pitch once; a bounded optimum may swing further: 11.8 deg from 5 at 44.5 m/s, where the sharpened proof
+    covers 10.9 deg.) Under a rate limit the proof is the rate-aware one (the flap from 0, held over each step as
+    the simulator applies it, or continuous); its reason names the rate limit."""
     if not isinstance(problem.plant, AeroelasticPlant) or problem.disturbance is not None:
         return None
-    proof = pitch_bound_proof(problem.plant, problem.x0, problem.limits.flap_limit,
+    proof = pitch_bound_proof(problem.plant, problem.x0, problem.limits.flap_limit, PROOF_BAND_DEG,
                               flap_rate_limit=problem.limits.flap_rate_limit, dt=problem.dt)
-    if proof is None or math.radians(proof.pitch_bound_deg) < 2.0 * abs(float(problem.x0[1])):
+    if proof is None or proof.pitch_bound_deg < PROOF_BAND_DEG:
         return None
     nan = float("nan")
     return LimitResult(np.zeros(0), np.zeros((0, problem.states)), nan, nan, 0, False, wall_s,

@@ -18,7 +18,8 @@ One direction with ``c . z_0 > h(c)`` is therefore a proof: no flap history with
 limit, a subset of them) keeps the pitch within ``alpha_b`` and the state bounded. Under the bound the modal
 part grows at least as ``(c . z_0 - h(c)) exp(sigma t)``. The proof is for the plant's ODE, whatever the flap is
 between samples (the simulator's zero-order hold and its RK4 step, 2.5 ms at rates ~20 1/s, included to far
-below the 1e-3 margin asked of the ratio). It ignores the stable modes (they stay bounded under bounded input).
+below the 1e-3 margin asked of the ratio). The condition ignores the stable modes (they stay bounded under bounded
+input); the pitch's reachable set (below) uses them all.
 :func:`pitch_bound_proof` finds the widest band ``alpha_b`` it proves this for.
 
 **Under a rate limit** ``r`` (``flap_rate_limit``) fewer flap histories are admissible, and the flap's part of

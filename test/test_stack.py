@@ -26,8 +26,8 @@ from aeroelastic_control.core.run_status import HEALTH_KEYS
 from aeroelastic_control.core.timebase import StepClock
 from aeroelastic_control.simulation.in_process import run_in_process
 from aeroelastic_control.simulation.scenario import load_scenario
-from stack_helpers import (CLI, DEMO, KILL_TEST_TIMEOUT_S, cpu_hogs, cpu_seconds, demo_variant, kill_node, peer,
-                           pids_with, spin_until, start_ros_run, wait_for_bag_bytes)
+from stack_helpers import (CLI, KILL_TEST_TIMEOUT_S, cpu_hogs, cpu_seconds, demo_variant, kill_node, peer,
+                           pids_with, start_ros_run, wait_for_bag_bytes)
 
 pytestmark = pytest.mark.slow
 
@@ -167,18 +167,26 @@ def test_a_lockstep_run_beside_busy_processes_and_a_stalled_controller_equals_th
     # the active MPC's process is stopped (SIGSTOP) for 0.6 s mid-run, a stall of a loaded machine. In lockstep the
     # result must not depend on either: the mux's watchdog counts steps (a 0.25 s wall-clock watchdog fell back to
     # the LQR here), the MPC's solve budget is iterations (a wall-clock one is cut by the stop), the simulator waits.
-    # 3 s simulated, with the switch at 1.5 s.
+    # 12 s simulated, with the switch at 10 s: long enough for the stall injector's reader to be matched while the MPC
+    # is in charge (the run does not wait for it; a 3 s run could end before it was).
     from sensor_msgs.msg import JointState
 
-    short = demo_variant(tmp_path / "busy.yaml", duration=3.0, switches=[{"t": 1.5, "controller": "lqr"}])
+    short = demo_variant(tmp_path / "busy.yaml", duration=12.0, switches=[{"t": 10.0, "controller": "lqr"}])
     bag = tmp_path / "bag"
     seen: list[int] = []
-    with cpu_hogs(2) as hogs, peer("stall_injector") as (node, executor):
-        # There before the run starts (no node joining mid-run), reading the states to time the stop.
-        node.create_subscription(JointState, contract.STATE_TOPIC, lambda m: seen.append(STEP.step_of(m.header.stamp)),
-                                 ifc.reader_qos(ifc.STATE_QOS))
+    with cpu_hogs(2) as hogs, peer("stall_injector") as (node, _):
+        # There before the run starts (no node joining mid-run), reading the states to time the stop: polled, every
+        # waiting state at each look (beside the hogs a callback a state fell behind the run, which then ended before
+        # this process had seen state 30).
+        poll = ifc.subscribe_polled(node, JointState, contract.STATE_TOPIC,
+                                    lambda m: seen.append(STEP.step_of(m.header.stamp)), ifc.reader_qos(ifc.STATE_QOS))
         proc = start_ros_run(short, bag)
-        spin_until(executor, lambda: seen and seen[-1] >= 30, 120, "state 30", proc)
+        deadline = time.monotonic() + 120
+        while not (seen and seen[-1] >= 30):
+            assert time.monotonic() < deadline and proc.poll() is None, ("state 30 not seen", seen[-1:], proc.poll())
+            while poll() == ifc.TAKE_AT_ONCE:
+                pass
+            time.sleep(0.002)
         mpc = pids_with(str(short), "__node:=volterra_mpc_controller")
         os.kill(mpc[0], signal.SIGSTOP)
         time.sleep(0.6)
@@ -187,11 +195,11 @@ def test_a_lockstep_run_beside_busy_processes_and_a_stalled_controller_equals_th
         stdout, stderr = proc.communicate(timeout=240)
         busy = [cpu_seconds(pid) for pid in hogs]
     assert proc.returncode == 0, stderr
-    assert stopped_at < 120, stopped_at  # the MPC was in charge (until 1.5 s) when it stopped
+    assert stopped_at < 950, stopped_at  # the MPC was in charge (until 10 s) when it stopped
     assert min(busy) > 1.0, busy  # the hogs did compete (CPU time each, s)
     out = json.loads(stdout)
     expected = run_in_process(load_scenario(str(short)))
-    assert out["status"] == "completed" and out["fallbacks"] == 0 and out["steps"] == 300, out["fallback_events"]
+    assert out["status"] == "completed" and out["fallbacks"] == 0 and out["steps"] == 1200, out["fallback_events"]
     assert {k: out[k] for k in HEALTH_KEYS[2:]} == dict.fromkeys(HEALTH_KEYS[2:], 0), out
     assert compare_metrics(without_timing(out), without_timing(expected.to_json()), tol=1e-9) == []
     states = [contract.state_from_msg(m.message).value for m in read_bag(bag).on(contract.STATE_TOPIC)]

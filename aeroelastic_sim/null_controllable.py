@@ -80,6 +80,11 @@ RATE_DIRECTIONS = 72
 """Directions (5 degrees apart) on which the rate-limited linear programs are solved before refining to 1 degree."""
 TAIL = 12.0
 """The programs' horizon ``T = TAIL / sigma``; the rest, ``exp(-12)`` of the scale, is bounded and added."""
+MAX_HORIZON_S = 12.0
+"""No proof is attempted where ``T`` would be longer (``sigma < 1`` 1/s: within about 1.5 m/s of the quasi-steady
+plant's flutter speed): the mode grows so slowly there that its null-controllable region, ``~ u_max |b| / sigma``
+wide, holds any start of a few degrees, and the programs over ``T`` cost minutes (137 s of horizon at 12.5 m/s:
+153 s of CPU under a rate limit, for no proof). Not attempting one is always sound: the limit is then solved."""
 FINE = 4
 """Cells per step ``dt`` for the class of continuous rate-limited flaps (module docstring)."""
 LP_SAFETY = 1e-6
@@ -351,7 +356,7 @@ def pitch_bound_proof(plant: AeroelasticPlant, x0: np.ndarray, flap_limit: float
     eigenvalues, vectors = np.linalg.eig(plant.A)
     i = int(np.argmax(eigenvalues.real))
     lam = complex(eigenvalues[i])
-    if lam.real <= 0.0:
+    if lam.real <= 0.0 or TAIL / lam.real > MAX_HORIZON_S:
         return None
     w = np.linalg.inv(vectors)[i]
     z0, b, d = complex(w @ x0), complex(w @ plant.B[:, 0]), complex(w @ nonlinear_direction(plant))

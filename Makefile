@@ -25,14 +25,13 @@ demo: $(STAMP)
 	$(VENV)/bin/aeroelastic run config/scenarios/demo_switch.yaml --ros --out $(DEMO_BAG)
 	$(VENV)/bin/aeroelastic analyze $(DEMO_BAG) --plot $(DEMO_BAG).png
 
-# Two passes: every test but the few that must run alone spread over two workers, file by file, the files with the
-# most heavy and slow tests first (the order: test/conftest.py; each pytest worker reserves its own ROS domain, so two
-# end-to-end runs never see each other's topics, and a lockstep run is the same however loaded the machine is),
-# then the `alone` ones (a real-time priority start, a run beside deliberate CPU load), one at a time, with no other
-# test beside them.
+# Two passes: the tests that need no real ROS processes of their own (the heavy in-process studies and the Dask
+# clusters among them) spread over two workers, file by file, the files with the most heavy tests first (each
+# pytest worker reserves its own ROS domain; the order: test/conftest.py), then the slow end-to-end ones, one at a time, so that no other test competes with their
+# processes for the two cores.
 test: $(STAMP)
-	$(PY) -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder -m "not alone" test
-	$(PY) -m pytest -q -m alone test
+	$(PY) -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder -m "not slow" test
+	$(PY) -m pytest -q -m slow test
 
 # Skips the slow end-to-end tests (real ROS processes) and the heavy in-process ones; CI runs them all.
 test-fast: $(STAMP)

@@ -263,16 +263,12 @@ def built_instances(monkeypatch) -> Callable[[type], list]:
 
 
 def pytest_collection_modifyitems(config, items) -> None:
-    """The files with ``heavy`` tests first (the most first), then those with ``slow`` ones (likewise), then the rest
-    in collection order (a stable sort).
-    ``make test``'s first pass hands whole files to its two workers in this order (``--dist loadfile
-    --no-loadscope-reorder``): the long files start at once and the many short ones fill both workers at the end,
-    instead of a 5-minute file of three tests dealt last (xdist's own order is by number of tests) while the other
-    worker idles."""
-    weight: dict[Path, int] = {}
+    """The files with the most ``heavy`` tests first (a stable sort: the rest in collection order). ``make test``'s
+    parallel pass hands whole files to its two workers in this order (``--dist loadfile --no-loadscope-reorder``):
+    the long files start at once and the many short ones fill both workers at the end, instead of a 5-minute
+    file of three tests dealt last (xdist's own order is by number of tests) while the other worker idles."""
+    heavy: dict[Path, int] = {}
     for item in items:
         if item.get_closest_marker("heavy") is not None:
-            weight[item.path] = weight.get(item.path, 0) + 1000
-        elif item.get_closest_marker("slow") is not None:
-            weight[item.path] = weight.get(item.path, 0) + 1
-    items.sort(key=lambda item: -weight.get(item.path, 0))
+            heavy[item.path] = heavy.get(item.path, 0) + 1
+    items.sort(key=lambda item: -heavy.get(item.path, 0))

@@ -115,7 +115,6 @@ def wait_for(condition, timeout: float, what: str, proc: subprocess.Popen):
 
 
 @pytest.mark.slow
-@pytest.mark.alone  # SCHED_FIFO processes: nothing else beside them
 def test_a_real_time_run_whose_start_fails_waits_without_spinning_and_leaves_nothing_running(tmp_path):
     if not fifo_permitted():
         pytest.skip("SCHED_FIFO is not permitted here")

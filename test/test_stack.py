@@ -161,7 +161,6 @@ def test_bag_opens_with_rosbags_and_decodes_to_the_recorded_values(demo_run, dem
                                    rtol=0, atol=1e-9)
 
 
-@pytest.mark.alone  # it loads both cores itself: nothing else beside it
 def test_a_lockstep_run_beside_busy_processes_and_a_stalled_controller_equals_the_in_process_run(tmp_path):
     # Two busy processes (one per core of the 2-core reference machine) compete with every node for the CPU, and
     # the active MPC's process is stopped (SIGSTOP) for 0.6 s mid-run, a stall of a loaded machine. In lockstep the

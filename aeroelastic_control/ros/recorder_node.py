@@ -90,7 +90,11 @@ class Drain:
     A run takes everything waiting on every topic, sorts it by reception time and writes what was received
     before the run began; what arrived while it took (on a topic taken earlier in the run, a later message
     may be received before one taken from the next topic) is kept for the next run, so the writes stay in
-    reception order from one run to the next. ``everything`` (closing): that too.
+    reception order from one run to the next. ``everything`` (closing): that too. Within a topic the takes are in
+    the writer's order (a reliable reader delivers in sequence), and a sample's log time is never before the
+    topic's previous one: a sample repaired by a retransmission (lost while the reader was still matching, at a
+    run's start) is received after later ones that the reader held back for it, and is logged at the time of the
+    one before it instead, so that a topic's samples stay in their order in the bag.
     """
 
     def __init__(self, write: Callable[[str, bytes, int], None]) -> None:
@@ -100,6 +104,8 @@ class Drain:
         self.kept: list[tuple[int, int, str, bytes]] = []
         """Taken, not written yet: (received ns, take order, topic, data)."""
         self._order = 0
+        self._last: dict[str, int] = {}
+        """Topic -> the log time of its last sample taken."""
 
     def add(self, node: Node, topic: str, msgtype: type, qos: QoSProfile) -> None:
         """Subscribe ``node`` to ``topic`` (raw, polled) for the runs to take."""
@@ -108,7 +114,9 @@ class Drain:
 
     def _keep(self, topic: str, data: bytes, info: Any) -> None:
         self._order += 1
-        self.kept.append((received_ns(info), self._order, topic, data))
+        stamp = max(received_ns(info), self._last.get(topic, 0))
+        self._last[topic] = stamp
+        self.kept.append((stamp, self._order, topic, data))
 
     def run(self, everything: bool = False) -> int:
         """One run (see the class docstring); returns how many messages were written."""

@@ -22,7 +22,7 @@ from aeroelastic_control.bag.reader import read_bag  # noqa: E402
 from aeroelastic_control.core import contract  # noqa: E402
 from aeroelastic_control.core.errors import ConfigError  # noqa: E402
 from aeroelastic_control.ros import messages as ifc  # noqa: E402
-from aeroelastic_control.ros.recorder_node import RecorderNode  # noqa: E402
+from aeroelastic_control.ros.recorder_node import Drain, RecorderNode  # noqa: E402
 from stack_helpers import shutdown_executor  # noqa: E402
 
 DT_NS = 10_000_000
@@ -125,3 +125,21 @@ def test_a_drain_period_that_is_not_a_positive_time_is_refused_naming_it(ros_con
             RecorderNode(str(tmp_path / "bag"), context=ros_context,
                          parameter_overrides=[Parameter("drain_period_s", value=value)])
         assert not (tmp_path / "bag").exists()  # refused before the bag is created
+
+
+def test_a_repaired_sample_keeps_its_topics_order_and_log_times_never_go_back() -> None:
+    """A reliable reader delivers a topic in the writer's order; a sample repaired by a retransmission (lost while
+    the reader was matching) is received after later ones that were held for it. Taken in that order with those
+    reception times, the topic's samples are written in their order, each logged no earlier than the one before
+    (sorting by reception time alone wrote the repaired ones last: a fresh clone's record test saw states 7.. before
+    0..6). Another topic's sample goes between them by its own reception time."""
+    written: list[tuple[str, bytes, int]] = []
+    drain = Drain(lambda topic, data, stamp: written.append((topic, data, stamp)))
+    for topic, data, received in [("/s", b"0", 300), ("/s", b"1", 310), ("/s", b"7", 100), ("/c", b"c", 305),
+                                  ("/s", b"8", 320)]:
+        drain._keep(topic, data, {"received_timestamp": received})
+    assert drain.run(everything=True) == 5
+    assert [d for t, d, _ in written if t == "/s"] == [b"0", b"1", b"7", b"8"]
+    assert [stamp for t, _, stamp in written if t == "/s"] == [300, 310, 310, 320]
+    assert [d for _, d, _ in written] == [b"0", b"c", b"1", b"7", b"8"]
+
